@@ -14,6 +14,11 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 # Console scripts, one 'name = module:function' per line: add new ones here.
 CONSOLE_SCRIPTS = [
     'handarm = handarm_ros.cli:main',
+    'trajectory_generator = handarm_ros.nodes.trajectory_generator:main',
+    'hardware_sim = handarm_ros.nodes.hardware_sim:main',
+    'kinematics = handarm_ros.nodes.kinematics:main',
+    'inverse_dynamics = handarm_ros.nodes.inverse_dynamics:main',
+    'bringup = handarm_ros.nodes.bringup:main',
 ]
 
 

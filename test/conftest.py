@@ -16,3 +16,7 @@ def model():
 def raw():
     """The default model file as plain YAML data, for tests that edit a copy."""
     return yaml.safe_load(default_model_path().read_text())
+
+
+# Real-rclpy fixture (test/_ros.py): a private context and executor per test.
+from _ros import ros  # noqa: E402,F401

@@ -1,0 +1,223 @@
+"""What every node of the suite shares: QoS, parameters, diagnostics, main().
+
+The QoS of each topic is chosen here once:
+
+* ``STREAM``: reliable, keep last 10, volatile: the per-sample streams
+  (set-points, states, efforts, clouds). Reliable because a controller or a
+  recorder must not lose samples on a loopback; depth 10 absorbs a burst
+  of 10 ms at 1 kHz without unbounded queues. A best-effort subscriber
+  (RViz's default for some displays) still matches.
+* ``LATCHED``: reliable, keep last 1, transient local: /robot_description and
+  the cloud name lists, as robot_state_publisher does, so a late joiner
+  gets them.
+* ``DIAGNOSTICS``: reliable, keep last 10, as diagnostic_updater publishes.
+"""
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass
+from typing import Any, Callable, Sequence
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType,
+                                SetParametersResult)
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Header
+
+STREAM = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                    durability=DurabilityPolicy.VOLATILE)
+LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+DIAGNOSTICS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.VOLATILE)
+
+# Topic names, relative so that a namespace (`__ns:=left`) and remapping apply.
+SETPOINT = "handarm/setpoint"
+ACTUATOR_STATES = "handarm/actuator_states"
+ACTUATOR_EFFORTS = "handarm/actuator_efforts"
+JOINT_STATES = "joint_states"
+POINT_STATES = "handarm/point_states"
+JOINT_REACTIONS = "handarm/joint_reactions"
+MARKERS = "handarm/markers"
+WRENCH_MARKERS = "handarm/wrench_markers"
+TIP_WRENCH = "handarm/tip_wrench/finger_{}"  # .format(1..5)
+ROBOT_DESCRIPTION = "robot_description"
+ROBOT_JOINT_COMMAND = "robot_joint_command"  # ros2_control topic_based hardware interface convention
+ROBOT_JOINT_STATES = "robot_joint_states"
+DIAGNOSTICS_TOPIC = "/diagnostics"  # absolute, as diagnostic_aggregator expects
+
+OK, WARN, ERROR, STALE = (DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR,
+                          DiagnosticStatus.STALE)
+
+
+# --------------------------------------------------------------------------- parameters
+
+
+@dataclass(frozen=True)
+class Param:
+    """One declared parameter: its default, what it means, and its admissible values."""
+
+    name: str
+    default: Any
+    description: str
+    range: tuple[float, float] | None = None  # inclusive, numbers only
+    choices: Sequence[str] | None = None  # strings only
+    read_only: bool = False
+
+
+def _descriptor(p: Param) -> ParameterDescriptor:
+    text = p.description + (f" (one of: {', '.join(p.choices)})" if p.choices else "")
+    d = ParameterDescriptor(name=p.name, description=text, read_only=p.read_only)
+    if p.range is not None:
+        lo, hi = p.range
+        if isinstance(p.default, bool) or not isinstance(p.default, (int, float)):
+            raise TypeError(f"parameter {p.name}: a range needs a numeric default")
+        if isinstance(p.default, int):
+            d.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi), step=0)]
+        else:
+            d.floating_point_range = [FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)]
+    return d
+
+
+def declare(node, params: Sequence[Param]) -> dict[str, Any]:
+    """Declare ``params`` with descriptors and install a check that refuses, with
+    the reason, any run-time value outside its choices (ranges rclpy checks
+    itself). Returns the current values by name."""
+    by_name = {p.name: p for p in params}
+    for p in params:
+        node.declare_parameter(p.name, p.default, _descriptor(p))
+
+    def check(changes) -> SetParametersResult:
+        for c in changes:
+            p = by_name.get(c.name)
+            if p is None:
+                continue
+            if p.choices is not None and c.value not in p.choices:
+                return SetParametersResult(
+                    successful=False, reason=f"{c.name} must be one of {', '.join(p.choices)}, got {c.value!r}")
+            if c.type_ == ParameterType.PARAMETER_DOUBLE and c.value != c.value:
+                return SetParametersResult(successful=False, reason=f"{c.name} must be a number, got NaN")
+        return SetParametersResult(successful=True)
+
+    node.add_on_set_parameters_callback(check)
+    return {p.name: node.get_parameter(p.name).value for p in params}
+
+
+# --------------------------------------------------------------------------- diagnostics
+
+
+def kv(key: str, value) -> KeyValue:
+    return KeyValue(key=key, value=value if isinstance(value, str) else f"{value:.6g}"
+                    if isinstance(value, float) else str(value))
+
+
+def status(node, name: str, level: int, message: str, values: dict | None = None) -> DiagnosticStatus:
+    """A DiagnosticStatus named '<node name>: <name>' with hardware_id the node's full name."""
+    return DiagnosticStatus(level=bytes([level]), name=f"{node.get_name()}: {name}", message=message,
+                            hardware_id=node.get_fully_qualified_name(),
+                            values=[kv(k, v) for k, v in (values or {}).items()])
+
+
+class Diagnostics:
+    """Publishes the statuses that ``collect()`` returns on /diagnostics every
+    ``period`` seconds, and at once (rate-limited to 10 Hz) when a level or
+    message changes: the ~1 Hz-and-on-change contract of diagnostic_updater."""
+
+    def __init__(self, node, collect: Callable[[], list[DiagnosticStatus]], period: float = 1.0):
+        self._node = node
+        self._collect = collect
+        self._pub = node.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, DIAGNOSTICS)
+        self._last: tuple = ()
+        self._last_ns = 0
+        self._timer = node.create_timer(period, self.publish)
+
+    def publish(self) -> None:
+        sts = self._collect()
+        self._last = tuple((s.name, s.level, s.message) for s in sts)
+        self._last_ns = self._node.get_clock().now().nanoseconds
+        self._pub.publish(DiagnosticArray(header=Header(stamp=self._node.get_clock().now().to_msg()), status=sts))
+
+    def changed(self) -> None:
+        """Call when something may have changed: publishes if a level or message did."""
+        now = self._node.get_clock().now().nanoseconds
+        if now - self._last_ns < 100_000_000:
+            return
+        sts = self._collect()
+        if tuple((s.name, s.level, s.message) for s in sts) != self._last:
+            self.publish()
+
+    def destroy(self) -> None:
+        self._node.destroy_timer(self._timer)
+        self._node.destroy_publisher(self._pub)
+
+
+class Refusals:
+    """Counts refused inputs per kind, logs each reason throttled (1 per s per
+    kind), and remembers the last one for /diagnostics."""
+
+    def __init__(self, node):
+        self._node = node
+        self.count: dict[str, int] = {}
+        self.last: dict[str, str] = {}
+
+    def __call__(self, kind: str, reason: str) -> None:
+        self.count[kind] = self.count.get(kind, 0) + 1
+        self.last[kind] = reason
+        self._node.get_logger().warning(f"refused {kind}: {reason}", throttle_duration_sec=1.0)
+
+    def total(self) -> int:
+        return sum(self.count.values())
+
+    def values(self) -> dict:
+        out = {f"refused {k}": v for k, v in self.count.items()}
+        out.update({f"last refused {k}": r for k, r in self.last.items()})
+        return out
+
+
+# --------------------------------------------------------------------------- model
+
+
+def load_model_param(path: str):
+    """The model of parameter ``model`` ('' = the default config/handarm.yaml)."""
+    from ..core import load_model
+
+    return load_model(path or None)
+
+
+def load_motion_param(path: str):
+    """The motion of parameter ``scenario`` ('' = the thesis scenario)."""
+    from ..core import load_motion
+
+    return load_motion(path or None)
+
+
+# --------------------------------------------------------------------------- main
+
+
+def run(make_node: Callable[..., Any], args=None, executor_cls=None) -> int:
+    """The body of a node's main(): init, build, spin until Ctrl-C or shutdown,
+    tear down. A HandarmError or ValueError while building the node (a model
+    file that does not load, a bad parameter) is one line on stderr and exit 2,
+    never a traceback."""
+    from ..core.errors import HandarmError
+
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        node = make_node()
+        executor = (executor_cls or SingleThreadedExecutor)()
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (HandarmError, ValueError, OSError) as exc:
+        print(f"{getattr(make_node, '__name__', 'node')}: error: {exc}", file=sys.stderr)
+        code = 2
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code

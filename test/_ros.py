@@ -1,0 +1,93 @@
+"""Real rclpy in tests: a private Context per test, an executor on it, and
+waiting on conditions with deadlines (never fixed sleeps).
+
+    def test_x(ros):
+        node = MyNode(context=ros.context, parameter_overrides=[...])
+        ros.add(node)
+        got = ros.collect(JointState, "joint_states")
+        ros.spin_until(lambda: len(got) >= 3, timeout=10)
+"""
+from __future__ import annotations
+
+import os
+import time
+from typing import Callable
+
+import pytest
+
+import rclpy  # noqa: E402  (a missing rclpy fails the tests, never skips them)
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+
+
+def require_isolation():
+    if os.environ.get("HANDARM_NET_ISOLATED") != "1":
+        pytest.fail("rclpy tests must run inside tools/isolated (use tools/test)")
+
+
+class Ros:
+    def __init__(self):
+        require_isolation()
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.nodes = []
+        self._helper = None
+
+    @property
+    def helper(self):
+        """A plain node for test publishers, subscribers and clients."""
+        if self._helper is None:
+            self._helper = self.add(rclpy.create_node(f"test_helper_{os.getpid()}", context=self.context))
+        return self._helper
+
+    def add(self, node):
+        self.nodes.append(node)
+        self.executor.add_node(node)
+        return node
+
+    def collect(self, msg_type, topic, qos=10, node=None):
+        """Subscribe on ``topic``; returns the list the messages are appended to."""
+        got = []
+        (node or self.helper).create_subscription(msg_type, topic, got.append, qos)
+        return got
+
+    def spin_until(self, cond: Callable[[], bool], timeout: float = 10.0, what: str = "condition") -> None:
+        deadline = time.monotonic() + timeout
+        while not cond():
+            if time.monotonic() > deadline:
+                raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+            self.executor.spin_once(timeout_sec=0.01)
+
+    def spin_for(self, seconds: float) -> None:
+        """Spin for a while: only to let a stream run (never to wait for an event)."""
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=0.005)
+
+    def call(self, client, request, timeout: float = 10.0):
+        self.spin_until(lambda: client.service_is_ready(), timeout, f"service {client.srv_name}")
+        fut = client.call_async(request)
+        self.spin_until(fut.done, timeout, f"reply of {client.srv_name}")
+        return fut.result()
+
+    def close(self):
+        for n in self.nodes:
+            self.executor.remove_node(n)
+            n.destroy_node()
+        self.executor.shutdown()
+        self.context.try_shutdown()
+
+
+def params(**kw):
+    """parameter_overrides from keyword arguments (dots written as __)."""
+    return [Parameter(k.replace("__", "."), value=v) for k, v in kw.items()]
+
+
+@pytest.fixture
+def ros():
+    r = Ros()
+    try:
+        yield r
+    finally:
+        r.close()
