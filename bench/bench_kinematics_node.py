@@ -1,0 +1,153 @@
+#!/usr/bin/env python3
+"""Per-sample cost of the kinematics node's callback, and what it is made of.
+
+Builds a KinematicsNode on a private rclpy context with one subscriber on each
+output (so publishing serializes and delivers, as in use) and prints the best of
+several repetitions (the least disturbed by the machine) of:
+
+* the whole set-point callback and the whole measured-state callback (input
+  message already deserialized: what the executor hands over), then its parts:
+  reading the input, the compiled kinematics, building the two output messages,
+  publishing each;
+* one marker message at trail_length 500 (built and published at marker_rate);
+* a loopback: a set-point published by another node of the process, taken by
+  the executor, computed and published, per sample.
+
+    tools/isolated .venv/bin/python bench/bench_kinematics_node.py [--repeat N]
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+import rclpy  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+from sensor_msgs.msg import JointState, PointCloud2  # noqa: E402
+from trajectory_msgs.msg import JointTrajectory  # noqa: E402
+from visualization_msgs.msg import MarkerArray  # noqa: E402
+
+from _timing import best_time  # noqa: E402
+from handarm_ros.core import load_motion  # noqa: E402
+from handarm_ros.core.fast import kinematics_fast  # noqa: E402
+from handarm_ros.core.model import CONTROL_NAMES  # noqa: E402
+from handarm_ros.nodes import common, messages  # noqa: E402
+from handarm_ros.nodes.kinematics import KinematicsNode  # noqa: E402
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeat", type=int, default=7)
+    args = ap.parse_args()
+    if os.environ.get("HANDARM_NET_ISOLATED") != "1":
+        print("run it inside tools/isolated", file=sys.stderr)
+        return 2
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    node = KinematicsNode(context=ctx, parameter_overrides=[Parameter("marker_rate", value=0.0)])
+    sink = rclpy.create_node("bench_sink", context=ctx)
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(node)
+    ex.add_node(sink)
+    got = []
+    for typ, topic in ((JointState, common.JOINT_STATES), (PointCloud2, common.POINT_STATES),
+                       (MarkerArray, common.MARKERS)):
+        sink.create_subscription(typ, topic, got.append, 10)
+    pub = sink.create_publisher(JointTrajectory, common.SETPOINT, common.STREAM)
+    deadline = time.monotonic() + 10
+    while not (node.joint_states_pub.get_subscription_count() and node.point_states_pub.get_subscription_count()
+               and node.markers_pub.get_subscription_count() and pub.get_subscription_count()):
+        ex.spin_once(timeout_sec=0.01)
+        if time.monotonic() > deadline:
+            print("discovery did not complete", file=sys.stderr)
+            return 1
+
+    q, qd, qdd = (x[0] for x in load_motion().evaluate(np.array([0.3])))
+    st = messages.ns_to_stamp(10**9)
+    sp = messages.setpoint_msg(st, q, qd, qdd)
+    r = args.repeat
+    us = 1e6
+
+    def drain():
+        got.clear()
+
+    rows = []
+    rows.append(("set-point callback, whole", best_time(lambda: node._on_setpoint(sp), r)))
+    drain()
+    rows.append(("  read_setpoint", best_time(lambda: messages.read_setpoint(sp), r)))
+    rows.append(("  kinematics_fast (1 sample)", best_time(lambda: kinematics_fast(node.model, q, qd, qdd), r)))
+    k = kinematics_fast(node.model, q, qd, qdd)
+    tree = node._tree
+    cloud = np.concatenate([k.p[0], k.v[0], k.a[0]], axis=1)
+    rows.append(("  joint_state_msg (45 joints)",
+                 best_time(lambda: messages.joint_state_msg(st, node.joint_names, k.jq[0, tree], k.jqd[0, tree]), r)))
+    rows.append(("  cloud_msg (115 x 9)", best_time(lambda: messages.cloud_msg(st, "world", node._fields, cloud), r)))
+    js = messages.joint_state_msg(st, node.joint_names, k.jq[0, tree], k.jqd[0, tree])
+    pc = messages.cloud_msg(st, "world", node._fields, cloud)
+    rows.append(("  publish joint_states", best_time(lambda: node.joint_states_pub.publish(js), r)))
+    drain()
+    rows.append(("  publish point_states", best_time(lambda: node.point_states_pub.publish(pc), r)))
+    drain()
+
+    # Measured states: stamps must increase, one per call.
+    node.set_parameters([Parameter("source", value="measured")])
+    ms = messages.joint_state_msg(st, CONTROL_NAMES, q, qd, np.zeros(13))
+    tick = [10**9]
+
+    def measured():
+        tick[0] += 1_000_000
+        ms.header.stamp = messages.ns_to_stamp(tick[0])
+        node._on_state(ms)
+
+    rows.append(("measured-state callback, whole", best_time(measured, r)))
+    drain()
+    rows.append(("  read_joint_state", best_time(
+        lambda: messages.read_joint_state(ms, CONTROL_NAMES, ("position", "velocity")), r)))
+    assert node.refusals.total() == 0, node.refusals.last
+
+    node.set_parameters([Parameter("trail_length", value=500)])
+    for _ in range(500):
+        measured()
+    rows.append(("marker message, 5 x 500 + 115 points: build", best_time(node.markers, r)))
+    ma = node.markers()
+    rows.append(("  publish", best_time(lambda: node.markers_pub.publish(ma), r)))
+    drain()
+
+    # Loopback through the executor: publish, take, deserialize, compute, publish.
+    node.set_parameters([Parameter("source", value="setpoint")])
+    while not pub.get_subscription_count():
+        ex.spin_once(timeout_sec=0.01)
+
+    def loop():
+        n = node.samples
+        pub.publish(sp)
+        while node.samples == n:
+            ex.spin_once(timeout_sec=1.0)
+        got.clear()
+
+    rows.append(("loopback per sample (publish + executor + callback)", best_time(loop, r)))
+    assert node.refusals.total() == 0, node.refusals.last
+
+    print(f"kinematics node, per sample, best of {r} (us); python {sys.version.split()[0]}, "
+          f"{os.cpu_count()} cores")
+    for name, t in rows:
+        print(f"  {name:<56s} {t * us:8.1f}")
+    whole = rows[0][1]
+    print(f"  -> set-point callback alone would sustain {1 / whole:,.0f} samples/s on one core")
+    ex.shutdown()
+    node.destroy_node()
+    sink.destroy_node()
+    ctx.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
