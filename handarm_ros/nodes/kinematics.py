@@ -27,6 +27,7 @@ its last good state and never publishes a non-finite value.
 from __future__ import annotations
 
 import copy
+import math
 import sys
 import time
 
@@ -226,7 +227,9 @@ class KinematicsNode(Node):
         cloud[:, 0:3] = k.p[0]
         cloud[:, 3:6] = k.v[0]
         cloud[:, 6:9] = k.a[0]
-        if not (np.isfinite(cloud).all() and np.isfinite(jq).all() and np.isfinite(jqd).all()):
+        # One sum is non-finite if any term is (inf, NaN) or if it overflows (terms near 1e308: no
+        # kinematics either); a third of the cost of three element-wise checks.
+        if not math.isfinite(cloud.sum() + jq.sum() + jqd.sum()):
             return self._refuse("the kinematics of this state is not finite (values too large)")
         if estimator is not None:
             self._estimator = estimator
