@@ -131,6 +131,26 @@ def test_colcon_build_installs_ros_layout(tmp_path):
     assert proc.returncode == 0, _explain(proc)
     assert 'scenario' in proc.stdout, _explain(proc)
 
+    # Every node is where `ros2 run handarm_ros <node>` looks, and so are the
+    # launch file and the nodes' parameters.
+    for node in NODE_EXECUTABLES:
+        assert os.access(prefix / 'lib' / PKG / node, os.X_OK), node
+    assert (prefix / 'share' / PKG / 'launch' / 'handarm.launch.py').is_file()
+    assert (prefix / 'share' / PKG / 'config' / 'nodes.yaml').is_file()
+    # The main job from the install tree: the suite in one process, reading the
+    # installed config/nodes.yaml, every stream flowing (needs rclpy: isolated).
+    if os.environ.get('HANDARM_NET_ISOLATED') == '1':
+        # AMENT_PREFIX_PATH as `source install/setup.bash` sets it: the share
+        # directory is found through the ament index.
+        proc = _run([prefix / 'lib' / PKG / 'bringup', '--duration', '3'], RUN_TIMEOUT + 60,
+                    cwd=elsewhere, env=dict(run_env, AMENT_PREFIX_PATH=str(prefix)))
+        assert proc.returncode == 0, _explain(proc)
+        last = [ln for ln in proc.stdout.splitlines() if ln.startswith('t=')][-1]
+        assert 'efforts    0 Hz' not in last and 'joint_states    0 Hz' not in last, last
+
+
+NODE_EXECUTABLES = ('trajectory_generator', 'hardware_sim', 'kinematics', 'inverse_dynamics', 'bringup')
+
 
 def _can_build_wheels():
     # --no-build-isolation builds with this interpreter's setuptools, which

@@ -1,0 +1,214 @@
+#!/usr/bin/env python3
+"""The node pipeline trajectory_generator -> hardware_sim -> kinematics -> inverse_dynamics,
+in one process (as `bringup` runs it) and across processes (one console script each),
+at several rates: sustained rate, drops, end-to-end latency.
+
+    tools/isolated .venv/bin/python bench/bench_pipeline.py [--rates 100 500 1000] [--seconds 10]
+        [--mode both|one|multi] [--executor single|events] [--dynamics coupled|kinematic]
+
+What is measured, per rate:
+* set-points: messages received by the measuring node per second;
+* efforts / joint_states: the same for the last stages (inverse_dynamics
+  follows the set-points, kinematics the measured states of hardware_sim);
+* drops: set-points whose stamp never came back on the efforts;
+* latency: set-point stamp (taken when the generator publishes) to the
+  efforts carrying that stamp received by the measuring node, p50 / p99;
+* hardware_sim's real-time margin: from its /diagnostics values, if it reports one.
+
+The measuring node runs in the bench process; in the one-process mode it
+shares the executor with the four nodes (what a user's monitor does in
+bringup), across processes it has its own.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+BIN = Path(sys.executable).parent
+NODES = ("trajectory_generator", "hardware_sim", "kinematics", "inverse_dynamics")
+
+
+def _measurer(context=None):
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.node import Node
+    from sensor_msgs.msg import JointState
+    from trajectory_msgs.msg import JointTrajectory
+
+    from handarm_ros.nodes import common
+    from handarm_ros.nodes.messages import stamp_to_ns
+
+    class Measurer(Node):
+        def __init__(self):
+            super().__init__("bench_measurer", context=context)
+            self.on = False
+            self.sp: dict[int, int] = {}
+            self.lat: list[float] = []
+            self.n_eff = 0
+            self.n_js = 0
+            self.diag: dict[str, str] = {}
+            self.create_subscription(JointTrajectory, common.SETPOINT, self._sp, common.STREAM)
+            self.create_subscription(JointState, common.ACTUATOR_EFFORTS, self._eff, common.STREAM)
+            self.create_subscription(JointState, common.JOINT_STATES, self._js, common.STREAM)
+            self.create_subscription(DiagnosticArray, common.DIAGNOSTICS_TOPIC, self._diag, common.DIAGNOSTICS)
+
+        def _sp(self, m):
+            if self.on:
+                self.sp[stamp_to_ns(m.header.stamp)] = 0
+
+        def _eff(self, m):
+            if self.on:
+                ns = stamp_to_ns(m.header.stamp)
+                self.n_eff += 1
+                if ns in self.sp:
+                    self.sp[ns] = 1
+                    self.lat.append((self.get_clock().now().nanoseconds - ns) * 1e-6)
+
+        def _js(self, m):
+            if self.on:
+                self.n_js += 1
+
+        def _diag(self, m):
+            for s in m.status:
+                if "hardware_sim" in s.name:
+                    for kv in s.values:
+                        if "margin" in kv.key or "step" in kv.key:
+                            self.diag[kv.key] = kv.value
+
+    return Measurer()
+
+
+def _report(mode, rate, m, seconds):
+    n_sp = len(m.sp)
+    # the last few set-points may still be in flight when the window closes
+    drops = sum(1 for ns, ok in m.sp.items() if not ok) if n_sp else 0
+    lat = np.array(m.lat) if m.lat else np.array([np.nan])
+    diag = ", ".join(f"{k} {v}" for k, v in sorted(m.diag.items()))
+    print(f"{mode:6s} {rate:6.0f} Hz  setpoints {n_sp / seconds:7.1f}/s  efforts {m.n_eff / seconds:7.1f}/s  "
+          f"joint_states {m.n_js / seconds:7.1f}/s  drops {drops:5d} ({100 * drops / max(n_sp, 1):4.1f}%)  "
+          f"latency p50 {np.percentile(lat, 50):6.2f} p99 {np.percentile(lat, 99):6.2f} ms  {diag}",
+          flush=True)
+
+
+def _window(executor, m, seconds, warmup):
+    end = time.monotonic() + warmup
+    while time.monotonic() < end:
+        executor.spin_once(timeout_sec=0.01)
+    m.on = True
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        executor.spin_once(timeout_sec=0.01)
+    m.on = False
+    end = time.monotonic() + 0.2  # in-flight efforts of the window's last set-points
+    while time.monotonic() < end:
+        executor.spin_once(timeout_sec=0.01)
+
+
+def _overrides(rate, dynamics):
+    return {"trajectory_generator": {"rate": float(rate), "loop": "forth_back"},
+            "hardware_sim": {"rate": float(rate), "dynamics": dynamics},
+            "kinematics": {"source": "measured", "marker_rate": 0.0},
+            "inverse_dynamics": {"source": "setpoint"}}
+
+
+def one_process(rate, seconds, warmup, executor_name, dynamics):
+    import rclpy
+    from rclpy.parameter import Parameter
+
+    from handarm_ros.nodes.hardware_sim import HardwareSimNode
+    from handarm_ros.nodes.inverse_dynamics import InverseDynamicsNode
+    from handarm_ros.nodes.kinematics import KinematicsNode
+    from handarm_ros.nodes.trajectory_generator import TrajectoryGeneratorNode
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    ov = _overrides(rate, dynamics)
+    classes = {"trajectory_generator": TrajectoryGeneratorNode, "hardware_sim": HardwareSimNode,
+               "kinematics": KinematicsNode, "inverse_dynamics": InverseDynamicsNode}
+    nodes = [cls(context=ctx, parameter_overrides=[Parameter(k, value=v) for k, v in ov[name].items()])
+             for name, cls in classes.items()]
+    m = _measurer(ctx)
+    if executor_name == "events":
+        from rclpy.experimental import EventsExecutor
+        ex = EventsExecutor(context=ctx)
+    else:
+        ex = rclpy.executors.SingleThreadedExecutor(context=ctx)
+    for n in (*nodes, m):
+        ex.add_node(n)
+    try:
+        _window(ex, m, seconds, warmup)
+        _report("one", rate, m, seconds)
+    finally:
+        for n in (*nodes, m):
+            n.destroy_node()
+        ex.shutdown()
+        ctx.try_shutdown()
+
+
+def multi_process(rate, seconds, warmup, dynamics):
+    import rclpy
+
+    ov = _overrides(rate, dynamics)
+    procs = []
+    for name in NODES:
+        args = [str(BIN / name), "--ros-args"]
+        for k, v in ov[name].items():
+            args += ["-p", f"{k}:={v}"]
+        procs.append(subprocess.Popen(args, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                                      stderr=subprocess.DEVNULL))
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    m = _measurer(ctx)
+    ex = rclpy.executors.SingleThreadedExecutor(context=ctx)
+    ex.add_node(m)
+    try:
+        # wait for the pipeline (a cold numba cache compiles first)
+        deadline = time.monotonic() + 90
+        m.on = True
+        while m.n_eff < 10 and time.monotonic() < deadline:
+            ex.spin_once(timeout_sec=0.05)
+        m.on = False
+        m.sp.clear(); m.lat.clear(); m.n_eff = m.n_js = 0
+        _window(ex, m, seconds, warmup)
+        _report("multi", rate, m, seconds)
+    finally:
+        for p in procs:
+            p.send_signal(signal.SIGINT)
+        for p in procs:
+            try:
+                p.wait(20)
+            except subprocess.TimeoutExpired:
+                p.kill()
+        m.destroy_node()
+        ex.shutdown()
+        ctx.try_shutdown()
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--rates", type=float, nargs="+", default=[100.0, 500.0, 1000.0])
+    ap.add_argument("--seconds", type=float, default=10.0)
+    ap.add_argument("--warmup", type=float, default=2.0)
+    ap.add_argument("--mode", choices=("both", "one", "multi"), default="both")
+    ap.add_argument("--executor", choices=("single", "events"), default="single")
+    ap.add_argument("--dynamics", choices=("coupled", "kinematic"), default="coupled")
+    a = ap.parse_args()
+    if os.environ.get("HANDARM_NET_ISOLATED") != "1":
+        sys.exit("bench_pipeline: run it inside tools/isolated")
+    print(f"pipeline benchmark: {os.cpu_count()} cores, Python {sys.version.split()[0]}, "
+          f"executor {a.executor}, hardware_sim {a.dynamics}, {a.seconds:g} s per rate", flush=True)
+    for rate in a.rates:
+        if a.mode in ("both", "one"):
+            one_process(rate, a.seconds, a.warmup, a.executor, a.dynamics)
+        if a.mode in ("both", "multi"):
+            multi_process(rate, a.seconds, a.warmup, a.dynamics)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,212 @@
+"""``bringup``: the whole suite in one process, one executor.
+
+    bringup [--duration SECONDS] [--executor single|events] [--quiet] [--ros-args ...]
+
+Starts trajectory_generator (the thesis scenario forth and back in a loop),
+hardware_sim, kinematics and inverse_dynamics with the parameters of
+``config/nodes.yaml`` (the installed copy; more ``--ros-args`` after it
+override it, e.g. ``-p trajectory_generator:rate:=500.0`` or a second
+``--params-file``), plus a small monitor node that prints one status line a
+second:
+
+    t=3.0s  setpoint 100 Hz  states 100 Hz  joint_states 100 Hz  efforts 100 Hz  |  latency p50 0.4 p99 0.9 ms  |
+    worst load arm_joint_2 735%  |  not ok: arm_joint_2 torque-limited
+
+* rates: messages received in the last second on each stream;
+* latency: set-point stamp to efforts received (inverse_dynamics follows the
+  set-points, so its output carries their stamp), over the last second;
+* worst load: the largest |effort| / rating among the 13 actuators (the
+  ratings of the sizing report: stall torque, nominal force);
+* not ok: the actuators whose hardware_sim status on /diagnostics is not ok.
+
+It runs until Ctrl-C (or SIGTERM), or for ``--duration`` seconds, then stops
+every node cleanly and exits 0. A bad configuration is one line on stderr and
+exit 2. Nothing here computes mechanics: the monitor only counts and divides.
+"""
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import time
+from collections import deque
+from pathlib import Path
+
+import numpy as np
+
+USAGE_ERROR = 2
+
+
+def default_params_file() -> Path:
+    from ..core.model import default_config_dir
+
+    return default_config_dir() / "nodes.yaml"
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="bringup", description=__doc__.split("\n\n")[1],
+                                epilog="ROS arguments go after --ros-args, as for any node.")
+    p.add_argument("--duration", type=float, default=None, metavar="SECONDS",
+                   help="stop after this many seconds (default: run until Ctrl-C)")
+    p.add_argument("--executor", choices=("single", "events"), default="single",
+                   help="rclpy executor: SingleThreadedExecutor (default) or the experimental EventsExecutor")
+    p.add_argument("--quiet", action="store_true", help="no status line")
+    p.add_argument("--params-file", default=None, metavar="YAML",
+                   help="parameters of the nodes (default: the installed config/nodes.yaml)")
+    return p
+
+
+class _Window:
+    """Values received in the last ``span`` seconds (monotonic clock)."""
+
+    def __init__(self, span: float = 1.0):
+        self.span = span
+        self._t: deque[float] = deque()
+        self._v: deque[float] = deque()
+
+    def add(self, value: float = 0.0) -> None:
+        now = time.monotonic()
+        self._t.append(now)
+        self._v.append(value)
+        self._trim(now)
+
+    def _trim(self, now: float) -> None:
+        while self._t and now - self._t[0] > self.span:
+            self._t.popleft()
+            self._v.popleft()
+
+    def count(self) -> int:
+        self._trim(time.monotonic())
+        return len(self._t)
+
+    def values(self) -> np.ndarray:
+        self._trim(time.monotonic())
+        return np.fromiter(self._v, float, len(self._v))
+
+
+def make_monitor(node_cls, context=None, model=None, **kwargs):
+    """The status-line node (built here so that rclpy is imported lazily)."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from sensor_msgs.msg import JointState
+    from trajectory_msgs.msg import JointTrajectory
+
+    from ..core.model import CONTROL_NAMES
+    from . import common
+    from .messages import stamp_to_ns
+
+    class Monitor(node_cls):
+        def __init__(self):
+            super().__init__("bringup_monitor", context=context, **kwargs)
+            self.rates = {k: _Window() for k in ("setpoint", "states", "joint_states", "efforts")}
+            self.latency = _Window()
+            self.worst = ("", 0.0)
+            self.not_ok: dict[str, str] = {}
+            self.ratings = np.array([a.params["stall_torque"] if a.kind == "servo" else a.params["nominal_force"]
+                                     for a in model.actuators]) if model is not None else None
+            self.index = {n: i for i, n in enumerate(CONTROL_NAMES)}
+            sub = self.create_subscription
+            sub(JointTrajectory, common.SETPOINT, lambda m: self.rates["setpoint"].add(), common.STREAM)
+            sub(JointState, common.ACTUATOR_STATES, lambda m: self.rates["states"].add(), common.STREAM)
+            sub(JointState, common.JOINT_STATES, lambda m: self.rates["joint_states"].add(), common.STREAM)
+            sub(JointState, common.ACTUATOR_EFFORTS, self._efforts, common.STREAM)
+            sub(DiagnosticArray, common.DIAGNOSTICS_TOPIC, self._diagnostics, common.DIAGNOSTICS)
+            self.t0 = time.monotonic()
+
+        def _efforts(self, msg):
+            self.rates["efforts"].add()
+            self.latency.add((self.get_clock().now().nanoseconds - stamp_to_ns(msg.header.stamp)) * 1e-6)
+            if self.ratings is not None and len(msg.effort) == len(msg.name):
+                load = np.zeros(len(self.ratings))
+                for n, e in zip(msg.name, msg.effort):
+                    i = self.index.get(n)
+                    if i is not None:
+                        load[i] = abs(e) / self.ratings[i]
+                k = int(np.argmax(load))
+                self.worst = (CONTROL_NAMES[k], float(load[k]))
+
+        def _diagnostics(self, msg):
+            for s in msg.status:
+                # hardware_sim names its statuses '<node>: <actuator>' and puts the status word in the message
+                node, _, act = s.name.partition(": ")
+                if act in self.index and "hardware" in node:
+                    if s.level == common.OK:
+                        self.not_ok.pop(act, None)
+                    else:
+                        self.not_ok[act] = s.message
+
+        def line(self) -> str:
+            rates = "  ".join(f"{k} {w.count():4d} Hz" for k, w in self.rates.items())
+            lat = self.latency.values()
+            lat_s = (f"latency p50 {np.percentile(lat, 50):.2f} p99 {np.percentile(lat, 99):.2f} ms"
+                     if lat.size else "latency -")
+            worst = f"worst load {self.worst[0]} {self.worst[1] * 100:.0f}%" if self.worst[0] else "worst load -"
+            bad = ", ".join(f"{k} {v}" for k, v in sorted(self.not_ok.items())) or "none"
+            return f"t={time.monotonic() - self.t0:5.1f}s  {rates}  |  {lat_s}  |  {worst}  |  not ok: {bad}"
+
+    return Monitor()
+
+
+def main(argv=None) -> int:
+    import rclpy
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.node import Node
+
+    from ..core.errors import HandarmError
+
+    argv = list(sys.argv[1:] if argv is None else argv)
+    cut = argv.index("--ros-args") if "--ros-args" in argv else len(argv)
+    ours, ros_args = argv[:cut], argv[cut + 1:]
+    args = _parser().parse_args(ours)
+    if args.duration is not None and not (args.duration > 0 and np.isfinite(args.duration)):
+        print(f"bringup: error: --duration must be a positive number of seconds, got {args.duration}",
+              file=sys.stderr)
+        return USAGE_ERROR
+    params_file = Path(args.params_file) if args.params_file else default_params_file()
+    if not params_file.is_file():
+        print(f"bringup: error: parameters file {params_file} not found", file=sys.stderr)
+        return USAGE_ERROR
+    # The default file first, so that the user's own arguments override it.
+    rclpy.init(args=["bringup", "--ros-args", "--params-file", str(params_file), *ros_args])
+    # SIGTERM ends the run like Ctrl-C: every node is torn down, exit 0.
+    signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))
+    nodes = []
+    code = 0
+    try:
+        from .hardware_sim import HardwareSimNode
+        from .inverse_dynamics import InverseDynamicsNode
+        from .kinematics import KinematicsNode
+        from .trajectory_generator import TrajectoryGeneratorNode
+        from .common import load_model_param
+
+        for cls in (HardwareSimNode, KinematicsNode, InverseDynamicsNode, TrajectoryGeneratorNode):
+            nodes.append(cls())
+        model = load_model_param(nodes[0].get_parameter("model").value)
+        monitor = None if args.quiet else make_monitor(Node, model=model)
+        if args.executor == "events":
+            from rclpy.experimental import EventsExecutor
+            executor = EventsExecutor()
+        else:
+            executor = SingleThreadedExecutor()
+        for n in nodes:
+            executor.add_node(n)
+        if monitor is not None:
+            nodes.append(monitor)
+            executor.add_node(monitor)
+            monitor.create_timer(1.0, lambda: print(monitor.line(), flush=True))
+        end = None if args.duration is None else time.monotonic() + args.duration
+        while rclpy.ok() and (end is None or time.monotonic() < end):
+            executor.spin_once(timeout_sec=0.1 if end is None else max(0.0, min(0.1, end - time.monotonic())))
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (HandarmError, ValueError, OSError) as exc:
+        print(f"bringup: error: {exc}", file=sys.stderr)
+        code = USAGE_ERROR
+    finally:
+        for n in reversed(nodes):
+            n.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

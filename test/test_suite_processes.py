@@ -1,0 +1,156 @@
+"""The node suite across processes, as users run it: the console scripts as
+subprocesses, checked through topics from a test node on a private context.
+
+* the four nodes in four processes form the pipeline, and stop cleanly on SIGINT;
+* a node killed (SIGKILL) and restarted rejoins while the others keep running,
+  whatever the start order;
+* two hand-arms under namespaces ``left`` and ``right`` run without crosstalk;
+* ``bringup --duration`` runs the whole suite in one process and prints its status line.
+
+Every wait has a deadline; nothing sleeps for a fixed time.
+"""
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory
+
+from handarm_ros.nodes import common
+
+BIN = Path(sys.executable).parent
+NODES = ("trajectory_generator", "hardware_sim", "kinematics", "inverse_dynamics")
+START_TIMEOUT = 60.0  # a cold numba cache compiles for ~20 s
+
+
+class Proc:
+    def __init__(self, name: str, *ros_args: str):
+        self.name = name
+        args = [str(BIN / name)]
+        if ros_args:
+            args += ["--ros-args", *ros_args]
+        self.p = subprocess.Popen(args, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                                  stderr=subprocess.PIPE, text=True, env=dict(os.environ, PYTHONUNBUFFERED="1"))
+
+    def stop(self, sig=signal.SIGINT, timeout: float = 20.0):
+        if self.p.poll() is None:
+            self.p.send_signal(sig)
+        try:
+            out, err = self.p.communicate(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            self.p.kill()
+            out, err = self.p.communicate()
+            raise AssertionError(f"{self.name} did not stop within {timeout} s of {sig!r}\n{err[-2000:]}")
+        return self.p.returncode, out, err
+
+
+@pytest.fixture
+def procs():
+    started: list[Proc] = []
+
+    def start(name, *ros_args):
+        p = Proc(name, *ros_args)
+        started.append(p)
+        return p
+
+    yield start
+    for p in started:
+        if p.p.poll() is None:
+            p.p.kill()
+            p.p.communicate()
+
+
+def _counter(ros, msg_type, topic):
+    got = ros.collect(msg_type, topic, common.STREAM)
+    return got
+
+
+def test_pipeline_across_processes_killed_node_rejoins(ros, procs):
+    # Start order reversed on purpose: consumers before producers.
+    rate = ("-p", "rate:=100.0")
+    started = {n: procs(n, *(rate if n in ("trajectory_generator", "hardware_sim") else ()))
+               for n in reversed(NODES)}
+    setpoints = _counter(ros, JointTrajectory, common.SETPOINT)
+    states = _counter(ros, JointState, common.ACTUATOR_STATES)
+    joints = _counter(ros, JointState, common.JOINT_STATES)
+    efforts = _counter(ros, JointState, common.ACTUATOR_EFFORTS)
+    ros.spin_until(lambda: min(map(len, (setpoints, states, joints, efforts))) >= 20, START_TIMEOUT,
+                   "all four streams")
+    assert len(joints[-1].name) == 45 and len(efforts[-1].effort) == 13
+
+    # kill -9 the kinematics node: the others keep running, joint_states stop
+    started["kinematics"].p.kill()
+    started["kinematics"].p.wait(10)
+    ros.spin_for(0.3)  # let what was in flight arrive
+    n_joints, n_eff = len(joints), len(efforts)
+    ros.spin_until(lambda: len(efforts) >= n_eff + 30, 10, "efforts while kinematics is down")
+    assert len(joints) == n_joints
+    # restarted, it rejoins
+    started["kinematics"] = procs("kinematics")
+    ros.spin_until(lambda: len(joints) >= n_joints + 20, START_TIMEOUT, "joint_states after the restart")
+
+    for name in NODES:
+        rc, _, err = started[name].stop()
+        assert rc == 0, f"{name} exited {rc}\n{err[-2000:]}"
+        assert "Traceback" not in err, f"{name}\n{err[-3000:]}"
+
+
+def _publisher_namespaces(node, topic):
+    return sorted({i.node_namespace for i in node.get_publishers_info_by_topic(topic)})
+
+
+def test_two_namespaced_hand_arms_without_crosstalk(ros, procs):
+    # left plays at 50 Hz, right at 100 Hz: the rates tell whose stream a topic carries
+    for ns, rate in (("left", 50.0), ("right", 100.0)):
+        procs("bringup", "--quiet", "--ros-args", "-r", f"__ns:=/{ns}", "-p", f"trajectory_generator:rate:={rate}",
+              "-p", f"hardware_sim:rate:={rate}")
+    got = {ns: _counter(ros, JointState, f"/{ns}/{common.ACTUATOR_EFFORTS}") for ns in ("left", "right")}
+    joints = {ns: _counter(ros, JointState, f"/{ns}/{common.JOINT_STATES}") for ns in ("left", "right")}
+    ros.spin_until(lambda: all(len(v) >= 10 for v in (*got.values(), *joints.values())), START_TIMEOUT,
+                   "both hand-arms")
+    n0 = {ns: len(v) for ns, v in got.items()}
+    t0 = time.monotonic()
+    ros.spin_until(lambda: len(got["left"]) >= n0["left"] + 50, 20, "50 more efforts on the left")
+    span = time.monotonic() - t0
+    rate_left = (len(got["left"]) - n0["left"]) / span
+    rate_right = (len(got["right"]) - n0["right"]) / span
+    assert rate_right > 1.4 * rate_left, (rate_left, rate_right)
+    h = ros.helper
+    for ns in ("left", "right"):
+        for topic in (common.SETPOINT, common.ACTUATOR_STATES, common.JOINT_STATES, common.ACTUATOR_EFFORTS):
+            assert _publisher_namespaces(h, f"/{ns}/{topic}") == [f"/{ns}"], (ns, topic)
+    for topic in (common.SETPOINT, common.ACTUATOR_STATES, common.JOINT_STATES, common.ACTUATOR_EFFORTS):
+        assert h.get_publishers_info_by_topic(f"/{topic}") == [], f"un-namespaced publisher on /{topic}"
+
+
+def test_bringup_runs_for_its_duration_and_prints_status(tmp_path):
+    proc = subprocess.run([str(BIN / "bringup"), "--duration", "4"], capture_output=True, text=True,
+                          timeout=START_TIMEOUT + 60, stdin=subprocess.DEVNULL)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "Traceback" not in proc.stderr
+    lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("t=")]
+    assert lines, proc.stdout
+    last = lines[-1]
+    # every stream flowed in the last second, and the efforts carried set-point stamps
+    for stream in ("setpoint", "states", "joint_states", "efforts"):
+        word = last.split(f"{stream} ")[1].split()[0]
+        assert int(word) > 0, last
+    assert "latency p50" in last and "worst load arm_joint_2" in last, last
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--duration", "-1"], "--duration must be a positive number"),
+    (["--params-file", "/nonexistent.yaml"], "not found"),
+    (["--executor", "bogus"], "invalid choice"),
+])
+def test_bringup_bad_arguments_one_line(args, message):
+    proc = subprocess.run([str(BIN / "bringup"), *args], capture_output=True, text=True, timeout=60,
+                          stdin=subprocess.DEVNULL)
+    assert proc.returncode == 2
+    assert message in proc.stderr and "Traceback" not in proc.stderr
