@@ -1,0 +1,215 @@
+"""Per-sample evaluation of a stream of states: what a node computes for each incoming sample.
+
+* :class:`SampleDynamics`: the inverse dynamics of chapter 6 of one sample in one compiled call into
+  arrays allocated once: the 13 motor efforts, the force and moment of each of the 61 joints on its
+  child body together with the joint's point (from the same kinematics evaluation), and the five
+  fingertips E. It runs the fast path's own per-sample kernels (:func:`.fast.kinematics_one`,
+  :func:`.fast.dynamics_one`), so its numbers are those of :func:`.fast.inverse_dynamics_fast` and
+  :func:`.fast.kinematics_fast` for the same input; what it saves is their per-call work (allocating
+  the outputs, checking the loads, a second kinematics for the positions): the loads are checked by
+  :func:`.dynamics.check_loads` once, when they change, not per sample.
+* :class:`ActuatorLoad`: each actuator's effort against its rating at the current speed, per sample,
+  by the rule of :mod:`handarm_ros.sizing` (the torque-speed line from the servo models of
+  :mod:`.actuators`).
+
+ROS-free, like the rest of the core.
+"""
+from __future__ import annotations
+
+import hashlib
+import math
+from pathlib import Path
+
+import numpy as np
+from numba import njit
+
+from ..sizing import RATIO_TOL
+from . import fast, planar
+from .actuators import ServoModel, actuator_models
+from .dynamics import Loads, check_loads
+from .fast import NONFINITE, dynamics_one, inverse_dynamics_fast, kinematics_one, model_blobs, unpack
+from .model import CONTROL_NAMES, N_CONTROL, N_FINGERS, Model
+
+# Columns of SampleDynamics.cloud: the joint's point, then R, then M (global frame).
+CLOUD_COLUMNS = ("x", "y", "z", "fx", "fy", "fz", "mx", "my", "mz")
+
+# numba keys its on-disk cache by this module's file and by the kernel's own bytecode only: code it
+# inlines from fast.py (and the constant it takes from planar.py) would not invalidate it. The kernel is
+# a closure over a hash of those sources, and a closure's contents are part of numba's cache key.
+_SALT = hashlib.sha256(b"".join(Path(m.__file__).read_bytes() for m in (fast, planar))).hexdigest()
+
+
+NOT_FINITE = 2  # kernel status: the inputs were finite, a result is not (values too large)
+
+
+def _make_kernel(salt: str):
+    @njit(cache=True)
+    def one(fb, ib, cb, q, qd, qdd, g, tf, tm, jpoint, tpoint, R, w, pts, jq, rm, es, eff, cloud, tips, st, sd):
+        if len(salt) == 0:  # never true: it only makes the salt part of the compiled closure
+            return -1
+        for x in (q, qd, qdd):
+            for i in range(x.shape[0]):
+                if not math.isfinite(x[i]):
+                    return NONFINITE
+        fm = unpack(fb, ib, cb)
+        o, vo, ao, om, ep, rf, rt = w[0], w[1], w[2], w[3], w[4], w[5], w[6]
+        p, v, a = pts[0], pts[1], pts[2]
+        # full=False: the dynamics does not need vo, v, the joint values or the other points' a
+        if kinematics_one(fm, q, qd, qdd, False, R, o, vo, ao, om, ep, jq, jq, jq, p, v, a, st, sd):
+            return 1
+        Rj, Mj = rm[0], rm[1]
+        dynamics_one(fm, qdd, g, tf, tm, R, om, ep, p, a, rf, rt, Rj, Mj, es)
+        # into the outputs only if every number is finite: a refused sample leaves them as they were
+        for i in range(es.shape[0]):
+            if not math.isfinite(es[i]):
+                return NOT_FINITE
+        for k in range(jpoint.shape[0]):
+            for c in range(3):
+                if not (math.isfinite(Rj[k, c]) and math.isfinite(Mj[k, c]) and math.isfinite(p[jpoint[k], c])):
+                    return NOT_FINITE
+        for i in range(es.shape[0]):
+            eff[i] = es[i]
+        for k in range(jpoint.shape[0]):
+            pk = jpoint[k]
+            for c in range(3):
+                cloud[k, c] = p[pk, c]
+                cloud[k, 3 + c] = Rj[k, c]
+                cloud[k, 6 + c] = Mj[k, c]
+        for d in range(tpoint.shape[0]):
+            for c in range(3):
+                tips[d, c] = p[tpoint[d], c]
+        return 0
+
+    return one
+
+
+_kernel = _make_kernel(_SALT)
+
+
+def _vector(x, name: str) -> np.ndarray:
+    a = np.ascontiguousarray(x, dtype=np.float64)
+    if a.shape != (N_CONTROL,):
+        raise ValueError(f"{name} must have shape ({N_CONTROL},), got {a.shape}")
+    return a if a.flags.writeable else a.copy()  # one array type: one compiled specialisation
+
+
+class SampleDynamics:
+    """Inverse dynamics of one sample at a time, into arrays allocated once.
+
+    ``sd(q, qd, qdd)`` (each (13,), CONTROL_NAMES order) fills and returns :attr:`efforts` (13,)
+    (N m, N) and fills :attr:`cloud` (61, 9): per joint of ``model.joint_names`` its point (x y z, m),
+    then the force R (N) and moment M (N m) it exerts on its child body, global frame, the
+    convention of docs/dynamics.md; and :attr:`tips` (5, 3): the fingertips E of fingers 1-5 (m).
+    The arrays are overwritten by the next call; a refused sample (ValueError: non-finite input or
+    result, wrong shape; AssemblyError: a loop cannot close) leaves them as they were, so they never
+    hold a non-finite number.
+    Loads from :meth:`set_loads` apply to every sample until changed.
+    """
+
+    def __init__(self, model: Model, loads: Loads | None = None):
+        self.model = model
+        self._blobs = model_blobs(model)
+        self._jpoint = np.array([model.point_index(j.point) for j in model.joints], dtype=np.int64)
+        self._tpoint = np.array([model.point_index(f"finger_{d}_E") for d in range(1, N_FINGERS + 1)],
+                                dtype=np.int64)
+        nb, npt, nj = len(model.body_names), len(model.point_names), len(model.joints)
+        self._R = np.empty((nb, 3, 3))
+        self._w = np.empty((7, nb, 3))
+        self._pts = np.empty((3, npt, 3))
+        self._jq = np.empty(nj)
+        self._rm = np.empty((2, nj, 3))
+        self._es = np.empty(N_CONTROL)
+        self._st = np.empty(6, dtype=np.int64)
+        self._sd = np.empty((6, 3))
+        self.efforts = np.zeros(N_CONTROL)
+        self.cloud = np.zeros((nj, len(CLOUD_COLUMNS)))
+        self.tips = np.zeros((N_FINGERS, 3))
+        self.gravity = np.array(model.gravity, dtype=np.float64)
+        self.tip_force = np.zeros((N_FINGERS, 3))
+        self.tip_moment = np.zeros((N_FINGERS, 3))
+        self.loads = Loads()
+        self.set_loads(loads)
+
+    def set_loads(self, loads: Loads | None) -> None:
+        """Gravity (default the model's) and the tip force and moment at each E (N, N m, global frame;
+        broadcastable to (5, 3)). Refused by dynamics.check_loads with its message (ValueError), the
+        previous loads kept."""
+        g, tf, tm = check_loads(self.model.gravity, loads, 1)
+        tf = np.zeros((N_FINGERS, 3)) if tf is None else np.broadcast_to(tf, (1, N_FINGERS, 3))[0]
+        tm = np.zeros((N_FINGERS, 3)) if tm is None else np.broadcast_to(tm, (1, N_FINGERS, 3))[0]
+        self.gravity[:] = g
+        self.tip_force[:] = tf
+        self.tip_moment[:] = tm
+        self.loads = Loads(self.gravity.copy(), self.tip_force.copy(), self.tip_moment.copy())
+
+    def __call__(self, q, qd, qdd) -> np.ndarray:
+        q, qd, qdd = _vector(q, "q"), _vector(qd, "qd"), _vector(qdd, "qdd")
+        status = _kernel(*self._blobs, q, qd, qdd, self.gravity, self.tip_force, self.tip_moment, self._jpoint,
+                         self._tpoint, self._R, self._w, self._pts, self._jq, self._rm, self._es, self.efforts,
+                         self.cloud, self.tips, self._st, self._sd)
+        if status == NOT_FINITE:
+            raise ValueError("the inverse dynamics of this sample is not finite (values too large)")
+        if status:
+            # Rare: let the fast path raise its own error for this input (AssemblyError naming the loop,
+            # or the non-finite input).
+            inverse_dynamics_fast(self.model, q, qd, qdd, self.loads)
+            raise AssertionError("a sample refused by the kernel was accepted by inverse_dynamics_fast")
+        return self.efforts
+
+
+class ActuatorLoad:
+    """Each actuator's effort and speed against its ratings, one sample at a time.
+
+    The rule of :func:`handarm_ros.sizing.size_actuators`, applied to the current sample: ``load`` =
+    |effort| / rating (servos: stall torque, linear actuators: nominal force), ``speed`` = |rate| /
+    rated speed (no-load speed, nominal speed), and for servos ``envelope`` = |torque| / the torque
+    the servo's DC motor can give at |rate|, the upper line of :meth:`.actuators.ServoModel.envelope`,
+    stall x (1 - |w| / w0) (inf where nothing is left; NaN for linear actuators, which sizing does not
+    rate by a torque-speed line). An actuator exceeds when any ratio is above 1 + sizing.RATIO_TOL.
+    Ratings at the nominal supply voltage.
+    """
+
+    def __init__(self, model: Model):
+        self.models = actuator_models(model)
+        self.names = CONTROL_NAMES
+        self.servo = np.array([isinstance(m, ServoModel) for m in self.models])
+        self._servos = [(i, m) for i, m in enumerate(self.models) if isinstance(m, ServoModel)]
+        self.rating = np.array([m.stall_torque if isinstance(m, ServoModel) else m.nominal_force
+                                for m in self.models], dtype=float)
+        self.speed_rating = np.array([m.no_load_speed if isinstance(m, ServoModel) else m.nominal_speed
+                                      for m in self.models], dtype=float)
+        self.units = tuple(("N m", "rad/s") if s else ("N", "m/s") for s in self.servo)
+        self.effort = np.zeros(N_CONTROL)
+        self.rate = np.zeros(N_CONTROL)
+        self.load = np.zeros(N_CONTROL)
+        self.speed = np.zeros(N_CONTROL)
+        self.envelope = np.where(self.servo, 0.0, np.nan)
+        self.worst = np.zeros(N_CONTROL)
+        self.exceeds = np.zeros(N_CONTROL, dtype=bool)
+
+    def update(self, efforts, rates) -> np.ndarray:
+        """The ratios of this sample (efforts (13,) N m / N, rates (13,) rad/s / m/s); returns
+        :attr:`exceeds` (13,) bool."""
+        self.effort[:] = efforts
+        self.rate[:] = rates
+        need = np.abs(self.effort)
+        w = np.abs(self.rate)
+        np.divide(need, self.rating, out=self.load)
+        np.divide(w, self.speed_rating, out=self.speed)
+        for i, m in self._servos:
+            available = m.envelope(float(w[i]))[1]
+            if available > 0.0:
+                self.envelope[i] = need[i] / available
+            else:  # at or beyond the no-load speed; exactly at it unloaded: the envelope's corner
+                self.envelope[i] = math.inf if (need[i] > 0.0 or w[i] > m.no_load_speed) else 1.0
+        np.fmax(self.load, self.speed, out=self.worst)
+        np.fmax(self.worst, self.envelope, out=self.worst)
+        np.greater(self.worst, 1.0 + RATIO_TOL, out=self.exceeds)
+        return self.exceeds
+
+    def limited_by(self, i: int) -> str:
+        """The check with the worst ratio of actuator i: 'effort', 'speed' or 'torque-speed' (sizing's names)."""
+        ratios = {"effort": self.load[i], "speed": self.speed[i]}
+        if self.servo[i]:
+            ratios["torque-speed"] = self.envelope[i]
+        return max(ratios, key=ratios.get)
