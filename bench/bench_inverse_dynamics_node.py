@@ -1,0 +1,191 @@
+#!/usr/bin/env python3
+"""Per-sample cost of the inverse_dynamics node's callback, and what it is made of.
+
+Builds an InverseDynamicsNode on a private rclpy context with one subscriber on each output (so
+publishing serializes and delivers, as in use) and prints the best of several repetitions (the least
+disturbed by the machine) of:
+
+* the whole set-point callback (input already deserialized: what the executor hands over), with and
+  without the reaction cloud, with tip wrenches and a payload, and the measured-state callback; then
+  the parts: reading the input, the one compiled call (core.stream.SampleDynamics), the actuator check,
+  filling and publishing the two messages;
+* for comparison, what the plain fast-path wrappers would cost per sample for the same outputs
+  (kinematics_fast for the joint points + inverse_dynamics_fast with Loads);
+* the distribution (p50, p99, max) of the whole callback over 5000 samples of the thesis scenario;
+* a loopback: a set-point published by another node of the process, taken by the executor, computed
+  and published, per sample.
+
+    tools/isolated .venv/bin/python bench/bench_inverse_dynamics_node.py [--repeat N]
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+import rclpy  # noqa: E402
+from geometry_msgs.msg import WrenchStamped  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+from sensor_msgs.msg import JointState, PointCloud2  # noqa: E402
+from std_msgs.msg import Header  # noqa: E402
+from trajectory_msgs.msg import JointTrajectory  # noqa: E402
+
+from _timing import best_time  # noqa: E402
+from handarm_ros.core import load_motion  # noqa: E402
+from handarm_ros.core.fast import inverse_dynamics_fast, kinematics_fast  # noqa: E402
+from handarm_ros.core.model import CONTROL_NAMES  # noqa: E402
+from handarm_ros.nodes import common, messages  # noqa: E402
+from handarm_ros.nodes.inverse_dynamics import InverseDynamicsNode  # noqa: E402
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeat", type=int, default=7)
+    args = ap.parse_args()
+    if os.environ.get("HANDARM_NET_ISOLATED") != "1":
+        print("run it inside tools/isolated", file=sys.stderr)
+        return 2
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    node = InverseDynamicsNode(context=ctx)
+    sink = rclpy.create_node("bench_sink", context=ctx)
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(node)
+    ex.add_node(sink)
+    got = []
+    for typ, topic in ((JointState, common.ACTUATOR_EFFORTS), (PointCloud2, common.JOINT_REACTIONS)):
+        sink.create_subscription(typ, topic, got.append, 10)
+    pub = sink.create_publisher(JointTrajectory, common.SETPOINT, common.STREAM)
+    deadline = time.monotonic() + 10
+    while not (node.efforts_pub.get_subscription_count() and node.reactions_pub.get_subscription_count()
+               and pub.get_subscription_count()):
+        ex.spin_once(timeout_sec=0.01)
+        if time.monotonic() > deadline:
+            print("discovery did not complete", file=sys.stderr)
+            return 1
+
+    motion = load_motion()
+    q, qd, qdd = (x[0] for x in motion.evaluate(np.array([0.3])))
+    st = messages.ns_to_stamp(10**9)
+    sp = messages.setpoint_msg(st, q, qd, qdd)
+    r = args.repeat
+    us = 1e6
+    rows = []
+    dyn = node.dynamics
+
+    rows.append(("set-point callback, whole (efforts + reactions)", best_time(lambda: node._on_setpoint(sp), r)))
+    got.clear()
+    rows.append(("  read_setpoint", best_time(lambda: messages.read_setpoint(sp), r)))
+    rows.append(("  SampleDynamics: the one compiled call", best_time(lambda: dyn(q, qd, qdd), r)))
+    rows.append(("  ActuatorLoad.update (13 ratings, 8 envelopes)", best_time(lambda: node.load.update(
+        dyn.efforts, qd), r)))
+    m = node._efforts_msg
+
+    def fill_efforts():
+        m.header.stamp = st
+        m.position = messages.darray(q)
+        m.velocity = messages.darray(qd)
+        m.effort = messages.darray(dyn.efforts)
+
+    c = node._cloud_msg
+
+    def fill_cloud():
+        c.header.stamp = st
+        c.data = dyn.cloud.astype("<f8", copy=False).tobytes()
+
+    rows.append(("  fill efforts message (preallocated)", best_time(fill_efforts, r)))
+    rows.append(("  fill reactions cloud (preallocated, 61 x 9)", best_time(fill_cloud, r)))
+    rows.append(("  publish efforts", best_time(lambda: node.efforts_pub.publish(m), r)))
+    got.clear()
+    rows.append(("  publish reactions", best_time(lambda: node.reactions_pub.publish(c), r)))
+    got.clear()
+
+    def two_wrappers():
+        kinematics_fast(node.model, q, qd, qdd)
+        inverse_dynamics_fast(node.model, q, qd, qdd, dyn.loads)
+
+    rows.append(("  (instead: kinematics_fast + inverse_dynamics_fast(Loads))", best_time(two_wrappers, r)))
+
+    node.set_parameters([Parameter("publish_reactions", value=False)])
+    rows.append(("set-point callback, efforts only", best_time(lambda: node._on_setpoint(sp), r)))
+    got.clear()
+    node.set_parameters([Parameter("publish_reactions", value=True)])
+
+    w = WrenchStamped(header=Header(frame_id="world"))
+    w.wrench.force.z = 5.0
+    node._on_wrench(2, w)
+    node.set_parameters_atomically([Parameter("payload.mass", value=0.2),
+                                    Parameter("payload.com", value=[0.05, 0.0, -0.03])])
+    rows.append(("set-point callback, tip wrench + payload", best_time(lambda: node._on_setpoint(sp), r)))
+    got.clear()
+    rows.append(("  tip wrench message (check + new loads)", best_time(lambda: node._on_wrench(2, w), r)))
+
+    node.set_parameters([Parameter("source", value="measured")])
+    ms = messages.joint_state_msg(st, CONTROL_NAMES, q, qd, np.zeros(13))
+    tick = [10**9]
+
+    def measured():
+        tick[0] += 1_000_000
+        ms.header.stamp = messages.ns_to_stamp(tick[0])
+        node._on_state(ms)
+
+    rows.append(("measured-state callback, whole (with the estimator)", best_time(measured, r)))
+    got.clear()
+    assert node.refusals.total() == 0, node.refusals.last
+
+    # Distribution over the thesis scenario at 1 kHz, whole callback (perf_counter around it).
+    node.set_parameters([Parameter("source", value="setpoint")])
+    t = motion.sample_times(1e-3)
+    Q, QD, QDD = motion.evaluate(t)
+    msgs = [messages.setpoint_msg(messages.ns_to_stamp(2 * 10**9 + 10**6 * i), Q[i], QD[i], QDD[i])
+            for i in range(len(t))]
+    times = []
+    for rep in range(6):
+        for msg in msgs:
+            t0 = time.perf_counter_ns()
+            node._on_setpoint(msg)
+            times.append(time.perf_counter_ns() - t0)
+        node._restart()
+        got.clear()
+    times = np.array(times[:5000]) * 1e-3
+    assert node.refusals.total() == 0, node.refusals.last
+
+    while not pub.get_subscription_count():
+        ex.spin_once(timeout_sec=0.01)
+
+    def loop():
+        n = node.samples
+        pub.publish(sp)
+        while node.samples == n:
+            ex.spin_once(timeout_sec=1.0)
+        got.clear()
+
+    node._restart()
+    rows.append(("loopback per sample (publish + executor + callback)", best_time(loop, r)))
+    assert node.refusals.total() == 0, node.refusals.last
+
+    print(f"inverse_dynamics node, per sample, best of {r} (us); python {sys.version.split()[0]}, "
+          f"{os.cpu_count()} cores")
+    for name, tt in rows:
+        print(f"  {name:<62s} {tt * us:8.1f}")
+    print(f"  whole set-point callback over {len(times)} scenario samples: p50 {np.percentile(times, 50):.1f}, "
+          f"p99 {np.percentile(times, 99):.1f}, max {times.max():.1f}")
+    whole = rows[0][1]
+    print(f"  -> the set-point callback alone would sustain {1 / whole:,.0f} samples/s on one core")
+    ex.shutdown()
+    node.destroy_node()
+    sink.destroy_node()
+    ctx.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

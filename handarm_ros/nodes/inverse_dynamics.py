@@ -1,0 +1,534 @@
+"""inverse_dynamics node: actuator efforts and joint reactions of the incoming motion, and actuator loads.
+
+Per input sample one compiled call (:class:`handarm_ros.core.stream.SampleDynamics`: the fast path's
+kinematics and inverse-dynamics kernels, chapters 5 and 6 of the thesis) and two messages, each with
+the header stamp of that input:
+
+* ``handarm/actuator_efforts`` (sensor_msgs/JointState): the 13 actuators (CONTROL_NAMES), ``effort``
+  the motor effort of (6.12) plus the armature term (N m for the servos, N for the linear actuators;
+  positive drives the parameter towards increasing values), ``position`` and ``velocity`` the input's
+  (rad, rad/s; m, m/s), so one message is self-contained;
+* ``handarm/joint_reactions`` (sensor_msgs/PointCloud2, unless ``publish_reactions`` is false): the 61
+  joints of ``model.joint_names`` in that order, fields ``x y z fx fy fz mx my mz`` (float64): the
+  joint's point (m), the force (N) and moment (N m) the joint exerts on its child body, global frame
+  (docs/dynamics.md); the names, one per line, on the latched ``handarm/joint_reactions/names``.
+
+``handarm/wrench_markers`` (visualization_msgs/MarkerArray, off by default, at ``wrench_marker_rate``):
+arrows of the tip forces and moments at each fingertip E and of the ``wrench_marker_reactions``
+largest joint forces at their joints.
+
+Loads: gravity (parameter), a payload on the hand plate (parameters ``payload.*``, built into the
+model by :func:`handarm_ros.core.dynamics.with_payload`), and at each fingertip E the sum of a constant
+(parameters ``tip_force.finger_N``, ``tip_moment.finger_N``) and the last wrench received on
+``handarm/tip_wrench/finger_N`` (geometry_msgs/WrenchStamped, force and torque in the global frame:
+``frame_id`` '' or 'world'), dropped ``tip_wrench_timeout`` seconds after it arrived (0: held until
+the next one).
+
+With ``source: measured`` the input is ``handarm/actuator_states`` (positions and velocities); the
+accelerations come from :class:`handarm_ros.core.estimation.AccelerationEstimator` (filtered backward
+difference, cut-off ``accel_cutoff_hz``; restarted on the first sample, after a gap over 0.5 s, on a
+change of source and on a backward jump of the ROS clock).
+
+/diagnostics, ~1 Hz and on change: one status per actuator, WARN while the current sample exceeds
+its rating by the rule of handarm_ros.sizing (|effort| over the stall torque or nominal force, speed
+over the rated speed, or, for servos, |torque| over the torque-speed line stall x (1 - |w| / w0) at
+the current speed; :class:`handarm_ros.core.stream.ActuatorLoad`), and one ``input`` status.
+
+Refused, with a throttled log line and a WARN on the ``input`` status, the node keeping its last good
+state: non-finite values, wrong lengths, unknown, missing or duplicated names, a set-point stamp
+earlier than the previous one or a measured stamp not later than it, a pose where a linkage cannot
+assemble, a sample whose results are not finite; a wrench with a non-finite value or in another frame;
+a parameter value the core refuses (the reason is the core's message).
+"""
+from __future__ import annotations
+
+import copy
+import sys
+import time
+
+import numpy as np
+from geometry_msgs.msg import Point, WrenchStamped
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.clock import JumpThreshold
+from rclpy.duration import Duration
+from rclpy.node import Node
+from sensor_msgs.msg import JointState, PointCloud2
+from std_msgs.msg import ColorRGBA, Header, String
+from trajectory_msgs.msg import JointTrajectory
+from visualization_msgs.msg import Marker, MarkerArray
+
+from ..core.dynamics import Loads, check_loads, with_payload
+from ..core.errors import HandarmError
+from ..core.estimation import AccelerationEstimator
+from ..core.model import CONTROL_NAMES, N_CONTROL, N_FINGERS
+from ..core.stream import ActuatorLoad, SampleDynamics
+from ..sizing import RATIO_TOL
+from . import common, messages
+from .common import Param
+
+SOURCES = {"setpoint": common.SETPOINT, "measured": common.ACTUATOR_STATES}
+GLOBAL_FRAMES = ("", "world")  # frame ids a tip wrench may be given in: frame 0, the URDF's root link
+FINGERS = tuple(range(1, N_FINGERS + 1))
+TIP_PARAMS = tuple(f"{kind}.finger_{d}" for kind in ("tip_force", "tip_moment") for d in FINGERS)
+PAYLOAD_PARAMS = ("payload.mass", "payload.com", "payload.inertia")
+LOAD_PARAMS = ("gravity",) + TIP_PARAMS
+
+MODEL_PARAM = Param("model", "", "model file ('' = the default config/handarm.yaml)", read_only=True)
+
+
+def params(gravity) -> tuple[Param, ...]:
+    """The parameters after ``model``; gravity's default is the model's."""
+    out = [
+        Param("source", "setpoint", "input: the set-points (handarm/setpoint) or the measured actuator states "
+              "(handarm/actuator_states, accelerations estimated)", choices=tuple(SOURCES)),
+        Param("accel_cutoff_hz", 50.0, "cut-off of the low-pass filter on the backward difference of the "
+              "measured velocities (Hz); the estimate lags about 1 / (2 pi f_c)", range=(0.1, 1.0e5)),
+        Param("publish_reactions", True, "publish handarm/joint_reactions (the efforts are published always)"),
+        Param("gravity", [float(x) for x in gravity], "gravity, 3 numbers, m/s^2, global frame (default the "
+              "model's)"),
+        Param("payload.mass", 0.0, "mass of a rigid payload on the hand plate (kg, 0 = none)"),
+        Param("payload.com", [0.0, 0.0, 0.0], "centre of mass of the payload, 3 numbers, m, frame 7"),
+        Param("payload.inertia", [0.0] * 9, "inertia of the payload about its centre of mass, 9 numbers "
+              "(3 x 3 row by row), kg m^2, frame 7; zeros = a point mass"),
+    ]
+    for d in FINGERS:
+        out.append(Param(f"tip_force.finger_{d}", [0.0, 0.0, 0.0], f"constant force at fingertip E of finger {d}, "
+                         "3 numbers, N, global frame (added to the handarm/tip_wrench topic's)"))
+    for d in FINGERS:
+        out.append(Param(f"tip_moment.finger_{d}", [0.0, 0.0, 0.0], f"constant moment at fingertip E of finger "
+                         f"{d}, 3 numbers, N m, global frame (added to the handarm/tip_wrench topic's)"))
+    out += [
+        Param("tip_wrench_timeout", 0.0, "seconds after its arrival that a tip wrench received on "
+              "handarm/tip_wrench/finger_N is dropped (0 = held until the next one)", range=(0.0, 3600.0)),
+        Param("frame_id", "world", "frame of the reaction cloud and the markers: the global frame 0, the "
+              "URDF's root link"),
+        Param("wrench_markers", False, "publish handarm/wrench_markers"),
+        Param("wrench_marker_rate", 10.0, "rate of handarm/wrench_markers (Hz)", range=(0.1, 100.0)),
+        Param("wrench_marker_scale", 0.01, "arrow length per N (forces) and per N m (moments), m",
+              range=(1e-6, 10.0)),
+        Param("wrench_marker_reactions", 5, "number of the largest joint forces drawn", range=(0, 61)),
+    ]
+    return tuple(out)
+
+
+ACCEL_MAX_GAP = 0.5  # s: a gap this long restarts the acceleration estimate (a new motion)
+REFUSAL_HOLD_NS = 2_000_000_000  # the input status says WARN this long after the last refusal
+
+
+def read_wrench(msg: WrenchStamped, frames=GLOBAL_FRAMES):
+    """(force (3,), torque (3,)) of a tip wrench, refused unless finite and in one of ``frames``."""
+    if msg.header.frame_id not in frames:
+        raise messages.BadMessage(f"frame_id {msg.header.frame_id!r} is not the global frame ('' or 'world'); "
+                                  "transform the wrench to it first")
+    w = msg.wrench
+    f = np.array([w.force.x, w.force.y, w.force.z])
+    t = np.array([w.torque.x, w.torque.y, w.torque.z])
+    for what, x in (("force", f), ("torque", t)):
+        if not np.all(np.isfinite(x)):
+            raise messages.BadMessage(f"{what} {x.tolist()} is not finite")
+    return f, t
+
+
+def _vec(value, n: int, name: str) -> np.ndarray:
+    x = np.asarray(list(value), dtype=float)
+    if x.shape != (n,):
+        raise ValueError(f"{name} must be {n} numbers, got {len(x)}")
+    return x
+
+
+class InverseDynamicsNode(Node):
+    """Set-points or measured actuator states in; efforts, joint reactions, loads diagnostics out."""
+
+    def __init__(self, node_name: str = "inverse_dynamics", **kwargs):
+        super().__init__(node_name, **kwargs)
+        self.base_model = common.load_model_param(common.declare(self, [MODEL_PARAM])["model"])
+        values = common.declare(self, params(self.base_model.gravity))
+        self._values = dict(values)
+        self.add_on_set_parameters_callback(self._check_params)
+
+        # Loads and payload from the parameters; an invalid override stops the node here (common.run: exit 2).
+        self._param_tf, self._param_tm = self._tip_params(values)
+        self._gravity = _vec(values["gravity"], 3, "gravity")
+        self._wrench_f = np.zeros((N_FINGERS, 3))
+        self._wrench_m = np.zeros((N_FINGERS, 3))
+        self._wrench_active = np.zeros(N_FINGERS, dtype=bool)
+        self._wrench_at_ns = np.zeros(N_FINGERS, dtype=np.int64)
+        self._wrench_expiry_ns: int | None = None
+        self._timeout_ns = int(values["tip_wrench_timeout"] * 1e9)
+        self.model = self._payload_model(values)
+        self.dynamics = SampleDynamics(self.model, self._total_loads())
+        self.load = ActuatorLoad(self.base_model)
+        # The first call of the compiled kernel loads (or compiles) it: pay that now, not on the first sample.
+        mid = np.mean(self.model.admissible_ranges, axis=1)
+        self.dynamics(mid, np.zeros(N_CONTROL), np.zeros(N_CONTROL))
+
+        self.refusals = common.Refusals(self)
+        self.samples = 0  # accepted inputs since start
+        self.wrenches = 0  # accepted tip wrenches since start
+        self._last_ns: int | None = None
+        self._stamp = None
+        self._origin_ns = 0
+        self._estimator = AccelerationEstimator(N_CONTROL, values["accel_cutoff_hz"], ACCEL_MAX_GAP)
+        self._publish_reactions = bool(values["publish_reactions"])
+        self._frame_id: str = values["frame_id"]
+        self.compute_ns = 0
+        self._compute_max_ns = 0
+        self._refused_at_ns = -REFUSAL_HOLD_NS
+        self._last_reason = ""
+        self._rate = 0.0
+        self._rate_count = 0
+        self._rate_t0 = time.monotonic()
+        self._reported = np.zeros(N_CONTROL, dtype=bool)  # exceedances as last sent to /diagnostics
+        self._peak = np.zeros(N_CONTROL)  # worst ratio since the last report
+        self._markers_ready = False
+
+        # Messages built once; per sample only the stamp and the arrays change.
+        zero = messages.ns_to_stamp(0)
+        self._efforts_msg = messages.joint_state_msg(zero, CONTROL_NAMES, np.zeros(N_CONTROL),
+                                                     np.zeros(N_CONTROL), np.zeros(N_CONTROL))
+        self._cloud_msg = messages.cloud_msg(zero, self._frame_id, messages.cloud_fields(messages.REACTION_FIELDS),
+                                             self.dynamics.cloud)
+        self.joint_names = list(self.model.joint_names)
+
+        self.efforts_pub = self.create_publisher(JointState, common.ACTUATOR_EFFORTS, common.STREAM)
+        self.reactions_pub = self.create_publisher(PointCloud2, common.JOINT_REACTIONS, common.STREAM)
+        self.names_pub = self.create_publisher(String, common.JOINT_REACTIONS + "/names", common.LATCHED)
+        self.markers_pub = self.create_publisher(MarkerArray, common.WRENCH_MARKERS, common.STREAM)
+        self.names_pub.publish(String(data="\n".join(self.joint_names)))
+
+        self._wrench_subs = [
+            self.create_subscription(WrenchStamped, common.TIP_WRENCH.format(d),
+                                     lambda msg, d=d: self._on_wrench(d, msg), common.STREAM)
+            for d in FINGERS]
+        self._source = ""
+        self._sub = None
+        self._subscribe(values["source"])
+        self._marker_timer = None
+        self._set_markers(values["wrench_markers"], values["wrench_marker_rate"])
+
+        self._jump = self.get_clock().create_jump_callback(
+            JumpThreshold(min_forward=None, min_backward=Duration(nanoseconds=-1), on_clock_change=True),
+            post_callback=lambda jump: self._restart())
+        self.add_post_set_parameters_callback(self._apply_params)
+        self.diagnostics = common.Diagnostics(self, self._collect)
+
+    # ------------------------------------------------------------------ loads and payload
+
+    @staticmethod
+    def _tip_params(values) -> tuple[np.ndarray, np.ndarray]:
+        tf = np.array([_vec(values[f"tip_force.finger_{d}"], 3, f"tip_force.finger_{d}") for d in FINGERS])
+        tm = np.array([_vec(values[f"tip_moment.finger_{d}"], 3, f"tip_moment.finger_{d}") for d in FINGERS])
+        return tf, tm
+
+    def _payload_model(self, values):
+        """The base model, or with_payload's (which refuses a bad payload with its reason)."""
+        mass = float(values["payload.mass"])
+        com = _vec(values["payload.com"], 3, "payload.com")
+        inertia = _vec(values["payload.inertia"], 9, "payload.inertia").reshape(3, 3)
+        if mass == 0.0:
+            with_payload(self.base_model, 1.0, com, inertia)  # still refuse a bad com or inertia
+            return self.base_model
+        try:
+            return with_payload(self.base_model, mass, com, inertia)
+        except ValueError as exc:
+            raise ValueError(f"{exc} (0 = no payload)" if mass < 0 or mass != mass else str(exc)) from None
+
+    def _total_loads(self) -> Loads:
+        active = self._wrench_active[:, None]
+        return Loads(gravity=self._gravity, tip_force=self._param_tf + np.where(active, self._wrench_f, 0.0),
+                     tip_moment=self._param_tm + np.where(active, self._wrench_m, 0.0))
+
+    def _next_expiry(self) -> None:
+        if self._timeout_ns > 0 and self._wrench_active.any():
+            self._wrench_expiry_ns = int(self._wrench_at_ns[self._wrench_active].min()) + self._timeout_ns
+        else:
+            self._wrench_expiry_ns = None
+
+    def _expire(self, now_ns: int) -> None:
+        old = self._wrench_active & (now_ns - self._wrench_at_ns >= self._timeout_ns)
+        if old.any():
+            self._wrench_active &= ~old
+            self.dynamics.set_loads(self._total_loads())
+        self._next_expiry()
+
+    def _on_wrench(self, finger: int, msg: WrenchStamped) -> None:
+        try:
+            f, t = read_wrench(msg)
+        except messages.BadMessage as exc:
+            return self._refuse(f"tip_wrench finger_{finger}", str(exc))
+        i = finger - 1
+        saved = (self._wrench_f[i].copy(), self._wrench_m[i].copy(), bool(self._wrench_active[i]))
+        self._wrench_f[i], self._wrench_m[i], self._wrench_active[i] = f, t, True
+        try:
+            self.dynamics.set_loads(self._total_loads())
+        except ValueError as exc:  # finite but its sum with the parameter is not
+            self._wrench_f[i], self._wrench_m[i], self._wrench_active[i] = saved
+            return self._refuse(f"tip_wrench finger_{finger}", str(exc))
+        self._wrench_at_ns[i] = self.get_clock().now().nanoseconds
+        self.wrenches += 1
+        self._next_expiry()
+
+    # ------------------------------------------------------------------ input
+
+    def _subscribe(self, source: str) -> None:
+        if self._sub is not None:
+            self.destroy_subscription(self._sub)
+        self._source = source
+        if source == "measured":
+            self._sub = self.create_subscription(JointState, SOURCES[source], self._on_state, common.STREAM)
+        else:
+            self._sub = self.create_subscription(JointTrajectory, SOURCES[source], self._on_setpoint,
+                                                 common.STREAM)
+        self._restart()
+
+    def _restart(self) -> None:
+        """A new input time line: no order to keep with the old one, no velocity to difference."""
+        self._last_ns = None
+        self._estimator.reset()
+
+    def _refuse(self, kind: str, reason: str) -> None:
+        self.refusals(kind, reason)
+        self._last_reason = f"{kind}: {reason}"
+        self._refused_at_ns = time.monotonic_ns()
+        self.diagnostics.changed()
+
+    def _on_setpoint(self, msg: JointTrajectory) -> None:
+        t0 = time.perf_counter_ns()
+        try:
+            ns, q, qd, qdd = messages.read_setpoint(msg)
+        except messages.BadMessage as exc:
+            return self._refuse("setpoint", str(exc))
+        if self._last_ns is not None and ns < self._last_ns:
+            return self._refuse("setpoint", f"stamp {ns * 1e-9:.9f} s is earlier than the previous set-point's "
+                                f"{self._last_ns * 1e-9:.9f} s")
+        self._compute(msg.header.stamp, ns, q, qd, qdd, None, t0)
+
+    def _on_state(self, msg: JointState) -> None:
+        t0 = time.perf_counter_ns()
+        try:
+            ns, _, f = messages.read_joint_state(msg, CONTROL_NAMES, ("position", "velocity"))
+        except messages.BadMessage as exc:
+            return self._refuse("measured", str(exc))
+        if self._last_ns is None:
+            self._origin_ns = ns
+        elif ns <= self._last_ns:
+            return self._refuse("measured", f"stamp {ns * 1e-9:.9f} s does not follow the previous state's "
+                                f"{self._last_ns * 1e-9:.9f} s")
+        # The estimator advances only if the sample is accepted: update() replaces its arrays, never
+        # writes into them, so a shallow copy is a snapshot.
+        trial = copy.copy(self._estimator)
+        try:
+            qdd = trial.update((ns - self._origin_ns) * 1e-9, f["velocity"])
+        except ValueError as exc:  # two stamps closer than the float seconds resolve
+            return self._refuse("measured", str(exc))
+        self._compute(msg.header.stamp, ns, f["position"], f["velocity"], qdd, trial, t0)
+
+    # ------------------------------------------------------------------ compute and publish
+
+    def _compute(self, stamp, ns: int, q, qd, qdd, estimator, t0: int) -> None:
+        if self._wrench_expiry_ns is not None:
+            now_ns = self.get_clock().now().nanoseconds
+            if now_ns >= self._wrench_expiry_ns:
+                self._expire(now_ns)
+        dyn = self.dynamics
+        try:
+            eff = dyn(q, qd, qdd)
+        except (HandarmError, ValueError) as exc:  # AssemblyError: a loop cannot close; results too large
+            return self._refuse(self._source, str(exc))
+        if estimator is not None:
+            self._estimator = estimator
+        first = self.samples == 0
+        self._last_ns = ns
+        self._stamp = stamp
+
+        m = self._efforts_msg
+        m.header.stamp = stamp
+        m.position = messages.darray(q)
+        m.velocity = messages.darray(qd)
+        m.effort = messages.darray(eff)
+        self.efforts_pub.publish(m)
+        if self._publish_reactions:
+            c = self._cloud_msg
+            c.header.stamp = stamp
+            c.data = dyn.cloud.astype("<f8", copy=False).tobytes()
+            self.reactions_pub.publish(c)
+
+        exceeds = self.load.update(eff, qd)
+        np.fmax(self._peak, self.load.worst, out=self._peak)
+        self._markers_ready = True
+        self.samples += 1
+        self._rate_count += 1
+        self.compute_ns = time.perf_counter_ns() - t0
+        if self.compute_ns > self._compute_max_ns:
+            self._compute_max_ns = self.compute_ns
+        if first or (exceeds != self._reported).any():
+            self.diagnostics.changed()
+
+    # ------------------------------------------------------------------ markers
+
+    def _set_markers(self, on: bool, rate: float) -> None:
+        if self._marker_timer is not None:
+            self.destroy_timer(self._marker_timer)
+            self._marker_timer = None
+            self.markers_pub.publish(MarkerArray(markers=[Marker(action=Marker.DELETEALL)]))
+        if on:
+            self._marker_timer = self.create_timer(1.0 / rate, self._publish_markers)
+
+    def _publish_markers(self) -> None:
+        """Only when a sample came since the last ones: a held stream costs nothing."""
+        if not self._markers_ready:
+            return
+        self._markers_ready = False
+        self.markers_pub.publish(self.markers())
+
+    def markers(self) -> MarkerArray:
+        """Arrows of the last accepted sample: tip forces (red) and moments (orange) at each E, and the
+        largest joint forces (blue) at their joints; length wrench_marker_scale per N (N m)."""
+        header = Header(stamp=self._stamp, frame_id=self._frame_id)
+        scale = float(self._values["wrench_marker_scale"])
+        dyn = self.dynamics
+        out = [Marker(header=header, action=Marker.DELETEALL)]
+
+        def arrow(ns, i, start, vec, rgb):
+            m = Marker(header=header, ns=ns, id=int(i), type=Marker.ARROW, action=Marker.ADD,
+                       points=[Point(x=float(start[0]), y=float(start[1]), z=float(start[2])),
+                               Point(x=float(start[0] + scale * vec[0]), y=float(start[1] + scale * vec[1]),
+                                     z=float(start[2] + scale * vec[2]))],
+                       color=ColorRGBA(r=rgb[0], g=rgb[1], b=rgb[2], a=1.0))
+            m.pose.orientation.w = 1.0
+            m.scale.x, m.scale.y = 0.003, 0.006  # shaft and head diameters, m
+            out.append(m)
+
+        for d in range(N_FINGERS):
+            if np.any(dyn.tip_force[d]):
+                arrow("tip_force", d + 1, dyn.tips[d], dyn.tip_force[d], (0.9, 0.1, 0.1))
+            if np.any(dyn.tip_moment[d]):
+                arrow("tip_moment", d + 1, dyn.tips[d], dyn.tip_moment[d], (1.0, 0.6, 0.0))
+        k = int(self._values["wrench_marker_reactions"])
+        if k:
+            f = dyn.cloud[:, 3:6]
+            for rank, j in enumerate(np.argsort(-np.einsum("ji,ji->j", f, f), kind="stable")[:k]):
+                arrow("reaction_force", rank, dyn.cloud[j, 0:3], f[j], (0.1, 0.3, 0.9))
+        return MarkerArray(markers=out)
+
+    # ------------------------------------------------------------------ parameters
+
+    def _check_params(self, changes) -> SetParametersResult:
+        """Refuse, with the core's reason, a run-time value the core refuses."""
+        new = dict(self._values)
+        new.update({c.name: c.value for c in changes})
+        names = {c.name for c in changes}
+        try:
+            if names & set(LOAD_PARAMS):
+                tf, tm = self._tip_params(new)
+                check_loads(self.base_model.gravity, Loads(_vec(new["gravity"], 3, "gravity"), tf, tm), 1)
+            if names & set(PAYLOAD_PARAMS):
+                self._payload_model(new)
+            if "frame_id" in names and not (isinstance(new["frame_id"], str) and new["frame_id"].strip()):
+                raise ValueError("frame_id must be a frame name, got ''")
+        except ValueError as exc:
+            changed = ", ".join(sorted(names & set(LOAD_PARAMS + PAYLOAD_PARAMS + ("frame_id",))))
+            return SetParametersResult(successful=False, reason=f"{changed}: {exc}")
+        return SetParametersResult(successful=True)
+
+    def _apply_params(self, changes) -> None:
+        for c in changes:
+            self._values[c.name] = c.value
+        names = {c.name for c in changes}
+        v = self._values
+        if names & set(PAYLOAD_PARAMS):
+            self.model = self._payload_model(v)
+            self.dynamics = SampleDynamics(self.model, self.dynamics.loads)
+            self._markers_ready = False
+        if names & set(LOAD_PARAMS):
+            self._gravity = _vec(v["gravity"], 3, "gravity")
+            self._param_tf, self._param_tm = self._tip_params(v)
+            self.dynamics.set_loads(self._total_loads())
+        if "tip_wrench_timeout" in names:
+            self._timeout_ns = int(v["tip_wrench_timeout"] * 1e9)
+            self._next_expiry()
+        if "source" in names and v["source"] != self._source:
+            self._subscribe(v["source"])
+        if "accel_cutoff_hz" in names:
+            self._estimator.cutoff_hz = float(v["accel_cutoff_hz"])
+        if "publish_reactions" in names:
+            self._publish_reactions = bool(v["publish_reactions"])
+        if "frame_id" in names:
+            self._frame_id = v["frame_id"]
+            self._cloud_msg.header.frame_id = self._frame_id
+        if names & {"wrench_markers", "wrench_marker_rate"}:
+            self._set_markers(v["wrench_markers"], v["wrench_marker_rate"])
+        self.diagnostics.changed()
+
+    # ------------------------------------------------------------------ diagnostics
+
+    def _collect(self):
+        now = time.monotonic()
+        if now - self._rate_t0 >= 1.0:
+            self._rate = self._rate_count / (now - self._rate_t0)
+            self._rate_count = 0
+            self._rate_t0 = now
+            compute_max, self._compute_max_ns = self._compute_max_ns, 0
+        else:
+            compute_max = self._compute_max_ns
+        topic = self.resolve_topic_name(SOURCES[self._source])
+        mass = float(self._values["payload.mass"])
+        values = {"source": self._source, "input topic": topic, "input rate (Hz)": self._rate,
+                  "samples": self.samples, "refused": self.refusals.total(),
+                  "payload (kg)": mass, "tip wrenches from topics": ", ".join(
+                      f"finger_{d + 1}" for d in np.flatnonzero(self._wrench_active)) or "none",
+                  "last compute time (us)": self.compute_ns * 1e-3, "max compute time (us)": compute_max * 1e-3}
+        values.update(self.refusals.values())
+        if time.monotonic_ns() - self._refused_at_ns < REFUSAL_HOLD_NS:
+            level, message = common.WARN, f"refused {self._last_reason}"
+        elif self.samples == 0:
+            level, message = common.OK, f"waiting for {topic}"
+        else:
+            level, message = common.OK, f"{self._rate:.0f} Hz from {topic}"
+        out = [common.status(self, "input", level, message, values)]
+        out += [self._actuator_status(i) for i in range(N_CONTROL)]
+        self._reported = self.load.exceeds.copy()
+        self._peak[:] = 0.0
+        return out
+
+    def _actuator_status(self, i: int):
+        ld = self.load
+        name = ld.names[i]
+        unit, speed_unit = ld.units[i]
+        if self.samples == 0:
+            return common.status(self, name, common.STALE, "no input yet")
+        values = {f"effort ({unit})": float(ld.effort[i]),
+                  f"rating ({unit})": float(ld.rating[i]),
+                  "load (%)": 100.0 * float(ld.load[i])}
+        if ld.servo[i]:
+            values["envelope (%)"] = 100.0 * float(ld.envelope[i])
+        values.update({f"speed ({speed_unit})": float(ld.rate[i]),
+                       f"rated speed ({speed_unit})": float(ld.speed_rating[i]),
+                       "speed (%)": 100.0 * float(ld.speed[i]),
+                       "worst since last report (%)": 100.0 * float(max(self._peak[i], ld.worst[i]))})
+        if not ld.exceeds[i]:
+            return common.status(self, name, common.OK, f"load {100.0 * ld.load[i]:.3g} %", values)
+        rating = "stall torque" if ld.servo[i] else "nominal force"
+        over = 1.0 + RATIO_TOL
+        parts = []  # every check exceeded, the worst (sizing's limited_by) first
+        if ld.load[i] > over:
+            parts.append(("effort", f"effort {abs(ld.effort[i]):.3g} {unit} exceeds its {rating} "
+                                    f"{ld.rating[i]:.3g} {unit} ({100.0 * ld.load[i]:.3g} %)"))
+        if ld.servo[i] and ld.envelope[i] > over:
+            parts.append(("torque-speed", f"beyond the torque-speed line at {abs(ld.rate[i]):.3g} rad/s "
+                                          f"({100.0 * ld.envelope[i]:.3g} %)"))
+        if ld.speed[i] > over:
+            parts.append(("speed", f"speed {abs(ld.rate[i]):.3g} {speed_unit} exceeds its rated "
+                                   f"{ld.speed_rating[i]:.3g} {speed_unit} ({100.0 * ld.speed[i]:.3g} %)"))
+        worst = ld.limited_by(i)
+        parts.sort(key=lambda p: p[0] != worst)
+        message = "; ".join(text for _, text in parts)
+        return common.status(self, name, common.WARN, message, values)
+
+
+def main(args=None) -> int:
+    return common.run(InverseDynamicsNode, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
