@@ -9,7 +9,8 @@ several repetitions (the least disturbed by the machine) of:
   message already deserialized: what the executor hands over), then its parts:
   reading the input, the compiled kinematics, building the two output messages,
   publishing each;
-* one marker message at trail_length 500 (built and published at marker_rate);
+* one marker message at trail_length 200 (the default) and 1000 (built and published
+  at marker_rate);
 * a loopback: a set-point published by another node of the process, taken by
   the executor, computed and published, per sample.
 
@@ -113,13 +114,14 @@ def main() -> int:
         lambda: messages.read_joint_state(ms, CONTROL_NAMES, ("position", "velocity")), r)))
     assert node.refusals.total() == 0, node.refusals.last
 
-    node.set_parameters([Parameter("trail_length", value=500)])
-    for _ in range(500):
-        measured()
-    rows.append(("marker message, 5 x 500 + 115 points: build", best_time(node.markers, r)))
-    ma = node.markers()
-    rows.append(("  publish", best_time(lambda: node.markers_pub.publish(ma), r)))
-    drain()
+    for length in (200, 1000):  # the default, and more
+        node.set_parameters([Parameter("trail_length", value=length)])
+        for _ in range(length):
+            measured()
+        rows.append((f"marker message, 5 x {length} + 115 points: build", best_time(node.markers, r)))
+        ma = node.markers()
+        rows.append(("  publish", best_time(lambda: node.markers_pub.publish(ma), r)))
+        drain()
 
     # Loopback through the executor: publish, take, deserialize, compute, publish.
     node.set_parameters([Parameter("source", value="setpoint")])
