@@ -33,9 +33,13 @@ sets ``func``, and list it in ``SUBCOMMANDS``.
 from __future__ import annotations
 
 import argparse
+import io
 import math
+import os
+import re
 import sys
 import time
+import warnings
 from pathlib import Path
 
 from . import __version__
@@ -43,6 +47,10 @@ from . import __version__
 PROG = "handarm"
 EXIT_USAGE = 2
 EXIT_FAILED = 1  # the work ran but did not complete (solver failure)
+EXIT_INTERRUPTED = 130  # Ctrl-C, as a shell reports SIGINT
+# A run of more samples is refused before any work: at ~25 kB of CSV a sample,
+# it could not be written anyway (and --dt 1e-300 would ask for 1e299).
+MAX_SAMPLES = 100_000_000
 
 
 class CliError(Exception):
@@ -111,6 +119,17 @@ def _numbers(values, option, what):
     return out
 
 
+# Plausibility of the load options: warned about, never refused (see core.model.implausible).
+PLAUSIBLE_GRAVITY = 100.0  # m/s^2
+PLAUSIBLE_PAYLOAD = 20.0  # kg
+PLAUSIBLE_REACH = 2.0  # m from the plate's origin
+PLAUSIBLE_TIP_FORCE = 1000.0  # N (the linear actuators stall at ~100 N)
+
+
+def _warn(message):
+    print(f"{PROG}: warning: {message}", file=sys.stderr)
+
+
 def _scenario_loads(args):
     """(tip_force (5, 3) or None, tip_moment (5, 3) or None, gravity (3,) or None,
     payload (mass, com) or None) from the options, checked before any work is done."""
@@ -126,16 +145,27 @@ def _scenario_loads(args):
             if finger.strip() not in {"1", "2", "3", "4", "5"}:
                 raise CliError(f"{option}: FINGER must be 1, 2, 3, 4 or 5 (1 is the thumb), got {finger!r}")
             f = _numbers(vec, option, f"the {what} of finger {finger.strip()}")
+            if math.hypot(*f) > PLAUSIBLE_TIP_FORCE:
+                _warn(f"{option} on finger {finger.strip()}: |{_vec(f, '')[:-1].strip()}| = {math.hypot(*f):g} is "
+                      f"over {PLAUSIBLE_TIP_FORCE:g} (N or N m)")
             tip = [[0.0] * 3 for _ in range(5)] if tip is None else tip
             d = int(finger) - 1
             tip[d] = [a + b for a, b in zip(tip[d], f)]
         tips.append(tip)
     gravity = None if args.gravity is None else _numbers(args.gravity, "--gravity", "GX GY GZ")
+    if gravity is not None and math.hypot(*gravity) > PLAUSIBLE_GRAVITY:
+        _warn(f"--gravity: {math.hypot(*gravity):g} m/s^2 is over {PLAUSIBLE_GRAVITY:g} m/s^2, "
+              f"ten times the Earth's")
     payload = None
     if args.payload is not None:
         mass, *com = _numbers(args.payload, "--payload", "MASS X Y Z")
         if mass <= 0.0:
             raise CliError(f"--payload: MASS must be positive (kg), got {args.payload[0]!r}")
+        if mass > PLAUSIBLE_PAYLOAD:
+            _warn(f"--payload: {mass:g} kg is over {PLAUSIBLE_PAYLOAD:g} kg (grams written as kg?)")
+        if math.hypot(*com) > PLAUSIBLE_REACH:
+            _warn(f"--payload: ({', '.join(f'{x:g}' for x in com)}) is {math.hypot(*com):g} m from the "
+                  f"plate origin, over {PLAUSIBLE_REACH:g} m (millimetres written as metres?)")
         payload = (mass, com)
     return tips[0], tips[1], gravity, payload
 
@@ -164,6 +194,42 @@ def _model_and_loads(args):
     return model, loads, text
 
 
+def _grid(t0, t1, dt, end_option=None):
+    """The output times t0, t0 + dt, ... ending on t1 (TimeGrid), or a CliError
+    for a dt that is not a positive number or gives more than MAX_SAMPLES."""
+    from .core.direct import TimeGrid
+
+    if not (math.isfinite(dt) and dt > 0.0):
+        raise CliError(f"--dt must be a positive number of seconds, got {dt:g}")
+    count = TimeGrid.count(t0, t1, dt)
+    if count > MAX_SAMPLES:
+        raise CliError(f"--dt {dt:g} s over t = {t0:g} ... {t1:g} s{end_option or ''} makes {count:.3g} samples, "
+                       f"more than {MAX_SAMPLES:,}: choose a larger --dt")
+    return TimeGrid.spanning(t0, t1, dt)
+
+
+def _last_step_note(grid):
+    short = grid.t_last - (grid.t0 + grid.dt * (grid.n_regular - 1))
+    return (f"note:     dt = {grid.dt:g} s does not divide the interval: the last step is {short:.6g} s, "
+            f"so the last sample is the end, t = {grid.t_last:g} s")
+
+
+def _methods_disagree(model, efforts_ne, diff) -> bool:
+    """True when Newton-Euler and virtual powers differ beyond 1e-9 of the
+    efforts of the same kind (servos in N m, linear actuators in N): an
+    actuator whose effort is exactly zero at every sample (a single sample at
+    rest) is compared with its kind's scale, not with zero."""
+    import numpy as np
+
+    servo = np.array([a.kind == "servo" for a in model.actuators])
+    peak = np.abs(efforts_ne).max(axis=0) if efforts_ne.size else np.zeros(servo.size)
+    for kind in (servo, ~servo):
+        scale = max(float(peak[kind].max(initial=0.0)), 1e-12)
+        if np.any(diff.max(axis=0)[kind] > 1e-9 * np.maximum(peak[kind], 1e-3 * scale)):
+            return True
+    return False
+
+
 def _vec(v, unit):
     return "(" + ", ".join(f"{x:g}" for x in v) + f") {unit}"
 
@@ -178,7 +244,8 @@ def cmd_scenario(args) -> int:
     wall0 = time.perf_counter()
     model, loads, loads_text = _model_and_loads(args)
     motion = load_motion(args.scenario)
-    t = motion.sample_times(args.dt)  # refuses dt <= 0 or non-finite
+    grid = _grid(motion.t_start, motion.t_end, args.dt)
+    t = grid.times()
     # Range check at least as fine as the default 1 ms, whatever --dt is.
     check_motion_in_range(motion, model, dt=min(args.dt, 1e-3))
     q, qd, qdd = motion.evaluate(t)
@@ -218,6 +285,8 @@ def cmd_scenario(args) -> int:
     print(f"scenario: {motion.name}")
     print(f"model:    {model.source}")
     print(f"samples:  {t.size}, t = {t[0]:g} ... {t[-1]:g} s, dt = {args.dt:g} s")
+    if grid.t_last is not None:
+        print(_last_step_note(grid))
     print("finger flexion theta13 (joint O13) start -> end [deg]:")
     for d in range(1, 6):
         j = model.joint_index(f"finger_{d}_joint_O13")
@@ -231,8 +300,7 @@ def cmd_scenario(args) -> int:
         servo = np.array([a.kind == "servo" for a in model.actuators])
         print(f"max |NE - VP| (Newton-Euler 6.1 vs virtual powers 6.2): "
               f"{diff[:, servo].max():.2g} N m (servos), {diff[:, ~servo].max():.2g} N (linear)")
-        scale = np.maximum(np.abs(dyn.efforts).max(axis=0), 1e-300)
-        if np.any(diff.max(axis=0) > 1e-9 * scale):
+        if _methods_disagree(model, dyn.efforts, diff):
             print(f"{PROG}: warning: the two inverse-dynamics methods disagree beyond 1e-9 relative",
                   file=sys.stderr)
         print("actuator sizing (efforts and speeds of the scenario against the model's ratings):")
@@ -339,20 +407,16 @@ def _positive(value, option):
 
 def _simulation_times(motion, dt, t_end):
     """Output times t0, t0 + dt, ... up to the end (the scenario's, or --t-end):
-    the very samples of `handarm scenario` for the same dt."""
-    import numpy as np
-
-    motion.sample_times(dt)  # refuses dt <= 0 or non-finite, as `scenario` does
+    the very samples of `handarm scenario` for the same dt, and the end itself."""
     t0 = motion.t_start
     end = motion.t_end
     if t_end is not None:
         if not (math.isfinite(t_end) and t_end > t0):
-            raise CliError(f"--t-end must be a time after the scenario's start t = {t0:g} s, got {t_end!r}")
+            raise CliError(f"--t-end must be a time after the scenario's start t = {t0:g} s, got {t_end:g}")
         end = t_end
-    n = int(np.floor((end - t0) / dt + 1e-9))
-    if n < 1:
-        raise CliError(f"--dt {dt:g} s leaves a single sample in t = {t0:g} ... {end:g} s")
-    return t0 + dt * np.arange(n + 1)
+    elif end <= t0:
+        raise CliError(f"the scenario spans no time (t = {t0:g} s only): give --t-end")
+    return _grid(t0, end, dt, "" if t_end is None else " (--t-end)")
 
 
 def _deviation_table(model, dq, dqd):
@@ -406,7 +470,8 @@ def cmd_simulate(args) -> int:
 
     model, loads, loads_text = _model_and_loads(args)
     motion = load_motion(args.scenario)
-    t = _simulation_times(motion, args.dt, args.t_end)
+    grid = _simulation_times(motion, args.dt, args.t_end)
+    t = grid.times()
     check_motion_in_range(motion, model, dt=min(args.dt, 1e-3))
     q_start, qd_start, _ = (x[0] for x in motion.evaluate(t[:1]))
 
@@ -568,8 +633,21 @@ SUBCOMMANDS = {
 }
 
 
+class _Parser(argparse.ArgumentParser):
+    """ArgumentParser that reads "-9.81e0" and "-3e-2" as the numbers they are:
+    argparse's own test for a negative number misses the exponent form and
+    takes them for options ("expected 3 arguments")."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = NEGATIVE_NUMBER
+
+
+NEGATIVE_NUMBER = re.compile(r"^-(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?$|^-(?:inf|infinity|nan)$", re.IGNORECASE)
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog=PROG,
         description="Offline tools for the hand-arm robot: kinematics and dynamics of the thesis "
                     "scenario, direct-dynamics simulation, CSV export, plots, URDF.",
@@ -581,6 +659,53 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class _PipeSafe(io.TextIOBase):
+    """stdout that a closed pipe (``handarm ... | head -3``) silences instead
+    of ending the run with "Broken pipe": the work and its files complete,
+    the exit status is the command's. Each write is flushed, so the broken
+    pipe shows here and not at interpreter exit."""
+
+    def __init__(self, stream):
+        super().__init__()
+        self._stream = stream
+        self.broken = False
+
+    def write(self, text):
+        if not self.broken:
+            try:
+                self._stream.write(text)
+                self._stream.flush()
+            except BrokenPipeError:
+                self._silence()
+        return len(text)
+
+    def flush(self):
+        if not self.broken:
+            try:
+                self._stream.flush()
+            except BrokenPipeError:
+                self._silence()
+
+    def _silence(self):
+        self.broken = True
+        try:  # later flushes of the real stdout (at exit) go nowhere, quietly
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, self._stream.fileno())
+            os.close(devnull)
+        except (OSError, ValueError, io.UnsupportedOperation):
+            pass
+
+    def isatty(self):
+        return False if self.broken else self._stream.isatty()
+
+    def writable(self):
+        return True
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None):
+    print(f"{PROG}: warning: {message}", file=sys.stderr)
+
+
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)  # usage errors: argparse exits 2 itself
@@ -589,12 +714,24 @@ def main(argv=None) -> int:
         return EXIT_USAGE
     from .core.errors import HandarmError
 
+    stdout = sys.stdout
+    sys.stdout = _PipeSafe(stdout)
     try:
-        return int(args.func(args) or 0)
+        with warnings.catch_warnings():
+            warnings.simplefilter("always", UserWarning)
+            warnings.showwarning = _show_warning
+            return int(args.func(args) or 0)
     except (HandarmError, CliError) as exc:
         return _error(str(exc))
+    except BrokenPipeError:  # a pipe closed on stderr too: nothing left to tell
+        return 0
     except OSError as exc:
         return _error(_os_message(exc))
+    except KeyboardInterrupt:
+        print(f"{PROG}: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    finally:
+        sys.stdout = stdout
 
 
 if __name__ == "__main__":

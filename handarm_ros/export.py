@@ -112,15 +112,29 @@ def write_labels_table(path, t, columns: Sequence[str], labels, time_column: str
     return _atomic_write(path, write)
 
 
-def read_csv(path) -> tuple[list[str], np.ndarray]:
-    """Read a table written by :func:`write_table`: (column names, (N, C) array)."""
+MAX_HEADER_CHARS = 2**20  # a header of 1 MiB is ~40,000 columns: anything longer is not a table
+MAX_EFFORT_ROWS = 1_000_000  # an effort table of ~17 min at 1 kHz; its spline takes ~0.5 GB
+
+
+def read_csv(path, max_rows: int | None = None) -> tuple[list[str], np.ndarray]:
+    """Read a table written by :func:`write_table`: (column names, (N, C) array).
+    With ``max_rows``, a table of more data rows is refused (ValueError)."""
     path = Path(path)
     with open(path, encoding="ascii") as fh:
-        header = fh.readline().rstrip("\r\n")
+        header = fh.readline(MAX_HEADER_CHARS)
+        if len(header) >= MAX_HEADER_CHARS and not header.endswith("\n"):
+            raise ValueError(f"{path}: the first line is longer than {MAX_HEADER_CHARS // 2**20} MiB: not a CSV table")
+        header = header.rstrip("\r\n")
         if not header:
             raise ValueError(f"{path}: empty file, expected a header line")
+        if "\0" in header:
+            raise ValueError(f"{path}: a binary file, not a CSV table")
         columns = header.split(DELIMITER)
-        data = np.loadtxt(fh, delimiter=DELIMITER, dtype=float, ndmin=2)
+        data = np.loadtxt(fh, delimiter=DELIMITER, dtype=float, ndmin=2,
+                          max_rows=None if max_rows is None else max_rows + 1)
+    if max_rows is not None and data.shape[0] > max_rows:
+        raise ValueError(f"{path}: more than {max_rows:,} data rows: resample it (a cubic spline through "
+                         f"samples every 10 ms reproduces smooth efforts to ~1e-8)")
     if data.size == 0:
         data = np.empty((0, len(columns)))
     if data.shape[1] != len(columns):
@@ -147,7 +161,7 @@ def read_efforts_csv(path) -> tuple[np.ndarray, np.ndarray, list[str]]:
     """
     path = Path(path)
     try:
-        columns, data = read_csv(path)
+        columns, data = read_csv(path, max_rows=MAX_EFFORT_ROWS)
     except UnicodeDecodeError:
         raise ValueError(f"{path}: not an ASCII CSV table") from None
     except ValueError as exc:

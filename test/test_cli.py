@@ -746,7 +746,7 @@ def test_simulate_coupled_writes_statuses_and_lags(coupled_run, model):
     (["--t-end", "0"], ["--t-end", "after the scenario's start"]),
     (["--t-end", "inf"], ["--t-end"]),
     (["--dt", "0"], ["dt must be a positive number of seconds"]),
-    (["--dt", "1", "--t-end", "0.5"], ["single sample"]),
+    (["--dt", "1e-300"], ["--dt 1e-300 s over t = 0 ... 0.8 s makes 8e+299 samples"]),
 ])
 def test_simulate_bad_options_are_refused(tmp_path, capsys, options, words):
     out = tmp_path / "out"

@@ -13,14 +13,15 @@ finger d = 1..5 finger_d_link_11 (actuator rod) .. finger_d_link_17.
 """
 from __future__ import annotations
 
+import math
 import os
+import warnings
 from functools import cached_property
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
 from . import config_schema as cs
 from .errors import AssemblyError, ConfigError
@@ -372,6 +373,19 @@ def _thumb(value: Any, key: str) -> ThumbFourBar:
     )
 
 
+def _voltages(s: dict, k: str) -> dict:
+    """nominal_voltage and voltage_range of an actuator model: a supply range
+    of positive volts (the envelope scales with V: a negative one would run
+    the motor backwards) that contains the nominal voltage."""
+    nominal = cs.positive(s["nominal_voltage"], f"{k}.nominal_voltage")
+    lo, hi = cs.interval(s["voltage_range"], f"{k}.voltage_range")
+    if lo <= 0.0:
+        raise ConfigError(f"{k}.voltage_range", f"must be positive volts, got [{lo:g}, {hi:g}]")
+    if not lo <= nominal <= hi:
+        raise ConfigError(f"{k}.nominal_voltage", f"{nominal:g} V is outside voltage_range [{lo:g}, {hi:g}] V")
+    return {"nominal_voltage": nominal, "voltage_range": np.array([lo, hi])}
+
+
 def _actuators(value: Any, key: str) -> tuple[ActuatorSpec, ...]:
     d = cs.mapping(value, key, ("servo_models", "linear_models", "servos", "linear"))
     servo_models = {}
@@ -384,8 +398,7 @@ def _actuators(value: Any, key: str) -> tuple[ActuatorSpec, ...]:
         servo_models[name] = {
             "stall_torque": cs.positive(s["stall_torque"], f"{k}.stall_torque"),
             "no_load_speed": cs.positive(s["no_load_speed"], f"{k}.no_load_speed"),
-            "nominal_voltage": cs.positive(s["nominal_voltage"], f"{k}.nominal_voltage"),
-            "voltage_range": cs.interval(s["voltage_range"], f"{k}.voltage_range"),
+            **_voltages(s, k),
             "deadband": cs.nonneg(s["deadband"], f"{k}.deadband"),
             "loop_gain": cs.positive(s["loop_gain"], f"{k}.loop_gain"),
             "armature": cs.nonneg(s["armature"], f"{k}.armature"),
@@ -402,8 +415,7 @@ def _actuators(value: Any, key: str) -> tuple[ActuatorSpec, ...]:
             "nominal_speed": cs.positive(s["nominal_speed"], f"{k}.nominal_speed"),
             "nominal_force": cs.positive(s["nominal_force"], f"{k}.nominal_force"),
             "stall_force": cs.positive(s["stall_force"], f"{k}.stall_force"),
-            "nominal_voltage": cs.positive(s["nominal_voltage"], f"{k}.nominal_voltage"),
-            "voltage_range": cs.interval(s["voltage_range"], f"{k}.voltage_range"),
+            **_voltages(s, k),
             "loop_gain": cs.positive(s["loop_gain"], f"{k}.loop_gain"),
             "deadband": cs.nonneg(s["deadband"], f"{k}.deadband"),
             "armature": cs.nonneg(s["armature"], f"{k}.armature"),
@@ -430,17 +442,11 @@ def _actuators(value: Any, key: str) -> tuple[ActuatorSpec, ...]:
 
 
 def load_model(path: str | os.PathLike | None = None) -> Model:
-    """Read, validate and build a model; the default is config/handarm.yaml."""
+    """Read, validate and build a model; the default is config/handarm.yaml.
+    Values that are valid but implausible for this robot (a 100 m link, a
+    1 t body) are kept, each with a :class:`~.config_schema.PlausibilityWarning`."""
     path = Path(path) if path is not None else default_model_path()
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise ConfigError("", f"cannot read model file {path}: {exc.strerror or exc}") from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise ConfigError("", f"{path} is not valid YAML: {exc}") from None
-    return build_model(data, source=str(path))
+    return build_model(cs.read_yaml(path, "model file"), source=str(path))
 
 
 def build_model(data: Any, source: str = "<dict>") -> Model:
@@ -503,12 +509,54 @@ def build_model(data: Any, source: str = "<dict>") -> Model:
         lo, hi = lk.usable_stroke
         if lo < act.range[0] or hi > act.range[1]:
             raise ConfigError(f"linkages.{lk.name}.usable_stroke",
-                              f"{[lo, hi]} exceeds actuator {act.name}'s stroke {act.range.tolist()}")
+                              f"[{lo:g}, {hi:g}] exceeds actuator {act.name}'s stroke [{act.range[0]:g}, {act.range[1]:g}]")
 
     model = _assemble(source, gravity, base_position, base_rotation, tuple(axes), np.array(lengths), thumb,
                       tuple(linkages), np.array(mount_O10), np.array(mount_psi), mass, com, inertia, actuators)
     check_assembly(model)
+    for message in implausible(model):
+        warnings.warn(f"{source}: {message}", cs.PlausibilityWarning, stacklevel=2)
     return model
+
+
+# Far outside anything a hand-arm robot has: a value beyond is most likely a
+# unit slip (mm written for m, g for kg). Warned about, never refused.
+PLAUSIBLE_LENGTH = (1e-4, 2.0)  # m: a bar of 0.1 mm ... 2 m
+PLAUSIBLE_MASS = (1e-6, 20.0)  # kg: 1 mg ... 20 kg per body
+PLAUSIBLE_GYRATION = 2.0  # m: radius of gyration sqrt(I / m) of one body
+PLAUSIBLE_GRAVITY = 100.0  # m/s^2: ten times the Earth's
+
+
+def implausible(model: Model) -> list[str]:
+    """One message per value of ``model`` that is valid but implausible for a
+    hand-arm robot (see PLAUSIBLE_*); empty for the default model."""
+    out = []
+    lo, hi = PLAUSIBLE_LENGTH
+    lengths = [(f"arm.joints[{i}].length", x) for i, x in enumerate(model.arm_lengths)]
+    lengths += [("thumb_rotation.crank", model.thumb.crank), ("thumb_rotation coupler O9 F", model.thumb.coupler)]
+    for lk in model.linkages:
+        lengths += [(f"linkages.{lk.name}.{k}", getattr(lk, k)) for k in ("rod", "proximal", "middle")]
+        lengths += [(f"linkages.{lk.name} coupler {nm}", getattr(lk, k))
+                    for nm, k in (("O12 A", "c12"), ("O15 B", "l15"), ("O17 D", "l17"))]
+    for key, x in lengths:
+        if not lo <= x <= hi:
+            out.append(f"{key} = {x:.4g} m is outside {lo:g} ... {hi:g} m: a unit slip (mm for m)?")
+    far = float(np.max(np.abs(model.com))) if model.com.size else 0.0
+    if far > hi:
+        b = int(np.argmax(np.max(np.abs(model.com), axis=1)))
+        out.append(f"the centre of mass of {model.body_names[b]} is {far:.4g} m from its frame origin")
+    mlo, mhi = PLAUSIBLE_MASS
+    for name, m, j in zip(model.body_names, model.mass, model.inertia):
+        if not mlo <= m <= mhi:
+            out.append(f"{name}: mass {m:.4g} kg is outside {mlo:g} ... {mhi:g} kg: a unit slip (g for kg)?")
+        gyration = math.sqrt(float(np.linalg.eigvalsh(j)[-1]) / m)
+        if gyration > PLAUSIBLE_GYRATION:
+            out.append(f"{name}: radius of gyration {gyration:.4g} m (sqrt(I / m)) is over "
+                       f"{PLAUSIBLE_GYRATION:g} m: inertia in kg mm^2 or g m^2?")
+    g = float(np.linalg.norm(model.gravity))
+    if g > PLAUSIBLE_GRAVITY:
+        out.append(f"gravity of {g:.4g} m/s^2 is over {PLAUSIBLE_GRAVITY:g} m/s^2")
+    return out
 
 
 def check_assembly(model: Model, samples: int = 201) -> None:

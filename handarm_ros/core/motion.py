@@ -16,7 +16,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
 from . import config_schema as cs
 from .errors import ConfigError, MotionError
@@ -140,24 +139,24 @@ def build_motion(data: Any, source: str = "<dict>") -> Motion:
 
 def load_motion(path: str | os.PathLike | None = None) -> Motion:
     path = Path(path) if path is not None else default_scenario_path()
-    try:
-        data = yaml.safe_load(path.read_text())
-    except OSError as exc:
-        raise ConfigError("", f"cannot read scenario file {path}: {exc.strerror or exc}") from None
-    except yaml.YAMLError as exc:
-        raise ConfigError("", f"{path} is not valid YAML: {exc}") from None
-    return build_motion(data, source=str(path))
+    return build_motion(cs.read_yaml(path, "scenario file"), source=str(path))
+
+
+RANGE_CHECK_CHUNK = 20_000  # samples per evaluation: memory independent of the motion's length
 
 
 def check_motion_in_range(motion: Motion, model, dt: float = 1e-3) -> None:
     """Refuse a motion that leaves an actuator's range or a linkage's usable stroke."""
-    t = motion.sample_times(dt)
-    q, _, _ = motion.evaluate(t)
-    for i, (act, (lo, hi)) in enumerate(zip(model.actuators, model.admissible_ranges)):
-        bad = (q[:, i] < lo - 1e-12) | (q[:, i] > hi + 1e-12)
-        if np.any(bad):
-            k = int(np.argmax(bad))
-            raise ConfigError(
-                f"parameters.{act.name}",
-                f"reaches {q[k, i]:.6g} at t = {t[k]:.6g} s, outside [{lo:.6g}, {hi:.6g}]",
-            )
+    t_all = motion.sample_times(dt)
+    ranges = model.admissible_ranges
+    for k0 in range(0, t_all.size, RANGE_CHECK_CHUNK):
+        t = t_all[k0:k0 + RANGE_CHECK_CHUNK]
+        q, _, _ = motion.evaluate(t)
+        for i, (act, (lo, hi)) in enumerate(zip(model.actuators, ranges)):
+            bad = (q[:, i] < lo - 1e-12) | (q[:, i] > hi + 1e-12)
+            if np.any(bad):
+                k = int(np.argmax(bad))
+                raise ConfigError(
+                    f"parameters.{act.name}",
+                    f"reaches {q[k, i]:.6g} at t = {t[k]:.6g} s, outside [{lo:.6g}, {hi:.6g}]",
+                )
