@@ -22,7 +22,9 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType,
                                 SetParametersResult)
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Header
 
@@ -84,10 +86,25 @@ def _descriptor(p: Param) -> ParameterDescriptor:
 def declare(node, params: Sequence[Param]) -> dict[str, Any]:
     """Declare ``params`` with descriptors and install a check that refuses, with
     the reason, any run-time value outside its choices (ranges rclpy checks
-    itself). Returns the current values by name."""
+    itself). Returns the current values by name.
+
+    A start value (override or parameter file) outside its range or choices,
+    or of the wrong type, raises ValueError naming the parameter: run() makes
+    that one line and exit 2. An integer given for a double is taken as one."""
     by_name = {p.name: p for p in params}
+    overrides = getattr(node, "_parameter_overrides", {})  # rclpy keeps the --ros-args / overrides here
     for p in params:
-        node.declare_parameter(p.name, p.default, _descriptor(p))
+        ov = overrides.get(p.name)
+        if (ov is not None and isinstance(p.default, float) and ov.type_ == Parameter.Type.INTEGER):
+            # `-p rate:=500` is an integer to rclpy; a double parameter takes it as 500.0
+            overrides[p.name] = Parameter(p.name, value=float(ov.value))
+        try:
+            node.declare_parameter(p.name, p.default, _descriptor(p))
+        except ParameterException as exc:  # an override out of range or of the wrong type
+            raise ValueError(f"parameter {p.name}: {exc}") from None
+        value = node.get_parameter(p.name).value
+        if p.choices is not None and value not in p.choices:
+            raise ValueError(f"parameter {p.name} must be one of {', '.join(p.choices)}, got {value!r}")
 
     def check(changes) -> SetParametersResult:
         for c in changes:
@@ -215,7 +232,7 @@ def run(make_node: Callable[..., Any], args=None, executor_cls=None) -> int:
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except (HandarmError, ValueError, OSError) as exc:
+    except (HandarmError, ValueError, OSError, ParameterException) as exc:
         print(f"{getattr(make_node, '__name__', 'node')}: error: {exc}", file=sys.stderr)
         code = 2
     finally:
