@@ -179,7 +179,6 @@ class InverseDynamicsNode(Node):
         self._rate_count = 0
         self._rate_t0 = time.monotonic()
         self._reported = np.zeros(N_CONTROL, dtype=bool)  # exceedances as last sent to /diagnostics
-        self._peak = np.zeros(N_CONTROL)  # worst ratio since the last report
         self._markers_ready = False
 
         # Messages built once; per sample only the stamp and the arrays change.
@@ -208,7 +207,7 @@ class InverseDynamicsNode(Node):
 
         self._jump = self.get_clock().create_jump_callback(
             JumpThreshold(min_forward=None, min_backward=Duration(nanoseconds=-1), on_clock_change=True),
-            post_callback=lambda jump: self._restart())
+            post_callback=self._on_time_jump)
         self.add_post_set_parameters_callback(self._apply_params)
         self.diagnostics = common.Diagnostics(self, self._collect)
 
@@ -233,10 +232,12 @@ class InverseDynamicsNode(Node):
         except ValueError as exc:
             raise ValueError(f"{exc} (0 = no payload)" if mass < 0 or mass != mass else str(exc)) from None
 
-    def _total_loads(self) -> Loads:
+    def _total_loads(self, gravity=None, tf=None, tm=None) -> Loads:
+        """Gravity and, at each fingertip, the parameter constant plus the topic's wrench while it holds."""
         active = self._wrench_active[:, None]
-        return Loads(gravity=self._gravity, tip_force=self._param_tf + np.where(active, self._wrench_f, 0.0),
-                     tip_moment=self._param_tm + np.where(active, self._wrench_m, 0.0))
+        return Loads(gravity=self._gravity if gravity is None else gravity,
+                     tip_force=(self._param_tf if tf is None else tf) + np.where(active, self._wrench_f, 0.0),
+                     tip_moment=(self._param_tm if tm is None else tm) + np.where(active, self._wrench_m, 0.0))
 
     def _next_expiry(self) -> None:
         if self._timeout_ns > 0 and self._wrench_active.any():
@@ -285,6 +286,13 @@ class InverseDynamicsNode(Node):
         """A new input time line: no order to keep with the old one, no velocity to difference."""
         self._last_ns = None
         self._estimator.reset()
+
+    def _on_time_jump(self, jump) -> None:
+        """The ROS clock jumped back (a simulator restarted /clock): a new input time line, and the tip
+        wrenches' timeouts count from now."""
+        self._restart()
+        self._wrench_at_ns[self._wrench_active] = self.get_clock().now().nanoseconds
+        self._next_expiry()
 
     def _refuse(self, kind: str, reason: str) -> None:
         self.refusals(kind, reason)
@@ -354,7 +362,6 @@ class InverseDynamicsNode(Node):
             self.reactions_pub.publish(c)
 
         exceeds = self.load.update(eff, qd)
-        np.fmax(self._peak, self.load.worst, out=self._peak)
         self._markers_ready = True
         self.samples += 1
         self._rate_count += 1
@@ -421,7 +428,7 @@ class InverseDynamicsNode(Node):
         try:
             if names & set(LOAD_PARAMS):
                 tf, tm = self._tip_params(new)
-                check_loads(self.base_model.gravity, Loads(_vec(new["gravity"], 3, "gravity"), tf, tm), 1)
+                check_loads(self.base_model.gravity, self._total_loads(_vec(new["gravity"], 3, "gravity"), tf, tm), 1)
             if names & set(PAYLOAD_PARAMS):
                 self._payload_model(new)
             if "frame_id" in names and not (isinstance(new["frame_id"], str) and new["frame_id"].strip()):
@@ -488,7 +495,6 @@ class InverseDynamicsNode(Node):
         out = [common.status(self, "input", level, message, values)]
         out += [self._actuator_status(i) for i in range(N_CONTROL)]
         self._reported = self.load.exceeds.copy()
-        self._peak[:] = 0.0
         return out
 
     def _actuator_status(self, i: int):
@@ -504,22 +510,21 @@ class InverseDynamicsNode(Node):
             values["envelope (%)"] = 100.0 * float(ld.envelope[i])
         values.update({f"speed ({speed_unit})": float(ld.rate[i]),
                        f"rated speed ({speed_unit})": float(ld.speed_rating[i]),
-                       "speed (%)": 100.0 * float(ld.speed[i]),
-                       "worst since last report (%)": 100.0 * float(max(self._peak[i], ld.worst[i]))})
+                       "speed (%)": 100.0 * float(ld.speed[i])})
         if not ld.exceeds[i]:
-            return common.status(self, name, common.OK, f"load {100.0 * ld.load[i]:.3g} %", values)
+            return common.status(self, name, common.OK, f"load {100.0 * ld.load[i]:.1f} %", values)
         rating = "stall torque" if ld.servo[i] else "nominal force"
         over = 1.0 + RATIO_TOL
         parts = []  # every check exceeded, the worst (sizing's limited_by) first
         if ld.load[i] > over:
             parts.append(("effort", f"effort {abs(ld.effort[i]):.3g} {unit} exceeds its {rating} "
-                                    f"{ld.rating[i]:.3g} {unit} ({100.0 * ld.load[i]:.3g} %)"))
-        if ld.servo[i] and ld.envelope[i] > over:
+                                    f"{ld.rating[i]:.3g} {unit} ({100.0 * ld.load[i]:.0f} %)"))
+        if ld.servo[i] and ld.envelope[i] > over and ld.envelope[i] > ld.load[i]:  # (at rest they are equal)
             parts.append(("torque-speed", f"beyond the torque-speed line at {abs(ld.rate[i]):.3g} rad/s "
-                                          f"({100.0 * ld.envelope[i]:.3g} %)"))
+                                          f"({100.0 * ld.envelope[i]:.0f} %)"))
         if ld.speed[i] > over:
             parts.append(("speed", f"speed {abs(ld.rate[i]):.3g} {speed_unit} exceeds its rated "
-                                   f"{ld.speed_rating[i]:.3g} {speed_unit} ({100.0 * ld.speed[i]:.3g} %)"))
+                                   f"{ld.speed_rating[i]:.3g} {speed_unit} ({100.0 * ld.speed[i]:.0f} %)"))
         worst = ld.limited_by(i)
         parts.sort(key=lambda p: p[0] != worst)
         message = "; ".join(text for _, text in parts)
