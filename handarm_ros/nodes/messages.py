@@ -136,6 +136,38 @@ def read_setpoint(msg: JointTrajectory, expected: Sequence[str] = CONTROL_NAMES)
             zeros if qdd is None else qdd[order])
 
 
+def read_goal(msg: JointTrajectory, expected: Sequence[str] = CONTROL_NAMES):
+    """(joints, times, positions) of a goal: a JointTrajectory of n points over
+    any k of the ``expected`` names.
+
+    ``joints`` (k,) the index into ``expected`` of each of ``joint_names``, in
+    message order; ``times`` (n,) each point's time_from_start (s, unchecked:
+    the caller's law decides what it accepts); ``positions`` (n, k). Velocities,
+    accelerations and efforts may be empty or one finite value per name; they
+    are checked, not returned (the goal's law fixes them).
+    """
+    names = list(msg.joint_names)
+    if not names:
+        raise BadMessage("the goal names no joint")
+    if not msg.points:
+        raise BadMessage("the goal has no point")
+    order = name_order(names, expected, complete=False)
+    joints = np.empty(len(names), dtype=np.intp)
+    joints[order[order >= 0]] = np.flatnonzero(order >= 0)
+    n, k = len(msg.points), len(names)
+    times = np.empty(n)
+    positions = np.empty((n, k))
+    for i, pt in enumerate(msg.points):
+        try:
+            positions[i] = _field(pt.positions, k, "positions", names, required=True)
+            for f in ("velocities", "accelerations", "effort"):
+                _field(getattr(pt, f), k, f, names, required=False)
+        except BadMessage as exc:
+            raise BadMessage(f"point {i}: {exc}") from None
+        times[i] = duration_to_s(pt.time_from_start)
+    return joints, times, positions
+
+
 # --------------------------------------------------------------------------- joint states
 
 

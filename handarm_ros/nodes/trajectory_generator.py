@@ -1,0 +1,183 @@
+"""trajectory_generator: plays a motion of (4.1)/(4.2) segments as set-points.
+
+Publishes ``handarm/setpoint`` (trajectory_msgs/JointTrajectory, one point,
+the 13 control parameters: positions, velocities, accelerations) once per
+tick of a timer at parameter ``rate`` on the node's clock, so ``use_sim_time``
+works. Each set-point is the motion at its header stamp, the clock's now():
+the motion time advances with the clock, not with the number of ticks, so a
+late tick does not slow the motion.
+
+What plays (the scenario by ``loop``, a goal, holding) and every rule of
+start, stop, reset and goals is :class:`handarm_ros.core.playback.Playback`;
+this node only translates messages, services and parameters into its calls.
+
+Goals on ``~/goal`` (trajectory_msgs/JointTrajectory): any non-empty subset of
+the 13 names, points with time_from_start > 0 and strictly increasing
+(counted from the goal's arrival; header.stamp is ignored), positions only
+(velocities, accelerations and efforts may be given, finite and one per name,
+and are ignored: the law fixes them). Each named parameter moves from the
+current set-point position through its waypoints by parameter ``goal_law``:
+'smooth' = (4.1) between consecutive waypoints, at rest at each one;
+'linear' = (4.2), constant speed between waypoints. The others hold their
+current position. No position jump; the velocity steps at the arrival to the
+goal's start value (0 for 'smooth', the first segment's speed for 'linear'),
+the parameters outside the goal stop where they are; a 'linear' goal also
+steps at each waypoint and to 0 at its end. After its last waypoint the goal
+holds at rest. A goal plays at once, also while stopped.
+"""
+from __future__ import annotations
+
+import sys
+
+from rclpy.node import Node
+from std_srvs.srv import Trigger
+from trajectory_msgs.msg import JointTrajectory
+
+from ..core.errors import HandarmError
+from ..core.motion import LINEAR, SMOOTH
+from ..core.playback import FORTH_BACK, GOAL, HOLDING, LOOPS, NONE, PLAYING, Playback, check_in_range
+from . import common, messages
+
+PARAMS = (
+    common.Param("scenario", "", "scenario YAML file of the motion to play ('' = config/scenario_thesis.yaml)",
+                 read_only=True),
+    common.Param("model", "", "model YAML file whose ranges goals must respect ('' = config/handarm.yaml)",
+                 read_only=True),
+    common.Param("rate", 100.0, "set-points published per second (Hz)", range=(1.0, 2000.0)),
+    common.Param("loop", NONE, "how the scenario plays: once then hold its last point; forth then back in "
+                 "time, again and again; or forth again and again (jumps back to its start)",
+                 choices=LOOPS, read_only=True),
+    common.Param("autostart", True, "play the scenario at the first tick; false: hold its first point "
+                 "until ~/start", read_only=True),
+    common.Param("goal_law", SMOOTH, "law between the waypoints of a goal: (4.1), at rest at each waypoint, "
+                 "or (4.2), constant speed", choices=(SMOOTH, LINEAR)),
+)
+
+STATE_TEXT = {PLAYING: "playing the scenario", GOAL: "playing a goal", HOLDING: "holding"}
+
+
+class TrajectoryGeneratorNode(Node):
+    def __init__(self, node_name: str = "trajectory_generator", **kwargs):
+        super().__init__(node_name, **kwargs)
+        p = common.declare(self, PARAMS)
+        self.model = common.load_model_param(p["model"])
+        motion = common.load_motion_param(p["scenario"])
+        check_in_range(motion, self.model)
+        self.playback = Playback(motion, p["loop"])
+        self.refusals = common.Refusals(self)
+        self._rate = float(p["rate"])
+        self._goal_law = p["goal_law"]
+        self._autostart = bool(p["autostart"])
+        self._first_tick = True
+        self.goals_accepted = 0
+        self._goal_refused = False
+        self._state = HOLDING
+
+        self._pub = self.create_publisher(JointTrajectory, common.SETPOINT, common.STREAM)
+        self.create_subscription(JointTrajectory, "~/goal", self._on_goal, common.STREAM)
+        for name, call in (("start", self.playback.start), ("stop", self.playback.stop),
+                           ("reset", self.playback.reset)):
+            self.create_service(Trigger, f"~/{name}", self._trigger(name, call))
+        self.add_post_set_parameters_callback(self._on_parameters)
+        self._timer = self.create_timer(1.0 / self._rate, self._tick)
+        self.diagnostics = common.Diagnostics(self, self._statuses)
+        what = "plays it at the first tick" if self._autostart else "holds its first point until ~/start"
+        self.get_logger().info(
+            f"{motion.name}: {self.playback.duration:.6g} s, loop {p['loop']}, {self._rate:g} Hz; {what}")
+
+    # ------------------------------------------------------------------ ticks
+
+    def _now_ns(self) -> int:
+        return self.get_clock().now().nanoseconds
+
+    def _tick(self) -> None:
+        now = self.get_clock().now()
+        ns = now.nanoseconds
+        if self._first_tick:
+            # At the first tick, not at construction: the first set-point is the
+            # motion's first point however long the executor took to start.
+            self._first_tick = False
+            if self._autostart:
+                self.playback.start(ns)
+        q, qd, qdd = self.playback.sample(ns)
+        self._pub.publish(messages.setpoint_msg(now.to_msg(), q, qd, qdd))
+        state = self.playback.state(ns)
+        if state != self._state:
+            self._state = state
+            self.diagnostics.changed()
+
+    # ------------------------------------------------------------------ commands
+
+    def _trigger(self, name, call):
+        def serve(request, response):
+            self._first_tick = False  # an explicit command cancels a pending autostart
+            response.success, response.message = call(self._now_ns())
+            self.get_logger().info(f"~/{name}: {response.message}")
+            self.diagnostics.changed()
+            return response
+        return serve
+
+    def _on_goal(self, msg: JointTrajectory) -> None:
+        try:
+            joints, times, values = messages.read_goal(msg)
+            motion = self.playback.goal(self._now_ns(), joints, times, values, self._goal_law, self.model)
+        except (HandarmError, ValueError) as exc:  # BadMessage, MotionError, ConfigError: the reason
+            self._goal_refused = True
+            self.refusals("goal", str(exc))
+            self.diagnostics.changed()
+            return
+        self._first_tick = False
+        self.goals_accepted += 1
+        self._goal_refused = False
+        self.get_logger().info(f"goal accepted: {len(joints)} joint(s), {len(times)} waypoint(s), "
+                               f"{motion.t_end:.6g} s, law {self._goal_law}")
+        self.diagnostics.changed()
+
+    def _on_parameters(self, changed) -> None:
+        # Validity (ranges, choices, read-only) was checked before the change.
+        for prm in changed:
+            if prm.name == "rate":
+                self._rate = float(prm.value)
+                self.destroy_timer(self._timer)
+                self._timer = self.create_timer(1.0 / self._rate, self._tick)
+            elif prm.name == "goal_law":
+                self._goal_law = prm.value
+
+    # ------------------------------------------------------------------ diagnostics
+
+    def _statuses(self):
+        ns = self._now_ns()
+        pb = self.playback
+        state = pb.state(ns)
+        text = STATE_TEXT[state]
+        if state == PLAYING:
+            text += f" (loop {pb.loop})"
+        elif state == HOLDING:
+            text += " at the end" if pb.ended(ns) else " (stopped)"
+        level = common.OK
+        if self._goal_refused:
+            level = common.WARN
+            text += f"; last goal refused: {self.refusals.last.get('goal', '')}"
+        values = {
+            "state": state,
+            "source": pb.source,
+            "loop": pb.loop,
+            "motion time (s)": pb.motion_time(ns),
+            "duration (s)": pb.duration,
+            "rate (Hz)": self._rate,
+            "goal law": self._goal_law,
+            "goals accepted": self.goals_accepted,
+            "goals refused": self.refusals.count.get("goal", 0),
+        }
+        if pb.loop == FORTH_BACK and pb.source == "scenario":
+            values["direction"] = "back" if pb.backwards(ns) else "forth"
+        values.update(self.refusals.values())
+        return [common.status(self, "playback", level, text, values)]
+
+
+def main(args=None) -> int:
+    return common.run(TrajectoryGeneratorNode, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
