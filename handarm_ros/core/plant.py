@@ -1,0 +1,573 @@
+"""The simulated hardware: a fixed-step, real-time plant of the 13 actuators
+driving the robot (ROS-free; the hardware_sim node steps it).
+
+Two fidelities:
+
+* ``coupled`` (default): the 13 actuator models of ``core.actuators`` give
+  the efforts for the current commands at the current state and supply
+  voltages, and the direct dynamics of chapter 7 gives the accelerations,
+  A(q) qdd + D(q, qd) = Q with A, D by (7.21)-(7.24) and qdd by (7.17)-(7.20)
+  (``core.direct.mass_matrix_and_bias``, ``solve_accelerations``, the fast
+  path's efforts). A servo too weak for its load sags and lags (servo 2
+  cannot hold the extended arm).
+* ``kinematic``: each actuator model's ``step(position, command, load, dt,
+  voltage)``, the load being the inverse dynamics (fast path) at the current
+  state with the command's acceleration: the motion each actuator can deliver,
+  without the robot's dynamics.
+
+Integration (coupled): explicit midpoint (RK2) at the fixed step DT = 1 ms,
+chosen by measurement (``bench/bench_plant.py``; docs/actuators.md, "The
+plant of the simulated hardware"). Against the reference of ``handarm
+simulate --coupled`` (core.direct.simulate with coupled_efforts, LSODA; here
+at rtol 1e-9, within 4e-7 rad of the CLI's rtol 1e-6) on the thesis scenario
+from rest, t = 0 ... 0.56 s (after that the reference, which has no hard
+stops, takes servo 2 past its range), max |q - q_ref|:
+
+    method                 step    command exact       held 1 ms       us/step
+    semi-implicit Euler    1 ms    9.6e-3 rad          9.6e-3 rad        180
+    RK2 (midpoint)         0.5 ms  1.7e-5              1.7e-3
+    RK2 (midpoint)         1 ms    8.1e-5 rad, 1.1 um  1.7e-3, 7 um      335
+    RK2 (midpoint)         2 ms    2.7e-4              3.3e-3
+    RK4                    1 ms    3.2e-5 rad, 0.6 um  1.7e-3, 7 um      700
+    RK4, A held per step   1 ms    1.4e-2              1.5e-2
+
+"exact": the command evaluated at every stage (the integrator's own error);
+"held": sampled every 1 ms and held, as the node applies 1 kHz set-points,
+which lags the command by dt / 2 on average: speed x 0.5 ms = 1.6e-3 rad at
+joint 5's 3.3 rad/s, whatever the method. RK2 at 1 ms is 20 x below that
+for half the cost of RK4 (two evaluations of A and D, each 14 inverse
+dynamics of the fast path, ~90 us); Euler is first order and 6 x worse than
+the command sampling. Holding A over an RK4 step (one evaluation, D at each
+stage) is first order too. Stability: the fastest modes of the default model
+(the motors' damping T_s / w_0 and position loops over A) are ~60 1/s, dt
+|lambda| = 0.06; ``stable_substeps`` adds substeps for a stiffer model (91
+at 1 ms without rotor inertia).
+
+The states of a step are refused (PlantError, state kept) if anything in them
+is not finite or the linkages cannot assemble there.
+
+Commands (per actuator, any subset):
+
+* position: clamped to the admissible range (servo range, finger usable
+  stroke), the clamp reported; the controller of the actuator model follows it.
+  A rod commanded to a stroke end is driven by polarity onto its limit switch
+  (rather than stopping within its deadband, 0.1 mm short).
+* velocity: the servos take position pulses and the rods' controller a
+  position, so a velocity command moves the position target at that speed
+  (target += v dt each step), never more than the drive's saturation error
+  (no-load speed / loop gain: 0.22 rad, 0.3 mm) plus one step's travel ahead
+  of the measured position, so that a command the actuator cannot follow
+  does not wind up; in steady state the actuator runs at v with the loop's
+  lag v / gain.
+* effort (coupled only): the torque or force asked of the motor, clipped to
+  its DC-motor envelope at the current speed and voltage.
+
+Faults and supply: power cut (servo: shorted-motor braking -T_s w / w_0, the
+gears back-drive; rod: the same braking behind 100 kg of reflected rotor
+inertia, the model's stand-in for a self-locking lead screw; in the
+kinematic mode the unpowered rod holds, ``drive(polarity 0)``, and the servo
+is back-driven at the speed where the braking balances its load); a stalled
+actuator (jammed: it does not move, its parameter is locked in the dynamics);
+a frozen sensor (its measurement is held); per-bus voltages (servos,
+linear actuators; each model's ``voltage_range``). The rods' limit switches cut
+the power at the stroke ends (``LinearActuatorModel.drive``); every parameter
+stops inelastically at its admissible range.
+"""
+from __future__ import annotations
+
+from collections import deque
+from typing import Callable, Sequence
+
+import numpy as np
+
+from .actuators import LinearActuatorModel, Status, actuator_models
+from .direct import DynamicsError, default_efforts_fn, mass_matrix_and_bias, solve_accelerations
+from .dynamics import Loads
+from .errors import HandarmError
+from .model import CONTROL_NAMES, N_CONTROL, Model
+
+DT = 1e-3  # s, the fixed step (chosen by measurement: module docstring)
+METHOD = "rk2"
+METHODS = ("euler", "rk2", "rk4")
+DYNAMICS = ("coupled", "kinematic")
+POSITION, VELOCITY, EFFORT = 0, 1, 2
+MODES = ("position", "velocity", "effort")
+FAULTED = "faulted"
+BUSES = ("servo", "linear")
+
+# Stability margin of the fixed step on the linearised drive: substeps are
+# added so that dt |lambda| stays below this (RK4's real-axis limit is 2.79,
+# the semi-implicit Euler's 2; half of it leaves room for A(q) changing).
+STABILITY = 1.0
+
+
+class PlantError(HandarmError, ArithmeticError):
+    """A step was refused (non-finite state, linkage cannot assemble, ...); the state is kept."""
+
+
+class Plant:
+    """The 13 actuators and the robot they drive, stepped at a fixed dt.
+
+    State: ``t`` (s), ``q``, ``qd`` (13,) in CONTROL_NAMES order (rad, m).
+    ``effort`` is what each actuator exerts at that state (N m, N).
+    """
+
+    def __init__(self, model: Model, *, dynamics: str = "coupled", q0=None, qd0=None, dt: float = DT,
+                 method: str = METHOD, servo_voltage: float | None = None, linear_voltage: float | None = None,
+                 loads: Loads | None = None, efforts_fn=None, powered: bool = True):
+        if dynamics not in DYNAMICS:
+            raise ValueError(f"dynamics must be one of {', '.join(DYNAMICS)}, got {dynamics!r}")
+        if method not in METHODS:
+            raise ValueError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
+        if not (np.isfinite(dt) and 0.0 < dt <= 0.1):
+            raise ValueError(f"dt must be a number of seconds in (0, 0.1], got {dt!r}")
+        self.model = model
+        self.dynamics = dynamics
+        self.method = method
+        self.dt = float(dt)
+        self.loads = loads
+        self.efforts_fn = efforts_fn or default_efforts_fn()
+        self.actuators = actuator_models(model)
+        self.is_servo = np.array([a.kind == "servo" for a in model.actuators])
+        self.range = np.array(model.admissible_ranges, dtype=float)  # hard stops, command clamp
+        self._lo, self._hi = self.range[:, 0].copy(), self.range[:, 1].copy()
+        acts = self.actuators
+        # the controllers' own clip (servo range, the rod's whole stroke), as in actuators.py
+        self._clo = np.array([a.lower if s else 0.0 for a, s in zip(acts, self.is_servo)])
+        self._chi = np.array([a.upper if s else a.stroke for a, s in zip(acts, self.is_servo)])
+        self._gain = np.array([a.gain for a in acts], dtype=float)
+        self._deadband = np.array([a.deadband for a in acts], dtype=float)
+        self._linear = ~self.is_servo
+        self.voltage = np.array([a.nominal_voltage for a in acts], dtype=float)
+        self._ts = np.empty(N_CONTROL)
+        self._w0 = np.empty(N_CONTROL)
+        self.set_voltage("servo", self.voltage[self.is_servo][0] if servo_voltage is None else servo_voltage)
+        self.set_voltage("linear", self.voltage[self._linear][0] if linear_voltage is None else linear_voltage)
+
+        q = np.array(self.range.mean(axis=1) if q0 is None else q0, dtype=float)
+        qd = np.zeros(N_CONTROL) if qd0 is None else np.array(qd0, dtype=float)
+        if q.shape != (N_CONTROL,) or qd.shape != (N_CONTROL,) or not (np.all(np.isfinite(q))
+                                                                       and np.all(np.isfinite(qd))):
+            raise ValueError("q0 and qd0 must be 13 finite numbers")
+        lo, hi = self.range[:, 0], self.range[:, 1]
+        if np.any(q < lo - 1e-12) or np.any(q > hi + 1e-12):
+            k = int(np.argmax((q < lo - 1e-12) | (q > hi + 1e-12)))
+            raise ValueError(f"q0 of {CONTROL_NAMES[k]} = {q[k]:.6g} is outside its admissible range "
+                             f"[{lo[k]:.6g}, {hi[k]:.6g}]")
+        self.t = 0.0
+        self.q = np.clip(q, lo, hi)
+        self.qd = qd
+        self.powered = bool(powered)
+        self.stalled = np.zeros(N_CONTROL, bool)
+        self.frozen = np.zeros(N_CONTROL, bool)
+        self.mode = np.full(N_CONTROL, POSITION)
+        self.command = self.q.copy()  # as given (position mode), for the status
+        self.target = self.q.copy()  # position the controller drives to (clamped)
+        self.clamped = np.zeros(N_CONTROL, bool)
+        self.velocity_command = np.zeros(N_CONTROL)
+        self.effort_command = np.zeros(N_CONTROL)
+        self.qdd_command = np.zeros(N_CONTROL)  # kinematic mode: the command's acceleration, for the load
+        self.command_fn: Callable[[float], np.ndarray] | None = None
+        self.steps = 0
+        self._step_status = [Status.OK] * N_CONTROL  # kinematic mode
+        self._held = np.zeros((3, N_CONTROL))
+        self.substeps = 1
+        self.effort = self._drive(self.t, self.q, self.qd) if dynamics == "coupled" else np.zeros(N_CONTROL)
+        if dynamics == "coupled":
+            self.substeps = self.stable_substeps()
+        self._held[:] = self.q, self.qd, self.effort
+
+    # ------------------------------------------------------------------ supply and faults
+
+    def bus(self, name: str) -> np.ndarray:
+        if name not in BUSES:
+            raise ValueError(f"bus must be one of {', '.join(BUSES)}, got {name!r}")
+        return self.is_servo if name == "servo" else self._linear
+
+    def check_voltage(self, bus: str, volts: float) -> None:
+        """Raise ValueError (with the rated range) unless every actuator on ``bus`` takes ``volts``."""
+        for k in np.flatnonzero(self.bus(bus)):
+            self.actuators[k].limits(volts)
+
+    def set_voltage(self, bus: str, volts: float) -> None:
+        """Supply voltage of a bus (servos 4.8-7.4 V, rods 6-12 V with the default model)."""
+        self.check_voltage(bus, volts)
+        for k in np.flatnonzero(self.bus(bus)):
+            self.voltage[k] = float(volts)
+            self._ts[k], self._w0[k] = self.actuators[k].limits(volts)
+
+    def set_power(self, on: bool) -> None:
+        """Power every actuator (on) or cut it (off). Powering holds the current position."""
+        on = bool(on)
+        if on and not self.powered:
+            self.hold()
+        self.powered = on
+
+    def names_mask(self, names: Sequence[str]) -> np.ndarray:
+        """13 booleans for actuator names; unknown or repeated names are refused."""
+        mask = np.zeros(N_CONTROL, bool)
+        for n in names:
+            if n not in CONTROL_NAMES:
+                raise ValueError(f"unknown actuator {n!r} (one of {', '.join(CONTROL_NAMES)})")
+            k = CONTROL_NAMES.index(n)
+            if mask[k]:
+                raise ValueError(f"actuator {n!r} named twice")
+            mask[k] = True
+        return mask
+
+    def set_stalled(self, mask) -> None:
+        """Jam the actuators of ``mask`` (13 bools): they stop at once and hold; releasing one holds its
+        current position."""
+        mask = self._mask(mask)
+        new = mask & ~self.stalled
+        self.qd[new] = 0.0
+        released = self.stalled & ~mask
+        self.stalled = mask
+        self._hold(released)
+
+    def set_frozen(self, mask) -> None:
+        """Freeze the sensors of ``mask``: their measurement stays what it is now."""
+        mask = self._mask(mask)
+        new = mask & ~self.frozen
+        meas = np.vstack([self.q, self.qd, self.effort])
+        self._held[:, new] = meas[:, new]
+        self.frozen = mask
+
+    def _mask(self, mask) -> np.ndarray:
+        m = np.asarray(mask, dtype=bool)
+        if m.shape != (N_CONTROL,):
+            raise ValueError(f"a mask has 13 booleans, got shape {m.shape}")
+        return m.copy()
+
+    # ------------------------------------------------------------------ commands
+
+    def hold(self) -> None:
+        """Position commands at the current positions, for all."""
+        self._hold(np.ones(N_CONTROL, bool))
+
+    def _hold(self, mask) -> None:
+        self.mode[mask] = POSITION
+        self.command[mask] = self.q[mask]
+        self.target[mask] = self.q[mask]
+        self.clamped[mask] = False
+        self.qdd_command[mask] = 0.0
+
+    def _select(self, values, mask, what):
+        v = np.asarray(values, dtype=float)
+        if v.shape != (N_CONTROL,):
+            raise ValueError(f"{what} must be 13 numbers, got shape {v.shape}")
+        m = np.ones(N_CONTROL, bool) if mask is None else self._mask(mask)
+        if not np.all(np.isfinite(v[m])):
+            k = int(np.flatnonzero(m & ~np.isfinite(v))[0])
+            raise ValueError(f"{what} of {CONTROL_NAMES[k]} is {v[k]!r}, not a finite number")
+        return v, m
+
+    def command_position(self, q, mask=None, qdd=None) -> np.ndarray:
+        """Position commands (rad, m) for the actuators of ``mask`` (default all); ``qdd`` the
+        command's acceleration (the kinematic mode's load). Returns the mask of the commands clamped to
+        the admissible range."""
+        q, m = self._select(q, mask, "position command")
+        a = np.zeros(N_CONTROL) if qdd is None else self._select(qdd, mask, "acceleration command")[0]
+        lo, hi = self.range[:, 0], self.range[:, 1]
+        clamped = m & ((q < lo) | (q > hi))
+        self.mode[m] = POSITION
+        self.command[m] = q[m]
+        self.target[m] = np.clip(q[m], lo[m], hi[m])
+        self.clamped[m] = clamped[m]
+        self.qdd_command[m] = a[m]
+        return clamped
+
+    def command_velocity(self, v, mask=None) -> None:
+        """Velocity commands (rad/s, m/s): the position target moves at v (module docstring)."""
+        v, m = self._select(v, mask, "velocity command")
+        start = m & (self.mode != VELOCITY)
+        self.target[start] = self.q[start]
+        self.mode[m] = VELOCITY
+        self.velocity_command[m] = v[m]
+        self.clamped[m] = False
+        self.qdd_command[m] = 0.0
+
+    def command_effort(self, e, mask=None) -> None:
+        """Effort commands (N m, N), clipped to each motor's envelope as it applies them (coupled only)."""
+        if self.dynamics != "coupled":
+            raise ValueError("effort commands need the coupled dynamics (parameter dynamics: coupled); the "
+                             "kinematic mode has no dynamics to turn an effort into motion")
+        e, m = self._select(e, mask, "effort command")
+        self.mode[m] = EFFORT
+        self.effort_command[m] = e[m]
+        self.clamped[m] = False
+
+    # ------------------------------------------------------------------ stepping
+
+    def step(self, n: int = 1) -> None:
+        """Advance n fixed steps of dt. A step that would leave a non-finite state or a pose where a
+        linkage cannot assemble raises PlantError and leaves the state as it was before that step."""
+        for _ in range(int(n)):
+            self._advance_targets()
+            h = self.dt / self.substeps
+            t, q, qd = self.t, self.q, self.qd
+            try:
+                for i in range(self.substeps):
+                    if self.dynamics == "coupled":
+                        q, qd = self._coupled_step(t + i * h, q, qd, h)
+                    else:
+                        q, qd, status = self._kinematic_step(q, qd, h)
+                if not (np.isfinite(q).all() and np.isfinite(qd).all()):
+                    raise PlantError(f"the step from t = {self.t:.6g} s gives a non-finite state")
+                effort = self._drive(t + self.dt, q, qd) if self.dynamics == "coupled" else self._load_effort
+            except PlantError:
+                raise
+            except (HandarmError, ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
+                raise PlantError(f"the step from t = {self.t:.6g} s is refused: {exc}") from None
+            if not np.isfinite(effort).all():
+                raise PlantError(f"the step from t = {self.t:.6g} s gives non-finite efforts")
+            self.steps += 1
+            self.t = self.steps * self.dt  # no rounding drift over hours of steps
+            self.q, self.qd, self.effort = q, qd, effort
+            if self.dynamics == "kinematic":
+                self._step_status = status
+
+    def _advance_targets(self) -> None:
+        vel = self.mode == VELOCITY
+        if not vel.any():
+            return
+        # the error at which the drive saturates, plus one step's travel: a target the actuator cannot
+        # follow keeps it saturated over the whole step, and does not wind up beyond
+        lead = self._w0 / self._gain + self._w0 * self.dt
+        tgt = self.target + self.velocity_command * self.dt
+        tgt = np.clip(tgt, self.q - lead, self.q + lead)
+        tgt = np.clip(tgt, self.range[:, 0], self.range[:, 1])
+        self.target = np.where(vel, tgt, self.target)
+
+    def _drive(self, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """The 13 efforts the actuators exert at (q, qd) under the current commands: exactly the
+        expressions of ServoModel.effort and LinearActuatorModel.effort (the tests hold them equal),
+        for the 13 at once (one model call each costs ~9 us, more than the rest of a step)."""
+        ts, w0 = self._ts, self._w0
+        brake = ts * (-qd / w0)  # the shorted motor, drive off (the models' u = 0, same rounding)
+        if not self.powered:
+            return brake
+        target = self.target
+        if self.command_fn is not None:
+            target = np.where(self.mode == POSITION, np.clip(self.command_fn(t), self.range[:, 0],
+                                                             self.range[:, 1]), target)
+        err = np.minimum(np.maximum(target, self._clo), self._chi) - q
+        u = np.clip(self._gain * err / w0, -1.0, 1.0)
+        u[np.abs(err) <= self._deadband] = 0.0
+        onto = self._onto_switch(target)
+        if onto.any():  # full polarity until the limit switch cuts it
+            u = np.where(onto, np.where(target >= self._chi, 1.0, -1.0), u)
+        tau = ts * (u - qd / w0)
+        eff = self.mode == EFFORT
+        if eff.any():
+            lo, hi = -ts * (1.0 + qd / w0), ts * (1.0 - qd / w0)  # ServoModel.envelope
+            tau = np.where(eff, np.minimum(np.maximum(self.effort_command, lo), hi), tau)
+        if eff.any() or onto.any():
+            # limit switches: LinearActuatorModel.drive cuts the power at a stroke end
+            cut = self._linear & (((q >= self._chi) & (tau > brake)) | ((q <= self._clo) & (tau < brake)))
+            tau = np.where(cut, brake, tau)
+        return tau
+
+    def _onto_switch(self, target) -> np.ndarray:
+        """Rods commanded to a stroke end (position or velocity mode): their controller drives by
+        polarity onto the limit switch, as LinearActuatorModel.drive does, instead of stopping within its
+        deadband short of it. (Finger 1's usable stroke ends inside the stroke: no switch there.)"""
+        return self._linear & (self.mode != EFFORT) & ((target >= self._chi) | (target <= self._clo))
+
+    def _accel(self, t, q, qd, free, A=None, D=None):
+        """qdd at (q, qd), (7.17)-(7.26): A and D there (unless given), the drive's efforts, Cholesky."""
+        if A is None:
+            A, D = mass_matrix_and_bias(self.model, q, qd, self.loads, self.efforts_fn)
+        return solve_accelerations(A, D, self._drive(t, q, qd), None if free.all() else free)
+
+    def _coupled_step(self, t, q, qd, h):
+        lo, hi = self._lo, self._hi
+        free = ~self.stalled
+        if self.stalled.any():
+            qd = np.where(free, qd, 0.0)
+        A, D = mass_matrix_and_bias(self.model, q, qd, self.loads, self.efforts_fn)
+        a1 = self._accel(t, q, qd, free, A, D)
+        at_lo, at_hi = q <= lo, q >= hi
+        if at_lo.any() or at_hi.any():
+            # a parameter resting on its stop and pushed into it is locked for this step
+            pressing = free & ((at_lo & (a1 < 0) & (qd <= 0)) | (at_hi & (a1 > 0) & (qd >= 0)))
+            if pressing.any():
+                free = free & ~pressing
+                qd = np.where(free, qd, 0.0)
+                a1 = self._accel(t, q, qd, free, A, D)
+        m = self.method
+        if m == "euler":  # semi-implicit (symplectic) Euler
+            qd1 = qd + h * a1
+            q1 = q + h * qd1
+        elif m == "rk2":  # explicit midpoint
+            qm, qdm = q + 0.5 * h * qd, qd + 0.5 * h * a1
+            a2 = self._accel(t + 0.5 * h, qm, qdm, free)
+            q1, qd1 = q + h * qdm, qd + h * a2
+        else:  # classical RK4
+            q2, qd2 = q + 0.5 * h * qd, qd + 0.5 * h * a1
+            a2 = self._accel(t + 0.5 * h, q2, qd2, free)
+            q3, qd3 = q + 0.5 * h * qd2, qd + 0.5 * h * a2
+            a3 = self._accel(t + 0.5 * h, q3, qd3, free)
+            q4, qd4 = q + h * qd3, qd + h * a3
+            a4 = self._accel(t + h, q4, qd4, free)
+            q1 = q + (h / 6.0) * (qd + 2.0 * qd2 + 2.0 * qd3 + qd4)
+            qd1 = qd + (h / 6.0) * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+        if not free.all():
+            q1 = np.where(free, q1, q)
+            qd1 = np.where(free, qd1, 0.0)
+        # inelastic stops at the admissible range
+        out = (q1 < lo) | (q1 > hi)
+        if out.any():
+            q1 = np.minimum(np.maximum(q1, lo), hi)
+            qd1 = np.where(out, 0.0, qd1)
+        return q1, qd1
+
+    def _kinematic_step(self, q, qd, h):
+        lo, hi = self.range[:, 0], self.range[:, 1]
+        qdd = np.where(self.powered & (self.mode == POSITION) & ~self.stalled, self.qdd_command, 0.0)
+        load = self.efforts_fn(self.model, q[None], qd[None], qdd[None], self.loads)[0]
+        q1, qd1, eff = q.copy(), np.zeros(N_CONTROL), load.copy()
+        onto = self._onto_switch(self.target)
+        status = []
+        for k, a in enumerate(self.actuators):
+            st = Status.OK
+            if self.stalled[k]:
+                pass
+            elif not self.powered:
+                if isinstance(a, LinearActuatorModel):
+                    s = a.drive(q[k], 0, load[k], h, self.voltage[k])  # the lead screw holds
+                    q1[k], qd1[k], eff[k] = s.position, s.velocity, s.effort
+                else:
+                    # shorted motor in equilibrium with the load: -T_s w / w_0 = -load
+                    w = -self._w0[k] * load[k] / self._ts[k]
+                    q1[k] = min(max(q[k] + w * h, lo[k]), hi[k])
+                    qd1[k] = (q1[k] - q[k]) / h
+            else:
+                if onto[k]:
+                    s = a.drive(q[k], 1 if self.target[k] >= self._chi[k] else -1, load[k], h, self.voltage[k])
+                else:
+                    # a servo gets the command as given: its step reports a command beyond its range
+                    cmd = self.command[k] if self.is_servo[k] and self.mode[k] == POSITION else self.target[k]
+                    s = a.step(q[k], cmd, load[k], h, self.voltage[k])
+                q1[k], qd1[k], eff[k], st = s.position, s.velocity, s.effort, s.status
+            status.append(st)
+        self._load_effort = eff
+        return q1, qd1, status
+
+    # ------------------------------------------------------------------ what the hardware reports
+
+    def measure(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Position, velocity, effort as the sensors report them: frozen sensors hold their value."""
+        meas = np.vstack([self.q, self.qd, self.effort])
+        if self.frozen.any():
+            meas[:, self.frozen] = self._held[:, self.frozen]
+        return meas[0], meas[1], meas[2]
+
+    def statuses(self) -> list[str]:
+        """Per actuator: ok, speed-limited, torque-limited, at stroke end, stalled (core.actuators.Status,
+        status_at of the drive), or 'faulted' (stalled by a fault, sensor frozen, unpowered)."""
+        out = []
+        for k, a in enumerate(self.actuators):
+            if self.stalled[k] or self.frozen[k] or not self.powered:
+                out.append(FAULTED)
+                continue
+            if self.dynamics == "kinematic":
+                st = self._step_status[k]
+            elif self.mode[k] == EFFORT:
+                st = self._effort_status(k)
+            elif self._linear[k] and self._onto_switch(self.target)[k] and (
+                    self.q[k] >= self._chi[k] or self.q[k] <= self._clo[k]):
+                st = Status.AT_STROKE_END  # on its limit switch, power cut
+            else:
+                cmd = self.command[k] if self.is_servo[k] and self.mode[k] == POSITION else self.target[k]
+                st = a.status_at(cmd, self.q[k], self.qd[k], self.voltage[k])
+                if self.mode[k] == POSITION and self.clamped[k] and st is Status.OK and self._linear[k] and (
+                        abs(self.target[k] - self.q[k]) <= self._deadband[k]):
+                    st = Status.AT_STROKE_END  # finger 1 at the end of its usable stroke
+            out.append(st.value)
+        return out
+
+    def _effort_status(self, k) -> Status:
+        ts, w0, v, q = self._ts[k], self._w0[k], self.qd[k], self.q[k]
+        e = self.effort_command[k]
+        if self._linear[k] and ((q >= self._chi[k] and e > 0) or (q <= self._clo[k] and e < 0)):
+            return Status.AT_STROKE_END
+        if not (-ts * (1.0 + v / w0) <= e <= ts * (1.0 - v / w0)):
+            return Status.SPEED_LIMITED if v * np.sign(e) >= w0 * (1 - 1e-9) else Status.TORQUE_LIMITED
+        return Status.OK
+
+    def fault_reasons(self) -> list[str]:
+        """Why each 'faulted' actuator is (comma-separated), '' for the others."""
+        out = []
+        for k in range(N_CONTROL):
+            r = [w for w, on in (("stalled (fault)", self.stalled[k]), ("sensor frozen", self.frozen[k]),
+                                 ("unpowered", not self.powered)) if on]
+            out.append(", ".join(r))
+        return out
+
+    # ------------------------------------------------------------------ stability of the fixed step
+
+    def stable_substeps(self) -> int:
+        """Substeps per dt that keep dt |lambda| <= STABILITY for the eigenvalues of the drive linearised at
+        the current state (the position loops' stiffness T_s gain / w_0 and the motors' damping T_s / w_0
+        over A(q)): 1 for the default model; more for a model without rotor inertia (armature 0), whose
+        roll joints are then stiff."""
+        A, _ = mass_matrix_and_bias(self.model, self.q, self.qd, self.loads, self.efforts_fn)
+        c = self._ts / self._w0
+        k = c * self._gain
+        ainv = np.linalg.inv(A)
+        jac = np.block([[np.zeros((N_CONTROL, N_CONTROL)), np.eye(N_CONTROL)],
+                        [-ainv * k[None, :], -ainv * c[None, :]]])
+        lam = float(np.abs(np.linalg.eigvals(jac)).max())
+        return max(1, int(np.ceil(lam * self.dt / STABILITY)))
+
+
+# --------------------------------------------------------------------------- sensors
+
+
+class Sensors:
+    """What the node publishes of the plant's measurement: optional Gaussian noise on position and
+    velocity (seeded, not on frozen sensors: a stuck sensor reads a constant) and a delay line of
+    ``latency`` seconds (the measurement taken at t is available from t + latency)."""
+
+    def __init__(self, position_std: float = 0.0, velocity_std: float = 0.0, latency: float = 0.0,
+                 seed: int = 0):
+        self.configure(position_std, velocity_std, latency)
+        self._rng = np.random.default_rng(seed)
+        self._line: deque = deque()
+
+    def configure(self, position_std: float | None = None, velocity_std: float | None = None,
+                  latency: float | None = None) -> None:
+        for name, v in (("position_std", position_std), ("velocity_std", velocity_std), ("latency", latency)):
+            if v is not None and not (np.isfinite(v) and v >= 0.0):
+                raise ValueError(f"{name} must be a finite number >= 0, got {v!r}")
+        if position_std is not None:
+            self.position_std = float(position_std)
+        if velocity_std is not None:
+            self.velocity_std = float(velocity_std)
+        if latency is not None:
+            self.latency = float(latency)
+
+    def record(self, t: float, q, qd, effort, frozen=None) -> None:
+        """A measurement taken at t (s)."""
+        q, qd, effort = (np.array(x, dtype=float) for x in (q, qd, effort))
+        live = np.ones(q.shape, bool) if frozen is None else ~np.asarray(frozen, bool)
+        if self.position_std > 0.0:
+            q += np.where(live, self._rng.normal(0.0, self.position_std, q.shape), 0.0)
+        if self.velocity_std > 0.0:
+            qd += np.where(live, self._rng.normal(0.0, self.velocity_std, qd.shape), 0.0)
+        self._line.append((float(t), q, qd, effort))
+
+    def read(self, t: float):
+        """(t_measured, q, qd, effort) of the newest measurement taken at or before t - latency, or
+        None if there is none yet; older ones are dropped."""
+        due = t - self.latency + 1e-12
+        out = None
+        while self._line and self._line[0][0] <= due:
+            out = self._line.popleft()
+        if out is not None:
+            self._line.appendleft(out)  # still the newest due one until a newer one is
+        return out
+
+    def clear(self) -> None:
+        self._line.clear()
