@@ -100,7 +100,14 @@ class TrajectoryGeneratorNode(Node):
             if self._autostart:
                 self.playback.start(ns)
         q, qd, qdd = self.playback.sample(ns)
-        self._pub.publish(messages.setpoint_msg(now.to_msg(), q, qd, qdd))
+        try:
+            self._pub.publish(messages.setpoint_msg(now.to_msg(), q, qd, qdd))
+        except Exception:
+            # Ctrl-C: rclpy's signal thread shuts the context down while a tick
+            # may be running; the publisher then refuses (RCLError). Not an error.
+            if self.context.ok():
+                raise
+            return
         state = self.playback.state(ns)
         if state != self._state:
             self._state = state
