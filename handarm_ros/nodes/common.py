@@ -14,8 +14,11 @@ The QoS of each topic is chosen here once:
 """
 from __future__ import annotations
 
+import os
 import sys
+import traceback
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, Callable, Sequence
 
 import rclpy
@@ -151,23 +154,37 @@ class Diagnostics:
         self._last: tuple = ()
         self._last_ns = 0
         self._timer = node.create_timer(period, self.publish)
+        self._deferred = None  # one-shot timer of a change that came within 100 ms of the last publication
 
     def publish(self) -> None:
+        if not self._node.context.ok():  # a tick racing the shutdown
+            return
         sts = self._collect()
         self._last = tuple((s.name, s.level, s.message) for s in sts)
         self._last_ns = self._node.get_clock().now().nanoseconds
         self._pub.publish(DiagnosticArray(header=Header(stamp=self._node.get_clock().now().to_msg()), status=sts))
 
     def changed(self) -> None:
-        """Call when something may have changed: publishes if a level or message did."""
+        """Call when something may have changed: publishes if a level or message did,
+        at most 10 times a second (a change inside that is published when it ends)."""
         now = self._node.get_clock().now().nanoseconds
-        if now - self._last_ns < 100_000_000:
+        wait = self._last_ns + 100_000_000 - now
+        if wait > 0:
+            if self._deferred is None:
+                self._deferred = self._node.create_timer(wait * 1e-9, self._flush)
             return
         sts = self._collect()
         if tuple((s.name, s.level, s.message) for s in sts) != self._last:
             self.publish()
 
+    def _flush(self) -> None:
+        self._node.destroy_timer(self._deferred)
+        self._deferred = None
+        self.changed()
+
     def destroy(self) -> None:
+        if self._deferred is not None:
+            self._node.destroy_timer(self._deferred)
         self._node.destroy_timer(self._timer)
         self._node.destroy_publisher(self._pub)
 
@@ -233,10 +250,27 @@ def run(make_node: Callable[..., Any], args=None, executor_cls=None) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (HandarmError, ValueError, OSError, ParameterException) as exc:
-        print(f"{getattr(make_node, '__name__', 'node')}: error: {exc}", file=sys.stderr)
+        print(f"{_prog(make_node)}: error: {exc}", file=sys.stderr)
         code = 2
+    except Exception as exc:  # noqa: BLE001
+        if rclpy.ok():
+            code = internal_error(_prog(make_node), exc)
+        # else: Ctrl-C's shutdown raced the executor building its wait set (ros2/ros2cli#854): a clean stop
     finally:
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
     return code
+
+
+def _prog(make_node) -> str:
+    return Path(sys.argv[0]).name if sys.argv and sys.argv[0] else getattr(make_node, "__name__", "node")
+
+
+def internal_error(prog: str, exc: BaseException) -> int:
+    """A bug, not a user error: one line (the traceback with HANDARM_DEBUG=1), exit 1."""
+    if os.environ.get("HANDARM_DEBUG") == "1":
+        traceback.print_exception(exc)
+    print(f"{prog}: internal error: {type(exc).__name__}: {exc} (HANDARM_DEBUG=1 shows the traceback)",
+          file=sys.stderr)
+    return 1
