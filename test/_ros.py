@@ -9,6 +9,7 @@ waiting on conditions with deadlines (never fixed sleeps).
 """
 from __future__ import annotations
 
+import itertools
 import os
 import time
 from typing import Callable
@@ -25,11 +26,22 @@ def require_isolation():
         pytest.fail("rclpy tests must run inside tools/isolated (use tools/test)")
 
 
+_DOMAINS = itertools.count(int(os.environ.get("ROS_DOMAIN_ID", "0")) + 1)
+
+
+def next_domain_id() -> int:
+    """A DDS domain of its own for each test: a node that an earlier test killed with SIGKILL stays
+    in the graph until its lease expires (20 s), and would count as a subscriber here. 0..101 are
+    the Linux-safe ids; the run is alone in its network namespace anyway."""
+    return next(_DOMAINS) % 102
+
+
 class Ros:
-    def __init__(self):
+    def __init__(self, domain_id: int | None = None):
         require_isolation()
+        self.domain_id = next_domain_id() if domain_id is None else domain_id
         self.context = rclpy.Context()
-        rclpy.init(context=self.context)
+        rclpy.init(context=self.context, domain_id=self.domain_id)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.nodes = []
         self._helper = None
@@ -85,8 +97,10 @@ def params(**kw):
 
 
 @pytest.fixture
-def ros():
+def ros(monkeypatch):
+    """A private context on a domain of its own; subprocesses started by the test inherit the domain."""
     r = Ros()
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(r.domain_id))
     try:
         yield r
     finally:

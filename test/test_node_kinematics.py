@@ -424,7 +424,7 @@ def test_console_script_answers_in_its_namespace_and_stops_on_sigint(ros):
 
 def test_console_script_refuses_bad_start_parameters_in_one_line():
     bad = {"accel_cutoff_hz:=-1.0": "out of range", "source:=joystick": "must be one of setpoint, measured",
-           "marker_rate:=5": "expecting type 'DOUBLE'"}
+           "accel_cutoff_hz:=abc": "expecting type 'DOUBLE'"}
     procs = {a: _start("-p", a) for a in bad}
     for a, p in procs.items():
         out, err = p.communicate(timeout=30)

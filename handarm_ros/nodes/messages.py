@@ -23,6 +23,7 @@ Layouts
 from __future__ import annotations
 
 import array
+import functools
 from typing import Iterable, Sequence
 
 import numpy as np
@@ -69,7 +70,7 @@ def _finite(values: np.ndarray, what: str, names: Sequence[str]) -> None:
     bad = ~np.isfinite(values)
     if bad.any():
         i = int(np.argmax(bad))
-        raise BadMessage(f"{what} of {names[i]!r} is {values[i]!r}, not a finite number")
+        raise BadMessage(f"{what} of {names[i]!r} is {float(values[i])}, not a finite number")
 
 
 def name_order(names: Sequence[str], expected: Sequence[str] = CONTROL_NAMES, *,
@@ -78,6 +79,12 @@ def name_order(names: Sequence[str], expected: Sequence[str] = CONTROL_NAMES, *,
 
     Refuses unknown and duplicated names, and missing ones when ``complete``.
     """
+    # A stream repeats one name list: its order is worked out once (the result is read-only).
+    return _name_order(tuple(names), tuple(expected), complete)
+
+
+@functools.lru_cache(maxsize=64)
+def _name_order(names: tuple, expected: tuple, complete: bool) -> np.ndarray:
     index = {n: i for i, n in enumerate(expected)}
     order = np.full(len(expected), -1, dtype=np.intp)
     for k, n in enumerate(names):
@@ -90,6 +97,7 @@ def name_order(names: Sequence[str], expected: Sequence[str] = CONTROL_NAMES, *,
     if complete and (order < 0).any():
         missing = [expected[i] for i in np.flatnonzero(order < 0)]
         raise BadMessage(f"missing joint name{'s' if len(missing) > 1 else ''} {', '.join(missing)}")
+    order.setflags(write=False)
     return order
 
 
