@@ -92,6 +92,19 @@ def main(argv=None) -> int:
                   f"(dt {DT * 1e3:g} ms)")
     p = Plant(model, q0=q0)
     print(f"  statuses() {best_time(p.statuses, 7) * 1e6:.0f} us;  measure() {best_time(p.measure, 7) * 1e6:.0f} us")
+    commands = motion.evaluate(motion.sample_times(DT))[0]
+    print(f"sustained (mean over the {commands.shape[0]} steps of the thesis scenario, commands applied, as the "
+          "node runs it; best of 3 runs):")
+    for dyn in ("coupled", "kinematic"):
+        best = float("inf")
+        for _ in range(3):
+            p = Plant(model, dynamics=dyn, q0=commands[0])
+            t0 = time.perf_counter()
+            for c in commands:
+                p.command_position(c)
+                p.step()
+            best = min(best, (time.perf_counter() - t0) / commands.shape[0])
+        print(f"  {dyn:9s} {METHOD if dyn == 'coupled' else '-':6s} {best * 1e6:7.0f} us/step")
     if args.quick:
         return 0
 

@@ -203,6 +203,10 @@ def test_rod_reaches_its_speed_and_stops_at_the_stroke_end(model, pose):
     assert p.q[ROD2] == 0.021 and p.qd[ROD2] == 0.0
     assert p.effort[ROD2] == 0.0  # 50 N asked, the power is cut
     assert p.statuses()[ROD2] == "at stroke end"
+    # it stays cut until the drive reverses: then it leaves the switch
+    p.command_effort(np.full(13, -50.0), mask=~only(ROD2))
+    p.step(20)
+    assert p.q[ROD2] < 0.021 and p.qd[ROD2] < 0.0 and p.effort[ROD2] < 0.0
 
 
 def test_energy_balance_with_the_power_cut(model, pose):

@@ -29,7 +29,7 @@ stops, takes servo 2 past its range), max |q - q_ref|:
     RK2 (midpoint)         1 ms    8.1e-5 rad, 1.1 um  1.7e-3, 7 um      335
     RK2 (midpoint)         2 ms    2.7e-4              3.3e-3
     RK4                    1 ms    3.2e-5 rad, 0.6 um  1.7e-3, 7 um      700
-    RK4, A held per step   1 ms    1.4e-2              1.5e-2
+    RK4, A held per step   1 ms    1.4e-2              1.5e-2      (not kept)
 
 "exact": the command evaluated at every stage (the integrator's own error);
 "held": sampled every 1 ms and held, as the node applies 1 kHz set-points,
@@ -170,6 +170,9 @@ class Plant:
         self.command_fn: Callable[[float], np.ndarray] | None = None
         self.steps = 0
         self._step_status = [Status.OK] * N_CONTROL  # kinematic mode
+        # coupled mode: the rods whose limit switch has cut the power (the drive in kinematic mode)
+        self.latch = self._switch_latch(self.q) if dynamics == "coupled" else np.zeros(N_CONTROL, int)
+        self._latch_step = self.latch
         self._held = np.zeros((3, N_CONTROL))
         self.substeps = 1
         self.effort = self._drive(self.t, self.q, self.qd) if dynamics == "coupled" else np.zeros(N_CONTROL)
@@ -324,7 +327,10 @@ class Plant:
             self.steps += 1
             self.t = self.steps * self.dt  # no rounding drift over hours of steps
             self.q, self.qd, self.effort = q, qd, effort
-            if self.dynamics == "kinematic":
+            if self.dynamics == "coupled":
+                self.latch = self._switch_latch(q)
+                self._latch_step = self.latch
+            else:
                 self._step_status = status
 
     def _advance_targets(self) -> None:
@@ -339,10 +345,11 @@ class Plant:
         tgt = np.clip(tgt, self.range[:, 0], self.range[:, 1])
         self.target = np.where(vel, tgt, self.target)
 
-    def _drive(self, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+    def _drive(self, t: float, q: np.ndarray, qd: np.ndarray, switches: bool = True) -> np.ndarray:
         """The 13 efforts the actuators exert at (q, qd) under the current commands: exactly the
         expressions of ServoModel.effort and LinearActuatorModel.effort (the tests hold them equal),
-        for the 13 at once (one model call each costs ~9 us, more than the rest of a step)."""
+        for the 13 at once (one model call each costs ~9 us, more than the rest of a step); with
+        ``switches``, the rods' limit switches cut the power."""
         ts, w0 = self._ts, self._w0
         brake = ts * (-qd / w0)  # the shorted motor, drive off (the models' u = 0, same rounding)
         if not self.powered:
@@ -362,11 +369,16 @@ class Plant:
         if eff.any():
             lo, hi = -ts * (1.0 + qd / w0), ts * (1.0 - qd / w0)  # ServoModel.envelope
             tau = np.where(eff, np.minimum(np.maximum(self.effort_command, lo), hi), tau)
-        if eff.any() or onto.any():
-            # limit switches: LinearActuatorModel.drive cuts the power at a stroke end
+        if switches and (eff.any() or onto.any() or self._latch_step.any()):
+            # limit switches: LinearActuatorModel.drive cuts the power at a stroke end, and it stays cut
+            # until the drive reverses (the latched rods)
             cut = self._linear & (((q >= self._chi) & (tau > brake)) | ((q <= self._clo) & (tau < brake)))
-            tau = np.where(cut, brake, tau)
+            tau = np.where(cut | (self._latch_step != 0), brake, tau)
         return tau
+
+    def _switch_latch(self, q) -> np.ndarray:
+        """+1 for a rod on its outer limit switch, -1 on its inner one, 0 otherwise."""
+        return np.where(self._linear & (q >= self._chi), 1, np.where(self._linear & (q <= self._clo), -1, 0))
 
     def _onto_switch(self, target) -> np.ndarray:
         """Rods commanded to a stroke end (position or velocity mode): their controller drives by
@@ -382,8 +394,14 @@ class Plant:
 
     def _coupled_step(self, t, q, qd, h):
         lo, hi = self._lo, self._hi
-        free = ~self.stalled
-        if self.stalled.any():
+        latch = self.latch
+        if latch.any():
+            # a rod on its limit switch stays cut (and held by its lead screw) until its drive reverses
+            raw = self._drive(t, q, np.where(latch != 0, 0.0, qd), switches=False)
+            latch = np.where(((latch > 0) & (raw < 0)) | ((latch < 0) & (raw > 0)), 0, latch)
+        self._latch_step = latch
+        free = ~self.stalled & (latch == 0)
+        if not free.all():
             qd = np.where(free, qd, 0.0)
         A, D = mass_matrix_and_bias(self.model, q, qd, self.loads, self.efforts_fn)
         a1 = self._accel(t, q, qd, free, A, D)
@@ -475,8 +493,7 @@ class Plant:
                 st = self._step_status[k]
             elif self.mode[k] == EFFORT:
                 st = self._effort_status(k)
-            elif self._linear[k] and self._onto_switch(self.target)[k] and (
-                    self.q[k] >= self._chi[k] or self.q[k] <= self._clo[k]):
+            elif self.latch[k]:
                 st = Status.AT_STROKE_END  # on its limit switch, power cut
             else:
                 cmd = self.command[k] if self.is_servo[k] and self.mode[k] == POSITION else self.target[k]
@@ -547,6 +564,9 @@ class Sensors:
             self.velocity_std = float(velocity_std)
         if latency is not None:
             self.latency = float(latency)
+
+    def reseed(self, seed: int) -> None:
+        self._rng = np.random.default_rng(seed)
 
     def record(self, t: float, q, qd, effort, frozen=None) -> None:
         """A measurement taken at t (s)."""

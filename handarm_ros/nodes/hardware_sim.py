@@ -1,0 +1,617 @@
+"""hardware_sim node: the 8 LFD-06 servos and 5 linear actuators of the model, simulated.
+
+A managed (lifecycle) node, as ros2_control hardware components are:
+
+* configure: loads the model (``model``) and builds the plant
+  (:class:`handarm_ros.core.plant.Plant`, ``dynamics`` coupled or kinematic) at ``initial_positions``,
+  at rest, unpowered; from then on the plant runs in real time (x ``rate_factor``) and its
+  measurement is published, as ros2_control reads an inactive component's states;
+* activate: powers the actuators, which hold where they are; commands are accepted;
+* deactivate: cuts the power (servos back-drive under the shorted-motor braking, rods hold);
+  commands are refused;
+* cleanup / shutdown: the plant, its publishers, subscriptions and timer are destroyed.
+
+``autostart`` (default true) configures and activates at start, so ``ros2 run handarm_ros
+hardware_sim`` alone works (a configuration that fails is then one line on stderr, exit 2).
+
+Inputs (both any time while active; each command is applied to the actuators it names, at the first
+integration step at or after its header stamp, at once if the stamp is zero or already past, so the
+command stamped latest wins and, for equal stamps, the later arrival):
+
+* ``handarm/setpoint`` (trajectory_msgs/JointTrajectory, one point, the 13 names): the positions are
+  the position commands (the velocities are ignored, as a servo takes position pulses; the
+  accelerations are the kinematic mode's load feed-forward);
+* ``robot_joint_command`` (sensor_msgs/JointState, any subset of the 13 names; exactly one of
+  position, velocity, effort filled, one value per name): position, velocity or (coupled only) effort
+  commands, ros2_control's topic_based hardware interface convention.
+
+Position commands beyond an actuator's admissible range (servo range, finger usable stroke) are
+clamped to it and reported (log, /diagnostics); anything else wrong (non-finite values, wrong lengths,
+unknown, missing or duplicated names, a stamp earlier than the same source's previous one or more than
+``max_lead`` seconds ahead of the simulated time) is refused and the last good command kept.
+
+Outputs, at ``rate`` Hz of the steady (wall) clock:
+
+* ``handarm/actuator_states`` (sensor_msgs/JointState, the 13 names, position, velocity, effort:
+  rad, rad/s, N m; m, m/s, N) and the same message on ``robot_joint_states``. Header stamp: the
+  simulated time at which the measurement was taken, epoch + t, the epoch being the node clock's
+  time at configure (the simulated time t starts at 0 there and runs from the first tick; with
+  ``rate_factor`` 1 it follows the ROS clock, less any slip); with ``latency`` the message
+  leaves that long after its stamp. The state stamped T results from the commands stamped up to
+  T - dt (dt = 1 ms, the plant's step), each held from its step on.
+* ``/clock`` (rosgraph_msgs/Clock) with ``publish_clock``: the simulated time, every tick.
+* ``/diagnostics``: one status per actuator ('<node>: <actuator>', message = its status word: ok,
+  speed-limited, torque-limited, at stroke end, stalled, faulted [: why]) and one for the plant (lifecycle
+  state, real-time margin of a step, slip, refusals), ~1 Hz and on change.
+
+Faults by parameters at run time: ``fault.stall`` (names: jammed), ``fault.freeze`` (names: sensor
+held), ``fault.power_cut``, and the bus voltages ``servo_voltage``, ``linear_voltage``.
+"""
+from __future__ import annotations
+
+import heapq
+import math
+import sys
+import time
+
+import numpy as np
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import ParameterException
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory
+
+from ..core.errors import HandarmError
+from ..core.model import CONTROL_NAMES, N_CONTROL
+from ..core.plant import DT, DYNAMICS, EFFORT, FAULTED, POSITION, VELOCITY, Plant, PlantError, Sensors
+from . import common, messages
+from .common import Param
+
+CLOCK_TOPIC = "/clock"  # absolute, as rclpy's TimeSource subscribes to it
+FIELD_MODES = {"position": POSITION, "velocity": VELOCITY, "effort": EFFORT}
+MAX_QUEUE = 10_000  # commands waiting for their stamp
+DIAG_EVERY_NS = 50_000_000  # statuses cost ~0.1 ms: looked at for a change at most 20 times a second
+BURST = 3  # a tick steps at most this many ticks' worth of simulated time; the rest is slip
+
+_LEVELS = {"ok": common.OK, "speed-limited": common.WARN, "torque-limited": common.WARN,
+           "at stroke end": common.WARN, "stalled": common.ERROR, FAULTED: common.ERROR}
+
+
+def _scenario_start() -> list[float]:
+    motion = common.load_motion_param("")
+    return [float(x) for x in motion.evaluate(np.array([motion.t_start]))[0][0]]
+
+
+def _params() -> tuple[Param, ...]:
+    return (
+        Param("model", "", "model file ('' = the default config/handarm.yaml); read at configure"),
+        Param("dynamics", "coupled", "coupled: the actuator models drive the direct dynamics of the whole robot; "
+              "kinematic: each actuator model steps under the inverse-dynamics load; read at configure",
+              choices=DYNAMICS),
+        Param("initial_positions", _scenario_start(), "the 13 positions at configure, at rest (rad, m; "
+              "default the thesis scenario's start)"),
+        Param("autostart", True, "configure and activate at start", read_only=True),
+        Param("rate", 100.0, "measurements published per second (Hz, steady clock)", range=(1.0, 1000.0)),
+        Param("rate_factor", 1.0, "simulated seconds per wall second", range=(0.1, 10.0)),
+        Param("publish_clock", False, "publish the simulated time on /clock (for use_sim_time users)"),
+        Param("max_lead", 1.0, "a command stamped further ahead of the simulated time is refused (s)",
+              range=(0.0, 3600.0)),
+        Param("servo_voltage", 6.0, "supply of the servo bus (V; the model's voltage_range, 4.8 ... 7.4 V for "
+              "the LFD-06)", range=(0.0, 100.0)),
+        Param("linear_voltage", 12.0, "supply of the linear actuators' bus (V; the model's voltage_range, "
+              "6 ... 12 V)", range=(0.0, 100.0)),
+        Param("noise.position_std", 0.0, "sensor noise on the positions, standard deviation (rad or m)",
+              range=(0.0, 1.0)),
+        Param("noise.velocity_std", 0.0, "sensor noise on the velocities, standard deviation (rad/s or m/s)",
+              range=(0.0, 10.0)),
+        Param("noise.seed", 0, "seed of the sensor noise", range=(0, 2**31 - 1)),
+        Param("latency", 0.0, "measurement delay: a state is published this long after its stamp (s)",
+              range=(0.0, 1.0)),
+        Param("fault.power_cut", False, "cut the power of every actuator"),
+    )
+
+
+# string arrays whose default is empty: dynamically typed (an empty list has no type in rclpy)
+NAME_LISTS = {
+    "fault.stall": "actuators jammed: they stop and hold (string array of names; [] = none)",
+    "fault.freeze": "actuators whose sensor freezes: its measurement is held (string array of names; [] = none)",
+}
+AT_CONFIGURE = ("model", "dynamics", "initial_positions")
+
+
+def names_of(value) -> list[str]:
+    """The names of a fault parameter: a string array, an empty array or unset, or one string of
+    comma-separated names. Unknown or repeated names raise ValueError."""
+    if value is None or (isinstance(value, (list, tuple)) and len(value) == 0):
+        return []
+    if isinstance(value, str):
+        names = [n.strip() for n in value.split(",") if n.strip()]
+    elif isinstance(value, (list, tuple)) and all(isinstance(v, str) for v in value):
+        names = list(value)
+    else:
+        raise ValueError(f"must be a list of actuator names, got {value!r}")
+    seen = set()
+    for n in names:
+        if n not in CONTROL_NAMES:
+            raise ValueError(f"unknown actuator {n!r} (one of {', '.join(CONTROL_NAMES)})")
+        if n in seen:
+            raise ValueError(f"actuator {n!r} named twice")
+        seen.add(n)
+    return names
+
+
+def _mask(names) -> np.ndarray:
+    m = np.zeros(N_CONTROL, bool)
+    for n in names:
+        m[CONTROL_NAMES.index(n)] = True
+    return m
+
+
+class HardwareSimNode(LifecycleNode):
+    """Set-points or ros2_control commands in; what the hardware would measure out."""
+
+    def __init__(self, node_name: str = "hardware_sim", **kwargs):
+        super().__init__(node_name, **kwargs)
+        self._params = _params()
+        try:
+            self.values = common.declare(self, self._params)
+            for name, text in NAME_LISTS.items():
+                self.values[name] = self.declare_parameter(
+                    name, [], ParameterDescriptor(name=name, description=text, dynamic_typing=True)).value
+        except ParameterException as exc:  # an override of the wrong type or out of range: one line
+            raise ValueError(str(exc)) from None
+        for p in self._params:
+            if p.choices is not None and self.values[p.name] not in p.choices:
+                raise ValueError(f"parameter {p.name} must be one of {', '.join(p.choices)}, "
+                                 f"got {self.values[p.name]!r}")
+        for name in NAME_LISTS:
+            try:
+                names_of(self.values[name])
+            except ValueError as exc:
+                raise ValueError(f"parameter {name}: {exc}") from None
+        self.add_on_set_parameters_callback(self._check_params)
+        self.add_post_set_parameters_callback(self._apply_params)
+        self.refusals = common.Refusals(self)
+        self.plant: Plant | None = None
+        self.sensors: Sensors | None = None
+        self.active = False
+        self.error = ""  # why the last configure failed
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._pubs: list = []
+        self._subs: list = []
+        self._timer = None
+        self._clock_pub = None
+        self._reset_counters()
+        self.diagnostics = common.Diagnostics(self, self._collect)
+        if self.values["autostart"]:
+            if self.trigger_configure() != TransitionCallbackReturn.SUCCESS:
+                raise ValueError(f"configure failed: {self.error}")
+            self.trigger_activate()
+
+    def _reset_counters(self) -> None:
+        self.epoch_ns = 0
+        self.skipped_ns = 0
+        self._queue: list = []  # heap of (stamp_ns, arrival, source, mode, values, mask, qdd)
+        self._arrivals = 0
+        self._last_stamp = {"setpoint": None, "command": None}
+        self.applied = 0  # commands applied
+        self.applied_late = 0  # of which applied more than a step after their stamp
+        self.clamped = 0  # position commands clamped to a range
+        self.refused_steps = 0
+        self.last_step_error = ""
+        self.slip = 0.0  # simulated seconds dropped because the node could not keep up
+        self.last_applied_stamp_ns = 0
+        self.published = 0
+        self._last_published_t = -1.0
+        self._cost_ns = 0  # wall time of the steps in the current diagnostics window
+        self._cost_steps = 0
+        self._cost_max_ns = 0
+        self._margin = float("nan")
+        self._worst_step_us = float("nan")
+        self._diag_ns = 0
+
+    # ------------------------------------------------------------------ lifecycle
+
+    @property
+    def lifecycle_state(self) -> str:
+        return self._state_machine.current_state[1]
+
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        v = self.values
+        try:
+            model = common.load_model_param(v["model"])
+            q0 = np.asarray(v["initial_positions"], dtype=float)
+            if q0.shape != (N_CONTROL,):
+                raise ValueError(f"parameter initial_positions must be 13 numbers ({', '.join(CONTROL_NAMES)}), "
+                                 f"got {q0.size}")
+            plant = Plant(model, dynamics=v["dynamics"], q0=q0, servo_voltage=v["servo_voltage"],
+                          linear_voltage=v["linear_voltage"], powered=False)
+            plant.set_stalled(_mask(names_of(v["fault.stall"])))
+            plant.set_frozen(_mask(names_of(v["fault.freeze"])))
+        except (HandarmError, ValueError, OSError) as exc:
+            self.error = str(exc)
+            self.get_logger().error(f"configure failed: {exc}")
+            return TransitionCallbackReturn.FAILURE
+        self.error = ""
+        self.plant = plant
+        self.sensors = Sensors(v["noise.position_std"], v["noise.velocity_std"], v["latency"], v["noise.seed"])
+        self._reset_counters()
+        self.epoch_ns = self.get_clock().now().nanoseconds
+        self._configured_ns = self._steady.now().nanoseconds
+        self._wall0 = None  # the plant starts at the first tick: no burst of steps at start
+        self._sim0 = 0.0
+        self._start = True
+        self._measured = False
+        self.states_pub = self.create_publisher(JointState, common.ACTUATOR_STATES, common.STREAM)
+        self.mirror_pub = self.create_publisher(JointState, common.ROBOT_JOINT_STATES, common.STREAM)
+        self._pubs = [self.states_pub, self.mirror_pub]
+        self._subs = [self.create_subscription(JointTrajectory, common.SETPOINT, self._on_setpoint, common.STREAM),
+                      self.create_subscription(JointState, common.ROBOT_JOINT_COMMAND, self._on_command,
+                                               common.STREAM)]
+        self._set_clock(v["publish_clock"])
+        self._start_timer()
+        self.get_logger().info(f"configured: {v['dynamics']} dynamics of {model.source}, {plant.method} at "
+                               f"{plant.dt * 1e3:g} ms ({plant.substeps} substep(s)), publishing at {v['rate']:g} Hz")
+        self.diagnostics.changed()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._queue.clear()
+        self.active = True
+        self.plant.set_power(not self.values["fault.power_cut"])
+        self.plant.hold()
+        self.get_logger().info("activated: actuators powered" if self.plant.powered
+                               else "activated, but fault.power_cut holds the power off")
+        self._diag_now()
+        return super().on_activate(state)
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self.active = False
+        self._queue.clear()
+        self.plant.set_power(False)
+        self.get_logger().info("deactivated: power cut")
+        self._diag_now()
+        return super().on_deactivate(state)
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._teardown()
+        return super().on_cleanup(state)
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._teardown()
+        return super().on_shutdown(state)
+
+    def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._teardown()
+        return TransitionCallbackReturn.SUCCESS
+
+    def _teardown(self) -> None:
+        self.active = False
+        if self._timer is not None:
+            self.destroy_timer(self._timer)
+            self._timer = None
+        self._set_clock(False)
+        for pub in self._pubs:
+            self.destroy_publisher(pub)
+        for sub in self._subs:
+            self.destroy_subscription(sub)
+        self._pubs, self._subs = [], []
+        self.plant = None
+        self.sensors = None
+        self._queue.clear()
+        self._diag_now()
+
+    def _start_timer(self) -> None:
+        if self._timer is not None:
+            self.destroy_timer(self._timer)
+        # the steady clock: independent of use_sim_time, even of the /clock this node publishes itself
+        self._timer = self.create_timer(1.0 / self.values["rate"], self._tick, clock=self._steady)
+
+    def _set_clock(self, on: bool) -> None:
+        if on and self._clock_pub is None:
+            self._clock_pub = self.create_publisher(ClockMsg, CLOCK_TOPIC, common.STREAM)
+        elif not on and self._clock_pub is not None:
+            self.destroy_publisher(self._clock_pub)
+            self._clock_pub = None
+
+    # ------------------------------------------------------------------ commands in
+
+    def _refuse(self, kind: str, reason: str) -> None:
+        self.refusals(kind, reason)
+        self._diag_soon()
+
+    def _admit(self, source: str, ns: int) -> str | None:
+        """Why a command stamped ns cannot be queued (None if it can)."""
+        if not self.active:
+            return f"the node is {self.lifecycle_state}: commands are accepted when active"
+        last = self._last_stamp[source]
+        if ns and last is not None and ns < last:  # a zero stamp means "now": no order to keep
+            return f"stamp {ns * 1e-9:.9f} s is earlier than the previous one's {last * 1e-9:.9f} s"
+        lead = (ns - self._sim_ns()) * 1e-9
+        if ns and lead > self.values["max_lead"]:
+            return (f"stamp {ns * 1e-9:.9f} s is {lead:.3g} s ahead of the simulated time (max_lead "
+                    f"{self.values['max_lead']:g} s): is the publisher on another clock? (use_sim_time with "
+                    f"publish_clock, or rate_factor 1)")
+        if len(self._queue) >= MAX_QUEUE:
+            return f"{MAX_QUEUE} commands are already waiting for their stamps"
+        return None
+
+    def _clamp_report(self, q, mask) -> None:
+        r = self.plant.range
+        out = mask & ((q < r[:, 0]) | (q > r[:, 1]))
+        if out.any():
+            self.clamped += 1
+            k = int(np.flatnonzero(out)[0])
+            self.get_logger().warning(
+                f"clamped position command of {CONTROL_NAMES[k]} ({q[k]:.6g}) to its range "
+                f"[{r[k, 0]:.6g}, {r[k, 1]:.6g}]" + (f" and {int(out.sum()) - 1} more" if out.sum() > 1 else ""),
+                throttle_duration_sec=1.0)
+            self._diag_soon()
+
+    def _queue_command(self, source, ns, mode, values, mask, qdd=None) -> None:
+        if ns:
+            self._last_stamp[source] = ns
+        self._arrivals += 1
+        heapq.heappush(self._queue, (ns, self._arrivals, mode, values, mask, qdd))
+
+    def _on_setpoint(self, msg: JointTrajectory) -> None:
+        try:
+            ns, q, _, qdd = messages.read_setpoint(msg)
+        except messages.BadMessage as exc:
+            return self._refuse("setpoint", str(exc))
+        why = self._admit("setpoint", ns)
+        if why:
+            return self._refuse("setpoint", why)
+        mask = np.ones(N_CONTROL, bool)
+        self._clamp_report(q, mask)
+        self._queue_command("setpoint", ns, POSITION, q, mask, qdd)
+
+    def _on_command(self, msg: JointState) -> None:
+        filled = [f for f in FIELD_MODES if len(getattr(msg, f))]
+        if len(filled) != 1:
+            return self._refuse("command", "a command fills exactly one of position, velocity, effort (one "
+                                f"value per name), got {', '.join(filled) if filled else 'none'}")
+        field = filled[0]
+        try:
+            ns, order, values = messages.read_joint_state(msg, CONTROL_NAMES, (field,), complete=False)
+        except messages.BadMessage as exc:
+            return self._refuse("command", str(exc))
+        mask = order >= 0
+        if not mask.any():
+            return self._refuse("command", "the command names no actuator")
+        mode = FIELD_MODES[field]
+        if mode == EFFORT and self.plant is not None and self.plant.dynamics != "coupled":
+            return self._refuse("command", "effort commands need dynamics: coupled (the kinematic mode has no "
+                                "dynamics to turn an effort into motion)")
+        why = self._admit("command", ns)
+        if why:
+            return self._refuse("command", why)
+        vals = values[field]
+        if mode == POSITION:
+            self._clamp_report(vals, mask)
+        self._queue_command("command", ns, mode, vals, mask)
+
+    def _apply_due(self, now_ns: int) -> None:
+        """Every queued command stamped at or before now_ns, in stamp order."""
+        q = self._queue
+        plant = self.plant
+        while q and q[0][0] <= now_ns:
+            ns, _, mode, values, mask, qdd = heapq.heappop(q)
+            if mode == POSITION:
+                plant.command_position(values, mask, qdd)
+            elif mode == VELOCITY:
+                plant.command_velocity(values, mask)
+            else:
+                plant.command_effort(values, mask)
+            self.applied += 1
+            self.last_applied_stamp_ns = ns
+            if ns and now_ns - ns > 1.5 * DT * 1e9:
+                self.applied_late += 1
+
+    # ------------------------------------------------------------------ stepping and measuring
+
+    def stamp_ns(self, t: float) -> int:
+        """The stamp (ns) of the plant's time t (s): epoch + the time passed unsimulated (start, slip) + t."""
+        return self.epoch_ns + self.skipped_ns + round(t * 1e9)
+
+    def _sim_ns(self) -> int:
+        return self.stamp_ns(self.plant.t) if self.plant is not None else 0
+
+    def _skip(self, steps: int) -> None:
+        """Let ``steps`` steps of time pass without simulating them (slip): the stamps keep following the
+        wall clock, the plant's state is that of before the gap."""
+        dt = self.plant.dt
+        self.slip += steps * dt
+        self._sim0 -= steps * dt
+        self.skipped_ns += round(steps * dt * 1e9)
+
+    def _tick(self) -> None:
+        plant = self.plant
+        if plant is None:
+            return
+        wall = self._steady.now().nanoseconds
+        factor = self.values["rate_factor"]
+        if self._wall0 is None:
+            if self._start:  # the time from configure to here passes with the plant at rest (see stamp_ns)
+                self.skipped_ns += int((wall - self._configured_ns) * factor)
+                self._start = False
+            self._wall0, self._sim0 = wall, plant.t
+        goal = self._sim0 + (wall - self._wall0) * 1e-9 * factor
+        n = int(math.floor((goal - plant.t) / plant.dt + 1e-9))
+        limit = max(1, int(math.ceil(BURST * factor / (self.values["rate"] * plant.dt))))
+        if n > limit:  # cannot keep up: the time beyond what a burst may step passes unsimulated
+            self._skip(n - limit)
+            n = limit
+        t0 = time.perf_counter_ns()
+        stepped = 0
+        for i in range(n):
+            if self._queue:
+                self._apply_due(self._sim_ns())
+            try:
+                plant.step()
+            except PlantError as exc:
+                self.refused_steps += 1
+                self.last_step_error = str(exc)
+                self.get_logger().error(f"step refused, state kept: {exc}", throttle_duration_sec=1.0)
+                # the state stays where it is and the time goes on; the next tick tries again
+                self._skip(n - i)
+                self._diag_soon()
+                break
+            stepped += 1
+        if stepped:
+            cost = time.perf_counter_ns() - t0
+            self._cost_ns += cost
+            self._cost_steps += stepped
+            self._cost_max_ns = max(self._cost_max_ns, cost // stepped)
+        if stepped or not self._measured:
+            self._measure()
+        self._publish()
+        if wall - self._diag_ns > DIAG_EVERY_NS:
+            self._diag_ns = wall
+            self.diagnostics.changed()
+
+    def _since_epoch(self) -> float:
+        """The simulated time of the current state as its stamp, s after the epoch."""
+        return (self.skipped_ns + round(self.plant.t * 1e9)) * 1e-9
+
+    def _measure(self) -> None:
+        self._measured = True
+        q, qd, eff = self.plant.measure()
+        self.sensors.record(self._since_epoch(), q, qd, eff, self.plant.frozen)
+
+    def _publish(self) -> None:
+        m = self.sensors.read(self._since_epoch())
+        if self._clock_pub is not None:
+            self._clock_pub.publish(ClockMsg(clock=messages.ns_to_stamp(self._sim_ns())))
+        if m is None or m[0] <= self._last_published_t:
+            return  # nothing new: a measurement is published once
+        t, q, qd, eff = m
+        self._last_published_t = t
+        msg = messages.joint_state_msg(messages.ns_to_stamp(self.epoch_ns + round(t * 1e9)), CONTROL_NAMES,
+                                       q, qd, eff)
+        self.states_pub.publish(msg)
+        self.mirror_pub.publish(msg)
+        self.published += 1
+
+    # ------------------------------------------------------------------ parameters
+
+    def _check_params(self, changes) -> SetParametersResult:
+        def no(reason):
+            return SetParametersResult(successful=False, reason=reason)
+
+        for c in changes:
+            if c.name in AT_CONFIGURE and self.plant is not None:
+                return no(f"{c.name} is read at configure: deactivate and clean up the node first")
+            if c.name == "initial_positions":
+                v = np.asarray(c.value if c.value is not None else [], dtype=float)
+                if v.shape != (N_CONTROL,) or not np.all(np.isfinite(v)):
+                    return no(f"initial_positions must be 13 finite numbers ({', '.join(CONTROL_NAMES)})")
+            elif c.name in NAME_LISTS:
+                try:
+                    names_of(c.value)
+                except ValueError as exc:
+                    return no(f"{c.name}: {exc}")
+            elif c.name in ("servo_voltage", "linear_voltage") and self.plant is not None:
+                try:
+                    self.plant.check_voltage(c.name.split("_")[0], c.value)
+                except ValueError as exc:
+                    return no(f"{c.name}: {exc}")
+        return SetParametersResult(successful=True)
+
+    def _apply_params(self, changes) -> None:
+        for c in changes:
+            self.values[c.name] = c.value
+        plant, sensors = self.plant, self.sensors
+        for c in changes:
+            if plant is None:
+                break
+            if c.name == "servo_voltage":
+                plant.set_voltage("servo", c.value)
+            elif c.name == "linear_voltage":
+                plant.set_voltage("linear", c.value)
+            elif c.name == "fault.stall":
+                plant.set_stalled(_mask(names_of(c.value)))
+            elif c.name == "fault.freeze":
+                plant.set_frozen(_mask(names_of(c.value)))
+            elif c.name == "fault.power_cut":
+                plant.set_power(self.active and not c.value)
+            elif c.name in ("noise.position_std", "noise.velocity_std", "latency"):
+                sensors.configure(**{c.name.split(".")[-1]: c.value})
+            elif c.name == "noise.seed":
+                sensors.reseed(c.value)
+            elif c.name == "rate":
+                self._start_timer()
+            elif c.name == "rate_factor":
+                self._wall0 = None  # the new factor applies from the next tick, without a jump
+            elif c.name == "publish_clock":
+                self._set_clock(c.value)
+        self._diag_now()
+
+    # ------------------------------------------------------------------ diagnostics
+
+    def _diag_soon(self) -> None:
+        self._diag_ns = 0  # look at the next tick
+
+    def _diag_now(self) -> None:
+        self._diag_ns = 0
+        self.diagnostics.changed()
+
+    def _collect(self):
+        plant = self.plant
+        state = self.lifecycle_state
+        values = {"lifecycle state": state, "refused commands": self.refusals.total()}
+        values.update(self.refusals.values())
+        if plant is None:
+            msg = f"{state}" + (f": configure failed: {self.error}" if self.error else "")
+            return [common.status(self, "plant", common.ERROR if self.error else common.WARN, msg, values)]
+        if self._cost_steps:
+            per_step = self._cost_ns / self._cost_steps
+            # the fraction of each simulated step's wall budget left: 1 - cost / (dt / rate_factor)
+            self._margin = 1.0 - per_step * 1e-9 * self.values["rate_factor"] / plant.dt
+            self._worst_step_us = self._cost_max_ns * 1e-3
+            values["step cost (us)"] = per_step * 1e-3
+            self._cost_ns = self._cost_steps = self._cost_max_ns = 0
+        values.update({
+            "dynamics": plant.dynamics, "method": plant.method, "step (s)": plant.dt, "substeps": plant.substeps,
+            "simulated time (s)": plant.t, "real-time margin": self._margin,
+            "worst step (us)": self._worst_step_us, "slip (s)": self.slip, "refused steps": self.refused_steps,
+            "powered": plant.powered, "servo voltage (V)": float(plant.voltage[0]),
+            "linear voltage (V)": float(plant.voltage[-1]), "commands applied": self.applied,
+            "commands applied late": self.applied_late, "position commands clamped": self.clamped,
+            "commands waiting": len(self._queue), "states published": self.published,
+            "last applied command stamp (s)": self.last_applied_stamp_ns * 1e-9,
+        })
+        if self.last_step_error:
+            values["last refused step"] = self.last_step_error
+        level, msg = common.OK, f"{state}, {plant.dynamics}"
+        if state != "active":
+            level, msg = common.WARN, f"{state}: actuators unpowered"
+        if self._margin == self._margin and self._margin < 0.0:
+            level, msg = common.WARN, f"{msg}; behind real time (margin {self._margin:.2f})"
+        if self.refused_steps:
+            level, msg = common.ERROR, f"{msg}; {self.refused_steps} step(s) refused: {self.last_step_error}"
+        out = [common.status(self, "plant", level, msg, values)]
+        q, qd, eff = plant.measure()
+        why = plant.fault_reasons()
+        for k, (name, st) in enumerate(zip(CONTROL_NAMES, plant.statuses())):
+            if st == FAULTED:
+                # unpowered because the node is not active is its state, not a fault
+                lvl = common.WARN if why[k] == "unpowered" and state != "active" else common.ERROR
+                text = f"{st}: {why[k]}"
+            else:
+                lvl, text = _LEVELS[st], st
+            out.append(common.status(self, name, lvl, text, {
+                "position": float(q[k]), "velocity": float(qd[k]), "effort": float(eff[k]),
+                "mode": ("position", "velocity", "effort")[plant.mode[k]], "target": float(plant.target[k]),
+                "voltage (V)": float(plant.voltage[k])}))
+        return out
+
+
+def main(args=None) -> int:
+    return common.run(HardwareSimNode, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
