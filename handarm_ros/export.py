@@ -2,8 +2,9 @@
 
 Every table is plain CSV: one header line (column names, no '#'), then one
 row per sample, ',' separated, floats written with '%.17g' so that reading
-them back gives the very same float64 values. :func:`write_table` is the
-generic writer; :func:`write_joints_csv` and :func:`write_points_csv` lay out
+them back gives the very same float64 values. :class:`TableWriter` streams a
+table chunk by chunk (memory independent of its length); :func:`write_table`
+writes one from arrays; :func:`write_joints_csv` and :func:`write_points_csv` lay out
 the kinematics of :func:`handarm_ros.core.kinematics.kinematics`,
 :func:`write_efforts_csv` and :func:`write_reactions_csv` the inverse
 dynamics of :mod:`handarm_ros.core.dynamics`. :func:`write_labels_table`
@@ -37,23 +38,132 @@ def write_table(path, t, columns: Sequence[str], data, time_column: str = "t") -
     The file is written next to its destination and then renamed over it, so
     a failed write never leaves a truncated table behind. Returns the path.
     """
+    with TableWriter(path, columns, time_column) as table:
+        table.append(t, data)
+    return table.path
+
+
+def write_labels_table(path, t, columns: Sequence[str], labels, time_column: str = "t") -> Path:
+    """Like :func:`write_table`, but the cells are text (e.g. ``"torque-limited"``):
+    ``labels`` is (N, C) of strings without ',', quotes or newlines. The time
+    column is still written with '%.17g'. Read it back with the csv module."""
+    with TableWriter(path, columns, time_column) as table:
+        table.append_labels(t, labels)
+    return table.path
+
+
+class TableWriter:
+    """A table written chunk by chunk, so that a run of any length keeps only
+    one chunk of rows in memory: the header when opened, then the rows of each
+    :meth:`append`, into a temporary file next to ``path`` that :meth:`close`
+    renames over it (a failed or interrupted run, :meth:`abort`, leaves no
+    truncated table behind). As a context manager it closes on success and
+    aborts on an exception. ``rows`` and ``bytes`` count what is written."""
+
+    def __init__(self, path, columns: Sequence[str], time_column: str = "t"):
+        self.path = Path(path)
+        columns = [str(c) for c in columns]
+        self.header = _checked_header(time_column, columns)
+        self.n_columns = len(columns)
+        self._row = DELIMITER.join([FLOAT_FORMAT] * (1 + self.n_columns)) + "\n"
+        self._tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}.tmp")
+        self._fh = open(self._tmp, "w", encoding="ascii", newline="\n")
+        self.rows = 0
+        self.bytes = 0
+        self._write(DELIMITER.join(self.header) + "\n")
+
+    def _write(self, text: str) -> None:
+        self._fh.write(text)
+        self.bytes += len(text)  # ASCII: one byte a character
+
+    def append(self, t, data) -> None:
+        """Rows t (K,) and data (K, C), floats written with '%.17g'."""
+        t = np.asarray(t, dtype=float).reshape(-1)
+        data = np.asarray(data, dtype=float)
+        if data.ndim == 1:
+            data = data[:, None]
+        if data.ndim != 2 or data.shape[0] != t.shape[0] or data.shape[1] != self.n_columns:
+            raise ValueError(f"data of shape {data.shape} does not fit {t.shape[0]} samples "
+                             f"x {self.n_columns} columns")
+        row = self._row
+        # Python floats: formatting them is faster than numpy scalars, same text
+        self._write("".join([row % tuple(r) for r in np.column_stack([t, data]).tolist()]))
+        self.rows += t.shape[0]
+
+    def append_labels(self, t, labels) -> None:
+        """Rows of text cells (K, C), the time still written with '%.17g'."""
+        t = np.asarray(t, dtype=float).reshape(-1)
+        labels = np.asarray(labels, dtype=object)
+        if labels.ndim != 2 or labels.shape[0] != t.shape[0] or labels.shape[1] != self.n_columns:
+            raise ValueError(f"labels of shape {labels.shape} do not fit {t.shape[0]} samples "
+                             f"x {self.n_columns} columns")
+        rows = [[str(c) for c in row] for row in labels]
+        bad = sorted({c for row in rows for c in row if _bad_cell(c)})
+        if bad:
+            raise ValueError(f"cells must be non-empty, without ',', quotes or newlines: {bad[:5]}")
+        self._write("".join(DELIMITER.join([FLOAT_FORMAT % tk, *row]) + "\n" for tk, row in zip(t.tolist(), rows)))
+        self.rows += t.shape[0]
+
+    def close(self) -> Path:
+        """Finish the table: rename it over ``path``. Returns the path."""
+        if self._fh is not None:
+            try:
+                self._fh.close()
+                os.replace(self._tmp, self.path)
+            except BaseException:
+                self._fh = None
+                self._remove()
+                raise
+            self._fh = None
+        return self.path
+
+    def abort(self) -> None:
+        """Drop the table: the temporary file is removed, ``path`` untouched."""
+        if self._fh is not None:
+            try:
+                self._fh.close()
+            except OSError:
+                pass
+            self._fh = None
+            self._remove()
+
+    def _remove(self):
+        try:
+            self._tmp.unlink()
+        except OSError:
+            pass
+
+    def __enter__(self) -> "TableWriter":
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if exc_type is None:
+            self.close()
+        else:
+            self.abort()
+
+
+def write_rows(path, header: Sequence[str], rows) -> Path:
+    """A small table of text cells (each row a sequence of str), written
+    atomically like the others: e.g. the end-stop events of a simulation."""
     path = Path(path)
-    t = np.asarray(t, dtype=float).reshape(-1)
-    data = np.asarray(data, dtype=float)
-    if data.ndim == 1:
-        data = data[:, None]
-    columns = [str(c) for c in columns]
-    if data.ndim != 2 or data.shape[0] != t.shape[0] or data.shape[1] != len(columns):
-        raise ValueError(f"data of shape {data.shape} does not fit {t.shape[0]} samples "
-                         f"x {len(columns)} columns")
-    header = _checked_header(time_column, columns)
-    table = np.column_stack([t, data])
-
-    def write(fh):
-        np.savetxt(fh, table, fmt=FLOAT_FORMAT, delimiter=DELIMITER,
-                   header=DELIMITER.join(header), comments="")
-
-    return _atomic_write(path, write)
+    header = [str(c) for c in header]
+    rows = [[str(c) for c in row] for row in rows]
+    bad = sorted({c for row in [header, *rows] for c in row if _bad_cell(c)})
+    if bad or any(len(r) != len(header) for r in rows):
+        raise ValueError(f"rows must have {len(header)} non-empty cells without ',', quotes or newlines")
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        with open(tmp, "w", encoding="ascii", newline="\n") as fh:
+            fh.writelines(DELIMITER.join(r) + "\n" for r in [header, *rows])
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            tmp.unlink()
+        except OSError:
+            pass
+        raise
+    return path
 
 
 def _bad_cell(c) -> bool:
@@ -69,47 +179,6 @@ def _checked_header(time_column, columns) -> list[str]:
         dup = sorted({c for c in header if header.count(c) > 1})
         raise ValueError(f"duplicate column names: {dup}")
     return header
-
-
-def _atomic_write(path: Path, write) -> Path:
-    """Call ``write(fh)`` on a temporary file next to ``path``, then rename it over ``path``."""
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        with open(tmp, "w", encoding="ascii", newline="\n") as fh:
-            write(fh)
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            tmp.unlink()
-        except OSError:
-            pass
-        raise
-    return path
-
-
-def write_labels_table(path, t, columns: Sequence[str], labels, time_column: str = "t") -> Path:
-    """Like :func:`write_table`, but the cells are text (e.g. ``"torque-limited"``):
-    ``labels`` is (N, C) of strings without ',', quotes or newlines. The time
-    column is still written with '%.17g'. Read it back with the csv module."""
-    path = Path(path)
-    t = np.asarray(t, dtype=float).reshape(-1)
-    labels = np.asarray(labels, dtype=object)
-    columns = [str(c) for c in columns]
-    if labels.ndim != 2 or labels.shape[0] != t.shape[0] or labels.shape[1] != len(columns):
-        raise ValueError(f"labels of shape {labels.shape} do not fit {t.shape[0]} samples "
-                         f"x {len(columns)} columns")
-    header = _checked_header(time_column, columns)
-    rows = [[str(c) for c in row] for row in labels]
-    bad = sorted({c for row in rows for c in row if _bad_cell(c)})
-    if bad:
-        raise ValueError(f"cells must be non-empty, without ',', quotes or newlines: {bad[:5]}")
-
-    def write(fh):
-        fh.write(DELIMITER.join(header) + "\n")
-        for tk, row in zip(t, rows):
-            fh.write(DELIMITER.join([FLOAT_FORMAT % tk, *row]) + "\n")
-
-    return _atomic_write(path, write)
 
 
 MAX_HEADER_CHARS = 2**20  # a header of 1 MiB is ~40,000 columns: anything longer is not a table

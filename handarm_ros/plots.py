@@ -16,6 +16,11 @@ virtual-power efforts; :func:`save_dynamics_plots` writes them. From a
 direct-dynamics run (chapter 7), :func:`save_simulation_plots` writes figs.
 7.1-7.13 (imposed and simulated q, qd, qdd of each actuator) and the
 deviation |q_sim - q_imposed| of all of them on a log scale.
+
+A run of more than :data:`PLOT_SAMPLES` samples is plotted from that many,
+evenly spaced (:func:`plot_indices`; the CLI gathers them chunk by chunk with
+:func:`take_rows` and :func:`concat_rows`), so plotting stays bounded in
+memory and time; the CSV tables keep every sample.
 """
 from __future__ import annotations
 
@@ -24,6 +29,36 @@ from pathlib import Path
 import numpy as np
 
 DPI = 110
+# A long run is plotted from at most this many samples, evenly spaced (first and
+# last included): a figure is ~900 px wide, so that is still ~4 samples a pixel,
+# and the memory and drawing time of a plot stay bounded whatever the length.
+PLOT_SAMPLES = 4000
+
+
+def plot_indices(n: int, most: int | None = None) -> np.ndarray:
+    """Indices of the samples to plot out of n: all of them up to ``most``
+    (default PLOT_SAMPLES), else ``most`` evenly spaced ones, the first and
+    the last included."""
+    most = PLOT_SAMPLES if most is None else int(most)
+    if n <= most:
+        return np.arange(n)
+    return np.unique(np.round(np.linspace(0, n - 1, most)).astype(int))
+
+
+def take_rows(result, idx):
+    """The same dataclass of per-sample arrays (Kinematics, InverseDynamics)
+    with only the samples idx (copies: the chunk it came from can be freed)."""
+    from dataclasses import fields
+
+    return type(result)(**{f.name: np.array(getattr(result, f.name)[idx]) for f in fields(result)})
+
+
+def concat_rows(parts):
+    """Concatenate along the samples a list of such dataclasses of arrays."""
+    from dataclasses import fields
+
+    first = parts[0]
+    return type(first)(**{f.name: np.concatenate([getattr(p, f.name) for p in parts]) for f in fields(first)})
 
 # Thesis symbols of the 8 driving angles (section 4.2) and the 5 strokes.
 DRIVING_SYMBOLS = (r"$\varphi_{0-1}$", r"$\theta_{1-2}$", r"$\varphi_{2-3}$", r"$\theta_{3-4}$",

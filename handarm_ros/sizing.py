@@ -62,6 +62,18 @@ class ActuatorReport:
     over samples of |torque| / (stall_torque (1 - |w| / no_load_speed)), at
     ``t_envelope``; ``envelope_intervals`` where it is above 1.
 
+    Force-speed line (linear actuators with rates only): the same with the
+    stall force and the nominal (no-load) speed, ``force_speed_ratio`` at
+    ``t_force_speed``, ``force_speed_intervals``. Above 1 the actuator cannot
+    keep that speed under that force: at full voltage it runs at
+    nominal_speed (1 - |F| / stall_force), slower than asked, so it lags (what
+    the coupled simulation reports as torque-limited). A motion planned at
+    exactly the nominal speed (the thesis' 15 mm/s) is there under any load;
+    the ratings are not exceeded, so it does not set the status.
+    ``line_point`` = (|rate|, |effort|) where the rate asked is the largest
+    multiple of the rate reachable under that effort, no-load speed
+    (1 - |effort| / stall effort).
+
     ``status`` is :data:`OK` or :data:`EXCEEDS`; ``limited_by`` names the
     check with the worst ratio ('effort', 'speed' or 'torque-speed').
     """
@@ -90,6 +102,10 @@ class ActuatorReport:
     envelope_ratio: float | None = None
     t_envelope: float | None = None
     envelope_intervals: Intervals = ()
+    force_speed_ratio: float | None = None
+    t_force_speed: float | None = None
+    force_speed_intervals: Intervals = ()
+    line_point: tuple[float, float] | None = None
 
     @property
     def exceeds(self) -> bool:
@@ -144,59 +160,160 @@ def size_actuators(model, t, efforts, rates=None) -> list[ActuatorReport]:
     """Compare the efforts (N, 13) (N m, N; CONTROL_NAMES order) and, if
     given, the rates (N, 13) (rad/s, m/s) with each actuator's ratings in
     ``model.actuators``. Returns one :class:`ActuatorReport` per actuator,
-    in CONTROL_NAMES order."""
-    t = np.asarray(t, dtype=float).reshape(-1)
-    n = t.shape[0]
-    if n == 0:
-        raise ValueError("no samples to size")
-    if not np.all(np.isfinite(t)):
-        raise ValueError("t contains non-finite values")
-    efforts = _check(efforts, n, "efforts")
-    rates = None if rates is None else _check(rates, n, "rates")
-    specs = {a.name: a for a in model.actuators}
-    missing = [nm for nm in CONTROL_NAMES if nm not in specs]
-    if missing:
-        raise ValueError(f"the model has no actuator data for {missing}")
-    out = []
-    for k, name in enumerate(CONTROL_NAMES):
-        spec = specs[name]
-        p = spec.params
-        x = efforts[:, k]
-        unit, speed_unit = UNITS[spec.kind]
-        if spec.kind == SERVO:
-            rating, speed_rating = float(p["stall_torque"]), float(p["no_load_speed"])
-        elif spec.kind == LINEAR:
-            rating, speed_rating = float(p["nominal_force"]), float(p["nominal_speed"])
-        else:
-            raise ValueError(f"{name}: unknown actuator kind {spec.kind!r}")
-        peak, t_peak, at_peak = _peak(t, x)
-        ratio = peak / rating
-        fields = dict(
-            name=name, kind=spec.kind, model=spec.model, unit=unit, peak=peak, effort_at_peak=at_peak,
-            t_peak=t_peak, rating=rating, ratio=ratio, intervals=intervals(t, _above(np.abs(x) / rating)),
-            speed_unit=speed_unit, speed_rating=speed_rating,
-        )
-        ratios = {"effort": ratio}
-        if spec.kind == LINEAR:
-            fields["stall_force"] = float(p["stall_force"])
-            fields["stall_ratio"] = peak / float(p["stall_force"])
-        if rates is not None:
-            w = rates[:, k]
-            speed, t_speed, _ = _peak(t, w)
-            fields.update(peak_speed=speed, t_peak_speed=t_speed, speed_ratio=speed / speed_rating,
-                          speed_intervals=intervals(t, _above(np.abs(w) / speed_rating)))
-            ratios["speed"] = fields["speed_ratio"]
-            if spec.kind == SERVO:
-                env = _envelope(x, w, rating, speed_rating)
-                j = int(np.argmax(env))
-                fields.update(envelope_ratio=float(env[j]), t_envelope=float(t[j]),
-                              envelope_intervals=intervals(t, _above(env)))
-                ratios["torque-speed"] = fields["envelope_ratio"]
-        limited_by = max(ratios, key=ratios.get)
-        worst = ratios[limited_by]
-        out.append(ActuatorReport(status=EXCEEDS if _above(worst) else OK, limited_by=limited_by,
-                                  worst_ratio=worst, **fields))
-    return out
+    in CONTROL_NAMES order. (:class:`Sizer` does the same chunk by chunk.)"""
+    sizer = Sizer(model)
+    sizer.add(t, efforts, rates)
+    return sizer.reports()
+
+
+class _Runs:
+    """The [t_start, t_end] runs of a mask over samples that arrive chunk by
+    chunk: a run still open at the end of a chunk continues into the next."""
+
+    def __init__(self):
+        self.closed: list[tuple[float, float]] = []
+        self.pending: tuple[float, float] | None = None
+
+    def add(self, t, mask):
+        iv = list(intervals(t, mask))
+        if self.pending is not None:
+            if iv and mask[0]:
+                iv[0] = (self.pending[0], iv[0][1])
+            else:
+                self.closed.append(self.pending)
+            self.pending = None
+        if iv and mask[-1]:
+            self.pending = iv.pop()
+        self.closed.extend(iv)
+
+    def result(self) -> Intervals:
+        return tuple(self.closed + ([self.pending] if self.pending is not None else []))
+
+
+class _Peak:
+    """Largest value of a series and where it first occurs, chunk by chunk."""
+
+    def __init__(self):
+        self.value = -np.inf
+        self.t = None
+        self.k = None  # index within the chunk of the last update, for the caller
+
+    def add(self, t, x) -> bool:
+        k = int(np.argmax(x))
+        if x[k] > self.value or self.t is None:
+            self.value, self.t, self.k = float(x[k]), float(t[k]), k
+            return True
+        return False
+
+
+class Sizer:
+    """:func:`size_actuators` over samples that arrive in chunks: peaks, their
+    times and the exceedance runs are carried from one chunk to the next, so
+    a scenario of any length is sized in the memory of one chunk, with the
+    same reports as one call over all samples."""
+
+    def __init__(self, model):
+        specs = {a.name: a for a in model.actuators}
+        missing = [nm for nm in CONTROL_NAMES if nm not in specs]
+        if missing:
+            raise ValueError(f"the model has no actuator data for {missing}")
+        self.specs = [specs[nm] for nm in CONTROL_NAMES]
+        for spec in self.specs:
+            if spec.kind not in (SERVO, LINEAR):
+                raise ValueError(f"{spec.name}: unknown actuator kind {spec.kind!r}")
+        self.n = 0
+        self.with_rates = None
+        m = len(CONTROL_NAMES)
+        self.effort = [_Peak() for _ in range(m)]
+        self.at_peak = [0.0] * m
+        self.speed = [_Peak() for _ in range(m)]
+        self.line = [_Peak() for _ in range(m)]  # worst ratio to the torque- (force-) speed line
+        self.shortfall = [_Peak() for _ in range(m)]  # worst |rate| / rate reachable under that effort
+        self.line_point = [(0.0, 0.0)] * m  # (|rate|, |effort|) there
+        self.runs = {c: [_Runs() for _ in range(m)] for c in ("effort", "speed", "line")}
+
+    def add(self, t, efforts, rates=None) -> None:
+        """Samples t (K,) with their efforts (K, 13) and, if sizing speeds, rates (K, 13)."""
+        t = np.asarray(t, dtype=float).reshape(-1)
+        k = t.shape[0]
+        if k == 0:
+            return
+        if not np.all(np.isfinite(t)):
+            raise ValueError("t contains non-finite values")
+        efforts = _check(efforts, k, "efforts")
+        rates = None if rates is None else _check(rates, k, "rates")
+        if self.with_rates is None:
+            self.with_rates = rates is not None
+        elif self.with_rates != (rates is not None):
+            raise ValueError("rates must be given with every chunk or with none")
+        self.n += k
+        for i, spec in enumerate(self.specs):
+            p = spec.params
+            rating, speed_rating = _ratings(spec)
+            x = efforts[:, i]
+            if self.effort[i].add(t, np.abs(x)):
+                self.at_peak[i] = float(x[self.effort[i].k])
+            self.runs["effort"][i].add(t, _above(np.abs(x) / rating))
+            if rates is None:
+                continue
+            w = rates[:, i]
+            self.speed[i].add(t, np.abs(w))
+            self.runs["speed"][i].add(t, _above(np.abs(w) / speed_rating))
+            stall = rating if spec.kind == SERVO else float(p["stall_force"])
+            env = _envelope(x, w, stall, speed_rating)
+            self.line[i].add(t, env)
+            self.runs["line"][i].add(t, _above(env))
+            # the same line in speed: |rate| / the rate reachable under |effort|
+            reach = speed_rating * (1.0 - np.abs(x) / stall)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                short = np.where(reach > 0.0, np.abs(w) / reach, np.where(np.abs(w) > 0.0, np.inf, 0.0))
+            if self.shortfall[i].add(t, short):
+                j = self.shortfall[i].k
+                self.line_point[i] = (float(abs(w[j])), float(abs(x[j])))
+
+    def reports(self) -> list[ActuatorReport]:
+        if self.n == 0:
+            raise ValueError("no samples to size")
+        out = []
+        for i, spec in enumerate(self.specs):
+            rating, speed_rating = _ratings(spec)
+            unit, speed_unit = UNITS[spec.kind]
+            peak = self.effort[i].value
+            fields = dict(
+                name=spec.name, kind=spec.kind, model=spec.model, unit=unit, peak=peak,
+                effort_at_peak=self.at_peak[i], t_peak=self.effort[i].t, rating=rating, ratio=peak / rating,
+                intervals=self.runs["effort"][i].result(), speed_unit=speed_unit, speed_rating=speed_rating,
+            )
+            ratios = {"effort": fields["ratio"]}
+            if spec.kind == LINEAR:
+                fields["stall_force"] = float(spec.params["stall_force"])
+                fields["stall_ratio"] = peak / fields["stall_force"]
+            if self.with_rates:
+                speed = self.speed[i].value
+                fields.update(peak_speed=speed, t_peak_speed=self.speed[i].t, speed_ratio=speed / speed_rating,
+                              speed_intervals=self.runs["speed"][i].result(), line_point=self.line_point[i])
+                ratios["speed"] = fields["speed_ratio"]
+                line = dict(ratio=self.line[i].value, t=self.line[i].t, iv=self.runs["line"][i].result())
+                if spec.kind == SERVO:
+                    fields.update(envelope_ratio=line["ratio"], t_envelope=line["t"], envelope_intervals=line["iv"])
+                    ratios["torque-speed"] = fields["envelope_ratio"]
+                else:  # reported beside the ratings, not part of the status (see ActuatorReport)
+                    fields.update(force_speed_ratio=line["ratio"], t_force_speed=line["t"],
+                                  force_speed_intervals=line["iv"])
+            limited_by = max(ratios, key=ratios.get)
+            worst = ratios[limited_by]
+            out.append(ActuatorReport(status=EXCEEDS if _above(worst) else OK, limited_by=limited_by,
+                                      worst_ratio=worst, **fields))
+        return out
+
+
+def _ratings(spec):
+    """(effort rating, speed rating) of an actuator: stall torque and no-load
+    speed (servo), nominal force and nominal (no-load) speed (linear)."""
+    p = spec.params
+    if spec.kind == SERVO:
+        return float(p["stall_torque"]), float(p["no_load_speed"])
+    return float(p["nominal_force"]), float(p["nominal_speed"])
 
 
 # --------------------------------------------------------------------------- the table
@@ -244,7 +361,8 @@ def _table(header, units, rows):
 def format_report(reports) -> str:
     """The reports as fixed-width text: one table for the servos, one for the
     linear actuators, then one line per exceeding actuator with the time
-    spans of each exceeded check."""
+    spans of each exceeded check, and one per linear actuator beyond its
+    force-speed line with the speed it reaches under its load there."""
     reports = list(reports)
     lines = []
     servos = [r for r in reports if r.kind == SERVO]
@@ -261,16 +379,17 @@ def format_report(reports) -> str:
         if lines:
             lines.append("")
         header = ("linear actuator", "peak |F|", "at t", "nominal F", "load", "stall F", "of stall",
-                  "peak |v|", "nominal v", "speed", "status")
-        units = ("", "N", "s", "N", "", "N", "", "mm/s", "mm/s", "", "")
+                  "peak |v|", "nominal v", "speed", "force-speed", "status")
+        units = ("", "N", "s", "N", "", "N", "", "mm/s", "mm/s", "", "", "")
         rows = [(r.name, _num(r.peak), _time(r.t_peak), _num(r.rating), _pct(r.ratio), _num(r.stall_force),
                  _pct(r.stall_ratio), _num(None if r.peak_speed is None else 1e3 * r.peak_speed),
-                 _num(1e3 * r.speed_rating), _pct(r.speed_ratio), r.status)
+                 _num(1e3 * r.speed_rating), _pct(r.speed_ratio), _pct(r.force_speed_ratio), r.status)
                 for r in linear]
         lines += _table(header, units, rows)
     if lines:
         lines.append("load = peak |effort| / rating, speed = peak |rate| / rated speed, torque-speed =")
-        lines.append("worst |M| / M available at that speed, stall M (1 - |w| / no-load w)")
+        lines.append("worst |M| / M available at that speed, stall M (1 - |w| / no-load w); force-speed =")
+        lines.append("worst |F| / F available at that speed, stall F (1 - |v| / nominal v)")
     notes = []
     for r in reports:
         parts = []
@@ -280,10 +399,26 @@ def format_report(reports) -> str:
             parts.append(f"|speed| > {_num(r.speed_rating, r.speed_unit)} at {_spans(r.speed_intervals)}")
         if r.envelope_intervals:
             parts.append(f"beyond the torque-speed line at {_spans(r.envelope_intervals)}")
-        if parts:
+        if parts and r.exceeds:
             notes.append(f"  {r.name}: " + "; ".join(parts))
+    slow = [r for r in linear if r.force_speed_intervals]
+    slow_notes = []
+    for r in slow:
+        v, f = r.line_point
+        v0, fs = r.speed_rating, r.stall_force
+        reach = max(v0 * (1.0 - f / fs), 0.0)
+        slow_notes.append(f"  {r.name}: at {_spans(r.force_speed_intervals)}; asked {_num(1e3 * v)} mm/s under "
+                          f"{_num(f)} N, it reaches {_num(1e3 * reach)} mm/s ({_pct(1.0 - reach / v)} slow)")
     n_bad = sum(r.exceeds for r in reports)
     lines.append("")
     lines.append(f"{n_bad} of {len(reports)} actuators exceed their rating" + (":" if notes else "."))
     lines += notes
+    if slow_notes:
+        lines.append(f"{len(slow)} linear actuator{'s are' if len(slow) > 1 else ' is'} beyond the force-speed line: "
+                     "asked for a speed they cannot keep")
+        lines.append("under that force, they run at full voltage, slower, and lag (what `handarm simulate "
+                     "--coupled` reports")
+        lines.append("as torque-limited); a motion at exactly the nominal (no-load) speed is there under "
+                     "any load:")
+        lines += slow_notes
     return "\n".join(lines)

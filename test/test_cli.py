@@ -725,7 +725,8 @@ def test_simulate_coupled_writes_statuses_and_lags(coupled_run, model):
     lag = c["q_imposed"][-1] - c["q_sim"][-1]
     assert abs(lag[k]) > 0.01
     # the summary: per actuator the fraction of time limited (as in status.csv) and the final lag
-    assert "efforts:  coupled:" in summary and "integrator: LSODA, rtol 1e-06" in summary
+    assert "efforts:  coupled:" in summary and "controllers sampled at 1000 Hz" in summary
+    assert "integrator: RK4, fixed step 0.001 s" in summary
     statuses = np.array([r[1:] for r in body])
     for i, name in enumerate(CONTROL_NAMES):
         row = next(ln for ln in summary.splitlines() if ln.startswith(f"  {name} ") and "limited" in ln).split()
@@ -787,33 +788,42 @@ def test_simulate_backend_auto_is_the_default_and_falls_back_to_numpy(tmp_path, 
 def test_simulate_solver_failure_exits_1_and_keeps_what_it_has(tmp_path, capsys, monkeypatch):
     from handarm_ros.core import direct
 
-    real = direct.simulate
-    message = "Required step size is less than spacing between numbers."
-
-    def failing(*args, **kw):  # the solver gives up after t = 0.02 s
-        sim = real(*args, **kw)
-        keep = sim.t <= 0.02 + 1e-12
-        return direct.Simulation(sim.t[keep], sim.q[keep], sim.qd[keep], sim.qdd[keep], sim.efforts[keep],
-                                 sim.nfev, message, False)
-
-    monkeypatch.setattr(direct, "simulate", failing)
+    # a stall: the detector made to fire after 2 steps (each advancing less than 1 s)
+    monkeypatch.setattr(direct, "STALL_STEPS", 2)
+    monkeypatch.setattr(direct, "STALL_MEAN_STEP", 1.0)
     out = tmp_path / "out"
     rc = main(["simulate", "--out", str(out), "--no-plots", "--t-end", "0.05", "--dt", str(DT)])
     captured = capsys.readouterr()
     assert rc == 1
-    assert _one_line_error(captured.err) == f"handarm: error: the integrator failed: {message}"
-    assert f"solver:   {message} (stopped at t = 0.02 s)" in captured.out
+    line = _one_line_error(captured.err)
+    assert line.startswith("handarm: error: the integration stalled at t = "), line
+    assert "2 steps advanced only" in line and "largest acceleration" in line
+    t_stop = float(line.split("at t = ")[1].split(" s:")[0])
+    assert 0.0 < t_stop < 0.05
+    assert f"(stopped at t = {t_stop:g} s)" in captured.out
     for name in ("joints.csv", "imposed_vs_simulated.csv", "efforts_applied.csv"):
         _, data = read_csv(out / name)
-        assert data.shape[0] == 3, name  # t = 0, 0.01, 0.02
+        assert data.shape[0] == int(np.floor(t_stop / DT + 1e-9)) + 1, name  # every output up to the stall
+        assert data[-1, 0] <= t_stop
 
-    def singular(*args, **kw):
-        raise direct.DynamicsError("mass matrix is not positive definite: 3-th leading minor not positive")
+    # the equations cannot be solved at some point: what was computed is written, exit 1
+    real = direct.solve_accelerations
 
-    monkeypatch.setattr(direct, "simulate", singular)
+    def singular(A, D, Q, free=None):
+        if Q is not None and singular.calls > 30:
+            raise direct.DynamicsError("mass matrix is not positive definite: the 3-th leading minor is not positive")
+        singular.calls += 1
+        return real(A, D, Q, free)
+
+    singular.calls = 0
+    monkeypatch.setattr(direct, "STALL_STEPS", 1000)
+    monkeypatch.setattr(direct, "solve_accelerations", singular)
     rc = main(["simulate", "--out", str(out), "--no-plots", "--t-end", "0.05", "--dt", str(DT)])
     line = _one_line_error(capsys.readouterr().err)
-    assert rc == 1 and "the integration stopped: mass matrix is not positive definite" in line
+    assert rc == 1 and "the equations of motion could not be solved at t = " in line
+    assert "mass matrix is not positive definite" in line
+    _, data = read_csv(out / "joints.csv")
+    assert 1 <= data.shape[0] < 6
 
 
 def test_simulate_round_trip_holds_under_loads(tmp_path):

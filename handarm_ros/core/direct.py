@@ -16,13 +16,16 @@ The coupled mode (servo torques from their envelopes) uses the same.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Callable
 
 import numpy as np
 import scipy.integrate
 import scipy.interpolate
 import scipy.linalg
+import scipy.linalg.lapack
+import scipy.optimize
 
 from .dynamics import Loads, inverse_dynamics
 from .errors import HandarmError
@@ -119,9 +122,24 @@ class EffortInput:
     state_dependent: bool = False  # fn(t, q, qd) rather than fn(t)
     # times where the efforts have a kink or a jump: the integrator restarts there
     breakpoints: np.ndarray | None = None
+    # the same for K samples at once, batch(t (K,), q (K, 13), qd (K, 13)) -> (K, 13)
+    batch: Callable[..., np.ndarray] | None = None
+    # sampled controllers: latch(t, q, qd) is called at t0 and every period
+    # (the integrator restarts there); fn then uses what was latched
+    period: float | None = None
+    latch: Callable[..., None] | None = None
 
     def __call__(self, t: float, q=None, qd=None) -> np.ndarray:
         return self.fn(t, q, qd) if self.state_dependent else self.fn(t)
+
+    def at(self, t, q=None, qd=None) -> np.ndarray:
+        """The efforts at K samples, (K, 13): one batched call when there is one."""
+        t = np.asarray(t, dtype=float).reshape(-1)
+        if self.batch is not None:
+            return np.asarray(self.batch(t, q, qd), dtype=float).reshape(t.size, N_CONTROL)
+        if not self.state_dependent:
+            return np.array([self.fn(x) for x in t]).reshape(t.size, N_CONTROL)
+        return np.array([self.fn(x, a, b) for x, a, b in zip(t, q, qd)]).reshape(t.size, N_CONTROL)
 
     @classmethod
     def constant(cls, values) -> "EffortInput":
@@ -161,7 +179,11 @@ class EffortInput:
         def fn(tt):
             return spline(min(max(tt, t0), t1))
 
-        return cls(fn, f"table of {t.size} samples, {kind}", breakpoints=None if kind == "cubic" else t)
+        def batch(tt, q=None, qd=None):
+            return spline(np.clip(tt, t0, t1))
+
+        return cls(fn, f"table of {t.size} samples, {kind}", breakpoints=None if kind == "cubic" else t,
+                   batch=batch)
 
 
 def _vector13(v, what):
@@ -204,6 +226,9 @@ def mass_matrix_and_bias_batch(model: Model, q, qd, loads: Loads | None = None,
     return np.swapaxes(Q[:, 1:] - D[:, None], 1, 2), D
 
 
+_POTRF, _POTRS = scipy.linalg.lapack.get_lapack_funcs(("potrf", "potrs"), (np.zeros((2, 2)),))
+
+
 def solve_accelerations(A, D, Q, free=None):
     """qdd = A^-1 (Q - D), (7.17)-(7.20), by Cholesky; with ``free`` given,
     only those parameters move (the others have qdd = 0)."""
@@ -218,11 +243,15 @@ def solve_accelerations(A, D, Q, free=None):
         idx = np.flatnonzero(free)
         A = A[np.ix_(idx, idx)]
         rhs = rhs[idx]
-    try:
-        c = scipy.linalg.cho_factor(A, lower=True, check_finite=True)
-    except np.linalg.LinAlgError as exc:
-        raise DynamicsError(f"mass matrix is not positive definite: {exc}") from None
-    x = scipy.linalg.cho_solve(c, rhs)
+    if A.size == 0:
+        x = np.zeros(0)
+    else:
+        # LAPACK directly: the scipy wrappers cost more than the 13 x 13 solve
+        c, info = _POTRF(A, lower=1, clean=0)
+        if info != 0:
+            raise DynamicsError(f"mass matrix is not positive definite: the {info}-th leading minor is not "
+                                "positive")
+        x, info = _POTRS(c, rhs, lower=1)
     if free is None:
         return x
     out = np.zeros(N_CONTROL)
@@ -231,6 +260,37 @@ def solve_accelerations(A, D, Q, free=None):
 
 
 # --------------------------------------------------------------------------- simulation
+
+# Integration never grinds: it ends, with the time and the cause, when
+# MIN_STEP_COUNT accepted steps in a row are shorter than MIN_STEP, or when STALL_STEPS steps in a row
+# advance less than STALL_STEPS * STALL_MEAN_STEP (e.g. an end stop chattering,
+# or a slider-crank near its dead centre where the equations turn singular).
+MIN_STEP = 1e-12  # s
+MIN_STEP_COUNT = 100  # steps in a row below MIN_STEP
+STALL_STEPS = 1000
+STALL_MEAN_STEP = 1e-7  # s
+# A parameter is at an end stop once it is this far beyond it (m or rad): the
+# rounding of a parameter released exactly on its stop is not a new impact.
+STOP_TOLERANCE = 1e-12
+CHUNK = 200  # output samples per Chunk: the accelerations there are one batched call
+
+
+@dataclass(frozen=True)
+class StopEvent:
+    """A control parameter reaching an end of its admissible range (the
+    servo's mechanical range, the rod's usable stroke) and held there, or
+    released when its effort pulls it back inside."""
+
+    t: float
+    index: int  # in CONTROL_NAMES
+    end: str  # "lower" or "upper"
+    kind: str  # "stop" or "release"
+    position: float  # the end, rad or m
+    speed: float  # rad/s or m/s just before a stop (0 for a release)
+
+    @property
+    def name(self) -> str:
+        return CONTROL_NAMES[self.index]
 
 
 @dataclass
@@ -245,107 +305,665 @@ class Simulation:
     nfev: int
     message: str
     success: bool
+    events: list = field(default_factory=list)  # StopEvent, in time order
+    held: np.ndarray | None = None  # (K, 13) bool: held at an end stop at that sample
+
+
+@dataclass
+class Chunk:
+    """Consecutive output samples of a run: t (K,), q, qd, qdd, efforts (K, 13)
+    and held (K, 13), True where the parameter is held at an end stop."""
+
+    t: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    qdd: np.ndarray
+    efforts: np.ndarray
+    held: np.ndarray
+
+
+class _Times:
+    """Output times given as an array (simulate's t_eval), read like a TimeGrid."""
+
+    def __init__(self, t):
+        self._t = np.asarray(t, dtype=float).reshape(-1)
+        if self._t.size and (not np.all(np.isfinite(self._t)) or np.any(np.diff(self._t) <= 0.0)):
+            raise ValueError("t_eval must be finite and increase strictly")
+        self.size = self._t.size
+
+    def times(self, k0=0, k1=None):
+        return self._t[k0:k1]
+
+
+class _RK4(scipy.integrate.OdeSolver):
+    """The classical 4th-order Runge-Kutta method at a fixed step h (the last
+    step shortened to end on t_bound), with its 3rd-order continuous
+    extension for the outputs. Four right-hand sides a step, no error control:
+    for the coupled mode, whose right-hand side is smooth between the
+    actuator controllers' ticks and whose fastest dynamics (~60 1/s) stay far
+    inside its stability region at h = 1 ms (|h lambda| < 0.1 << 2.8)."""
+
+    def __init__(self, fun, t0, y0, t_bound, h, **_ignored):
+        super().__init__(fun, t0, y0, t_bound, vectorized=False)
+        if not (np.isfinite(h) and h > 0.0):
+            raise ValueError(f"RK4 needs a positive step, got {h!r}")
+        self.h = float(h)
+        self.k = None
+
+    def _step_impl(self):
+        t, y = self.t, self.y
+        h = min(self.h, self.t_bound - t)
+        landing = t + h >= self.t_bound - 1e-12 * self.h  # land exactly on the bound
+        if landing:
+            h = self.t_bound - t
+        k1 = self.fun(t, y)
+        k2 = self.fun(t + h / 2, y + h / 2 * k1)
+        k3 = self.fun(t + h / 2, y + h / 2 * k2)
+        k4 = self.fun(t + h, y + h * k3)
+        self.k = (k1, k2, k3, k4)
+        self.y_old = y
+        self.y = y + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        self.t = self.t_bound if landing else t + h
+        return True, None
+
+    def _dense_output_impl(self):
+        return _RK4Dense(self.t_old, self.t, self.y_old, self.k)
+
+
+class _RK4Dense(scipy.integrate.DenseOutput):
+    # b_i(theta) of the classical RK4's continuous extension (order 3)
+    def __init__(self, t_old, t, y_old, k):
+        super().__init__(t_old, t)
+        self.y_old, self.k, self.h = y_old, k, t - t_old
+
+    def _call_impl(self, t):
+        th = (np.asarray(t, dtype=float) - self.t_old) / self.h
+        b1 = th - 1.5 * th**2 + (2.0 / 3.0) * th**3
+        b23 = th**2 - (2.0 / 3.0) * th**3
+        b4 = -0.5 * th**2 + (2.0 / 3.0) * th**3
+        k1, k2, k3, k4 = self.k
+        if th.ndim == 0:
+            return self.y_old + self.h * (b1 * k1 + b23 * (k2 + k3) + b4 * k4)
+        return (self.y_old[:, None] + self.h * (np.outer(k1, b1) + np.outer(k2 + k3, b23) + np.outer(k4, b4)))
+
+
+SCIPY_METHODS = ("DOP853", "RK45", "RK23", "LSODA", "Radau", "BDF")
+METHODS = SCIPY_METHODS + ("RK4",)
+
+
+class DirectRun:
+    """One direct-dynamics run of (7.26), streamed: iterate :meth:`chunks` for
+    the output samples, CHUNK at a time, in memory independent of the length.
+
+    Outputs at the times of ``t_eval`` (a TimeGrid or an increasing array;
+    None: every accepted step). ``method``: a scipy integrator (error
+    controlled, stepped here so the outputs stream) or "RK4" at the fixed
+    step ``step``. The integrator restarts at the efforts' breakpoints (a
+    table's kinks) and, for sampled efforts (``efforts.period``: the actuator
+    controllers of the coupled mode), at each controller tick, where
+    ``efforts.latch`` samples the command and the state.
+
+    End stops (``stops``: True for model.admissible_ranges, an (13, 2) array,
+    or False): a free parameter reaching an end is stopped there by a plastic
+    impact (the impulse on that parameter that zeroes its speed, which the
+    mass matrix carries over to the others: delta qd = -A^-1 e_k qd_k /
+    (A^-1)_kk), then held (qdd = 0) while the stop must push to hold it; it is
+    released when the effort pulls it back inside (the holding force changes
+    sign). Both are located within the step (root of the interpolant) and
+    listed in ``events``.
+
+    The run ends early, with ``success`` False and ``message`` naming the time
+    and the cause, when the integrator fails, when it grinds (a step below
+    ``min_step``, or STALL_STEPS steps advancing less than STALL_MEAN_STEP
+    each on average), when the equations cannot be solved (a mass matrix not
+    positive definite, a loop that cannot assemble) or on Ctrl-C; the outputs
+    up to there are still produced. ``progress(t)``, if given, is called after
+    every step.
+    """
+
+    def __init__(self, model: Model, efforts: EffortInput, t_span, q0, qd0, *, loads: Loads | None = None,
+                 free=None, t_eval=None, method: str = "DOP853", rtol: float = 1e-10, atol: float = 1e-12,
+                 efforts_fn: EffortFn | None = None, max_step: float = np.inf, stops=True,
+                 min_step: float = MIN_STEP, step: float | None = None, chunk: int = CHUNK, progress=None):
+        self.model = model
+        self.efforts = efforts
+        self.loads = loads
+        self.efforts_fn = efforts_fn or default_efforts_fn()
+        self.q0 = _vector13(q0, "q0")
+        qd0 = _vector13(qd0, "qd0")
+        free = np.ones(N_CONTROL, bool) if free is None else np.asarray(free, bool)
+        if free.shape != (N_CONTROL,):
+            raise ValueError(f"free must be 13 booleans, got shape {free.shape}")
+        self.free = free
+        self.qd0 = np.where(free, qd0, 0.0)
+        self.t0, self.t1 = float(t_span[0]), float(t_span[1])
+        if not (np.isfinite(self.t0) and np.isfinite(self.t1) and self.t1 >= self.t0):
+            raise ValueError(f"t_span must be finite and increasing, got {t_span!r}")
+        if method not in METHODS:
+            raise ValueError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
+        self.method = method
+        self.step = step if step is not None else (efforts.period or 1e-3)
+        self.options = dict(rtol=rtol, atol=atol, max_step=max_step)
+        if stops is True:
+            stops = model.admissible_ranges
+        self.stops = None if stops is False or stops is None else np.asarray(stops, dtype=float).reshape(N_CONTROL, 2)
+        self.min_step = float(min_step)
+        self.grid = None if t_eval is None else (t_eval if hasattr(t_eval, "times") else _Times(t_eval))
+        self.chunk = int(chunk)
+        self.progress = progress
+        # what the run found, filled while iterating
+        self.events: list[StopEvent] = []
+        self.nfev = 0
+        self.success = True
+        self.message = ""
+        self.t_reached = self.t0
+
+    # ------------------------------------------------------------------ equations
+    def _accel(self, t, q, qd, free_eff):
+        A, D = mass_matrix_and_bias(self.model, q, qd, self.loads, self.efforts_fn)
+        self.nfev += 1
+        Q = self.efforts(t, q, qd)
+        return A, D, Q, solve_accelerations(A, D, Q, None if free_eff.all() else free_eff)
+
+    def _rhs(self, free_eff):
+        def rhs(t, x):
+            q, qd = x[:N_CONTROL], x[N_CONTROL:]
+            return np.concatenate([qd, self._accel(t, q, qd, free_eff)[3]])
+        return rhs
+
+    def _push(self, t, x, held, side, free_eff):
+        """Force each held stop must exert to hold its parameter, positive when
+        pushing it back inside (A qdd + D = Q + lambda, (7.12) with the stop)."""
+        q, qd = x[:N_CONTROL], x[N_CONTROL:]
+        A, D, Q, qdd = self._accel(t, q, qd, free_eff)
+        lam = A @ qdd + D - Q
+        return np.where(held, -side * lam, np.inf)
+
+    # ------------------------------------------------------------------ the run
+    def chunks(self):
+        """Iterate the output samples as :class:`Chunk` objects."""
+        efforts = self.efforts
+        x = np.concatenate([self.q0, self.qd0])
+        t = self.t0
+        held = np.zeros(N_CONTROL, bool)
+        side = np.zeros(N_CONTROL)  # -1 at the lower stop, +1 at the upper
+        free_eff = self.free.copy()
+        buf = _Buffer(self)
+        cursor = _Cursor(self.grid)
+
+        def emit(t_hi, interp, x_hi):
+            """The outputs in (last, t_hi], from the step's interpolant."""
+            while cursor.next is not None and cursor.next <= t_hi:
+                te = cursor.next
+                buf.add(te, x_hi if te == t_hi or interp is None else interp(te), held)
+                cursor.advance()
+
+        def latch():
+            buf.settle()  # the outputs so far had the previous period's drive
+            efforts.latch(t, x[:N_CONTROL], x[N_CONTROL:])
+
+        def finish(message, success):
+            self.success, self.message = success, message
+
+        try:
+            if efforts.latch is not None:
+                latch()
+            emit(t, None, x)
+            if self.grid is None:
+                buf.add(t, x, held)
+            yield from buf.full()
+            h_next = None
+            stall_t, stall_n, tiny = t, 0, 0
+            while t < self.t1:
+                b = self._boundary(t)
+                solver = self._solver(self._rhs(free_eff), t, x, b, h_next)
+                restart = False
+                while solver.status == "running" and not restart:
+                    t_old, x_old = solver.t, solver.y.copy()
+                    msg = solver.step()
+                    if solver.status == "failed":
+                        finish(f"the integrator failed at t = {t_old:.9g} s: {msg}", False)
+                        break
+                    t_new, x_new = solver.t, solver.y
+                    h = t_new - t_old
+                    h_next = getattr(solver, "h_abs", None) or h
+                    interp = _Interpolant(solver)
+                    event = self._event(t_old, x_old, t_new, x_new, interp, held, side, free_eff)
+                    if event is not None:
+                        te, xe, new_held, new_side, found = event
+                        if self.method == "RK4" and t_old < te < t_new:  # one exact RK4 step to the event
+                            short = _RK4(self._rhs(free_eff), t_old, x_old, te, te - t_old)
+                            short.step()
+                            xe = short.y
+                        emit(te, interp, xe)
+                        x, t = self._apply(te, xe, found, held, new_held, new_side, side)
+                        held, side = new_held, new_side
+                        free_eff = self.free & ~held
+                        restart = True
+                    else:
+                        emit(t_new, interp, x_new)
+                        if self.grid is None:
+                            buf.add(t_new, x_new, held)
+                        x, t = x_new, t_new
+                    if self.progress is not None:
+                        self.progress(t)
+                    yield from buf.full()
+                    # the stall detector (a last step cut short by the segment's end does not
+                    # count, nor the few tiny first steps a stiff method may start with)
+                    tiny = tiny + 1 if (0.0 < h < self.min_step and t_new < b and not restart) else 0
+                    if tiny >= MIN_STEP_COUNT:
+                        finish(self._stalled(t, x, free_eff, f"{tiny} steps in a row below the minimum "
+                                                            f"{self.min_step:g} s (the last {h:.3g} s)"), False)
+                        break
+                    stall_n += 1
+                    if stall_n >= STALL_STEPS:
+                        if t - stall_t < STALL_STEPS * STALL_MEAN_STEP:
+                            finish(self._stalled(t, x, free_eff, f"{STALL_STEPS} steps advanced only "
+                                                                f"{t - stall_t:.3g} s"), False)
+                            break
+                        stall_t, stall_n = t, 0
+                if not self.success:
+                    break
+                if not restart and t >= b and t < self.t1 and efforts.latch is not None and \
+                        efforts.period and self._is_tick(t):
+                    latch()
+            else:
+                finish("The solver successfully reached the end of the integration interval.", True)
+        except (HandarmError, ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
+            finish(f"the equations of motion could not be solved at t = {t:.9g} s: "
+                   f"{' '.join(str(exc).split())}", False)
+        except KeyboardInterrupt:
+            finish(f"interrupted at t = {t:.9g} s", False)
+            self.interrupted = True
+        self.t_reached = t
+        yield from buf.flush()
+
+    def _is_tick(self, t):
+        n = (t - self.t0) / self.efforts.period
+        return abs(n - round(n)) < 1e-6
+
+    interrupted = False
+
+    def _boundary(self, t):
+        """End of the segment starting at t: the next breakpoint of the efforts
+        or controller tick after t, or the end."""
+        b = self.t1
+        bp = self.efforts.breakpoints
+        if bp is not None and len(bp):
+            i = int(np.searchsorted(bp, t, side="right"))
+            while i < len(bp) and bp[i] <= t * (1 + 1e-15) + 1e-15:
+                i += 1
+            if i < len(bp):
+                b = min(b, float(bp[i]))
+        period = self.efforts.period
+        if period:
+            n = np.floor((t - self.t0) / period + 1e-9) + 1.0
+            b = min(b, self.t0 + n * period)
+        return b
+
+    def _solver(self, rhs, t, x, b, h_last):
+        if self.method == "RK4":
+            return _RK4(rhs, t, x, b, self.step)
+        cls = getattr(scipy.integrate, self.method)
+        opts = dict(self.options)
+        if h_last is not None and b > t:
+            opts["first_step"] = min(h_last, b - t)
+        return cls(rhs, t, x, b, **opts)
+
+    def _event(self, t_old, x_old, t_new, x_new, interp, held, side, free_eff):
+        """The first stop or release within the step, or None:
+        (t, state, held after, side after, StopEvent)."""
+        best = None
+        if self.stops is not None:
+            q = x_new[:N_CONTROL]
+            lo, hi = self.stops[:, 0], self.stops[:, 1]
+            movable = free_eff & ~held
+            for k in np.flatnonzero(movable & ((q < lo - STOP_TOLERANCE) | (q > hi + STOP_TOLERANCE))):
+                end = "lower" if q[k] < lo[k] else "upper"
+                limit = lo[k] if end == "lower" else hi[k]
+                g = (lambda tt, k=k, limit=limit: interp(tt)[k] - limit)
+                g_old = x_old[k] - limit
+                te = t_old if g_old == 0.0 or np.sign(g_old) == np.sign(g(t_new)) else \
+                    scipy.optimize.brentq(g, t_old, t_new, xtol=1e-14 * max(1.0, abs(t_new)), rtol=1e-15)
+                if best is None or te < best[0]:
+                    best = (te, k, end, limit)
+        if held.any():
+            push = self._push(t_new, x_new, held, side, free_eff)
+            for k in np.flatnonzero(held & (push < 0.0)):
+                def p(tt, k=k):
+                    return self._push(tt, interp(tt), held, side, free_eff)[k]
+                p_old = self._push(t_old, x_old, held, side, free_eff)[k]
+                te = t_old if p_old <= 0.0 else scipy.optimize.brentq(
+                    p, t_old, t_new, xtol=1e-12 * max(1.0, abs(t_new)), rtol=1e-12)
+                if best is None or te < best[0]:
+                    best = (te, k, "release", None)
+        if best is None:
+            return None
+        te, k, what, limit = best
+        xe = x_new if te == t_new else interp(te)
+        new_held, new_side = held.copy(), side.copy()
+        if what == "release":
+            new_held[k], new_side[k] = False, 0.0
+            ev = StopEvent(float(te), int(k), "lower" if side[k] < 0 else "upper", "release",
+                           float(self.stops[k, 0 if side[k] < 0 else 1]), 0.0)
+        else:
+            new_held[k], new_side[k] = True, (-1.0 if what == "lower" else 1.0)
+            ev = StopEvent(float(te), int(k), what, "stop", float(limit), float(xe[N_CONTROL + k]))
+        return float(te), xe, new_held, new_side, ev
+
+    def _apply(self, te, xe, ev, held, new_held, new_side, side):
+        """The state after an event: at a stop, the parameter set on its end and
+        the plastic impact; at a release, nothing changes but the set held."""
+        x = np.array(xe, dtype=float)
+        k = ev.index
+        if ev.kind == "stop":
+            x[k] = ev.position
+            q, qd = x[:N_CONTROL], x[N_CONTROL:]
+            movable = self.free & ~held
+            A, _ = mass_matrix_and_bias(self.model, q, qd, self.loads, self.efforts_fn)
+            idx = np.flatnonzero(movable)
+            y = scipy.linalg.cho_solve(scipy.linalg.cho_factor(A[np.ix_(idx, idx)], lower=True),
+                                       (idx == k).astype(float))
+            kk = int(np.flatnonzero(idx == k)[0])
+            qd[idx] -= y * (qd[k] / y[kk])
+            qd[k] = 0.0
+            x[N_CONTROL:] = qd
+            # held only while the stop has to push: an effort already pulling
+            # it back inside lets it go at once
+            free_after = self.free & ~new_held
+            if self._push(te, x, new_held, new_side, free_after)[k] < 0.0:
+                new_held[k], new_side[k] = False, 0.0
+                self.events.append(ev)
+                self.events.append(StopEvent(ev.t, k, ev.end, "release", ev.position, 0.0))
+                return x, te
+        self.events.append(ev)
+        return x, te
+
+    def _stalled(self, t, x, free_eff, what):
+        """The message of a grinding run: the time, the steps, and the
+        parameter with the largest acceleration there (the likely cause)."""
+        q, qd = x[:N_CONTROL], x[N_CONTROL:]
+        detail = ""
+        try:
+            A, D, Q, qdd = self._accel(t, q, qd, free_eff)
+            k = int(np.argmax(np.abs(qdd) / np.where(self._linear, 1e-3, 1.0)))
+            unit = ("m", "m/s^2") if self._linear[k] else ("rad", "rad/s^2")
+            cond = np.linalg.cond(A)
+            detail = (f"; largest acceleration {CONTROL_NAMES[k]} ({qdd[k]:.3g} {unit[1]} at q = {q[k]:.6g} "
+                      f"{unit[0]}), mass matrix condition number {cond:.3g}")
+        except Exception as exc:  # noqa: BLE001 - the diagnosis must not hide the stall
+            detail = f"; the equations there: {' '.join(str(exc).split())}"
+        return f"the integration stalled at t = {t:.9g} s: {what}{detail}"
+
+    @cached_property
+    def _linear(self):
+        return np.array([a.kind == "linear" for a in self.model.actuators])
+
+
+class _Cursor:
+    """The next output time of a DirectRun, read from its grid a block at a time."""
+
+    BLOCK = 4096
+
+    def __init__(self, grid):
+        self.grid = grid
+        self.k = 0
+        self.k0 = 0
+        self.block = np.zeros(0)
+        self.next = None
+        if grid is not None and grid.size:
+            self._load()
+
+    def _load(self):
+        self.k0 = self.k
+        self.block = self.grid.times(self.k, min(self.k + self.BLOCK, self.grid.size))
+        self.next = float(self.block[0]) if self.block.size else None
+
+    def advance(self):
+        self.k += 1
+        if self.k >= self.grid.size:
+            self.next = None
+        elif self.k - self.k0 >= self.block.size:
+            self._load()
+        else:
+            self.next = float(self.block[self.k - self.k0])
+
+
+class _Interpolant:
+    """The dense output of a solver's last step, made when first needed."""
+
+    def __init__(self, solver):
+        self.solver = solver
+        self.fn = None
+
+    def __call__(self, t):
+        if self.fn is None:
+            self.fn = self.solver.dense_output()
+        return self.fn(t)
+
+
+class _Buffer:
+    """Output samples of a DirectRun gathered until a chunk is full; the
+    efforts there in batches (before the drive of sampled controllers
+    changes: :meth:`settle`), the accelerations of the chunk in one batched
+    call."""
+
+    def __init__(self, run: DirectRun):
+        self.run = run
+        self.t, self.x, self.held, self.eff = [], [], [], []
+        self.settled = 0
+
+    def add(self, t, x, held):
+        self.t.append(float(t))
+        self.x.append(np.array(x, dtype=float))
+        self.held.append(held.copy())
+
+    def settle(self):
+        """The efforts of the samples added since the last call."""
+        k = self.settled
+        if k < len(self.t):
+            x = np.array(self.x[k:])
+            self.eff.append(self.run.efforts.at(np.array(self.t[k:]), x[:, :N_CONTROL], x[:, N_CONTROL:]))
+            self.settled = len(self.t)
+
+    def full(self):
+        if len(self.t) >= self.run.chunk:
+            yield from self.flush()
+
+    def flush(self):
+        if not self.t:
+            return
+        self.settle()
+        run = self.run
+        t = np.array(self.t)
+        x = np.array(self.x)
+        held = np.array(self.held)
+        eff = np.concatenate(self.eff)
+        self.t, self.x, self.held, self.eff = [], [], [], []
+        self.settled = 0
+        q, qd = x[:, :N_CONTROL], x[:, N_CONTROL:]
+        qdd = np.zeros_like(q)
+        A, D = mass_matrix_and_bias_batch(run.model, q, qd, run.loads, run.efforts_fn)
+        free = run.free[None, :] & ~held
+        for mask in np.unique(free, axis=0):
+            rows = np.flatnonzero(np.all(free == mask, axis=1))
+            idx = np.flatnonzero(mask)
+            if idx.size:
+                qdd[np.ix_(rows, idx)] = np.linalg.solve(A[rows][:, idx][:, :, idx],
+                                                         (eff[rows] - D[rows])[:, idx, None])[..., 0]
+        yield Chunk(t, q, qd, qdd, eff, held)
 
 
 def simulate(model: Model, efforts: EffortInput, t_span, q0, qd0, *, loads: Loads | None = None,
              free=None, t_eval=None, method: str = "DOP853", rtol: float = 1e-10, atol: float = 1e-12,
-             efforts_fn: EffortFn | None = None, max_step: float = np.inf) -> Simulation:
+             efforts_fn: EffortFn | None = None, max_step: float = np.inf, stops=True,
+             min_step: float = MIN_STEP, step: float | None = None) -> Simulation:
     """Integrate (7.26) from (q0, qd0) over t_span under the given efforts.
 
     ``free`` (13 bools, default all): parameters not free are locked at their
     initial value. Returns the states at t_eval (default: the solver's steps)
-    with the accelerations and efforts there.
+    with the accelerations and efforts there, and the end-stop events. The
+    whole run in memory: for long runs iterate :class:`DirectRun` instead.
     """
-    efforts_fn = efforts_fn or default_efforts_fn()
-    q0 = _vector13(q0, "q0")
-    qd0 = _vector13(qd0, "qd0")
-    free = np.ones(N_CONTROL, bool) if free is None else np.asarray(free, bool)
-    if free.shape != (N_CONTROL,):
-        raise ValueError(f"free must be 13 booleans, got shape {free.shape}")
-    qd0 = np.where(free, qd0, 0.0)
-    nfev = [0]
-
-    def accel(t, q, qd):
-        A, D = mass_matrix_and_bias(model, q, qd, loads, efforts_fn)
-        nfev[0] += 1
-        return solve_accelerations(A, D, efforts(t, q, qd), None if free.all() else free)
-
-    def rhs(t, x):  # (7.26): X = [q, s], s = qd (7.25)
-        q, qd = x[:N_CONTROL], x[N_CONTROL:]
-        return np.concatenate([qd, accel(t, q, qd)])
-
-    sol = _integrate(rhs, t_span, np.concatenate([q0, qd0]), efforts.breakpoints, method=method, rtol=rtol,
-                     atol=atol, t_eval=t_eval, max_step=max_step)
-    q = sol.y[:N_CONTROL].T
-    qd = sol.y[N_CONTROL:].T
-    n_solver = nfev[0]
-    eff = np.array([efforts(t, qq, vv) for t, qq, vv in zip(sol.t, q, qd)]) if sol.t.size else np.zeros((0, 13))
-    qdd = np.zeros_like(q)
-    if sol.t.size:  # the accelerations at the outputs, all states in one batched call
-        A, D = mass_matrix_and_bias_batch(model, q, qd, loads, efforts_fn)
-        idx = np.flatnonzero(free)
-        qdd[:, idx] = np.linalg.solve(A[:, idx][:, :, idx], (eff - D)[:, idx, None])[..., 0]
-    return Simulation(sol.t, q, qd, qdd, eff, n_solver, sol.message, bool(sol.success))
+    run = DirectRun(model, efforts, t_span, q0, qd0, loads=loads, free=free, t_eval=t_eval, method=method,
+                    rtol=rtol, atol=atol, efforts_fn=efforts_fn, max_step=max_step, stops=stops,
+                    min_step=min_step, step=step)
+    parts = list(run.chunks())
+    if parts:
+        cat = {f: np.concatenate([getattr(c, f) for c in parts]) for f in ("t", "q", "qd", "qdd", "efforts", "held")}
+    else:
+        z = np.zeros((0, N_CONTROL))
+        cat = dict(t=np.zeros(0), q=z, qd=z, qdd=z, efforts=z, held=np.zeros((0, N_CONTROL), bool))
+    return Simulation(cat["t"], cat["q"], cat["qd"], cat["qdd"], cat["efforts"], run.nfev, run.message,
+                      run.success, list(run.events), cat["held"])
 
 
-@dataclass
-class _Solution:
-    t: np.ndarray
-    y: np.ndarray
-    message: str
-    success: bool
+class _MotionAt:
+    """q, qd, qdd (13,) of a Motion at one time, as Motion.evaluate gives them,
+    in ~20 us instead of ~600 (13 laws of numpy calls on one-element arrays):
+    the segment of each law by bisection, then the laws (4.1) and (4.2) of
+    motion.py over the 13 parameters at once. The integrator asks for one time
+    at a time, thousands of times."""
+
+    def __init__(self, motion):
+        from .motion import LINEAR, linear_law, smooth_law
+
+        self.smooth_law, self.linear_law = smooth_law, linear_law
+        laws = motion.laws
+        self.times = [np.asarray(law.times, float) for law in laws]
+        self.values = [np.asarray(law.values, float) for law in laws]
+        self.tlist = [x.tolist() for x in self.times]
+        self.linear = np.array([law.law == LINEAR for law in laws])
+        self.single = np.array([x.size == 1 for x in self.times])
+        self.first = np.array([x[0] for x in self.times])
+        self.last = np.array([x[-1] for x in self.times])
+
+    def __call__(self, t: float):
+        import bisect
+
+        t = float(t)
+        seg = [min(max(bisect.bisect_right(tk, t) - 1, 0), max(len(tk) - 2, 0)) for tk in self.tlist]
+        t1 = np.array([tk[k] for tk, k in zip(self.times, seg)])
+        f1 = np.array([fk[k] for fk, k in zip(self.values, seg)])
+        t2 = np.array([tk[min(k + 1, tk.size - 1)] for tk, k in zip(self.times, seg)])
+        f2 = np.array([fk[min(k + 1, fk.size - 1)] for fk, k in zip(self.values, seg)])
+        one = self.single
+        t2 = np.where(one, t1 + 1.0, t2)  # a single waypoint holds; any span avoids 0 / 0
+        f2 = np.where(one, f1, f2)
+        tc = np.clip(t, self.first, self.last)
+        inside = (t >= self.first) & (t <= self.last) & ~one
+        sf, sfd, sfdd = self.smooth_law(tc, t1, t2, f1, f2)
+        lf, lfd, lfdd = self.linear_law(tc, t1, f1, (f2 - f1) / (t2 - t1))
+        f = np.where(self.linear, lf, sf)
+        f = np.where(one, f1, f)
+        fd = np.where(inside, np.where(self.linear, lfd, sfd), 0.0)
+        fdd = np.where(inside, np.where(self.linear, lfdd, sfdd), 0.0)
+        return f, fd, fdd
 
 
-def _integrate(rhs, t_span, x0, breakpoints, *, t_eval=None, **kw) -> _Solution:
-    """solve_ivp, restarted at each breakpoint inside t_span: an error-controlled
-    method that steps over a kink of its right-hand side (a linearly
-    interpolated or held table) wastes hundreds of rejected steps on it."""
-    t0, t1 = float(t_span[0]), float(t_span[1])
-    cuts = [t0] + ([] if breakpoints is None else [float(b) for b in breakpoints if t0 < b < t1]) + [t1]
-    te_all = None if t_eval is None else np.asarray(t_eval, dtype=float)
-    ts, ys = [], []
-    x = np.asarray(x0, dtype=float)
-    message = ""
-    for i, (a, b) in enumerate(zip(cuts[:-1], cuts[1:])):
-        last = i == len(cuts) - 2
-        te, drop_end = None, not last
-        if te_all is not None:
-            # each segment ends on b, whose state starts the next one; b is an
-            # output of the segment after it (or of the last, if asked for)
-            te = te_all[(te_all >= a) & ((te_all <= b) if last else (te_all < b))]
-            drop_end = te.size == 0 or te[-1] != b
-            if drop_end:
-                te = np.append(te, b)
-        sol = scipy.integrate.solve_ivp(rhs, (a, b), x, t_eval=te, **kw)
-        message = sol.message
-        if not sol.success:
-            ts.append(sol.t)
-            ys.append(sol.y)
-            return _Solution(np.concatenate(ts), np.concatenate(ys, axis=1), message, False)
-        x = sol.y[:, -1]
-        keep = slice(0, -1) if drop_end else slice(None)
-        ts.append(sol.t[keep])
-        ys.append(sol.y[:, keep])
-    return _Solution(np.concatenate(ts), np.concatenate(ys, axis=1), message, True)
+def motion_at(motion):
+    """A function t -> (q, qd, qdd) each (13,) for one time: fast for a Motion,
+    else through ``motion.evaluate``."""
+    from .motion import Motion
+
+    if isinstance(motion, Motion):
+        return _MotionAt(motion)
+
+    def at(t):
+        q, qd, qdd = motion.evaluate(np.array([float(t)]))
+        return q[0], qd[0], qdd[0]
+
+    return at
 
 
 def round_trip_efforts(model: Model, motion, loads: Loads | None = None,
                        efforts_fn: EffortFn | None = None) -> EffortInput:
     """The efforts that inverse dynamics computes along ``motion``, as a
-    callable of time: fed to ``simulate`` they must reproduce the motion."""
+    callable of time: fed to ``simulate`` they must reproduce the motion.
+    Past the motion's end (which holds its last waypoints at rest) they are
+    the efforts that hold the final pose."""
     efforts_fn = efforts_fn or default_efforts_fn()
 
-    def fn(t):
-        q, qd, qdd = motion.evaluate(np.array([t]))
-        return efforts_fn(model, q, qd, qdd, loads)[0]
+    at = motion_at(motion)
 
-    return EffortInput(fn, "inverse dynamics of the imposed motion")
+    def fn(t):
+        q, qd, qdd = at(t)
+        return efforts_fn(model, q[None], qd[None], qdd[None], loads)[0]
+
+    def batch(t, q=None, qd=None):
+        return efforts_fn(model, *motion.evaluate(np.asarray(t, dtype=float)), loads)
+
+    return EffortInput(fn, "inverse dynamics of the imposed motion", batch=batch)
 
 
 # --------------------------------------------------------------------------- coupled mode
 
 
-def coupled_efforts(model: Model, commands, voltages=None) -> EffortInput:
+@dataclass(frozen=True)
+class ActuatorBank:
+    """The 13 actuator models' drive, vectorised: each is a DC motor whose
+    position loop sets the fraction u of the supply (proportional to the
+    error, saturating at +-1, off within the deadband), delivering the
+    effort E_s (u - w / w_0) of its envelope (actuators.ServoModel.effort and
+    LinearActuatorModel.effort, written once for all 13: the same formula,
+    with the command clipped to the servo's range or to the rod's stroke)."""
+
+    stall: np.ndarray  # (13,) stall torque (N m) or force (N) at the supply voltage
+    w0: np.ndarray  # (13,) no-load speed (rad/s, m/s) at the supply voltage
+    gain: np.ndarray
+    deadband: np.ndarray
+    lower: np.ndarray  # where the command is clipped
+    upper: np.ndarray
+    linear: np.ndarray  # (13,) bool
+
+    @classmethod
+    def of(cls, model: Model, voltages=None) -> "ActuatorBank":
+        from .actuators import actuator_models
+
+        acts = actuator_models(model)
+        volts = [None] * N_CONTROL if voltages is None else [
+            float(v) for v in np.broadcast_to(np.asarray(voltages, float), (N_CONTROL,))]
+        lim = np.array([a.limits(v) for a, v in zip(acts, volts)])
+        linear = np.array([a.kind == "linear" for a in model.actuators])
+        lower = np.array([0.0 if lin else a.lower for a, lin in zip(acts, linear)])
+        upper = np.array([a.stroke if lin else a.upper for a, lin in zip(acts, linear)])
+        return cls(lim[:, 0], lim[:, 1], np.array([a.gain for a in acts]), np.array([a.deadband for a in acts]),
+                   lower, upper, linear)
+
+    def duty(self, command, position):
+        """u of each loop at (command, position), (..., 13)."""
+        err = np.clip(command, self.lower, self.upper) - position
+        u = np.clip(self.gain * err / self.w0, -1.0, 1.0)
+        return np.where(np.abs(err) <= self.deadband, 0.0, u)
+
+    def effort(self, duty, speed):
+        return self.stall * (duty - speed / self.w0)
+
+    def status(self, command, position, speed):
+        """actuators.Status values (..., 13), as ServoModel.status_at and
+        LinearActuatorModel.status_at give them one by one."""
+        from .actuators import Status
+
+        goal = np.clip(command, self.lower, self.upper)
+        err = goal - position
+        u = self.duty(command, position)
+        clipped = goal != command
+        in_band = np.abs(err) <= self.deadband
+        tau = self.effort(u, speed)
+        raw = self.gain * err / self.w0
+        servo_quiet = in_band | ((np.abs(raw) < 1.0) & (np.abs(tau) < self.stall))
+        quiet = np.where(self.linear, np.abs(u) < 1.0, servo_quiet)
+        quiet_end = clipped & np.where(self.linear, in_band, True)
+        fast = speed * np.sign(err) >= self.w0 * (1 - 1e-9)
+        still = np.abs(speed) < 1e-9 * self.w0
+        stalled = still & np.where(self.linear, True, np.abs(tau) >= self.stall * (1 - 1e-9))
+        return np.select(
+            [quiet & quiet_end, quiet, fast, stalled],
+            [Status.AT_STROKE_END.value, Status.OK.value, Status.SPEED_LIMITED.value, Status.STALLED.value],
+            Status.TORQUE_LIMITED.value).astype(object)
+
+
+def coupled_efforts(model: Model, commands, voltages=None, control_rate: float | None = None) -> EffortInput:
     """Efforts delivered by the 13 actuator models driven by position commands.
 
     ``commands`` has ``evaluate(t) -> (q, qd, qdd)`` like a Motion (q is
@@ -354,30 +972,64 @@ def coupled_efforts(model: Model, commands, voltages=None) -> EffortInput:
     delivers depends on the command and on its own position and speed, within
     its envelope, so a servo too weak for the motion visibly lags. With
     ``simulate`` this is the coupled mode.
+
+    ``control_rate`` (Hz): the controllers are sampled, as digital servo
+    electronics are: at each tick they read the command and the position and
+    hold the drive fraction u until the next (zero-order hold), while the
+    motor's back-emf, -E_s w / w_0, acts continuously. Between ticks the
+    right-hand side is then smooth: the deadbands and saturations switch
+    only at ticks, where the integrator restarts, instead of inside its
+    steps (an error-controlled method spends thousands of steps resolving
+    each switch, and chatters along a deadband's edge). Without it the loops
+    are continuous.
     """
-    from .actuators import actuator_models
+    bank = ActuatorBank.of(model, voltages)
+    at = motion_at(commands)
 
-    acts = actuator_models(model)
-    volts = [None] * N_CONTROL if voltages is None else [
-        float(v) for v in np.broadcast_to(np.asarray(voltages, float), (N_CONTROL,))]
+    def command(t):
+        return commands.evaluate(np.asarray(t, dtype=float))[0]
 
-    def fn(t, q, qd):
-        cmd = commands.evaluate(np.array([t]))[0][0]
-        return np.array([float(a.effort(c, x, v, u)) for a, c, x, v, u in zip(acts, cmd, q, qd, volts)])
+    if control_rate is None:
+        def fn(t, q, qd):
+            return bank.effort(bank.duty(at(t)[0], q), qd)
 
-    return EffortInput(fn, "actuator models driven by position commands", state_dependent=True)
+        def batch(t, q, qd):
+            return bank.effort(bank.duty(command(t), q), qd)
+
+        return EffortInput(fn, "actuator models driven by position commands", state_dependent=True,
+                           batch=batch)
+    if not (np.isfinite(control_rate) and control_rate > 0.0):
+        raise ValueError(f"control_rate must be a positive number of Hz, got {control_rate!r}")
+    held = {"u": np.zeros(N_CONTROL)}
+
+    def latch(t, q, qd):
+        held["u"] = bank.duty(at(t)[0], q)
+
+    def fn_zoh(t, q, qd):
+        return bank.effort(held["u"], qd)
+
+    def batch_zoh(t, q, qd):
+        return bank.effort(held["u"][None, :], qd)
+
+    return EffortInput(fn_zoh, f"actuator models driven by position commands, controllers at {control_rate:g} Hz",
+                       state_dependent=True, batch=batch_zoh, period=1.0 / control_rate, latch=latch)
+
+
+def actuator_status(model: Model, t, q, qd, commands, voltages=None, held=None) -> np.ndarray:
+    """Per sample and actuator, the status (actuators.Status values) of a
+    coupled run at the samples t (K,), q, qd (K, 13): limited when its loop
+    asks for more than full voltage; "at stroke end" where ``held`` (K, 13)
+    says the parameter is held at an end stop."""
+    from .actuators import Status
+
+    out = ActuatorBank.of(model, voltages).status(commands.evaluate(np.asarray(t, dtype=float))[0],
+                                                  np.asarray(q), np.asarray(qd))
+    if held is not None:
+        out[np.asarray(held, bool)] = Status.AT_STROKE_END.value
+    return out
 
 
 def actuator_states(model: Model, sim: Simulation, commands, voltages=None):
     """Per sample and actuator, the status (actuators.Status values) of a
     coupled run: limited when its loop asks for more than full voltage."""
-    from .actuators import actuator_models
-
-    acts = actuator_models(model)
-    volts = [None] * N_CONTROL if voltages is None else [
-        float(v) for v in np.broadcast_to(np.asarray(voltages, float), (N_CONTROL,))]
-    cmd = commands.evaluate(sim.t)[0]
-    out = np.empty(sim.q.shape, dtype=object)
-    for k, a in enumerate(acts):
-        out[:, k] = [a.status_at(c, x, v, volts[k]).value for c, x, v in zip(cmd[:, k], sim.q[:, k], sim.qd[:, k])]
-    return out
+    return actuator_status(model, sim.t, sim.q, sim.qd, commands, voltages, held=sim.held)
