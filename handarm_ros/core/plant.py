@@ -175,7 +175,11 @@ class Plant:
         self._latch_step = self.latch
         self._held = np.zeros((3, N_CONTROL))
         self.substeps = 1
-        self.effort = self._drive(self.t, self.q, self.qd) if dynamics == "coupled" else np.zeros(N_CONTROL)
+        if dynamics == "coupled":
+            self.effort = self._drive(self.t, self.q, self.qd)
+        else:  # the load it holds; also loads the compiled single-sample path now, not at the first step
+            self.effort = self.efforts_fn(model, self.q[None], self.qd[None], np.zeros((1, N_CONTROL)), loads)[0]
+        self._load_effort = self.effort
         if dynamics == "coupled":
             self.substeps = self.stable_substeps()
         self._held[:] = self.q, self.qd, self.effort

@@ -73,7 +73,10 @@ CLOCK_TOPIC = "/clock"  # absolute, as rclpy's TimeSource subscribes to it
 FIELD_MODES = {"position": POSITION, "velocity": VELOCITY, "effort": EFFORT}
 MAX_QUEUE = 10_000  # commands waiting for their stamp
 DIAG_EVERY_NS = 50_000_000  # statuses cost ~0.1 ms: looked at for a change at most 20 times a second
-BURST = 3  # a tick steps at most this many ticks' worth of simulated time; the rest is slip
+# A tick steps at most this many ticks' worth of simulated time, and at least CATCH_UP seconds' (a
+# hiccup of the executor is caught up, a machine too slow for the rate is not: the rest is slip).
+BURST = 3
+CATCH_UP = 0.02  # s
 
 _LEVELS = {"ok": common.OK, "speed-limited": common.WARN, "torque-limited": common.WARN,
            "at stroke end": common.WARN, "stalled": common.ERROR, FAULTED: common.ERROR}
@@ -440,7 +443,7 @@ class HardwareSimNode(LifecycleNode):
             self._wall0, self._sim0 = wall, plant.t
         goal = self._sim0 + (wall - self._wall0) * 1e-9 * factor
         n = int(math.floor((goal - plant.t) / plant.dt + 1e-9))
-        limit = max(1, int(math.ceil(BURST * factor / (self.values["rate"] * plant.dt))))
+        limit = max(1, int(math.ceil(max(BURST / self.values["rate"], CATCH_UP) * factor / plant.dt)))
         if n > limit:  # cannot keep up: the time beyond what a burst may step passes unsimulated
             self._skip(n - limit)
             n = limit
