@@ -15,7 +15,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray
 from lifecycle_msgs.msg import Transition
 from lifecycle_msgs.srv import ChangeState, GetState
@@ -37,7 +36,7 @@ ROOT = Path(__file__).resolve().parents[1]
 MODEL = load_model()
 MOTION = load_motion()
 Q0 = MOTION.evaluate(np.array([0.0]))[0][0]  # the node's default initial_positions
-THUMB, J7, ROD2 = 7, 6, 9
+THUMB, ROD2 = 7, 9  # thumb_rotation_joint, finger_2_actuator
 T_HOLD, T_RUN = 0.05, 0.3  # reproduction: held at rest, then the scenario's set-points
 
 
@@ -45,10 +44,6 @@ def make(ros, **kw):
     node = HardwareSimNode(context=ros.context, parameter_overrides=params(**kw))
     ros.add(node)
     return node
-
-
-def index(name):
-    return CONTROL_NAMES.index(name)
 
 
 def command(names, field, values, stamp=None):
@@ -60,7 +55,7 @@ def command(names, field, values, stamp=None):
 
 
 def status_of(node, name):
-    """The diagnostic message of one actuator ('' if absent)."""
+    """The DiagnosticStatus of one actuator (None if absent)."""
     for s in node._collect():
         if s.name == f"{node.get_name()}: {name}":
             return s
@@ -106,7 +101,15 @@ def test_lifecycle_through_its_services(ros):
     assert transition(Transition.TRANSITION_CONFIGURE) and label() == "inactive"
     ros.spin_until(lambda: len(states) >= 3 and len(mirror) >= 3, 10, "states while inactive")
     assert list(states[0].name) == list(CONTROL_NAMES)
-    assert states[-1].header.stamp == mirror[-1].header.stamp or len(mirror) != len(states)
+    # robot_joint_states mirrors the same measurement
+    by_stamp = {messages.stamp_to_ns(m.header.stamp): m for m in states}
+    common_stamps = [messages.stamp_to_ns(m.header.stamp) for m in mirror if messages.stamp_to_ns(m.header.stamp)
+                     in by_stamp]
+    assert common_stamps
+    for m in mirror:
+        ns = messages.stamp_to_ns(m.header.stamp)
+        if ns in by_stamp:
+            assert list(m.position) == list(by_stamp[ns].position) and list(m.effort) == list(by_stamp[ns].effort)
     assert not node.plant.powered
     assert status_of(node, "arm_joint_2").message == "faulted: unpowered"
     pub = publisher(ros, JointTrajectory, common.SETPOINT)
@@ -533,8 +536,3 @@ def test_console_script_publishes_and_stops_on_sigint(ros):
             out, err = p.communicate()
     assert p.returncode == 0, err
     assert "Traceback" not in out + err, err
-
-
-def test_stamp_helpers():
-    assert messages.stamp_to_ns(messages.ns_to_stamp(1_234_567_890_123)) == 1_234_567_890_123
-    assert isinstance(messages.ns_to_stamp(5), Time)

@@ -81,7 +81,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from .actuators import LinearActuatorModel, Status, actuator_models
-from .direct import DynamicsError, default_efforts_fn, mass_matrix_and_bias, solve_accelerations
+from .direct import default_efforts_fn, mass_matrix_and_bias, solve_accelerations
 from .dynamics import Loads
 from .errors import HandarmError
 from .model import CONTROL_NAMES, N_CONTROL, Model
