@@ -34,11 +34,14 @@ Outputs, at ``rate`` Hz of the steady (wall) clock:
 
 * ``handarm/actuator_states`` (sensor_msgs/JointState, the 13 names, position, velocity, effort:
   rad, rad/s, N m; m, m/s, N) and the same message on ``robot_joint_states``. Header stamp: the
-  simulated time at which the measurement was taken, epoch + t, the epoch being the node clock's
-  time at configure (the simulated time t starts at 0 there and runs from the first tick; with
-  ``rate_factor`` 1 it follows the ROS clock, less any slip); with ``latency`` the message
-  leaves that long after its stamp. The state stamped T results from the commands stamped up to
-  T - dt (dt = 1 ms, the plant's step), each held from its step on.
+  simulated time at which the measurement was taken: the node clock's time at configure, plus the
+  plant's time (0 at configure, advancing rate_factor x the wall time from the first tick), plus
+  the time that passed unsimulated (configure to the first tick, and any slip: a machine too slow for
+  the rate loses that time, the state is frozen over it), so that with ``rate_factor`` 1 it follows
+  the ROS clock; with ``latency`` the message leaves that long after its stamp. Each measurement is
+  published once, stamps strictly increasing. The state stamped T results from the commands stamped
+  up to T - dt (dt = 1 ms, the plant's step), each held from its step on; the diagnostics give the
+  stamp of the last command applied.
 * ``/clock`` (rosgraph_msgs/Clock) with ``publish_clock``: the simulated time, every tick.
 * ``/diagnostics``: one status per actuator ('<node>: <actuator>', message = its status word: ok,
   speed-limited, torque-limited, at stroke end, stalled, faulted [: why]) and one for the plant (lifecycle
