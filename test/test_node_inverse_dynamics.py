@@ -35,7 +35,8 @@ from handarm_ros.core.estimation import AccelerationEstimator
 from handarm_ros.core.fast import inverse_dynamics_fast
 from handarm_ros.core.model import CONTROL_NAMES
 from handarm_ros.nodes import common, messages
-from handarm_ros.nodes.inverse_dynamics import ACCEL_MAX_GAP, InverseDynamicsNode
+from handarm_ros.nodes.inputs import ACCEL_MAX_GAP
+from handarm_ros.nodes.inverse_dynamics import InverseDynamicsNode
 from handarm_ros.sizing import EXCEEDS, size_actuators
 
 ROOT = Path(__file__).resolve().parents[1]

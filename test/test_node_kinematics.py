@@ -27,7 +27,8 @@ from handarm_ros.core.estimation import AccelerationEstimator
 from handarm_ros.core.fast import kinematics_fast
 from handarm_ros.core.model import CONTROL_NAMES
 from handarm_ros.nodes import common, messages
-from handarm_ros.nodes.kinematics import ACCEL_MAX_GAP, KinematicsNode
+from handarm_ros.nodes.inputs import ACCEL_MAX_GAP
+from handarm_ros.nodes.kinematics import KinematicsNode
 
 ROOT = Path(__file__).resolve().parents[1]
 MODEL = load_model()

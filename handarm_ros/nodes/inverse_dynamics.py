@@ -42,31 +42,24 @@ a parameter value the core refuses (the reason is the core's message).
 """
 from __future__ import annotations
 
-import copy
 import sys
-import time
 
 import numpy as np
 from geometry_msgs.msg import Point, WrenchStamped
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.clock import JumpThreshold
-from rclpy.duration import Duration
 from rclpy.node import Node
 from sensor_msgs.msg import JointState, PointCloud2
 from std_msgs.msg import ColorRGBA, Header, String
-from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import Marker, MarkerArray
 
 from ..core.dynamics import Loads, check_loads, with_payload
 from ..core.errors import HandarmError
-from ..core.estimation import AccelerationEstimator
 from ..core.model import CONTROL_NAMES, N_CONTROL, N_FINGERS
 from ..core.stream import ActuatorLoad, SampleDynamics
 from ..sizing import RATIO_TOL
-from . import common, messages
+from . import common, inputs, messages
 from .common import Param
 
-SOURCES = {"setpoint": common.SETPOINT, "measured": common.ACTUATOR_STATES}
 GLOBAL_FRAMES = ("", "world")  # frame ids a tip wrench may be given in: frame 0, the URDF's root link
 FINGERS = tuple(range(1, N_FINGERS + 1))
 TIP_PARAMS = tuple(f"{kind}.finger_{d}" for kind in ("tip_force", "tip_moment") for d in FINGERS)
@@ -79,10 +72,7 @@ MODEL_PARAM = Param("model", "", "model file ('' = the default config/handarm.ya
 def params(gravity) -> tuple[Param, ...]:
     """The parameters after ``model``; gravity's default is the model's."""
     out = [
-        Param("source", "setpoint", "input: the set-points (handarm/setpoint) or the measured actuator states "
-              "(handarm/actuator_states, accelerations estimated)", choices=tuple(SOURCES)),
-        Param("accel_cutoff_hz", 50.0, "cut-off of the low-pass filter on the backward difference of the "
-              "measured velocities (Hz); the estimate lags about 1 / (2 pi f_c)", range=(0.1, 1.0e5)),
+        *inputs.PARAMS,
         Param("publish_reactions", True, "publish handarm/joint_reactions (the efforts are published always)"),
         Param("gravity", [float(x) for x in gravity], "gravity, 3 numbers, m/s^2, global frame (default the "
               "model's)"),
@@ -111,8 +101,6 @@ def params(gravity) -> tuple[Param, ...]:
     return tuple(out)
 
 
-ACCEL_MAX_GAP = 0.5  # s: a gap this long restarts the acceleration estimate (a new motion)
-REFUSAL_HOLD_NS = 2_000_000_000  # the input status says WARN this long after the last refusal
 
 
 def read_wrench(msg: WrenchStamped, frames=GLOBAL_FRAMES):
@@ -162,22 +150,9 @@ class InverseDynamicsNode(Node):
         mid = np.mean(self.model.admissible_ranges, axis=1)
         self.dynamics(mid, np.zeros(N_CONTROL), np.zeros(N_CONTROL))
 
-        self.refusals = common.Refusals(self)
-        self.samples = 0  # accepted inputs since start
         self.wrenches = 0  # accepted tip wrenches since start
-        self._last_ns: int | None = None
-        self._stamp = None
-        self._origin_ns = 0
-        self._estimator = AccelerationEstimator(N_CONTROL, values["accel_cutoff_hz"], ACCEL_MAX_GAP)
         self._publish_reactions = bool(values["publish_reactions"])
         self._frame_id: str = values["frame_id"]
-        self.compute_ns = 0
-        self._compute_max_ns = 0
-        self._refused_at_ns = -REFUSAL_HOLD_NS
-        self._last_reason = ""
-        self._rate = 0.0
-        self._rate_count = 0
-        self._rate_t0 = time.monotonic()
         self._reported = np.zeros(N_CONTROL, dtype=bool)  # exceedances as last sent to /diagnostics
         self._markers_ready = False
 
@@ -199,15 +174,12 @@ class InverseDynamicsNode(Node):
             self.create_subscription(WrenchStamped, common.TIP_WRENCH.format(d),
                                      lambda msg, d=d: self._on_wrench(d, msg), common.STREAM)
             for d in FINGERS]
-        self._source = ""
-        self._sub = None
-        self._subscribe(values["source"])
         self._marker_timer = None
         self._set_markers(values["wrench_markers"], values["wrench_marker_rate"])
-
-        self._jump = self.get_clock().create_jump_callback(
-            JumpThreshold(min_forward=None, min_backward=Duration(nanoseconds=-1), on_clock_change=True),
-            post_callback=self._on_time_jump)
+        # Subscribed last: the first sample finds everything in place.
+        self.input = inputs.MotionInput(self, values["source"], values["accel_cutoff_hz"], self._compute,
+                                        on_restart=self._on_restart)
+        self.refusals = self.input.refusals
         self.add_post_set_parameters_callback(self._apply_params)
         self.diagnostics = common.Diagnostics(self, self._collect)
 
@@ -256,7 +228,7 @@ class InverseDynamicsNode(Node):
         try:
             f, t = read_wrench(msg)
         except messages.BadMessage as exc:
-            return self._refuse(f"tip_wrench finger_{finger}", str(exc))
+            return self.input.refuse(f"tip_wrench finger_{finger}", str(exc))
         i = finger - 1
         saved = (self._wrench_f[i].copy(), self._wrench_m[i].copy(), bool(self._wrench_active[i]))
         self._wrench_f[i], self._wrench_m[i], self._wrench_active[i] = f, t, True
@@ -264,76 +236,30 @@ class InverseDynamicsNode(Node):
             self.dynamics.set_loads(self._total_loads())
         except ValueError as exc:  # finite but its sum with the parameter is not
             self._wrench_f[i], self._wrench_m[i], self._wrench_active[i] = saved
-            return self._refuse(f"tip_wrench finger_{finger}", str(exc))
+            return self.input.refuse(f"tip_wrench finger_{finger}", str(exc))
         self._wrench_at_ns[i] = self.get_clock().now().nanoseconds
         self.wrenches += 1
         self._next_expiry()
 
     # ------------------------------------------------------------------ input
 
-    def _subscribe(self, source: str) -> None:
-        if self._sub is not None:
-            self.destroy_subscription(self._sub)
-        self._source = source
-        if source == "measured":
-            self._sub = self.create_subscription(JointState, SOURCES[source], self._on_state, common.STREAM)
-        else:
-            self._sub = self.create_subscription(JointTrajectory, SOURCES[source], self._on_setpoint,
-                                                 common.STREAM)
-        self._restart()
-
-    def _restart(self) -> None:
-        """A new input time line: no order to keep with the old one, no velocity to difference."""
-        self._last_ns = None
-        self._estimator.reset()
-
-    def _on_time_jump(self, jump) -> None:
-        """The ROS clock jumped back (a simulator restarted /clock): a new input time line, and the tip
-        wrenches' timeouts count from now."""
-        self._restart()
+    def _on_restart(self) -> None:
+        """A new input time line (a change of source, the ROS clock jumped back): the tip wrenches'
+        timeouts count from now."""
         self._wrench_at_ns[self._wrench_active] = self.get_clock().now().nanoseconds
         self._next_expiry()
 
-    def _refuse(self, kind: str, reason: str) -> None:
-        self.refusals(kind, reason)
-        self._last_reason = f"{kind}: {reason}"
-        self._refused_at_ns = time.monotonic_ns()
-        self.diagnostics.changed()
+    @property
+    def samples(self) -> int:
+        return self.input.samples
 
-    def _on_setpoint(self, msg: JointTrajectory) -> None:
-        t0 = time.perf_counter_ns()
-        try:
-            ns, q, qd, qdd = messages.read_setpoint(msg)
-        except messages.BadMessage as exc:
-            return self._refuse("setpoint", str(exc))
-        if self._last_ns is not None and ns < self._last_ns:
-            return self._refuse("setpoint", f"stamp {ns * 1e-9:.9f} s is earlier than the previous set-point's "
-                                f"{self._last_ns * 1e-9:.9f} s")
-        self._compute(msg.header.stamp, ns, q, qd, qdd, None, t0)
-
-    def _on_state(self, msg: JointState) -> None:
-        t0 = time.perf_counter_ns()
-        try:
-            ns, _, f = messages.read_joint_state(msg, CONTROL_NAMES, ("position", "velocity"))
-        except messages.BadMessage as exc:
-            return self._refuse("measured", str(exc))
-        if self._last_ns is None:
-            self._origin_ns = ns
-        elif ns <= self._last_ns:
-            return self._refuse("measured", f"stamp {ns * 1e-9:.9f} s does not follow the previous state's "
-                                f"{self._last_ns * 1e-9:.9f} s")
-        # The estimator advances only if the sample is accepted: update() replaces its arrays, never
-        # writes into them, so a shallow copy is a snapshot.
-        trial = copy.copy(self._estimator)
-        try:
-            qdd = trial.update((ns - self._origin_ns) * 1e-9, f["velocity"])
-        except ValueError as exc:  # two stamps closer than the float seconds resolve
-            return self._refuse("measured", str(exc))
-        self._compute(msg.header.stamp, ns, f["position"], f["velocity"], qdd, trial, t0)
+    def destroy_node(self) -> None:
+        self.input.destroy()
+        super().destroy_node()
 
     # ------------------------------------------------------------------ compute and publish
 
-    def _compute(self, stamp, ns: int, q, qd, qdd, estimator, t0: int) -> None:
+    def _compute(self, stamp, q, qd, qdd) -> str | None:
         if self._wrench_expiry_ns is not None:
             now_ns = self.get_clock().now().nanoseconds
             if now_ns >= self._wrench_expiry_ns:
@@ -342,12 +268,8 @@ class InverseDynamicsNode(Node):
         try:
             eff = dyn(q, qd, qdd)
         except (HandarmError, ValueError) as exc:  # AssemblyError: a loop cannot close; results too large
-            return self._refuse(self._source, str(exc))
-        if estimator is not None:
-            self._estimator = estimator
+            return str(exc)
         first = self.samples == 0
-        self._last_ns = ns
-        self._stamp = stamp
 
         m = self._efforts_msg
         m.header.stamp = stamp
@@ -363,13 +285,9 @@ class InverseDynamicsNode(Node):
 
         exceeds = self.load.update(eff, qd)
         self._markers_ready = True
-        self.samples += 1
-        self._rate_count += 1
-        self.compute_ns = time.perf_counter_ns() - t0
-        if self.compute_ns > self._compute_max_ns:
-            self._compute_max_ns = self.compute_ns
         if first or (exceeds != self._reported).any():
             self.diagnostics.changed()
+        return None
 
     # ------------------------------------------------------------------ markers
 
@@ -391,7 +309,7 @@ class InverseDynamicsNode(Node):
     def markers(self) -> MarkerArray:
         """Arrows of the last accepted sample: tip forces (red) and moments (orange) at each E, and the
         largest joint forces (blue) at their joints; length wrench_marker_scale per N (N m)."""
-        header = Header(stamp=self._stamp, frame_id=self._frame_id)
+        header = Header(stamp=self.input.stamp, frame_id=self._frame_id)
         scale = float(self._values["wrench_marker_scale"])
         dyn = self.dynamics
         out = [Marker(header=header, action=Marker.DELETEALL)]
@@ -454,10 +372,10 @@ class InverseDynamicsNode(Node):
         if "tip_wrench_timeout" in names:
             self._timeout_ns = int(v["tip_wrench_timeout"] * 1e9)
             self._next_expiry()
-        if "source" in names and v["source"] != self._source:
-            self._subscribe(v["source"])
+        if "source" in names and v["source"] != self.input.source:
+            self.input.subscribe(v["source"])
         if "accel_cutoff_hz" in names:
-            self._estimator.cutoff_hz = float(v["accel_cutoff_hz"])
+            self.input.set_cutoff(v["accel_cutoff_hz"])
         if "publish_reactions" in names:
             self._publish_reactions = bool(v["publish_reactions"])
         if "frame_id" in names:
@@ -470,29 +388,10 @@ class InverseDynamicsNode(Node):
     # ------------------------------------------------------------------ diagnostics
 
     def _collect(self):
-        now = time.monotonic()
-        if now - self._rate_t0 >= 1.0:
-            self._rate = self._rate_count / (now - self._rate_t0)
-            self._rate_count = 0
-            self._rate_t0 = now
-            compute_max, self._compute_max_ns = self._compute_max_ns, 0
-        else:
-            compute_max = self._compute_max_ns
-        topic = self.resolve_topic_name(SOURCES[self._source])
         mass = float(self._values["payload.mass"])
-        values = {"source": self._source, "input topic": topic, "input rate (Hz)": self._rate,
-                  "samples": self.samples, "refused": self.refusals.total(),
-                  "payload (kg)": mass, "tip wrenches from topics": ", ".join(
-                      f"finger_{d + 1}" for d in np.flatnonzero(self._wrench_active)) or "none",
-                  "last compute time (us)": self.compute_ns * 1e-3, "max compute time (us)": compute_max * 1e-3}
-        values.update(self.refusals.values())
-        if time.monotonic_ns() - self._refused_at_ns < REFUSAL_HOLD_NS:
-            level, message = common.WARN, f"refused {self._last_reason}"
-        elif self.samples == 0:
-            level, message = common.OK, f"waiting for {topic}"
-        else:
-            level, message = common.OK, f"{self._rate:.0f} Hz from {topic}"
-        out = [common.status(self, "input", level, message, values)]
+        out = [self.input.status("input", {
+            "payload (kg)": mass, "tip wrenches from topics": ", ".join(
+                f"finger_{d + 1}" for d in np.flatnonzero(self._wrench_active)) or "none"})]
         out += [self._actuator_status(i) for i in range(N_CONTROL)]
         self._reported = self.load.exceeds.copy()
         return out

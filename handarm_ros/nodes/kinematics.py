@@ -26,50 +26,31 @@ its last good state and never publishes a non-finite value.
 """
 from __future__ import annotations
 
-import copy
 import math
 import sys
-import time
 
 import numpy as np
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Point
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.clock import JumpThreshold
-from rclpy.duration import Duration
-from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 from sensor_msgs.msg import JointState, PointCloud2
 from std_msgs.msg import ColorRGBA, Header, String
-from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import Marker, MarkerArray
 
 from ..core.errors import HandarmError
-from ..core.estimation import AccelerationEstimator
 from ..core.fast import kinematics_fast
-from ..core.model import CONTROL_NAMES, N_CONTROL, N_FINGERS
+from ..core.model import N_CONTROL, N_FINGERS
 from ..core.urdf import urdf_xml
-from . import common, messages
+from . import common, inputs, messages
 from .common import Param
 
-SOURCES = {"setpoint": common.SETPOINT, "measured": common.ACTUATOR_STATES}
-
-PARAMS = (
-    Param("source", "setpoint", "input: the set-points (handarm/setpoint) or the measured actuator states "
-          "(handarm/actuator_states, accelerations estimated)", choices=tuple(SOURCES)),
-    Param("accel_cutoff_hz", 50.0, "cut-off of the low-pass filter on the backward difference of the measured "
-          "velocities (Hz); the estimate lags about 1 / (2 pi f_c); far above the sample rate it is the raw "
-          "difference", range=(0.1, 1.0e5)),
+PARAMS = inputs.PARAMS + (
     Param("frame_id", "world", "frame of the point cloud and the markers: the URDF's root link (frame 0)"),
     Param("marker_rate", 10.0, "rate of handarm/markers (Hz), 0 = no markers", range=(0.0, 100.0)),
     Param("trail_length", 200, "samples in each fingertip path", range=(2, 5000)),
     Param("model", "", "model file ('' = the default config/handarm.yaml)", read_only=True),
 )
-
-# Estimator restart: a gap this long is a new motion, not a slow sample.
-ACCEL_MAX_GAP = 0.5  # s
-# /diagnostics says WARN this long after the last refusal.
-REFUSAL_HOLD_NS = 2_000_000_000
 
 _TRAIL_COLORS = ((0.90, 0.30, 0.20), (0.95, 0.65, 0.10), (0.30, 0.75, 0.30), (0.20, 0.55, 0.90),
                  (0.65, 0.35, 0.85))
@@ -80,16 +61,7 @@ class KinematicsNode(Node):
 
     def __init__(self, node_name: str = "kinematics", **kwargs):
         super().__init__(node_name, **kwargs)
-        self._jump = None
-        try:
-            values = common.declare(self, PARAMS)
-        except ParameterException as exc:  # an override out of range or of the wrong type: one line
-            raise ValueError(str(exc)) from None
-        # declare() checks choices at run time only: the start values here.
-        for p in PARAMS:
-            if p.choices is not None and values[p.name] not in p.choices:
-                raise ValueError(f"parameter {p.name} must be one of {', '.join(p.choices)}, "
-                                 f"got {values[p.name]!r}")
+        values = common.declare(self, PARAMS)
         if not values["frame_id"].strip():
             raise ValueError("parameter frame_id must be a frame name, got ''")
         self.add_on_set_parameters_callback(self._check_params)
@@ -109,20 +81,6 @@ class KinematicsNode(Node):
         # first sample.
         kinematics_fast(model, np.mean(model.admissible_ranges, axis=1), np.zeros(N_CONTROL), np.zeros(N_CONTROL))
 
-        self.refusals = common.Refusals(self)
-        self.samples = 0  # accepted inputs since start
-        self._last_ns: int | None = None  # stamp of the last accepted input
-        self._stamp = None  # its header stamp, for the markers
-        self._origin_ns = 0  # estimator time origin: float seconds from here keep ns resolution
-        self._estimator = AccelerationEstimator(N_CONTROL, values["accel_cutoff_hz"], ACCEL_MAX_GAP)
-        self.compute_ns = 0  # callback time of the last accepted sample
-        self._compute_max_ns = 0
-        self._refused_at_ns = -REFUSAL_HOLD_NS
-        self._last_reason = ""
-        self._rate = 0.0
-        self._rate_count = 0
-        self._rate_t0 = time.monotonic()
-
         self.joint_states_pub = self.create_publisher(JointState, common.JOINT_STATES, common.STREAM)
         self.point_states_pub = self.create_publisher(PointCloud2, common.POINT_STATES, common.STREAM)
         self.markers_pub = self.create_publisher(MarkerArray, common.MARKERS, common.STREAM)
@@ -131,96 +89,33 @@ class KinematicsNode(Node):
         self._pub_names.publish(String(data="\n".join(self.point_names)))
         self._pub_urdf.publish(String(data=urdf_xml(model)))
 
-        self._source = ""
-        self.subscription = None
-        self._subscribe(values["source"])
-
         self._trail_length = 0
         self._marker_timer = None
         self._markers_dirty = False
         self._make_trails(values["trail_length"])
         self._set_marker_rate(values["marker_rate"])
 
-        # A ROS clock that jumps back (a simulator restarted its /clock) restarts the input's time too:
-        # without this every later stamp would be refused as going backwards.
-        self._jump = self.get_clock().create_jump_callback(
-            JumpThreshold(min_forward=None, min_backward=Duration(nanoseconds=-1), on_clock_change=True),
-            post_callback=self._on_time_jump)
-
+        # Subscribed last: the first sample finds everything in place.
+        self.input = inputs.MotionInput(self, values["source"], values["accel_cutoff_hz"], self._compute)
+        self.refusals = self.input.refusals
         self.add_post_set_parameters_callback(self._apply_params)
         self.diagnostics = common.Diagnostics(self, self._collect)
 
     def destroy_node(self) -> None:
-        if self._jump is not None:
-            self._jump.unregister()
-            self._jump = None
+        self.input.destroy()
         super().destroy_node()
 
-    # ------------------------------------------------------------------ input
-
-    def _subscribe(self, source: str) -> None:
-        if self.subscription is not None:
-            self.destroy_subscription(self.subscription)
-        self._source = source
-        if source == "measured":
-            typ, callback = JointState, self._on_state
-        else:
-            typ, callback = JointTrajectory, self._on_setpoint
-        self.subscription = self.create_subscription(typ, SOURCES[source], callback, common.STREAM)
-        self._restart()
-
-    def _restart(self) -> None:
-        """A new input time line: no order to keep with the old one, no velocity to difference."""
-        self._last_ns = None
-        self._estimator.reset()
-
-    def _on_time_jump(self, jump) -> None:
-        self._restart()
-
-    def _refuse(self, reason: str) -> None:
-        self.refusals(self._source, reason)
-        self._last_reason = reason
-        self._refused_at_ns = time.monotonic_ns()
-        self.diagnostics.changed()
-
-    def _on_setpoint(self, msg: JointTrajectory) -> None:
-        t0 = time.perf_counter_ns()
-        try:
-            ns, q, qd, qdd = messages.read_setpoint(msg)
-        except messages.BadMessage as exc:
-            return self._refuse(str(exc))
-        if self._last_ns is not None and ns < self._last_ns:
-            return self._refuse(f"stamp {ns * 1e-9:.9f} s is earlier than the previous set-point's "
-                                f"{self._last_ns * 1e-9:.9f} s")
-        self._compute(msg.header.stamp, ns, q, qd, qdd, None, t0)
-
-    def _on_state(self, msg: JointState) -> None:
-        t0 = time.perf_counter_ns()
-        try:
-            ns, _, f = messages.read_joint_state(msg, CONTROL_NAMES, ("position", "velocity"))
-        except messages.BadMessage as exc:
-            return self._refuse(str(exc))
-        if self._last_ns is None:
-            self._origin_ns = ns
-        elif ns <= self._last_ns:
-            return self._refuse(f"stamp {ns * 1e-9:.9f} s does not follow the previous state's "
-                                f"{self._last_ns * 1e-9:.9f} s")
-        # The estimator advances only if the sample is accepted: a trial copy (update() replaces its
-        # arrays, never writes them, so a shallow copy is a snapshot).
-        trial = copy.copy(self._estimator)
-        try:
-            qdd = trial.update((ns - self._origin_ns) * 1e-9, f["velocity"])
-        except ValueError as exc:  # two stamps closer than the float seconds resolve
-            return self._refuse(str(exc))
-        self._compute(msg.header.stamp, ns, f["position"], f["velocity"], qdd, trial, t0)
+    @property
+    def samples(self) -> int:
+        return self.input.samples
 
     # ------------------------------------------------------------------ compute and publish
 
-    def _compute(self, stamp, ns: int, q, qd, qdd, estimator, t0: int) -> None:
+    def _compute(self, stamp, q, qd, qdd) -> str | None:
         try:
             k = kinematics_fast(self.model, q, qd, qdd)
         except (HandarmError, ValueError) as exc:  # AssemblyError: a loop cannot close at this pose
-            return self._refuse(str(exc))
+            return str(exc)
         jq = k.jq[0, self._tree]
         jqd = k.jqd[0, self._tree]
         cloud = self._scratch
@@ -230,25 +125,15 @@ class KinematicsNode(Node):
         # One sum is non-finite if any term is (inf, NaN) or if it overflows (terms near 1e308: no
         # kinematics either); a third of the cost of three element-wise checks.
         if not math.isfinite(cloud.sum() + jq.sum() + jqd.sum()):
-            return self._refuse("the kinematics of this state is not finite (values too large)")
-        if estimator is not None:
-            self._estimator = estimator
+            return "the kinematics of this state is not finite (values too large)"
         self._cloud, self._scratch = cloud, self._cloud
-        first = self.samples == 0
-        self._last_ns = ns
-        self._stamp = stamp
         self.joint_states_pub.publish(messages.joint_state_msg(stamp, self.joint_names, jq, jqd))
         self.point_states_pub.publish(messages.cloud_msg(stamp, self._frame_id, self._fields, cloud))
         self._trail[:, self._trail_i] = k.p[0, self._tips]
         self._trail_i = (self._trail_i + 1) % self._trail_length
         self._trail_n = min(self._trail_n + 1, self._trail_length)
         self._markers_dirty = True
-        self.samples += 1
-        self._rate_count += 1
-        self.compute_ns = time.perf_counter_ns() - t0
-        self._compute_max_ns = max(self._compute_max_ns, self.compute_ns)
-        if first:
-            self.diagnostics.changed()
+        return None
 
     # ------------------------------------------------------------------ markers
 
@@ -292,7 +177,7 @@ class KinematicsNode(Node):
 
     def markers(self) -> MarkerArray:
         """The fingertip paths (oldest sample first) and the points of the last accepted sample."""
-        header = Header(stamp=self._stamp if self._stamp is not None else Time(), frame_id=self._frame_id)
+        header = Header(stamp=self.input.stamp if self.input.stamp is not None else Time(), frame_id=self._frame_id)
         out = []
         n = self._trail_n
         if n >= 2:  # a LINE_STRIP needs two points
@@ -318,11 +203,11 @@ class KinematicsNode(Node):
 
     def _apply_params(self, changes) -> None:
         for c in changes:
-            if c.name == "source" and c.value != self._source:
-                self._subscribe(c.value)
+            if c.name == "source" and c.value != self.input.source:
+                self.input.subscribe(c.value)
                 self._make_trails(self._trail_length)  # a path of another source is not this one's
             elif c.name == "accel_cutoff_hz":
-                self._estimator.cutoff_hz = float(c.value)
+                self.input.set_cutoff(c.value)
             elif c.name == "frame_id":
                 self._frame_id = c.value
             elif c.name == "marker_rate":
@@ -334,27 +219,7 @@ class KinematicsNode(Node):
     # ------------------------------------------------------------------ diagnostics
 
     def _collect(self):
-        now = time.monotonic()
-        if now - self._rate_t0 >= 1.0:
-            self._rate = self._rate_count / (now - self._rate_t0)
-            self._rate_count = 0
-            self._rate_t0 = now
-            compute_max, self._compute_max_ns = self._compute_max_ns, 0
-        else:
-            compute_max = self._compute_max_ns
-        topic = self.resolve_topic_name(SOURCES[self._source])
-        values = {"source": self._source, "input topic": topic, "input rate (Hz)": self._rate,
-                  "samples": self.samples, "refused": self.refusals.total(),
-                  "last compute time (us)": self.compute_ns * 1e-3,
-                  "max compute time (us)": compute_max * 1e-3}
-        values.update(self.refusals.values())
-        if time.monotonic_ns() - self._refused_at_ns < REFUSAL_HOLD_NS:
-            level, message = common.WARN, f"refused {self._source}: {self._last_reason}"
-        elif self.samples == 0:
-            level, message = common.OK, f"waiting for {topic}"
-        else:
-            level, message = common.OK, f"{self._rate:.0f} Hz from {topic}"
-        return [common.status(self, "kinematics", level, message, values)]
+        return [self.input.status("kinematics")]
 
 
 def _fill(points: list, xyz: np.ndarray) -> None:

@@ -1,0 +1,177 @@
+"""The motion input of the nodes that follow the robot's motion (kinematics, inverse_dynamics).
+
+Parameter ``source`` picks it:
+
+* ``setpoint``: ``handarm/setpoint`` (trajectory_msgs/JointTrajectory): q, qd, qdd as commanded; a stamp
+  earlier than the previous one is refused (an equal one is accepted: a repeated command);
+* ``measured``: ``handarm/actuator_states`` (sensor_msgs/JointState, position and velocity of the 13):
+  qdd from :class:`handarm_ros.core.estimation.AccelerationEstimator` (filtered backward difference of
+  the velocities, cut-off ``accel_cutoff_hz``); each stamp must be later than the previous one.
+
+A change of source, and a backward jump of the ROS clock (a simulator restarted /clock), start a new
+time line: no order to keep with the old stamps, no velocity to difference. The estimator advances
+only when the node accepts the sample, so a refused sample never enters it.
+"""
+from __future__ import annotations
+
+import copy
+import time
+from typing import Callable
+
+from rclpy.clock import JumpThreshold
+from rclpy.duration import Duration
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory
+
+from ..core.estimation import AccelerationEstimator
+from ..core.model import CONTROL_NAMES, N_CONTROL
+from . import common, messages
+from .common import Param
+
+SOURCES = {"setpoint": common.SETPOINT, "measured": common.ACTUATOR_STATES}
+ACCEL_MAX_GAP = 0.5  # s: a gap this long is a new motion, not a slow sample (the estimator restarts)
+REFUSAL_HOLD_NS = 2_000_000_000  # the input status says WARN this long after the last refusal
+
+PARAMS = (
+    Param("source", "setpoint", "input: the set-points (handarm/setpoint) or the measured actuator states "
+          "(handarm/actuator_states, accelerations estimated)", choices=tuple(SOURCES)),
+    Param("accel_cutoff_hz", 50.0, "cut-off of the low-pass filter on the backward difference of the measured "
+          "velocities (Hz); the estimate lags about 1 / (2 pi f_c); far above the sample rate it is the raw "
+          "difference", range=(0.1, 1.0e5)),
+)
+
+# compute(stamp, q, qd, qdd) publishes the node's outputs and returns None, or returns the reason it refuses
+Compute = Callable[[object, object, object, object], "str | None"]
+
+
+class MotionInput:
+    """Subscribes ``node`` to its source and calls ``compute`` once per good sample."""
+
+    def __init__(self, node, source: str, cutoff_hz: float, compute: Compute,
+                 on_restart: Callable[[], None] | None = None):
+        self.node = node
+        self._compute = compute
+        self._on_restart = on_restart
+        self.refusals = common.Refusals(node)
+        self.estimator = AccelerationEstimator(N_CONTROL, cutoff_hz, ACCEL_MAX_GAP)
+        self.samples = 0  # accepted since start
+        self.compute_ns = 0  # callback time of the last accepted sample
+        self.last_reason = ""
+        self.stamp = None  # header stamp of the last accepted sample
+        self._max_ns = 0
+        self._refused_at_ns = -REFUSAL_HOLD_NS
+        self._last_ns: int | None = None
+        self._origin_ns = 0  # estimator time origin: float seconds from here keep ns resolution
+        self._rate = 0.0
+        self._rate_count = 0
+        self._rate_t0 = time.monotonic()
+        self.source = ""
+        self._sub = None
+        self.subscribe(source)
+        self._jump = node.get_clock().create_jump_callback(
+            JumpThreshold(min_forward=None, min_backward=Duration(nanoseconds=-1), on_clock_change=True),
+            post_callback=lambda jump: self.restart())
+
+    def subscribe(self, source: str) -> None:
+        if self._sub is not None:
+            self.node.destroy_subscription(self._sub)
+        self.source = source
+        if source == "measured":
+            self._sub = self.node.create_subscription(JointState, SOURCES[source], self._on_state, common.STREAM)
+        else:
+            self._sub = self.node.create_subscription(JointTrajectory, SOURCES[source], self._on_setpoint,
+                                                      common.STREAM)
+        self.restart()
+
+    def restart(self) -> None:
+        self._last_ns = None
+        self.estimator.reset()
+        if self._on_restart is not None:
+            self._on_restart()
+
+    def set_cutoff(self, hz: float) -> None:
+        self.estimator.cutoff_hz = float(hz)
+
+    @property
+    def topic(self) -> str:
+        return self.node.resolve_topic_name(SOURCES[self.source])
+
+    def refuse(self, kind: str, reason: str) -> None:
+        self.refusals(kind, reason)
+        self.last_reason = f"{kind}: {reason}"
+        self._refused_at_ns = time.monotonic_ns()
+        self.node.diagnostics.changed()
+
+    def _on_setpoint(self, msg: JointTrajectory) -> None:
+        t0 = time.perf_counter_ns()
+        try:
+            ns, q, qd, qdd = messages.read_setpoint(msg)
+        except messages.BadMessage as exc:
+            return self.refuse("setpoint", str(exc))
+        if self._last_ns is not None and ns < self._last_ns:
+            return self.refuse("setpoint", f"stamp {ns * 1e-9:.9f} s is earlier than the previous set-point's "
+                               f"{self._last_ns * 1e-9:.9f} s")
+        self._accept(msg.header.stamp, ns, q, qd, qdd, None, t0)
+
+    def _on_state(self, msg: JointState) -> None:
+        t0 = time.perf_counter_ns()
+        try:
+            ns, _, f = messages.read_joint_state(msg, CONTROL_NAMES, ("position", "velocity"))
+        except messages.BadMessage as exc:
+            return self.refuse("measured", str(exc))
+        if self._last_ns is None:
+            self._origin_ns = ns
+        elif ns <= self._last_ns:
+            return self.refuse("measured", f"stamp {ns * 1e-9:.9f} s does not follow the previous state's "
+                               f"{self._last_ns * 1e-9:.9f} s")
+        # update() replaces the estimator's arrays, never writes into them: a shallow copy is a snapshot
+        trial = copy.copy(self.estimator)
+        try:
+            qdd = trial.update((ns - self._origin_ns) * 1e-9, f["velocity"])
+        except ValueError as exc:  # two stamps closer than the float seconds resolve
+            return self.refuse("measured", str(exc))
+        self._accept(msg.header.stamp, ns, f["position"], f["velocity"], qdd, trial, t0)
+
+    def _accept(self, stamp, ns: int, q, qd, qdd, estimator, t0: int) -> None:
+        reason = self._compute(stamp, q, qd, qdd)
+        if reason is not None:
+            return self.refuse(self.source, reason)
+        if estimator is not None:
+            self.estimator = estimator
+        self._last_ns = ns
+        self.stamp = stamp
+        self.samples += 1
+        self._rate_count += 1
+        self.compute_ns = time.perf_counter_ns() - t0
+        if self.compute_ns > self._max_ns:
+            self._max_ns = self.compute_ns
+        if self.samples == 1:
+            self.node.diagnostics.changed()
+
+    def status(self, name: str, extra: dict | None = None):
+        """The node's input status: WARN for a while after a refusal, rates and compute times."""
+        now = time.monotonic()
+        if now - self._rate_t0 >= 1.0:
+            self._rate = self._rate_count / (now - self._rate_t0)
+            self._rate_count = 0
+            self._rate_t0 = now
+            compute_max, self._max_ns = self._max_ns, 0
+        else:
+            compute_max = self._max_ns
+        topic = self.topic
+        values = {"source": self.source, "input topic": topic, "input rate (Hz)": self._rate,
+                  "samples": self.samples, "refused": self.refusals.total(), **(extra or {}),
+                  "last compute time (us)": self.compute_ns * 1e-3, "max compute time (us)": compute_max * 1e-3}
+        values.update(self.refusals.values())
+        if time.monotonic_ns() - self._refused_at_ns < REFUSAL_HOLD_NS:
+            level, message = common.WARN, f"refused {self.last_reason}"
+        elif self.samples == 0:
+            level, message = common.OK, f"waiting for {topic}"
+        else:
+            level, message = common.OK, f"{self._rate:.0f} Hz from {topic}"
+        return common.status(self.node, name, level, message, values)
+
+    def destroy(self) -> None:
+        if self._jump is not None:
+            self._jump.unregister()
+            self._jump = None
