@@ -272,6 +272,7 @@ STALL_MEAN_STEP = 1e-7  # s
 # A parameter is at an end stop once it is this far beyond it (m or rad): the
 # rounding of a parameter released exactly on its stop is not a new impact.
 STOP_TOLERANCE = 1e-12
+STILL_EVENTS = 50  # end-stop events in a row at one instant: a chatter, not a motion
 CHUNK = 200  # output samples per Chunk: the accelerations there are one batched call
 
 
@@ -513,7 +514,7 @@ class DirectRun:
                 buf.add(t, x, held)
             yield from buf.full()
             h_next = None
-            stall_t, stall_n, tiny = t, 0, 0
+            stall_t, stall_n, tiny, still = t, 0, 0, 0
             while t < self.t1:
                 b = self._boundary(t)
                 solver = self._solver(self._rhs(free_eff), t, x, b, h_next)
@@ -530,16 +531,22 @@ class DirectRun:
                     interp = _Interpolant(solver)
                     event = self._event(t_old, x_old, t_new, x_new, interp, held, side, free_eff)
                     if event is not None:
-                        te, xe, new_held, new_side, found = event
+                        te, xe, what = event
                         if self.method == "RK4" and t_old < te < t_new:  # one exact RK4 step to the event
                             short = _RK4(self._rhs(free_eff), t_old, x_old, te, te - t_old)
                             short.step()
                             xe = short.y
                         emit(te, interp, xe)
-                        x, t = self._apply(te, xe, found, held, new_held, new_side, side)
-                        held, side = new_held, new_side
+                        x, held, side = self._apply(te, xe, what, held, side)
+                        t = te
                         free_eff = self.free & ~held
                         restart = True
+                        still = still + 1 if te <= t_old else 0
+                        if still >= STILL_EVENTS:
+                            names = sorted({ev.name for ev in self.events[-still:]})
+                            finish(f"the integration stalled at t = {t:.9g} s: end stops of {', '.join(names)} "
+                                   f"caught and let go {still} times without the time advancing", False)
+                            break
                     else:
                         emit(t_new, interp, x_new)
                         if self.grid is None:
@@ -612,53 +619,53 @@ class DirectRun:
 
     def _event(self, t_old, x_old, t_new, x_new, interp, held, side, free_eff):
         """The first stop or release within the step, or None:
-        (t, state, held after, side after, StopEvent)."""
+        (t, state there, ("stop", k, end, limit) or ("release", k, end, limit))."""
         best = None
         if self.stops is not None:
             q = x_new[:N_CONTROL]
             lo, hi = self.stops[:, 0], self.stops[:, 1]
-            movable = free_eff & ~held
-            for k in np.flatnonzero(movable & ((q < lo - STOP_TOLERANCE) | (q > hi + STOP_TOLERANCE))):
+            for k in np.flatnonzero(free_eff & ((q < lo - STOP_TOLERANCE) | (q > hi + STOP_TOLERANCE))):
                 end = "lower" if q[k] < lo[k] else "upper"
                 limit = lo[k] if end == "lower" else hi[k]
-                g = (lambda tt, k=k, limit=limit: interp(tt)[k] - limit)
-                g_old = x_old[k] - limit
-                te = t_old if g_old == 0.0 or np.sign(g_old) == np.sign(g(t_new)) else \
+                inward = 1.0 if end == "lower" else -1.0
+                # how far inside, less half the tolerance: positive on the stop itself
+                # (a parameter just let go there), negative once beyond by the tolerance
+                def g(tt, k=k, limit=limit, inward=inward):
+                    return inward * (interp(tt)[k] - limit) + 0.5 * STOP_TOLERANCE
+                g_old = inward * (x_old[k] - limit) + 0.5 * STOP_TOLERANCE
+                te = t_old if g_old <= 0.0 else \
                     scipy.optimize.brentq(g, t_old, t_new, xtol=1e-14 * max(1.0, abs(t_new)), rtol=1e-15)
                 if best is None or te < best[0]:
-                    best = (te, k, end, limit)
+                    best = (te, ("stop", int(k), end, float(limit)))
         if held.any():
             push = self._push(t_new, x_new, held, side, free_eff)
             for k in np.flatnonzero(held & (push < 0.0)):
                 def p(tt, k=k):
                     return self._push(tt, interp(tt), held, side, free_eff)[k]
                 p_old = self._push(t_old, x_old, held, side, free_eff)[k]
-                te = t_old if p_old <= 0.0 else scipy.optimize.brentq(
+                # held though pulled inside already (a contact re-made this instant): let
+                # go at the step's end, so that the time advances
+                te = t_new if p_old <= 0.0 else scipy.optimize.brentq(
                     p, t_old, t_new, xtol=1e-12 * max(1.0, abs(t_new)), rtol=1e-12)
                 if best is None or te < best[0]:
-                    best = (te, k, "release", None)
+                    end = "lower" if side[k] < 0 else "upper"
+                    best = (te, ("release", int(k), end, float(self.stops[k, 0 if side[k] < 0 else 1])))
         if best is None:
             return None
-        te, k, what, limit = best
-        xe = x_new if te == t_new else interp(te)
-        new_held, new_side = held.copy(), side.copy()
-        if what == "release":
-            new_held[k], new_side[k] = False, 0.0
-            ev = StopEvent(float(te), int(k), "lower" if side[k] < 0 else "upper", "release",
-                           float(self.stops[k, 0 if side[k] < 0 else 1]), 0.0)
-        else:
-            new_held[k], new_side[k] = True, (-1.0 if what == "lower" else 1.0)
-            ev = StopEvent(float(te), int(k), what, "stop", float(limit), float(xe[N_CONTROL + k]))
-        return float(te), xe, new_held, new_side, ev
+        te, what = best
+        return float(te), (x_new if te == t_new else interp(te)), what
 
-    def _apply(self, te, xe, ev, held, new_held, new_side, side):
-        """The state after an event: at a stop, the parameter set on its end and
-        the plastic impact; at a release, nothing changes but the set held."""
+    def _apply(self, te, xe, what, held, side):
+        """The state and the parameters held after an event at te: at a stop,
+        the parameter set on its end and the plastic impact; then which of the
+        parameters at an end are held (:meth:`_contacts`). Records the events."""
+        kind, k, end, limit = what
         x = np.array(xe, dtype=float)
-        k = ev.index
-        if ev.kind == "stop":
-            x[k] = ev.position
+        before = held.copy()
+        if kind == "stop":
+            x[k] = limit
             q, qd = x[:N_CONTROL], x[N_CONTROL:]
+            speed = float(qd[k])
             movable = self.free & ~held
             A, _ = mass_matrix_and_bias(self.model, q, qd, self.loads, self.efforts_fn)
             idx = np.flatnonzero(movable)
@@ -668,16 +675,49 @@ class DirectRun:
             qd[idx] -= y * (qd[k] / y[kk])
             qd[k] = 0.0
             x[N_CONTROL:] = qd
-            # held only while the stop has to push: an effort already pulling
-            # it back inside lets it go at once
-            free_after = self.free & ~new_held
-            if self._push(te, x, new_held, new_side, free_after)[k] < 0.0:
-                new_held[k], new_side[k] = False, 0.0
-                self.events.append(ev)
-                self.events.append(StopEvent(ev.t, k, ev.end, "release", ev.position, 0.0))
-                return x, te
-        self.events.append(ev)
-        return x, te
+            self.events.append(StopEvent(te, k, end, "stop", limit, speed))
+            side = side.copy()
+            side[k] = -1.0 if end == "lower" else 1.0
+            candidates = held.copy()
+            candidates[k] = True
+        else:  # let go at the root of its holding force; its neighbours are settled anew
+            candidates = held.copy()
+            candidates[k] = False
+        new_held = self._contacts(te, x, candidates, side)
+        if kind == "stop" and not new_held[k]:
+            self.events.append(StopEvent(te, k, end, "release", limit, 0.0))
+        for j in np.flatnonzero(before & ~new_held):
+            self.events.append(StopEvent(te, int(j), "lower" if side[j] < 0 else "upper", "release",
+                                         float(self.stops[j, 0 if side[j] < 0 else 1]), 0.0))
+        new_side = np.where(new_held, side, 0.0)
+        return x, new_held, new_side
+
+    def _contacts(self, t, x, candidates, side):
+        """Which of the candidates (parameters on an end, at rest) are held: each
+        held one must be pushed by its stop (holding force >= 0) and each let go
+        must not accelerate outwards. Several contacts interact through the mass
+        matrix, so this is settled together (an active set: release the one
+        pulled hardest, recompute), not one parameter at a time, which could let
+        go and catch again at the same instant without end."""
+        held = candidates.copy()
+        for _ in range(2 * N_CONTROL + 1):
+            free_eff = self.free & ~held
+            push = self._push(t, x, held, side, free_eff)
+            bad = held & (push < 0.0)
+            if bad.any():
+                held[int(np.argmin(np.where(bad, push * self._scale, np.inf)))] = False
+                continue
+            qdd = self._accel(t, x[:N_CONTROL], x[N_CONTROL:], free_eff)[3]
+            out = candidates & ~held & (side * qdd > 0.0)
+            if not out.any():
+                break
+            held[int(np.argmax(np.where(out, np.abs(qdd) / self._scale, -np.inf)))] = True
+        return held
+
+    @cached_property
+    def _scale(self):
+        # compare a force on a rod (N) with a torque on a servo (N m) per metre of lever
+        return np.where(self._linear, 1e-2, 1.0)
 
     def _stalled(self, t, x, free_eff, what):
         """The message of a grinding run: the time, the steps, and the
