@@ -4,14 +4,15 @@
 # share/handarm_ros/config/nodes.yaml). Every parameter is declared by its node
 # with a description and its range or choices (`ros2 param describe`); the
 # README's "Nodes" section lists them all. What is not here has its default.
-trajectory_generator:
+# '/**/name' matches the node in any namespace (`-r __ns:=/left`, launch's namespace:=left).
+/**/trajectory_generator:
   ros__parameters:
     scenario: ""              # '' = config/scenario_thesis.yaml (section 4.5)
     rate: 200.0               # Hz, set-points per second
     loop: forth_back          # the scenario forth, then back in time, forever
     autostart: true
     goal_law: smooth          # goals on ~/goal: (4.1) between waypoints (linear: (4.2))
-hardware_sim:
+/**/hardware_sim:
   ros__parameters:
     dynamics: coupled         # the actuator models drive the direct dynamics of the whole robot
     rate: 200.0               # Hz, measured states per second (the plant steps at 1 kHz)
@@ -21,13 +22,13 @@ hardware_sim:
     linear_voltage: 12.0      # V, linear actuator bus (6 ... 12)
     latency: 0.0              # s, measurement delay
     fault.power_cut: false
-kinematics:
+/**/kinematics:
   ros__parameters:
     source: measured          # what the robot does: hardware_sim's actuator states
     accel_cutoff_hz: 50.0     # Hz, low-pass of the acceleration estimate
     marker_rate: 10.0         # Hz, fingertip paths and points for RViz / Foxglove
     trail_length: 200
-inverse_dynamics:
+/**/inverse_dynamics:
   ros__parameters:
     source: setpoint          # the efforts the commanded motion needs (stamps: the set-points')
     publish_reactions: true

@@ -30,11 +30,9 @@ START_TIMEOUT = 60.0  # a cold numba cache compiles for ~20 s
 
 
 class Proc:
-    def __init__(self, name: str, *ros_args: str):
+    def __init__(self, name: str, *args: str):
         self.name = name
-        args = [str(BIN / name)]
-        if ros_args:
-            args += ["--ros-args", *ros_args]
+        args = [str(BIN / name), *args]
         self.p = subprocess.Popen(args, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
                                   stderr=subprocess.PIPE, text=True, env=dict(os.environ, PYTHONUNBUFFERED="1"))
 
@@ -54,8 +52,8 @@ class Proc:
 def procs():
     started: list[Proc] = []
 
-    def start(name, *ros_args):
-        p = Proc(name, *ros_args)
+    def start(name, *args):
+        p = Proc(name, *args)
         started.append(p)
         return p
 
@@ -73,7 +71,7 @@ def _counter(ros, msg_type, topic):
 
 def test_pipeline_across_processes_killed_node_rejoins(ros, procs):
     # Start order reversed on purpose: consumers before producers.
-    rate = ("-p", "rate:=100.0")
+    rate = ("--ros-args", "-p", "rate:=100.0")
     started = {n: procs(n, *(rate if n in ("trajectory_generator", "hardware_sim") else ()))
                for n in reversed(NODES)}
     setpoints = _counter(ros, JointTrajectory, common.SETPOINT)
@@ -108,8 +106,8 @@ def _publisher_namespaces(node, topic):
 def test_two_namespaced_hand_arms_without_crosstalk(ros, procs):
     # left plays at 50 Hz, right at 100 Hz: the rates tell whose stream a topic carries
     for ns, rate in (("left", 50.0), ("right", 100.0)):
-        procs("bringup", "--quiet", "--ros-args", "-r", f"__ns:=/{ns}", "-p", f"trajectory_generator:rate:={rate}",
-              "-p", f"hardware_sim:rate:={rate}")
+        # rate: both trajectory_generator's and hardware_sim's; nodes.yaml's sections apply in any namespace
+        procs("bringup", "--quiet", "--ros-args", "-r", f"__ns:=/{ns}", "-p", f"rate:={rate}")
     got = {ns: _counter(ros, JointState, f"/{ns}/{common.ACTUATOR_EFFORTS}") for ns in ("left", "right")}
     joints = {ns: _counter(ros, JointState, f"/{ns}/{common.JOINT_STATES}") for ns in ("left", "right")}
     ros.spin_until(lambda: all(len(v) >= 10 for v in (*got.values(), *joints.values())), START_TIMEOUT,
