@@ -142,6 +142,16 @@ def test_bringup_runs_for_its_duration_and_prints_status(tmp_path):
     assert "latency p50" in last and "worst load arm_joint_2" in last, last
 
 
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_bringup_stops_cleanly_on_a_signal(ros, procs, sig):
+    p = procs("bringup", "--quiet")
+    efforts = _counter(ros, JointState, common.ACTUATOR_EFFORTS)
+    ros.spin_until(lambda: len(efforts) >= 5, START_TIMEOUT, "efforts from the bringup")
+    rc, out, err = p.stop(sig)
+    assert rc == 0, err[-2000:]
+    assert "Traceback" not in err and "error" not in err.lower(), err[-2000:]
+
+
 @pytest.mark.parametrize("args, message", [
     (["--duration", "-1"], "--duration must be a positive number"),
     (["--params-file", "/nonexistent.yaml"], "not found"),

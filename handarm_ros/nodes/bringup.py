@@ -1,6 +1,6 @@
 """``bringup``: the whole suite in one process, one executor.
 
-    bringup [--duration SECONDS] [--executor single|events] [--quiet] [--ros-args ...]
+    bringup [--duration SECONDS] [--executor events|single] [--quiet] [--params-file YAML] [--ros-args ...]
 
 Starts trajectory_generator (the thesis scenario forth and back in a loop),
 hardware_sim, kinematics and inverse_dynamics with the parameters of
@@ -15,8 +15,8 @@ second:
 * rates: messages received in the last second on each stream;
 * latency: set-point stamp to efforts received (inverse_dynamics follows the
   set-points, so its output carries their stamp), over the last second;
-* worst load: the largest |effort| / rating among the 13 actuators (the
-  ratings of the sizing report: stall torque, nominal force);
+* worst load: the largest |effort| / rating over the last second among the
+  13 actuators (the ratings of the sizing report: stall torque, nominal force);
 * not ok: the actuators whose hardware_sim status on /diagnostics is not ok.
 
 It runs until Ctrl-C (or SIGTERM), or for ``--duration`` seconds, then stops
@@ -26,7 +26,6 @@ exit 2. Nothing here computes mechanics: the monitor only counts and divides.
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
 import time
 from collections import deque
@@ -48,8 +47,9 @@ def _parser() -> argparse.ArgumentParser:
                                 epilog="ROS arguments go after --ros-args, as for any node.")
     p.add_argument("--duration", type=float, default=None, metavar="SECONDS",
                    help="stop after this many seconds (default: run until Ctrl-C)")
-    p.add_argument("--executor", choices=("single", "events"), default="single",
-                   help="rclpy executor: SingleThreadedExecutor (default) or the experimental EventsExecutor")
+    p.add_argument("--executor", choices=("events", "single"), default="events",
+                   help="rclpy executor: the EventsExecutor (default: a fifth of the latency, see bench/"
+                        "bench_pipeline.py) or the SingleThreadedExecutor")
     p.add_argument("--quiet", action="store_true", help="no status line")
     p.add_argument("--params-file", default=None, metavar="YAML",
                    help="parameters of the nodes (default: the installed config/nodes.yaml)")
@@ -99,7 +99,7 @@ def make_monitor(node_cls, context=None, model=None, **kwargs):
             super().__init__("bringup_monitor", context=context, **kwargs)
             self.rates = {k: _Window() for k in ("setpoint", "states", "joint_states", "efforts")}
             self.latency = _Window()
-            self.worst = ("", 0.0)
+            self.worst = ("", 0.0)  # since the last status line
             self.not_ok: dict[str, str] = {}
             self.ratings = np.array([a.params["stall_torque"] if a.kind == "servo" else a.params["nominal_force"]
                                      for a in model.actuators]) if model is not None else None
@@ -122,7 +122,8 @@ def make_monitor(node_cls, context=None, model=None, **kwargs):
                     if i is not None:
                         load[i] = abs(e) / self.ratings[i]
                 k = int(np.argmax(load))
-                self.worst = (CONTROL_NAMES[k], float(load[k]))
+                if load[k] >= self.worst[1]:
+                    self.worst = (CONTROL_NAMES[k], float(load[k]))
 
         def _diagnostics(self, msg):
             for s in msg.status:
@@ -141,6 +142,7 @@ def make_monitor(node_cls, context=None, model=None, **kwargs):
                      if lat.size else "latency -")
             worst = f"worst load {self.worst[0]} {self.worst[1] * 100:.0f}%" if self.worst[0] else "worst load -"
             bad = ", ".join(f"{k} {v}" for k, v in sorted(self.not_ok.items())) or "none"
+            self.worst = ("", 0.0)
             return f"t={time.monotonic() - self.t0:5.1f}s  {rates}  |  {lat_s}  |  {worst}  |  not ok: {bad}"
 
     return Monitor()
@@ -151,7 +153,11 @@ def main(argv=None) -> int:
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
     from rclpy.node import Node
 
+    from rclpy.exceptions import ParameterException
+
     from ..core.errors import HandarmError
+    from . import common
+    from .common import internal_error
 
     argv = list(sys.argv[1:] if argv is None else argv)
     cut = argv.index("--ros-args") if "--ros-args" in argv else len(argv)
@@ -166,9 +172,8 @@ def main(argv=None) -> int:
         print(f"bringup: error: parameters file {params_file} not found", file=sys.stderr)
         return USAGE_ERROR
     # The default file first, so that the user's own arguments override it.
-    rclpy.init(args=["bringup", "--ros-args", "--params-file", str(params_file), *ros_args])
-    # SIGTERM ends the run like Ctrl-C: every node is torn down, exit 0.
-    signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))
+    common.init(["bringup", "--ros-args", "--params-file", str(params_file), *ros_args])
+    stop = common.StopSignal()
     nodes = []
     code = 0
     try:
@@ -193,18 +198,21 @@ def main(argv=None) -> int:
             nodes.append(monitor)
             executor.add_node(monitor)
             monitor.create_timer(1.0, lambda: print(monitor.line(), flush=True))
-        end = None if args.duration is None else time.monotonic() + args.duration
-        while rclpy.ok() and (end is None or time.monotonic() < end):
-            executor.spin_once(timeout_sec=0.1 if end is None else max(0.0, min(0.1, end - time.monotonic())))
+        common.spin(executor, stop, args.duration)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except (HandarmError, ValueError, OSError) as exc:
+    except (HandarmError, ValueError, OSError, ParameterException) as exc:
         print(f"bringup: error: {exc}", file=sys.stderr)
         code = USAGE_ERROR
+    except Exception as exc:  # noqa: BLE001
+        if rclpy.ok():
+            code = internal_error("bringup", exc)
+        # else: Ctrl-C's shutdown raced the executor (ros2/ros2cli#854): a clean stop
     finally:
         for n in reversed(nodes):
             n.destroy_node()
         rclpy.try_shutdown()
+        stop.restore()
     return code
 
 

@@ -15,7 +15,9 @@ The QoS of each topic is chosen here once:
 from __future__ import annotations
 
 import os
+import signal
 import sys
+import time
 import traceback
 from dataclasses import dataclass
 from pathlib import Path
@@ -28,6 +30,7 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.parameter import Parameter
+from rclpy.signals import SignalHandlerOptions
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Header
 
@@ -232,21 +235,61 @@ def load_motion_param(path: str):
 # --------------------------------------------------------------------------- main
 
 
+class StopSignal:
+    """SIGINT and SIGTERM as a flag that the spin loop checks between callbacks.
+
+    rclpy's own handlers shut the context down at once, while a callback may be
+    publishing: that callback then fails on an invalid context and the executor
+    prints its stack (and Ctrl-C can race the wait set, ros2/ros2cli#854). Here
+    the loop ends between callbacks, the nodes are destroyed, then rclpy shuts
+    down: every stop is clean, every message taken is handled."""
+
+    def __init__(self):
+        self.stop = False
+        self._old = {sig: signal.signal(sig, self._set) for sig in (signal.SIGINT, signal.SIGTERM)}
+
+    def _set(self, signum, frame) -> None:
+        self.stop = True
+
+    def restore(self) -> None:
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
+
+
+def init(args=None, **kwargs) -> None:
+    """rclpy.init without rclpy's signal handlers (see StopSignal)."""
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO, **kwargs)
+
+
+def spin(executor, stop: StopSignal, duration: float | None = None) -> None:
+    """Spin until a signal, a shutdown of the context, or ``duration`` seconds."""
+    end = None if duration is None else time.monotonic() + duration
+    while not stop.stop and rclpy.ok():
+        if end is None:
+            executor.spin_once(timeout_sec=0.1)
+        else:
+            left = end - time.monotonic()
+            if left <= 0:
+                break
+            executor.spin_once(timeout_sec=min(0.1, left))
+
+
 def run(make_node: Callable[..., Any], args=None, executor_cls=None) -> int:
-    """The body of a node's main(): init, build, spin until Ctrl-C or shutdown,
+    """The body of a node's main(): init, build, spin until Ctrl-C, SIGTERM or shutdown,
     tear down. A HandarmError or ValueError while building the node (a model
     file that does not load, a bad parameter) is one line on stderr and exit 2,
     never a traceback."""
     from ..core.errors import HandarmError
 
-    rclpy.init(args=args)
+    init(args)
+    stop = StopSignal()
     node = None
     code = 0
     try:
         node = make_node()
         executor = (executor_cls or SingleThreadedExecutor)()
         executor.add_node(node)
-        executor.spin()
+        spin(executor, stop)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (HandarmError, ValueError, OSError, ParameterException) as exc:
@@ -255,11 +298,11 @@ def run(make_node: Callable[..., Any], args=None, executor_cls=None) -> int:
     except Exception as exc:  # noqa: BLE001
         if rclpy.ok():
             code = internal_error(_prog(make_node), exc)
-        # else: Ctrl-C's shutdown raced the executor building its wait set (ros2/ros2cli#854): a clean stop
     finally:
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+        stop.restore()
     return code
 
 
