@@ -14,8 +14,10 @@ each method and step, with the command
 Compared over t = 0 ... 0.56 s: the reference, which has no hard stops, takes
 servo 2 beyond its mechanical range (pi) at 0.565 s, where the plant stops it.
 
-Cost: best time of one step (coupled: each method; kinematic) at a mid-motion
-state, and of one statuses() call.
+Cost: best time of one step (coupled: each method, by the compiled step of
+core.plant_kernel and by the reference path in Python, ``Plant.compiled =
+False``; kinematic) at a mid-motion state, and of one statuses() call; then
+the mean over the scenario's steps as the node runs them.
 
     .venv/bin/python bench/bench_plant.py [--quick]
 """
@@ -80,31 +82,39 @@ def main(argv=None) -> int:
     print("\ncost per step (best of 7, mid-motion state of the thesis scenario):")
     for dyn, methods in (("coupled", METHODS), ("kinematic", (METHOD,))):
         for m in methods:
-            p = Plant(model, dynamics=dyn, q0=q0, method=m)
-            p.command_position(step_cmd)
+            cost = {}
+            for compiled in ((True, False) if dyn == "coupled" else (False,)):
+                p = Plant(model, dynamics=dyn, q0=q0, method=m)
+                p.compiled = compiled
+                p.command_position(step_cmd)
 
-            def one(p=p):
-                p.q, p.qd = q0.copy(), np.zeros(13)
-                p.step()
+                def one(p=p):
+                    p.q, p.qd = q0.copy(), np.zeros(13)
+                    p.step()
 
-            us = best_time(one, 7) * 1e6
-            print(f"  {dyn:9s} {m if dyn == 'coupled' else '-':6s} {us:7.0f} us/step   {us / (DT * 1e6) * 100:5.1f} % of one core at real time "
-                  f"(dt {DT * 1e3:g} ms)")
+                us = cost[compiled] = best_time(one, 7) * 1e6
+                path = ("compiled" if compiled else "python") if dyn == "coupled" else "python"
+                print(f"  {dyn:9s} {m if dyn == 'coupled' else '-':6s} {path:8s} {us:7.0f} us/step   "
+                      f"{us / (DT * 1e6) * 100:5.1f} % of one core at real time (dt {DT * 1e3:g} ms)")
+            if len(cost) == 2:
+                print(f"  {'':9s} {'':6s} {'':8s} compiled {cost[False] / cost[True]:.2f} x faster")
     p = Plant(model, q0=q0)
     print(f"  statuses() {best_time(p.statuses, 7) * 1e6:.0f} us;  measure() {best_time(p.measure, 7) * 1e6:.0f} us")
     commands = motion.evaluate(motion.sample_times(DT))[0]
     print(f"sustained (mean over the {commands.shape[0]} steps of the thesis scenario, commands applied, as the "
           "node runs it; best of 3 runs):")
-    for dyn in ("coupled", "kinematic"):
+    for dyn, compiled in (("coupled", True), ("coupled", False), ("kinematic", False)):
         best = float("inf")
         for _ in range(3):
             p = Plant(model, dynamics=dyn, q0=commands[0])
+            p.compiled = compiled
             t0 = time.perf_counter()
             for c in commands:
                 p.command_position(c)
                 p.step()
             best = min(best, (time.perf_counter() - t0) / commands.shape[0])
-        print(f"  {dyn:9s} {METHOD if dyn == 'coupled' else '-':6s} {best * 1e6:7.0f} us/step")
+        path = "compiled" if compiled else "python"
+        print(f"  {dyn:9s} {METHOD if dyn == 'coupled' else '-':6s} {path:8s} {best * 1e6:7.0f} us/step")
     if args.quick:
         return 0
 

@@ -498,3 +498,93 @@ def test_sensors_noise_and_latency():
     with pytest.raises(ValueError, match="latency"):
         s.configure(latency=-1.0)
     assert Status.OK.value == "ok"
+
+
+# --------------------------------------------------------------------------- 6: the compiled step
+
+
+def _twins(model, rng, q, qd, method):
+    """Two plants in one random state of commands, faults, supply and loads: the compiled step (default)
+    and the reference path (compiled=False)."""
+    vs, vl = rng.uniform(4.8, 7.4), rng.uniform(6.0, 12.0)
+    loads = None if rng.random() < 0.5 else Loads(gravity=rng.normal(size=3) * 5.0,
+                                                  tip_force=rng.normal(size=(5, 3)),
+                                                  tip_moment=rng.normal(size=(5, 3)) * 0.01)
+    q = q.copy()
+    ends = rng.random(13) < 0.3  # parameters resting on a stop (rods: on a limit switch)
+    lo, hi = np.array(model.admissible_ranges).T
+    q[ends] = np.where(rng.random(13) < 0.5, lo, hi)[ends]
+    qd = np.where(ends & (rng.random(13) < 0.5), 0.0, qd)
+    plants = []
+    for compiled in (True, False):
+        p = Plant(model, q0=q, qd0=qd, method=method, servo_voltage=vs, linear_voltage=vl, loads=loads,
+                  powered=rng.random() < 0.85 if compiled else plants[0].powered)
+        p.compiled = compiled
+        plants.append(p)
+    r = plants[0].range
+    span = r[:, 1] - r[:, 0]
+    cmd = q + rng.choice([0.0, 1e-4, 0.01, 0.3, 2.0], 13) * span * rng.choice([-1, 1], 13)
+    mode = rng.choice(3, 13, p=[0.6, 0.2, 0.2])
+    vel = rng.normal(size=13) * np.r_[np.full(8, 2.0), np.full(5, 0.02)]
+    eff = rng.normal(size=13) * np.r_[np.full(8, 0.5), np.full(5, 60.0)]
+    stalled = rng.random(13) < 0.15
+    for p in plants:
+        p.command_position(cmd, mask=mode == 0)
+        p.command_velocity(vel, mask=mode == 1)
+        p.command_effort(eff, mask=mode == 2)
+        p.set_stalled(stalled)
+    return plants
+
+
+@pytest.mark.parametrize("method", ["rk2", "euler", "rk4"])
+def test_compiled_step_is_the_reference_step(model, method):
+    """The compiled step (one call: the 14 inverse dynamics of (7.21)-(7.24) per stage by the fast path's
+    kernels, the drive, Cholesky) against the reference path (mass_matrix_and_bias, solve_accelerations,
+    numpy) from the same random states: commands of every mode (beyond the range, onto the limit switches,
+    effort), parameters on their stops and switches, stalls, power cuts, bus voltages, loads; 5 steps
+    each. Measured up to 1.8e-13 of each array's largest magnitude (the Cholesky's rounding against
+    LAPACK's); asserted 1e-12. The limit-switch latches and the statuses are the same."""
+    rng = np.random.default_rng({"rk2": 11, "euler": 12, "rk4": 13}[method])
+    n = 40 if method == "rk2" else 12
+    q, qd, _ = random_states(model, rng, n)
+    worst = 0.0
+    for i in range(n):
+        fast_p, ref = _twins(model, rng, q[i], qd[i], method)
+        for _ in range(5):
+            fast_p.step()
+            ref.step()
+            for a, b in ((fast_p.q, ref.q), (fast_p.qd, ref.qd), (fast_p.effort, ref.effort)):
+                worst = max(worst, float(np.abs(a - b).max() / max(np.abs(b).max(), 1e-300)))
+            assert np.array_equal(fast_p.latch, ref.latch)
+            assert fast_p.statuses() == ref.statuses()
+    report(f"compiled vs reference step ({method}), max relative difference", worst)
+    assert worst < 1e-12
+
+
+def test_compiled_step_refusals_are_the_reference_ones(model, pose):
+    """What the compiled step cannot take (a non-finite state, a pose a linkage cannot assemble, equations
+    of motion that are not finite) it leaves to the reference path: the same PlantError, the state kept."""
+    bad = [("qd", 3, np.nan), ("q", 9, 0.2)]  # finger 2's rod far beyond its stroke: the slider-crank fails
+    for what, k, value in bad:
+        messages = []
+        for compiled in (True, False):
+            p = Plant(model, q0=pose)
+            p.compiled = compiled
+            x = getattr(p, what).copy()
+            x[k] = value
+            setattr(p, what, x)
+            with pytest.raises(PlantError) as exc:
+                p.step()
+            assert p.steps == 0 and p.t == 0.0
+            messages.append(str(exc.value))
+        assert messages[0] == messages[1]
+    assert "cannot assemble" in messages[0]
+    messages = []
+    for compiled in (True, False):
+        p = Plant(model, q0=pose)
+        p.compiled = compiled
+        p.loads = Loads(gravity=np.array([0.0, 0.0, -1e308]))  # finite, but the dynamics overflows
+        with pytest.raises(PlantError) as exc:
+            p.step()
+        messages.append(str(exc.value))
+    assert messages[0] == messages[1] and "is refused" in messages[0]

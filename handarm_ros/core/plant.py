@@ -23,12 +23,12 @@ at rtol 1e-9, within 4e-7 rad of the CLI's rtol 1e-6) on the thesis scenario
 from rest, t = 0 ... 0.56 s (after that the reference, which has no hard
 stops, takes servo 2 past its range), max |q - q_ref|:
 
-    method                 step    command exact       held 1 ms       us/step
-    semi-implicit Euler    1 ms    9.6e-3 rad          9.6e-3 rad        180
+    method                 step    command exact       held 1 ms       us/step (compiled)
+    semi-implicit Euler    1 ms    9.6e-3 rad          9.6e-3 rad         85
     RK2 (midpoint)         0.5 ms  1.7e-5              1.7e-3
-    RK2 (midpoint)         1 ms    8.1e-5 rad, 1.1 um  1.7e-3, 7 um      335
+    RK2 (midpoint)         1 ms    8.1e-5 rad, 1.1 um  1.7e-3, 7 um      150
     RK2 (midpoint)         2 ms    2.7e-4              3.3e-3
-    RK4                    1 ms    3.2e-5 rad, 0.6 um  1.7e-3, 7 um      700
+    RK4                    1 ms    3.2e-5 rad, 0.6 um  1.7e-3, 7 um      280
     RK4, A held per step   1 ms    1.4e-2              1.5e-2      (not kept)
 
 "exact": the command evaluated at every stage (the integrator's own error);
@@ -36,12 +36,18 @@ stops, takes servo 2 past its range), max |q - q_ref|:
 which lags the command by dt / 2 on average: speed x 0.5 ms = 1.6e-3 rad at
 joint 5's 3.3 rad/s, whatever the method. RK2 at 1 ms is 20 x below that
 for half the cost of RK4 (two evaluations of A and D, each 14 inverse
-dynamics of the fast path, ~90 us); Euler is first order and 6 x worse than
+dynamics of the fast path, ~70 us); Euler is first order and 6 x worse than
 the command sampling. Holding A over an RK4 step (one evaluation, D at each
 stage) is first order too. Stability: the fastest modes of the default model
 (the motors' damping T_s / w_0 and position loops over A) are ~60 1/s, dt
 |lambda| = 0.06; ``stable_substeps`` adds substeps for a stiffer model (91
 at 1 ms without rotor inertia).
+
+A step is one compiled call (``core.plant_kernel.coupled_step``: the fast
+path's per-sample kernels, the drive, Cholesky; ~1.75 x faster than the
+Python path, which stays the reference, ``compiled = False``, and takes what
+the kernel cannot: a Python ``command_fn``, another ``efforts_fn``, and every
+step it refuses, so that the errors are the reference's).
 
 The states of a step are refused (PlantError, state kept) if anything in them
 is not finite or the linkages cannot assemble there.
@@ -80,6 +86,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
+from . import fast, plant_kernel as pk
 from .actuators import LinearActuatorModel, Status, actuator_models
 from .direct import default_efforts_fn, mass_matrix_and_bias, solve_accelerations
 from .dynamics import Loads
@@ -91,6 +98,7 @@ METHOD = "rk2"
 METHODS = ("euler", "rk2", "rk4")
 DYNAMICS = ("coupled", "kinematic")
 POSITION, VELOCITY, EFFORT = 0, 1, 2
+assert pk.EFFORT == EFFORT
 MODES = ("position", "velocity", "effort")
 FAULTED = "faulted"
 BUSES = ("servo", "linear")
@@ -110,6 +118,8 @@ class Plant:
 
     State: ``t`` (s), ``q``, ``qd`` (13,) in CONTROL_NAMES order (rad, m).
     ``effort`` is what each actuator exerts at that state (N m, N).
+    ``compiled`` (default True): a coupled step is one compiled call (core.plant_kernel); False steps by
+    the reference path in Python (the same numbers to rounding, ~2 x the cost).
     """
 
     def __init__(self, model: Model, *, dynamics: str = "coupled", q0=None, qd0=None, dt: float = DT,
@@ -130,17 +140,24 @@ class Plant:
         self.actuators = actuator_models(model)
         self.is_servo = np.array([a.kind == "servo" for a in model.actuators])
         self.range = np.array(model.admissible_ranges, dtype=float)  # hard stops, command clamp
-        self._lo, self._hi = self.range[:, 0].copy(), self.range[:, 1].copy()
         acts = self.actuators
+        # the actuators' parameters as one block for the compiled step (plant_kernel's rows); the named
+        # attributes are views of its rows
+        self._par = np.zeros((pk.N_PAR, N_CONTROL))
+        (self._ts, self._w0, self._clo, self._chi, self._gain, self._deadband, self._lo,
+         self._hi) = (self._par[r] for r in (pk.TS, pk.W0, pk.CLO, pk.CHI, pk.GAIN, pk.DEADBAND, pk.LO, pk.HI))
+        self._lo[:], self._hi[:] = self.range[:, 0], self.range[:, 1]
         # the controllers' own clip (servo range, the rod's whole stroke), as in actuators.py
-        self._clo = np.array([a.lower if s else 0.0 for a, s in zip(acts, self.is_servo)])
-        self._chi = np.array([a.upper if s else a.stroke for a, s in zip(acts, self.is_servo)])
-        self._gain = np.array([a.gain for a in acts], dtype=float)
-        self._deadband = np.array([a.deadband for a in acts], dtype=float)
+        self._clo[:] = [a.lower if s else 0.0 for a, s in zip(acts, self.is_servo)]
+        self._chi[:] = [a.upper if s else a.stroke for a, s in zip(acts, self.is_servo)]
+        self._gain[:] = [a.gain for a in acts]
+        self._deadband[:] = [a.deadband for a in acts]
         self._linear = ~self.is_servo
+        self._par[pk.LINEAR] = self._linear
         self.voltage = np.array([a.nominal_voltage for a in acts], dtype=float)
-        self._ts = np.empty(N_CONTROL)
-        self._w0 = np.empty(N_CONTROL)
+        self._blobs = fast.model_blobs(model)
+        self._gravity = np.array(model.gravity, dtype=np.float64)
+        self._no_tip = np.zeros((5, 3))
         self.set_voltage("servo", self.voltage[self.is_servo][0] if servo_voltage is None else servo_voltage)
         self.set_voltage("linear", self.voltage[self._linear][0] if linear_voltage is None else linear_voltage)
 
@@ -169,6 +186,7 @@ class Plant:
         self.qdd_command = np.zeros(N_CONTROL)  # kinematic mode: the command's acceleration, for the load
         self.command_fn: Callable[[float], np.ndarray] | None = None
         self.steps = 0
+        self.compiled = True
         self._step_status = [Status.OK] * N_CONTROL  # kinematic mode
         # coupled mode: the rods whose limit switch has cut the power (the drive in kinematic mode)
         self.latch = self._switch_latch(self.q) if dynamics == "coupled" else np.zeros(N_CONTROL, int)
@@ -182,6 +200,7 @@ class Plant:
         self._load_effort = self.effort
         if dynamics == "coupled":
             self.substeps = self.stable_substeps()
+            self._compiled_step(self.dt / self.substeps)  # loads it now, not at the first step
         self._held[:] = self.q, self.qd, self.effort
 
     # ------------------------------------------------------------------ supply and faults
@@ -314,14 +333,19 @@ class Plant:
             h = self.dt / self.substeps
             t, q, qd = self.t, self.q, self.qd
             try:
-                for i in range(self.substeps):
-                    if self.dynamics == "coupled":
-                        q, qd = self._coupled_step(t + i * h, q, qd, h)
-                    else:
-                        q, qd, status = self._kinematic_step(q, qd, h)
+                done = self._compiled_step(h) if self.dynamics == "coupled" else None
+                if done is not None:
+                    q, qd, effort, latch = done
+                else:  # the reference path (and what the compiled step refused: it raises the error)
+                    for i in range(self.substeps):
+                        if self.dynamics == "coupled":
+                            q, qd = self._coupled_step(t + i * h, q, qd, h)
+                        else:
+                            q, qd, status = self._kinematic_step(q, qd, h)
                 if not (np.isfinite(q).all() and np.isfinite(qd).all()):
                     raise PlantError(f"the step from t = {self.t:.6g} s gives a non-finite state")
-                effort = self._drive(t + self.dt, q, qd) if self.dynamics == "coupled" else self._load_effort
+                if done is None:
+                    effort = self._drive(t + self.dt, q, qd) if self.dynamics == "coupled" else self._load_effort
             except PlantError:
                 raise
             except (HandarmError, ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
@@ -332,7 +356,7 @@ class Plant:
             self.t = self.steps * self.dt  # no rounding drift over hours of steps
             self.q, self.qd, self.effort = q, qd, effort
             if self.dynamics == "coupled":
-                self.latch = self._switch_latch(q)
+                self.latch = latch if done is not None else self._switch_latch(q)
                 self._latch_step = self.latch
             else:
                 self._step_status = status
@@ -351,34 +375,44 @@ class Plant:
 
     def _drive(self, t: float, q: np.ndarray, qd: np.ndarray, switches: bool = True) -> np.ndarray:
         """The 13 efforts the actuators exert at (q, qd) under the current commands: exactly the
-        expressions of ServoModel.effort and LinearActuatorModel.effort (the tests hold them equal),
-        for the 13 at once (one model call each costs ~9 us, more than the rest of a step); with
-        ``switches``, the rods' limit switches cut the power."""
-        ts, w0 = self._ts, self._w0
-        brake = ts * (-qd / w0)  # the shorted motor, drive off (the models' u = 0, same rounding)
-        if not self.powered:
-            return brake
+        expressions of ServoModel.effort and LinearActuatorModel.effort (the tests hold them equal), for
+        the 13 at once in compiled code (plant_kernel.drive, which the compiled step runs; one model call
+        each costs ~9 us, more than the rest of a step); with ``switches``, the rods' limit switches cut
+        the power."""
         target = self.target
         if self.command_fn is not None:
             target = np.where(self.mode == POSITION, np.clip(self.command_fn(t), self.range[:, 0],
                                                              self.range[:, 1]), target)
-        err = np.minimum(np.maximum(target, self._clo), self._chi) - q
-        u = np.clip(self._gain * err / w0, -1.0, 1.0)
-        u[np.abs(err) <= self._deadband] = 0.0
-        onto = self._onto_switch(target)
-        if onto.any():  # full polarity until the limit switch cuts it
-            u = np.where(onto, np.where(target >= self._chi, 1.0, -1.0), u)
-        tau = ts * (u - qd / w0)
-        eff = self.mode == EFFORT
-        if eff.any():
-            lo, hi = -ts * (1.0 + qd / w0), ts * (1.0 - qd / w0)  # ServoModel.envelope
-            tau = np.where(eff, np.minimum(np.maximum(self.effort_command, lo), hi), tau)
-        if switches and (eff.any() or onto.any() or self._latch_step.any()):
-            # limit switches: LinearActuatorModel.drive cuts the power at a stroke end, and it stays cut
-            # until the drive reverses (the latched rods)
-            cut = self._linear & (((q >= self._chi) & (tau > brake)) | ((q <= self._clo) & (tau < brake)))
-            tau = np.where(cut | (self._latch_step != 0), brake, tau)
-        return tau
+        out = np.empty(N_CONTROL)
+        pk.drive(self._par, self.powered, fast._f64(target), self.mode, fast._f64(self.effort_command),
+                 self._latch_step, fast._f64(q), fast._f64(qd), bool(switches), out)
+        return out
+
+    def _compiled_step(self, h: float):
+        """One step (its substeps of h) of the coupled mode in one compiled call (plant_kernel.coupled_step):
+        (q, qd, effort, limit-switch latches) at its end, or None for the reference path (``_coupled_step``)
+        to take it: a Python command_fn or another efforts_fn than the fast path's, per-sample loads, or a
+        step the kernel refused (the reference raises the error, with its message)."""
+        if not self.compiled or self.command_fn is not None or self.efforts_fn is not fast.efforts_fast:
+            return None
+        g, tf, tm = self._gravity, self._no_tip, self._no_tip
+        if self.loads is not None:
+            try:
+                g, tf, tm = fast._load_arrays((self._gravity, self._no_tip[None]), self.loads, N_CONTROL + 1)
+            except ValueError:
+                return None
+            if tf.shape[0] != 1 or tm.shape[0] != 1:
+                return None
+            tf, tm = tf[0], tm[0]
+        out = np.empty((3, N_CONTROL))
+        latch = np.empty(N_CONTROL, dtype=np.int64)
+        status = pk.coupled_step(*self._blobs, g, tf, tm, self._par, self.powered, fast._f64(self.target),
+                                 self.mode, fast._f64(self.effort_command), self.stalled, self.latch,
+                                 fast._f64(self.q), fast._f64(self.qd), float(h), int(self.substeps),
+                                 pk.METHOD_CODES[self.method], out, latch)
+        if status:
+            return None
+        return out[0], out[1], out[2], latch
 
     def _switch_latch(self, q) -> np.ndarray:
         """+1 for a rod on its outer limit switch, -1 on its inner one, 0 otherwise."""

@@ -1,0 +1,346 @@
+"""Compiled step of the plant's coupled mode (numba): what :class:`.plant.Plant` runs at 1 kHz.
+
+One call advances one fixed step (all its substeps) of the coupled mode: at each stage of the method
+the 14 inverse dynamics of (7.21)-(7.24) at the stage's state, by the fast path's own per-sample
+kernels (:func:`.fast.kinematics_one`, :func:`.fast.dynamics_one`: the same numbers as
+:func:`.fast.efforts_fast`, hence as :func:`.direct.mass_matrix_and_bias`), the actuators' drive
+(:func:`drive`: the expressions of ``ServoModel.effort`` / ``LinearActuatorModel.effort``, held equal to
+them bit for bit by test_plant), the checks of :func:`.direct.solve_accelerations` (finite, symmetric)
+and a Cholesky solve of (7.17)-(7.20) on the free parameters. The logic around them (limit-switch
+latches, stalls, parameters pressed against their stops, inelastic stops) is that of
+``Plant._coupled_step``, which stays the reference and the path for what cannot enter compiled code
+(a Python ``command_fn``, another ``efforts_fn``).
+
+Why: the Python step spends most of its ~300-470 us in per-call overhead (two batched fast-path calls
+of ~125 us whose kernels take ~70 us, numpy on 13-vectors); compiled, the step is the 28 samples of
+mechanics and little else.
+
+A step the kernel cannot take (non-finite input or result, a loop that cannot close, A not symmetric
+or not positive definite) returns a non-zero status and nothing else: the caller re-runs the step by the
+reference path, which raises the error with its message (or, at a threshold the two round
+differently, takes it).
+"""
+from __future__ import annotations
+
+import hashlib
+import math
+from pathlib import Path
+
+import numpy as np
+from numba import njit
+
+from . import fast, planar
+from .fast import N_JOINTS, dynamics_one, kinematics_one, unpack
+
+# Rows of the per-actuator parameter block (Plant._par): stall effort and no-load speed at the bus
+# voltage, the controllers' clip (servo range, rod stroke), loop gain, deadband, the admissible range
+# (the stops), 1.0 for a linear actuator.
+TS, W0, CLO, CHI, GAIN, DEADBAND, LO, HI, LINEAR = range(9)
+N_PAR = 9
+EFFORT = 2  # the command mode of plant.EFFORT (plant imports this module: the value is checked there)
+METHOD_CODES = {"euler": 0, "rk2": 1, "rk4": 2}
+N = 13  # control parameters
+
+
+@njit(cache=True)
+def drive(par, powered, target, mode, effort_command, latch, q, qd, switches, out):
+    """The 13 efforts into out (Plant._drive, its docstring): ServoModel.effort / LinearActuatorModel.effort
+    at (q, qd) towards target, effort commands clipped to the envelope, the rods' limit switches (with
+    ``switches``) cutting the power, for the latched rods (latch != 0) until the drive reverses."""
+    n = q.shape[0]
+    if not powered:
+        for k in range(n):
+            out[k] = par[TS, k] * (-qd[k] / par[W0, k])  # the shorted motor, drive off (the models' u = 0)
+        return
+    cut_any = False
+    for k in range(n):
+        ts, w0, clo, chi = par[TS, k], par[W0, k], par[CLO, k], par[CHI, k]
+        tg = target[k]
+        c = tg if tg >= clo else clo
+        c = c if c <= chi else chi
+        err = c - q[k]
+        u = par[GAIN, k] * err / w0
+        u = -1.0 if u < -1.0 else (1.0 if u > 1.0 else u)
+        if abs(err) <= par[DEADBAND, k]:
+            u = 0.0
+        if par[LINEAR, k] != 0.0 and mode[k] != EFFORT and (tg >= chi or tg <= clo):
+            u = 1.0 if tg >= chi else -1.0  # full polarity onto the limit switch
+            cut_any = True
+        tau = ts * (u - qd[k] / w0)
+        if mode[k] == EFFORT:  # ServoModel.envelope
+            lo, hi = -ts * (1.0 + qd[k] / w0), ts * (1.0 - qd[k] / w0)
+            e = effort_command[k]
+            e = e if e >= lo else lo
+            tau = e if e <= hi else hi
+            cut_any = True
+        if latch[k] != 0:
+            cut_any = True
+        out[k] = tau
+    if switches and cut_any:
+        for k in range(n):
+            brake = par[TS, k] * (-qd[k] / par[W0, k])
+            chi, clo = par[CHI, k], par[CLO, k]
+            cut = par[LINEAR, k] != 0.0 and ((q[k] >= chi and out[k] > brake) or (q[k] <= clo and out[k] < brake))
+            if cut or latch[k] != 0:
+                out[k] = brake
+
+
+@njit(cache=True)
+def switch_latch(par, q, out):
+    """+1 for a rod on its outer limit switch, -1 on its inner one, 0 otherwise (Plant._switch_latch)."""
+    for k in range(q.shape[0]):
+        out[k] = 0
+        if par[LINEAR, k] != 0.0:
+            if q[k] >= par[CHI, k]:
+                out[k] = 1
+            elif q[k] <= par[CLO, k]:
+                out[k] = -1
+
+
+@njit(cache=True)
+def solve(A, D, Q, free, L, rhs, x):
+    """qdd = A^-1 (Q - D) on the free parameters, 0 on the others, (7.17)-(7.20), by Cholesky; the checks of
+    direct.solve_accelerations. Returns 0, or 1 (not finite, not symmetric, not positive definite)."""
+    n = D.shape[0]
+    asym = 0.0
+    scale = 0.0
+    for i in range(n):
+        if not (math.isfinite(D[i]) and math.isfinite(Q[i])):
+            return 1
+        for j in range(n):
+            if not math.isfinite(A[i, j]):
+                return 1
+            asym = max(asym, abs(A[i, j] - A[j, i]))
+            scale = max(scale, abs(A[i, j]))
+    if not asym <= 1e-9 * scale:
+        return 1
+    idx = np.empty(n, np.int64)
+    m = 0
+    for i in range(n):
+        x[i] = 0.0
+        if free[i]:
+            idx[m] = i
+            rhs[m] = Q[i] - D[i]
+            m += 1
+    # A_ff = L L^T, lower, as LAPACK's potrf (the lower triangle of A_ff)
+    for j in range(m):
+        s = A[idx[j], idx[j]]
+        for p in range(j):
+            s -= L[j, p] * L[j, p]
+        if not s > 0.0:
+            return 1
+        d = math.sqrt(s)
+        L[j, j] = d
+        for i in range(j + 1, m):
+            s = A[idx[i], idx[j]]
+            for p in range(j):
+                s -= L[i, p] * L[j, p]
+            L[i, j] = s / d
+    for i in range(m):  # L y = rhs
+        s = rhs[i]
+        for p in range(i):
+            s -= L[i, p] * rhs[p]
+        rhs[i] = s / L[i, i]
+    for i in range(m - 1, -1, -1):  # L^T x = y
+        s = rhs[i]
+        for p in range(i + 1, m):
+            s -= L[p, i] * rhs[p]
+        rhs[i] = s / L[i, i]
+    for i in range(m):
+        x[idx[i]] = rhs[i]
+    return 0
+
+
+# numba keys its on-disk cache by this module's file and by the kernel's own bytecode only: the mechanics it
+# inlines from fast.py (and the constant it takes from planar.py) would not invalidate it. The kernel is a
+# closure over a hash of those sources, and a closure's contents are part of numba's cache key (as in
+# core.stream).
+_SALT = hashlib.sha256(b"".join(Path(m.__file__).read_bytes() for m in (fast, planar))).hexdigest()
+
+
+# Each salted kernel is a closure over the salt only: another dispatcher among a closure's contents would
+# enter the cache key by its pickle, which differs from process to process (a cache miss every time). The
+# kernels call each other as module globals.
+
+
+def _make_mass_and_bias(salt: str):
+    @njit(cache=True)
+    def mass_and_bias(fm, q, qd, g, tf, tm, A, D, qdd, es, R, w, pts, jq, rm, st, sd):
+        """A, D of (7.12) at (q, qd) by (7.21)-(7.24): the 14 inverse dynamics with qdd = 0, e_1 ... e_13, as
+        direct.mass_matrix_and_bias (and fast._dyn_range per sample). Returns 0, or 1 (a loop cannot close)."""
+        if len(salt) == 0:  # never true: it only makes the salt part of the compiled closure
+            return -1
+        o, vo, ao, om, ep, rf, rt = w[0], w[1], w[2], w[3], w[4], w[5], w[6]
+        p, v, a = pts[0], pts[1], pts[2]
+        Rj, Mj = rm[0], rm[1]
+        n = q.shape[0]
+        for s in range(n + 1):
+            for k in range(n):
+                qdd[k] = 0.0
+            if s > 0:
+                qdd[s - 1] = 1.0
+            if kinematics_one(fm, q, qd, qdd, False, R, o, vo, ao, om, ep, jq, jq, jq, p, v, a, st, sd):
+                return 1
+            dynamics_one(fm, qdd, g, tf, tm, R, om, ep, p, a, rf, rt, Rj, Mj, es)
+            if s == 0:
+                for k in range(n):
+                    D[k] = es[k]  # (7.22)
+            else:
+                for k in range(n):
+                    A[k, s - 1] = es[k] - D[k]  # (7.24): column l from qdd = e_l
+        return 0
+
+    return mass_and_bias
+
+
+mass_and_bias = _make_mass_and_bias(_SALT)
+
+
+def _make_kernel(salt: str):
+    @njit(cache=True)
+    def coupled_step(fb, ib, cb, g, tf, tm, par, powered, target, mode, effort_command, stalled, latch0, q0, qd0,
+                     h, substeps, method, out, latch_out):
+        """One step of Plant._coupled_step x substeps and the efforts at its end, into out (3, 13): q, qd,
+        effort; latch_out (13,): the limit switches at the new state (Plant._switch_latch). Returns 0, or
+        non-zero when the reference path must take the step (out is then undefined)."""
+        if len(salt) == 0:  # never true: it only makes the salt part of the compiled closure
+            return -1
+        n = q0.shape[0]
+        for x in (q0, qd0):
+            for k in range(n):
+                if not math.isfinite(x[k]):
+                    return 2
+        fm = unpack(fb, ib, cb)
+        nb = fm.mass.shape[0]
+        npt = fm.point_body.shape[0]
+        nj = N_JOINTS
+        R = np.empty((nb, 3, 3))
+        w = np.empty((7, nb, 3))
+        pts = np.empty((3, npt, 3))
+        jq = np.empty(nj)
+        rm = np.empty((2, nj, 3))
+        st = np.empty(6, np.int64)
+        sd = np.empty((6, 3))
+        es = np.empty(n)
+        qdd = np.empty(n)
+        A = np.empty((n, n))
+        D = np.empty(n)
+        Q = np.empty(n)
+        L = np.empty((n, n))
+        rhs = np.empty(n)
+        vec = np.empty((14, n))  # stage states and accelerations
+        q, qd = vec[0], vec[1]
+        a1, a2, a3, a4 = vec[2], vec[3], vec[4], vec[5]
+        qs, qds = vec[6], vec[7]  # a stage's state
+        q2, qd2, q3, qd3 = vec[8], vec[9], vec[10], vec[11]
+        q1, qd1 = vec[12], vec[13]
+        latch = np.empty(n, np.int64)
+        free = np.empty(n, np.bool_)
+        for k in range(n):
+            q[k] = q0[k]
+            qd[k] = qd0[k]
+        for _sub in range(substeps):
+            any_latch = False
+            for k in range(n):
+                latch[k] = latch0[k]
+                any_latch = any_latch or latch0[k] != 0
+            if any_latch:
+                # a rod on its limit switch stays cut (and held by its lead screw) until its drive reverses
+                for k in range(n):
+                    qds[k] = 0.0 if latch[k] != 0 else qd[k]
+                drive(par, powered, target, mode, effort_command, latch, q, qds, False, Q)
+                for k in range(n):
+                    if (latch[k] > 0 and Q[k] < 0) or (latch[k] < 0 and Q[k] > 0):
+                        latch[k] = 0
+            for k in range(n):
+                free[k] = not stalled[k] and latch[k] == 0
+                if not free[k]:
+                    qd[k] = 0.0
+            if mass_and_bias(fm, q, qd, g, tf, tm, A, D, qdd, es, R, w, pts, jq, rm, st, sd):
+                return 1
+            drive(par, powered, target, mode, effort_command, latch, q, qd, True, Q)
+            if solve(A, D, Q, free, L, rhs, a1):
+                return 3
+            pressing = False
+            for k in range(n):
+                # a parameter resting on its stop and pushed into it is locked for this step
+                if free[k] and ((q[k] <= par[LO, k] and a1[k] < 0 and qd[k] <= 0)
+                                or (q[k] >= par[HI, k] and a1[k] > 0 and qd[k] >= 0)):
+                    pressing = True
+                    free[k] = False
+            if pressing:
+                for k in range(n):
+                    if not free[k]:
+                        qd[k] = 0.0
+                drive(par, powered, target, mode, effort_command, latch, q, qd, True, Q)
+                if solve(A, D, Q, free, L, rhs, a1):
+                    return 3
+            if method == 0:  # semi-implicit (symplectic) Euler
+                for k in range(n):
+                    qd1[k] = qd[k] + h * a1[k]
+                    q1[k] = q[k] + h * qd1[k]
+            elif method == 1:  # explicit midpoint
+                for k in range(n):
+                    qs[k] = q[k] + 0.5 * h * qd[k]
+                    qds[k] = qd[k] + 0.5 * h * a1[k]
+                if mass_and_bias(fm, qs, qds, g, tf, tm, A, D, qdd, es, R, w, pts, jq, rm, st, sd):
+                    return 1
+                drive(par, powered, target, mode, effort_command, latch, qs, qds, True, Q)
+                if solve(A, D, Q, free, L, rhs, a2):
+                    return 3
+                for k in range(n):
+                    q1[k] = q[k] + h * qds[k]
+                    qd1[k] = qd[k] + h * a2[k]
+            else:  # classical RK4
+                for k in range(n):
+                    q2[k] = q[k] + 0.5 * h * qd[k]
+                    qd2[k] = qd[k] + 0.5 * h * a1[k]
+                if mass_and_bias(fm, q2, qd2, g, tf, tm, A, D, qdd, es, R, w, pts, jq, rm, st, sd):
+                    return 1
+                drive(par, powered, target, mode, effort_command, latch, q2, qd2, True, Q)
+                if solve(A, D, Q, free, L, rhs, a2):
+                    return 3
+                for k in range(n):
+                    q3[k] = q[k] + 0.5 * h * qd2[k]
+                    qd3[k] = qd[k] + 0.5 * h * a2[k]
+                if mass_and_bias(fm, q3, qd3, g, tf, tm, A, D, qdd, es, R, w, pts, jq, rm, st, sd):
+                    return 1
+                drive(par, powered, target, mode, effort_command, latch, q3, qd3, True, Q)
+                if solve(A, D, Q, free, L, rhs, a3):
+                    return 3
+                for k in range(n):
+                    qs[k] = q[k] + h * qd3[k]
+                    qds[k] = qd[k] + h * a3[k]
+                if mass_and_bias(fm, qs, qds, g, tf, tm, A, D, qdd, es, R, w, pts, jq, rm, st, sd):
+                    return 1
+                drive(par, powered, target, mode, effort_command, latch, qs, qds, True, Q)
+                if solve(A, D, Q, free, L, rhs, a4):
+                    return 3
+                for k in range(n):
+                    q1[k] = q[k] + (h / 6.0) * (qd[k] + 2.0 * qd2[k] + 2.0 * qd3[k] + qds[k])
+                    qd1[k] = qd[k] + (h / 6.0) * (a1[k] + 2.0 * a2[k] + 2.0 * a3[k] + a4[k])
+            for k in range(n):
+                if not free[k]:
+                    q1[k] = q[k]
+                    qd1[k] = 0.0
+                # inelastic stops at the admissible range
+                if q1[k] < par[LO, k]:
+                    q1[k] = par[LO, k]
+                    qd1[k] = 0.0
+                elif q1[k] > par[HI, k]:
+                    q1[k] = par[HI, k]
+                    qd1[k] = 0.0
+                q[k] = q1[k]
+                qd[k] = qd1[k]
+        drive(par, powered, target, mode, effort_command, latch, q, qd, True, Q)
+        for k in range(n):
+            out[0, k] = q[k]
+            out[1, k] = qd[k]
+            out[2, k] = Q[k]
+        switch_latch(par, q, latch_out)
+        return 0
+
+    return coupled_step
+
+
+coupled_step = _make_kernel(_SALT)
