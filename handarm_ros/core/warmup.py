@@ -1,0 +1,58 @@
+"""Compile (or load from numba's cache) every compiled kernel once, before it is timed.
+
+    python -m handarm_ros.core.warmup
+
+numba compiles a kernel on its first call in a fresh environment and caches
+it next to the sources (about 20-60 s on this machine for all of them, once);
+later processes load the cache in well under a second. tools/test runs this
+before the suite, so that no test's deadline and no benchmark's figure pays
+for a compilation; a user may run it after installing. It prints what it did
+and how long each took.
+"""
+from __future__ import annotations
+
+import sys
+import time
+
+import numpy as np
+
+
+def warm(out=sys.stderr) -> float:
+    """Call each compiled entry point once on the default model; returns the total seconds."""
+    from . import load_model
+    from .dynamics import Loads
+    from .fast import efforts_fast, inverse_dynamics_fast, kinematics_fast
+    from .plant import Plant
+    from .stream import SampleDynamics
+
+    model = load_model()
+    q = np.mean(model.admissible_ranges, axis=1)
+    z = np.zeros_like(q)
+    steps = [
+        ("kinematics (fast path)", lambda: kinematics_fast(model, q, z, z)),
+        ("inverse dynamics (fast path)", lambda: inverse_dynamics_fast(model, q, z, z, Loads())),
+        ("efforts (fast path)", lambda: efforts_fast(model, q, z, z)),
+        ("one-sample dynamics (nodes)", lambda: SampleDynamics(model, Loads())(q, z, z)),
+        ("coupled plant step (hardware_sim)", lambda: Plant(model, dynamics="coupled").step()),
+        ("kinematic plant step (hardware_sim)", lambda: Plant(model, dynamics="kinematic").step()),
+    ]
+    total = 0.0
+    for what, fn in steps:
+        t0 = time.perf_counter()
+        fn()
+        dt = time.perf_counter() - t0
+        total += dt
+        print(f"warmup: {what}: {dt:.1f} s", file=out, flush=True)
+    return total
+
+
+def main() -> int:
+    print("warmup: compiling the numba kernels (tens of seconds the first time, cached after)", file=sys.stderr,
+          flush=True)
+    total = warm()
+    print(f"warmup: done in {total:.1f} s", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
