@@ -1,31 +1,46 @@
 """``handarm``: the offline command-line tool (no ROS needed).
 
 Subcommands:
-  handarm scenario --out DIR [--config FILE] [--scenario FILE] [--dt S] [--no-plots]
-                   [--tip-force FINGER FX FY FZ]... [--gravity GX GY GZ]
-                   [--payload MASS X Y Z] [--no-dynamics]
-      sample a scenario, compute the kinematics of chapters 4-5 in one batched
-      call and the inverse dynamics of chapter 6 by both methods, write
-      DIR/joints.csv, DIR/points.csv, DIR/efforts.csv, DIR/reactions.csv and
-      the thesis-style PNGs, and print the actuator sizing table.
+  handarm scenario --out DIR [--config FILE] [--scenario FILE] [--dt S] [--no-plots] [--tables LIST]
+                   [--tip-force FINGER FX FY FZ]... [--tip-moment FINGER MX MY MZ]... [--gravity GX GY GZ]
+                   [--payload MASS X Y Z] [--no-dynamics] [--quiet]
+      sample a scenario, compute the kinematics of chapters 4-5 and the
+      inverse dynamics of chapter 6 by both methods, chunk by chunk, write
+      DIR/joints.csv, DIR/points.csv, DIR/efforts.csv, DIR/reactions.csv as
+      they are computed and the thesis-style PNGs, and print the actuator
+      sizing table.
   handarm simulate --out DIR [--config FILE] [--scenario FILE] [--efforts FILE]
-                   [--interp cubic|linear|previous] [--coupled] [--rtol R] [--atol A]
-                   [--dt S] [--t-end T] [--backend numpy|fast|auto] [--no-plots]
+                   [--interp cubic|linear|previous] [--coupled] [--control-rate HZ] [--method M]
+                   [--step S] [--rtol R] [--atol A] [--dt S] [--t-end T] [--backend numpy|fast|auto]
+                   [LOADS] [--no-plots] [--quiet]
       direct dynamics of chapter 7: integrate the equations of motion under
       the inverse-dynamics efforts of the scenario (the round trip), a
       recorded effort table, or the actuator models driven by the scenario
-      (--coupled); write DIR/joints.csv, DIR/imposed_vs_simulated.csv,
-      DIR/efforts_applied.csv (and DIR/status.csv when coupled), figs.
-      7.1-7.13, and print the deviation from the scenario.
+      (--coupled), with end stops; stream DIR/joints.csv,
+      DIR/imposed_vs_simulated.csv, DIR/efforts_applied.csv (and
+      DIR/status.csv when coupled), write DIR/events.csv, figs. 7.1-7.13, and
+      print the deviation from the scenario.
   handarm urdf [--config FILE] [--out FILE]
       print (or write) the URDF of the model.
 
+Any length runs in bounded memory: the work goes in chunks of samples
+(SCENARIO_CHUNK, SIMULATE_CHUNK), each table is streamed to a temporary file
+renamed into place at the end (export.TableWriter), the sizing is carried
+from chunk to chunk (sizing.Sizer) and the plots are drawn from at most
+plots.PLOT_SAMPLES samples. The output size is estimated from the first
+chunk: announced on stderr above ANNOUNCE_BYTES, refused when the disk
+cannot hold it. Progress goes to stderr (Progress: a line rewritten in place
+on a terminal, a plain line every 15 s otherwise, nothing with --quiet).
+
 Errors the user can fix (a refused model or scenario, a loop that does not
-assemble, a file that cannot be written) end with one line
-``handarm: error: <message>`` on stderr and exit code 2. Heavy imports
-(numpy-based core, matplotlib) happen inside the subcommands, so
-``handarm --help`` stays fast. A simulation whose integrator fails writes
-what it has, prints the solver's message and exits with code 1.
+assemble, a file that cannot be written, an absurd sample count) end with
+one line ``handarm: error: <message>`` on stderr and exit code 2; valid but
+implausible values give ``handarm: warning: ...`` lines and go on. Heavy
+imports (numpy-based core, matplotlib) happen inside the subcommands, so
+``handarm --help`` stays fast. A simulation whose integrator fails or stalls
+writes what it has, prints the cause and exits with code 1 (130 on Ctrl-C).
+A closed stdout pipe (``handarm ... | head``) silences the summary and
+changes nothing else.
 
 New subcommands: write ``_add_<name>(sub)`` that registers the parser and
 sets ``func``, and list it in ``SUBCOMMANDS``.
@@ -89,7 +104,8 @@ def _add_scenario(sub):
     p.add_argument("--no-plots", action="store_true", help="write the CSV files only")
     p.add_argument("--tables", type=_table_list, default=None, metavar="LIST",
                    help=f"comma-separated tables to write, of {', '.join(SCENARIO_TABLES)} (default: all; "
-                        "points.csv is 60 %% of the output). The sizing and the plots use every sample anyway")
+                        "points.csv is 60 %% of the output); the sizing uses every sample whatever is "
+                        "written")
     _add_quiet(p)
     d = p.add_argument_group("dynamics and sizing")
     _add_load_options(d)

@@ -134,7 +134,8 @@ def test_merge_keys_may_be_overridden():
 def test_invalid_yaml_is_one_line_with_its_place(tmp_path, capsys):
     path = write(tmp_path, "broken.yaml", "gravity: [0, 0, -9.81]\n  bad: indent\n")
     line = refused(tmp_path, capsys, "--config", path)
-    assert f"{path} is not valid YAML: expected <block end>, but found '<block mapping start>' at line 2, column 3" in line
+    assert (f"{path} is not valid YAML: expected <block end>, but found '<block mapping start>' "
+            "at line 2, column 3") in line
 
 
 def test_yaml_nested_too_deeply(tmp_path, capsys):

@@ -133,7 +133,8 @@ def test_servo_stops_at_its_mechanical_range(model, motion, coupled_08):
     assert 0.4 < t_stop < 0.7
     held = sim.held[:, ARM2]
     assert np.all(sim.q[held, ARM2] == np.pi)
-    assert np.all(sim.q[:, :8] <= model.admissible_ranges[:8, 1]) and np.all(sim.q[:, :8] >= model.admissible_ranges[:8, 0])
+    r = model.admissible_ranges
+    assert np.all(sim.q[:, :8] <= r[:8, 1]) and np.all(sim.q[:, :8] >= r[:8, 0])
     st = direct.actuator_states(model, sim, motion)
     assert set(st[held, ARM2]) == {Status.AT_STROKE_END.value}
 
@@ -146,7 +147,8 @@ def test_round_trip_past_the_scenario_end_stays_in_the_strokes(tmp_path, capsys)
     rc = main(["simulate", "--out", str(out), "--t-end", "1.2", "--no-plots", "--quiet"])
     captured = capsys.readouterr()
     assert rc == 0, captured.err
-    assert "note:     past the scenario's end (t = 0.8 s) the efforts are those that hold its final pose" in captured.out
+    assert ("note:     past the scenario's end (t = 0.8 s) the efforts are those that hold its final "
+            "pose") in captured.out
     assert "finger_1_actuator stopped at its lower end 0.006 m" in captured.out
     cols, data = read_csv(out / "imposed_vs_simulated.csv")
     model_ranges = __import__("handarm_ros.core", fromlist=["load_model"]).load_model().admissible_ranges
@@ -292,3 +294,21 @@ def test_sizing_and_coupled_mode_tell_one_story(model, motion, coupled_08):
     assert "4 linear actuators are beyond the force-speed line" in text
     assert "force-speed" in text.splitlines()[text.splitlines().index(next(
         ln for ln in text.splitlines() if ln.startswith("linear actuator")))]
+
+
+def test_a_held_table_costs_about_one_step_a_row(model, motion):
+    """A zero-order-hold table jumps at every row: the integrator restarts
+    there and, inside a row, sees the row's value up to its end (the left
+    limit), so a step landing on the next row is not rejected down to 1e-10 s
+    (before: ~330 right-hand sides a row; now one DOP853 step, 12-14)."""
+    ts = np.arange(0.0, 0.1 + 1e-12, 1e-3)
+    table = efforts_numpy(model, *motion.evaluate(ts))
+    q, qd, _ = (x[0] for x in motion.evaluate(ts[:1]))
+    for kind in ("previous", "linear"):
+        sim = simulate(model, EffortInput.from_table(ts, table, kind), (0.0, 0.1), q, qd, t_eval=ts[::10],
+                       efforts_fn=None)
+        assert sim.success, sim.message
+        print(f"MEASURED {kind} table: {sim.nfev} right-hand sides for {ts.size - 1} rows")
+        assert sim.nfev <= 20 * (ts.size - 1), kind
+        # the rows' values are applied over their rows: the outputs' efforts are the table's
+        np.testing.assert_allclose(sim.efforts, table[::10], rtol=1e-12, atol=1e-12)

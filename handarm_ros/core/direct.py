@@ -466,10 +466,16 @@ class DirectRun:
         Q = self.efforts(t, q, qd)
         return A, D, Q, solve_accelerations(A, D, Q, None if free_eff.all() else free_eff)
 
-    def _rhs(self, free_eff):
+    def _rhs(self, free_eff, b=None):
+        # Within a segment ending on a breakpoint b the efforts are their left
+        # limit there: the last stage of a step landing on b must not see the
+        # jump (or kink) that belongs to the next segment, or every such step
+        # is rejected down to ~1e-10 s.
+        b_left = None if b is None or self.efforts.breakpoints is None else np.nextafter(b, -np.inf)
+
         def rhs(t, x):
             q, qd = x[:N_CONTROL], x[N_CONTROL:]
-            return np.concatenate([qd, self._accel(t, q, qd, free_eff)[3]])
+            return np.concatenate([qd, self._accel(t if b_left is None else min(t, b_left), q, qd, free_eff)[3]])
         return rhs
 
     def _push(self, t, x, held, side, free_eff):
@@ -517,7 +523,7 @@ class DirectRun:
             stall_t, stall_n, tiny, still = t, 0, 0, 0
             while t < self.t1:
                 b = self._boundary(t)
-                solver = self._solver(self._rhs(free_eff), t, x, b, h_next)
+                solver = self._solver(self._rhs(free_eff, b), t, x, b, h_next)
                 restart = False
                 while solver.status == "running" and not restart:
                     t_old, x_old = solver.t, solver.y.copy()
@@ -527,13 +533,14 @@ class DirectRun:
                         break
                     t_new, x_new = solver.t, solver.y
                     h = t_new - t_old
-                    h_next = getattr(solver, "h_abs", None) or h
+                    if t_new < b:  # a step cut short by the segment's end proposes too short a next one
+                        h_next = getattr(solver, "h_abs", None) or h
                     interp = _Interpolant(solver)
                     event = self._event(t_old, x_old, t_new, x_new, interp, held, side, free_eff)
                     if event is not None:
                         te, xe, what = event
                         if self.method == "RK4" and t_old < te < t_new:  # one exact RK4 step to the event
-                            short = _RK4(self._rhs(free_eff), t_old, x_old, te, te - t_old)
+                            short = _RK4(self._rhs(free_eff, b), t_old, x_old, te, te - t_old)
                             short.step()
                             xe = short.y
                         emit(te, interp, xe)

@@ -509,7 +509,8 @@ def build_model(data: Any, source: str = "<dict>") -> Model:
         lo, hi = lk.usable_stroke
         if lo < act.range[0] or hi > act.range[1]:
             raise ConfigError(f"linkages.{lk.name}.usable_stroke",
-                              f"[{lo:g}, {hi:g}] exceeds actuator {act.name}'s stroke [{act.range[0]:g}, {act.range[1]:g}]")
+                              f"[{lo:g}, {hi:g}] exceeds actuator {act.name}'s stroke "
+                              f"[{act.range[0]:g}, {act.range[1]:g}]")
 
     model = _assemble(source, gravity, base_position, base_rotation, tuple(axes), np.array(lengths), thumb,
                       tuple(linkages), np.array(mount_O10), np.array(mount_psi), mass, com, inertia, actuators)
