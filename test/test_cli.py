@@ -748,6 +748,11 @@ def test_simulate_coupled_writes_statuses_and_lags(coupled_run, model):
     (["--t-end", "inf"], ["--t-end"]),
     (["--dt", "0"], ["dt must be a positive number of seconds"]),
     (["--dt", "1e-300"], ["--dt 1e-300 s over t = 0 ... 0.8 s makes 8e+299 samples"]),
+    (["--coupled", "--rtol", "1e-3"], ["--rtol applies to an error-controlled --method, not to RK4"]),
+    (["--step", "1e-3"], ["--step is RK4's fixed step; --method DOP853 chooses its own steps"]),
+    (["--control-rate", "100"], ["--control-rate applies to --coupled only"]),
+    (["--coupled", "--control-rate", "0"], ["--control-rate must be a positive number"]),
+    (["--method", "RK4", "--step", "-1e-3"], ["--step must be a positive number, got -0.001"]),
 ])
 def test_simulate_bad_options_are_refused(tmp_path, capsys, options, words):
     out = tmp_path / "out"
