@@ -15,12 +15,18 @@ ratings of each actuator's model in the model file (``actuators:``):
   speed), and its worst value over the scenario is reported;
 * linear actuators: |force| against ``nominal_force`` (N), with the ratio to
   ``stall_force`` reported alongside; with rates, |speed| against
-  ``nominal_speed`` (m/s).
+  ``nominal_speed`` (m/s) and, beside the ratings, the force-speed line of
+  the same DC motor, ``stall_force * (1 - |v| / nominal_speed)``.
 
-An actuator "exceeds rating" when any of its ratios is above 1. A value equal
-to its rating to within :data:`RATIO_TOL` (relative) counts as at the rating,
-not above it, so a motion planned at exactly the rated speed (the thesis'
-15 mm/s) is not flagged by rounding. :func:`format_report` renders the
+An actuator "exceeds rating" when any of its ratios is above 1 (for a linear
+actuator the force-speed line is reported, not counted: its ratings are
+force and speed). A value equal to its rating to within :data:`RATIO_TOL`
+(relative) counts as at the rating, not above it, so a motion planned at
+exactly the rated speed (the thesis' 15 mm/s) is not flagged by rounding;
+that same motion is beyond the force-speed line under any load (no force is
+left at the no-load speed), which the report explains with the speed the
+actuator does reach. :class:`Sizer` sizes a scenario chunk by chunk, with
+the reports of one call over all samples. :func:`format_report` renders the
 reports as a fixed-width table for the terminal.
 """
 from __future__ import annotations
