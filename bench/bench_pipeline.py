@@ -4,7 +4,7 @@ in one process (as `bringup` runs it) and across processes (one console script e
 at several rates: sustained rate, drops, end-to-end latency.
 
     tools/isolated .venv/bin/python bench/bench_pipeline.py [--rates 100 500 1000] [--seconds 10]
-        [--mode both|one|multi] [--executor single|events] [--dynamics coupled|kinematic]
+        [--mode both|one|multi] [--executor events|single] [--dynamics coupled|kinematic]
 
 What is measured, per rate:
 * set-points: messages received by the measuring node per second;
@@ -134,11 +134,7 @@ def one_process(rate, seconds, warmup, executor_name, dynamics):
     nodes = [cls(context=ctx, parameter_overrides=[Parameter(k, value=v) for k, v in ov[name].items()])
              for name, cls in classes.items()]
     m = _measurer(ctx)
-    if executor_name == "events":
-        from rclpy.experimental import EventsExecutor
-        ex = EventsExecutor(context=ctx)
-    else:
-        ex = rclpy.executors.SingleThreadedExecutor(context=ctx)
+    ex = _executor(executor_name, ctx)
     for n in (*nodes, m):
         ex.add_node(n)
     try:
@@ -151,7 +147,16 @@ def one_process(rate, seconds, warmup, executor_name, dynamics):
         ctx.try_shutdown()
 
 
-def multi_process(rate, seconds, warmup, dynamics):
+def _executor(name, ctx):
+    import rclpy
+
+    if name == "events":
+        from rclpy.experimental import EventsExecutor
+        return EventsExecutor(context=ctx)
+    return rclpy.executors.SingleThreadedExecutor(context=ctx)
+
+
+def multi_process(rate, seconds, warmup, dynamics, executor_name):
     import rclpy
 
     ov = _overrides(rate, dynamics)
@@ -160,12 +165,13 @@ def multi_process(rate, seconds, warmup, dynamics):
         args = [str(BIN / name), "--ros-args"]
         for k, v in ov[name].items():
             args += ["-p", f"{k}:={v}"]
+        env = dict(os.environ, HANDARM_EXECUTOR=executor_name)  # the console scripts' executor
         procs.append(subprocess.Popen(args, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-                                      stderr=subprocess.DEVNULL))
+                                      stderr=subprocess.DEVNULL, env=env))
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
     m = _measurer(ctx)
-    ex = rclpy.executors.SingleThreadedExecutor(context=ctx)
+    ex = _executor(executor_name, ctx)
     ex.add_node(m)
     try:
         # wait for the pipeline (a cold numba cache compiles first)
@@ -196,7 +202,9 @@ def main():
     ap.add_argument("--seconds", type=float, default=10.0)
     ap.add_argument("--warmup", type=float, default=2.0)
     ap.add_argument("--mode", choices=("both", "one", "multi"), default="both")
-    ap.add_argument("--executor", choices=("single", "events"), default="single")
+    ap.add_argument("--executor", choices=("events", "single"), default="events",
+                    help="of the one-process pipeline, of each console script (HANDARM_EXECUTOR) and of the "
+                         "measuring node")
     ap.add_argument("--dynamics", choices=("coupled", "kinematic"), default="coupled")
     a = ap.parse_args()
     if os.environ.get("HANDARM_NET_ISOLATED") != "1":
@@ -207,7 +215,7 @@ def main():
         if a.mode in ("both", "one"):
             one_process(rate, a.seconds, a.warmup, a.executor, a.dynamics)
         if a.mode in ("both", "multi"):
-            multi_process(rate, a.seconds, a.warmup, a.dynamics)
+            multi_process(rate, a.seconds, a.warmup, a.dynamics, a.executor)
 
 
 if __name__ == "__main__":

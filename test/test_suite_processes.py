@@ -127,6 +127,25 @@ def test_two_namespaced_hand_arms_without_crosstalk(ros, procs):
         assert h.get_publishers_info_by_topic(f"/{topic}") == [], f"un-namespaced publisher on /{topic}"
 
 
+@pytest.mark.parametrize("executor", ["events", "single"])
+def test_console_scripts_on_either_executor(ros, procs, executor, monkeypatch):
+    monkeypatch.setenv("HANDARM_EXECUTOR", executor)
+    p = procs("inverse_dynamics")
+    gen = procs("trajectory_generator")
+    efforts = _counter(ros, JointState, common.ACTUATOR_EFFORTS)
+    ros.spin_until(lambda: len(efforts) >= 10, START_TIMEOUT, f"efforts on the {executor} executor")
+    for proc in (gen, p):
+        rc, _, err = proc.stop()
+        assert rc == 0 and "Traceback" not in err, err[-2000:]
+
+
+def test_a_bad_executor_choice_is_one_line(monkeypatch):
+    monkeypatch.setenv("HANDARM_EXECUTOR", "fast")
+    proc = subprocess.run([str(BIN / "kinematics")], capture_output=True, text=True, timeout=60,
+                          stdin=subprocess.DEVNULL)
+    assert proc.returncode == 2 and "HANDARM_EXECUTOR must be" in proc.stderr and "Traceback" not in proc.stderr
+
+
 def test_bringup_runs_for_its_duration_and_prints_status(tmp_path):
     proc = subprocess.run([str(BIN / "bringup"), "--duration", "4"], capture_output=True, text=True,
                           timeout=START_TIMEOUT + 60, stdin=subprocess.DEVNULL)

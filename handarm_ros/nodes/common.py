@@ -274,6 +274,20 @@ def spin(executor, stop: StopSignal, duration: float | None = None) -> None:
             executor.spin_once(timeout_sec=min(0.1, left))
 
 
+def default_executor():
+    """The executor class of the console scripts: rclpy's EventsExecutor (a fifth of the
+    SingleThreadedExecutor's latency and twice its throughput across processes, bench/bench_pipeline.py),
+    or the SingleThreadedExecutor with HANDARM_EXECUTOR=single."""
+    choice = os.environ.get("HANDARM_EXECUTOR", "events")
+    if choice == "single":
+        return SingleThreadedExecutor
+    if choice != "events":
+        raise ValueError(f"HANDARM_EXECUTOR must be 'events' or 'single', got {choice!r}")
+    from rclpy.experimental import EventsExecutor
+
+    return EventsExecutor
+
+
 def run(make_node: Callable[..., Any], args=None, executor_cls=None) -> int:
     """The body of a node's main(): init, build, spin until Ctrl-C, SIGTERM or shutdown,
     tear down. A HandarmError or ValueError while building the node (a model
@@ -287,7 +301,7 @@ def run(make_node: Callable[..., Any], args=None, executor_cls=None) -> int:
     code = 0
     try:
         node = make_node()
-        executor = (executor_cls or SingleThreadedExecutor)()
+        executor = (executor_cls or default_executor())()
         executor.add_node(node)
         spin(executor, stop)
     except (KeyboardInterrupt, ExternalShutdownException):
