@@ -865,56 +865,17 @@ def simulate(model: Model, efforts: EffortInput, t_span, q0, qd0, *, loads: Load
                       run.success, list(run.events), cat["held"])
 
 
-class _MotionAt:
-    """q, qd, qdd (13,) of a Motion at one time, as Motion.evaluate gives them,
-    in ~20 us instead of ~600 (13 laws of numpy calls on one-element arrays):
-    the segment of each law by bisection, then the laws (4.1) and (4.2) of
-    motion.py over the 13 parameters at once. The integrator asks for one time
-    at a time, thousands of times."""
-
-    def __init__(self, motion):
-        from .motion import LINEAR, linear_law, smooth_law
-
-        self.smooth_law, self.linear_law = smooth_law, linear_law
-        laws = motion.laws
-        self.times = [np.asarray(law.times, float) for law in laws]
-        self.values = [np.asarray(law.values, float) for law in laws]
-        self.tlist = [x.tolist() for x in self.times]
-        self.linear = np.array([law.law == LINEAR for law in laws])
-        self.single = np.array([x.size == 1 for x in self.times])
-        self.first = np.array([x[0] for x in self.times])
-        self.last = np.array([x[-1] for x in self.times])
-
-    def __call__(self, t: float):
-        import bisect
-
-        t = float(t)
-        seg = [min(max(bisect.bisect_right(tk, t) - 1, 0), max(len(tk) - 2, 0)) for tk in self.tlist]
-        t1 = np.array([tk[k] for tk, k in zip(self.times, seg)])
-        f1 = np.array([fk[k] for fk, k in zip(self.values, seg)])
-        t2 = np.array([tk[min(k + 1, tk.size - 1)] for tk, k in zip(self.times, seg)])
-        f2 = np.array([fk[min(k + 1, fk.size - 1)] for fk, k in zip(self.values, seg)])
-        one = self.single
-        t2 = np.where(one, t1 + 1.0, t2)  # a single waypoint holds; any span avoids 0 / 0
-        f2 = np.where(one, f1, f2)
-        tc = np.clip(t, self.first, self.last)
-        inside = (t >= self.first) & (t <= self.last) & ~one
-        sf, sfd, sfdd = self.smooth_law(tc, t1, t2, f1, f2)
-        lf, lfd, lfdd = self.linear_law(tc, t1, f1, (f2 - f1) / (t2 - t1))
-        f = np.where(self.linear, lf, sf)
-        f = np.where(one, f1, f)
-        fd = np.where(inside, np.where(self.linear, lfd, sfd), 0.0)
-        fdd = np.where(inside, np.where(self.linear, lfdd, sfdd), 0.0)
-        return f, fd, fdd
-
-
 def motion_at(motion):
-    """A function t -> (q, qd, qdd) each (13,) for one time: fast for a Motion,
-    else through ``motion.evaluate``."""
+    """A function t -> (q, qd, qdd) each (13,) for one time, as
+    ``motion.evaluate`` gives them: for a Motion, core.playback.MotionSampler
+    (bitwise the same, ~15 us instead of ~600: the integrator asks for one
+    time at a time, thousands of times); else through ``evaluate``."""
     from .motion import Motion
 
     if isinstance(motion, Motion):
-        return _MotionAt(motion)
+        from .playback import MotionSampler
+
+        return MotionSampler(motion).sample
 
     def at(t):
         q, qd, qdd = motion.evaluate(np.array([float(t)]))
