@@ -427,7 +427,13 @@ def test_console_script_refuses_bad_start_parameters_in_one_line():
     bad = {"accel_cutoff_hz:=-1.0": "out of range", "source:=joystick": "must be one of setpoint, measured",
            "accel_cutoff_hz:=abc": "expecting type 'DOUBLE'"}
     procs = {a: _start("-p", a) for a in bad}
-    for a, p in procs.items():
-        out, err = p.communicate(timeout=30)
-        assert p.returncode == 2, (a, p.returncode, err)
-        assert "Traceback" not in err and len(err.strip().splitlines()) == 1 and bad[a] in err, err
+    try:
+        for a, p in procs.items():
+            out, err = p.communicate(timeout=30)
+            assert p.returncode == 2, (a, p.returncode, err)
+            assert "Traceback" not in err and len(err.strip().splitlines()) == 1 and bad[a] in err, err
+    finally:  # a node that wrongly started must not outlive the test
+        for p in procs.values():
+            if p.poll() is None:
+                p.kill()
+                p.communicate()
