@@ -43,7 +43,7 @@ def default_params_file() -> Path:
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="bringup", description=__doc__.split("\n\n")[1],
+    p = argparse.ArgumentParser(prog="bringup", description=__doc__.split("\n\n")[0].replace("``", ""),
                                 epilog="ROS arguments go after --ros-args, as for any node.")
     p.add_argument("--duration", type=float, default=None, metavar="SECONDS",
                    help="stop after this many seconds (default: run until Ctrl-C)")
