@@ -181,3 +181,28 @@ def test_bringup_bad_arguments_one_line(args, message):
                           stdin=subprocess.DEVNULL)
     assert proc.returncode == 2
     assert message in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_bringup_monitor_reads_only_its_own_hardware_diagnostics(ros):
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+    from rclpy.node import Node
+
+    from handarm_ros.core import load_model
+    from handarm_ros.nodes.bringup import make_monitor
+
+    mon = ros.add(make_monitor(Node, context=ros.context, model=load_model(), hardware="/left/hardware_sim",
+                               namespace="/left"))
+    pub = ros.helper.create_publisher(DiagnosticArray, common.DIAGNOSTICS_TOPIC, common.DIAGNOSTICS)
+    ros.spin_until(lambda: pub.get_subscription_count() > 0, 10, "the monitor's /diagnostics subscription")
+
+    def st(hw, act, level, word):
+        return DiagnosticStatus(name=f"hardware_sim: {act}", hardware_id=hw, level=level, message=word)
+
+    pub.publish(DiagnosticArray(status=[st("/right/hardware_sim", "arm_joint_1", DiagnosticStatus.WARN, "stalled"),
+                                        st("/left/hardware_sim", "arm_joint_2", DiagnosticStatus.WARN,
+                                           "torque-limited")]))
+    ros.spin_until(lambda: mon.not_ok, 10, "the left hardware's status")
+    assert mon.not_ok == {"arm_joint_2": "torque-limited"}
+    assert "not ok: arm_joint_2 torque-limited" in mon.line()
+    pub.publish(DiagnosticArray(status=[st("/left/hardware_sim", "arm_joint_2", DiagnosticStatus.OK, "ok")]))
+    ros.spin_until(lambda: not mon.not_ok, 10, "arm_joint_2 ok again")

@@ -84,7 +84,7 @@ class _Window:
         return np.fromiter(self._v, float, len(self._v))
 
 
-def make_monitor(node_cls, context=None, model=None, **kwargs):
+def make_monitor(node_cls, context=None, model=None, hardware: str = "", **kwargs):
     """The status-line node (built here so that rclpy is imported lazily)."""
     from diagnostic_msgs.msg import DiagnosticArray
     from sensor_msgs.msg import JointState
@@ -127,9 +127,10 @@ def make_monitor(node_cls, context=None, model=None, **kwargs):
 
         def _diagnostics(self, msg):
             for s in msg.status:
-                # hardware_sim names its statuses '<node>: <actuator>' and puts the status word in the message
-                node, _, act = s.name.partition(": ")
-                if act in self.index and "hardware" in node:
+                # hardware_sim names its statuses '<node>: <actuator>', puts the status word in the message and
+                # its full name in hardware_id: /diagnostics is global, another hand-arm's are not ours
+                _, _, act = s.name.partition(": ")
+                if act in self.index and s.hardware_id == hardware:
                     if s.level == common.OK:
                         self.not_ok.pop(act, None)
                     else:
@@ -186,7 +187,8 @@ def main(argv=None) -> int:
         for cls in (HardwareSimNode, KinematicsNode, InverseDynamicsNode, TrajectoryGeneratorNode):
             nodes.append(cls())
         model = load_model_param(nodes[0].get_parameter("model").value)
-        monitor = None if args.quiet else make_monitor(Node, model=model)
+        monitor = None if args.quiet else make_monitor(Node, model=model,
+                                                       hardware=nodes[0].get_fully_qualified_name())
         if args.executor == "events":
             from rclpy.experimental import EventsExecutor
             executor = EventsExecutor()
