@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import itertools
 import os
+import signal
+import subprocess
 import time
 from typing import Callable
 
@@ -89,6 +91,18 @@ class Ros:
             n.destroy_node()
         self.executor.shutdown()
         self.context.try_shutdown()
+
+
+def stop_process(p, timeout: float = 15.0, sig=signal.SIGINT) -> tuple[str, str]:
+    """Stop a console script started with pipes: ``sig`` if it still runs, then its (stdout, stderr); one
+    that does not stop within ``timeout`` is killed (its returncode then tells the test)."""
+    if p.poll() is None:
+        p.send_signal(sig)
+    try:
+        return p.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        p.kill()
+        return p.communicate()
 
 
 def params(**kw):

@@ -8,7 +8,6 @@ runs)."""
 from __future__ import annotations
 
 import os
-import signal
 import subprocess
 import time
 from pathlib import Path
@@ -24,7 +23,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from _ros import params
+from _ros import params, stop_process
 from handarm_ros.core import load_model, load_motion
 from handarm_ros.core.direct import coupled_efforts, simulate
 from handarm_ros.core.model import CONTROL_NAMES
@@ -527,12 +526,6 @@ def test_console_script_publishes_and_stops_on_sigint(ros):
             ros.spin_for(0.05)
         assert list(got[-1].name) == list(CONTROL_NAMES) and np.all(np.isfinite(got[-1].position))
     finally:
-        if p.poll() is None:
-            p.send_signal(signal.SIGINT)
-        try:
-            out, err = p.communicate(timeout=15)
-        except subprocess.TimeoutExpired:
-            p.kill()
-            out, err = p.communicate()
+        out, err = stop_process(p)
     assert p.returncode == 0, err
     assert "Traceback" not in out + err, err

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import math
 import os
-import signal
 import subprocess
 import time
 from pathlib import Path
@@ -28,7 +27,7 @@ from std_msgs.msg import Header, String
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from visualization_msgs.msg import Marker, MarkerArray
 
-from _ros import params
+from _ros import params, stop_process
 from handarm_ros.core import kinematics, load_model, load_motion
 from handarm_ros.core.dynamics import Loads, efforts_virtual_power, inverse_dynamics, with_payload
 from handarm_ros.core.estimation import AccelerationEstimator
@@ -529,12 +528,6 @@ def test_console_script_answers_a_setpoint_and_stops_on_sigint(ros):
         assert got[0].header.stamp in sent
         close(got[0].effort, core(MODEL, q, qd, qdd)[1].efforts[0])
     finally:
-        if p.poll() is None:
-            p.send_signal(signal.SIGINT)
-        try:
-            out, err = p.communicate(timeout=15)
-        except subprocess.TimeoutExpired:
-            p.kill()
-            out, err = p.communicate()
+        out, err = stop_process(p)
     assert p.returncode == 0, err
     assert "Traceback" not in out + err, err

@@ -3,7 +3,6 @@ kinematics for the same input, every bad input is refused and the node answers a
 from __future__ import annotations
 
 import os
-import signal
 import subprocess
 import time
 import xml.etree.ElementTree as ET
@@ -20,7 +19,7 @@ from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from visualization_msgs.msg import Marker, MarkerArray
 
-from _ros import params
+from _ros import params, stop_process
 from handarm_ros.core import kinematics, load_model, load_motion
 from handarm_ros.core.errors import AssemblyError
 from handarm_ros.core.estimation import AccelerationEstimator
@@ -408,16 +407,7 @@ def test_console_script_answers_in_its_namespace_and_stops_on_sigint(ros):
         names = ros.helper.get_node_names_and_namespaces()
         assert ("kinematics", "/left") in names and ("kinematics", "/") in names
     finally:
-        outs = {}
-        for ns, p in procs.items():
-            if p.poll() is None:
-                p.send_signal(signal.SIGINT)
-        for ns, p in procs.items():
-            try:
-                outs[ns] = p.communicate(timeout=15)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                outs[ns] = p.communicate()
+        outs = {ns: stop_process(p) for ns, p in procs.items()}
     for ns, p in procs.items():
         assert p.returncode == 0, (ns, p.returncode, outs[ns][1])
         assert "Traceback" not in outs[ns][1] + outs[ns][0], outs[ns][1]

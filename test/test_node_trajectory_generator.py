@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import math
 import os
-import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -25,7 +24,7 @@ from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from builtin_interfaces.msg import Duration
 
-from _ros import params, require_isolation
+from _ros import params, require_isolation, stop_process
 from handarm_ros.core import CONTROL_NAMES, Motion, ParameterLaw, load_model, load_motion
 from handarm_ros.nodes import common, messages
 from handarm_ros.nodes.trajectory_generator import TrajectoryGeneratorNode
@@ -397,13 +396,7 @@ def test_console_script_publishes_and_stops_on_sigint(ros):
         ros.spin_until(lambda: len(got) >= 20 or p.poll() is not None, 60, "set-points from the subprocess")
         assert p.poll() is None, f"trajectory_generator exited with {p.returncode}"
     finally:
-        if p.poll() is None:
-            p.send_signal(signal.SIGINT)
-        try:
-            out, err = p.communicate(timeout=20)
-        except subprocess.TimeoutExpired:
-            p.kill()
-            out, err = p.communicate()
+        out, err = stop_process(p, timeout=20)
     samples = read(got)
     lo, hi = MODEL.admissible_ranges.T
     for _, q, qd, qdd in samples:

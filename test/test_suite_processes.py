@@ -22,6 +22,7 @@ import pytest
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
+from _ros import stop_process
 from handarm_ros.nodes import common
 
 BIN = Path(sys.executable).parent
@@ -37,14 +38,8 @@ class Proc:
                                   stderr=subprocess.PIPE, text=True, env=dict(os.environ, PYTHONUNBUFFERED="1"))
 
     def stop(self, sig=signal.SIGINT, timeout: float = 20.0):
-        if self.p.poll() is None:
-            self.p.send_signal(sig)
-        try:
-            out, err = self.p.communicate(timeout=timeout)
-        except subprocess.TimeoutExpired:
-            self.p.kill()
-            out, err = self.p.communicate()
-            raise AssertionError(f"{self.name} did not stop within {timeout} s of {sig!r}\n{err[-2000:]}")
+        out, err = stop_process(self.p, timeout, sig)
+        assert self.p.returncode != -signal.SIGKILL, f"{self.name} did not stop within {timeout} s of {sig!r}\n{err[-2000:]}"
         return self.p.returncode, out, err
 
 
