@@ -91,6 +91,7 @@ def make_monitor(node_cls, context=None, model=None, hardware: str = "", **kwarg
     from trajectory_msgs.msg import JointTrajectory
 
     from ..core.model import CONTROL_NAMES
+    from ..core.stream import ActuatorLoad
     from . import common
     from .messages import stamp_to_ns
 
@@ -101,8 +102,8 @@ def make_monitor(node_cls, context=None, model=None, hardware: str = "", **kwarg
             self.latency = _Window()
             self.worst = ("", 0.0)  # since the last status line
             self.not_ok: dict[str, str] = {}
-            self.ratings = np.array([a.params["stall_torque"] if a.kind == "servo" else a.params["nominal_force"]
-                                     for a in model.actuators]) if model is not None else None
+            # the ratings of the sizing report and of inverse_dynamics' diagnostics: stall torque, nominal force
+            self.ratings = ActuatorLoad(model).rating if model is not None else None
             self.index = {n: i for i, n in enumerate(CONTROL_NAMES)}
             sub = self.create_subscription
             sub(JointTrajectory, common.SETPOINT, lambda m: self.rates["setpoint"].add(), common.STREAM)

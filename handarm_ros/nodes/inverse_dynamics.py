@@ -103,20 +103,6 @@ def params(gravity) -> tuple[Param, ...]:
 
 
 
-def read_wrench(msg: WrenchStamped, frames=GLOBAL_FRAMES):
-    """(force (3,), torque (3,)) of a tip wrench, refused unless finite and in one of ``frames``."""
-    if msg.header.frame_id not in frames:
-        raise messages.BadMessage(f"frame_id {msg.header.frame_id!r} is not the global frame ('' or 'world'); "
-                                  "transform the wrench to it first")
-    w = msg.wrench
-    f = np.array([w.force.x, w.force.y, w.force.z])
-    t = np.array([w.torque.x, w.torque.y, w.torque.z])
-    for what, x in (("force", f), ("torque", t)):
-        if not np.all(np.isfinite(x)):
-            raise messages.BadMessage(f"{what} {x.tolist()} is not finite")
-    return f, t
-
-
 def _vec(value, n: int, name: str) -> np.ndarray:
     x = np.asarray(list(value), dtype=float)
     if x.shape != (n,):
@@ -226,7 +212,7 @@ class InverseDynamicsNode(Node):
 
     def _on_wrench(self, finger: int, msg: WrenchStamped) -> None:
         try:
-            f, t = read_wrench(msg)
+            f, t = messages.read_wrench(msg, GLOBAL_FRAMES)
         except messages.BadMessage as exc:
             return self.input.refuse(f"tip_wrench finger_{finger}", str(exc))
         i = finger - 1

@@ -28,6 +28,7 @@ from typing import Iterable, Sequence
 
 import numpy as np
 from builtin_interfaces.msg import Time
+from geometry_msgs.msg import WrenchStamped
 from sensor_msgs.msg import JointState, PointCloud2, PointField
 from std_msgs.msg import Header
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
@@ -209,6 +210,23 @@ def read_joint_state(msg: JointState, expected: Sequence[str] = CONTROL_NAMES,
         full[present] = values[order[present]]
         out[f] = full
     return stamp_to_ns(msg.header.stamp), order, out
+
+
+# --------------------------------------------------------------------------- wrenches
+
+
+def read_wrench(msg: WrenchStamped, frames: Sequence[str]):
+    """(force (3,), torque (3,)) of a WrenchStamped, refused unless finite and given in one of ``frames``."""
+    if msg.header.frame_id not in frames:
+        raise BadMessage(f"frame_id {msg.header.frame_id!r} is not the global frame "
+                         f"({' or '.join(repr(f) for f in frames)}); transform the wrench to it first")
+    w = msg.wrench
+    f = np.array([w.force.x, w.force.y, w.force.z])
+    t = np.array([w.torque.x, w.torque.y, w.torque.z])
+    for what, x in (("force", f), ("torque", t)):
+        if not np.all(np.isfinite(x)):
+            raise BadMessage(f"{what} {x.tolist()} is not finite")
+    return f, t
 
 
 # --------------------------------------------------------------------------- point clouds
