@@ -22,6 +22,7 @@ from typing import Sequence
 
 import numpy as np
 
+from .core.errors import HandarmError
 from .core.model import CONTROL_NAMES
 
 FLOAT_FORMAT = "%.17g"  # 17 significant digits: float64 round-trips exactly
@@ -352,3 +353,90 @@ def write_reactions_csv(path, t, model, dyn) -> Path:
     """``t``, then ``<joint>.fx .fy .fz`` (N) and ``.mx .my .mz`` (N m) of all
     model.joint_names, global frame, acting on the joint's child body."""
     return write_table(path, t, *reactions_table(model, dyn))
+
+
+class OutputError(HandarmError):
+    """An output that cannot be written (not enough room on the disk)."""
+
+
+def size_text(n: float) -> str:
+    """A byte count the way the summaries print it: MB, or GB from 1e9."""
+    return f"{n / 1e9:.2f} GB" if n >= 1e9 else f"{n / 1e6:.2f} MB"
+
+
+class Tables:
+    """The CSV tables of a run, streamed chunk by chunk (:class:`TableWriter`),
+    with the output size estimated from the first chunk: announced before a
+    large write (above ``ANNOUNCE_BYTES``), refused (:class:`OutputError`) when
+    it cannot fit on the disk. On an exception every table is dropped (no
+    truncated file is left)."""
+
+    ANNOUNCE_BYTES = 200e6
+
+    def __init__(self, out: Path, columns: dict):
+        self.out = Path(out)
+        self.writers: dict[str, TableWriter] = {}
+        try:
+            for name, cols in columns.items():
+                self.writers[name] = TableWriter(self.out / f"{name}.csv", cols)
+        except BaseException:
+            self.abort()
+            raise
+
+    def append(self, name, t, data) -> None:
+        self.writers[name].append(t, data)
+
+    def append_labels(self, name, t, labels) -> None:
+        self.writers[name].append_labels(t, labels)
+
+    def drop(self, name) -> None:
+        """Abandon one table (its temporary file is removed), keep the others."""
+        self.writers.pop(name).abort()
+
+    def estimate(self, total_rows: int) -> float:
+        """Estimated final size in bytes, from the rows written so far."""
+        out = 0.0
+        for w in self.writers.values():
+            if w.rows:
+                header = len(",".join(w.header)) + 1
+                out += header + (w.bytes - header) / w.rows * total_rows
+        return out
+
+    def check_size(self, total_rows: int, announce=None) -> None:
+        """Refuse a run whose tables cannot fit on the disk; ``announce(text)``
+        a large one."""
+        import shutil
+
+        need = self.estimate(total_rows) - sum(w.bytes for w in self.writers.values())
+        try:
+            free = shutil.disk_usage(self.out).free
+        except OSError:
+            free = None
+        names = ", ".join(f"{n}.csv" for n in self.writers)
+        if free is not None and need > 0.95 * free:
+            raise OutputError(f"the tables ({names}) need about {size_text(need)} more and only "
+                              f"{size_text(free)} are free in {self.out}: choose a larger --dt, fewer "
+                              f"--tables, or another --out")
+        if need > self.ANNOUNCE_BYTES and announce is not None:
+            announce(f"writing about {size_text(self.estimate(total_rows))} of CSV ({names}) into {self.out}")
+
+    def close(self) -> list[Path]:
+        paths = []
+        try:
+            for w in self.writers.values():
+                paths.append(w.close())
+        except BaseException:
+            self.abort()
+            raise
+        return paths
+
+    def abort(self) -> None:
+        for w in self.writers.values():
+            w.abort()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, exc_type, exc, tb):
+        if exc_type is not None:
+            self.abort()

@@ -13,7 +13,8 @@ import numpy as np
 import pytest
 import yaml
 
-from handarm_ros import cli, plots
+from handarm_ros import cli, export, plots, runs
+from handarm_ros.cli import simulate as cli_simulate
 from handarm_ros.cli import main
 from handarm_ros.core import load_model
 from handarm_ros.core.model import CONTROL_NAMES
@@ -48,7 +49,7 @@ def long_scenario(path: Path, cycles: int, period: float = 0.8) -> Path:
 
 def test_scenario_chunks_change_nothing(tmp_path, capsys, monkeypatch):
     assert run(capsys, "scenario", "--out", tmp_path / "one", "--dt", "0.01", "--no-plots")[0] == 0
-    monkeypatch.setattr(cli, "SCENARIO_CHUNK", 7)  # 81 samples in 12 chunks, the last of 4
+    monkeypatch.setattr(runs, "SCENARIO_CHUNK", 7)  # 81 samples in 12 chunks, the last of 4
     rc, out, _ = run(capsys, "scenario", "--out", tmp_path / "many", "--dt", "0.01", "--no-plots")
     assert rc == 0
     for name in TABLES:
@@ -66,7 +67,7 @@ def test_scenario_chunks_change_nothing(tmp_path, capsys, monkeypatch):
 def test_simulate_chunks_change_no_byte(tmp_path, capsys, monkeypatch):
     options = ("--no-plots", "--t-end", "0.2", "--dt", "0.01")
     assert run(capsys, "simulate", "--out", tmp_path / "one", *options)[0] == 0
-    monkeypatch.setattr(cli, "SIMULATE_CHUNK", 4)
+    monkeypatch.setattr(cli_simulate, "SIMULATE_CHUNK", 4)
     assert run(capsys, "simulate", "--out", tmp_path / "many", *options)[0] == 0
     for name in ("joints.csv", "imposed_vs_simulated.csv", "efforts_applied.csv", "events.csv"):
         assert (tmp_path / "many" / name).read_bytes() == (tmp_path / "one" / name).read_bytes(), name
@@ -157,7 +158,7 @@ def test_tables_option(tmp_path, capsys):
 
 
 def test_large_output_is_announced(tmp_path, capsys, monkeypatch):
-    monkeypatch.setattr(cli, "ANNOUNCE_BYTES", 0.0)  # 801 samples, the first chunk of 200 written
+    monkeypatch.setattr(export.Tables, "ANNOUNCE_BYTES", 0.0)  # 801 samples, the first chunk of 200 written
     rc, _, err = run(capsys, "scenario", "--out", tmp_path / "o", "--no-plots")
     assert rc == 0
     assert err.startswith("handarm: writing about ") and "(joints.csv, points.csv, efforts.csv, reactions.csv)" in err
@@ -279,14 +280,14 @@ def test_first_use_compilation_is_announced(capsys, monkeypatch):
     from handarm_ros.core.fast import efforts_fast
 
     model = load_model()
-    monkeypatch.setattr(cli.os.path, "exists", lambda path: False)  # as if no cache were on disk
-    cli._prepare_backend(efforts_fast, model, None, quiet=False)
+    monkeypatch.setattr(cli_simulate.os.path, "exists", lambda path: False)  # as if no cache were on disk
+    cli_simulate._prepare_backend(efforts_fast, model, None, quiet=False)
     err = capsys.readouterr().err
     assert err.startswith("handarm: compiling the fast path (numba, first use: about 20-30 s; cached for later runs)")
-    cli._prepare_backend(efforts_fast, model, None, quiet=True)
+    cli_simulate._prepare_backend(efforts_fast, model, None, quiet=True)
     assert capsys.readouterr().err == ""
     from handarm_ros.core.direct import efforts_numpy
 
-    assert cli._prepare_backend(efforts_numpy, model, None, quiet=False) == 0.0  # nothing to compile
+    assert cli_simulate._prepare_backend(efforts_numpy, model, None, quiet=False) == 0.0  # nothing to compile
     assert capsys.readouterr().err == ""
     assert list(CONTROL_NAMES)  # the model's names are the table's

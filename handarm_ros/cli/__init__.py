@@ -1,0 +1,170 @@
+"""``handarm``: the offline command-line tool (no ROS needed).
+
+Subcommands:
+  handarm scenario --out DIR [--config FILE] [--scenario FILE] [--dt S] [--no-plots] [--tables LIST]
+                   [--tip-force FINGER FX FY FZ]... [--tip-moment FINGER MX MY MZ]... [--gravity GX GY GZ]
+                   [--payload MASS X Y Z] [--no-dynamics] [--quiet]
+      sample a scenario, compute the kinematics of chapters 4-5 and the
+      inverse dynamics of chapter 6 by both methods, chunk by chunk, write
+      DIR/joints.csv, DIR/points.csv, DIR/efforts.csv, DIR/reactions.csv as
+      they are computed and the thesis-style PNGs, and print the actuator
+      sizing table.
+  handarm simulate --out DIR [--config FILE] [--scenario FILE] [--efforts FILE]
+                   [--interp cubic|linear|previous] [--coupled] [--control-rate HZ] [--method M]
+                   [--step S] [--rtol R] [--atol A] [--dt S] [--t-end T] [--backend numpy|fast|auto]
+                   [LOADS] [--no-plots] [--quiet]
+      direct dynamics of chapter 7: integrate the equations of motion under
+      the inverse-dynamics efforts of the scenario (the round trip), a
+      recorded effort table, or the actuator models driven by the scenario
+      (--coupled), with end stops; stream DIR/joints.csv,
+      DIR/imposed_vs_simulated.csv, DIR/efforts_applied.csv (and
+      DIR/status.csv when coupled), write DIR/events.csv, figs. 7.1-7.13, and
+      print the deviation from the scenario.
+  handarm urdf [--config FILE] [--out FILE]
+      print (or write) the URDF of the model.
+
+Any length runs in bounded memory: the work goes in chunks of samples
+(SCENARIO_CHUNK, SIMULATE_CHUNK), each table is streamed to a temporary file
+renamed into place at the end (export.TableWriter), the sizing is carried
+from chunk to chunk (sizing.Sizer) and the plots are drawn from at most
+plots.PLOT_SAMPLES samples. The output size is estimated from the first
+chunk: announced on stderr above ANNOUNCE_BYTES, refused when the disk
+cannot hold it. Progress goes to stderr (Progress: a line rewritten in place
+on a terminal, a plain line every 15 s otherwise, nothing with --quiet).
+
+Errors the user can fix (a refused model or scenario, a loop that does not
+assemble, a file that cannot be written, an absurd sample count) end with
+one line ``handarm: error: <message>`` on stderr and exit code 2; valid but
+implausible values give ``handarm: warning: ...`` lines and go on. Heavy
+imports (numpy-based core, matplotlib) happen inside the subcommands, so
+``handarm --help`` stays fast. A simulation whose integrator fails or stalls
+writes what it has, prints the cause and exits with code 1 (130 on Ctrl-C).
+A closed stdout pipe (``handarm ... | head``) silences the summary and
+changes nothing else.
+
+Layout: one module per subcommand in this package, each with ``register(sub)``
+(adds its parser and sets ``func=run``) and ``run(args) -> int``, raising
+:class:`CliError` (or a core ``HandarmError``) for what the user can fix; what
+they share is in ``_common``; the work itself is in library functions
+(:mod:`handarm_ros.runs`, :mod:`handarm_ros.core`) that the nodes call too. A new
+subcommand is a new module listed in ``SUBCOMMANDS``.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import io
+import os
+import re
+import sys
+import warnings
+
+from .. import __version__
+from ._common import EXIT_INTERRUPTED, EXIT_USAGE, MAX_SAMPLES, PROG, CliError, Progress, error, os_message
+
+__all__ = ["main", "build_parser", "CliError", "Progress", "MAX_SAMPLES", "SUBCOMMANDS"]
+
+
+# The modules of the subcommands, in the order of `handarm --help`.
+SUBCOMMANDS = ("scenario", "simulate", "urdf")
+
+
+class _Parser(argparse.ArgumentParser):
+    """ArgumentParser that reads "-9.81e0" and "-3e-2" as the numbers they are:
+    argparse's own test for a negative number misses the exponent form and
+    takes them for options ("expected 3 arguments")."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = NEGATIVE_NUMBER
+
+
+NEGATIVE_NUMBER = re.compile(r"^-(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?$|^-(?:inf|infinity|nan)$", re.IGNORECASE)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(
+        prog=PROG,
+        description="Offline tools for the hand-arm robot: kinematics and dynamics of the thesis "
+                    "scenario, direct-dynamics simulation, CSV export, plots, URDF.",
+    )
+    parser.add_argument("--version", action="version", version=f"{PROG} {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name in SUBCOMMANDS:
+        importlib.import_module(f"{__name__}.{name}").register(sub)
+    return parser
+
+
+class _PipeSafe(io.TextIOBase):
+    """stdout that a closed pipe (``handarm ... | head -3``) silences instead
+    of ending the run with "Broken pipe": the work and its files complete,
+    the exit status is the command's. Each write is flushed, so the broken
+    pipe shows here and not at interpreter exit."""
+
+    def __init__(self, stream):
+        super().__init__()
+        self._stream = stream
+        self.broken = False
+
+    def write(self, text):
+        if not self.broken:
+            try:
+                self._stream.write(text)
+                self._stream.flush()
+            except BrokenPipeError:
+                self._silence()
+        return len(text)
+
+    def flush(self):
+        if not self.broken:
+            try:
+                self._stream.flush()
+            except BrokenPipeError:
+                self._silence()
+
+    def _silence(self):
+        self.broken = True
+        try:  # later flushes of the real stdout (at exit) go nowhere, quietly
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, self._stream.fileno())
+            os.close(devnull)
+        except (OSError, ValueError, io.UnsupportedOperation):
+            pass
+
+    def isatty(self):
+        return False if self.broken else self._stream.isatty()
+
+    def writable(self):
+        return True
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None):
+    print(f"{PROG}: warning: {message}", file=sys.stderr)
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)  # usage errors: argparse exits 2 itself
+    if args.command is None:
+        parser.print_help(sys.stderr)
+        return EXIT_USAGE
+    from ..core.errors import HandarmError
+
+    stdout = sys.stdout
+    sys.stdout = _PipeSafe(stdout)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("always", UserWarning)
+            warnings.showwarning = _show_warning
+            return int(args.func(args) or 0)
+    except (HandarmError, CliError) as exc:
+        return error(str(exc))
+    except BrokenPipeError:  # a pipe closed on stderr too: nothing left to tell
+        return 0
+    except OSError as exc:
+        return error(os_message(exc))
+    except KeyboardInterrupt:
+        print(f"{PROG}: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    finally:
+        sys.stdout = stdout

@@ -1,0 +1,405 @@
+"""``handarm simulate``: the direct dynamics of chapter 7, driven by the round
+trip's efforts, a recorded effort table or the coupled actuator models, with end
+stops; streams its tables and prints the deviation from the scenario."""
+from __future__ import annotations
+
+import math
+import os
+import sys
+import time
+from pathlib import Path
+
+from ._common import EXIT_FAILED, EXIT_INTERRUPTED, PROG, CliError, Progress, add_load_options, add_quiet, \
+    last_step_note, model_and_loads, print_written, time_grid
+
+BACKENDS = ("numpy", "fast", "auto")
+INTERP_KINDS = ("cubic", "linear", "previous")
+LIMITED_STATUSES = ("speed-limited", "torque-limited", "stalled")
+RTOL_ROUND_TRIP = 1e-10
+# Only for an error-controlled --method in the coupled mode: between the
+# controllers' ticks its right-hand side is smooth.
+RTOL_COUPLED = 1e-6
+METHODS = ("DOP853", "RK45", "RK23", "LSODA", "Radau", "BDF", "RK4")
+ATOL = 1e-12
+# The actuator controllers of the coupled mode are sampled at this rate (Hz),
+# and RK4 steps once per tick: 1 kHz is the rate of a digital servo's loop.
+CONTROL_RATE = 1000.0
+SIMULATE_CHUNK = 200  # output samples per chunk (their kinematics: ~40 kB each with numpy)
+EVENTS_SHOWN = 12
+
+
+def register(sub):
+    p = sub.add_parser(
+        "simulate",
+        help="direct dynamics (chapter 7): integrate the motion that efforts produce, compare with the scenario",
+        description="Integrate the equations of motion of chapter 7 (A qdd + D = Q by (7.21)-(7.24)) and "
+                    "compare the motion with the scenario's, like figs. 7.1-7.13. Efforts, by default: the "
+                    "inverse dynamics of the scenario (the round trip: the simulated motion must reproduce "
+                    "the imposed one; DOP853). The initial state is the scenario's q and qd at its start "
+                    "(qd = 0 with --coupled), also with --efforts. A parameter reaching an end of its range "
+                    "(a servo's mechanical range, a rod's usable stroke) stops there and is held until its "
+                    "effort pulls it back (events.csv). Writes joints.csv (the format of `handarm scenario`), "
+                    "imposed_vs_simulated.csv, efforts_applied.csv, events.csv, status.csv (--coupled) and "
+                    "PNG plots into --out, streaming: memory does not grow with the duration. Exit code 1 if "
+                    "the integration fails or stalls (what it computed is still written).",
+    )
+    p.add_argument("--out", required=True, metavar="DIR", help="output directory (created if missing)")
+    p.add_argument("--config", metavar="FILE", help="model YAML (default: config/handarm.yaml)")
+    p.add_argument("--scenario", metavar="FILE",
+                   help="scenario YAML (default: config/scenario_thesis.yaml): the imposed motion, "
+                        "the initial state and, with --coupled, the position commands")
+    e = p.add_argument_group("efforts (default: inverse dynamics of the scenario, the round trip; past the "
+                             "scenario's end, the efforts that hold its final pose)")
+    e.add_argument("--efforts", metavar="FILE",
+                   help="effort table CSV: column t [s] and per actuator <name>.effort_ne (the efforts.csv "
+                        "of `handarm scenario`), <name>.effort (efforts_applied.csv) or <name>, in N m "
+                        "(servos) or N (linear actuators); held at its first and last rows outside its times")
+    e.add_argument("--interp", choices=INTERP_KINDS, metavar="{cubic,linear,previous}",
+                   help="interpolation between the rows of --efforts: cubic spline (default), linear, "
+                        "or previous (zero-order hold, as a controller applies them)")
+    e.add_argument("--coupled", action="store_true",
+                   help="coupled mode: the scenario is the position command of the 13 actuator models, "
+                        "whose efforts depend on their motion (a too-weak servo lags); starts at rest; past "
+                        "the scenario's end the commands hold its last waypoints")
+    e.add_argument("--control-rate", type=float, metavar="HZ",
+                   help=f"--coupled: rate of the actuators' digital controllers, which read the command and "
+                        f"the position at each tick and hold their drive until the next (default: "
+                        f"{CONTROL_RATE:g})")
+    i = p.add_argument_group("integration")
+    i.add_argument("--method", choices=METHODS,
+                   help="integrator: a scipy one (error-controlled) or RK4 (fixed step) (default: DOP853; "
+                        "RK4 with --coupled, one step per controller tick)")
+    i.add_argument("--step", type=float, metavar="SECONDS",
+                   help="RK4's fixed step (default: the controller period with --coupled, else 1 ms)")
+    i.add_argument("--rtol", type=float, metavar="R",
+                   help=f"relative tolerance of a scipy method (default: {RTOL_ROUND_TRIP:g}, {RTOL_COUPLED:g} "
+                        f"with --coupled)")
+    i.add_argument("--atol", type=float, default=ATOL, metavar="A",
+                   help="absolute tolerance in rad, m, rad/s, m/s (default: %(default)g)")
+    i.add_argument("--dt", type=float, default=1e-3, metavar="SECONDS",
+                   help="output sampling step in seconds (default: %(default)g); the integrator chooses "
+                        "its own steps; a dt that does not divide the interval adds its end as a last sample")
+    i.add_argument("--t-end", type=float, metavar="T",
+                   help="end time in s (default: the scenario's end; beyond it the scenario holds)")
+    b = i.add_mutually_exclusive_group()
+    b.add_argument("--backend", choices=BACKENDS, default="auto",
+                   help="inverse dynamics inside the integrator: numpy (the reference), fast (the compiled "
+                        "handarm_ros.core.fast) or auto (fast when importable, else numpy; the default)")
+    b.add_argument("--fast", dest="backend", action="store_const", const="fast", help="same as --backend fast")
+    add_load_options(p.add_argument_group("loads (in the inverse dynamics of the round trip and in the "
+                                           "direct dynamics alike)"))
+    p.add_argument("--no-plots", action="store_true", help="write the CSV files only")
+    add_quiet(p)
+    p.set_defaults(func=run)
+
+
+def _effort_backend(name):
+    """(efforts function for the integrator, description) of --backend."""
+    from ..core.direct import default_efforts_fn, efforts_numpy
+
+    if name == "numpy":
+        return efforts_numpy, "numpy (efforts_numpy)"
+    if name == "fast":
+        try:
+            from ..core.fast import efforts_fast
+        except ImportError as exc:
+            raise CliError(f"--backend fast: the compiled backend handarm_ros.core.fast is not available "
+                           f"({' '.join(str(exc).split())}); use --backend numpy") from None
+        return efforts_fast, "fast (efforts_fast)"
+    fn = default_efforts_fn()
+    return fn, f"auto -> {'fast' if fn is not efforts_numpy else 'numpy'} ({fn.__name__})"
+
+
+def _prepare_backend(efforts_fn, model, loads, quiet) -> float:
+    """Run the backend once on the shapes the integrator uses, so that a
+    first-use compilation of the fast path (numba: ~20-30 s, cached on disk
+    for later runs) is announced and not counted as integration time.
+    Returns its wall time."""
+    import numpy as np
+
+    if getattr(efforts_fn, "__module__", "") != f"{__package__.rpartition('.')[0]}.core.fast":
+        return 0.0
+    try:
+        from ..core import fast
+
+        cached = os.path.exists(fast._dyn_serial._cache._cache_file._index_path)
+    except Exception:  # noqa: BLE001 - numba's cache layout is not an API: assume not cached
+        cached = False
+    if not cached and not quiet:
+        print(f"{PROG}: compiling the fast path (numba, first use: about 20-30 s; cached for later runs) ...",
+              file=sys.stderr)
+    z = np.zeros((14, 13))
+    q = np.tile(np.mean(model.admissible_ranges, axis=1), (14, 1))
+    w0 = time.perf_counter()
+    efforts_fn(model, q, z, z, loads)
+    spent = time.perf_counter() - w0
+    if spent > 2.0 and not quiet:
+        print(f"{PROG}: fast path {'compiled' if not cached else 'loaded'} in {spent:.1f} s (not counted as "
+              f"integration time)", file=sys.stderr)
+    return spent
+
+
+def _positive(value, option):
+    if value is not None and not (math.isfinite(value) and value > 0.0):
+        raise CliError(f"{option} must be a positive number, got {value:g}")
+    return value
+
+
+def _simulation_times(motion, dt, t_end):
+    """Output times t0, t0 + dt, ... up to the end (the scenario's, or --t-end):
+    the very samples of `handarm scenario` for the same dt, and the end itself."""
+    t0 = motion.t_start
+    end = motion.t_end
+    if t_end is not None:
+        if not (math.isfinite(t_end) and t_end > t0):
+            raise CliError(f"--t-end must be a time after the scenario's start t = {t0:g} s, got {t_end:g}")
+        end = t_end
+    elif end <= t0:
+        raise CliError(f"the scenario spans no time (t = {t0:g} s only): give --t-end")
+    return time_grid(t0, end, dt, "" if t_end is None else " (--t-end)")
+
+
+def _deviation_table(model, mq, mqd):
+    """Lines of the largest |sim - imposed| of q and qd per parameter, and the overall max."""
+    import numpy as np
+
+    from ..core.model import CONTROL_NAMES
+
+    width = max(len(n) for n in CONTROL_NAMES) + 2
+    lines = [f"  {'parameter':<{width}}{'max |q_sim - q|':<22}max |qd_sim - qd|"]
+    kinds = [a.kind for a in model.actuators]
+    for k, name in enumerate(CONTROL_NAMES):
+        u, ud = ("rad", "rad/s") if kinds[k] == "servo" else ("m", "m/s")
+        lines.append(f"  {name:<{width}}{f'{mq[k]:.3e} {u}':<22}{mqd[k]:.3e} {ud}")
+    overall = []
+    for kind, u, ud in (("servo", "rad", "rad/s"), ("linear", "m", "m/s")):
+        idx = [k for k in range(len(kinds)) if kinds[k] == kind]
+        if not idx:
+            continue
+        kq = idx[int(np.argmax(mq[idx]))]
+        kqd = idx[int(np.argmax(mqd[idx]))]
+        overall.append(f"{mq[kq]:.3e} {u} ({CONTROL_NAMES[kq]}), {mqd[kqd]:.3e} {ud} ({CONTROL_NAMES[kqd]})")
+    lines.append("  overall max: " + "; ".join(overall))
+    return lines
+
+
+def _event_line(model, ev):
+    unit, speed = ("rad", "rad/s") if model.actuators[ev.index].kind == "servo" else ("m", "m/s")
+    if ev.kind == "stop":
+        return (f"  t = {ev.t:.6g} s  {ev.name} stopped at its {ev.end} end {ev.position:.6g} {unit} "
+                f"(hit at {ev.speed:+.4g} {speed})")
+    return f"  t = {ev.t:.6g} s  {ev.name} released from its {ev.end} end: its effort pulls it back inside"
+
+
+def run(args) -> int:
+    import numpy as np
+
+    from ..core import direct
+    from ..core.direct import EffortInput, coupled_efforts, round_trip_efforts
+    from ..core.errors import HandarmError
+    from ..core.kinematics import kinematics
+    from ..core.model import CONTROL_NAMES
+    from ..core.motion import check_motion_in_range, load_motion
+    from ..export import Tables, joint_columns, joints_table, read_efforts_csv
+    from ..plots import plot_indices
+
+    wall0 = time.perf_counter()
+    # options first: refuse before any work
+    if args.efforts and args.coupled:
+        raise CliError("--efforts and --coupled exclude each other: the coupled mode computes the efforts "
+                       "from the actuator models")
+    if args.interp is not None and not args.efforts:
+        raise CliError("--interp applies to an --efforts table only")
+    if args.control_rate is not None and not args.coupled:
+        raise CliError("--control-rate applies to --coupled only")
+    _positive(args.rtol, "--rtol")
+    _positive(args.atol, "--atol")
+    _positive(args.step, "--step")
+    _positive(args.control_rate, "--control-rate")
+    method = args.method or ("RK4" if args.coupled else "DOP853")
+    if args.step is not None and method != "RK4":
+        raise CliError(f"--step is RK4's fixed step; --method {method} chooses its own steps")
+    if args.rtol is not None and method == "RK4":
+        raise CliError("--rtol applies to an error-controlled --method, not to RK4 (a fixed step: --step)")
+    rtol = args.rtol if args.rtol is not None else (RTOL_COUPLED if args.coupled else RTOL_ROUND_TRIP)
+    rate = args.control_rate or CONTROL_RATE
+    step = args.step or (1.0 / rate if args.coupled else 1e-3)
+    efforts_fn, backend = _effort_backend(args.backend)
+
+    model, loads, loads_text = model_and_loads(args)
+    motion = load_motion(args.scenario)
+    grid = _simulation_times(motion, args.dt, args.t_end)
+    t0, t_end = grid.t0, grid.t_end
+    check_motion_in_range(motion, model, dt=min(args.dt, 1e-3))
+    q_start, qd_start, _ = (x[0] for x in motion.evaluate(np.array([t0])))
+    notes = []
+
+    if args.coupled:
+        efforts = coupled_efforts(model, motion, control_rate=rate)
+        qd_start = np.zeros_like(qd_start)
+        mode = (f"coupled: the actuator models driven by the scenario as position commands, their controllers "
+                f"sampled at {rate:g} Hz")
+        start = f"q of the scenario at t = {t0:g} s, at rest (qd = 0)"
+        imposed_label = "commanded"
+        if t_end > motion.t_end:
+            notes.append(f"past the scenario's end (t = {motion.t_end:g} s) the commands hold its last waypoints")
+    elif args.efforts:
+        kind = args.interp or "cubic"
+        try:
+            table_t, table_values, used = read_efforts_csv(args.efforts)
+        except ValueError as exc:
+            raise CliError(f"--efforts: {exc}") from None
+        efforts = EffortInput.from_table(table_t, table_values, kind=kind)
+        suffixes = sorted({c[len(n):] or "<name>" for c, n in zip(used, CONTROL_NAMES)})
+        mode = (f"table {args.efforts} ({table_t.size} rows, t = {table_t[0]:g} ... {table_t[-1]:g} s, "
+                f"columns {', '.join('*' + x if x != '<name>' else x for x in suffixes)}), {kind} interpolation")
+        start = f"q, qd of the scenario at t = {t0:g} s"
+        imposed_label = "imposed"
+        if table_t[0] > t0 + 1e-12 or table_t[-1] < t_end - 1e-12:
+            print(f"{PROG}: warning: --efforts covers t = {table_t[0]:g} ... {table_t[-1]:g} s, the simulation "
+                  f"t = {t0:g} ... {t_end:g} s: the end values are held outside the table", file=sys.stderr)
+    else:
+        efforts = round_trip_efforts(model, motion, loads, efforts_fn=efforts_fn)
+        mode = "round trip: the inverse dynamics of the scenario"
+        start = f"q, qd of the scenario at t = {t0:g} s"
+        imposed_label = "imposed"
+        if t_end > motion.t_end:
+            notes.append(f"past the scenario's end (t = {motion.t_end:g} s) the efforts are those that hold its "
+                         f"final pose; a parameter still moving there coasts on until an end stop holds it")
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)  # fail on an unwritable --out before the long part
+    announce = None if args.quiet else (lambda text: print(f"{PROG}: {text}", file=sys.stderr))
+    compile_s = _prepare_backend(efforts_fn, model, loads, args.quiet)
+
+    progress = Progress("simulate", t0, t_end, quiet=args.quiet)
+    run = direct.DirectRun(model, efforts, (t0, t_end), q_start, qd_start, t_eval=grid, method=method, rtol=rtol,
+                           atol=args.atol, efforts_fn=efforts_fn, loads=loads, step=step, chunk=SIMULATE_CHUNK,
+                           progress=progress.update)
+    columns = {
+        "imposed_vs_simulated": [f"{n}.{s}" for n in CONTROL_NAMES
+                                 for s in ("q_imposed", "q_sim", "qd_imposed", "qd_sim", "qdd_imposed", "qdd_sim")],
+        "efforts_applied": [f"{n}.effort" for n in CONTROL_NAMES],
+        "joints": joint_columns(model),
+    }
+    if args.coupled:
+        columns["status"] = [f"{n}.status" for n in CONTROL_NAMES]
+    keep = plot_indices(grid.size) if not args.no_plots else np.zeros(0, int)
+    kept = []
+    problems = []
+    mq = np.zeros(len(CONTROL_NAMES))
+    mqd = np.zeros(len(CONTROL_NAMES))
+    limited = np.zeros(len(CONTROL_NAMES))
+    n_out = 0
+    last = None
+    wall_out = 0.0  # writing the outputs (tables, kinematics of joints.csv), not integrating
+    wall_sim0 = time.perf_counter()
+    with Tables(out, columns) as writers:
+        for chunk in run.chunks():
+            wall_out0 = time.perf_counter()
+            ts = chunk.t
+            imposed = motion.evaluate(ts)
+            simulated = (chunk.q, chunk.qd, chunk.qdd)
+            comparison = np.stack([x for pair in zip(imposed, simulated) for x in pair], -1)  # (K, 13, 6)
+            writers.append("imposed_vs_simulated", ts, comparison.reshape(ts.size, -1))
+            writers.append("efforts_applied", ts, chunk.efforts)
+            if args.coupled:
+                statuses = direct.actuator_status(model, ts, chunk.q, chunk.qd, motion, held=chunk.held)
+                writers.append_labels("status", ts, statuses)
+                limited += np.isin(statuses, LIMITED_STATUSES).sum(axis=0)
+                last = (imposed[0][-1] - chunk.q[-1], statuses[-1])
+            else:
+                last = (imposed[0][-1] - chunk.q[-1], None)
+            if "joints" in writers.writers:
+                try:
+                    kin = kinematics(model, chunk.q, chunk.qd, chunk.qdd)
+                except (HandarmError, ValueError) as exc:
+                    problems.append(f"joints.csv not written: the kinematics of the simulated motion failed at "
+                                    f"t = {ts[0]:g} ... {ts[-1]:g} s: {' '.join(str(exc).split())}")
+                    writers.drop("joints")
+                else:
+                    writers.append("joints", ts, joints_table(model, kin)[1])
+            mq = np.maximum(mq, np.abs(chunk.q - imposed[0]).max(axis=0))
+            mqd = np.maximum(mqd, np.abs(chunk.qd - imposed[1]).max(axis=0))
+            sel = keep[(keep >= n_out) & (keep < n_out + ts.size)] - n_out
+            if sel.size:
+                kept.append([ts[sel]] + [np.array(x[sel]) for x in (*imposed, *simulated)])
+            if n_out == 0:
+                writers.check_size(grid.size, announce=announce)
+            n_out += ts.size
+            wall_out += time.perf_counter() - wall_out0
+        progress.close()
+        wall_sim = time.perf_counter() - wall_sim0 - wall_out
+        written = writers.close()
+    written.append(_write_events(out / "events.csv", run.events))
+    if kept and not args.no_plots:
+        from ..plots import save_simulation_plots
+
+        tp, *cols = (np.concatenate(c) for c in zip(*kept))
+        written += save_simulation_plots(out, tp, model, tuple(cols[:3]), tuple(cols[3:]), imposed_label)
+    wall = time.perf_counter() - wall0
+
+    ts_last = run.t_reached
+    span = ts_last - t0
+    print(f"scenario: {motion.name}")
+    print(f"model:    {model.source}")
+    print(f"efforts:  {mode}")
+    for note in notes:
+        print(f"note:     {note}")
+    print(f"initial state: {start}")
+    print(f"backend:  {backend}")
+    print(f"loads:    {'; '.join(loads_text)}")
+    how = f"fixed step {step:g} s" if method == "RK4" else f"rtol {rtol:g}, atol {args.atol:g}"
+    print(f"integrator: {method}, {how}; outputs every {args.dt:g} s, t = {t0:g} ... {t_end:g} s "
+          f"({grid.size} samples)")
+    if grid.t_last is not None:
+        print(last_step_note(grid))
+    print(f"solver:   {run.message}" + ("" if run.success else f" (stopped at t = {ts_last:g} s)"))
+    print(f"right-hand sides: {run.nfev} (each {len(CONTROL_NAMES) + 1} batched inverse dynamics)")
+    sim_rate = span / wall_sim if wall_sim > 0 else float("inf")
+    print(f"integration wall time: {wall_sim:.3f} s ({sim_rate:.3g} simulated s per wall s); with the "
+          f"outputs {wall_sim + wall_out:.3f} s ({span / max(wall_sim + wall_out, 1e-300):.3g} simulated s per "
+          f"wall s)" + (f"; fast path prepared in {compile_s:.1f} s before" if compile_s > 2.0 else ""))
+    print(f"largest deviation from the {imposed_label} motion over t = "
+          + (f"{t0:g} ... {ts_last:g} s:" if n_out else "(no samples):"))
+    for line in _deviation_table(model, mq, mqd):
+        print(line)
+    if run.events:
+        stops = sum(ev.kind == "stop" for ev in run.events)
+        print(f"end stops: {stops} stop{'s' if stops != 1 else ''}, {len(run.events) - stops} release"
+              f"{'s' if len(run.events) - stops != 1 else ''} (events.csv):")
+        for ev in run.events[:EVENTS_SHOWN]:
+            print(_event_line(model, ev))
+        if len(run.events) > EVENTS_SHOWN:
+            print(f"  ... {len(run.events) - EVENTS_SHOWN} more in events.csv")
+    else:
+        print("end stops: none reached")
+    if args.coupled and n_out:
+        width = max(len(n) for n in CONTROL_NAMES) + 2
+        lag, final = last
+        print(f"actuators (coupled): time limited (speed-, torque-limited or stalled) and the lag "
+              f"command - position at t = {ts_last:g} s:")
+        for k, name in enumerate(CONTROL_NAMES):
+            unit = "rad" if model.actuators[k].kind == "servo" else "m"
+            print(f"  {name:<{width}}limited {100.0 * limited[k] / n_out:5.1f} %   lag {lag[k]:+.4g} {unit}"
+                  f"   final status: {final[k]}")
+        print("  (torque-limited: the loop is at full voltage and the motor slower than asked: under load a")
+        print("  motor cannot reach its no-load speed, so a motion at exactly that speed keeps it there)")
+    for msg in problems:
+        print(f"{PROG}: warning: {msg}", file=sys.stderr)
+    print_written(out, written)
+    print(f"wall time: {wall:.3f} s (integration {wall_sim:.3f} s, outputs {wall_out:.3f} s)")
+    if not run.success:
+        print(f"{PROG}: error: {run.message}", file=sys.stderr)
+        return EXIT_INTERRUPTED if run.interrupted else EXIT_FAILED
+    return EXIT_FAILED if problems else 0
+
+
+def _write_events(path, events):
+    """events.csv: one row per end-stop event (t, parameter, event, end, position, speed)."""
+    from ..export import FLOAT_FORMAT, write_rows
+
+    return write_rows(path, ("t", "parameter", "event", "end", "position", "speed"),
+                      [(FLOAT_FORMAT % ev.t, ev.name, ev.kind, ev.end, FLOAT_FORMAT % ev.position,
+                        FLOAT_FORMAT % ev.speed) for ev in events])
+

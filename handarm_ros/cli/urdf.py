@@ -1,0 +1,39 @@
+"""``handarm urdf``: the URDF of the model, printed or written."""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from ._common import CliError
+
+def register(sub):
+    p = sub.add_parser("urdf", help="print or write the URDF of the model",
+                       description="Generate the URDF of the model (the kinematic tree; loop-closing "
+                                   "joints are not part of URDF).")
+    p.add_argument("--config", metavar="FILE", help="model YAML (default: config/handarm.yaml)")
+    p.add_argument("--out", metavar="FILE", help="write to FILE instead of standard output")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from ..core.model import load_model
+
+    model = load_model(args.config)
+    try:
+        from ..core.urdf import urdf_xml
+    except ModuleNotFoundError as exc:
+        if exc.name == f"{__package__.rpartition('.')[0]}.core.urdf":
+            raise CliError("URDF export is not available in this build (handarm_ros.core.urdf is missing)") \
+                from None
+        raise
+    xml = urdf_xml(model)
+    if args.out:
+        out = Path(args.out)
+        tmp = out.with_name(f".{out.name}.tmp")
+        tmp.write_text(xml)
+        tmp.replace(out)
+        print(f"wrote {out}", file=sys.stderr)
+    else:
+        sys.stdout.write(xml if xml.endswith("\n") else xml + "\n")
+    return 0
+
