@@ -10,7 +10,7 @@ disturbed by the machine) of:
   the parts: reading the input, the one compiled call (core.stream.SampleDynamics), the actuator check,
   filling and publishing the two messages;
 * for comparison, what the plain fast-path wrappers would cost per sample for the same outputs
-  (kinematics_fast for the joint points + inverse_dynamics_fast with Loads);
+  (kinematics() for the joint points + inverse_dynamics() of it with Loads);
 * the distribution (p50, p99, max) of the whole callback over 5000 samples of the thesis scenario;
 * a loopback: a set-point published by another node of the process, taken by the executor, computed
   and published, per sample.
@@ -39,7 +39,8 @@ from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 
 from _timing import best_time  # noqa: E402
 from handarm_ros.core import load_motion  # noqa: E402
-from handarm_ros.core.fast import inverse_dynamics_fast, kinematics_fast  # noqa: E402
+from handarm_ros.core.dynamics import inverse_dynamics  # noqa: E402
+from handarm_ros.core.kinematics import kinematics  # noqa: E402
 from handarm_ros.core.model import CONTROL_NAMES  # noqa: E402
 from handarm_ros.nodes import common, messages  # noqa: E402
 from handarm_ros.nodes.inverse_dynamics import InverseDynamicsNode  # noqa: E402
@@ -109,10 +110,9 @@ def main() -> int:
     got.clear()
 
     def two_wrappers():
-        kinematics_fast(node.model, q, qd, qdd)
-        inverse_dynamics_fast(node.model, q, qd, qdd, dyn.loads)
+        inverse_dynamics(node.model, kinematics(node.model, q, qd, qdd), dyn.loads)
 
-    rows.append(("  (instead: kinematics_fast + inverse_dynamics_fast(Loads))", best_time(two_wrappers, r)))
+    rows.append(("  (instead: inverse_dynamics(kinematics(), Loads))", best_time(two_wrappers, r)))
 
     node.set_parameters([Parameter("publish_reactions", value=False)])
     rows.append(("set-point callback, efforts only", best_time(lambda: node._on_setpoint(sp), r)))

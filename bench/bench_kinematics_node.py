@@ -37,7 +37,7 @@ from visualization_msgs.msg import MarkerArray  # noqa: E402
 
 from _timing import best_time  # noqa: E402
 from handarm_ros.core import load_motion  # noqa: E402
-from handarm_ros.core.fast import kinematics_fast  # noqa: E402
+from handarm_ros.core.kinematics import kinematics  # noqa: E402
 from handarm_ros.core.model import CONTROL_NAMES  # noqa: E402
 from handarm_ros.nodes import common, messages  # noqa: E402
 from handarm_ros.nodes.kinematics import KinematicsNode  # noqa: E402
@@ -84,8 +84,8 @@ def main() -> int:
     rows.append(("set-point callback, whole", best_time(lambda: node._on_setpoint(sp), r)))
     drain()
     rows.append(("  read_setpoint", best_time(lambda: messages.read_setpoint(sp), r)))
-    rows.append(("  kinematics_fast (1 sample)", best_time(lambda: kinematics_fast(node.model, q, qd, qdd), r)))
-    k = kinematics_fast(node.model, q, qd, qdd)
+    rows.append(("  kinematics() (1 sample)", best_time(lambda: kinematics(node.model, q, qd, qdd), r)))
+    k = kinematics(node.model, q, qd, qdd)
     tree = node._tree
     cloud = np.concatenate([k.p[0], k.v[0], k.a[0]], axis=1)
     rows.append(("  joint_state_msg (45 joints)",

@@ -180,7 +180,9 @@ def multi_process(rate, seconds, warmup, dynamics, executor_name):
         while m.n_eff < 10 and time.monotonic() < deadline:
             ex.spin_once(timeout_sec=0.05)
         m.on = False
-        m.sp.clear(); m.lat.clear(); m.n_eff = m.n_js = 0
+        m.sp.clear()
+        m.lat.clear()
+        m.n_eff = m.n_js = 0
         _window(ex, m, seconds, warmup)
         _report("multi", rate, m, seconds)
     finally:

@@ -73,12 +73,12 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     model = load_model()
     motion = load_motion()
-    from handarm_ros.core.direct import default_efforts_fn
+    from handarm_ros.core.dynamics import efforts
 
-    efforts_fn = default_efforts_fn()
+    efforts_fn = efforts
     q0 = motion.evaluate(np.array([0.3]))[0][0]
     step_cmd = q0 + np.r_[0.05 * np.ones(8), np.zeros(5)]
-    print(f"plant default: {METHOD} at dt = {DT * 1e3:g} ms; fast path: {efforts_fn.__module__}")
+    print(f"plant default: {METHOD} at dt = {DT * 1e3:g} ms")
     print("\ncost per step (best of 7, mid-motion state of the thesis scenario):")
     for dyn, methods in (("coupled", METHODS), ("kinematic", (METHOD,))):
         for m in methods:

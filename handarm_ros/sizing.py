@@ -306,7 +306,7 @@ class Sizer:
                 else:  # reported beside the ratings, not part of the status (see ActuatorReport)
                     fields.update(force_speed_ratio=line["ratio"], t_force_speed=line["t"],
                                   force_speed_intervals=line["iv"])
-            limited_by = max(ratios, key=ratios.get)
+            limited_by = max(ratios, key=lambda k: ratios[k])
             worst = ratios[limited_by]
             out.append(ActuatorReport(status=EXCEEDS if _above(worst) else OK, limited_by=limited_by,
                                       worst_ratio=worst, **fields))
@@ -374,10 +374,10 @@ def format_report(reports) -> str:
     servos = [r for r in reports if r.kind == SERVO]
     linear = [r for r in reports if r.kind == LINEAR]
     if servos:
-        header = ("servo", "peak |M|", "at t", "stall M", "load", "peak |w|", "no-load w", "speed",
+        header: tuple[str, ...] = ("servo", "peak |M|", "at t", "stall M", "load", "peak |w|", "no-load w", "speed",
                   "torque-speed", "status")
-        units = ("", "N m", "s", "N m", "", "rad/s", "rad/s", "", "", "")
-        rows = [(r.name, _num(r.peak), _time(r.t_peak), _num(r.rating), _pct(r.ratio), _num(r.peak_speed),
+        units: tuple[str, ...] = ("", "N m", "s", "N m", "", "rad/s", "rad/s", "", "", "")
+        rows: list[tuple] = [(r.name, _num(r.peak), _time(r.t_peak), _num(r.rating), _pct(r.ratio), _num(r.peak_speed),
                  _num(r.speed_rating), _pct(r.speed_ratio), _pct(r.envelope_ratio), r.status)
                 for r in servos]
         lines += _table(header, units, rows)

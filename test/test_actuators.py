@@ -339,7 +339,8 @@ def test_controller_settings_come_from_the_model_file():
 
     import yaml
 
-    from handarm_ros.core.model import build_model, default_model_path
+    from handarm_ros.core.loader import build_model
+    from handarm_ros.core.model import default_model_path
 
     raw = yaml.safe_load(default_model_path().read_text())
     acts = actuator_models(build_model(raw))

@@ -579,7 +579,6 @@ def test_simulate_round_trip_reproduces_the_imposed_motion(sim_run, scenario_out
 def test_simulate_summary(sim_run):
     _, out = sim_run
     lines = out.splitlines()
-    assert "backend:  auto -> fast (efforts_fast)" in out or "backend:  auto -> numpy (efforts_numpy)" in out
     assert "solver:   The solver successfully reached the end of the integration interval." in out
     assert any(ln.startswith("right-hand sides: ") and int(ln.split()[2]) > 10 for ln in lines)
     assert "simulated s per wall s" in out and "wall time" in out
@@ -764,30 +763,12 @@ def test_simulate_bad_options_are_refused(tmp_path, capsys, options, words):
     assert not out.exists()
 
 
-@pytest.mark.parametrize("option", [["--backend", "fast"], ["--fast"]])
-def test_simulate_fast_backend_missing_is_a_one_line_error(tmp_path, capsys, monkeypatch, option):
-    monkeypatch.setitem(sys.modules, "handarm_ros.core.fast", None)  # import fails: not built
-    rc = main(["simulate", "--out", str(tmp_path / "out"), *option, *SIM_OPTIONS])
-    line = _one_line_error(capsys.readouterr().err)
-    assert rc == 2 and "--backend fast" in line and "not available" in line
-
-
-def test_simulate_backend_auto_is_the_default_and_falls_back_to_numpy(tmp_path, monkeypatch):
-    from handarm_ros.core import direct
-
-    monkeypatch.setitem(sys.modules, "handarm_ros.core.fast", None)  # as if numba were missing
-    rc, out = run_simulate(tmp_path / "auto", "--no-plots", "--t-end", "0.05", "--dt", str(DT))
-    assert rc == 0 and "backend:  auto -> numpy (efforts_numpy)" in out
-    real_default = direct.default_efforts_fn
-
-    def no_default():  # numpy mode must never let the core pick a backend itself
-        raise AssertionError("default_efforts_fn called")
-
-    monkeypatch.setattr(direct, "default_efforts_fn", no_default)
-    rc, out = run_simulate(tmp_path / "numpy", "--no-plots", "--backend", "numpy", "--t-end", "0.05", "--dt", str(DT))
-    assert rc == 0 and "backend:  numpy (efforts_numpy)" in out
-    monkeypatch.setattr(direct, "default_efforts_fn", real_default)
-    assert (tmp_path / "auto" / "joints.csv").read_bytes() == (tmp_path / "numpy" / "joints.csv").read_bytes()
+def test_simulate_has_no_backend_choice_left(tmp_path, capsys):
+    """One implementation of the inverse dynamics: the former --backend option is refused by argparse."""
+    with pytest.raises(SystemExit) as exc:
+        main(["simulate", "--out", str(tmp_path / "out"), "--backend", "numpy", *SIM_OPTIONS])
+    assert exc.value.code == 2 and "unrecognized arguments: --backend" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
 
 
 def test_simulate_solver_failure_exits_1_and_keeps_what_it_has(tmp_path, capsys, monkeypatch):

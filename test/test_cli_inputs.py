@@ -126,8 +126,8 @@ def test_duplicate_key_in_one_flow_mapping(tmp_path, capsys):
 
 
 def test_merge_keys_may_be_overridden():
-    data = yaml.load("base: &b {law: smooth, waypoints: [[0, 0]]}\nx: {<<: *b, law: linear}\n",
-                     Loader=__import__("handarm_ros.core.config_schema", fromlist=["x"]).UniqueKeyLoader)
+    loader = __import__("handarm_ros.core.config_schema", fromlist=["x"]).UniqueKeyLoader  # a SafeLoader
+    data = yaml.load("base: &b {law: smooth, waypoints: [[0, 0]]}\nx: {<<: *b, law: linear}\n", Loader=loader)  # noqa: S506
     assert data["x"] == {"law": "linear", "waypoints": [[0, 0]]}
 
 

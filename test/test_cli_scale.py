@@ -276,18 +276,11 @@ def test_progress_lines_from_the_commands(tmp_path, capsys, monkeypatch):
 
 
 def test_first_use_compilation_is_announced(capsys, monkeypatch):
-    pytest.importorskip("numba")
-    from handarm_ros.core.fast import efforts_fast
-
     model = load_model()
     monkeypatch.setattr(cli_simulate.os.path, "exists", lambda path: False)  # as if no cache were on disk
-    cli_simulate._prepare_backend(efforts_fast, model, None, quiet=False)
+    cli_simulate._prepare_kernels(model, None, quiet=False)
     err = capsys.readouterr().err
-    assert err.startswith("handarm: compiling the fast path (numba, first use: about 20-30 s; cached for later runs)")
-    cli_simulate._prepare_backend(efforts_fast, model, None, quiet=True)
-    assert capsys.readouterr().err == ""
-    from handarm_ros.core.direct import efforts_numpy
-
-    assert cli_simulate._prepare_backend(efforts_numpy, model, None, quiet=False) == 0.0  # nothing to compile
+    assert err.startswith("handarm: compiling the kernels (numba, first use: about 20-30 s; cached for later runs)")
+    cli_simulate._prepare_kernels(model, None, quiet=True)
     assert capsys.readouterr().err == ""
     assert list(CONTROL_NAMES)  # the model's names are the table's

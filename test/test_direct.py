@@ -13,14 +13,13 @@ Checks, each independent of the code path under test where it can be:
 6. the coupled mode (servo envelopes): a weak servo visibly lags;
 7. the thesis' own model (armature 0): the open-loop replay diverges.
 
-A colleague's numba fast path (handarm_ros.core.fast) may be incomplete, so
-every call passes ``efforts_fn=efforts_numpy`` except in the one test marked
-below, which runs the default and compares it with the numpy path.
+The efforts inside the integrator are those of the compiled inverse dynamics
+(dynamics.efforts, the one implementation); the last test builds A and D from
+the virtual powers of (6.28) instead, an independent method.
 
 Run with ``-s`` to see the measured figures (lines "MEASURED ...").
 """
 import copy
-import importlib
 
 import numpy as np
 import pytest
@@ -32,14 +31,14 @@ from handarm_ros.core.direct import (
     EffortInput,
     actuator_states,
     coupled_efforts,
-    efforts_numpy,
     mass_matrix_and_bias,
     round_trip_efforts,
     simulate,
     solve_accelerations,
 )
-from handarm_ros.core.dynamics import efforts_virtual_power, energies, jacobians
-from handarm_ros.core.model import build_model, default_model_path
+from handarm_ros.core.dynamics import efforts, efforts_virtual_power, energies, jacobians
+from handarm_ros.core.loader import build_model
+from handarm_ros.core.model import default_model_path
 from _states import random_states
 
 RTOL, ATOL = 1e-10, 1e-12  # DOP853 defaults of simulate
@@ -58,14 +57,6 @@ def report(what, value):
             print(f"    {name:22s} {v:.3e}")
     else:
         print(f"MEASURED {what}: {value:.3e}")
-
-
-def _fast_importable():
-    try:
-        importlib.import_module("handarm_ros.core.fast")
-    except Exception:  # noqa: BLE001 - an incomplete module may fail in any way
-        return False
-    return True
 
 
 # --------------------------------------------------------------------------- fixtures and helpers
@@ -102,8 +93,8 @@ def imposed(motion):
 @pytest.fixture(scope="module")
 def round_trip(model, motion, imposed):
     q, qd, _ = imposed
-    eff = round_trip_efforts(model, motion, efforts_fn=efforts_numpy)
-    return simulate(model, eff, (0.0, T_END), q[0], qd[0], t_eval=T81, efforts_fn=efforts_numpy)
+    eff = round_trip_efforts(model, motion)
+    return simulate(model, eff, (0.0, T_END), q[0], qd[0], t_eval=T81)
 
 
 
@@ -161,18 +152,18 @@ def test_sampled_effort_table(model, motion, imposed):
     q, qd, _ = imposed
     ts = motion.sample_times(1e-3)
     assert ts.shape == (801,)
-    table = efforts_numpy(model, *motion.evaluate(ts))
+    table = efforts(model, *motion.evaluate(ts))
 
     # interpolation error of the cubic table, at the mid-points
     tm = 0.5 * (ts[1:] + ts[:-1])
-    exact_mid = efforts_numpy(model, *motion.evaluate(tm))
+    exact_mid = efforts(model, *motion.evaluate(tm))
     cubic = EffortInput.from_table(ts, table, "cubic")
     interp_err = np.abs(np.array([cubic(x) for x in tm]) - exact_mid).max(axis=0)
     report("cubic table interpolation error at mid-points (N m, N)", interp_err)
     # and the table reproduces its samples
     assert np.abs(np.array([cubic(x) for x in ts[::50]]) - table[::50]).max() <= 1e-12
 
-    sim_c = simulate(model, cubic, (0.0, T_END), q[0], qd[0], t_eval=T81, efforts_fn=efforts_numpy)
+    sim_c = simulate(model, cubic, (0.0, T_END), q[0], qd[0], t_eval=T81)
     assert sim_c.success, sim_c.message
     dev_c = deviation(sim_c, q)
     report("table (cubic) max |q_sim - q| per parameter", dev_c)
@@ -180,7 +171,7 @@ def test_sampled_effort_table(model, motion, imposed):
     assert np.all(dev_c[LINEAR] <= 5e-10), dev_c
 
     linear = EffortInput.from_table(ts, table, "linear")
-    sim_l = simulate(model, linear, (0.0, T_END), q[0], qd[0], t_eval=T81, efforts_fn=efforts_numpy,
+    sim_l = simulate(model, linear, (0.0, T_END), q[0], qd[0], t_eval=T81,
                      method="RK45", rtol=1e-7, atol=1e-10)
     assert sim_l.success, sim_l.message
     dev_l = deviation(sim_l, q)
@@ -226,7 +217,7 @@ def test_energy_is_conserved(model, motion, case, rtol):
     free = None if case == "all" else np.r_[np.ones(7, bool), np.zeros(6, bool)]
     t = np.linspace(0.0, ENERGY_T, 21)
     sim = simulate(model, EffortInput.constant(np.zeros(13)), (0.0, ENERGY_T), q0, np.zeros(13), free=free,
-                   t_eval=t, rtol=rtol, atol=rtol * 1e-2, efforts_fn=efforts_numpy)
+                   t_eval=t, rtol=rtol, atol=rtol * 1e-2)
     assert sim.success, sim.message
     # the pose stays in range: rods in their usable strokes, thumb in its servo range
     r = model.admissible_ranges
@@ -261,7 +252,7 @@ def test_mass_matrix(model, thesis_model, which):
     kin = kinematics(m, q)
     jg = kin.R @ m.inertia @ np.swapaxes(kin.R, -1, -2)
     for i in range(q.shape[0]):
-        A, D = mass_matrix_and_bias(m, q[i], qd[i], efforts_fn=efforts_numpy)
+        A, D = mass_matrix_and_bias(m, q[i], qd[i])
         scale = np.abs(A).max()
         worst["sym"] = max(worst["sym"], np.abs(A - A.T).max() / scale)
         ev = np.linalg.eigvalsh(0.5 * (A + A.T))
@@ -271,7 +262,7 @@ def test_mass_matrix(model, thesis_model, which):
         a_ref = (np.einsum("b,kbi,lbi->kl", m.mass, vc, vc)
                  + np.einsum("kbi,bij,lbj->kl", w[i], jg[i], w[i]) + np.diag(m.armature))
         worst["A"] = max(worst["A"], np.abs(A - a_ref).max() / np.abs(a_ref).max())
-        d_id = efforts_numpy(m, q[i][None], qd[i][None], np.zeros((1, 13)))[0]
+        d_id = efforts(m, q[i][None], qd[i][None], np.zeros((1, 13)))[0]
         d_vp = efforts_virtual_power(m, q[i][None], qd[i][None], np.zeros((1, 13)))[0]
         worst["D"] = max(worst["D"], np.abs(D - d_id).max() / np.abs(d_id).max())
         worst["D_vp"] = max(worst["D_vp"], np.abs(D - d_vp).max() / np.abs(d_vp).max())
@@ -295,13 +286,13 @@ def test_solve_accelerations_reproduces_qdd(model, thesis_model, which):
     worst = 0.0
     free = np.r_[np.ones(7, bool), np.zeros(6, bool)]
     for i in range(q.shape[0]):
-        A, D = mass_matrix_and_bias(m, q[i], qd[i], efforts_fn=efforts_numpy)
-        Q = efforts_numpy(m, q[i][None], qd[i][None], qdd[i][None])[0]
+        A, D = mass_matrix_and_bias(m, q[i], qd[i])
+        Q = efforts(m, q[i][None], qd[i][None], qdd[i][None])[0]
         x = solve_accelerations(A, D, Q)
         worst = max(worst, np.abs(x - qdd[i]).max() / np.abs(qdd[i]).max())
         # with the rods and thumb locked (their qdd = 0), only the arm moves
         qdd_l = np.where(free, qdd[i], 0.0)
-        Q_l = efforts_numpy(m, q[i][None], qd[i][None], qdd_l[None])[0]
+        Q_l = efforts(m, q[i][None], qd[i][None], qdd_l[None])[0]
         x_l = solve_accelerations(A, D, Q_l, free)
         assert np.all(x_l[~free] == 0.0)
         worst = max(worst, np.abs(x_l - qdd_l).max() / np.abs(qdd_l).max())
@@ -362,11 +353,11 @@ def test_effort_input_validation(model):
     zero = EffortInput.constant(np.zeros(13))
     with pytest.raises(ValueError, match="free must be 13 booleans"):
         simulate(model, zero, (0.0, 0.01), np.zeros(13), np.zeros(13), free=np.ones(12, bool),
-                 efforts_fn=efforts_numpy)
+                 )
     with pytest.raises(ValueError, match="q0 must be 13 numbers"):
-        simulate(model, zero, (0.0, 0.01), np.zeros(12), np.zeros(13), efforts_fn=efforts_numpy)
+        simulate(model, zero, (0.0, 0.01), np.zeros(12), np.zeros(13))
     with pytest.raises(ValueError, match="qd0 contains non-finite"):
-        simulate(model, zero, (0.0, 0.01), np.zeros(13), np.full(13, np.nan), efforts_fn=efforts_numpy)
+        simulate(model, zero, (0.0, 0.01), np.zeros(13), np.full(13, np.nan))
 
 
 # --------------------------------------------------------------------------- 6: coupled mode
@@ -386,7 +377,7 @@ GAIN = 30.0  # 1/s, ServoModel's position-loop gain
 def _coupled(m, motion):
     q, qd, _ = motion.evaluate(T31)
     sim = simulate(m, coupled_efforts(m, motion), (0.0, T_COUPLED), q[0], np.zeros(13), t_eval=T31,
-                   efforts_fn=efforts_numpy, **COUPLED)
+                   **COUPLED)
     assert sim.success, sim.message
     return sim, q, qd, actuator_states(m, sim, motion)
 
@@ -434,7 +425,7 @@ def test_coupled_mode_strong_servo_tracks(config, motion):
     sim, q, qd, st = _coupled(m, motion)
     err = np.abs(sim.q - q).max(axis=0)
     report("coupled mode, stall torque x 20: max |q - command| per parameter", err)
-    q2_static = efforts_numpy(m, q[:1], np.zeros((1, 13)), np.zeros((1, 13)))[0, 1]
+    q2_static = efforts(m, q[:1], np.zeros((1, 13)), np.zeros((1, 13)))[0, 1]
     report("coupled mode, x 20: servo 2 static sag estimate |Q2| / k (rad)", abs(q2_static) / (20 * 0.59 * GAIN / 6.54))
     assert err[1] < 0.08
     for k in range(8):
@@ -452,9 +443,9 @@ def test_thesis_model_round_trip_diverges(thesis_model, motion, imposed):
     t ~ 0 grow by ~1e12 over 0.8 s. This is what stopped the thesis at ~88 %;
     no integrator tolerance cures it."""
     q, qd, _ = imposed
-    eff = round_trip_efforts(thesis_model, motion, efforts_fn=efforts_numpy)
+    eff = round_trip_efforts(thesis_model, motion)
     try:
-        sim = simulate(thesis_model, eff, (0.0, T_END), q[0], qd[0], t_eval=T81, efforts_fn=efforts_numpy)
+        sim = simulate(thesis_model, eff, (0.0, T_END), q[0], qd[0], t_eval=T81)
     except (ArithmeticError, ValueError) as exc:  # DynamicsError, AssemblyError: the run broke down
         print(f"MEASURED thesis model: integration failed: {exc}")
         return
@@ -470,41 +461,21 @@ def test_thesis_model_round_trip_diverges(thesis_model, motion, imposed):
     assert (not sim.success) or dev_t[-1] > 1e-3
 
 
-# --------------------------------------------------------------------------- the default (fast) path
+# --------------------------------------------------------------------------- A and D by the virtual powers
 
 
-@pytest.mark.skipif(not _fast_importable(), reason="handarm_ros.core.fast cannot be imported")
-def test_default_efforts_fn_matches_numpy(model, motion, imposed, round_trip):
-    """THE ONE TEST THAT RUNS THE DEFAULT efforts_fn (None): the compiled fast
-    path when it imports. Its A, D and round-trip efforts agree with numpy to
-    1e-9 relative; its round trip agrees with the numpy round trip to 1e-9
-    over 0 ... 0.6 s. Beyond that the open-loop growth (~20 1/s) amplifies the
-    rounding-level differences of the two paths (~1e-15) to ~2e-9 at 0.8 s,
-    bounded here by 1e-8, the scale on which both reproduce the motion."""
-    from handarm_ros.core.direct import default_efforts_fn
+def test_mass_matrix_and_bias_by_virtual_powers(model):
+    """A and D of (7.22)-(7.24) are built from 14 inverse dynamics per state; built from the virtual powers
+    of (6.28) (no reactions, numpy) instead of the compiled Newton-Euler, they agree to 1e-10 relative."""
+    def vp(m, q, qd, qdd, loads=None):
+        return efforts_virtual_power(m, q, qd, qdd, loads)
 
-    print(f"MEASURED default efforts_fn: {default_efforts_fn().__module__}.{default_efforts_fn().__name__}")
     rng = np.random.default_rng(SEED + 3)
     q, qd, _ = random_states(model, rng, 3)
     worst = 0.0
     for i in range(q.shape[0]):
-        A0, D0 = mass_matrix_and_bias(model, q[i], qd[i], efforts_fn=efforts_numpy)
+        A0, D0 = mass_matrix_and_bias(model, q[i], qd[i], efforts_fn=vp)
         A1, D1 = mass_matrix_and_bias(model, q[i], qd[i])
         worst = max(worst, np.abs(A1 - A0).max() / np.abs(A0).max(), np.abs(D1 - D0).max() / np.abs(D0).max())
-    e0 = round_trip_efforts(model, motion, efforts_fn=efforts_numpy)
-    e1 = round_trip_efforts(model, motion)
-    for t in (0.0, 0.2, 0.55, 0.8):
-        worst = max(worst, np.abs(e1(t) - e0(t)).max() / np.abs(e0(t)).max())
-    report("default vs numpy: A, D, efforts max relative difference", worst)
-    assert worst <= 1e-9
-
-    qi, qdi, _ = imposed
-    sim = simulate(model, e1, (0.0, T_END), qi[0], qdi[0], t_eval=T81)
-    assert sim.success, sim.message
-    diff_t = np.abs(sim.q - round_trip.q).max(axis=1)
-    early = T81 <= 0.6 + 1e-12
-    report("default vs numpy round trip: max |q difference| over 0 ... 0.6 s", diff_t[early].max())
-    report("default vs numpy round trip: max |q difference| over 0 ... 0.8 s", diff_t.max())
-    assert diff_t[early].max() <= 1e-9
-    assert diff_t.max() <= 1e-8
-    assert np.abs(sim.q - qi).max() <= 1e-6
+    report("Newton-Euler vs virtual powers: A, D max relative difference", worst)
+    assert worst <= 1e-10

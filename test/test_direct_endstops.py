@@ -17,8 +17,9 @@ from handarm_ros.cli import main
 from handarm_ros.core import CONTROL_NAMES, load_motion
 from handarm_ros.core import direct
 from handarm_ros.core.actuators import Status, actuator_models
-from handarm_ros.core.direct import (ActuatorBank, DirectRun, EffortInput, coupled_efforts, efforts_numpy,
+from handarm_ros.core.direct import (ActuatorBank, DirectRun, EffortInput, coupled_efforts,
                                      mass_matrix_and_bias, motion_at, round_trip_efforts, simulate)
+from handarm_ros.core.dynamics import efforts
 from handarm_ros.core.motion import build_motion
 from handarm_ros.export import read_csv
 from handarm_ros.sizing import format_report, size_actuators
@@ -40,7 +41,7 @@ def _rod_push(model, force, t_end, t_eval, q0=None, **kw):
     eff = np.zeros(13)
     eff[K2] = force
     return simulate(model, EffortInput.constant(eff), (0.0, t_end), q0, np.zeros(13), free=ONLY_FINGER_2,
-                    t_eval=t_eval, efforts_fn=efforts_numpy, **kw)
+                    t_eval=t_eval, **kw)
 
 
 # --------------------------------------------------------------------------- a rod at its stroke end
@@ -77,7 +78,7 @@ def test_rod_released_when_its_effort_pulls_it_back(model):
     q0 = load_motion().evaluate(np.array([0.0]))[0][0]
     t = np.linspace(0.0, 1.2, 121)
     sim = simulate(model, EffortInput.from_table(t_tab, eff, "previous"), (0.0, 1.2), q0, np.zeros(13),
-                   free=ONLY_FINGER_2, t_eval=t, efforts_fn=efforts_numpy)
+                   free=ONLY_FINGER_2, t_eval=t)
     assert sim.success, sim.message
     kinds = [(ev.kind, ev.end) for ev in sim.events]
     assert kinds == [("stop", "upper"), ("release", "upper")], sim.events
@@ -92,7 +93,7 @@ def test_plastic_impact_changes_the_momentum_of_the_stopped_parameter_only(model
     component only, its speed becomes 0, and the kinetic energy drops."""
     rng = np.random.default_rng(5)
     q, qd, _ = random_states(model, rng, 3)
-    run = DirectRun(model, EffortInput.constant(np.zeros(13)), (0.0, 1.0), q[0], qd[0], efforts_fn=efforts_numpy)
+    run = DirectRun(model, EffortInput.constant(np.zeros(13)), (0.0, 1.0), q[0], qd[0])
     for i in range(3):
         for k in (ARM2, K2):
             x = np.concatenate([q[i], qd[i]])
@@ -100,7 +101,7 @@ def test_plastic_impact_changes_the_momentum_of_the_stopped_parameter_only(model
             end = "upper" if qd[i, k] > 0 else "lower"
             run.events.clear()
             x_after, held, _ = run._apply(0.0, x, ("stop", k, end, limit), np.zeros(13, bool), np.zeros(13))
-            A, _ = mass_matrix_and_bias(model, q[i], qd[i], efforts_fn=efforts_numpy)
+            A, _ = mass_matrix_and_bias(model, q[i], qd[i])
             dp = A @ (x_after[13:] - qd[i])
             others = np.delete(dp, k)
             assert x_after[13 + k] == 0.0
@@ -168,7 +169,7 @@ def test_a_chattering_effort_ends_as_a_stall_not_a_hang(model, motion):
     tiny steps: the window detector ends the run after STALL_STEPS steps,
     naming the time, with what was computed."""
     q0, qd0, _ = (x[0] for x in motion.evaluate(np.array([0.0])))
-    base = round_trip_efforts(model, motion, efforts_fn=efforts_numpy)
+    base = round_trip_efforts(model, motion)
     fn = lambda t: base(t) + np.sign(np.sin(1e7 * t)) * 0.5  # noqa: E731
     run = DirectRun(model, EffortInput(fn, "chatter"), (0.0, 0.1), q0, qd0, t_eval=np.linspace(0.0, 0.1, 101),
                     efforts_fn=None)
@@ -225,9 +226,9 @@ def test_motion_at_one_time_is_motion_evaluate(motion):
 
 
 def test_round_trip_efforts_past_the_end_hold_the_final_pose(model, motion):
-    e = round_trip_efforts(model, motion, efforts_fn=efforts_numpy)
+    e = round_trip_efforts(model, motion)
     q_end = motion.evaluate(np.array([0.8]))[0]
-    hold = efforts_numpy(model, q_end, np.zeros((1, 13)), np.zeros((1, 13)))[0]
+    hold = efforts(model, q_end, np.zeros((1, 13)), np.zeros((1, 13)))[0]
     np.testing.assert_allclose(e(1.5), hold, rtol=1e-14, atol=1e-15)
     np.testing.assert_allclose(e.at(np.array([1.0, 2.0])), [hold, hold], rtol=1e-14, atol=1e-15)
 
@@ -276,7 +277,7 @@ def test_sizing_and_coupled_mode_tell_one_story(model, motion, coupled_08):
     the line and seldom limited."""
     t = motion.sample_times(1e-3)
     q, qd, qdd = motion.evaluate(t)
-    reports = {r.name: r for r in size_actuators(model, t, efforts_numpy(model, q, qd, qdd), qd)}
+    reports = {r.name: r for r in size_actuators(model, t, efforts(model, q, qd, qdd), qd)}
     text = format_report(reports.values())
     st = direct.actuator_states(model, coupled_08, motion)
     limited = np.isin(st, ["torque-limited", "speed-limited", "stalled"]).mean(axis=0)
@@ -302,7 +303,7 @@ def test_a_held_table_costs_about_one_step_a_row(model, motion):
     limit), so a step landing on the next row is not rejected down to 1e-10 s
     (before: ~330 right-hand sides a row; now one DOP853 step, 12-14)."""
     ts = np.arange(0.0, 0.1 + 1e-12, 1e-3)
-    table = efforts_numpy(model, *motion.evaluate(ts))
+    table = efforts(model, *motion.evaluate(ts))
     q, qd, _ = (x[0] for x in motion.evaluate(ts[:1]))
     for kind in ("previous", "linear"):
         sim = simulate(model, EffortInput.from_table(ts, table, kind), (0.0, 0.1), q, qd, t_eval=ts[::10],
@@ -312,3 +313,74 @@ def test_a_held_table_costs_about_one_step_a_row(model, motion):
         assert sim.nfev <= 20 * (ts.size - 1), kind
         # the rows' values are applied over their rows: the outputs' efforts are the table's
         np.testing.assert_allclose(sim.efforts, table[::10], rtol=1e-12, atol=1e-12)
+
+
+# --------------------------------------------------------------------------- failures that tell the truth
+
+
+def _push_out(model, **kw):
+    """Finger 2's rod driven by 10 kN with the end stops off and RK4 at 1 ms: within 0.02 s its slider-crank
+    passes the point where it can close (past the usable stroke, 21 mm)."""
+    q0, qd0 = (x[0] for x in load_motion().evaluate(np.array([0.0]))[:2])
+    eff = np.zeros(13)
+    eff[K2] = 1e4
+    return DirectRun(model, EffortInput.constant(eff), (0.0, 0.3), q0, qd0, stops=False, method="RK4", step=1e-3,
+                     t_eval=direct.TimeGrid.spanning(0.0, 0.3, 1e-3), **kw)
+
+
+def test_leaving_the_assembly_range_ends_the_run_naming_time_and_finger(model):
+    run = _push_out(model)
+    chunks = list(run.chunks())
+    t = np.concatenate([c.t for c in chunks])
+    assert not run.success
+    msg = run.message
+    assert msg.startswith(f"the motion left the assembly range at t = {run.t_reached:.9g} s"), msg
+    assert "finger slider-crank O11 O12 A O13 loop of finger 2 cannot close" in msg and "sample" not in msg
+    assert "finger_2_actuator = " in msg and "admissible range being [0, 0.021] m" in msg
+    assert 0.005 < run.t_reached < 0.1 and t[-1] <= run.t_reached + 1e-12
+    assert np.allclose(np.diff(t), 1e-3) and t[0] == 0.0  # every output up to the failure, none after
+    q = np.concatenate([c.q for c in chunks])
+    assert q[-1, K2] > 0.021  # past the usable stroke, where it still closed
+
+
+def test_an_output_that_cannot_be_evaluated_keeps_those_before(model):
+    """The efforts at the outputs (a batch call of their own) fail from t = 0.05 s: the run ends there,
+    naming the time, and yields every output before it."""
+    q0, qd0 = (x[0] for x in load_motion().evaluate(np.array([0.0]))[:2])
+    hold = efforts(model, q0, np.zeros(13), np.zeros(13))[0]
+
+    def batch(t, q=None, qd=None):
+        if np.any(t >= 0.05):
+            raise ValueError("efforts at t = 0.05 s contain non-finite values")
+        return np.tile(hold, (len(t), 1))
+
+    run = DirectRun(model, EffortInput(lambda t: hold, "hold", batch=batch), (0.0, 0.1), q0, np.zeros(13),
+                    t_eval=direct.TimeGrid.spanning(0.0, 0.1, 1e-3))
+    t = np.concatenate([c.t for c in run.chunks()])
+    assert not run.success and "at t = 0.05 s" in run.message and "non-finite" in run.message, run.message
+    np.testing.assert_allclose(t, np.arange(50) * 1e-3, atol=1e-12)
+    assert run.t_reached == pytest.approx(0.05)
+
+
+def test_simulate_cli_leaving_the_assembly_range_exits_1_with_its_outputs(tmp_path, capsys, monkeypatch):
+    """`handarm simulate`: the run ends with the time and the finger on one line, exit code 1 (the work
+    ran but did not complete, not a usage error) and the tables of everything computed up to there."""
+    real = direct.DirectRun
+
+    def without_stops(*args, **kw):  # the CLI always has end stops: take them away to get past the range
+        kw["stops"] = False
+        return real(*args, **kw)
+
+    monkeypatch.setattr(direct, "DirectRun", without_stops)
+    table = tmp_path / "push.csv"
+    table.write_text("t," + ",".join(CONTROL_NAMES) + "\n" +
+                     "".join(f"{t}," + ",".join("1e4" if k == K2 else "0" for k in range(13)) + "\n" for t in (0, 1)))
+    out = tmp_path / "out"
+    rc = main(["simulate", "--out", str(out), "--efforts", str(table), "--method", "RK4", "--step", "1e-3",
+               "--t-end", "0.3", "--no-plots", "--quiet"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 1
+    assert err[-1].startswith("handarm: error: the motion left the assembly range at t = ") and "finger 2" in err[-1]
+    cols, data = read_csv(out / "imposed_vs_simulated.csv")
+    assert 5 <= data.shape[0] < 300 and (out / "joints.csv").is_file() and (out / "efforts_applied.csv").is_file()
+    assert not any("Traceback" in line for line in err)

@@ -1,18 +1,8 @@
-"""The compiled fast path (handarm_ros.core.fast) against the numpy reference.
-
-Every output array of kinematics_fast, inverse_dynamics_fast and
-efforts_fast must equal the reference's (core.kinematics.kinematics,
-core.dynamics.inverse_dynamics) to REL = 1e-12 of that array's largest
-magnitude, |fast - ref|.max() <= REL * |ref|.max() (exactly 0 where the
-reference is all zero, e.g. velocities at rest), on the default scenario,
-on random in-range states, with tip loads and a non-default gravity. Both
-evaluate the same equations in a different order of floating-point
-operations; the largest measured differences are ~3e-14 (joint angles and
-angular accelerations of the short finger bars, which amplify position
-rounding), so 1e-12 keeps a 30x margin while any wrong or missing term is
->= 1e-8 relative. One sample, a batch, the serial and the parallel loops give
-identical bits. Errors (loop assembly, bad inputs, bad loads) carry the
-reference's messages.
+"""The one implementation of kinematics and inverse dynamics (the compiled kernels of
+handarm_ros.core.fast behind kinematics(), inverse_dynamics() and efforts()): how batches run, that
+the model's derived tables cannot drift from it, and the errors. The physics of the kernels is proven
+elsewhere against other algorithms (test_kinematics: finite differences, Poisson, loop residuals, the
+URDF; test_dynamics: the dense 270 x 270 solve and the virtual powers).
 
 Run with ``-s`` to see the measured maxima (lines "MEASURED ...").
 """
@@ -23,16 +13,12 @@ import numpy as np
 import pytest
 import yaml
 
-# a numba that is missing, or present but unusable (e.g. built for another numpy), skips this module
-numba = pytest.importorskip("numba", exc_type=ImportError)
-
 from handarm_ros.core import AssemblyError, build_model, fast, kinematics, load_motion
-from handarm_ros.core.dynamics import Loads, inverse_dynamics, with_payload
+from handarm_ros.core.dynamics import Loads, efforts, inverse_dynamics, inverse_dynamics_dense, with_payload
 from handarm_ros.core.model import default_model_path
 from _states import random_states
 
 REL = 1e-12
-DT = 1e-3  # the scenario sampling: 801 samples
 SEED = 20240617
 KIN_FIELDS = ("R", "origin", "v_origin", "a_origin", "omega", "eps", "jq", "jqd", "jqdd", "p", "v", "a")
 ID_FIELDS = ("R", "M", "efforts")
@@ -44,28 +30,8 @@ def report(what, value):
 
 def rel_diff(a, b):
     assert a.shape == b.shape, (a.shape, b.shape)
-    assert np.all(np.isfinite(a))
     scale = np.abs(b).max()
-    return float(np.abs(a - b).max() / scale) if scale > 0 else float(np.abs(a).max())  # all zero: exactly
-
-
-def assert_close(fast_out, ref_out, fields, what):
-    worst = 0.0
-    for f in fields:
-        d = rel_diff(getattr(fast_out, f), getattr(ref_out, f))
-        assert d <= REL, f"{what}: {f} differs by {d:.3e} of its largest magnitude"
-        worst = max(worst, d)
-    report(f"{what}: largest relative difference over {', '.join(fields)}", worst)
-
-
-@pytest.fixture(scope="module")
-def scen(model):
-    t = load_motion().sample_times(DT)
-    q, qd, qdd = load_motion().evaluate(t)
-    assert q.shape == (801, 13)
-    return q, qd, qdd
-
-
+    return float(np.abs(a - b).max() / scale) if scale > 0 else float(np.abs(a).max())
 
 
 @pytest.fixture(scope="module")
@@ -77,153 +43,140 @@ def random_case(model):
     return q, qd, qdd, loads
 
 
-# --------------------------------------------------------------------------- equal to the reference
+# --------------------------------------------------------------------------- the model cannot drift
 
 
-def test_pack_is_cached(model):
-    fm = fast.pack(model)
-    assert fast.pack(model) is fm
-    assert model._cache["_fast"] is fm
-    for x in fm:
+def test_model_arrays_and_derived_tables_are_read_only(model):
+    for name in ("gravity", "mass", "com", "inertia", "point_local", "point_body", "arm_lengths", "armature",
+                 "admissible_ranges", "control_joint_indices", "point_at_origin"):
+        arr = getattr(model, name)
+        assert not arr.flags.writeable, name
+        with pytest.raises(ValueError):
+            arr[(0,) * arr.ndim] = 1
+    for key, arr in model.finger_arrays.items():
+        assert not arr.flags.writeable, key
+    with pytest.raises(TypeError):
+        model.finger_arrays["rod"] = np.zeros(5)  # a read-only mapping
+    for x in (*model.packed.fm, *model.packed.blobs, model.packed.gravity, model.packed.zero_tips):
         assert x.flags.c_contiguous and x.dtype in (np.float64, np.int64, np.complex128)
         assert not x.flags.writeable
+    for j in model.joints:
+        assert not (j.axis.flags.writeable or j.origin.flags.writeable or j.frame.flags.writeable), j.name
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        model.mass = np.zeros(45)
+    assert not hasattr(model, "_cache")
 
 
-def test_kinematics_over_scenario(model, scen):
-    q, qd, qdd = scen
-    assert_close(fast.kinematics_fast(model, q, qd, qdd), kinematics(model, q, qd, qdd), KIN_FIELDS,
-                 "kinematics, scenario")
+def test_a_callers_array_cannot_change_the_model(model):
+    mine = np.array(model.mass)
+    other = dataclasses.replace(model, mass=mine)
+    mine[:] = 1.0
+    assert np.array_equal(other.mass, model.mass) and np.array_equal(other.packed.fm.mass, model.mass)
 
 
-def test_inverse_dynamics_over_scenario(model, scen):
-    q, qd, qdd = scen
-    ref = inverse_dynamics(model, kinematics(model, q, qd, qdd))
-    out = fast.inverse_dynamics_fast(model, q, qd, qdd)
-    assert_close(out, ref, ID_FIELDS, "inverse dynamics, scenario")
-    assert rel_diff(fast.efforts_fast(model, q, qd, qdd), ref.efforts) <= REL
-
-
-def test_kinematics_random_states(model, random_case):
-    q, qd, qdd, _ = random_case
-    assert_close(fast.kinematics_fast(model, q, qd, qdd), kinematics(model, q, qd, qdd), KIN_FIELDS,
-                 "kinematics, random states")
-
-
-def test_inverse_dynamics_random_states_tip_loads_gravity(model, random_case):
-    q, qd, qdd, loads = random_case
-    ref = inverse_dynamics(model, kinematics(model, q, qd, qdd), loads)
-    assert_close(fast.inverse_dynamics_fast(model, q, qd, qdd, loads), ref, ID_FIELDS,
-                 "inverse dynamics, random states, tip loads per sample, gravity (1.5, -2, -9)")
-    assert rel_diff(fast.efforts_fast(model, q, qd, qdd, loads), ref.efforts) <= REL
-
-
-@pytest.mark.parametrize("shape", [(3,), (5, 3), (1, 5, 3), (1, 1, 3), ("n", 1, 3)])
-def test_tip_load_broadcasting(model, random_case, shape):
-    q, qd, qdd, _ = random_case
-    q, qd, qdd = q[:40], qd[:40], qdd[:40]
-    rng = np.random.default_rng(SEED + 1)
-    shape = tuple(40 if s == "n" else s for s in shape)
-    loads = Loads(tip_force=rng.normal(size=shape), tip_moment=0.01 * rng.normal(size=shape))
-    ref = inverse_dynamics(model, kinematics(model, q, qd, qdd), loads)
-    assert_close(fast.inverse_dynamics_fast(model, q, qd, qdd, loads), ref, ID_FIELDS, f"tip loads of shape {shape}")
-
-
-def test_cache_is_tied_to_the_model(model, random_case):
-    """A model made by dataclasses.replace() must not use its parent's packed arrays."""
-    q, qd, qdd, _ = random_case
-    fm = fast.pack(model)
+def test_a_changed_model_gets_its_own_derived_tables(model, random_case):
+    """replace() derives every table afresh: at rest the efforts are the gravity loads, linear in the masses,
+    so halving every mass halves them (a stale packed table would give the old ones)."""
+    q = random_case[0][:20]
     lighter = dataclasses.replace(model, mass=0.5 * model.mass, inertia=0.5 * model.inertia)
-    assert lighter._cache is not model._cache
-    for m in (lighter, model, lighter):
-        ref = inverse_dynamics(m, kinematics(m, q[:20], qd[:20], qdd[:20]))
-        assert_close(fast.inverse_dynamics_fast(m, q[:20], qd[:20], qdd[:20]), ref, ID_FIELDS, "replaced masses")
-    assert fast.pack(model) is fm and np.array_equal(fast.pack(model).mass, model.mass)
-    assert np.array_equal(fast.pack(lighter).mass, lighter.mass)
+    assert lighter.packed is not model.packed
+    assert np.array_equal(lighter.packed.fm.mass, 0.5 * model.mass)
+    base = efforts(model, q)
+    d = rel_diff(efforts(lighter, q), 0.5 * base)
+    report("efforts at rest of the half-mass model against half the efforts", d)
+    assert d <= 1e-13
+    assert np.array_equal(efforts(model, q), base)  # the original model is untouched
+    heavy = with_payload(model, 0.5, [0.05, 0.0, 0.02])
+    assert heavy.packed.fm.mass[6] == pytest.approx(model.mass[6] + 0.5, rel=1e-15)
+    assert heavy.point_local[heavy.point_index("arm_link_7_com")][0] != model.com[6][0]
 
 
-def test_payload_model(model, random_case):
-    q, qd, qdd, loads = random_case
-    heavy = with_payload(model, 0.5, [0.05, 0.0, 0.02], np.diag([1e-4, 2e-4, 1.5e-4]))
-    fast.pack(model)
-    assert "_fast" not in heavy._cache
-    ref = inverse_dynamics(heavy, kinematics(heavy, q, qd, qdd), loads)
-    assert_close(fast.inverse_dynamics_fast(heavy, q, qd, qdd, loads), ref, ID_FIELDS, "payload model")
-
-
-def test_without_armature(random_case):
-    """The thesis' model (armature 0) too: the efforts are then the bare drive components."""
+def test_without_armature_against_the_dense_solve(random_case):
+    """The thesis' model (armature 0): the compiled efforts are the bare drive components, as the dense
+    270 x 270 solve of the same equations gives them."""
     data = yaml.safe_load(default_model_path().read_text())
     for group in ("servo_models", "linear_models"):
         for spec in data["actuators"][group].values():
             spec["armature"] = 0.0
     bare = build_model(data)
+    assert not bare.armature.any()
     q, qd, qdd, loads = random_case
-    ref = inverse_dynamics(bare, kinematics(bare, q, qd, qdd), loads)
-    assert_close(fast.inverse_dynamics_fast(bare, q, qd, qdd, loads), ref, ID_FIELDS, "armature 0")
+    k = kinematics(bare, q[:30], qd[:30], qdd[:30])
+    lo = Loads(loads.gravity, loads.tip_force[:30], loads.tip_moment[:30])
+    got, ref = inverse_dynamics(bare, k, lo), inverse_dynamics_dense(bare, k, lo)
+    for f in ID_FIELDS:
+        assert rel_diff(getattr(got, f), getattr(ref, f)) <= REL, f
 
 
 # --------------------------------------------------------------------------- one sample, batches, threads
 
 
-def test_single_sample_equals_batch_bitwise(model, random_case):
-    """One sample at a time, a serial batch and a threaded batch give identical bits."""
+def test_single_sample_batch_threads_and_fused_efforts_are_the_same_bits(model, random_case):
+    """One sample at a time, a serial batch and a threaded batch give identical bits; so do the fused
+    efforts() and inverse_dynamics() of kinematics(): the same kernels on the same numbers."""
     q, qd, qdd, loads = random_case
     n = 2 * fast.PARALLEL_MIN  # threaded from PARALLEL_MIN samples on
     lo = Loads(loads.gravity, loads.tip_force[:n], loads.tip_moment[:n])
-    batch = {par: (fast.kinematics_fast(model, q[:n], qd[:n], qdd[:n], parallel=par),
-                   fast.inverse_dynamics_fast(model, q[:n], qd[:n], qdd[:n], lo, parallel=par),
-                   fast.efforts_fast(model, q[:n], qd[:n], qdd[:n], lo, parallel=par))
-             for par in (False, True)}
+    kin = {par: kinematics(model, q[:n], qd[:n], qdd[:n], parallel=par) for par in (False, True)}
+    eff = {par: efforts(model, q[:n], qd[:n], qdd[:n], lo, parallel=par) for par in (False, True)}
     assert all(len(e.signatures) for e in (fast._kin_parallel, fast._dyn_parallel))  # the threads did run
     for f in KIN_FIELDS:
-        assert np.array_equal(getattr(batch[False][0], f), getattr(batch[True][0], f)), f
-    for f in ID_FIELDS:
-        assert np.array_equal(getattr(batch[False][1], f), getattr(batch[True][1], f)), f
-    assert np.array_equal(batch[False][2], batch[True][2])
-    assert np.array_equal(batch[False][2], batch[False][1].efforts)
+        assert np.array_equal(getattr(kin[False], f), getattr(kin[True], f)), f
+    assert np.array_equal(eff[False], eff[True])
+    dyn = inverse_dynamics(model, kin[False], lo)
+    assert np.array_equal(eff[False], dyn.efforts)
     for i in range(0, n, 7):
-        k1 = fast.kinematics_fast(model, q[i], qd[i], qdd[i])
+        k1 = kinematics(model, q[i], qd[i], qdd[i])
         for f in KIN_FIELDS:
             one = getattr(k1, f)
-            assert one.shape[0] == 1
-            assert np.array_equal(one[0], getattr(batch[False][0], f)[i]), (i, f)
+            assert one.shape[0] == 1 and np.array_equal(one[0], getattr(kin[False], f)[i]), (i, f)
         l1 = Loads(loads.gravity, loads.tip_force[i], loads.tip_moment[i])
-        d1 = fast.inverse_dynamics_fast(model, q[i], qd[i], qdd[i], l1)
+        d1 = inverse_dynamics(model, k1, l1)
         for f in ID_FIELDS:
-            assert np.array_equal(getattr(d1, f)[0], getattr(batch[False][1], f)[i]), (i, f)
-        assert np.array_equal(fast.efforts_fast(model, q[i], qd[i], qdd[i], l1)[0], batch[False][2][i])
+            assert np.array_equal(getattr(d1, f)[0], getattr(dyn, f)[i]), (i, f)
+        assert np.array_equal(efforts(model, q[i], qd[i], qdd[i], l1)[0], eff[False][i])
 
 
-def test_defaults_for_rates(model, scen):
-    """qd, qdd default to zero, as in the reference."""
-    q = scen[0][::100]
-    ref = inverse_dynamics(model, kinematics(model, q))
-    assert_close(fast.inverse_dynamics_fast(model, q), ref, ID_FIELDS, "statics (qd = qdd = 0)")
-    assert_close(fast.kinematics_fast(model, q), kinematics(model, q), KIN_FIELDS, "kinematics at rest")
+@pytest.mark.parametrize("shape", [(3,), (5, 3), (1, 5, 3), (1, 1, 3), ("n", 1, 3)])
+def test_tip_load_broadcasting(model, random_case, shape):
+    """Constant loads of any broadcastable shape give the bits of the same loads given per sample."""
+    q, qd, qdd, _ = random_case
+    q, qd, qdd = q[:40], qd[:40], qdd[:40]
+    rng = np.random.default_rng(SEED + 1)
+    shape = tuple(40 if s == "n" else s for s in shape)
+    tf, tm = rng.normal(size=shape), 0.01 * rng.normal(size=shape)
+    full = Loads(tip_force=np.array(np.broadcast_to(tf, (40, 5, 3))),
+                 tip_moment=np.array(np.broadcast_to(tm, (40, 5, 3))))
+    k = kinematics(model, q, qd, qdd)
+    for f in ID_FIELDS:
+        assert np.array_equal(getattr(inverse_dynamics(model, k, Loads(tip_force=tf, tip_moment=tm)), f),
+                              getattr(inverse_dynamics(model, k, full), f)), f
 
 
 def test_no_recompilation(model, random_case):
     """Any input the wrappers accept reaches the kernels as one array type: no second specialisation."""
     q, qd, qdd, _ = random_case
-    fast.kinematics_fast(model, q[0], qd[0], qdd[0])
-    fast.efforts_fast(model, q[:2], qd[:2], qdd[:2], loads=Loads(tip_force=np.ones(3)))
-    fast.efforts_fast(model, q[:100], qd[:100], qdd[:100], parallel=True)
-    fast.kinematics_fast(model, q[:100], qd[:100], qdd[:100], parallel=True)
-    entries = (fast._kin_serial, fast._kin_parallel, fast._dyn_serial, fast._dyn_parallel)
+    k = kinematics(model, q[0], qd[0], qdd[0])
+    inverse_dynamics(model, k)
+    efforts(model, q[:2], qd[:2], qdd[:2], loads=Loads(tip_force=np.ones(3)))
+    efforts(model, q[:100], qd[:100], qdd[:100], parallel=True)
+    kinematics(model, q[:100], qd[:100], qdd[:100], parallel=True)
+    entries = (fast._kin_serial, fast._kin_parallel, fast._dyn_serial, fast._dyn_parallel, fast._dyn_of_kin)
     before = [len(e.signatures) for e in entries]
-    assert before == [1, 1, 1, 1]
+    assert before == [1, 1, 1, 1, 1]
     ro = q[:3].copy()
     ro.setflags(write=False)
-    fast.kinematics_fast(model, ro.tolist(), np.asfortranarray(qd[:3]), qdd[:6:2])
-    fast.kinematics_fast(model, np.vstack([ro] * 30), parallel=True)
-    fast.efforts_fast(model, ro[0], qd[0].astype(np.float32), None,
-                      Loads(gravity=np.broadcast_to(1.0, (3,)), tip_force=np.broadcast_to(1.0, (5, 3))))
-    fast.inverse_dynamics_fast(model, np.vstack([ro] * 30),
-                               loads=Loads(gravity=[0, 0, -1], tip_moment=np.zeros((90, 5, 3), np.float32)), parallel=True)
+    kinematics(model, ro.tolist(), np.asfortranarray(qd[:3]), qdd[:6:2])
+    kinematics(model, np.vstack([ro] * 30), parallel=True)
+    efforts(model, ro[0], qd[0].astype(np.float32), None,
+            Loads(gravity=np.broadcast_to(1.0, (3,)), tip_force=np.broadcast_to(1.0, (5, 3))))
+    k90 = kinematics(model, np.vstack([ro] * 30))
+    inverse_dynamics(model, dataclasses.replace(k90, R=np.asfortranarray(k90.R)),
+                     loads=Loads(gravity=[0, 0, -1], tip_moment=np.zeros((90, 5, 3), np.float32)))
     assert [len(e.signatures) for e in entries] == before
 
 
-# --------------------------------------------------------------------------- errors as the reference reports them
+# --------------------------------------------------------------------------- errors
 
 
 def errors_of(*calls):
@@ -253,27 +206,24 @@ def test_assembly_error_out_of_range_stroke(model, finger, stroke, loop):
     q = rest_pose()
     q[7 + finger] = stroke
     with pytest.raises(AssemblyError) as info:
-        fast.kinematics_fast(model, q)
+        kinematics(model, q)
     assert info.value.loop == loop
     assert f"loop {loop} cannot assemble" in str(info.value) and f"sample 0, finger {finger}" in str(info.value)
-    ref, *ours = errors_of(lambda: kinematics(model, q), lambda: fast.kinematics_fast(model, q),
-                           lambda: fast.inverse_dynamics_fast(model, q), lambda: fast.efforts_fast(model, q))
-    assert ref[0] is AssemblyError
-    assert ours == [ref] * 3
+    assert "cannot meet" in str(info.value)
+    assert errors_of(lambda: efforts(model, q)) == [(AssemblyError, str(info.value))]
 
 
 @pytest.mark.parametrize("parallel", [False, True])
-def test_assembly_error_in_a_batch_names_the_reference_sample(model, parallel):
-    """The reference checks each loop over all samples before the next: the error names the first loop in
-    that order, then the first sample, then the first finger."""
+def test_assembly_error_in_a_batch_names_the_first_loop_then_sample(model, parallel):
+    """The error names the first loop in the order of the kinematics (slider-crank before four-bars), then
+    the first sample, then the first finger, whatever the batch's threading."""
     q = np.tile(rest_pose(), (300, 1))
     q[250, 9] = 0.05  # finger 2: four-bar O13 O14 B O15
     q[280, 12] = 0.1  # finger 5: slider-crank, checked before the four-bar
     q[290, 10] = 0.1  # finger 3: slider-crank too, later sample
-    ref, kin, eff = errors_of(lambda: kinematics(model, q), lambda: fast.kinematics_fast(model, q, parallel=parallel),
-                              lambda: fast.efforts_fast(model, q, parallel=parallel))
-    assert ref[0] is AssemblyError and "slider-crank" in ref[1] and "sample 280, finger 5" in ref[1]
-    assert kin == ref and eff == ref
+    kin, eff = errors_of(lambda: kinematics(model, q, parallel=parallel), lambda: efforts(model, q, parallel=parallel))
+    assert kin[0] is AssemblyError and "slider-crank" in kin[1] and "sample 280, finger 5" in kin[1]
+    assert eff == kin
 
 
 def test_assembly_error_thumb_four_bar():
@@ -284,38 +234,44 @@ def test_assembly_error_thumb_four_bar():
     q = np.tile(rest_pose(), (3, 1))
     q[1, 7] = 1.7
     q[2, 9] = 0.1  # a finger failure in a later sample: the thumb is checked first
-    ref, kin, dyn = errors_of(lambda: kinematics(m, q), lambda: fast.kinematics_fast(m, q),
-                              lambda: fast.inverse_dynamics_fast(m, q))
-    assert ref[0] is AssemblyError and "loop thumb four-bar O8 O9 F O10" in ref[1] and "sample 1" in ref[1]
-    assert kin == ref and dyn == ref
+    kin, eff = errors_of(lambda: kinematics(m, q), lambda: efforts(m, q))
+    assert kin[0] is AssemblyError and "loop thumb four-bar O8 O9 F O10" in kin[1] and "sample 1" in kin[1]
+    assert eff == kin
 
 
 def test_assembly_error_dead_centre(model):
     """Bisect finger 2's stroke onto the edge where the slider-crank stops assembling: there the bars are
-    aligned, and both implementations refuse the dead centre."""
+    aligned, and the kinematics refuses the dead centre rather than return a singular pose."""
     q = rest_pose()
 
-    def ref_error(s):
+    def error_at(s):
         q[9] = s
         return errors_of(lambda: kinematics(model, q))[0]
 
     lo, hi = 0.02, 0.03
-    assert ref_error(lo) is None and "cannot meet" in ref_error(hi)[1]
+    assert error_at(lo) is None and "cannot meet" in error_at(hi)[1]
     for _ in range(200):
         mid = 0.5 * (lo + hi)
-        err = ref_error(mid)
+        err = error_at(mid)
         if err is not None and "dead centre" in err[1]:
             break
         lo, hi = (mid, hi) if err is None else (lo, mid)
     else:
         pytest.fail("no dead centre found by bisection")
-    assert err[0] is AssemblyError
-    assert errors_of(lambda: fast.kinematics_fast(model, q), lambda: fast.efforts_fast(model, q)) == [err, err]
+    assert err[0] is AssemblyError and "sample 0, finger 2" in err[1]
+    assert errors_of(lambda: efforts(model, q)) == [err]
 
 
-@pytest.mark.parametrize("case", ["shape", "shape_qd", "mismatch", "nan_q", "inf_qd", "nan_qdd_batch",
-                                  "nan_q_and_bad_qd_shape"])
-def test_input_errors_as_reference(model, case):
+@pytest.mark.parametrize("case, message", [
+    ("shape", "q must have shape (13,) or (N, 13), got (12,)"),
+    ("shape_qd", "qd must have shape (13,) or (N, 13), got (2, 12)"),
+    ("mismatch", "q, qd, qdd must have the same shape, got (1, 13), (1, 13), (2, 13)"),
+    ("nan_q", "q contains non-finite values"),
+    ("inf_qd", "qd contains non-finite values"),
+    ("nan_qdd_batch", "qdd contains non-finite values"),
+    ("nan_q_and_bad_qd_shape", "q contains non-finite values"),
+])
+def test_input_errors_name_the_argument(model, case, message):
     q = rest_pose()
     qd = np.zeros(13)
     qdd = np.zeros(13)
@@ -335,24 +291,31 @@ def test_input_errors_as_reference(model, case):
     elif case == "nan_q_and_bad_qd_shape":
         q[0] = np.nan
         qd = np.zeros(5)
-    ref, *ours = errors_of(lambda: kinematics(model, q, qd, qdd), lambda: fast.kinematics_fast(model, q, qd, qdd),
-                           lambda: fast.inverse_dynamics_fast(model, q, qd, qdd),
-                           lambda: fast.efforts_fast(model, q, qd, qdd))
-    assert ref is not None and ref[0] is ValueError
-    assert ours == [ref] * 3
+    assert errors_of(lambda: kinematics(model, q, qd, qdd), lambda: efforts(model, q, qd, qdd)) == \
+        [(ValueError, message)] * 2
 
 
-@pytest.mark.parametrize("loads", [
-    Loads(gravity=[0.0, 1.0]),
-    Loads(gravity=[0.0, np.nan, 1.0]),
-    Loads(tip_force=np.ones((4, 3))),
-    Loads(tip_moment=[np.inf, 0.0, 0.0]),
-    Loads(tip_force=np.ones((2, 5, 3))),
+@pytest.mark.parametrize("loads, message", [
+    (Loads(gravity=[0.0, 1.0]), "gravity must be 3 finite numbers"),
+    (Loads(gravity=[0.0, np.nan, 1.0]), "gravity must be 3 finite numbers"),
+    (Loads(tip_force=np.ones((4, 3))), "tip_force must broadcast to (N, 5, 3) = (3, 5, 3), got shape (4, 3)"),
+    (Loads(tip_moment=[np.inf, 0.0, 0.0]), "tip_moment contains non-finite values"),
+    (Loads(tip_force=np.ones((2, 5, 3))), "tip_force must broadcast to (N, 5, 3) = (3, 5, 3), got shape (2, 5, 3)"),
 ])
-def test_load_errors_as_reference(model, loads):
+def test_load_errors_name_the_load(model, loads, message):
     q = np.tile(rest_pose(), (3, 1))
-    ref, ours, eff = errors_of(lambda: inverse_dynamics(model, kinematics(model, q), loads),
-                               lambda: fast.inverse_dynamics_fast(model, q, loads=loads),
-                               lambda: fast.efforts_fast(model, q, loads=loads))
-    assert ref is not None and ref[0] is ValueError
-    assert ours == ref and eff == ref
+    dyn, eff = errors_of(lambda: inverse_dynamics(model, kinematics(model, q), loads),
+                         lambda: efforts(model, q, loads=loads))
+    assert dyn is not None and dyn[0] is ValueError and dyn[1].startswith(message), dyn
+    assert eff == dyn
+
+
+def test_scenario_statics_match_virtual_powers(model):
+    """qd, qdd default to zero: the statics of the scenario's poses by the kernels equal the virtual powers'."""
+    from handarm_ros.core.dynamics import efforts_virtual_power
+
+    motion = load_motion()
+    q = motion.evaluate(motion.sample_times(0.05))[0]
+    d = rel_diff(efforts(model, q), efforts_virtual_power(model, q, np.zeros_like(q), np.zeros_like(q)))
+    report("statics, compiled Newton-Euler vs virtual powers", d)
+    assert d <= REL

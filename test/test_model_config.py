@@ -244,6 +244,9 @@ def test_refuses_non_number(raw):
     assert e.key == "gravity[2]" and "finite" in str(e)
     e = refused(raw, lambda d: d["arm"].__setitem__("base_pitch", "pi/0"))
     assert e.key == "arm.base_pitch"
+    # neither a number nor text: named with what it is (this path once raised UnboundLocalError)
+    e = refused(raw, lambda d: d["arm"].__setitem__("base_pitch", [1, 2]))
+    assert e.key == "arm.base_pitch" and str(e) == "arm.base_pitch: expected a number, got list [1, 2]"
 
 
 def test_refuses_empty_interval(raw):

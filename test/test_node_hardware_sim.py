@@ -154,12 +154,12 @@ def test_autostart_and_the_node_api(ros):
 @pytest.mark.parametrize("dynamics, servo_v, linear_v", [("kinematic", 6.0, 12.0), ("kinematic", 4.8, 6.0),
                                                          ("coupled", 6.0, 12.0), ("coupled", 4.8, 6.0)])
 def test_step_command_rated_speed_and_stroke_end(ros, dynamics, servo_v, linear_v):
-    """The thumb servo commanded 1 rad away (0.314 -> -0.7 rad) and finger 2's rod past its stroke (0.03 m, clamped to 21 mm
-    and reported), by robot_joint_command: each runs at its no-load speed x V / V_n (LFD-06 6.54 rad/s
-    at 6 V, rod 15 mm/s at 12 V), less its small load (the thumb's 4e-3 N m of 0.59, the rod's ~1 N of
-    96: both < 1.5 %; coupled: after a spin-up of tau = J w_0 / T_s ~ 20 ms); measured max speeds within
-    [0.97, 1] of it (kinematic: exactly 1.00000). The rod stops exactly at 21 mm, at rest, status 'at stroke end'; coupled, the limit
-    switch has cut the power: its effort is 0."""
+    """The thumb servo commanded 1 rad away (0.314 -> -0.7 rad) and finger 2's rod past its stroke (0.03 m,
+    clamped to 21 mm and reported), by robot_joint_command: each runs at its no-load speed x V / V_n (LFD-06
+    6.54 rad/s at 6 V, rod 15 mm/s at 12 V), less its small load (the thumb's 4e-3 N m of 0.59, the rod's ~1 N
+    of 96: both < 1.5 %; coupled: after a spin-up of tau = J w_0 / T_s ~ 20 ms); measured max speeds within
+    [0.97, 1] of it (kinematic: exactly 1.00000). The rod stops exactly at 21 mm, at rest, status 'at stroke
+    end'; coupled, the limit switch has cut the power: its effort is 0."""
     node = make(ros, dynamics=dynamics, servo_voltage=servo_v, linear_voltage=linear_v, rate=200.0,
                 rate_factor=4.0)
     states = ros.collect(JointState, common.ACTUATOR_STATES)

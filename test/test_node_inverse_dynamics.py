@@ -4,8 +4,9 @@ independent method), stamps match exactly, the actuator diagnostics follow the s
 bad input and parameter is refused and the node answers afterwards.
 
 Tolerance "1e-12 relative": |got - ref| <= 1e-12 x max(1, max |ref|) over each array. The node runs
-the compiled kernels, the references are the numpy Newton-Euler solution and the virtual powers;
-they differ by rounding only (the fast path's tests: 1e-13; virtual powers: 1.2e-15)."""
+the core's compiled kernels; the references are the core's inverse dynamics (what the node must only
+translate) and two independent methods in numpy: the virtual-power efforts (6.28) and the dense
+270 x 270 solve of the reactions; they differ by rounding only (~1e-13)."""
 from __future__ import annotations
 
 import math
@@ -29,9 +30,9 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from _ros import params, stop_process
 from handarm_ros.core import kinematics, load_model, load_motion
-from handarm_ros.core.dynamics import Loads, efforts_virtual_power, inverse_dynamics, with_payload
+from handarm_ros.core.dynamics import Loads, efforts_virtual_power, inverse_dynamics, inverse_dynamics_dense, \
+    with_payload
 from handarm_ros.core.estimation import AccelerationEstimator
-from handarm_ros.core.fast import inverse_dynamics_fast
 from handarm_ros.core.model import CONTROL_NAMES
 from handarm_ros.nodes import common, messages
 from handarm_ros.nodes.inputs import ACCEL_MAX_GAP
@@ -61,7 +62,7 @@ def stamp(i: int, base: int = 1000) -> Time:
 
 
 def core(model, q, qd, qdd, loads=None):
-    """The numpy reference: (kinematics, InverseDynamics) of one sample."""
+    """The core's result: (kinematics, InverseDynamics) of one sample."""
     k = kinematics(model, q, qd, qdd)
     return k, inverse_dynamics(model, k, loads)
 
@@ -166,6 +167,9 @@ def check_outputs(e, r, model, q, qd, qdd, loads=None):
         close(data[:, 0:3], k.p[0, JOINT_POINTS])
         close(data[:, 3:6], d.R[0])
         close(data[:, 6:9], d.M[0])
+        dense = inverse_dynamics_dense(model, k, loads)
+        close(data[:, 3:6], dense.R[0])
+        close(data[:, 6:9], dense.M[0])
         assert np.isfinite(data).all()
 
 
@@ -317,7 +321,7 @@ def test_diagnostics_warn_for_servo_2_at_the_thesis_peak_and_ok_for_small_loads(
     motion = load_motion()
     t = motion.sample_times(1e-3)
     Q, QD, QDD = motion.evaluate(t)
-    eff = inverse_dynamics_fast(MODEL, Q, QD, QDD).efforts
+    eff = inverse_dynamics(MODEL, kinematics(MODEL, Q, QD, QDD)).efforts
     i = int(np.argmax(np.abs(eff[:, 1])))
     assert abs(eff[i, 1]) == pytest.approx(4.338, abs=5e-4)  # the README's sizing table: 4.338 N m at 0.598 s
     assert t[i] == pytest.approx(0.598, abs=1e-3)

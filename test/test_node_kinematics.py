@@ -23,7 +23,6 @@ from _ros import params, stop_process
 from handarm_ros.core import kinematics, load_model, load_motion
 from handarm_ros.core.errors import AssemblyError
 from handarm_ros.core.estimation import AccelerationEstimator
-from handarm_ros.core.fast import kinematics_fast
 from handarm_ros.core.model import CONTROL_NAMES
 from handarm_ros.nodes import common, messages
 from handarm_ros.nodes.inputs import ACCEL_MAX_GAP
@@ -33,9 +32,6 @@ ROOT = Path(__file__).resolve().parents[1]
 MODEL = load_model()
 TREE = [MODEL.joint_index(j.name) for j in MODEL.tree_joints]
 TIPS = [MODEL.point_index(f"finger_{d}_E") for d in range(1, 6)]
-# Fast path against the numpy reference: rounding only (measured 1.4e-14 of each array's largest
-# magnitude, the short finger bars' angles); the node and a direct fast-path call are the same bits.
-REF_TOL = 1e-12
 
 
 def motion_samples(n: int):
@@ -49,11 +45,6 @@ def stamp(i: int, base: int = 1000) -> Time:
 
 def cloud_of(k) -> np.ndarray:
     return np.concatenate([k.p[0], k.v[0], k.a[0]], axis=1)
-
-
-def assert_close_ref(got, ref):
-    scale = max(1.0, float(np.abs(ref).max()))
-    np.testing.assert_allclose(got, ref, rtol=0, atol=REF_TOL * scale)
 
 
 def state_msg(st, q, qd, names=CONTROL_NAMES):
@@ -108,27 +99,22 @@ def test_setpoint_outputs_equal_the_core(ros):
             msg = messages.setpoint_msg(stamp(i), q[i], qd[i], qdd[i])
         js, pc = rig.send(msg)
         assert js.header.stamp == stamp(i) and pc.header.stamp == stamp(i)  # exactly the input's
-        fast = kinematics_fast(MODEL, q[i], qd[i], qdd[i])
-        ref = kinematics(MODEL, q[i], qd[i], qdd[i])
+        fast = kinematics(MODEL, q[i], qd[i], qdd[i])
         assert list(js.name) == [j.name for j in MODEL.tree_joints] and len(js.name) == 45
         np.testing.assert_array_equal(js.position, fast.jq[0, TREE])
         np.testing.assert_array_equal(js.velocity, fast.jqd[0, TREE])
         assert len(js.effort) == 0
-        assert_close_ref(np.asarray(js.position), ref.jq[0, TREE])
-        assert_close_ref(np.asarray(js.velocity), ref.jqd[0, TREE])
         names, data = messages.read_cloud(pc)
         assert tuple(names) == messages.POINT_FIELDS and data.shape == (115, 9)
         assert pc.header.frame_id == "world" and pc.height == 1 and pc.point_step == 72 and pc.is_dense
         np.testing.assert_array_equal(data, cloud_of(fast))
-        for c in range(3):
-            assert_close_ref(data[:, 3 * c:3 * c + 3], (ref.p, ref.v, ref.a)[c][0])
 
     # Velocities and accelerations may be left empty: a set-point at rest.
     msg = messages.setpoint_msg(stamp(9), q[2], qd[2], qdd[2])
     msg.points[0].velocities = []
     msg.points[0].accelerations = []
     js, pc = rig.send(msg)
-    np.testing.assert_array_equal(messages.read_cloud(pc)[1], cloud_of(kinematics_fast(MODEL, q[2])))
+    np.testing.assert_array_equal(messages.read_cloud(pc)[1], cloud_of(kinematics(MODEL, q[2])))
     assert not np.any(js.velocity)
 
 
@@ -168,7 +154,7 @@ def test_measured_states_with_estimated_accelerations(ros):
         assert js.header.stamp == st and pc.header.stamp == st
         a = est.update((int(ns[i]) - int(ns[0])) * 1e-9, qd[i])
         nonzero += bool(np.any(a))
-        k = kinematics_fast(MODEL, q[i], qd[i], a)
+        k = kinematics(MODEL, q[i], qd[i], a)
         np.testing.assert_allclose(messages.read_cloud(pc)[1], cloud_of(k), rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(js.position, k.jq[0, TREE], rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(js.velocity, k.jqd[0, TREE], rtol=1e-12, atol=1e-12)
@@ -222,13 +208,17 @@ def _bad_setpoints(q, qd, qdd):
                 setattr(msg.points[0], k, v)
         return msg
 
-    nan = q.copy(); nan[4] = np.nan
-    inf = qd.copy(); inf[10] = np.inf
-    far = q.copy(); far[9] = 0.2  # finger 2's rod 0.2 m out: its slider-crank cannot close
+    nan = q.copy()
+    nan[4] = np.nan
+    inf = qd.copy()
+    inf[10] = np.inf
+    far = q.copy()
+    far[9] = 0.2  # finger 2's rod 0.2 m out: its slider-crank cannot close
     with pytest.raises(AssemblyError):
-        kinematics_fast(MODEL, far, qd, qdd)
-    huge = qd.copy(); huge[0] = 1e200  # finite input whose accelerations overflow
-    assert not np.isfinite(kinematics_fast(MODEL, q, huge, qdd).a).all()
+        kinematics(MODEL, far, qd, qdd)
+    huge = qd.copy()
+    huge[0] = 1e200  # finite input whose accelerations overflow
+    assert not np.isfinite(kinematics(MODEL, q, huge, qdd).a).all()
     names = list(CONTROL_NAMES)
     two = sp(20)
     two.points.append(JointTrajectoryPoint(positions=list(q)))
@@ -290,13 +280,15 @@ def test_every_bad_state_is_refused_and_the_estimate_keeps_its_last_good_state(r
     def good(i):
         js, pc = rig.send(state_msg(messages.ns_to_stamp(ns[i]), q[i], qd[i]))
         a = est.update((ns[i] - t0) * 1e-9, qd[i])
-        np.testing.assert_allclose(messages.read_cloud(pc)[1], cloud_of(kinematics_fast(MODEL, q[i], qd[i], a)),
+        np.testing.assert_allclose(messages.read_cloud(pc)[1], cloud_of(kinematics(MODEL, q[i], qd[i], a)),
                                    rtol=1e-12, atol=1e-12)
 
     good(0)
     good(1)
-    far = q[2].copy(); far[12] = -0.3
-    nan = qd[2].copy(); nan[0] = np.nan
+    far = q[2].copy()
+    far[12] = -0.3
+    nan = qd[2].copy()
+    nan[0] = np.nan
     no_velocity = state_msg(messages.ns_to_stamp(ns[2]), q[2], qd[2])
     no_velocity.velocity = []
     bad = [
@@ -348,7 +340,7 @@ def test_parameter_refusals_and_changes(ros):
     assert node.get_parameter("accel_cutoff_hz").value == 25.0
     js, pc = rig.send(state_msg(stamp(1), q[1], qd[1]))
     # The first measured sample: no velocity to difference yet, so qdd = 0.
-    np.testing.assert_array_equal(messages.read_cloud(pc)[1], cloud_of(kinematics_fast(MODEL, q[1], qd[1])))
+    np.testing.assert_array_equal(messages.read_cloud(pc)[1], cloud_of(kinematics(MODEL, q[1], qd[1])))
     assert node.set_parameters([Parameter("source", value="setpoint")])[0].successful
     ros.spin_until(lambda: rig.sp.get_subscription_count() > 0, 10, "re-subscription")
     # A new time line: an earlier stamp than the measured one is fine after the switch.
@@ -403,7 +395,7 @@ def test_console_script_answers_in_its_namespace_and_stops_on_sigint(ros):
         ros.spin_for(0.2)
         for ns in procs:
             assert got[ns] and all(m.header.stamp in sent[ns] for m in got[ns]), ns  # no crosstalk
-            np.testing.assert_array_equal(got[ns][0].position, kinematics_fast(MODEL, q, qd, qdd).jq[0, TREE])
+            np.testing.assert_array_equal(got[ns][0].position, kinematics(MODEL, q, qd, qdd).jq[0, TREE])
         names = ros.helper.get_node_names_and_namespaces()
         assert ("kinematics", "/left") in names and ("kinematics", "/") in names
     finally:

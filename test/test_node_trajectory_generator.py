@@ -364,7 +364,8 @@ def test_bad_goals_are_refused_and_the_node_keeps_publishing(ros):
 def test_parameters_refused_with_reason_and_rate_change_applies(ros):
     node = make(ros, rate=200.0, loop="forth_back")
     for name, value, why in [("rate", 5000.0, "out of range"), ("rate", 0.5, "out of range"),
-                             ("rate", float("nan"), "value: nan"), ("goal_law", "cubic", "must be one of smooth, linear"),
+                             ("rate", float("nan"), "value: nan"),
+                             ("goal_law", "cubic", "must be one of smooth, linear"),
                              ("loop", "repeat", "read-only"), ("model", "x.yaml", "read-only"),
                              ("scenario", "x.yaml", "read-only"), ("autostart", False, "read-only")]:
         res = node.set_parameters([Parameter(name, value=value)])[0]

@@ -19,7 +19,7 @@ from handarm_ros.core.actuators import Status
 from handarm_ros.core.direct import coupled_efforts, mass_matrix_and_bias, simulate
 from handarm_ros.core.dynamics import Loads, energies
 from handarm_ros.core.errors import AssemblyError
-from handarm_ros.core.model import build_model
+from handarm_ros.core.loader import build_model
 from handarm_ros.core.plant import DT, EFFORT, FAULTED, METHOD, Plant, PlantError, Sensors
 from _states import random_states
 
@@ -292,7 +292,7 @@ def test_kinematic_mode_under_load_and_stroke_end(model, pose):
     """With gravity, every servo's step is ServoModel.step with the inverse-dynamics load of the state
     and command acceleration; the rod driven past its stroke stops at 21 mm with the power cut by its
     limit switch (LinearActuatorModel.drive: at stroke end, no motion, it stays)."""
-    from handarm_ros.core.fast import efforts_fast
+    from handarm_ros.core.dynamics import efforts
 
     p = Plant(model, dynamics="kinematic", q0=pose)
     cmd = pose + np.r_[np.full(8, 0.2), np.zeros(5)]
@@ -300,7 +300,7 @@ def test_kinematic_mode_under_load_and_stroke_end(model, pose):
     acc = np.r_[np.full(8, 1.0), np.zeros(5)]
     clamped = p.command_position(cmd, qdd=acc)
     assert clamped.tolist() == [k == ROD2 for k in range(13)]
-    load = efforts_fast(model, pose[None], np.zeros((1, 13)), acc[None])[0]
+    load = efforts(model, pose[None], np.zeros((1, 13)), acc[None])[0]
     p.step()
     for k in range(8):
         s = p.actuators[k].step(pose[k], cmd[k], load[k], DT, 6.0)
@@ -319,10 +319,10 @@ def test_kinematic_mode_under_load_and_stroke_end(model, pose):
 def test_kinematic_mode_power_cut(model, pose):
     """Unpowered, kinematic: a rod's lead screw holds (drive with polarity 0); a servo is back-driven at
     the speed where its shorted-motor braking balances its load, w = -w_0 load / T_s."""
-    from handarm_ros.core.fast import efforts_fast
+    from handarm_ros.core.dynamics import efforts
 
     p = Plant(model, dynamics="kinematic", q0=pose, powered=False)
-    load = efforts_fast(model, pose[None], np.zeros((1, 13)), np.zeros((1, 13)))[0]
+    load = efforts(model, pose[None], np.zeros((1, 13)), np.zeros((1, 13)))[0]
     p.step()
     assert np.array_equal(p.q[8:], pose[8:]) and np.all(p.qd[8:] == 0.0)
     w = -6.54 * load[:8] / 0.59
@@ -389,12 +389,12 @@ def test_servo_stops_at_its_range(model, pose):
 def test_refused_step_keeps_the_state(model, pose):
     """A step whose dynamics is not finite, or whose pose a linkage cannot assemble, is refused with
     PlantError and the state stays what it was."""
-    from handarm_ros.core.fast import efforts_fast
+    from handarm_ros.core.dynamics import efforts
 
     poison = {"on": False}
 
     def poisoned(m, q, qd, qdd, loads):
-        out = efforts_fast(m, q, qd, qdd, loads)
+        out = efforts(m, q, qd, qdd, loads)
         return out * np.nan if poison["on"] else out
 
     for dynamics in ("coupled", "kinematic"):

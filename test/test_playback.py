@@ -85,7 +85,8 @@ def test_sampler_returns_fresh_arrays():
 
 
 def test_sampler_of_a_constant_motion():
-    m = Motion(tuple(ParameterLaw(n, "linear", np.array([0.3]), np.array([0.01 * i])) for i, n in enumerate(CONTROL_NAMES)))
+    m = Motion(tuple(ParameterLaw(n, "linear", np.array([0.3]), np.array([0.01 * i]))
+                     for i, n in enumerate(CONTROL_NAMES)))
     s = MotionSampler(m)
     for t in (0.0, 0.3, 1.0):
         q, qd, qdd = s.sample(t)
@@ -202,13 +203,22 @@ def test_check_in_range(model):
     check_in_range(goal_motion(q0, [0], [3600.0], [[0.5]], "smooth"), model)
 
 
-def test_check_in_range_second_net_is_the_core_check(model, monkeypatch):
+def test_check_in_range_of_a_long_goal_is_bounded(model, monkeypatch):
+    """A goal of 11 days is checked on at most MAX_RANGE_SAMPLES samples (in all, whatever the chunking),
+    not on 1e9 samples at 1 ms: bounded memory and time."""
     import handarm_ros.core.playback as pb
+    from handarm_ros.core.motion import Motion
 
-    seen = []
-    monkeypatch.setattr(pb, "check_motion_in_range", lambda m, md, dt: seen.append(dt))
-    pb.check_in_range(goal_motion(start_pose(), [0], [3600.0], [[0.5]], "smooth"), model)
-    assert seen == [3600.0 / pb.MAX_RANGE_SAMPLES]
+    sizes = []
+    real = Motion.evaluate
+
+    def counting(self, t):
+        sizes.append(np.size(t))
+        return real(self, t)
+
+    monkeypatch.setattr(Motion, "evaluate", counting)
+    pb.check_in_range(goal_motion(start_pose(), [0], [1e6], [[0.5]], "smooth"), model)
+    assert 0 < sum(sizes) <= pb.MAX_RANGE_SAMPLES + 2
 
 
 # --------------------------------------------------------------------------- playback

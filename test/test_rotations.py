@@ -1,7 +1,9 @@
 """(4.4)-(4.9) and (5.1) of the thesis, checked against independent forms."""
 import numpy as np
 
-from handarm_ros.core.rotations import omega_from_rates, tx, txyz, ty, tz
+from scipy.spatial.transform import Rotation
+
+from handarm_ros.core.rotations import omega_from_rates, txyz
 
 
 def test_composed_rotation_is_the_matrix_of_4_9():
@@ -16,7 +18,9 @@ def test_composed_rotation_is_the_matrix_of_4_9():
             [sf * sp - cf * st * cp, sf * cp + cf * st * sp, cf * ct],
         ])
         np.testing.assert_allclose(txyz(phi, th, ps), expected, atol=1e-15)  # rounding of a few products
-        np.testing.assert_allclose(txyz(phi, th, ps), tx(phi) @ ty(th) @ tz(ps), atol=1e-15)
+        # and the intrinsic x-y-z sequence of an independent implementation (scipy's quaternions)
+        np.testing.assert_allclose(txyz(phi, th, ps), Rotation.from_euler("XYZ", [phi, th, ps]).as_matrix(),
+                                   atol=1e-15)
 
 
 def test_omega_from_rates_is_poisson_of_the_rotation():

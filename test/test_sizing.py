@@ -11,7 +11,8 @@ import math
 import numpy as np
 import pytest
 
-from handarm_ros.core.model import CONTROL_NAMES, load_model
+from handarm_ros.core.loader import load_model
+from handarm_ros.core.model import CONTROL_NAMES
 from handarm_ros.sizing import EXCEEDS, OK, format_report, intervals, size_actuators
 
 STALL, W0 = 0.59, 6.54

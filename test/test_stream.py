@@ -11,7 +11,6 @@ from handarm_ros.core import kinematics, load_motion
 from handarm_ros.core.actuators import ServoModel
 from handarm_ros.core.dynamics import Loads, efforts_virtual_power, inverse_dynamics, with_payload
 from handarm_ros.core.errors import AssemblyError
-from handarm_ros.core.fast import inverse_dynamics_fast, kinematics_fast
 from handarm_ros.core.model import N_CONTROL
 from handarm_ros.core.stream import CLOUD_COLUMNS, ActuatorLoad, SampleDynamics
 from handarm_ros.sizing import EXCEEDS, size_actuators
@@ -40,8 +39,8 @@ def close(got, ref, tol=REF_TOL):
 
 @pytest.mark.parametrize("with_loads", [False, True])
 def test_same_bits_as_the_fast_path(model, scenario, with_loads):
-    """The same kernels in the same order: bit for bit inverse_dynamics_fast's efforts and reactions,
-    kinematics_fast's joint points and fingertips."""
+    """The same kernels in the same order: bit for bit inverse_dynamics' efforts and reactions,
+    kinematics' joint points and fingertips."""
     _, q, qd, qdd = scenario
     loads = loads_random() if with_loads else None
     sd = SampleDynamics(model, loads)
@@ -49,8 +48,8 @@ def test_same_bits_as_the_fast_path(model, scenario, with_loads):
     tips = [model.point_index(f"finger_{d}_E") for d in range(1, 6)]
     for i in range(len(q)):
         eff = sd(q[i], qd[i], qdd[i])
-        ref = inverse_dynamics_fast(model, q[i], qd[i], qdd[i], loads)
-        k = kinematics_fast(model, q[i], qd[i], qdd[i])
+        ref = inverse_dynamics(model, kinematics(model, q[i], qd[i], qdd[i]), loads)
+        k = kinematics(model, q[i], qd[i], qdd[i])
         np.testing.assert_array_equal(eff, ref.efforts[0])
         np.testing.assert_array_equal(sd.cloud[:, 3:6], ref.R[0])
         np.testing.assert_array_equal(sd.cloud[:, 6:9], ref.M[0])
@@ -88,7 +87,8 @@ def test_loads_are_checked_once_by_the_core_and_kept_on_refusal(model, scenario)
     tf[1] = [0.0, 0.0, 5.0]
     sd.set_loads(Loads(tip_force=tf))
     np.testing.assert_array_equal(sd(q[3], qd[3], qdd[3]),
-                                  inverse_dynamics_fast(model, q[3], qd[3], qdd[3], Loads(tip_force=tf)).efforts[0])
+                                  inverse_dynamics(model, kinematics(model, q[3], qd[3], qdd[3]),
+                                                   Loads(tip_force=tf)).efforts[0])
 
 
 def test_refused_samples_raise_the_core_error_and_leave_the_outputs(model, scenario):
@@ -116,7 +116,7 @@ def test_actuator_load_is_the_sizing_rule_per_sample(model, scenario):
     """Over the thesis scenario (and with speeds pushed past the no-load speed), each sample's
     exceedance and ratios equal size_actuators on that sample alone."""
     t, q, qd, qdd = scenario
-    eff = inverse_dynamics_fast(model, q, qd, qdd).efforts
+    eff = inverse_dynamics(model, kinematics(model, q, qd, qdd)).efforts
     al = ActuatorLoad(model)
     rates = np.concatenate([qd, 4.0 * qd])  # 4 x: beyond w0 for some servos
     effs = np.concatenate([eff, eff])

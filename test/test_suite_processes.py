@@ -39,7 +39,8 @@ class Proc:
 
     def stop(self, sig=signal.SIGINT, timeout: float = 20.0):
         out, err = stop_process(self.p, timeout, sig)
-        assert self.p.returncode != -signal.SIGKILL, f"{self.name} did not stop within {timeout} s of {sig!r}\n{err[-2000:]}"
+        assert self.p.returncode != -signal.SIGKILL, \
+            f"{self.name} did not stop within {timeout} s of {sig!r}\n{err[-2000:]}"
         return self.p.returncode, out, err
 
 

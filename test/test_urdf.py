@@ -150,7 +150,7 @@ def test_well_formed_and_deterministic(model, text):
 
 
 def test_links_and_joints_form_a_tree_rooted_at_world(model, root):
-    links = [l.get("name") for l in root.findall("link")]
+    links = [ln.get("name") for ln in root.findall("link")]
     assert len(links) == 46 == len(set(links))
     assert links == ["world", *model.body_names]
     joints = parse_joints(root)
@@ -175,8 +175,8 @@ def test_links_and_joints_form_a_tree_rooted_at_world(model, root):
                 todo.append(j["child"])
     assert seen == set(links)
     # every body has a visual with a geometry
-    for l in root.findall("link")[1:]:
-        assert l.find("visual/geometry")[0].tag in ("box", "cylinder")
+    for ln in root.findall("link")[1:]:
+        assert ln.find("visual/geometry")[0].tag in ("box", "cylinder")
 
 
 # --------------------------------------------------------------------------- poses
@@ -224,7 +224,7 @@ def test_every_joint_sits_at_its_thesis_point(model, root):
 def test_inertials_equal_the_model(model, root):
     total = 0.0
     for b, name in enumerate(model.body_names):
-        (link,) = [l for l in root.findall("link") if l.get("name") == name]
+        (link,) = [ln for ln in root.findall("link") if ln.get("name") == name]
         inertial = link.find("inertial")
         o = inertial.find("origin")
         assert floats(o.get("xyz")) == model.com[b].tolist()

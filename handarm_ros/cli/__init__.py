@@ -11,7 +11,7 @@ Subcommands:
       sizing table.
   handarm simulate --out DIR [--config FILE] [--scenario FILE] [--efforts FILE]
                    [--interp cubic|linear|previous] [--coupled] [--control-rate HZ] [--method M]
-                   [--step S] [--rtol R] [--atol A] [--dt S] [--t-end T] [--backend numpy|fast|auto]
+                   [--step S] [--rtol R] [--atol A] [--dt S] [--t-end T]
                    [LOADS] [--no-plots] [--quiet]
       direct dynamics of chapter 7: integrate the equations of motion under
       the inverse-dynamics efforts of the scenario (the round trip), a

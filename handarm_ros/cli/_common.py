@@ -61,7 +61,7 @@ def numbers(values, option, what):
     return out
 
 
-# Plausibility of the load options: warned about, never refused (see core.model.implausible).
+# Plausibility of the load options: warned about, never refused (see core.loader.implausible).
 PLAUSIBLE_GRAVITY = 100.0  # m/s^2
 PLAUSIBLE_PAYLOAD = 20.0  # kg
 PLAUSIBLE_REACH = 2.0  # m from the plate's origin
@@ -88,8 +88,9 @@ def parse_loads(args):
                 raise CliError(f"{option}: FINGER must be 1, 2, 3, 4 or 5 (1 is the thumb), got {finger!r}")
             f = numbers(vec, option, f"the {what} of finger {finger.strip()}")
             if math.hypot(*f) > PLAUSIBLE_TIP_FORCE:
-                warn(f"{option} on finger {finger.strip()}: |{vector_text(f, '')[:-1].strip()}| = {math.hypot(*f):g} is "
-                      f"over {PLAUSIBLE_TIP_FORCE:g} (N or N m)")
+                size = vector_text(f, "")[:-1].strip()
+                warn(f"{option} on finger {finger.strip()}: |{size}| = {math.hypot(*f):g} is "
+                     f"over {PLAUSIBLE_TIP_FORCE:g} (N or N m)")
             tip = [[0.0] * 3 for _ in range(5)] if tip is None else tip
             d = int(finger) - 1
             tip[d] = [a + b for a, b in zip(tip[d], f)]
@@ -117,7 +118,7 @@ def model_and_loads(args):
     import numpy as np
 
     from ..core.dynamics import Loads, with_payload
-    from ..core.model import load_model
+    from ..core.loader import load_model
 
     tip_force, tip_moment, gravity, payload = parse_loads(args)
     model = load_model(args.config)

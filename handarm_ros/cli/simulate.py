@@ -12,7 +12,6 @@ from pathlib import Path
 from ._common import EXIT_FAILED, EXIT_INTERRUPTED, PROG, CliError, Progress, add_load_options, add_quiet, \
     last_step_note, model_and_loads, print_written, time_grid
 
-BACKENDS = ("numpy", "fast", "auto")
 INTERP_KINDS = ("cubic", "linear", "previous")
 LIMITED_STATUSES = ("speed-limited", "torque-limited", "stalled")
 RTOL_ROUND_TRIP = 1e-10
@@ -81,11 +80,6 @@ def register(sub):
                         "its own steps; a dt that does not divide the interval adds its end as a last sample")
     i.add_argument("--t-end", type=float, metavar="T",
                    help="end time in s (default: the scenario's end; beyond it the scenario holds)")
-    b = i.add_mutually_exclusive_group()
-    b.add_argument("--backend", choices=BACKENDS, default="auto",
-                   help="inverse dynamics inside the integrator: numpy (the reference), fast (the compiled "
-                        "handarm_ros.core.fast) or auto (fast when importable, else numpy; the default)")
-    b.add_argument("--fast", dest="backend", action="store_const", const="fast", help="same as --backend fast")
     add_load_options(p.add_argument_group("loads (in the inverse dynamics of the round trip and in the "
                                            "direct dynamics alike)"))
     p.add_argument("--no-plots", action="store_true", help="write the CSV files only")
@@ -93,32 +87,15 @@ def register(sub):
     p.set_defaults(func=run)
 
 
-def _effort_backend(name):
-    """(efforts function for the integrator, description) of --backend."""
-    from ..core.direct import default_efforts_fn, efforts_numpy
-
-    if name == "numpy":
-        return efforts_numpy, "numpy (efforts_numpy)"
-    if name == "fast":
-        try:
-            from ..core.fast import efforts_fast
-        except ImportError as exc:
-            raise CliError(f"--backend fast: the compiled backend handarm_ros.core.fast is not available "
-                           f"({' '.join(str(exc).split())}); use --backend numpy") from None
-        return efforts_fast, "fast (efforts_fast)"
-    fn = default_efforts_fn()
-    return fn, f"auto -> {'fast' if fn is not efforts_numpy else 'numpy'} ({fn.__name__})"
-
-
-def _prepare_backend(efforts_fn, model, loads, quiet) -> float:
-    """Run the backend once on the shapes the integrator uses, so that a
-    first-use compilation of the fast path (numba: ~20-30 s, cached on disk
+def _prepare_kernels(model, loads, quiet) -> float:
+    """Run the efforts once on the shapes the integrator uses, so that a
+    first-use compilation of the kernels (numba: ~20-30 s, cached on disk
     for later runs) is announced and not counted as integration time.
     Returns its wall time."""
     import numpy as np
 
-    if getattr(efforts_fn, "__module__", "") != f"{__package__.rpartition('.')[0]}.core.fast":
-        return 0.0
+    from ..core.dynamics import efforts
+
     try:
         from ..core import fast
 
@@ -126,15 +103,15 @@ def _prepare_backend(efforts_fn, model, loads, quiet) -> float:
     except Exception:  # noqa: BLE001 - numba's cache layout is not an API: assume not cached
         cached = False
     if not cached and not quiet:
-        print(f"{PROG}: compiling the fast path (numba, first use: about 20-30 s; cached for later runs) ...",
+        print(f"{PROG}: compiling the kernels (numba, first use: about 20-30 s; cached for later runs) ...",
               file=sys.stderr)
     z = np.zeros((14, 13))
     q = np.tile(np.mean(model.admissible_ranges, axis=1), (14, 1))
     w0 = time.perf_counter()
-    efforts_fn(model, q, z, z, loads)
+    efforts(model, q, z, z, loads)
     spent = time.perf_counter() - w0
     if spent > 2.0 and not quiet:
-        print(f"{PROG}: fast path {'compiled' if not cached else 'loaded'} in {spent:.1f} s (not counted as "
+        print(f"{PROG}: kernels {'compiled' if not cached else 'loaded'} in {spent:.1f} s (not counted as "
               f"integration time)", file=sys.stderr)
     return spent
 
@@ -224,7 +201,6 @@ def run(args) -> int:
     rtol = args.rtol if args.rtol is not None else (RTOL_COUPLED if args.coupled else RTOL_ROUND_TRIP)
     rate = args.control_rate or CONTROL_RATE
     step = args.step or (1.0 / rate if args.coupled else 1e-3)
-    efforts_fn, backend = _effort_backend(args.backend)
 
     model, loads, loads_text = model_and_loads(args)
     motion = load_motion(args.scenario)
@@ -259,7 +235,7 @@ def run(args) -> int:
             print(f"{PROG}: warning: --efforts covers t = {table_t[0]:g} ... {table_t[-1]:g} s, the simulation "
                   f"t = {t0:g} ... {t_end:g} s: the end values are held outside the table", file=sys.stderr)
     else:
-        efforts = round_trip_efforts(model, motion, loads, efforts_fn=efforts_fn)
+        efforts = round_trip_efforts(model, motion, loads)
         mode = "round trip: the inverse dynamics of the scenario"
         start = f"q, qd of the scenario at t = {t0:g} s"
         imposed_label = "imposed"
@@ -270,11 +246,11 @@ def run(args) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)  # fail on an unwritable --out before the long part
     announce = None if args.quiet else (lambda text: print(f"{PROG}: {text}", file=sys.stderr))
-    compile_s = _prepare_backend(efforts_fn, model, loads, args.quiet)
+    compile_s = _prepare_kernels(model, loads, args.quiet)
 
     progress = Progress("simulate", t0, t_end, quiet=args.quiet)
     run = direct.DirectRun(model, efforts, (t0, t_end), q_start, qd_start, t_eval=grid, method=method, rtol=rtol,
-                           atol=args.atol, efforts_fn=efforts_fn, loads=loads, step=step, chunk=SIMULATE_CHUNK,
+                           atol=args.atol, loads=loads, step=step, chunk=SIMULATE_CHUNK,
                            progress=progress.update)
     columns = {
         "imposed_vs_simulated": [f"{n}.{s}" for n in CONTROL_NAMES
@@ -347,7 +323,6 @@ def run(args) -> int:
     for note in notes:
         print(f"note:     {note}")
     print(f"initial state: {start}")
-    print(f"backend:  {backend}")
     print(f"loads:    {'; '.join(loads_text)}")
     how = f"fixed step {step:g} s" if method == "RK4" else f"rtol {rtol:g}, atol {args.atol:g}"
     print(f"integrator: {method}, {how}; outputs every {args.dt:g} s, t = {t0:g} ... {t_end:g} s "
@@ -359,7 +334,7 @@ def run(args) -> int:
     sim_rate = span / wall_sim if wall_sim > 0 else float("inf")
     print(f"integration wall time: {wall_sim:.3f} s ({sim_rate:.3g} simulated s per wall s); with the "
           f"outputs {wall_sim + wall_out:.3f} s ({span / max(wall_sim + wall_out, 1e-300):.3g} simulated s per "
-          f"wall s)" + (f"; fast path prepared in {compile_s:.1f} s before" if compile_s > 2.0 else ""))
+          f"wall s)" + (f"; kernels prepared in {compile_s:.1f} s before" if compile_s > 2.0 else ""))
     print(f"largest deviation from the {imposed_label} motion over t = "
           + (f"{t0:g} ... {ts_last:g} s:" if n_out else "(no samples):"))
     for line in _deviation_table(model, mq, mqd):

@@ -16,7 +16,7 @@ def register(sub):
 
 
 def run(args) -> int:
-    from ..core.model import load_model
+    from ..core.loader import load_model
 
     model = load_model(args.config)
     try:

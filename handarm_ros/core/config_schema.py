@@ -78,9 +78,9 @@ def number(value: Any, key: str) -> float:
         try:
             out = _expression(value)
         except (SyntaxError, ValueError, ZeroDivisionError, OverflowError, RecursionError, MemoryError) as exc:
-            shown = value if len(value) <= 40 else value[:37] + "..."
+            text = value if len(value) <= 40 else value[:37] + "..."
             reason = " ".join(str(exc).split()) or type(exc).__name__
-            raise ConfigError(key, f"cannot read {shown!r} as a number ({reason})") from None
+            raise ConfigError(key, f"cannot read {text!r} as a number ({reason})") from None
     else:
         raise ConfigError(key, f"expected a number, got {type(value).__name__} {shown(value)}")
     if not math.isfinite(out):

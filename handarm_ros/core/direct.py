@@ -27,26 +27,14 @@ import scipy.linalg
 import scipy.linalg.lapack
 import scipy.optimize
 
-from .dynamics import Loads, inverse_dynamics
-from .errors import HandarmError
-from .kinematics import kinematics
+from . import dynamics
+from .dynamics import Loads
+from .errors import AssemblyError, HandarmError
 from .model import CONTROL_NAMES, N_CONTROL, Model
 
+# The efforts of the inverse dynamics, (N, 13) for (N, 13) q, qd, qdd: dynamics.efforts unless a caller
+# passes another (a test, the virtual powers of (6.28) as an independent check).
 EffortFn = Callable[[Model, np.ndarray, np.ndarray, np.ndarray, "Loads | None"], np.ndarray]
-
-
-def efforts_numpy(model: Model, q, qd, qdd, loads: Loads | None = None) -> np.ndarray:
-    """Motor efforts of the inverse dynamics (numpy reference), batched."""
-    return inverse_dynamics(model, kinematics(model, q, qd, qdd), loads).efforts
-
-
-def default_efforts_fn() -> EffortFn:
-    """The compiled fast path when it is available, else the numpy reference."""
-    try:
-        from .fast import efforts_fast  # noqa: PLC0415 - optional accelerator
-    except ImportError:
-        return efforts_numpy
-    return efforts_fast
 
 
 class DynamicsError(HandarmError, ArithmeticError):
@@ -203,7 +191,7 @@ _QDD14 = np.vstack([np.zeros(N_CONTROL), np.eye(N_CONTROL)])
 def mass_matrix_and_bias(model: Model, q, qd, loads: Loads | None = None,
                          efforts_fn: EffortFn | None = None):
     """A (13 x 13) and D (13,) of (7.12) at one state, by (7.21)-(7.24)."""
-    efforts_fn = efforts_fn or default_efforts_fn()
+    efforts_fn = efforts_fn or dynamics.efforts
     q14 = np.broadcast_to(np.asarray(q, dtype=float), (N_CONTROL + 1, N_CONTROL))
     qd14 = np.broadcast_to(np.asarray(qd, dtype=float), (N_CONTROL + 1, N_CONTROL))
     Q = efforts_fn(model, q14, qd14, _QDD14, loads)
@@ -215,7 +203,7 @@ def mass_matrix_and_bias(model: Model, q, qd, loads: Loads | None = None,
 def mass_matrix_and_bias_batch(model: Model, q, qd, loads: Loads | None = None,
                                efforts_fn: EffortFn | None = None):
     """A (K, 13, 13) and D (K, 13) at K states, in one call of 14 K samples."""
-    efforts_fn = efforts_fn or default_efforts_fn()
+    efforts_fn = efforts_fn or dynamics.efforts
     q = np.asarray(q, dtype=float)
     qd = np.asarray(qd, dtype=float)
     k = q.shape[0]
@@ -352,7 +340,7 @@ class _RK4(scipy.integrate.OdeSolver):
         self.k = None
 
     def _step_impl(self):
-        t, y = self.t, self.y
+        t, y = self.t, self.y  # type: ignore[has-type]  # set by scipy's OdeSolver
         h = min(self.h, self.t_bound - t)
         landing = t + h >= self.t_bound - 1e-12 * self.h  # land exactly on the bound
         if landing:
@@ -429,7 +417,7 @@ class DirectRun:
         self.model = model
         self.efforts = efforts
         self.loads = loads
-        self.efforts_fn = efforts_fn or default_efforts_fn()
+        self.efforts_fn = efforts_fn or dynamics.efforts
         self.q0 = _vector13(q0, "q0")
         qd0 = _vector13(qd0, "qd0")
         free = np.ones(N_CONTROL, bool) if free is None else np.asarray(free, bool)
@@ -460,6 +448,11 @@ class DirectRun:
         self.t_reached = self.t0
 
     # ------------------------------------------------------------------ equations
+
+    def _stop_at(self, k: int, side: float) -> float:
+        """Parameter k's end stop on ``side`` (< 0: lower)."""
+        assert self.stops is not None  # stop events happen only with end stops
+        return float(self.stops[k, 0 if side < 0 else 1])
     def _accel(self, t, q, qd, free_eff):
         A, D = mass_matrix_and_bias(self.model, q, qd, self.loads, self.efforts_fn)
         self.nfev += 1
@@ -507,6 +500,7 @@ class DirectRun:
 
         def latch():
             buf.settle()  # the outputs so far had the previous period's drive
+            assert efforts.latch is not None  # only a sampled input has periods
             efforts.latch(t, x[:N_CONTROL], x[N_CONTROL:])
 
         def finish(message, success):
@@ -583,14 +577,39 @@ class DirectRun:
                     latch()
             else:
                 finish("The solver successfully reached the end of the integration interval.", True)
-        except (HandarmError, ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
-            finish(f"the equations of motion could not be solved at t = {t:.9g} s: "
-                   f"{' '.join(str(exc).split())}", False)
+        except _OutputFailed as out:
+            finish(out.message, False)
+            t = out.t
+        except SOLVE_ERRORS as exc:
+            finish(self._failure(t, x, exc), False)
         except KeyboardInterrupt:
             finish(f"interrupted at t = {t:.9g} s", False)
             self.interrupted = True
         self.t_reached = t
-        yield from buf.flush()
+        try:
+            yield from buf.flush()
+        except _OutputFailed as out:  # an output the integrator passed but whose accelerations fail
+            if self.success:
+                finish(out.message, False)
+            self.t_reached = min(self.t_reached, out.t)
+
+    def _failure(self, t: float, x: np.ndarray, exc: BaseException) -> str:
+        """Why the run stopped at time t in state x, in words a user acts on: the time and the finger whose
+        linkage left its assembly range, or the parameters that are no longer finite."""
+        q, qd = x[:N_CONTROL], x[N_CONTROL:]
+        bad = [CONTROL_NAMES[k] for k in range(N_CONTROL) if not (np.isfinite(q[k]) and np.isfinite(qd[k]))]
+        if bad:
+            return (f"the state is no longer finite at t = {t:.9g} s ({', '.join(bad)}): the efforts or the "
+                    f"integrator's steps are too large for the model")
+        if isinstance(exc, AssemblyError):
+            who = "the thumb rotation" if exc.finger is None else f"finger {exc.finger}"
+            k = 7 if exc.finger is None else 7 + exc.finger
+            lo, hi = self.model.admissible_ranges[k]
+            unit = "rad" if k == 7 else "m"
+            return (f"the motion left the assembly range at t = {t:.9g} s: the {exc.loop} loop of {who} cannot "
+                    f"close ({exc.reason}) near {CONTROL_NAMES[k]} = {q[k]:.6g} {unit}, its admissible range "
+                    f"being [{lo:.6g}, {hi:.6g}] {unit}")
+        return f"the equations of motion could not be solved at t = {t:.9g} s: {' '.join(str(exc).split())}"
 
     def _is_tick(self, t):
         n = (t - self.t0) / self.efforts.period
@@ -656,7 +675,7 @@ class DirectRun:
                     p, t_old, t_new, xtol=1e-12 * max(1.0, abs(t_new)), rtol=1e-12)
                 if best is None or te < best[0]:
                     end = "lower" if side[k] < 0 else "upper"
-                    best = (te, ("release", int(k), end, float(self.stops[k, 0 if side[k] < 0 else 1])))
+                    best = (te, ("release", int(k), end, self._stop_at(int(k), side[k])))
         if best is None:
             return None
         te, what = best
@@ -695,7 +714,7 @@ class DirectRun:
             self.events.append(StopEvent(te, k, end, "release", limit, 0.0))
         for j in np.flatnonzero(before & ~new_held):
             self.events.append(StopEvent(te, int(j), "lower" if side[j] < 0 else "upper", "release",
-                                         float(self.stops[j, 0 if side[j] < 0 else 1]), 0.0))
+                                         self._stop_at(int(j), side[j]), 0.0))
         new_side = np.where(new_held, side, 0.0)
         return x, new_held, new_side
 
@@ -789,6 +808,19 @@ class _Interpolant:
         return self.fn(t)
 
 
+# What a failed evaluation of the equations of motion raises (a loop that cannot close, a mass matrix not
+# positive definite, a non-finite value): the run ends there and keeps its outputs so far.
+SOLVE_ERRORS = (HandarmError, ValueError, ArithmeticError, np.linalg.LinAlgError)
+
+
+class _OutputFailed(Exception):
+    """The outputs of a chunk could not all be evaluated: those before ``t`` were yielded."""
+
+    def __init__(self, t: float, message: str):
+        super().__init__(message)
+        self.t, self.message = t, message
+
+
 class _Buffer:
     """Output samples of a DirectRun gathered until a chunk is full; the
     efforts there in batches (before the drive of sampled controllers
@@ -797,7 +829,10 @@ class _Buffer:
 
     def __init__(self, run: DirectRun):
         self.run = run
-        self.t, self.x, self.held, self.eff = [], [], [], []
+        self.t: list[float] = []
+        self.x: list[np.ndarray] = []
+        self.held: list[np.ndarray] = []
+        self.eff: list[np.ndarray] = []
         self.settled = 0
 
     def add(self, t, x, held):
@@ -818,16 +853,44 @@ class _Buffer:
             yield from self.flush()
 
     def flush(self):
+        """Yield the gathered outputs as one Chunk. When some cannot be evaluated (a state that left the
+        assembly range, or is no longer finite), yield those before the first such output and raise
+        _OutputFailed naming it."""
         if not self.t:
             return
-        self.settle()
-        run = self.run
         t = np.array(self.t)
         x = np.array(self.x)
         held = np.array(self.held)
-        eff = np.concatenate(self.eff)
+        try:
+            self.settle()
+            eff = np.concatenate(self.eff)
+            chunk = self._chunk(t, x, held, eff)
+        except SOLVE_ERRORS:
+            self.t, self.x, self.held, self.eff = [], [], [], []
+            self.settled = 0
+            yield from self._salvage(t, x, held)
+            return
         self.t, self.x, self.held, self.eff = [], [], [], []
         self.settled = 0
+        yield chunk
+
+    def _salvage(self, t, x, held):
+        """One output at a time up to the first that fails (rare: a run that is failing anyway)."""
+        run = self.run
+        for i in range(t.size):
+            try:
+                eff = run.efforts.at(t[i:i + 1], x[i:i + 1, :N_CONTROL], x[i:i + 1, N_CONTROL:])
+                self._chunk(t[i:i + 1], x[i:i + 1], held[i:i + 1], eff)
+            except SOLVE_ERRORS as exc:
+                if i:
+                    eff = run.efforts.at(t[:i], x[:i, :N_CONTROL], x[:i, N_CONTROL:])
+                    yield self._chunk(t[:i], x[:i], held[:i], eff)
+                raise _OutputFailed(float(t[i]), run._failure(float(t[i]), x[i], exc)) from None
+        eff = run.efforts.at(t, x[:, :N_CONTROL], x[:, N_CONTROL:])  # pragma: no cover - all passed alone
+        yield self._chunk(t, x, held, eff)
+
+    def _chunk(self, t, x, held, eff):
+        run = self.run
         q, qd = x[:, :N_CONTROL], x[:, N_CONTROL:]
         qdd = np.zeros_like(q)
         A, D = mass_matrix_and_bias_batch(run.model, q, qd, run.loads, run.efforts_fn)
@@ -838,7 +901,7 @@ class _Buffer:
             if idx.size:
                 qdd[np.ix_(rows, idx)] = np.linalg.solve(A[rows][:, idx][:, :, idx],
                                                          (eff[rows] - D[rows])[:, idx, None])[..., 0]
-        yield Chunk(t, q, qd, qdd, eff, held)
+        return Chunk(t, q, qd, qdd, eff, held)
 
 
 def simulate(model: Model, efforts: EffortInput, t_span, q0, qd0, *, loads: Loads | None = None,
@@ -890,7 +953,7 @@ def round_trip_efforts(model: Model, motion, loads: Loads | None = None,
     callable of time: fed to ``simulate`` they must reproduce the motion.
     Past the motion's end (which holds its last waypoints at rest) they are
     the efforts that hold the final pose."""
-    efforts_fn = efforts_fn or default_efforts_fn()
+    efforts_fn = efforts_fn or dynamics.efforts
 
     at = motion_at(motion)
 
@@ -899,7 +962,8 @@ def round_trip_efforts(model: Model, motion, loads: Loads | None = None,
         return efforts_fn(model, q[None], qd[None], qdd[None], loads)[0]
 
     def batch(t, q=None, qd=None):
-        return efforts_fn(model, *motion.evaluate(np.asarray(t, dtype=float)), loads)
+        qs, qds, qdds = motion.evaluate(np.asarray(t, dtype=float))
+        return efforts_fn(model, qs, qds, qdds, loads)
 
     return EffortInput(fn, "inverse dynamics of the imposed motion", batch=batch)
 

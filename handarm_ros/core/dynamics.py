@@ -5,12 +5,13 @@ Two methods that must agree:
 * classical mechanics, section 6.1: every one of the 45 bodies isolated, the
   momentum theorem (6.1) and the angular momentum theorem about its centre of
   mass (6.2), with the unknowns of each joint set by its type, solved as the
-  decoupled subsystems of section 6.1.12, outermost bodies first
-  (:func:`inverse_dynamics`), or as one dense 270 x 270 system
-  (:func:`inverse_dynamics_dense`, the reference);
+  decoupled subsystems of section 6.1.12, outermost bodies first, by the
+  compiled kernel of :mod:`.fast` (:func:`inverse_dynamics`, :func:`efforts`);
+  and, in numpy, as one dense 270 x 270 system (:func:`inverse_dynamics_dense`,
+  an independent check: the same equations, another solution method);
 * analytical mechanics, section 6.2: D'Alembert's principle with virtual
   powers (6.25)-(6.28), one virtual motion per control parameter, without
-  the reactions (:func:`efforts_virtual_power`).
+  the reactions (:func:`efforts_virtual_power`, numpy: the other check).
 
 Sign convention of the thesis: the force and moment of a joint act with a
 plus sign on its child body (the one the thesis numbers next) and with a
@@ -21,84 +22,20 @@ invertible, so the solution is the same.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import replace
 
 import numpy as np
 
-from .kinematics import Kinematics, cross, kinematics
-from .model import (
-    CONTROLLED_CYLINDRICAL,
-    CONTROLLED_PRISMATIC,
-    FREE_CYLINDRICAL,
-    N_CONTROL,
-    N_FINGERS,
-    PLATE,
-    SPHERICAL,
-    UNIVERSAL,
-    Model,
-    finger_body,
-)
+from . import fast
+from .data import InverseDynamics, Kinematics, Loads, check_loads
+from .kinematics import cross, kinematics
+from .model import N_CONTROL, N_FINGERS, PLATE, Model, finger_body
+from .packed import MOMENT_UNKNOWNS
 
-# Moment unknowns of each joint type (section 6.1): a controlled joint
-# transmits a full moment, of which the drive component is the motor effort;
-# a free cylindrical joint the two components normal to its axis; a universal
-# joint only the component along the axis of the body it carries (x9, x12,
-# x15, x17), which its two rotations leave locked; a spherical joint none.
-MOMENT_UNKNOWNS = {CONTROLLED_CYLINDRICAL: 3, CONTROLLED_PRISMATIC: 3, FREE_CYLINDRICAL: 2, UNIVERSAL: 1, SPHERICAL: 0}
-
-
-@dataclass(frozen=True)
-class Loads:
-    """External loads. Arrays broadcast to (N, 5, 3): constant or per sample.
-
-    gravity: (3,) m/s^2, default the model's; tip_force, tip_moment: the
-    force (N) and moment (N m) applied at each fingertip E, global frame.
-    """
-
-    gravity: np.ndarray | None = None
-    tip_force: np.ndarray | None = None
-    tip_moment: np.ndarray | None = None
-
-
-@dataclass
-class InverseDynamics:
-    """Reactions of every joint and the 13 motor efforts, for N samples.
-
-    R, M: (N, 61, 3), the force and moment of each joint (model.joint_names)
-    acting on its child body, global frame; M is zero at spherical joints.
-    efforts: (N, 13), N m for the servos, N for the linear actuators, in the
-    order of CONTROL_NAMES: M1x, M2y, M3x, M4y, M5x, M6z, M7y, M8z, F11dx,
-    each plus the actuator's armature times its acceleration.
-    """
-
-    R: np.ndarray
-    M: np.ndarray
-    efforts: np.ndarray
-
+__all__ = ["Loads", "InverseDynamics", "check_loads", "inverse_dynamics", "efforts", "inverse_dynamics_dense",
+           "efforts_virtual_power", "jacobians", "body_terms", "energies", "with_payload", "MOMENT_UNKNOWNS"]
 
 # --------------------------------------------------------------------------- per-body terms
-
-
-def check_loads(default_gravity, loads: Loads | None, n: int):
-    """Gravity (3,) and the tip force and moment as given (arrays, or None),
-    refused with a message naming the culprit unless finite and broadcastable
-    to (N, 5, 3)."""
-    loads = loads or Loads()
-    g = np.asarray(default_gravity if loads.gravity is None else loads.gravity, dtype=float)
-    if g.shape != (3,) or not np.all(np.isfinite(g)):
-        raise ValueError(f"gravity must be 3 finite numbers, got {loads.gravity!r}")
-    out = []
-    for name, x in (("tip_force", loads.tip_force), ("tip_moment", loads.tip_moment)):
-        if x is not None:
-            x = np.asarray(x, dtype=float)
-            try:
-                np.broadcast_to(x, (n, N_FINGERS, 3))
-            except ValueError:
-                raise ValueError(f"{name} must broadcast to (N, 5, 3) = ({n}, 5, 3), got shape {x.shape}") from None
-            if not np.all(np.isfinite(x)):
-                raise ValueError(f"{name} contains non-finite values")
-        out.append(x)
-    return g, out[0], out[1]
 
 
 def _loads(model: Model, loads: Loads | None, n: int):
@@ -154,56 +91,6 @@ def _skew(v):
     return out
 
 
-# --------------------------------------------------------------------------- the subsystems of 6.1.12
-
-
-@dataclass(frozen=True)
-class _Subsystem:
-    name: str
-    bodies: np.ndarray  # (F, nb) body indices
-    joints: np.ndarray  # (F, nj) joint indices
-
-
-def subsystems(model: Model) -> tuple[_Subsystem, ...]:
-    """The decoupled subsystems of section 6.1.12, in solving order (outermost
-    first); subsystems of the five fingers are stacked (F = 5) and solved as one."""
-    cache = model._cache
-    if "_subsystems" in cache:
-        return cache["_subsystems"]
-    J = model.joint_index
-    fingers = range(1, N_FINGERS + 1)
-
-    def fj(d, names):
-        return [J(f"finger_{d}_{nm}") for nm in names]
-
-    out = [
-        _Subsystem("O16 D O17 (bodies 16, 17)", np.array([[finger_body(d, 16), finger_body(d, 17)] for d in fingers]),
-                   np.array([fj(d, ("joint_O16", "joint_D", "joint_O17")) for d in fingers])),
-        _Subsystem("O14 B O15 (bodies 14, 15)", np.array([[finger_body(d, 14), finger_body(d, 15)] for d in fingers]),
-                   np.array([fj(d, ("joint_O14", "joint_B", "joint_O15")) for d in fingers])),
-        _Subsystem("O12 A O13 (bodies 12, 13)", np.array([[finger_body(d, 12), finger_body(d, 13)] for d in fingers]),
-                   np.array([fj(d, ("joint_O12", "joint_A", "joint_O13")) for d in fingers])),
-        _Subsystem("O11 (body 11)", np.array([[finger_body(d, 11)] for d in fingers]),
-                   np.array([fj(d, ("actuator",)) for d in fingers])),
-        _Subsystem("O9 F O10 (bodies 9, 10 of finger 1)",
-                   np.array([[model.body_index("thumb_rotation_link_9"), model.body_index("finger_1_link_10")]]),
-                   np.array([[J("thumb_rotation_joint_O9"), J("thumb_rotation_joint_F"),
-                              J("thumb_rotation_joint_O10")]])),
-        _Subsystem("O8 (body 8)", np.array([[model.body_index("thumb_rotation_link_8")]]),
-                   np.array([[J("thumb_rotation_joint")]])),
-    ]
-    for i in range(7, 0, -1):
-        out.append(_Subsystem(f"O{i} (body {i})", np.array([[i - 1]]), np.array([[J(f"arm_joint_{i}")]])))
-    out = tuple(out)
-    n_eq = sum(s.bodies.size * 6 for s in out)
-    n_unknown = sum(s.joints.shape[0] * sum(3 + MOMENT_UNKNOWNS[model.joints[int(j)].thesis_type]
-                                            for j in s.joints[0]) for s in out)
-    if n_eq != 270 or n_unknown != 270 or sum(s.bodies.size for s in out) != len(model.body_names):
-        raise AssertionError(f"subsystems cover {n_eq} equations and {n_unknown} unknowns, not 270")
-    cache["_subsystems"] = out
-    return out
-
-
 def _external(model: Model, kin: Kinematics, tip_force, tip_moment):
     """Applied force and moment about each centre of mass from the tip loads."""
     nb = len(model.body_names)
@@ -230,152 +117,19 @@ def _to_balance(model: Model, kin: Kinematics, loads: Loads | None):
 
 
 def inverse_dynamics(model: Model, kin: Kinematics, loads: Loads | None = None) -> InverseDynamics:
-    """Reactions and efforts by the decoupled subsystems of section 6.1.12.
-
-    Each subsystem's 6 or 12 equations (6.1)-(6.24) are assembled with the
-    already known reactions of the outer subsystems moved to the right-hand
-    side and solved, stacked over samples and fingers; the cost grows
-    linearly with the number of bodies. A single body held by a controlled
-    joint (bodies 1-8 and each rod 11) has the triangular system
-    [I 0; [C O x] I] [R; M] = [f; tau], solved in closed form.
-    """
-    n = kin.R.shape[0]
-    nb = len(model.body_names)
-    nj = len(model.joints)
-    rf, rt = _to_balance(model, kin, loads)
-    c = kin.p[:, -nb:]
-    R = np.zeros((n, nj, 3))
-    M = np.zeros((n, nj, 3))
-    for plan in _plans(model):
-        if plan.closed_form:
-            slot = plan.slots[0]
-            b = plan.bodies[:, 0]
-            p = kin.p[:, slot.points]
-            Rj = rf[:, b]  # (6.1)
-            Mj = rt[:, b] - cross(p - c[:, b], Rj)  # (6.2)
-        else:
-            A, rhs, bases = _assemble(kin, plan, c, rf, rt)
-            x = np.linalg.solve(A, rhs[..., None])[..., 0]
-        for si, slot in enumerate(plan.slots):
-            if not plan.closed_form:
-                Rj = x[..., slot.c0:slot.c0 + 3]
-                if slot.k:
-                    Mj = (bases[si] @ x[..., slot.c0 + 3:slot.c0 + 3 + slot.k, None])[..., 0]
-                else:
-                    Mj = np.zeros_like(Rj)
-            R[:, slot.joints] = Rj
-            M[:, slot.joints] = Mj
-            if slot.parent_slot is None and slot.parents[0] >= 0:
-                # Action and reaction: the parent, solved later, carries -R, -M.
-                p = kin.p[:, slot.points]
-                pc = c[:, slot.parents]
-                if slot.unique_parents:
-                    rf[:, slot.parents] += Rj
-                    rt[:, slot.parents] += Mj + cross(p - pc, Rj)
-                else:
-                    np.add.at(rf, (slice(None), slot.parents), Rj)
-                    np.add.at(rt, (slice(None), slot.parents), Mj + cross(p - pc, Rj))
-    return InverseDynamics(R, M, _efforts_from_reactions(model, kin, R, M))
+    """Reactions of the 61 joints and the 13 motor efforts of the motion ``kin``
+    (from :func:`~handarm_ros.core.kinematics.kinematics`) under ``loads``:
+    (6.1)-(6.24) solved as the decoupled subsystems of section 6.1.12, in the
+    compiled kernel (:mod:`.fast`); the cost grows linearly with the number of
+    bodies and of samples. A bad load is a ValueError naming it."""
+    return fast.dynamics_of(model, kin, loads)
 
 
-def _joint_points(model: Model) -> np.ndarray:
-    cache = model._cache
-    if "_joint_points" not in cache:
-        cache["_joint_points"] = np.array([model.point_index(j.point) for j in model.joints])
-    return cache["_joint_points"]
-
-
-@dataclass(frozen=True)
-class _Slot:
-    """One joint position of a stacked subsystem (the same joint of each finger)."""
-
-    joints: np.ndarray  # (F,) joint indices
-    k: int  # moment unknowns
-    c0: int  # first column of its unknowns
-    child_slot: int  # body slot of its child within the subsystem
-    parent_slot: int | None  # body slot of its parent, None when outside
-    parents: np.ndarray  # (F,) parent body indices (-1: global frame)
-    unique_parents: bool
-    points: np.ndarray  # (F,) point indices of the joint
-    children: np.ndarray  # (F,) child body indices
-    basis_axes: tuple[int, ...]  # child-frame axes spanning the moment (k = 1, 2)
-
-
-@dataclass(frozen=True)
-class _Plan:
-    name: str
-    bodies: np.ndarray
-    slots: tuple[_Slot, ...]
-    closed_form: bool
-
-
-def _plans(model: Model) -> tuple[_Plan, ...]:
-    cache = model._cache
-    if "_plans" in cache:
-        return cache["_plans"]
-    jp = _joint_points(model)
-    plans = []
-    for sub in subsystems(model):
-        slots = []
-        c0 = 0
-        for jidx in sub.joints.T:
-            j0 = model.joints[int(jidx[0])]
-            k = MOMENT_UNKNOWNS[j0.thesis_type]
-            children = np.array([model.joints[int(j)].child for j in jidx])
-            parents = np.array([model.joints[int(j)].parent for j in jidx])
-            cs = [bs for bs in range(sub.bodies.shape[1]) if np.array_equal(sub.bodies[:, bs], children)]
-            ps = [bs for bs in range(sub.bodies.shape[1]) if np.array_equal(sub.bodies[:, bs], parents)]
-            if len(cs) != 1:
-                raise AssertionError(f"joint {j0.name}: its child is not in subsystem {sub.name}")
-            axis = int(np.argmax(np.abs(j0.axis)))
-            basis_axes = (0,) if k == 1 else tuple(a for a in range(3) if a != axis) if k == 2 else ()
-            slots.append(_Slot(jidx, k, c0, cs[0], ps[0] if ps else None, parents,
-                               len(set(parents.tolist())) == len(parents), jp[jidx], children, basis_axes))
-            c0 += 3 + k
-        if c0 != 6 * sub.bodies.shape[1]:
-            raise AssertionError(f"subsystem {sub.name}: {c0} unknowns for {6 * sub.bodies.shape[1]} equations")
-        closed = sub.bodies.shape[1] == 1 and len(slots) == 1 and slots[0].k == 3
-        plans.append(_Plan(sub.name, sub.bodies, tuple(slots), closed))
-    cache["_plans"] = tuple(plans)
-    return cache["_plans"]
-
-
-def _assemble(kin, plan, c, rf, rt):
-    """Matrix (N, F, 6 nb, 6 nb) and right-hand side of one stacked subsystem."""
-    n = kin.R.shape[0]
-    F, nbs = plan.bodies.shape
-    size = 6 * nbs
-    A = np.zeros((n, F, size, size))
-    rhs = np.empty((n, F, size))
-    for bs in range(nbs):
-        b = plan.bodies[:, bs]
-        rhs[..., 6 * bs:6 * bs + 3] = rf[:, b]
-        rhs[..., 6 * bs + 3:6 * bs + 6] = rt[:, b]
-    bases = []
-    for slot in plan.slots:
-        c0, k = slot.c0, slot.k
-        basis = kin.R[:, slot.children][..., :, list(slot.basis_axes)] if k in (1, 2) else None
-        p = kin.p[:, slot.points]
-        for bs, sign in ((slot.child_slot, 1.0), (slot.parent_slot, -1.0)):
-            if bs is None:
-                continue
-            r0 = 6 * bs
-            r = p - c[:, plan.bodies[:, bs]]
-            blk = A[..., r0:r0 + 6, c0:c0 + 3]
-            # (6.1): the joint force; (6.2): its moment about the centre of mass, C O x R
-            blk[..., 0, 0] = blk[..., 1, 1] = blk[..., 2, 2] = sign
-            blk[..., 3, 1] = -sign * r[..., 2]
-            blk[..., 3, 2] = sign * r[..., 1]
-            blk[..., 4, 0] = sign * r[..., 2]
-            blk[..., 4, 2] = -sign * r[..., 0]
-            blk[..., 5, 0] = -sign * r[..., 1]
-            blk[..., 5, 1] = sign * r[..., 0]
-            if k == 3:
-                A[..., r0 + 3:r0 + 6, c0 + 3:c0 + 6] = sign * np.eye(3)  # (6.2): the joint moment
-            elif k:
-                A[..., r0 + 3:r0 + 6, c0 + 3:c0 + 3 + k] = sign * basis
-        bases.append(basis if k in (1, 2) else np.broadcast_to(np.eye(3), (n, F, 3, 3)))
-    return A, rhs, bases
+def efforts(model: Model, q, qd=None, qdd=None, loads: Loads | None = None, parallel: bool = False) -> np.ndarray:
+    """The 13 motor efforts (N, 13) of :func:`inverse_dynamics` for q, qd, qdd of shape (13,) or (N, 13):
+    kinematics and Newton-Euler fused per sample, without the velocities, joint values and reactions the
+    efforts do not need (the right-hand side of the direct dynamics). parallel: as for kinematics()."""
+    return fast.efforts_batch(model, q, qd, qdd, loads, parallel)
 
 
 def _efforts_from_reactions(model: Model, kin: Kinematics, R, M):
@@ -396,14 +150,15 @@ def _efforts_from_reactions(model: Model, kin: Kinematics, R, M):
 
 
 def inverse_dynamics_dense(model: Model, kin: Kinematics, loads: Loads | None = None) -> InverseDynamics:
-    """The same equations as one dense 270 x 270 system per sample (6.1.12):
-    slow, kept as the reference the decoupled solution is tested against."""
+    """The same equations as one dense 270 x 270 system per sample (6.1.12),
+    solved by LU: slow, an independent check of the decoupled solution of
+    :func:`inverse_dynamics` (another assembly, another solution method)."""
     n = kin.R.shape[0]
     nb = len(model.body_names)
     nj = len(model.joints)
     rf, rt = _to_balance(model, kin, loads)
     c = kin.p[:, -nb:]
-    joint_point = _joint_points(model)
+    joint_point = np.array([model.point_index(j.point) for j in model.joints])
     ks = [MOMENT_UNKNOWNS[j.thesis_type] for j in model.joints]
     starts = np.concatenate([[0], np.cumsum([3 + k for k in ks])])
     size = int(starts[-1])
@@ -510,7 +265,8 @@ def with_payload(model: Model, mass: float, com, inertia=None) -> Model:
         raise ValueError("payload com and inertia must be finite")
     if inertia is not None:
         ev = np.linalg.eigvalsh(0.5 * (jp + jp.T))
-        if np.abs(jp - jp.T).max() > 1e-12 * max(1.0, np.abs(jp).max()) or ev[0] < 0.0 or ev[0] + ev[1] < ev[2] * (1 - 1e-9):
+        asymmetric = np.abs(jp - jp.T).max() > 1e-12 * max(1.0, np.abs(jp).max())
+        if asymmetric or ev[0] < 0.0 or ev[0] + ev[1] < ev[2] * (1 - 1e-9):
             raise ValueError(f"payload inertia must be symmetric, positive semi-definite and satisfy the triangle "
                              f"inequality; principal moments {ev.tolist()}")
     m0, c0, j0 = model.mass[PLATE], model.com[PLATE], model.inertia[PLATE]

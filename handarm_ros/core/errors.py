@@ -15,10 +15,18 @@ class ConfigError(HandarmError, ValueError):
 
 
 class AssemblyError(HandarmError, ValueError):
-    """A closed loop cannot assemble (or is at a dead centre) for the given pose."""
+    """A closed loop cannot assemble (or is at a dead centre) for the given pose.
 
-    def __init__(self, loop: str, detail: str):
+    ``loop`` names the loop; where known, ``sample`` is the index of the failing sample in the batch,
+    ``finger`` the finger (1 = thumb ... 5; None for the thumb rotation's four-bar) and ``reason`` the
+    geometric cause without the place."""
+
+    def __init__(self, loop: str, detail: str, sample: int | None = None, finger: int | None = None,
+                 reason: str | None = None):
         self.loop = loop
+        self.sample = sample
+        self.finger = finger
+        self.reason = reason or detail
         super().__init__(f"loop {loop} cannot assemble: {detail}")
 
 

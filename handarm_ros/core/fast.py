@@ -1,17 +1,17 @@
-"""Compiled fast path of the kinematics and the inverse dynamics (numba).
+"""The compiled kinematics and inverse dynamics (numba): the one implementation
+of both, behind :func:`handarm_ros.core.kinematics.kinematics`,
+:func:`handarm_ros.core.dynamics.inverse_dynamics` and
+:func:`handarm_ros.core.dynamics.efforts` (call those; this module is their
+engine).
 
-The numpy implementation (:mod:`.kinematics`, :mod:`.dynamics`) is the
-reference: vectorised over samples, it pays numpy's per-call overhead some
-hundreds of times per sample, about 1.3 ms for one sample. This module
-evaluates the same equations, in the same order of outputs and with the same
-sign conventions, one sample at a time in compiled loops over bodies with
-explicit 3-vector arithmetic:
-
-* :func:`kinematics_fast` returns the reference's :class:`~.kinematics.Kinematics`;
-* :func:`inverse_dynamics_fast` the reference's :class:`~.dynamics.InverseDynamics`
-  (kinematics included: it takes q, qd, qdd);
-* :func:`efforts_fast` only the 13 motor efforts, skipping what they do not
-  need (origin and point velocities, joint values, storing the reactions).
+Each sample is evaluated by per-sample kernels in compiled loops over bodies
+with explicit 3-vector arithmetic: :func:`kinematics_one` (relations
+(4.9)-(4.11) for positions, (5.1)-(5.10) for rates, the loop closures (4.11),
+(5.5), (5.10) by the two-bar solution) and :func:`dynamics_one` (the momentum
+and angular momentum theorems (6.1)-(6.2) of every body, solved as the
+decoupled subsystems of section 6.1.12, outermost first). A batch runs the same
+kernel per row, serially or (opt-in) on numba's threads: the results are the
+same bits either way.
 
 Each 12 x 12 subsystem of section 6.1.12 (bodies U, P: a coupler carried by
 a universal joint, and the body it reaches through the spherical loop cut,
@@ -23,262 +23,46 @@ and on the free joint's axis gives m_u, then R_c, then the moment components
 in closed form (see :func:`dynamics_one`). That is the unique solution of the
 same linear system (nothing assumes x_U parallel to n); it exists exactly
 when the subsystem is regular (n . x_U != 0 and the loop off its dead
-centre), as for the reference's np.linalg.solve. Bodies held by one
-controlled joint are solved in closed form, as in the reference.
+centre). Bodies held by one controlled joint are solved in closed form.
 
-Numerically the results agree with the reference to rounding: the largest
-differences, ~3e-14 of each array's largest magnitude, are the angles (and
-angular accelerations) of the short finger bars, which amplify position
-rounding of ~1e-17 m, as test_kinematics notes for the reference itself.
+The checks are other algorithms, in numpy (test/ and :mod:`.dynamics`): the
+dense 270 x 270 solve of the same equations, the virtual powers of section
+6.2, finite differences of positions and velocities, Poisson's relation, the
+URDF's forward kinematics, the loop-closure residuals, energy balance.
 
-The per-sample kernels (:func:`kinematics_one`, :func:`dynamics_one`) are
-plain ``@njit`` functions over a :class:`FastModel`, so other compiled code
-(the direct dynamics' right-hand side) can call them without going through
-Python: pass it ``model_blobs(model)`` and rebuild the FastModel there with
-``unpack(fb, ib, cb)``; see ``_dyn_range`` for the scratch arrays they need. Everything is compiled with ``cache=True``: the first call in a fresh
-environment compiles (about 7 s per entry point, four entry points: serial and
-parallel kinematics and dynamics), later processes load the cache (< 0.5 s).
+The kernels take the packed model (``model.packed``, :mod:`.packed`) as three
+flat read-only arrays and rebuild the FastModel inside with
+``unpack(fb, ib, cb)``, so other compiled code (the direct dynamics'
+right-hand side, the nodes' per-sample step) calls them without going through
+Python; see ``_dyn_range`` for the scratch arrays they need. Everything is
+compiled with ``cache=True``: the first call in a fresh environment compiles
+(about 30 s for all entry points, ``python -m handarm_ros.core.warmup``),
+later processes load the cache (< 1 s).
 """
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
 
 import numpy as np
 
 try:
     import numba
     from numba import njit, prange
-except ImportError as exc:  # pragma: no cover - exercised only without numba
-    raise ImportError("handarm_ros.core.fast needs numba (pip install numba==0.68.1)") from exc
+except ImportError as exc:  # pragma: no cover - numba is a required dependency
+    raise ImportError("handarm_ros needs numba (pip install numba==0.68.1)") from exc
 
-from .dynamics import check_loads
-from .planar import DEAD_CENTRE_SIN
+from .data import InverseDynamics, Kinematics, Loads, check_inputs, check_loads
 from .errors import AssemblyError
-from .kinematics import Kinematics, _as_batch
-from .model import (
-    BODY_NAMES,
-    CONTROL_NAMES,
-    FREE_CYLINDRICAL,
-    LINK8,
-    N_CONTROL,
-    N_FINGERS,
-    PLATE,
-    SPHERICAL,
-    UNIVERSAL,
-    Model,
-    finger_body,
+from .model import LINK8, N_CONTROL, N_FINGERS, PLATE, Model
+from .packed import (  # noqa: F401 - the kernels read these as compile-time constants
+    CT_AXIS, CT_CHILD, CT_JOINT, CT_PRISM, FC_CGA, FC_CGB, FC_CGD, FC_O11, FC_O13, FC_O15, FC_O17, FC_U,
+    FR_ALPHA, FR_BRA, FR_BRB, FR_BRD, FR_C12, FR_GA, FR_GB, FR_GD, FR_L15, FR_L17, FR_MID, FR_OFF, FR_PROX,
+    FR_RA, FR_RB, FR_RD, FR_ROD, LOOP_NAMES, N_BODIES, N_HEADER, N_JOINTS, NONFINITE, SP_AXP, SP_AXU, SP_E1,
+    SP_E2, SP_JC, SP_JF, SP_JU, SP_P, SP_PARF, SP_PARU, SP_PC, SP_PF, SP_PU, SP_U, ST_BODY, ST_JOINT, ST_KIND,
+    ST_PARENT, ST_POINT, TC_CGF, TC_O10, TC_O8, TR_ANGF, TR_BRANCH, TR_COUPLER, TR_CRANK, TR_LF, TR_OFF,
+    TR_PLANEZ, FastModel,
 )
-
-# --------------------------------------------------------------------------- packed model
-
-# thumb_c (complex): planar points of the four-bar in the plate plane
-TC_O8, TC_O10, TC_CGF = 0, 1, 2  # CGF: exp(-i angle(F in frame 10))
-# thumb_r (float)
-TR_CRANK, TR_COUPLER, TR_LF, TR_BRANCH, TR_ANGF, TR_PLANEZ, TR_OFF = 0, 1, 2, 3, 4, 5, 6  # TR_OFF: 4 joint offsets
-N_TR = TR_OFF + 4
-# finger_c (complex, per finger)
-FC_O11, FC_U, FC_O13, FC_O15, FC_O17 = 0, 1, 2, 3, 4
-# exp(-i angle) of A in body 13, B in 14, D in 16: rotors of the bodies from their bars'
-FC_CGA, FC_CGB, FC_CGD = 5, 6, 7
-N_FC = 8
-# finger_r (float, per finger)
-(FR_ROD, FR_C12, FR_RA, FR_BRA, FR_GA, FR_PROX, FR_RB, FR_L15, FR_BRB, FR_GB, FR_MID, FR_RD, FR_L17, FR_BRD,
- FR_GD, FR_ALPHA, FR_OFF) = range(17)  # FR_OFF: 9 joint offsets (joints O12 .. D)
-N_FR = FR_OFF + 9
-# steps (int): one row per subsystem of one finger, in solving order
-ST_KIND = 0  # 0: one body on one controlled joint; 1: bodies U, P (see dynamics_one); both closed form
-# closed form: body, joint, joint point, parent body (-1: frame 0)
-ST_BODY, ST_JOINT, ST_POINT, ST_PARENT = 1, 2, 3, 4
-# pair: U, P, universal joint (child U), spherical cut (parent U, child P), free cylindrical (child P), their
-# points, the parents of the universal and free joints, U's axis of the universal moment, P's two axes spanning
-# the free joint's moment
-(SP_U, SP_P, SP_JU, SP_JC, SP_JF, SP_PU, SP_PC, SP_PF, SP_PARU, SP_PARF, SP_AXU, SP_E1, SP_E2, SP_AXP) = range(1, 15)
-N_ST = 15
-# control (int): joint, child body, axis (child frame), 1 if prismatic
-CT_JOINT, CT_CHILD, CT_AXIS, CT_PRISM = 0, 1, 2, 3
-
-N_BODIES = len(BODY_NAMES)
-# loop failure codes, in the order the reference checks them: 2 * stage + 1 (bars cannot meet), + 2 (dead centre)
-LOOP_NAMES = ("thumb four-bar O8 O9 F O10", "finger slider-crank O11 O12 A O13", "finger four-bar O13 O14 B O15",
-              "finger four-bar O14 O16 D O17")
-NONFINITE = 1 << 20  # status of a sample with a non-finite input
-
-
-class FastModel(NamedTuple):
-    """Everything the kernels need, as contiguous arrays (see the column constants above)."""
-
-    arm_axes: np.ndarray  # (7,) int64
-    arm_len: np.ndarray  # (6,)
-    base: np.ndarray  # (4, 3): base position, then base rotation
-    thumb_c: np.ndarray  # (3,) complex128
-    thumb_r: np.ndarray  # (N_TR,)
-    finger_c: np.ndarray  # (5, N_FC) complex128
-    finger_r: np.ndarray  # (5, N_FR)
-    mount: np.ndarray  # (5, 4, 3): frame-10 origin in frame 7, then its rotation (fingers 2-5)
-    point_body: np.ndarray  # (P,) int64
-    point_local: np.ndarray  # (P, 3)
-    mass: np.ndarray  # (45,)
-    inertia: np.ndarray  # (45, 3, 3) about the centre of mass, body frame
-    steps: np.ndarray  # (S, N_ST) int64
-    control: np.ndarray  # (13, 4) int64
-    tips: np.ndarray  # (5, 2) int64: distal phalanx 16, point E
-    armature: np.ndarray  # (13,) reflected rotor inertia of each actuator (model.armature)
-    gravity: np.ndarray  # (3,) the model's (the wrappers pass gravity explicitly)
-
-
-def _expected_joint_names() -> tuple[str, ...]:
-    names = [f"arm_joint_{i}" for i in range(1, 8)]
-    names += ["thumb_rotation_joint", "thumb_rotation_joint_O9", "thumb_rotation_joint_O10", "thumb_rotation_joint_F"]
-    for d in range(1, N_FINGERS + 1):
-        names += [f"finger_{d}_{n}" for n in ("actuator", "joint_O12", "joint_O13", "joint_O14", "joint_O15",
-                                              "joint_O16", "joint_O17", "joint_A", "joint_B", "joint_D")]
-    return tuple(names)
-
-
-N_JOINTS = len(_expected_joint_names())
-
-
-def pack(model: Model) -> FastModel:
-    """The model as contiguous arrays for the kernels, cached in model._cache."""
-    return _packed(model)[0]
-
-
-def _packed(model: Model):
-    """(FastModel, its three blobs, default gravity and zero tip loads), cached on the model
-    (model._cache is per object: a model made by dataclasses.replace() starts with an empty one)."""
-    cache = model._cache
-    if "_fast_packed" not in cache:
-        cache["_fast_packed"] = _pack(model)
-        cache["_fast"] = cache["_fast_packed"][0]
-    return cache["_fast_packed"]
-
-
-def _pack(model: Model):
-    from .dynamics import MOMENT_UNKNOWNS, subsystems
-
-    # The kernels hard-code the topology the reference kinematics hard-codes; refuse anything else.
-    if model.body_names != BODY_NAMES or model.joint_names != _expected_joint_names():
-        raise AssertionError("fast kernels need the standard body and joint tables of model.py")
-    nb, npt = len(model.body_names), len(model.point_names)
-    com = np.arange(npt - nb, npt)
-    if not (np.array_equal(model.point_body[com], np.arange(nb)) and np.array_equal(model.point_local[com], model.com)):
-        raise AssertionError("centres of mass must be the last points, one per body in order")
-    fa = model.finger_arrays
-    tb = model.thumb
-    f64 = np.float64
-
-    thumb_c = np.array([tb.O8, tb.O10, np.exp(-1j * np.angle(tb.F))], dtype=np.complex128)
-    thumb_r = np.zeros(N_TR)
-    thumb_r[[TR_CRANK, TR_COUPLER, TR_LF, TR_BRANCH, TR_ANGF, TR_PLANEZ]] = (
-        tb.crank, tb.coupler, abs(tb.F), tb.branch, np.angle(tb.F), tb.plane_z)
-    thumb_r[TR_OFF:TR_OFF + 4] = (0.0, tb.beta9, 0.0, tb.cut_F)
-
-    finger_c = np.empty((N_FINGERS, N_FC), dtype=np.complex128)
-    finger_c[:, FC_O11], finger_c[:, FC_U] = fa["O11"], fa["u"]
-    finger_c[:, FC_O13], finger_c[:, FC_O15], finger_c[:, FC_O17] = fa["O13"], fa["O15"], fa["O17"]
-    finger_c[:, FC_CGA], finger_c[:, FC_CGB], finger_c[:, FC_CGD] = (np.exp(-1j * fa[k]) for k in ("gA", "gB", "gD"))
-    finger_r = np.empty((N_FINGERS, N_FR))
-    for col, key in ((FR_ROD, "rod"), (FR_C12, "c12"), (FR_RA, "rA"), (FR_BRA, "branch_A"), (FR_GA, "gA"),
-                     (FR_PROX, "proximal"), (FR_RB, "rB"), (FR_L15, "l15"), (FR_BRB, "branch_B"), (FR_GB, "gB"),
-                     (FR_MID, "middle"), (FR_RD, "rD"), (FR_L17, "l17"), (FR_BRD, "branch_D"), (FR_GD, "gD"),
-                     (FR_ALPHA, "alpha")):
-        finger_r[:, col] = fa[key]
-    zeros = np.zeros(N_FINGERS)
-    finger_r[:, FR_OFF:] = np.stack([fa["beta12"], zeros, zeros, fa["beta15"], zeros, fa["beta17"],
-                                     fa["cut_A"], fa["cut_B"], fa["cut_D"]], -1)
-    mount = np.zeros((N_FINGERS, 4, 3))
-    mount[:, 0] = model.mount_O10
-    mount[:, 1:] = fa["mount_R"]
-
-    # Subsystems of section 6.1.12, expanded per finger, in the reference's solving order.
-    J = model.joints
-    pidx = {n: i for i, n in enumerate(model.point_names)}
-    steps = []
-    for sub in subsystems(model):
-        for fi in range(sub.bodies.shape[0]):
-            bodies = [int(b) for b in sub.bodies[fi]]
-            joints = [int(j) for j in sub.joints[fi]]
-            types = [J[j].thesis_type for j in joints]
-            row = np.zeros(N_ST, dtype=np.int64)
-            if len(bodies) == 1 and len(joints) == 1 and MOMENT_UNKNOWNS[types[0]] == 3:
-                j = J[joints[0]]
-                if j.child != bodies[0]:
-                    raise AssertionError(f"subsystem {sub.name}: joint {j.name} does not carry its body")
-                row[[ST_KIND, ST_BODY, ST_JOINT, ST_POINT, ST_PARENT]] = (0, bodies[0], joints[0], pidx[j.point],
-                                                                         j.parent)
-            elif len(bodies) == 2 and sorted(types) == sorted((UNIVERSAL, SPHERICAL, FREE_CYLINDRICAL)):
-                ju, jc, jf = (joints[types.index(t)] for t in (UNIVERSAL, SPHERICAL, FREE_CYLINDRICAL))
-                u, p = J[ju].child, J[jf].child
-                if not (sorted((u, p)) == sorted(bodies) and J[jc].parent == u and J[jc].child == p
-                        and J[ju].parent not in bodies and J[jf].parent not in bodies):
-                    raise AssertionError(f"subsystem {sub.name} is not universal U - spherical - free cylindrical P")
-                ax = int(np.argmax(np.abs(J[jf].axis)))
-                e1, e2 = (a for a in range(3) if a != ax)
-                row[[ST_KIND, SP_U, SP_P, SP_JU, SP_JC, SP_JF, SP_PU, SP_PC, SP_PF, SP_PARU, SP_PARF, SP_AXU, SP_E1,
-                     SP_E2, SP_AXP]] = (1, u, p, ju, jc, jf, pidx[J[ju].point], pidx[J[jc].point], pidx[J[jf].point],
-                                        J[ju].parent, J[jf].parent, 0, e1, e2, ax)
-            else:
-                raise AssertionError(f"subsystem {sub.name}: no fast kernel for joints {types}")
-            steps.append(row)
-    control = np.array([[model.joint_index(n), J[model.joint_index(n)].child,
-                         int(np.argmax(np.abs(J[model.joint_index(n)].axis))), int(J[model.joint_index(n)].prismatic)]
-                        for n in CONTROL_NAMES], dtype=np.int64)
-    tips = np.array([[finger_body(d, 16), pidx[f"finger_{d}_E"]] for d in range(1, N_FINGERS + 1)], dtype=np.int64)
-
-    fm = FastModel(
-        arm_axes=np.array(model.arm_axes, dtype=np.int64),
-        arm_len=np.ascontiguousarray(model.arm_lengths, dtype=f64),
-        base=np.ascontiguousarray(np.vstack([model.base_position, model.base_rotation]), dtype=f64),
-        thumb_c=thumb_c, thumb_r=thumb_r, finger_c=finger_c, finger_r=finger_r, mount=mount,
-        point_body=np.ascontiguousarray(model.point_body, dtype=np.int64),
-        point_local=np.ascontiguousarray(model.point_local, dtype=f64),
-        mass=np.ascontiguousarray(model.mass, dtype=f64),
-        inertia=np.ascontiguousarray(model.inertia, dtype=f64),
-        steps=np.array(steps, dtype=np.int64), control=control, tips=tips,
-        armature=np.ascontiguousarray(model.armature, dtype=f64),
-        gravity=np.ascontiguousarray(model.gravity, dtype=f64),
-    )
-    fm, blobs = _to_blobs(fm)
-    defaults = (_f64(model.gravity).copy(), np.zeros((1, N_FINGERS, 3)))
-    return fm, blobs, defaults
-
-
-# The kernels' entry points take the packed model as three flat arrays (float, int, complex), not as 17
-# arrays: numba's dispatcher checks every argument's type on each call, ~85 ns per array. The FastModel's
-# fields are views into them; an int header (17 x 5: blob, offset, shape) locates each.
-_KIND = {np.dtype(np.float64): 0, np.dtype(np.int64): 1, np.dtype(np.complex128): 2}
-N_HEADER = len(FastModel._fields) * 5
-
-
-def _to_blobs(fm: FastModel):
-    parts = ([], [], [])
-    sizes = [0, N_HEADER, 0]
-    header = np.zeros((len(fm), 5), dtype=np.int64)
-    for k, x in enumerate(fm):
-        kind = _KIND[x.dtype]
-        header[k, 0], header[k, 1] = kind, sizes[kind]
-        header[k, 2:2 + x.ndim] = x.shape
-        parts[kind].append(x.ravel())
-        sizes[kind] += x.size
-    fb = np.concatenate(parts[0])
-    ib = np.concatenate([header.ravel()] + parts[1])
-    cb = np.concatenate(parts[2])
-    blobs = (fb, ib, cb)
-    for b in blobs:
-        b.setflags(write=False)
-    views = []
-    for k, x in enumerate(fm):
-        kind, off = int(header[k, 0]), int(header[k, 1])
-        views.append(blobs[kind][off:off + x.size].reshape(x.shape))
-    return FastModel(*views), blobs
-
-
-def model_blobs(model: Model) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The packed model as three flat read-only arrays (float, int, complex): what to pass to compiled code,
-    which rebuilds the FastModel with ``unpack(fb, ib, cb)`` (cheaper to hand over than the 17 arrays)."""
-    return _packed(model)[1]
-
+from .planar import DEAD_CENTRE_SIN
 
 # --------------------------------------------------------------------------- small helpers (scalars only: no
 # arrays cross a call in the hot loops, which would cost an atomic reference count each)
@@ -598,17 +382,17 @@ def kinematics_one(fm, q, qd, qdd, full, R, o, vo, ao, om, ep, jq, jqd, jqdd, p,
         w16, e16 = fb2[5], fb2[6]
         w17, e17 = fb2[8], fb2[9]
         # bodies 11 .. 17; the plane point u + i w is x10 u - z10 w
-        rots = (u, _unit(sc[4]), x13, x14, _unit(fb1[7]), _unit(fb2[4]) * fc[d, FC_CGD], _unit(fb2[7]))
-        ws = (0.0, w12, w13, w14, w15, w16, w17)
-        es = (0.0, e12, e13, e14, e15, e16, e17)
-        zs = (p11, p12, o13, p14, o15, p16, p17)
-        zds = (v11, v11, zero, v14, zero, v16, v17)
-        zdds = (a11, a11, zero, a14, zero, a16, a17)
+        f_rots = (u, _unit(sc[4]), x13, x14, _unit(fb1[7]), _unit(fb2[4]) * fc[d, FC_CGD], _unit(fb2[7]))
+        f_ws = (0.0, w12, w13, w14, w15, w16, w17)
+        f_es = (0.0, e12, e13, e14, e15, e16, e17)
+        f_zs = (p11, p12, o13, p14, o15, p16, p17)
+        f_zds = (v11, v11, zero, v14, zero, v16, v17)
+        f_zdds = (a11, a11, zero, a14, zero, a16, a17)
         b0 = 10 + 7 * d
         for k in range(7):
             b = b0 + k
-            Rb, ob, vb, ab, wb, eb = _carry(fR, fo, fv, fa, fw, fe, 1, 2, -1.0, 0.0, rots[k], ws[k], es[k], zs[k],
-                                            zds[k], zdds[k])
+            Rb, ob, vb, ab, wb, eb = _carry(fR, fo, fv, fa, fw, fe, 1, 2, -1.0, 0.0, f_rots[k], f_ws[k], f_es[k],
+                                            f_zs[k], f_zds[k], f_zdds[k])
             for r in range(3):
                 R[b, r, 0], R[b, r, 1], R[b, r, 2] = Rb[3 * r], Rb[3 * r + 1], Rb[3 * r + 2]
                 o[b, r], ao[b, r], om[b, r], ep[b, r] = ob[r], ab[r], wb[r], eb[r]
@@ -934,23 +718,28 @@ def _dyn_parallel(fb, ib, cb, q, qd, qdd, g, tf, tm, Rout, Mout, eff, st, sd, st
     return _status(st)
 
 
-# --------------------------------------------------------------------------- Python wrappers
+
+@njit(cache=True)
+def _dyn_of_kin(fb, ib, cb, qdd, g, tf, tm, R, om, ep, p, a, Rout, Mout, eff):
+    """dynamics_one over the samples of given kinematics (no kinematics recomputed)."""
+    fm = _unpack(fb, ib, cb)
+    nb = fm.mass.shape[0]
+    w = np.empty((2, nb, 3))
+    rf, rt = w[0], w[1]
+    per_sample = tf.shape[0] > 1
+    per_sample_m = tm.shape[0] > 1
+    for i in range(qdd.shape[0]):
+        dynamics_one(fm, qdd[i], g, tf[i if per_sample else 0], tm[i if per_sample_m else 0], R[i], om[i], ep[i],
+                     p[i], a[i], rf, rt, Rout[i], Mout[i], eff[i])
+
+
+# --------------------------------------------------------------------------- Python drivers
 
 # With parallel=True, below this many samples the serial loop is used anyway: starting the threads costs more
 # than it saves. Threads are opt-in: the serial loop already does ~2e5 samples/s, and on a machine whose cores
 # are busy (a ROS node, other processes) numba's OpenMP threads wait on each other at the end of every call,
 # measured up to 100x slower than serial here (2 cores shared with other work).
 PARALLEL_MIN = 64
-
-
-def _validate_like_reference(q, qd, qdd):
-    """Raise the reference's error for bad inputs (the same checks, in the same order)."""
-    q = _as_batch(q, "q")
-    qd = np.zeros_like(q) if qd is None else _as_batch(qd, "qd")
-    qdd = np.zeros_like(q) if qdd is None else _as_batch(qdd, "qdd")
-    if qd.shape != q.shape or qdd.shape != q.shape:
-        raise ValueError(f"q, qd, qdd must have the same shape, got {q.shape}, {qd.shape}, {qdd.shape}")
-    raise AssertionError("inputs refused by the fast path but accepted by the reference")  # pragma: no cover
 
 
 def _f64(x):
@@ -961,13 +750,15 @@ def _f64(x):
 
 
 def _inputs(q, qd, qdd):
-    """(N, 13) q, qd, qdd for the kernels; shape errors as the reference reports them."""
+    """(N, 13) q, qd, qdd for the kernels. The shapes are checked here; the values (non-finite) by the
+    kernels, which flag such samples, and then data.check_inputs names the culprit."""
     qa = _f64(q)
     sh = qa.shape
     qda = np.zeros(sh) if qd is None else _f64(qd)
     qdda = np.zeros(sh) if qdd is None else _f64(qdd)
     if not (sh == (N_CONTROL,) or (len(sh) == 2 and sh[1] == N_CONTROL)) or qda.shape != sh or qdda.shape != sh:
-        _validate_like_reference(q, qd, qdd)
+        check_inputs(q, qd, qdd)
+        raise AssertionError("check_inputs accepted inputs of the wrong shape")  # pragma: no cover
     if len(sh) == 1:
         return qa[None], qda[None], qdda[None]
     return qa, qda, qdda
@@ -980,33 +771,37 @@ def _tip(zero, x, n):
     return _f64(np.broadcast_to(x, (rows, N_FINGERS, 3)))
 
 
-def _load_arrays(defaults, loads, n):
-    """Gravity (3,) and tip force and moment (1 or N, 5, 3), checked by dynamics.check_loads."""
-    g0, zero = defaults
+def _load_arrays(model: Model, loads: Loads | None, n: int):
+    """Gravity (3,) and tip force and moment (1 or N, 5, 3), checked by data.check_loads."""
+    pk = model.packed
     if loads is None:
-        return g0, zero, zero
-    g, tf, tm = check_loads(g0, loads, n)
+        return _f64(pk.gravity), pk.zero_tips.copy(), pk.zero_tips.copy()
+    g, tf, tm = check_loads(pk.gravity, loads, n)
+    zero = np.zeros((1, N_FINGERS, 3))
     return _f64(g), _tip(zero, tf, n), _tip(zero, tm, n)
 
 
 def _raise_assembly(st, sd):
-    """The reference's AssemblyError: the first loop in its order of checks, then the first sample and finger."""
+    """AssemblyError for the first loop in the order of the kinematics, then the first sample and finger."""
     codes = np.where(st == NONFINITE, 0, st)
     worst = codes[codes > 0].min()
     i, chain = (int(x) for x in np.argwhere(codes == worst)[0])
     stage, dead = divmod(int(worst) - 1, 2)
     where = f"sample {i}" if chain == 0 else f"sample {i}, finger {chain}"
     if dead:
+        reason = "the bars are at a dead centre"
         detail = f"bars at a dead centre at {where}"
     else:
         dd, li, lj = sd[i, chain]
-        detail = f"at {where} the pivots are {dd:.6g} m apart and bars of {li:.6g} m and {lj:.6g} m cannot meet"
-    raise AssemblyError(LOOP_NAMES[stage], detail)
+        reason = f"the pivots are {dd:.6g} m apart and bars of {li:.6g} m and {lj:.6g} m cannot meet"
+        detail = f"at {where} {reason}"
+    raise AssemblyError(LOOP_NAMES[stage], detail, sample=i, finger=chain or None, reason=reason)
 
 
 def _check(status, st, sd, q, qd, qdd):
     if status & 2:
-        _validate_like_reference(q, qd, qdd)
+        check_inputs(q, qd, qdd)
+        raise AssertionError("a sample was flagged non-finite but check_inputs accepted it")  # pragma: no cover
     if status & 1:
         _raise_assembly(st, sd)
 
@@ -1016,16 +811,12 @@ def _chunks(n, parallel):
     return min(n, 8 * numba.get_num_threads()) if parallel and n >= PARALLEL_MIN else 0
 
 
-def kinematics_fast(model: Model, q, qd=None, qdd=None, parallel: bool = False) -> Kinematics:
-    """core.kinematics.kinematics, compiled: the same Kinematics for q, qd, qdd of shape (13,) or (N, 13).
-
-    parallel: spread batches of PARALLEL_MIN samples or more over numba's threads (worth it on idle cores
-    only). Each sample is computed by the same code either way: the results are identical bits.
-    """
-    fm, blobs, _ = _packed(model)
+def kinematics_batch(model: Model, q, qd=None, qdd=None, parallel: bool = False) -> Kinematics:
+    """The engine of core.kinematics.kinematics (see there)."""
+    blobs = model.packed.blobs
     qa, qda, qdda = _inputs(q, qd, qdd)
     n = qa.shape[0]
-    nb, nj, npt = N_BODIES, N_JOINTS, fm.point_body.shape[0]
+    nb, nj, npt = N_BODIES, N_JOINTS, len(model.point_names)
     R = np.empty((n, nb, 3, 3))
     o = np.empty((n, nb, 3))
     vo = np.empty((n, nb, 3))
@@ -1051,47 +842,43 @@ def kinematics_fast(model: Model, q, qd=None, qdd=None, parallel: bool = False) 
     return Kinematics(R, o, vo, ao, om, ep, jq, jqd, jqdd, p, v, a)
 
 
-def _dynamics(model, q, qd, qdd, loads, store, parallel):
-    _, blobs, defaults = _packed(model)
-    qa, qda, qdda = _inputs(q, qd, qdd)
-    n = qa.shape[0]
-    try:
-        g, tf, tm = _load_arrays(defaults, loads, n)
-    except ValueError:
-        if not all(np.all(np.isfinite(x)) for x in (qa, qda, qdda)):
-            _validate_like_reference(q, qd, qdd)  # the reference checks q, qd, qdd first
-        raise
-    if store:
-        Rout = np.empty((n, N_JOINTS, 3))
-        Mout = np.empty((n, N_JOINTS, 3))
-    else:
-        Rout = Mout = _EMPTY_RM
+def dynamics_of(model: Model, kin: Kinematics, loads: Loads | None = None) -> InverseDynamics:
+    """The engine of core.dynamics.inverse_dynamics (see there): the reactions and efforts of given
+    kinematics."""
+    n = kin.n
+    g, tf, tm = _load_arrays(model, loads, n)
+    qdd = _f64(kin.jqdd[:, model.control_joint_indices])
+    Rout = np.empty((n, N_JOINTS, 3))
+    Mout = np.empty((n, N_JOINTS, 3))
     eff = np.empty((n, N_CONTROL))
-    st = np.empty((n, 6), dtype=np.int64)  # every sample writes its row
-    sd = np.empty((n, 6, 3))  # read only where st reports a failure
-    chunks = _chunks(n, parallel)
-    if chunks:
-        status = _dyn_parallel(*blobs, qa, qda, qdda, g, tf, tm, Rout, Mout, eff, st, sd, store, chunks)
-    else:
-        status = _dyn_serial(*blobs, qa, qda, qdda, g, tf, tm, Rout, Mout, eff, st, sd, store)
-    if status:
-        _check(status, st, sd, q, qd, qdd)
-    return Rout, Mout, eff
+    _dyn_of_kin(*model.packed.blobs, qdd, g, tf, tm, _f64(kin.R), _f64(kin.omega), _f64(kin.eps), _f64(kin.p),
+                _f64(kin.a), Rout, Mout, eff)
+    return InverseDynamics(Rout, Mout, eff)
 
 
 _EMPTY_RM = np.empty((0, N_JOINTS, 3))  # efforts only: no reactions stored
 
 
-def inverse_dynamics_fast(model: Model, q, qd=None, qdd=None, loads=None, parallel: bool = False):
-    """kinematics + core.dynamics.inverse_dynamics, compiled: the same InverseDynamics (R, M of the 61 joints
-    on their child bodies, the 13 efforts) for q, qd, qdd of shape (13,) or (N, 13) and dynamics.Loads."""
-    from .dynamics import InverseDynamics
-
-    R, M, eff = _dynamics(model, q, qd, qdd, loads, True, parallel)
-    return InverseDynamics(R, M, eff)
-
-
-def efforts_fast(model: Model, q, qd=None, qdd=None, loads=None, parallel: bool = False) -> np.ndarray:
-    """The 13 motor efforts (N, 13) of inverse_dynamics_fast, without the velocities, joint values and
-    reactions they do not need."""
-    return _dynamics(model, q, qd, qdd, loads, False, parallel)[2]
+def efforts_batch(model: Model, q, qd=None, qdd=None, loads=None, parallel: bool = False) -> np.ndarray:
+    """The engine of core.dynamics.efforts (see there): kinematics and Newton-Euler fused per sample, keeping
+    only the 13 efforts."""
+    blobs = model.packed.blobs
+    qa, qda, qdda = _inputs(q, qd, qdd)
+    n = qa.shape[0]
+    try:
+        g, tf, tm = _load_arrays(model, loads, n)
+    except ValueError:
+        if not all(np.all(np.isfinite(x)) for x in (qa, qda, qdda)):
+            check_inputs(q, qd, qdd)  # q, qd, qdd are named before the loads
+        raise
+    eff = np.empty((n, N_CONTROL))
+    st = np.empty((n, 6), dtype=np.int64)  # every sample writes its row
+    sd = np.empty((n, 6, 3))  # read only where st reports a failure
+    chunks = _chunks(n, parallel)
+    if chunks:
+        status = _dyn_parallel(*blobs, qa, qda, qdda, g, tf, tm, _EMPTY_RM, _EMPTY_RM, eff, st, sd, False, chunks)
+    else:
+        status = _dyn_serial(*blobs, qa, qda, qdda, g, tf, tm, _EMPTY_RM, _EMPTY_RM, eff, st, sd, False)
+    if status:
+        _check(status, st, sd, q, qd, qdd)
+    return eff

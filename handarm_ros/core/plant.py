@@ -88,8 +88,9 @@ import numpy as np
 
 from . import fast, plant_kernel as pk
 from .actuators import LinearActuatorModel, Status, actuator_models
-from .direct import default_efforts_fn, mass_matrix_and_bias, solve_accelerations
+from .direct import mass_matrix_and_bias, solve_accelerations
 from .dynamics import Loads
+from .dynamics import efforts as id_efforts  # not `dynamics`: the plant takes a parameter of that name
 from .errors import HandarmError
 from .model import CONTROL_NAMES, N_CONTROL, Model
 
@@ -136,7 +137,7 @@ class Plant:
         self.method = method
         self.dt = float(dt)
         self.loads = loads
-        self.efforts_fn = efforts_fn or default_efforts_fn()
+        self.efforts_fn = efforts_fn or id_efforts
         self.actuators = actuator_models(model)
         self.is_servo = np.array([a.kind == "servo" for a in model.actuators])
         self.range = np.array(model.admissible_ranges, dtype=float)  # hard stops, command clamp
@@ -155,7 +156,7 @@ class Plant:
         self._linear = ~self.is_servo
         self._par[pk.LINEAR] = self._linear
         self.voltage = np.array([a.nominal_voltage for a in acts], dtype=float)
-        self._blobs = fast.model_blobs(model)
+        self._blobs = model.packed.blobs
         self._gravity = np.array(model.gravity, dtype=np.float64)
         self._no_tip = np.zeros((5, 3))
         self.set_voltage("servo", self.voltage[self.is_servo][0] if servo_voltage is None else servo_voltage)
@@ -391,14 +392,14 @@ class Plant:
     def _compiled_step(self, h: float):
         """One step (its substeps of h) of the coupled mode in one compiled call (plant_kernel.coupled_step):
         (q, qd, effort, limit-switch latches) at its end, or None for the reference path (``_coupled_step``)
-        to take it: a Python command_fn or another efforts_fn than the fast path's, per-sample loads, or a
+        to take it: a Python command_fn or another efforts_fn than dynamics.efforts, per-sample loads, or a
         step the kernel refused (the reference raises the error, with its message)."""
-        if not self.compiled or self.command_fn is not None or self.efforts_fn is not fast.efforts_fast:
+        if not self.compiled or self.command_fn is not None or self.efforts_fn is not id_efforts:
             return None
         g, tf, tm = self._gravity, self._no_tip, self._no_tip
         if self.loads is not None:
             try:
-                g, tf, tm = fast._load_arrays((self._gravity, self._no_tip[None]), self.loads, N_CONTROL + 1)
+                g, tf, tm = fast._load_arrays(self.model, self.loads, N_CONTROL + 1)
             except ValueError:
                 return None
             if tf.shape[0] != 1 or tm.shape[0] != 1:

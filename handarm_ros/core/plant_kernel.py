@@ -3,7 +3,7 @@
 One call advances one fixed step (all its substeps) of the coupled mode: at each stage of the method
 the 14 inverse dynamics of (7.21)-(7.24) at the stage's state, by the fast path's own per-sample
 kernels (:func:`.fast.kinematics_one`, :func:`.fast.dynamics_one`: the same numbers as
-:func:`.fast.efforts_fast`, hence as :func:`.direct.mass_matrix_and_bias`), the actuators' drive
+:func:`.dynamics.efforts`, hence as :func:`.direct.mass_matrix_and_bias`), the actuators' drive
 (:func:`drive`: the expressions of ``ServoModel.effort`` / ``LinearActuatorModel.effort``, held equal to
 them bit for bit by test_plant), the checks of :func:`.direct.solve_accelerations` (finite, symmetric)
 and a Cholesky solve of (7.17)-(7.20) on the free parameters. The logic around them (limit-switch
@@ -29,8 +29,9 @@ from pathlib import Path
 import numpy as np
 from numba import njit
 
-from . import fast, planar
-from .fast import N_JOINTS, dynamics_one, kinematics_one, unpack
+from . import fast, packed, planar
+from .fast import dynamics_one, kinematics_one, unpack
+from .packed import N_JOINTS
 
 # Rows of the per-actuator parameter block (Plant._par): stall effort and no-load speed at the bus
 # voltage, the controllers' clip (servo range, rod stroke), loop gain, deadband, the admissible range
@@ -152,10 +153,11 @@ def solve(A, D, Q, free, L, rhs, x):
 
 
 # numba keys its on-disk cache by this module's file and by the kernel's own bytecode only: the mechanics it
-# inlines from fast.py (and the constant it takes from planar.py) would not invalidate it. The kernel is a
+# inlines from fast.py (and the constants it takes from packed.py and planar.py) would not invalidate it.
+# The kernel is a
 # closure over a hash of those sources, and a closure's contents are part of numba's cache key (as in
 # core.stream).
-_SALT = hashlib.sha256(b"".join(Path(m.__file__).read_bytes() for m in (fast, planar))).hexdigest()
+_SALT = hashlib.sha256(b"".join(Path(str(m.__file__)).read_bytes() for m in (fast, packed, planar))).hexdigest()
 
 
 # Each salted kernel is a closure over the salt only: another dispatcher among a closure's contents would

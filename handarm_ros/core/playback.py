@@ -44,6 +44,12 @@ MAX_RANGE_SAMPLES = 20_000
 # --------------------------------------------------------------------------- sampling
 
 
+def _copies(xs: tuple[np.ndarray, np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """New arrays of q, qd, qdd: the caller may keep (and change) them."""
+    q, qd, qdd = xs
+    return q.copy(), qd.copy(), qdd.copy()
+
+
 class MotionSampler:
     """``sample(t)`` = ``motion.evaluate(t)`` for one scalar t, (13,) arrays.
 
@@ -102,9 +108,9 @@ class MotionSampler:
         """q, qd, qdd (13,) at motion time t (new arrays, the caller may keep them)."""
         b = self._b
         if t < b[0]:
-            return tuple(x.copy() for x in self._before)
+            return _copies(self._before)
         if t > b[-1]:
-            return tuple(x.copy() for x in self._after)
+            return _copies(self._after)
         j = bisect.bisect_right(b, t) - 1
         if b[j] == t:
             return tuple(x[j].copy() for x in self._at)
@@ -259,6 +265,7 @@ class Playback:
     def duration(self) -> float:
         """Length of one pass of the source (s)."""
         s = self._goal if self.source == GOAL_SOURCE else self._forth
+        assert s is not None  # the goal source is chosen only with a goal
         return s.t_end - s.t_start
 
     def elapsed_ns(self, now_ns: int) -> int:
@@ -289,6 +296,7 @@ class Playback:
         """(sampler, its motion time, played back?) for ``elapsed_ns`` of the source."""
         e = elapsed_ns * 1e-9
         if self.source == GOAL_SOURCE:
+            assert self._goal is not None  # the goal source is chosen only with a goal
             return self._goal, self._goal.t_start + e, False
         f = self._forth
         d = f.t_end - f.t_start
@@ -299,6 +307,7 @@ class Playback:
         p = math.fmod(e, 2.0 * d)
         if p < d:
             return f, f.t_start + p, False
+        assert self._back is not None  # made for loop forth_back, the only loop left here
         return self._back, f.t_start + (p - d), True
 
     def _sample_source(self, elapsed_ns: int):
@@ -314,7 +323,7 @@ class Playback:
             self.origin_ns += now_ns - self._last_now  # the clock went back: resume, do not rewind
         self._last_now = now_ns
         if not self.running:
-            return tuple(x.copy() for x in self._hold)
+            return _copies(self._hold)
         return self._sample_source(now_ns - self.origin_ns)
 
     def position(self, now_ns: int) -> np.ndarray:

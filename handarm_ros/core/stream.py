@@ -4,8 +4,8 @@
   arrays allocated once: the 13 motor efforts, the force and moment of each of the 61 joints on its
   child body together with the joint's point (from the same kinematics evaluation), and the five
   fingertips E. It runs the fast path's own per-sample kernels (:func:`.fast.kinematics_one`,
-  :func:`.fast.dynamics_one`), so its numbers are those of :func:`.fast.inverse_dynamics_fast` and
-  :func:`.fast.kinematics_fast` for the same input; what it saves is their per-call work (allocating
+  :func:`.fast.dynamics_one`), so its numbers are those of :func:`.dynamics.inverse_dynamics` and
+  :func:`.kinematics.kinematics` for the same input; what it saves is their per-call work (allocating
   the outputs, checking the loads, a second kinematics for the positions): the loads are checked by
   :func:`.dynamics.check_loads` once, when they change, not per sample.
 * :class:`ActuatorLoad`: each actuator's effort against its rating at the current speed, per sample,
@@ -24,19 +24,21 @@ import numpy as np
 from numba import njit
 
 from ..sizing import RATIO_TOL
-from . import fast, planar
+from . import fast, packed, planar
 from .actuators import ServoModel, actuator_models
-from .dynamics import Loads, check_loads
-from .fast import NONFINITE, dynamics_one, inverse_dynamics_fast, kinematics_one, model_blobs, unpack
+from .data import Loads, check_loads
+from .dynamics import efforts
+from .fast import dynamics_one, kinematics_one, unpack
+from .packed import NONFINITE
 from .model import CONTROL_NAMES, N_CONTROL, N_FINGERS, Model
 
 # Columns of SampleDynamics.cloud: the joint's point, then R, then M (global frame).
 CLOUD_COLUMNS = ("x", "y", "z", "fx", "fy", "fz", "mx", "my", "mz")
 
 # numba keys its on-disk cache by this module's file and by the kernel's own bytecode only: code it
-# inlines from fast.py (and the constant it takes from planar.py) would not invalidate it. The kernel is
+# inlines from fast.py (and the constants it takes from packed.py and planar.py) would not invalidate it. The kernel is
 # a closure over a hash of those sources, and a closure's contents are part of numba's cache key.
-_SALT = hashlib.sha256(b"".join(Path(m.__file__).read_bytes() for m in (fast, planar))).hexdigest()
+_SALT = hashlib.sha256(b"".join(Path(str(m.__file__)).read_bytes() for m in (fast, packed, planar))).hexdigest()
 
 
 NOT_FINITE = 2  # kernel status: the inputs were finite, a result is not (values too large)
@@ -108,7 +110,7 @@ class SampleDynamics:
 
     def __init__(self, model: Model, loads: Loads | None = None):
         self.model = model
-        self._blobs = model_blobs(model)
+        self._blobs = model.packed.blobs
         self._jpoint = np.array([model.point_index(j.point) for j in model.joints], dtype=np.int64)
         self._tpoint = np.array([model.point_index(f"finger_{d}_E") for d in range(1, N_FINGERS + 1)],
                                 dtype=np.int64)
@@ -150,10 +152,10 @@ class SampleDynamics:
         if status == NOT_FINITE:
             raise ValueError("the inverse dynamics of this sample is not finite (values too large)")
         if status:
-            # Rare: let the fast path raise its own error for this input (AssemblyError naming the loop,
+            # Rare: let the batch path raise its own error for this input (AssemblyError naming the loop,
             # or the non-finite input).
-            inverse_dynamics_fast(self.model, q, qd, qdd, self.loads)
-            raise AssertionError("a sample refused by the kernel was accepted by inverse_dynamics_fast")
+            efforts(self.model, q, qd, qdd, self.loads)
+            raise AssertionError("a sample refused by the kernel was accepted by dynamics.efforts")
         return self.efforts
 
 
@@ -212,4 +214,4 @@ class ActuatorLoad:
         ratios = {"effort": self.load[i], "speed": self.speed[i]}
         if self.servo[i]:
             ratios["torque-speed"] = self.envelope[i]
-        return max(ratios, key=ratios.get)
+        return max(ratios, key=lambda k: ratios[k])

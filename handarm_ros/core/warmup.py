@@ -20,8 +20,8 @@ import numpy as np
 def warm(out=sys.stderr) -> float:
     """Call each compiled entry point once on the default model; returns the total seconds."""
     from . import load_model
-    from .dynamics import Loads
-    from .fast import efforts_fast, inverse_dynamics_fast, kinematics_fast
+    from .dynamics import Loads, efforts, inverse_dynamics
+    from .kinematics import kinematics
     from .plant import Plant
     from .stream import SampleDynamics
 
@@ -29,9 +29,11 @@ def warm(out=sys.stderr) -> float:
     q = np.mean(model.admissible_ranges, axis=1)
     z = np.zeros_like(q)
     steps = [
-        ("kinematics (fast path)", lambda: kinematics_fast(model, q, z, z)),
-        ("inverse dynamics (fast path)", lambda: inverse_dynamics_fast(model, q, z, z, Loads())),
-        ("efforts (fast path)", lambda: efforts_fast(model, q, z, z)),
+        ("kinematics", lambda: kinematics(model, q, z, z)),
+        ("inverse dynamics", lambda: inverse_dynamics(model, kinematics(model, q, z, z), Loads())),
+        ("efforts", lambda: efforts(model, q, z, z)),
+        ("kinematics, threaded batch", lambda: kinematics(model, np.tile(q, (64, 1)), parallel=True)),
+        ("efforts, threaded batch", lambda: efforts(model, np.tile(q, (64, 1)), parallel=True)),
         ("one-sample dynamics (nodes)", lambda: SampleDynamics(model, Loads())(q, z, z)),
         ("coupled plant step (hardware_sim)", lambda: Plant(model, dynamics="coupled").step()),
         ("kinematic plant step (hardware_sim)", lambda: Plant(model, dynamics="kinematic").step()),

@@ -140,7 +140,8 @@ def status(node, name: str, level: int, message: str, values: dict | None = None
     """A DiagnosticStatus named '<node name>: <name>' with hardware_id the node's full name.
 
     ``level``: OK, WARN, ERROR or STALE of this module (bytes, as the message holds them) or 0..3."""
-    return DiagnosticStatus(level=level if isinstance(level, bytes) else bytes([level]), name=f"{node.get_name()}: {name}", message=message,
+    return DiagnosticStatus(level=level if isinstance(level, bytes) else bytes([level]),
+                            name=f"{node.get_name()}: {name}", message=message,
                             hardware_id=node.get_fully_qualified_name(),
                             values=[kv(k, v) for k, v in (values or {}).items()])
 

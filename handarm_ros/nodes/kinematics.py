@@ -1,6 +1,6 @@
 """kinematics node: the passive joints and every point from the set-points or the measured states.
 
-Per input sample one call of the compiled kinematics (:func:`handarm_ros.core.fast.kinematics_fast`,
+Per input sample one call of the compiled kinematics (:func:`handarm_ros.core.kinematics.kinematics`,
 chapters 4 and 5 of the thesis) and three messages, each with the header stamp of that input:
 
 * ``joint_states`` (sensor_msgs/JointState): the 45 joints of the URDF's kinematic tree
@@ -39,7 +39,7 @@ from std_msgs.msg import ColorRGBA, Header, String
 from visualization_msgs.msg import Marker, MarkerArray
 
 from ..core.errors import HandarmError
-from ..core.fast import kinematics_fast
+from ..core.kinematics import kinematics
 from ..core.model import N_CONTROL, N_FINGERS
 from ..core.urdf import urdf_xml
 from . import common, inputs, messages
@@ -79,7 +79,7 @@ class KinematicsNode(Node):
         self._frame_id: str = values["frame_id"]
         # The first call of a compiled entry point loads (or compiles) it: pay that now, not on the
         # first sample.
-        kinematics_fast(model, np.mean(model.admissible_ranges, axis=1), np.zeros(N_CONTROL), np.zeros(N_CONTROL))
+        kinematics(model, np.mean(model.admissible_ranges, axis=1), np.zeros(N_CONTROL), np.zeros(N_CONTROL))
 
         self.joint_states_pub = self.create_publisher(JointState, common.JOINT_STATES, common.STREAM)
         self.point_states_pub = self.create_publisher(PointCloud2, common.POINT_STATES, common.STREAM)
@@ -113,7 +113,7 @@ class KinematicsNode(Node):
 
     def _compute(self, stamp, q, qd, qdd) -> str | None:
         try:
-            k = kinematics_fast(self.model, q, qd, qdd)
+            k = kinematics(self.model, q, qd, qdd)
         except (HandarmError, ValueError) as exc:  # AssemblyError: a loop cannot close at this pose
             return str(exc)
         jq = k.jq[0, self._tree]

@@ -1,0 +1,143 @@
+#!/usr/bin/env python3
+"""Kinematics and inverse dynamics of the core (the compiled kernels), as a user calls them.
+
+Prints the first-call time of each compiled entry point in this process (compile, or load from numba's
+cache), then the best of several repetitions (the least disturbed by the machine) of
+``kinematics()``, ``inverse_dynamics(kinematics())`` and ``efforts()``, for one sample at a time (what a
+1 kHz node does), for the 14-sample batch of one direct-dynamics right-hand side, and batched over the
+thesis scenario, serial and threaded (``parallel=True``). For scale it also times the two independent
+numpy checks of the test suite, the virtual powers (6.28) and the dense 270 x 270 solve.
+
+    .venv/bin/python bench/bench_core.py [--config FILE] [--repeat N] [--cold]
+
+--cold also measures, in child processes, a compile into an empty cache directory and a second process
+loading that cache.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+from handarm_ros.core import fast, kinematics, load_model, load_motion
+from handarm_ros.core.dynamics import efforts, efforts_virtual_power, inverse_dynamics, inverse_dynamics_dense
+
+from _timing import best_time
+
+# What a child process prints for --cold: the first call of each entry point.
+_FIRST_CALLS = """
+import time, numpy as np
+t0 = time.perf_counter()
+from handarm_ros.core import kinematics, load_model
+from handarm_ros.core.dynamics import efforts, inverse_dynamics
+m = load_model(); q = np.r_[np.zeros(8), 0.012, 0.01 * np.ones(4)]
+t1 = time.perf_counter(); k = kinematics(m, q); t2 = time.perf_counter()
+inverse_dynamics(m, k); t3 = time.perf_counter()
+efforts(m, q); t4 = time.perf_counter()
+kinematics(m, np.tile(q, (100, 1)), parallel=True); efforts(m, np.tile(q, (100, 1)), parallel=True)
+t5 = time.perf_counter()
+print(f"{t1 - t0:.3f} {t2 - t1:.3f} {t3 - t2:.3f} {t4 - t3:.3f} {t5 - t4:.3f}")
+"""
+
+
+def first_calls(model, q1, qb):
+    """Seconds of the first call of each compiled entry point in this process, and whether it was compiled."""
+    out = []
+    k1 = None
+    for name, fn, entry in (
+        ("kinematics, serial", lambda: kinematics(model, q1), fast._kin_serial),
+        ("dynamics of kinematics", lambda: inverse_dynamics(model, k1), fast._dyn_of_kin),
+        ("efforts, serial", lambda: efforts(model, q1), fast._dyn_serial),
+        ("kinematics, threaded", lambda: kinematics(model, qb, parallel=True), fast._kin_parallel),
+        ("efforts, threaded", lambda: efforts(model, qb, parallel=True), fast._dyn_parallel),
+    ):
+        t0 = time.perf_counter()
+        r = fn()
+        dt = time.perf_counter() - t0
+        k1 = r if k1 is None else k1
+        st = entry.stats
+        how = "compiled" if sum(st.cache_misses.values()) else "cache load" if sum(st.cache_hits.values()) else "?"
+        out.append((name, dt, how))
+    return out
+
+
+def cold_and_cached():
+    """Compile into an empty cache directory in one child process, load it in a second."""
+    with tempfile.TemporaryDirectory() as cache:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+        rows = []
+        for label in ("cold (empty cache)", "cached (2nd process)"):
+            r = subprocess.run([sys.executable, "-c", _FIRST_CALLS], env=env, capture_output=True, text=True,
+                               check=True)
+            rows.append((label, [float(x) for x in r.stdout.split()]))
+    return rows
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--config", default=None, help="model YAML (default: config/handarm.yaml)")
+    ap.add_argument("--repeat", type=int, default=7)
+    ap.add_argument("--cold", action="store_true", help="also time a cold compile and a cache load (child processes)")
+    args = ap.parse_args(argv)
+    t_start = time.perf_counter()
+
+    import numba
+
+    model = load_model(args.config)
+    motion = load_motion()
+    print(f"handarm core benchmark: numba {numba.__version__}, numpy {np.__version__}, "
+          f"Python {platform.python_version()}, {platform.machine()}, {os.cpu_count()} CPUs, "
+          f"{numba.get_num_threads()} numba threads")
+    t = motion.sample_times(1e-3)
+    q, qd, qdd = motion.evaluate(t)
+    i = len(t) // 2
+
+    print("\nfirst calls in this process:")
+    for name, dt, how in first_calls(model, q[i], q[:100]):
+        print(f"  {name:24s}: {dt:8.3f} s  ({how})")
+    print(f"  threading layer: {numba.threading_layer()}; 'threaded' below is parallel=True (opt-in)")
+    if args.cold:
+        print("first calls in child processes (import+load_model, kinematics 1, dynamics 1, efforts 1, "
+              "threaded 100 + 100):")
+        for label, secs in cold_and_cached():
+            print(f"  {label:22s}: " + "  ".join(f"{s:7.3f}" for s in secs) + f"   total {sum(secs[1:]):7.3f} s")
+
+    cases = [
+        ("kinematics()", lambda x, par: kinematics(model, *x, parallel=par)),
+        ("inverse_dynamics(kinematics())", lambda x, par: inverse_dynamics(model, kinematics(model, *x, parallel=par))),
+        ("efforts() (13 efforts only)", lambda x, par: efforts(model, *x, parallel=par)),
+    ]
+    print(f"\n{'per sample (us), best of ' + str(args.repeat):48s} {'serial':>9s} {'threaded':>9s} {'samples/s':>12s}")
+    rep = (np.repeat(q[i:i + 1], 14, 0), np.repeat(qd[i:i + 1], 14, 0), np.vstack([np.zeros(13), np.eye(13)]))
+    batches = [(1, "one sample", (q[i], qd[i], qdd[i])),
+               (14, "batch of 14 (one direct-dynamics RHS: qdd = 0, e_1 .. e_13)", rep)]
+    for dt in (1e-3, 1e-4):
+        arrays = motion.evaluate(motion.sample_times(dt))
+        batches.append((len(arrays[0]), f"scenario, dt = {dt:g} s: {len(arrays[0])} samples", arrays))
+    for n, label, x in batches:
+        print(f"{label}:")
+        for name, fn in cases:
+            t_ser = best_time(lambda fn=fn, x=x: fn(x, False), args.repeat)
+            t_thr = best_time(lambda fn=fn, x=x: fn(x, True), args.repeat) if n >= fast.PARALLEL_MIN else float("nan")
+            best = np.nanmin([t_ser, t_thr])
+            print(f"  {name:46s} {t_ser / n * 1e6:9.2f} {t_thr / n * 1e6:9.2f} {n / best:12,.0f}")
+
+    print("\nthe independent checks (numpy, test suite only), per sample over 81 scenario samples:")
+    x = motion.evaluate(motion.sample_times(1e-2))
+    k = kinematics(model, *x)
+    t_vp = best_time(lambda: efforts_virtual_power(model, *x, kin=k), 3)
+    t_dense = best_time(lambda: inverse_dynamics_dense(model, k), 3)
+    print(f"  virtual powers (6.28), efforts only            {t_vp / 81 * 1e6:9.0f} us")
+    print(f"  dense 270 x 270 solve (6.1.12), all reactions  {t_dense / 81 * 1e6:9.0f} us")
+    print(f"\ntotal {time.perf_counter() - t_start:.1f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
