@@ -58,6 +58,8 @@ setup(
     packages=find_packages(include=[PACKAGE_NAME, PACKAGE_NAME + '.*'],
                            exclude=['test', 'test.*', 'bench', 'bench.*']),
     data_files=_data_files(),
+    # PEP 561: the package's type hints are for its users' type checkers too
+    package_data={PACKAGE_NAME: ['py.typed']},
     # rclpy and the message packages are deliberately absent: they come from
     # ROS (apt) or the ros-jazzy-* wheels pinned in requirements.txt, and pip
     # metadata for them does not exist on an apt-based ROS install.
