@@ -27,3 +27,13 @@ def test_core_sources_do_not_mention_rclpy_imports():
         for line in p.read_text().splitlines():
             s = line.strip()
             assert not (s.startswith("import rclpy") or s.startswith("from rclpy")), f"{p.name}: {s}"
+
+
+def test_the_model_imports_no_algorithm():
+    """core.model holds data and its layouts only (it may import core.packed, the layout of the kernels'
+    arrays, and core.rotations): building a model (core.loader) may use the kinematics, the model module never
+    imports an algorithm, so the two cannot import each other."""
+    src = (CORE / "model.py").read_text()
+    imports = {line.split()[1] for line in src.splitlines() if line.strip().startswith("from .") and " . " not in line}
+    imports |= {line.split()[3] for line in src.splitlines() if line.strip().startswith("from . import")}
+    assert imports <= {".rotations", "packed"}, imports
