@@ -355,6 +355,13 @@ def write_reactions_csv(path, t, model, dyn) -> Path:
     return write_table(path, t, *reactions_table(model, dyn))
 
 
+def write_events(path, events) -> Path:
+    """events.csv of a simulation: one row per end-stop event (t, parameter, event, end, position, speed)."""
+    return write_rows(path, ("t", "parameter", "event", "end", "position", "speed"),
+                      [(FLOAT_FORMAT % ev.t, ev.name, ev.kind, ev.end, FLOAT_FORMAT % ev.position,
+                        FLOAT_FORMAT % ev.speed) for ev in events])
+
+
 class OutputError(HandarmError):
     """An output that cannot be written (not enough room on the disk)."""
 

@@ -256,3 +256,273 @@ class CsvTables:
     def abort(self) -> None:
         if self.tables is not None:
             self.tables.abort()
+
+
+# --------------------------------------------------------------------------- simulation (chapter 7)
+
+SIMULATION_MODES = ("round-trip", "table", "coupled")
+LIMITED_STATUSES = ("speed-limited", "torque-limited", "stalled")
+# Samples per output chunk of a simulation (their accelerations are one batched call).
+SIMULATE_CHUNK = 200
+
+
+@dataclass(frozen=True)
+class SimulationSpec:
+    """How to drive and integrate a simulation.
+
+    mode: "round-trip" (the inverse dynamics of the motion: the simulated motion must reproduce it),
+    "table" (``table`` = (t (K,), efforts (K, 13)) recorded efforts, interpolated by ``interp``) or
+    "coupled" (the motion is the position command of the 13 actuator models, sampled at
+    ``control_rate`` Hz; starts at rest). The integrator: ``method`` (a scipy one or "RK4"), ``rtol``,
+    ``atol``, RK4's ``step`` (s)."""
+
+    mode: str = "round-trip"
+    table: tuple[np.ndarray, np.ndarray] | None = None
+    table_name: str = "table"
+    table_columns: str = ""  # which columns of the table were read, for the description
+    interp: str = "cubic"
+    control_rate: float = 1000.0
+    method: str = "DOP853"
+    rtol: float = 1e-10
+    atol: float = 1e-12
+    step: float = 1e-3
+
+
+@dataclass(frozen=True)
+class SimulationSetup:
+    """A simulation ready to run: the efforts input and the initial state it implies, and how to say so."""
+
+    model: Model
+    motion: Motion
+    grid: TimeGrid
+    loads: Loads | None
+    spec: SimulationSpec
+    efforts: Any  # direct.EffortInput
+    q0: np.ndarray
+    qd0: np.ndarray
+    description: str  # what drives the motion
+    start: str  # the initial state, in words
+    imposed_label: str  # "imposed" or "commanded"
+    notes: tuple[str, ...]  # what the user should know (what happens past the scenario's end)
+    warnings: tuple[str, ...]  # what may not be what the user meant (a table shorter than the run)
+
+
+def prepare_simulation(model: Model, motion: Motion, grid: TimeGrid, loads: Loads | None,
+                       spec: SimulationSpec) -> SimulationSetup:
+    """The efforts input of ``spec`` over ``grid``, the initial state (the motion's q, qd at the start;
+    at rest when coupled) and its description."""
+    from .core.direct import EffortInput, coupled_efforts, round_trip_efforts
+
+    if spec.mode not in SIMULATION_MODES:
+        raise ValueError(f"simulation mode must be one of {', '.join(SIMULATION_MODES)}, got {spec.mode!r}")
+    t0, t_end = grid.t0, grid.t_end
+    q0, qd0, _ = (x[0] for x in motion.evaluate(np.array([t0])))
+    notes, warnings = [], []
+    if spec.mode == "coupled":
+        efforts = coupled_efforts(model, motion, control_rate=spec.control_rate)
+        qd0 = np.zeros_like(qd0)
+        description = (f"coupled: the actuator models driven by the scenario as position commands, their "
+                       f"controllers sampled at {spec.control_rate:g} Hz")
+        start, label = f"q of the scenario at t = {t0:g} s, at rest (qd = 0)", "commanded"
+        if t_end > motion.t_end:
+            notes.append(f"past the scenario's end (t = {motion.t_end:g} s) the commands hold its last waypoints")
+    elif spec.mode == "table":
+        if spec.table is None:
+            raise ValueError("a table simulation needs its table")
+        tt, values = spec.table
+        efforts = EffortInput.from_table(tt, values, kind=spec.interp)
+        columns = f", columns {spec.table_columns}" if spec.table_columns else ""
+        description = (f"table {spec.table_name} ({tt.size} rows, t = {tt[0]:g} ... {tt[-1]:g} s{columns}), "
+                       f"{spec.interp} interpolation")
+        start, label = f"q, qd of the scenario at t = {t0:g} s", "imposed"
+        if tt[0] > t0 + 1e-12 or tt[-1] < t_end - 1e-12:
+            warnings.append(f"{spec.table_name} covers t = {tt[0]:g} ... {tt[-1]:g} s, the simulation t = {t0:g} "
+                            f"... {t_end:g} s: the end values are held outside the table")
+    else:
+        efforts = round_trip_efforts(model, motion, loads)
+        description = "round trip: the inverse dynamics of the scenario"
+        start, label = f"q, qd of the scenario at t = {t0:g} s", "imposed"
+        if t_end > motion.t_end:
+            notes.append(f"past the scenario's end (t = {motion.t_end:g} s) the efforts are those that hold its "
+                         f"final pose; a parameter still moving there coasts on until an end stop holds it")
+    return SimulationSetup(model, motion, grid, loads, spec, efforts, q0, qd0, description, start, label,
+                           tuple(notes), tuple(warnings))
+
+
+@dataclass(frozen=True)
+class SimulationChunk:
+    """Output samples ``k0 .. k0 + K - 1`` of a simulation at times ``t`` (K,): the imposed (or commanded)
+    q, qd, qdd of the motion, the simulated ones, the efforts applied, which parameters were held at an end
+    stop, the actuators' statuses (coupled only, (K, 13) strings) and the kinematics of the simulated motion
+    (None once it could not be computed)."""
+
+    k0: int
+    t: np.ndarray
+    imposed: tuple[np.ndarray, np.ndarray, np.ndarray]
+    q: np.ndarray
+    qd: np.ndarray
+    qdd: np.ndarray
+    efforts: np.ndarray
+    held: np.ndarray
+    statuses: np.ndarray | None
+    kin: Kinematics | None
+
+
+@dataclass
+class SimulationResult:
+    """Summary of a simulation. ``run`` is the direct.DirectRun (success, message, events, nfev,
+    t_reached, interrupted)."""
+
+    setup: SimulationSetup
+    run: Any
+    samples: int = 0
+    max_dq: np.ndarray = field(default_factory=lambda: np.zeros(13))  # max |q_sim - q| per parameter
+    max_dqd: np.ndarray = field(default_factory=lambda: np.zeros(13))
+    limited: np.ndarray = field(default_factory=lambda: np.zeros(13))  # samples speed-/torque-limited/stalled
+    last_lag: np.ndarray | None = None  # command - position at the last output
+    last_status: np.ndarray | None = None
+    kinematics_failure: str | None = None  # why joints.csv stopped, if it did
+    written: list[Path] = field(default_factory=list)
+    wall_integration: float = 0.0
+    wall_outputs: float = 0.0
+
+
+def run_simulation(setup: SimulationSetup, sinks: Sequence[Any] = (), *, kinematics_outputs: bool = True,
+                   progress: Callable[[float], None] | None = None,
+                   chunk_size: int | None = None) -> SimulationResult:
+    """Integrate the equations of motion (7.21)-(7.26) of ``setup`` with end stops (direct.DirectRun),
+    streaming each output chunk to ``sinks`` (``open(setup)``, ``chunk(SimulationChunk)``, ``close()``,
+    ``abort()``), with the kinematics of the simulated motion when ``kinematics_outputs``. A run that
+    fails (the integrator, a loop leaving its assembly range, a non-finite state) or is interrupted ends
+    with ``result.run.success`` False and its message; what was computed is still streamed."""
+    from .core import direct
+    from .core.errors import HandarmError
+
+    s, spec = setup, setup.spec
+    run = direct.DirectRun(s.model, s.efforts, (s.grid.t0, s.grid.t_end), s.q0, s.qd0, t_eval=s.grid,
+                           method=spec.method, rtol=spec.rtol, atol=spec.atol, loads=s.loads, step=spec.step,
+                           chunk=chunk_size or SIMULATE_CHUNK, progress=progress)
+    result = SimulationResult(setup, run)
+    coupled = spec.mode == "coupled"
+    opened: list[Any] = []
+    wall0 = time.perf_counter()
+    try:
+        for sink in sinks:
+            sink.open(setup)
+            opened.append(sink)
+        for c in run.chunks():
+            w0 = time.perf_counter()
+            imposed = s.motion.evaluate(c.t)
+            statuses = direct.actuator_status(s.model, c.t, c.q, c.qd, s.motion, held=c.held) if coupled else None
+            kin = None
+            if kinematics_outputs and result.kinematics_failure is None:
+                try:
+                    kin = kinematics(s.model, c.q, c.qd, c.qdd)
+                except (HandarmError, ValueError) as exc:
+                    result.kinematics_failure = (f"the kinematics of the simulated motion failed at t = {c.t[0]:g} "
+                                                 f"... {c.t[-1]:g} s: {' '.join(str(exc).split())}")
+            chunk = SimulationChunk(result.samples, c.t, imposed, c.q, c.qd, c.qdd, c.efforts, c.held, statuses,
+                                    kin)
+            for sink in sinks:
+                sink.chunk(chunk)
+            result.max_dq = np.maximum(result.max_dq, np.abs(c.q - imposed[0]).max(axis=0))
+            result.max_dqd = np.maximum(result.max_dqd, np.abs(c.qd - imposed[1]).max(axis=0))
+            result.last_lag = imposed[0][-1] - c.q[-1]
+            if statuses is not None:
+                result.limited += np.isin(statuses, LIMITED_STATUSES).sum(axis=0)
+                result.last_status = statuses[-1]
+            result.samples += c.t.size
+            result.wall_outputs += time.perf_counter() - w0
+        result.wall_integration = time.perf_counter() - wall0 - result.wall_outputs
+        for sink in sinks:
+            result.written += sink.close()
+    except BaseException:
+        for sink in opened:
+            sink.abort()
+        raise
+    return result
+
+
+class SimulationTables:
+    """A sink writing a simulation's tables into ``out``: imposed_vs_simulated.csv, efforts_applied.csv,
+    joints.csv (the layout of the scenario's; dropped, with the others kept, if the kinematics of the
+    simulated motion fails) and status.csv (coupled)."""
+
+    def __init__(self, out: Path, announce: Callable[[str], None] | None = None):
+        self.out, self.announce = Path(out), announce
+        self.tables = None
+        self.size = 0
+
+    def open(self, setup: SimulationSetup) -> None:
+        from . import export
+        from .core.model import CONTROL_NAMES
+
+        columns = {
+            "imposed_vs_simulated": [f"{n}.{s}" for n in CONTROL_NAMES
+                                     for s in ("q_imposed", "q_sim", "qd_imposed", "qd_sim", "qdd_imposed",
+                                               "qdd_sim")],
+            "efforts_applied": [f"{n}.effort" for n in CONTROL_NAMES],
+            "joints": export.joint_columns(setup.model),
+        }
+        if setup.spec.mode == "coupled":
+            columns["status"] = [f"{n}.status" for n in CONTROL_NAMES]
+        self.model, self.size = setup.model, setup.grid.size
+        self.tables = export.Tables(self.out, columns)
+
+    def chunk(self, c: SimulationChunk) -> None:
+        from .export import joints_table
+
+        w = self.tables
+        assert w is not None
+        simulated = (c.q, c.qd, c.qdd)
+        comparison = np.stack([x for pair in zip(c.imposed, simulated) for x in pair], -1)  # (K, 13, 6)
+        w.append("imposed_vs_simulated", c.t, comparison.reshape(c.t.size, -1))
+        w.append("efforts_applied", c.t, c.efforts)
+        if c.statuses is not None:
+            w.append_labels("status", c.t, c.statuses)
+        if "joints" in w.writers:
+            if c.kin is None:
+                w.drop("joints")
+            else:
+                w.append("joints", c.t, joints_table(self.model, c.kin)[1])
+        if c.k0 == 0:
+            w.check_size(self.size, announce=self.announce)
+
+    def close(self) -> list[Path]:
+        return [] if self.tables is None else self.tables.close()
+
+    def abort(self) -> None:
+        if self.tables is not None:
+            self.tables.abort()
+
+
+class SimulationPlotSamples:
+    """A sink keeping at most plots.PLOT_SAMPLES evenly spaced outputs for figs. 7.1-7.13."""
+
+    def __init__(self) -> None:
+        self.kept: list[list[np.ndarray]] = []
+        self.keep = np.zeros(0, int)
+
+    def open(self, setup: SimulationSetup) -> None:
+        from .plots import plot_indices
+
+        self.keep = plot_indices(setup.grid.size)
+
+    def chunk(self, c: SimulationChunk) -> None:
+        sel = self.keep[(self.keep >= c.k0) & (self.keep < c.k0 + c.t.size)] - c.k0
+        if sel.size:
+            self.kept.append([c.t[sel]] + [np.array(x[sel]) for x in (*c.imposed, c.q, c.qd, c.qdd)])
+
+    def close(self) -> list[Path]:
+        return []
+
+    def abort(self) -> None:
+        self.kept = []
+
+    def save(self, out: Path, setup: SimulationSetup) -> list[Path]:
+        from .plots import save_simulation_plots
+
+        if not self.kept:
+            return []
+        tp, *cols = (np.concatenate(c) for c in zip(*self.kept))
+        return save_simulation_plots(out, tp, setup.model, tuple(cols[:3]), tuple(cols[3:]), setup.imposed_label)

@@ -3,6 +3,7 @@ trip's efforts, a recorded effort table or the coupled actuator models, with end
 stops; streams its tables and prints the deviation from the scenario."""
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import sys
@@ -13,7 +14,6 @@ from ._common import EXIT_FAILED, EXIT_INTERRUPTED, PROG, CliError, Progress, ad
     last_step_note, model_and_loads, print_written, time_grid
 
 INTERP_KINDS = ("cubic", "linear", "previous")
-LIMITED_STATUSES = ("speed-limited", "torque-limited", "stalled")
 RTOL_ROUND_TRIP = 1e-10
 # Only for an error-controlled --method in the coupled mode: between the
 # controllers' ticks its right-hand side is smooth.
@@ -23,7 +23,7 @@ ATOL = 1e-12
 # The actuator controllers of the coupled mode are sampled at this rate (Hz),
 # and RK4 steps once per tick: 1 kHz is the rate of a digital servo's loop.
 CONTROL_RATE = 1000.0
-SIMULATE_CHUNK = 200  # output samples per chunk (their kinematics: ~40 kB each with numpy)
+SIMULATE_CHUNK = 200  # output samples per chunk (= runs.SIMULATE_CHUNK; here so a test can shrink it)
 EVENTS_SHOWN = 12
 
 
@@ -169,16 +169,10 @@ def _event_line(model, ev):
 
 
 def run(args) -> int:
-    import numpy as np
-
-    from ..core import direct
-    from ..core.direct import EffortInput, coupled_efforts, round_trip_efforts
-    from ..core.errors import HandarmError
-    from ..core.kinematics import kinematics
     from ..core.model import CONTROL_NAMES
     from ..core.motion import check_motion_in_range, load_motion
-    from ..export import Tables, joint_columns, joints_table, read_efforts_csv
-    from ..plots import plot_indices
+    from ..export import read_efforts_csv, write_events
+    from ..runs import SimulationPlotSamples, SimulationSpec, SimulationTables, prepare_simulation, run_simulation
 
     wall0 = time.perf_counter()
     # options first: refuse before any work
@@ -207,41 +201,20 @@ def run(args) -> int:
     grid = _simulation_times(motion, args.dt, args.t_end)
     t0, t_end = grid.t0, grid.t_end
     check_motion_in_range(motion, model, dt=min(args.dt, 1e-3))
-    q_start, qd_start, _ = (x[0] for x in motion.evaluate(np.array([t0])))
-    notes = []
-
-    if args.coupled:
-        efforts = coupled_efforts(model, motion, control_rate=rate)
-        qd_start = np.zeros_like(qd_start)
-        mode = (f"coupled: the actuator models driven by the scenario as position commands, their controllers "
-                f"sampled at {rate:g} Hz")
-        start = f"q of the scenario at t = {t0:g} s, at rest (qd = 0)"
-        imposed_label = "commanded"
-        if t_end > motion.t_end:
-            notes.append(f"past the scenario's end (t = {motion.t_end:g} s) the commands hold its last waypoints")
-    elif args.efforts:
-        kind = args.interp or "cubic"
+    spec = SimulationSpec(mode="coupled" if args.coupled else "table" if args.efforts else "round-trip",
+                          interp=args.interp or "cubic", control_rate=rate, method=method, rtol=rtol,
+                          atol=args.atol, step=step)
+    if args.efforts:
         try:
             table_t, table_values, used = read_efforts_csv(args.efforts)
         except ValueError as exc:
             raise CliError(f"--efforts: {exc}") from None
-        efforts = EffortInput.from_table(table_t, table_values, kind=kind)
         suffixes = sorted({c[len(n):] or "<name>" for c, n in zip(used, CONTROL_NAMES)})
-        mode = (f"table {args.efforts} ({table_t.size} rows, t = {table_t[0]:g} ... {table_t[-1]:g} s, "
-                f"columns {', '.join('*' + x if x != '<name>' else x for x in suffixes)}), {kind} interpolation")
-        start = f"q, qd of the scenario at t = {t0:g} s"
-        imposed_label = "imposed"
-        if table_t[0] > t0 + 1e-12 or table_t[-1] < t_end - 1e-12:
-            print(f"{PROG}: warning: --efforts covers t = {table_t[0]:g} ... {table_t[-1]:g} s, the simulation "
-                  f"t = {t0:g} ... {t_end:g} s: the end values are held outside the table", file=sys.stderr)
-    else:
-        efforts = round_trip_efforts(model, motion, loads)
-        mode = "round trip: the inverse dynamics of the scenario"
-        start = f"q, qd of the scenario at t = {t0:g} s"
-        imposed_label = "imposed"
-        if t_end > motion.t_end:
-            notes.append(f"past the scenario's end (t = {motion.t_end:g} s) the efforts are those that hold its "
-                         f"final pose; a parameter still moving there coasts on until an end stop holds it")
+        spec = dataclasses.replace(spec, table=(table_t, table_values), table_name=str(args.efforts),
+                                   table_columns=", ".join("*" + x if x != "<name>" else x for x in suffixes))
+    setup = prepare_simulation(model, motion, grid, loads, spec)
+    for text in setup.warnings:
+        print(f"{PROG}: warning: {text}", file=sys.stderr)
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)  # fail on an unwritable --out before the long part
@@ -249,80 +222,26 @@ def run(args) -> int:
     compile_s = _prepare_kernels(model, loads, args.quiet)
 
     progress = Progress("simulate", t0, t_end, quiet=args.quiet)
-    run = direct.DirectRun(model, efforts, (t0, t_end), q_start, qd_start, t_eval=grid, method=method, rtol=rtol,
-                           atol=args.atol, loads=loads, step=step, chunk=SIMULATE_CHUNK,
-                           progress=progress.update)
-    columns = {
-        "imposed_vs_simulated": [f"{n}.{s}" for n in CONTROL_NAMES
-                                 for s in ("q_imposed", "q_sim", "qd_imposed", "qd_sim", "qdd_imposed", "qdd_sim")],
-        "efforts_applied": [f"{n}.effort" for n in CONTROL_NAMES],
-        "joints": joint_columns(model),
-    }
-    if args.coupled:
-        columns["status"] = [f"{n}.status" for n in CONTROL_NAMES]
-    keep = plot_indices(grid.size) if not args.no_plots else np.zeros(0, int)
-    kept = []
-    problems = []
-    mq = np.zeros(len(CONTROL_NAMES))
-    mqd = np.zeros(len(CONTROL_NAMES))
-    limited = np.zeros(len(CONTROL_NAMES))
-    n_out = 0
-    last = None
-    wall_out = 0.0  # writing the outputs (tables, kinematics of joints.csv), not integrating
-    wall_sim0 = time.perf_counter()
-    with Tables(out, columns) as writers:
-        for chunk in run.chunks():
-            wall_out0 = time.perf_counter()
-            ts = chunk.t
-            imposed = motion.evaluate(ts)
-            simulated = (chunk.q, chunk.qd, chunk.qdd)
-            comparison = np.stack([x for pair in zip(imposed, simulated) for x in pair], -1)  # (K, 13, 6)
-            writers.append("imposed_vs_simulated", ts, comparison.reshape(ts.size, -1))
-            writers.append("efforts_applied", ts, chunk.efforts)
-            if args.coupled:
-                statuses = direct.actuator_status(model, ts, chunk.q, chunk.qd, motion, held=chunk.held)
-                writers.append_labels("status", ts, statuses)
-                limited += np.isin(statuses, LIMITED_STATUSES).sum(axis=0)
-                last = (imposed[0][-1] - chunk.q[-1], statuses[-1])
-            else:
-                last = (imposed[0][-1] - chunk.q[-1], None)
-            if "joints" in writers.writers:
-                try:
-                    kin = kinematics(model, chunk.q, chunk.qd, chunk.qdd)
-                except (HandarmError, ValueError) as exc:
-                    problems.append(f"joints.csv not written: the kinematics of the simulated motion failed at "
-                                    f"t = {ts[0]:g} ... {ts[-1]:g} s: {' '.join(str(exc).split())}")
-                    writers.drop("joints")
-                else:
-                    writers.append("joints", ts, joints_table(model, kin)[1])
-            mq = np.maximum(mq, np.abs(chunk.q - imposed[0]).max(axis=0))
-            mqd = np.maximum(mqd, np.abs(chunk.qd - imposed[1]).max(axis=0))
-            sel = keep[(keep >= n_out) & (keep < n_out + ts.size)] - n_out
-            if sel.size:
-                kept.append([ts[sel]] + [np.array(x[sel]) for x in (*imposed, *simulated)])
-            if n_out == 0:
-                writers.check_size(grid.size, announce=announce)
-            n_out += ts.size
-            wall_out += time.perf_counter() - wall_out0
-        progress.close()
-        wall_sim = time.perf_counter() - wall_sim0 - wall_out
-        written = writers.close()
-    written.append(_write_events(out / "events.csv", run.events))
-    if kept and not args.no_plots:
-        from ..plots import save_simulation_plots
-
-        tp, *cols = (np.concatenate(c) for c in zip(*kept))
-        written += save_simulation_plots(out, tp, model, tuple(cols[:3]), tuple(cols[3:]), imposed_label)
+    plots = None if args.no_plots else SimulationPlotSamples()
+    sinks = [SimulationTables(out, announce)] + ([plots] if plots is not None else [])
+    result = run_simulation(setup, sinks, progress=progress.update, chunk_size=SIMULATE_CHUNK)
+    progress.close()
+    run, n_out = result.run, result.samples
+    written = result.written
+    written.append(write_events(out / "events.csv", run.events))
+    if plots is not None:
+        written += plots.save(out, setup)
     wall = time.perf_counter() - wall0
+    wall_sim, wall_out = result.wall_integration, result.wall_outputs
 
     ts_last = run.t_reached
     span = ts_last - t0
     print(f"scenario: {motion.name}")
     print(f"model:    {model.source}")
-    print(f"efforts:  {mode}")
-    for note in notes:
+    print(f"efforts:  {setup.description}")
+    for note in setup.notes:
         print(f"note:     {note}")
-    print(f"initial state: {start}")
+    print(f"initial state: {setup.start}")
     print(f"loads:    {'; '.join(loads_text)}")
     how = f"fixed step {step:g} s" if method == "RK4" else f"rtol {rtol:g}, atol {args.atol:g}"
     print(f"integrator: {method}, {how}; outputs every {args.dt:g} s, t = {t0:g} ... {t_end:g} s "
@@ -335,9 +254,9 @@ def run(args) -> int:
     print(f"integration wall time: {wall_sim:.3f} s ({sim_rate:.3g} simulated s per wall s); with the "
           f"outputs {wall_sim + wall_out:.3f} s ({span / max(wall_sim + wall_out, 1e-300):.3g} simulated s per "
           f"wall s)" + (f"; kernels prepared in {compile_s:.1f} s before" if compile_s > 2.0 else ""))
-    print(f"largest deviation from the {imposed_label} motion over t = "
+    print(f"largest deviation from the {setup.imposed_label} motion over t = "
           + (f"{t0:g} ... {ts_last:g} s:" if n_out else "(no samples):"))
-    for line in _deviation_table(model, mq, mqd):
+    for line in _deviation_table(model, result.max_dq, result.max_dqd):
         print(line)
     if run.events:
         stops = sum(ev.kind == "stop" for ev in run.events)
@@ -351,30 +270,21 @@ def run(args) -> int:
         print("end stops: none reached")
     if args.coupled and n_out:
         width = max(len(n) for n in CONTROL_NAMES) + 2
-        lag, final = last
+        lag, final = result.last_lag, result.last_status
+        assert lag is not None and final is not None
         print(f"actuators (coupled): time limited (speed-, torque-limited or stalled) and the lag "
               f"command - position at t = {ts_last:g} s:")
         for k, name in enumerate(CONTROL_NAMES):
             unit = "rad" if model.actuators[k].kind == "servo" else "m"
-            print(f"  {name:<{width}}limited {100.0 * limited[k] / n_out:5.1f} %   lag {lag[k]:+.4g} {unit}"
+            print(f"  {name:<{width}}limited {100.0 * result.limited[k] / n_out:5.1f} %   lag {lag[k]:+.4g} {unit}"
                   f"   final status: {final[k]}")
         print("  (torque-limited: the loop is at full voltage and the motor slower than asked: under load a")
         print("  motor cannot reach its no-load speed, so a motion at exactly that speed keeps it there)")
-    for msg in problems:
-        print(f"{PROG}: warning: {msg}", file=sys.stderr)
+    if result.kinematics_failure:
+        print(f"{PROG}: warning: joints.csv not written: {result.kinematics_failure}", file=sys.stderr)
     print_written(out, written)
     print(f"wall time: {wall:.3f} s (integration {wall_sim:.3f} s, outputs {wall_out:.3f} s)")
     if not run.success:
         print(f"{PROG}: error: {run.message}", file=sys.stderr)
         return EXIT_INTERRUPTED if run.interrupted else EXIT_FAILED
-    return EXIT_FAILED if problems else 0
-
-
-def _write_events(path, events):
-    """events.csv: one row per end-stop event (t, parameter, event, end, position, speed)."""
-    from ..export import FLOAT_FORMAT, write_rows
-
-    return write_rows(path, ("t", "parameter", "event", "end", "position", "speed"),
-                      [(FLOAT_FORMAT % ev.t, ev.name, ev.kind, ev.end, FLOAT_FORMAT % ev.position,
-                        FLOAT_FORMAT % ev.speed) for ev in events])
-
+    return EXIT_FAILED if result.kinematics_failure else 0
