@@ -3,9 +3,9 @@
 
 Prints the first-call time of each compiled entry point in this process (compile, or load from numba's
 cache), then the best of several repetitions (the least disturbed by the machine) of
-``kinematics()``, ``inverse_dynamics(kinematics())`` and ``efforts()``, for one sample at a time (what a
-1 kHz node does), for the 14-sample batch of one direct-dynamics right-hand side, and batched over the
-thesis scenario, serial and threaded (``parallel=True``). For scale it also times the two independent
+``kinematics()``, ``inverse_dynamics()`` (all 61 reactions and the efforts) and ``efforts()``, for one
+sample at a time (what a 1 kHz node does), for the 14-sample batch of one direct-dynamics right-hand
+side, and batched over the thesis scenario, serial and threaded (``parallel=True``). For scale it also times the two independent
 numpy checks of the test suite, the virtual powers (6.28) and the dense 270 x 270 solve.
 
     .venv/bin/python bench/bench_core.py [--config FILE] [--repeat N] [--cold]
@@ -38,7 +38,7 @@ from handarm_ros.core import kinematics, load_model
 from handarm_ros.core.dynamics import efforts, inverse_dynamics
 m = load_model(); q = np.r_[np.zeros(8), 0.012, 0.01 * np.ones(4)]
 t1 = time.perf_counter(); k = kinematics(m, q); t2 = time.perf_counter()
-inverse_dynamics(m, k); t3 = time.perf_counter()
+inverse_dynamics(m, q); t3 = time.perf_counter()
 efforts(m, q); t4 = time.perf_counter()
 kinematics(m, np.tile(q, (100, 1)), parallel=True); efforts(m, np.tile(q, (100, 1)), parallel=True)
 t5 = time.perf_counter()
@@ -49,18 +49,15 @@ print(f"{t1 - t0:.3f} {t2 - t1:.3f} {t3 - t2:.3f} {t4 - t3:.3f} {t5 - t4:.3f}")
 def first_calls(model, q1, qb):
     """Seconds of the first call of each compiled entry point in this process, and whether it was compiled."""
     out = []
-    k1 = None
     for name, fn, entry in (
         ("kinematics, serial", lambda: kinematics(model, q1), fast._kin_serial),
-        ("dynamics of kinematics", lambda: inverse_dynamics(model, k1), fast._dyn_of_kin),
-        ("efforts, serial", lambda: efforts(model, q1), fast._dyn_serial),
+        ("inverse dynamics, serial", lambda: inverse_dynamics(model, q1), fast._dyn_serial),
         ("kinematics, threaded", lambda: kinematics(model, qb, parallel=True), fast._kin_parallel),
         ("efforts, threaded", lambda: efforts(model, qb, parallel=True), fast._dyn_parallel),
     ):
         t0 = time.perf_counter()
-        r = fn()
+        fn()
         dt = time.perf_counter() - t0
-        k1 = r if k1 is None else k1
         st = entry.stats
         how = "compiled" if sum(st.cache_misses.values()) else "cache load" if sum(st.cache_hits.values()) else "?"
         out.append((name, dt, how))
@@ -110,7 +107,7 @@ def main(argv=None) -> int:
 
     cases = [
         ("kinematics()", lambda x, par: kinematics(model, *x, parallel=par)),
-        ("inverse_dynamics(kinematics())", lambda x, par: inverse_dynamics(model, kinematics(model, *x, parallel=par))),
+        ("inverse_dynamics() (61 reactions + efforts)", lambda x, par: inverse_dynamics(model, *x, parallel=par)),
         ("efforts() (13 efforts only)", lambda x, par: efforts(model, *x, parallel=par)),
     ]
     print(f"\n{'per sample (us), best of ' + str(args.repeat):48s} {'serial':>9s} {'threaded':>9s} {'samples/s':>12s}")

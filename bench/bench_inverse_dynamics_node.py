@@ -10,7 +10,7 @@ disturbed by the machine) of:
   the parts: reading the input, the one compiled call (core.stream.SampleDynamics), the actuator check,
   filling and publishing the two messages;
 * for comparison, what the plain fast-path wrappers would cost per sample for the same outputs
-  (kinematics() for the joint points + inverse_dynamics() of it with Loads);
+  (kinematics() for the joint points + inverse_dynamics() with Loads);
 * the distribution (p50, p99, max) of the whole callback over 5000 samples of the thesis scenario;
 * a loopback: a set-point published by another node of the process, taken by the executor, computed
   and published, per sample.
@@ -110,9 +110,10 @@ def main() -> int:
     got.clear()
 
     def two_wrappers():
-        inverse_dynamics(node.model, kinematics(node.model, q, qd, qdd), dyn.loads)
+        kinematics(node.model, q, qd, qdd)
+        inverse_dynamics(node.model, q, qd, qdd, dyn.loads)
 
-    rows.append(("  (instead: inverse_dynamics(kinematics(), Loads))", best_time(two_wrappers, r)))
+    rows.append(("  (instead: kinematics() + inverse_dynamics(Loads))", best_time(two_wrappers, r)))
 
     node.set_parameters([Parameter("publish_reactions", value=False)])
     rows.append(("set-point callback, efforts only", best_time(lambda: node._on_setpoint(sp), r)))

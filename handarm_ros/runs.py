@@ -143,7 +143,7 @@ def run_scenario(model: Model, motion: Motion, grid: TimeGrid, loads: Loads | No
             dyn = vp = None
             if dynamics:
                 w0 = time.perf_counter()
-                dyn = inverse_dynamics(model, kin, loads)
+                dyn = inverse_dynamics(model, q, qd, qdd, loads)
                 vp = efforts_virtual_power(model, q, qd, qdd, loads, kin=kin)
                 wall_dyn += time.perf_counter() - w0
                 assert sizer is not None

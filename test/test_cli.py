@@ -39,7 +39,8 @@ def reference(model):
 @pytest.fixture(scope="module")
 def reference_dynamics(model, reference):
     """The inverse dynamics the CLI must have written, from one direct core call."""
-    return inverse_dynamics(model, reference[1])
+    motion = load_motion()
+    return inverse_dynamics(model, *motion.evaluate(reference[0]))
 
 
 @pytest.fixture(scope="module")
@@ -255,7 +256,7 @@ def test_tip_force_against_flexion_raises_the_actuator_force(tmp_path, model, re
     # NE and VP still agree under the load, and match a direct core call
     tip = np.zeros((5, 3))
     tip[1] = force
-    direct = inverse_dynamics(model, kin, Loads(tip_force=tip)).efforts
+    direct = inverse_dynamics(model, *load_motion().evaluate(t), loads=Loads(tip_force=tip)).efforts
     np.testing.assert_allclose(loaded[:, 1::2], direct, rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(loaded[:, 2::2], direct, rtol=1e-9, atol=1e-9 * np.abs(direct).max())
 
@@ -273,7 +274,7 @@ def test_tip_moment_option_matches_the_core(tmp_path, model, reference):
     m[1] = [0.0, 0.02, 0.0]
     f = np.zeros((5, 3))
     f[3] = [0.0, 0.0, 1.0]
-    direct = inverse_dynamics(model, kin, Loads(tip_force=f, tip_moment=m)).efforts
+    direct = inverse_dynamics(model, *load_motion().evaluate(t), loads=Loads(tip_force=f, tip_moment=m)).efforts
     np.testing.assert_allclose(data[:, 1::2], direct, rtol=1e-12, atol=1e-15)
     # a moment on finger 2's distal phalanx loads finger 2's rod, not finger 3's
     _, free = run_efforts(tmp_path)
@@ -285,7 +286,7 @@ def test_tip_moment_option_matches_the_core(tmp_path, model, reference):
 def test_gravity_option(tmp_path, model, reference):
     t, kin = reference
     cols, data = run_efforts(tmp_path, "--gravity", "0", "0", "0")
-    direct = inverse_dynamics(model, kin, Loads(gravity=np.zeros(3))).efforts
+    direct = inverse_dynamics(model, *load_motion().evaluate(t), loads=Loads(gravity=np.zeros(3))).efforts
     np.testing.assert_allclose(data[:, 1::2], direct, rtol=1e-12, atol=1e-15)
     # the default is the model's gravity; the efforts are affine in g:
     # E(2 g) + E(0) = 2 E(g)

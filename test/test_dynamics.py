@@ -58,7 +58,7 @@ def scen(model):
     assert t.shape == (801,)
     q, qd, qdd = mo.evaluate(t)
     kin = kinematics(model, q, qd, qdd)
-    return t, q, qd, qdd, kin, inverse_dynamics(model, kin)
+    return t, q, qd, qdd, kin, inverse_dynamics(model, q, qd, qdd)
 
 
 @pytest.fixture(scope="module")
@@ -127,7 +127,7 @@ def test_decoupled_equals_dense(model, scen, case):
         f, mm = random_tip_loads(rng, q.shape[0])
         loads = Loads(tip_force=f, tip_moment=mm)
     kin = kinematics(model, q, qd, qdd)
-    a = inverse_dynamics(model, kin, loads)
+    a = inverse_dynamics(model, q, qd, qdd, loads)
     b = inverse_dynamics_dense(model, kin, loads)
     for name in ("R", "M", "efforts"):
         x, y = getattr(a, name), getattr(b, name)
@@ -155,7 +155,7 @@ def test_virtual_powers_equal_newton_euler_over_scenario(model, scen, vp_default
         else:  # a tilted, stronger gravity and constant tip loads
             f, mm = random_tip_loads(rng)
             loads = Loads(gravity=np.array([1.3, -2.1, -9.4]), tip_force=f, tip_moment=mm)
-        ne = inverse_dynamics(model, kin, loads).efforts
+        ne = inverse_dynamics(model, q, qd, qdd, loads).efforts
         vp = efforts_virtual_power(model, q, qd, qdd, loads, kin=kin)
     assert ne.shape == vp.shape == (801, 13)
     rel, ab = rel_err(ne, vp)
@@ -235,11 +235,11 @@ def test_each_finger_balances_as_one_subsystem(model, scen, case):
         q, qd, qdd = random_states(model, rng, 50)
         kin = kinematics(model, q, qd, qdd)
     else:
-        kin = scen[4]
+        q, qd, qdd, kin = scen[1:5]
     tf = tm = None
     if case.endswith("tip"):
         tf, tm = random_tip_loads(rng, kin.R.shape[0])
-    idyn = scen[5] if case == "scenario" else inverse_dynamics(model, kin, Loads(tip_force=tf, tip_moment=tm))
+    idyn = scen[5] if case == "scenario" else inverse_dynamics(model, q, qd, qdd, Loads(tip_force=tf, tip_moment=tm))
     worst_f = worst_m = 0.0
     for d in range(1, N_FINGERS + 1):
         ef, em, sf, sm = finger_balance(model, kin, idyn, d, tf, tm)
@@ -298,7 +298,7 @@ def test_every_body_balances(model, scen, case):
         kin = kinematics(model, q, qd, qdd)
         tf, tm = random_tip_loads(rng, 50)
         g = np.array([0.4, 3.0, -8.0])
-        idyn = inverse_dynamics(model, kin, Loads(gravity=g, tip_force=tf, tip_moment=tm))
+        idyn = inverse_dynamics(model, q, qd, qdd, Loads(gravity=g, tip_force=tf, tip_moment=tm))
     res_f, res_m, mag_f, mag_m = body_residuals(model, kin, idyn, g, tf, tm)
     report(f"per-body (6.1) residual [{case}] relative", np.max(np.abs(res_f)) / mag_f)
     report(f"per-body (6.2) residual [{case}] relative", np.max(np.abs(res_m)) / mag_m)
@@ -318,7 +318,7 @@ def test_moment_structure_by_joint_type(model, scen):
     q, qd, qdd = random_states(model, rng, 50)
     kin_r = kinematics(model, q, qd, qdd)
     tf, tm = random_tip_loads(rng, 50)
-    cases = [(scen[4], scen[5]), (kin_r, inverse_dynamics(model, kin_r, Loads(tip_force=tf, tip_moment=tm)))]
+    cases = [(scen[4], scen[5]), (kin_r, inverse_dynamics(model, q, qd, qdd, Loads(tip_force=tf, tip_moment=tm)))]
     types = {j.thesis_type for j in model.joints}
     assert types == {"controlled_cylindrical", "controlled_prismatic", "free_cylindrical", "universal", "spherical"}
     count = {t: sum(j.thesis_type == t for j in model.joints) for t in types}
@@ -437,7 +437,7 @@ def test_statics_is_gradient_of_potential(model):
     q = static_poses(model)
     z = np.zeros_like(q)
     grad = fd_gradient(model, q, lambda k: potential_per_body(model, k)).sum(-1)
-    ne = inverse_dynamics(model, kinematics(model, q)).efforts
+    ne = inverse_dynamics(model, q).efforts
     vp = efforts_virtual_power(model, q, z, z)
     check_against("statics NE vs dV/dq", ne, grad)
     check_against("statics VP vs dV/dq", vp, grad)
@@ -454,7 +454,7 @@ def test_statics_with_tip_force(model):
     JE = fd_gradient(model, q, lambda k: k.p[:, e_idx])  # (P, 13, 5, 3): dr_E/dq_k
     expect = dV - np.einsum("pkdi,di->pk", JE, F)
     loads = Loads(tip_force=F)
-    ne = inverse_dynamics(model, kinematics(model, q), loads).efforts
+    ne = inverse_dynamics(model, q, loads=loads).efforts
     vp = efforts_virtual_power(model, q, z, z, loads)
     check_against("statics with tip force NE vs dV/dq - J_E^T F", ne, expect)
     check_against("statics with tip force VP vs dV/dq - J_E^T F", vp, expect)
@@ -502,7 +502,7 @@ def test_power_balance_over_scenario(model):
     e_p, e_m = (sum(energies(model, k)) for k in (kp, km))
     dE = (e_p - e_m) / (2 * H_T)
     p_ext = k0.v[:, model.point_index("finger_2_E")] @ F[1]
-    eff = inverse_dynamics(model, k0, Loads(tip_force=F)).efforts
+    eff = inverse_dynamics(model, q, qd, qdd, Loads(tip_force=F)).efforts
     p_motor = np.einsum("nk,nk->n", eff, qd)
     scale = np.max(np.abs(p_motor))
     err = np.max(np.abs(p_motor - (dE - p_ext)))
@@ -586,8 +586,8 @@ def test_payload_adds_its_potential_gradient_in_statics(model):
     z = np.zeros_like(q)
     g = model.gravity
     grad = fd_gradient(model, q, lambda k: -PAYLOAD_M * payload_position(model, k) @ g)
-    base = inverse_dynamics(model, kinematics(model, q)).efforts
-    ne = inverse_dynamics(mp, kinematics(mp, q)).efforts
+    base = inverse_dynamics(model, q).efforts
+    ne = inverse_dynamics(mp, q).efforts
     vp = efforts_virtual_power(mp, q, z, z)
     scale = np.max(np.abs(grad[:, SERVOS]))  # N m; the payload's gradient is zero for the strokes
     assert np.all(grad[:, 7:] == 0.0)  # the plate's pose depends on servos 1-7 only
@@ -608,7 +608,7 @@ def test_payload_dynamics(model, scen):
     q, qd, qdd = q[sel], qd[sel], qdd[sel]
     mp = with_payload(model, PAYLOAD_M, PAYLOAD_C)
     kin_p = kinematics(mp, q, qd, qdd)
-    ne = inverse_dynamics(mp, kin_p).efforts
+    ne = inverse_dynamics(mp, q, qd, qdd).efforts
     vp = efforts_virtual_power(mp, q, qd, qdd, kin=kin_p)
     rel, ab = rel_err(ne, vp)
     report("payload VP vs NE over scenario (every 10th sample): relative", rel)
@@ -644,7 +644,7 @@ def test_bad_loads_refused(model, fn):
 
     def run(loads):
         if fn == "decoupled":
-            return inverse_dynamics(model, kin, loads)
+            return inverse_dynamics(model, q, loads=loads)
         if fn == "dense":
             return inverse_dynamics_dense(model, kin, loads)
         return efforts_virtual_power(model, q, z, z, loads)

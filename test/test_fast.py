@@ -103,7 +103,7 @@ def test_without_armature_against_the_dense_solve(random_case):
     q, qd, qdd, loads = random_case
     k = kinematics(bare, q[:30], qd[:30], qdd[:30])
     lo = Loads(loads.gravity, loads.tip_force[:30], loads.tip_moment[:30])
-    got, ref = inverse_dynamics(bare, k, lo), inverse_dynamics_dense(bare, k, lo)
+    got, ref = inverse_dynamics(bare, q[:30], qd[:30], qdd[:30], lo), inverse_dynamics_dense(bare, k, lo)
     for f in ID_FIELDS:
         assert rel_diff(getattr(got, f), getattr(ref, f)) <= REL, f
 
@@ -112,28 +112,30 @@ def test_without_armature_against_the_dense_solve(random_case):
 
 
 def test_single_sample_batch_threads_and_fused_efforts_are_the_same_bits(model, random_case):
-    """One sample at a time, a serial batch and a threaded batch give identical bits; so do the fused
-    efforts() and inverse_dynamics() of kinematics(): the same kernels on the same numbers."""
+    """One sample at a time, a serial batch and a threaded batch give identical bits, for kinematics(),
+    inverse_dynamics() and efforts() (the same kernels on the same numbers)."""
     q, qd, qdd, loads = random_case
     n = 2 * fast.PARALLEL_MIN  # threaded from PARALLEL_MIN samples on
     lo = Loads(loads.gravity, loads.tip_force[:n], loads.tip_moment[:n])
     kin = {par: kinematics(model, q[:n], qd[:n], qdd[:n], parallel=par) for par in (False, True)}
     eff = {par: efforts(model, q[:n], qd[:n], qdd[:n], lo, parallel=par) for par in (False, True)}
+    dyn = {par: inverse_dynamics(model, q[:n], qd[:n], qdd[:n], lo, parallel=par) for par in (False, True)}
     assert all(len(e.signatures) for e in (fast._kin_parallel, fast._dyn_parallel))  # the threads did run
     for f in KIN_FIELDS:
         assert np.array_equal(getattr(kin[False], f), getattr(kin[True], f)), f
     assert np.array_equal(eff[False], eff[True])
-    dyn = inverse_dynamics(model, kin[False], lo)
-    assert np.array_equal(eff[False], dyn.efforts)
+    for f in ID_FIELDS:
+        assert np.array_equal(getattr(dyn[False], f), getattr(dyn[True], f)), f
+    assert np.array_equal(eff[False], dyn[False].efforts)
     for i in range(0, n, 7):
         k1 = kinematics(model, q[i], qd[i], qdd[i])
         for f in KIN_FIELDS:
             one = getattr(k1, f)
             assert one.shape[0] == 1 and np.array_equal(one[0], getattr(kin[False], f)[i]), (i, f)
         l1 = Loads(loads.gravity, loads.tip_force[i], loads.tip_moment[i])
-        d1 = inverse_dynamics(model, k1, l1)
+        d1 = inverse_dynamics(model, q[i], qd[i], qdd[i], l1)
         for f in ID_FIELDS:
-            assert np.array_equal(getattr(d1, f)[0], getattr(dyn, f)[i]), (i, f)
+            assert np.array_equal(getattr(d1, f)[0], getattr(dyn[False], f)[i]), (i, f)
         assert np.array_equal(efforts(model, q[i], qd[i], qdd[i], l1)[0], eff[False][i])
 
 
@@ -147,32 +149,30 @@ def test_tip_load_broadcasting(model, random_case, shape):
     tf, tm = rng.normal(size=shape), 0.01 * rng.normal(size=shape)
     full = Loads(tip_force=np.array(np.broadcast_to(tf, (40, 5, 3))),
                  tip_moment=np.array(np.broadcast_to(tm, (40, 5, 3))))
-    k = kinematics(model, q, qd, qdd)
     for f in ID_FIELDS:
-        assert np.array_equal(getattr(inverse_dynamics(model, k, Loads(tip_force=tf, tip_moment=tm)), f),
-                              getattr(inverse_dynamics(model, k, full), f)), f
+        assert np.array_equal(getattr(inverse_dynamics(model, q, qd, qdd, Loads(tip_force=tf, tip_moment=tm)), f),
+                              getattr(inverse_dynamics(model, q, qd, qdd, full), f)), f
 
 
 def test_no_recompilation(model, random_case):
     """Any input the wrappers accept reaches the kernels as one array type: no second specialisation."""
     q, qd, qdd, _ = random_case
-    k = kinematics(model, q[0], qd[0], qdd[0])
-    inverse_dynamics(model, k)
+    kinematics(model, q[0], qd[0], qdd[0])
+    inverse_dynamics(model, q[0], qd[0], qdd[0])
     efforts(model, q[:2], qd[:2], qdd[:2], loads=Loads(tip_force=np.ones(3)))
     efforts(model, q[:100], qd[:100], qdd[:100], parallel=True)
     kinematics(model, q[:100], qd[:100], qdd[:100], parallel=True)
-    entries = (fast._kin_serial, fast._kin_parallel, fast._dyn_serial, fast._dyn_parallel, fast._dyn_of_kin)
+    entries = (fast._kin_serial, fast._kin_parallel, fast._dyn_serial, fast._dyn_parallel)
     before = [len(e.signatures) for e in entries]
-    assert before == [1, 1, 1, 1, 1]
+    assert before == [1, 1, 1, 1]
     ro = q[:3].copy()
     ro.setflags(write=False)
     kinematics(model, ro.tolist(), np.asfortranarray(qd[:3]), qdd[:6:2])
     kinematics(model, np.vstack([ro] * 30), parallel=True)
     efforts(model, ro[0], qd[0].astype(np.float32), None,
             Loads(gravity=np.broadcast_to(1.0, (3,)), tip_force=np.broadcast_to(1.0, (5, 3))))
-    k90 = kinematics(model, np.vstack([ro] * 30))
-    inverse_dynamics(model, dataclasses.replace(k90, R=np.asfortranarray(k90.R)),
-                     loads=Loads(gravity=[0, 0, -1], tip_moment=np.zeros((90, 5, 3), np.float32)))
+    inverse_dynamics(model, np.vstack([ro] * 30),
+                     loads=Loads(gravity=[0, 0, -1], tip_moment=np.zeros((90, 5, 3), np.float32)), parallel=True)
     assert [len(e.signatures) for e in entries] == before
 
 
@@ -304,7 +304,7 @@ def test_input_errors_name_the_argument(model, case, message):
 ])
 def test_load_errors_name_the_load(model, loads, message):
     q = np.tile(rest_pose(), (3, 1))
-    dyn, eff = errors_of(lambda: inverse_dynamics(model, kinematics(model, q), loads),
+    dyn, eff = errors_of(lambda: inverse_dynamics(model, q, loads=loads),
                          lambda: efforts(model, q, loads=loads))
     assert dyn is not None and dyn[0] is ValueError and dyn[1].startswith(message), dyn
     assert eff == dyn

@@ -64,7 +64,7 @@ def stamp(i: int, base: int = 1000) -> Time:
 def core(model, q, qd, qdd, loads=None):
     """The core's result: (kinematics, InverseDynamics) of one sample."""
     k = kinematics(model, q, qd, qdd)
-    return k, inverse_dynamics(model, k, loads)
+    return k, inverse_dynamics(model, q, qd, qdd, loads)
 
 
 def wrench(force, torque=(0.0, 0.0, 0.0), frame_id="world") -> WrenchStamped:
@@ -321,7 +321,7 @@ def test_diagnostics_warn_for_servo_2_at_the_thesis_peak_and_ok_for_small_loads(
     motion = load_motion()
     t = motion.sample_times(1e-3)
     Q, QD, QDD = motion.evaluate(t)
-    eff = inverse_dynamics(MODEL, kinematics(MODEL, Q, QD, QDD)).efforts
+    eff = inverse_dynamics(MODEL, Q, QD, QDD).efforts
     i = int(np.argmax(np.abs(eff[:, 1])))
     assert abs(eff[i, 1]) == pytest.approx(4.338, abs=5e-4)  # the README's sizing table: 4.338 N m at 0.598 s
     assert t[i] == pytest.approx(0.598, abs=1e-3)

@@ -48,7 +48,7 @@ def test_same_bits_as_the_fast_path(model, scenario, with_loads):
     tips = [model.point_index(f"finger_{d}_E") for d in range(1, 6)]
     for i in range(len(q)):
         eff = sd(q[i], qd[i], qdd[i])
-        ref = inverse_dynamics(model, kinematics(model, q[i], qd[i], qdd[i]), loads)
+        ref = inverse_dynamics(model, q[i], qd[i], qdd[i], loads)
         k = kinematics(model, q[i], qd[i], qdd[i])
         np.testing.assert_array_equal(eff, ref.efforts[0])
         np.testing.assert_array_equal(sd.cloud[:, 3:6], ref.R[0])
@@ -65,7 +65,7 @@ def test_equals_the_reference_and_virtual_powers_with_payload(model, scenario):
     sd = SampleDynamics(loaded, loads)
     for i in range(0, len(q), 5):
         eff = sd(q[i], qd[i], qdd[i]).copy()
-        ref = inverse_dynamics(loaded, kinematics(loaded, q[i], qd[i], qdd[i]), loads)
+        ref = inverse_dynamics(loaded, q[i], qd[i], qdd[i], loads)
         close(eff, ref.efforts[0])
         close(eff, efforts_virtual_power(loaded, q[i], qd[i], qdd[i], loads)[0])
         close(sd.cloud[:, 3:6], ref.R[0])
@@ -87,7 +87,7 @@ def test_loads_are_checked_once_by_the_core_and_kept_on_refusal(model, scenario)
     tf[1] = [0.0, 0.0, 5.0]
     sd.set_loads(Loads(tip_force=tf))
     np.testing.assert_array_equal(sd(q[3], qd[3], qdd[3]),
-                                  inverse_dynamics(model, kinematics(model, q[3], qd[3], qdd[3]),
+                                  inverse_dynamics(model, q[3], qd[3], qdd[3],
                                                    Loads(tip_force=tf)).efforts[0])
 
 
@@ -116,7 +116,7 @@ def test_actuator_load_is_the_sizing_rule_per_sample(model, scenario):
     """Over the thesis scenario (and with speeds pushed past the no-load speed), each sample's
     exceedance and ratios equal size_actuators on that sample alone."""
     t, q, qd, qdd = scenario
-    eff = inverse_dynamics(model, kinematics(model, q, qd, qdd)).efforts
+    eff = inverse_dynamics(model, q, qd, qdd).efforts
     al = ActuatorLoad(model)
     rates = np.concatenate([qd, 4.0 * qd])  # 4 x: beyond w0 for some servos
     effs = np.concatenate([eff, eff])

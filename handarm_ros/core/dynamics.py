@@ -116,13 +116,18 @@ def _to_balance(model: Model, kin: Kinematics, loads: Loads | None):
     return f - fe, tau - me
 
 
-def inverse_dynamics(model: Model, kin: Kinematics, loads: Loads | None = None) -> InverseDynamics:
-    """Reactions of the 61 joints and the 13 motor efforts of the motion ``kin``
-    (from :func:`~handarm_ros.core.kinematics.kinematics`) under ``loads``:
-    (6.1)-(6.24) solved as the decoupled subsystems of section 6.1.12, in the
-    compiled kernel (:mod:`.fast`); the cost grows linearly with the number of
-    bodies and of samples. A bad load is a ValueError naming it."""
-    return fast.dynamics_of(model, kin, loads)
+def inverse_dynamics(model: Model, q, qd=None, qdd=None, loads: Loads | None = None,
+                     parallel: bool = False) -> InverseDynamics:
+    """Reactions of the 61 joints and the 13 motor efforts for q, qd, qdd of
+    shape (13,) or (N, 13) (qd, qdd default to zero) under ``loads``:
+    (6.1)-(6.24) solved as the decoupled subsystems of section 6.1.12, outermost
+    first, each sample's kinematics and Newton-Euler fused in one compiled
+    pass (:mod:`.fast`); the cost grows linearly with the bodies and the
+    samples. The kinematics are those of :func:`~.kinematics.kinematics` for the
+    same input, bit for bit. Bad inputs and loads are ValueErrors naming them;
+    a pose where a loop cannot close, an AssemblyError. parallel: as for
+    kinematics()."""
+    return fast.inverse_dynamics_batch(model, q, qd, qdd, loads, parallel)
 
 
 def efforts(model: Model, q, qd=None, qdd=None, loads: Loads | None = None, parallel: bool = False) -> np.ndarray:

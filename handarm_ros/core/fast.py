@@ -719,20 +719,6 @@ def _dyn_parallel(fb, ib, cb, q, qd, qdd, g, tf, tm, Rout, Mout, eff, st, sd, st
 
 
 
-@njit(cache=True)
-def _dyn_of_kin(fb, ib, cb, qdd, g, tf, tm, R, om, ep, p, a, Rout, Mout, eff):
-    """dynamics_one over the samples of given kinematics (no kinematics recomputed)."""
-    fm = _unpack(fb, ib, cb)
-    nb = fm.mass.shape[0]
-    w = np.empty((2, nb, 3))
-    rf, rt = w[0], w[1]
-    per_sample = tf.shape[0] > 1
-    per_sample_m = tm.shape[0] > 1
-    for i in range(qdd.shape[0]):
-        dynamics_one(fm, qdd[i], g, tf[i if per_sample else 0], tm[i if per_sample_m else 0], R[i], om[i], ep[i],
-                     p[i], a[i], rf, rt, Rout[i], Mout[i], eff[i])
-
-
 # --------------------------------------------------------------------------- Python drivers
 
 # With parallel=True, below this many samples the serial loop is used anyway: starting the threads costs more
@@ -842,26 +828,22 @@ def kinematics_batch(model: Model, q, qd=None, qdd=None, parallel: bool = False)
     return Kinematics(R, o, vo, ao, om, ep, jq, jqd, jqdd, p, v, a)
 
 
-def dynamics_of(model: Model, kin: Kinematics, loads: Loads | None = None) -> InverseDynamics:
-    """The engine of core.dynamics.inverse_dynamics (see there): the reactions and efforts of given
-    kinematics."""
-    n = kin.n
-    g, tf, tm = _load_arrays(model, loads, n)
-    qdd = _f64(kin.jqdd[:, model.control_joint_indices])
-    Rout = np.empty((n, N_JOINTS, 3))
-    Mout = np.empty((n, N_JOINTS, 3))
-    eff = np.empty((n, N_CONTROL))
-    _dyn_of_kin(*model.packed.blobs, qdd, g, tf, tm, _f64(kin.R), _f64(kin.omega), _f64(kin.eps), _f64(kin.p),
-                _f64(kin.a), Rout, Mout, eff)
-    return InverseDynamics(Rout, Mout, eff)
-
-
 _EMPTY_RM = np.empty((0, N_JOINTS, 3))  # efforts only: no reactions stored
 
 
+def inverse_dynamics_batch(model: Model, q, qd=None, qdd=None, loads=None, parallel: bool = False) -> InverseDynamics:
+    """The engine of core.dynamics.inverse_dynamics (see there)."""
+    R, M, eff = _dynamics(model, q, qd, qdd, loads, True, parallel)
+    return InverseDynamics(R, M, eff)
+
+
 def efforts_batch(model: Model, q, qd=None, qdd=None, loads=None, parallel: bool = False) -> np.ndarray:
-    """The engine of core.dynamics.efforts (see there): kinematics and Newton-Euler fused per sample, keeping
-    only the 13 efforts."""
+    """The engine of core.dynamics.efforts (see there): the 13 efforts only."""
+    return _dynamics(model, q, qd, qdd, loads, False, parallel)[2]
+
+
+def _dynamics(model: Model, q, qd, qdd, loads, store: bool, parallel: bool):
+    """Kinematics and Newton-Euler fused per sample: (R, M) of the joints (when ``store``) and the efforts."""
     blobs = model.packed.blobs
     qa, qda, qdda = _inputs(q, qd, qdd)
     n = qa.shape[0]
@@ -871,14 +853,19 @@ def efforts_batch(model: Model, q, qd=None, qdd=None, loads=None, parallel: bool
         if not all(np.all(np.isfinite(x)) for x in (qa, qda, qdda)):
             check_inputs(q, qd, qdd)  # q, qd, qdd are named before the loads
         raise
+    if store:
+        Rout = np.empty((n, N_JOINTS, 3))
+        Mout = np.empty((n, N_JOINTS, 3))
+    else:
+        Rout = Mout = _EMPTY_RM
     eff = np.empty((n, N_CONTROL))
     st = np.empty((n, 6), dtype=np.int64)  # every sample writes its row
     sd = np.empty((n, 6, 3))  # read only where st reports a failure
     chunks = _chunks(n, parallel)
     if chunks:
-        status = _dyn_parallel(*blobs, qa, qda, qdda, g, tf, tm, _EMPTY_RM, _EMPTY_RM, eff, st, sd, False, chunks)
+        status = _dyn_parallel(*blobs, qa, qda, qdda, g, tf, tm, Rout, Mout, eff, st, sd, store, chunks)
     else:
-        status = _dyn_serial(*blobs, qa, qda, qdda, g, tf, tm, _EMPTY_RM, _EMPTY_RM, eff, st, sd, False)
+        status = _dyn_serial(*blobs, qa, qda, qdda, g, tf, tm, Rout, Mout, eff, st, sd, store)
     if status:
         _check(status, st, sd, q, qd, qdd)
-    return eff
+    return Rout, Mout, eff

@@ -30,7 +30,7 @@ def warm(out=sys.stderr) -> float:
     z = np.zeros_like(q)
     steps = [
         ("kinematics", lambda: kinematics(model, q, z, z)),
-        ("inverse dynamics", lambda: inverse_dynamics(model, kinematics(model, q, z, z), Loads())),
+        ("inverse dynamics", lambda: inverse_dynamics(model, q, z, z, Loads())),
         ("efforts", lambda: efforts(model, q, z, z)),
         ("kinematics, threaded batch", lambda: kinematics(model, np.tile(q, (64, 1)), parallel=True)),
         ("efforts, threaded batch", lambda: efforts(model, np.tile(q, (64, 1)), parallel=True)),
