@@ -5,8 +5,9 @@ Prints the first-call time of each compiled entry point in this process (compile
 cache), then the best of several repetitions (the least disturbed by the machine) of
 ``kinematics()``, ``inverse_dynamics()`` (all 61 reactions and the efforts) and ``efforts()``, for one
 sample at a time (what a 1 kHz node does), for the 14-sample batch of one direct-dynamics right-hand
-side, and batched over the thesis scenario, serial and threaded (``parallel=True``). For scale it also times the two independent
-numpy checks of the test suite, the virtual powers (6.28) and the dense 270 x 270 solve.
+side, and batched over the thesis scenario, serial and threaded (``parallel=True``). For scale it also
+times the two independent numpy checks of the test suite, the virtual powers (6.28) and the dense
+270 x 270 solve.
 
     .venv/bin/python bench/bench_core.py [--config FILE] [--repeat N] [--cold]
 
