@@ -19,10 +19,11 @@
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
-  <!-- numba (the compiled fast path; the numpy reference runs without it;
-       Ubuntu's python3-numba is too old for numpy 2), rosbags and mcap are
-       also run-time dependencies that rosdep cannot install: they come from
-       PyPI (requirements.txt / setup.py install_requires). -->
+  <!-- numba (required: its compiled kernels are the one implementation of
+       the kinematics and the inverse dynamics; Ubuntu's python3-numba is too
+       old for numpy 2), rosbags and mcap are also run-time dependencies that
+       rosdep cannot install: they come from PyPI (requirements.txt / setup.py
+       install_requires). -->
 
   <test_depend>python3-pytest</test_depend>
 

@@ -11,7 +11,7 @@ Two fidelities:
   path's efforts). A servo too weak for its load sags and lags (servo 2
   cannot hold the extended arm).
 * ``kinematic``: each actuator model's ``step(position, command, load, dt,
-  voltage)``, the load being the inverse dynamics (fast path) at the current
+  voltage)``, the load being the inverse dynamics (compiled kernels) at the current
   state with the command's acceleration: the motion each actuator can deliver,
   without the robot's dynamics.
 
@@ -36,7 +36,7 @@ stops, takes servo 2 past its range), max |q - q_ref|:
 which lags the command by dt / 2 on average: speed x 0.5 ms = 1.6e-3 rad at
 joint 5's 3.3 rad/s, whatever the method. RK2 at 1 ms is 20 x below that
 for half the cost of RK4 (two evaluations of A and D, each 14 inverse
-dynamics of the fast path, ~70 us); Euler is first order and 6 x worse than
+dynamics of the compiled kernels, ~70 us); Euler is first order and 6 x worse than
 the command sampling. Holding A over an RK4 step (one evaluation, D at each
 stage) is first order too. Stability: the fastest modes of the default model
 (the motors' damping T_s / w_0 and position loops over A) are ~60 1/s, dt

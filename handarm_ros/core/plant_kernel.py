@@ -1,7 +1,7 @@
 """Compiled step of the plant's coupled mode (numba): what :class:`.plant.Plant` runs at 1 kHz.
 
 One call advances one fixed step (all its substeps) of the coupled mode: at each stage of the method
-the 14 inverse dynamics of (7.21)-(7.24) at the stage's state, by the fast path's own per-sample
+the 14 inverse dynamics of (7.21)-(7.24) at the stage's state, by the compiled per-sample
 kernels (:func:`.fast.kinematics_one`, :func:`.fast.dynamics_one`: the same numbers as
 :func:`.dynamics.efforts`, hence as :func:`.direct.mass_matrix_and_bias`), the actuators' drive
 (:func:`drive`: the expressions of ``ServoModel.effort`` / ``LinearActuatorModel.effort``, held equal to

@@ -3,7 +3,7 @@
 * :class:`SampleDynamics`: the inverse dynamics of chapter 6 of one sample in one compiled call into
   arrays allocated once: the 13 motor efforts, the force and moment of each of the 61 joints on its
   child body together with the joint's point (from the same kinematics evaluation), and the five
-  fingertips E. It runs the fast path's own per-sample kernels (:func:`.fast.kinematics_one`,
+  fingertips E. It runs the compiled per-sample kernels (:func:`.fast.kinematics_one`,
   :func:`.fast.dynamics_one`), so its numbers are those of :func:`.dynamics.inverse_dynamics` and
   :func:`.kinematics.kinematics` for the same input; what it saves is their per-call work (allocating
   the outputs, checking the loads, a second kinematics for the positions): the loads are checked by

@@ -1,6 +1,6 @@
 """inverse_dynamics node: actuator efforts and joint reactions of the incoming motion, and actuator loads.
 
-Per input sample one compiled call (:class:`handarm_ros.core.stream.SampleDynamics`: the fast path's
+Per input sample one compiled call (:class:`handarm_ros.core.stream.SampleDynamics`: the core's compiled
 kinematics and inverse-dynamics kernels, chapters 5 and 6 of the thesis) and two messages, each with
 the header stamp of that input:
 
