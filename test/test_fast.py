@@ -57,6 +57,9 @@ def test_model_arrays_and_derived_tables_are_read_only(model):
         assert not arr.flags.writeable, key
     with pytest.raises(TypeError):
         model.finger_arrays["rod"] = np.zeros(5)  # a read-only mapping
+    with pytest.raises(TypeError):
+        model.actuators[0].params["armature"] = 1.0  # the packed armature could not follow
+    assert not model.actuators[8].params["voltage_range"].flags.writeable
     for x in (*model.packed.fm, *model.packed.blobs, model.packed.gravity, model.packed.zero_tips):
         assert x.flags.c_contiguous and x.dtype in (np.float64, np.int64, np.complex128)
         assert not x.flags.writeable

@@ -117,7 +117,7 @@ class ActuatorSpec:
     kind: str  # "servo" or "linear"
     model: str
     range: np.ndarray  # rad or m
-    params: dict
+    params: Mapping[str, Any]  # read-only once in a Model
 
 
 @dataclass(frozen=True, eq=False)
@@ -179,6 +179,11 @@ class Model:
             lk.usable_stroke.setflags(write=False)
         for a in self.actuators:
             a.range.setflags(write=False)
+            if not isinstance(a.params, MappingProxyType):  # a replace()d model shares its parent's, frozen
+                for x in a.params.values():
+                    if isinstance(x, np.ndarray):
+                        x.setflags(write=False)
+                object.__setattr__(a, "params", MappingProxyType(dict(a.params)))
         put("point_at_origin", _frozen(~np.any(self.point_local != 0.0, axis=1)))
         put("joint_names", tuple(j.name for j in self.joints))
         put("_indices", MappingProxyType({

@@ -154,8 +154,7 @@ def solve(A, D, Q, free, L, rhs, x):
 
 # numba keys its on-disk cache by this module's file and by the kernel's own bytecode only: the mechanics it
 # inlines from fast.py (and the constants it takes from packed.py and planar.py) would not invalidate it.
-# The kernel is a
-# closure over a hash of those sources, and a closure's contents are part of numba's cache key (as in
+# The kernel is a closure over a hash of those sources, and a closure's contents are part of numba's cache key (as in
 # core.stream).
 _SALT = hashlib.sha256(b"".join(Path(str(m.__file__)).read_bytes() for m in (fast, packed, planar))).hexdigest()
 
@@ -196,6 +195,28 @@ def _make_mass_and_bias(salt: str):
 
 
 mass_and_bias = _make_mass_and_bias(_SALT)
+
+
+def _make_acceleration(salt: str):
+    @njit(cache=True)
+    def acceleration(fm, q, qd, g, tf, tm, par, powered, target, mode, effort_command, latch, free, A, D, qdd, es, R,
+                     w, pts, jq, rm, st, sd, Q, L, rhs, out):
+        """qdd of (7.17) at one RK stage (q, qd) into out: A and D there, the drives there (the actuators'
+        efforts at that state), the free parameters solved. Returns 0, 1 (a loop cannot close) or 3 (A not
+        positive definite on the free parameters)."""
+        if len(salt) == 0:  # never true: it only makes the salt part of the compiled closure
+            return -1
+        if mass_and_bias(fm, q, qd, g, tf, tm, A, D, qdd, es, R, w, pts, jq, rm, st, sd):
+            return 1
+        drive(par, powered, target, mode, effort_command, latch, q, qd, True, Q)
+        if solve(A, D, Q, free, L, rhs, out):
+            return 3
+        return 0
+
+    return acceleration
+
+
+acceleration = _make_acceleration(_SALT)
 
 
 def _make_kernel(salt: str):
@@ -285,11 +306,10 @@ def _make_kernel(salt: str):
                 for k in range(n):
                     qs[k] = q[k] + 0.5 * h * qd[k]
                     qds[k] = qd[k] + 0.5 * h * a1[k]
-                if mass_and_bias(fm, qs, qds, g, tf, tm, A, D, qdd, es, R, w, pts, jq, rm, st, sd):
-                    return 1
-                drive(par, powered, target, mode, effort_command, latch, qs, qds, True, Q)
-                if solve(A, D, Q, free, L, rhs, a2):
-                    return 3
+                status = acceleration(fm, qs, qds, g, tf, tm, par, powered, target, mode, effort_command, latch,
+                                      free, A, D, qdd, es, R, w, pts, jq, rm, st, sd, Q, L, rhs, a2)
+                if status:
+                    return status
                 for k in range(n):
                     q1[k] = q[k] + h * qds[k]
                     qd1[k] = qd[k] + h * a2[k]
@@ -297,27 +317,24 @@ def _make_kernel(salt: str):
                 for k in range(n):
                     q2[k] = q[k] + 0.5 * h * qd[k]
                     qd2[k] = qd[k] + 0.5 * h * a1[k]
-                if mass_and_bias(fm, q2, qd2, g, tf, tm, A, D, qdd, es, R, w, pts, jq, rm, st, sd):
-                    return 1
-                drive(par, powered, target, mode, effort_command, latch, q2, qd2, True, Q)
-                if solve(A, D, Q, free, L, rhs, a2):
-                    return 3
+                status = acceleration(fm, q2, qd2, g, tf, tm, par, powered, target, mode, effort_command, latch,
+                                      free, A, D, qdd, es, R, w, pts, jq, rm, st, sd, Q, L, rhs, a2)
+                if status:
+                    return status
                 for k in range(n):
                     q3[k] = q[k] + 0.5 * h * qd2[k]
                     qd3[k] = qd[k] + 0.5 * h * a2[k]
-                if mass_and_bias(fm, q3, qd3, g, tf, tm, A, D, qdd, es, R, w, pts, jq, rm, st, sd):
-                    return 1
-                drive(par, powered, target, mode, effort_command, latch, q3, qd3, True, Q)
-                if solve(A, D, Q, free, L, rhs, a3):
-                    return 3
+                status = acceleration(fm, q3, qd3, g, tf, tm, par, powered, target, mode, effort_command, latch,
+                                      free, A, D, qdd, es, R, w, pts, jq, rm, st, sd, Q, L, rhs, a3)
+                if status:
+                    return status
                 for k in range(n):
                     qs[k] = q[k] + h * qd3[k]
                     qds[k] = qd[k] + h * a3[k]
-                if mass_and_bias(fm, qs, qds, g, tf, tm, A, D, qdd, es, R, w, pts, jq, rm, st, sd):
-                    return 1
-                drive(par, powered, target, mode, effort_command, latch, qs, qds, True, Q)
-                if solve(A, D, Q, free, L, rhs, a4):
-                    return 3
+                status = acceleration(fm, qs, qds, g, tf, tm, par, powered, target, mode, effort_command, latch,
+                                      free, A, D, qdd, es, R, w, pts, jq, rm, st, sd, Q, L, rhs, a4)
+                if status:
+                    return status
                 for k in range(n):
                     q1[k] = q[k] + (h / 6.0) * (qd[k] + 2.0 * qd2[k] + 2.0 * qd3[k] + qds[k])
                     qd1[k] = qd[k] + (h / 6.0) * (a1[k] + 2.0 * a2[k] + 2.0 * a3[k] + a4[k])
