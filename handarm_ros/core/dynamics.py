@@ -200,7 +200,7 @@ def inverse_dynamics_dense(model: Model, kin: Kinematics, loads: Loads | None = 
 # --------------------------------------------------------------------------- virtual powers
 
 
-def jacobians(model: Model, q):
+def jacobians(model: Model, q) -> tuple[np.ndarray, np.ndarray]:
     """Virtual velocities (section 6.2.4): for each control parameter k, the
     velocity of every point and the angular velocity of every body when q_k
     moves at unit rate and the others are held. Shapes (N, 13, P, 3) and
@@ -214,13 +214,15 @@ def jacobians(model: Model, q):
     return (k.v.reshape(n, N_CONTROL, *k.v.shape[1:]), k.omega.reshape(n, N_CONTROL, *k.omega.shape[1:]))
 
 
-def efforts_virtual_power(model: Model, q, qd, qdd, loads: Loads | None = None, kin: Kinematics | None = None):
+def efforts_virtual_power(model: Model, q, qd, qdd, loads: Loads | None = None,
+                          kin: Kinematics | None = None) -> np.ndarray:
     """The 13 motor efforts by D'Alembert and virtual powers, (6.25)-(6.28).
 
     For the virtual motion of parameter k the virtual power of the inertia
     forces, gravity, the tip loads and the motor effort Q_k vanishes:
     Q_k = sum_i [m_i (a_Ci - g) . v'_Ci + (J_i eps_i + omega_i x J_i omega_i) . omega'_i]
           - sum_d [R_E . v'_E + M_E . omega'_16], no reaction appearing.
+    q, qd, qdd: (13,) or (N, 13); returns (N, 13), N m (servos) and N (linear actuators).
     """
     kin = kinematics(model, q, qd, qdd) if kin is None else kin
     n = kin.R.shape[0]
@@ -239,9 +241,9 @@ def efforts_virtual_power(model: Model, q, qd, qdd, loads: Loads | None = None, 
 # --------------------------------------------------------------------------- energy (for checks and users)
 
 
-def energies(model: Model, kin: Kinematics, gravity=None):
-    """Kinetic and potential energy of the whole system per sample (J); the
-    kinetic energy includes the actuators' rotors (armature)."""
+def energies(model: Model, kin: Kinematics, gravity=None) -> tuple[np.ndarray, np.ndarray]:
+    """Kinetic and potential energy of the whole system per sample, (N,) each
+    (J); the kinetic energy includes the actuators' rotors (armature)."""
     g = model.gravity if gravity is None else np.asarray(gravity, dtype=float)
     if g.shape != (3,) or not np.all(np.isfinite(g)):
         raise ValueError(f"gravity must be 3 finite numbers, got {gravity!r}")

@@ -64,7 +64,8 @@ class ParameterLaw:
         if np.any(np.diff(t) <= 0.0):
             raise MotionError(f"{self.name}: waypoint times must increase strictly, got {t.tolist()}")
 
-    def evaluate(self, t):
+    def evaluate(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Value, rate and acceleration of the law (4.1) or (4.2) at times t, each of t's shape."""
         t = np.asarray(t, dtype=float)
         tk, fk = np.asarray(self.times, float), np.asarray(self.values, float)
         if tk.size == 1:
@@ -101,11 +102,12 @@ class Motion:
     def t_end(self) -> float:
         return float(max(law.times[-1] for law in self.laws))
 
-    def evaluate(self, t):
+    def evaluate(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """q, qd, qdd of shape t.shape + (13,)."""
         t = np.asarray(t, dtype=float)
         cols = [law.evaluate(t) for law in self.laws]
-        return tuple(np.stack([c[i] for c in cols], -1) for i in range(3))
+        q, qd, qdd = (np.stack([c[i] for c in cols], -1) for i in range(3))
+        return q, qd, qdd
 
     def sample_times(self, dt: float) -> np.ndarray:
         if not (np.isfinite(dt) and dt > 0.0):
