@@ -1,0 +1,472 @@
+"""Natural frequencies and mode shapes of the fingers, the hand or the whole robot (section 8.1),
+with the joints' flexibility the thesis' FEM left out (section 8.3).
+
+Linear model about one configuration of the model file:
+
+* every body rigid, with its mass and inertia from the model; its small motion
+  is the translation u of its centre of mass and a small rotation phi, both in
+  the global frame (6 coordinates per body);
+* every joint an elastic connection at its point: a stiffness in each direction
+  that its thesis type locks (the reaction unknowns of section 6.1,
+  ``dynamics.MOMENT_UNKNOWNS``: controlled and free joints lock three
+  translations, a controlled joint three rotations, a free cylindrical the two
+  normal to its axis, a universal the one about the x axis of the body it
+  carries, a spherical none), and in the driven direction of an actuated joint
+  the drive's stiffness (a servo's torsional, a linear actuator's axial);
+* mass matrix M from the bodies (plus the servos' reflected rotor inertia on
+  their joints' relative rotation), stiffness K = sum B_j^T k_j B_j over the
+  joints, B_j the relative displacement of the joint's two bodies at its point
+  in its directions, plus gravity's geometric stiffness from the static joint
+  reactions (inverse dynamics at rest);
+* K v = omega^2 M v solved by scipy.linalg.eigh.
+
+The default stiffnesses and their provenance are in docs/vibrations.md.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+from scipy import linalg, optimize
+
+from .dynamics import MOMENT_UNKNOWNS, Loads, inverse_dynamics
+from .errors import HandarmError
+from .kinematics import kinematics
+from .model import (
+    CONTROL_NAMES,
+    CONTROLLED_CYLINDRICAL,
+    CONTROLLED_PRISMATIC,
+    FREE_CYLINDRICAL,
+    PLATE,
+    SPHERICAL,
+    UNIVERSAL,
+    Model,
+    finger_body,
+)
+
+
+class ModalError(HandarmError, ValueError):
+    """A modal analysis cannot be set up (unknown scope, pose out of range, ...)."""
+
+
+# Translational and rotational stiffness of each locked direction, per thesis joint type. A pin of
+# d = 3 mm in a printed bore (PLA/PETG, E ~ 3 GPa) of bearing length L = 4 mm: radial stiffness ~ E L =
+# 1.2e7 N/m, halved for the clearance of a printed fit; the moment of the two bearing ends, k_t L^2 / 4 =
+# 48 N m/rad, rounded down to 40. docs/vibrations.md argues them; the fit (modal-fit) scales them all.
+JOINT_TRANSLATIONAL = 6.0e6  # N/m
+JOINT_ROTATIONAL = 40.0  # N m/rad
+
+
+@dataclass(frozen=True)
+class Stiffness:
+    """Joint stiffnesses. ``per_type`` maps a thesis joint type to (translational N/m, rotational N m/rad)
+    of its locked directions; ``servo`` (N m/rad) and ``rod`` (N/m) are the drives' stiffness along their
+    driven direction, None for the position loop's (stall effort over the proportional band, from the
+    actuator model); ``scale`` multiplies every one of them, ``drive_scale`` the drives' again."""
+
+    per_type: dict = field(default_factory=lambda: {
+        t: (JOINT_TRANSLATIONAL, JOINT_ROTATIONAL)
+        for t in (CONTROLLED_CYLINDRICAL, CONTROLLED_PRISMATIC, FREE_CYLINDRICAL, UNIVERSAL, SPHERICAL)})
+    servo: float | None = None
+    rod: float | None = None
+    scale: float = 1.0
+    drive_scale: float = 1.0
+
+    def scaled(self, s: float) -> "Stiffness":
+        return replace(self, scale=self.scale * s)
+
+
+def drive_stiffness(model: Model, stiffness: Stiffness) -> np.ndarray:
+    """(13,) stiffness of each drive along its joint: N m/rad (servos), N/m (linear actuators).
+
+    The position loop's static stiffness: full effort (stall torque or force) is commanded beyond an
+    error of no-load speed / loop gain (the actuator model, docs/actuators.md), so the loop holds like a
+    spring of stall * loop_gain / no_load_speed: 2.7 N m/rad (LFD-06), 3.2e5 N/m (linear actuator).
+    """
+    out = np.empty(len(model.actuators))
+    for i, a in enumerate(model.actuators):
+        p = a.params
+        if a.kind == "servo":
+            out[i] = stiffness.servo if stiffness.servo is not None else \
+                p["stall_torque"] * p["loop_gain"] / p["no_load_speed"]
+        else:
+            out[i] = stiffness.rod if stiffness.rod is not None else \
+                p["stall_force"] * p["loop_gain"] / p["nominal_speed"]
+    return out * stiffness.scale * stiffness.drive_scale
+
+
+# --------------------------------------------------------------------------- generic assembly
+
+
+def _skew(v):
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+@dataclass(frozen=True)
+class Spring:
+    """An elastic joint between two bodies (indices into the free bodies; -1 for the fixed ground)."""
+
+    parent: int
+    child: int
+    point: np.ndarray  # (3,) global
+    frame: np.ndarray  # (3, 3) global, columns: the directions of k
+    k: np.ndarray  # (6,) translational along the columns, then rotational about them
+    force: np.ndarray = field(default_factory=lambda: np.zeros(3))  # static force on the child, global
+    moment: np.ndarray = field(default_factory=lambda: np.zeros(3))  # static moment on the child, global
+    armature: float = 0.0  # rotor inertia on the relative rotation about frame[:, axis]
+    axis: int = 0
+
+
+def spring_map(s: Spring, n: int, ref: np.ndarray) -> np.ndarray:
+    """(6, 6n) B of a spring: the child's displacement relative to the parent's at the spring's point,
+    translations then rotations, along the spring's directions."""
+    B = np.zeros((6, 6 * n))
+    for b, sign in ((s.child, 1.0), (s.parent, -1.0)):
+        if b >= 0:
+            B[:3, 6 * b:6 * b + 3] += sign * s.frame.T
+            B[:3, 6 * b + 3:6 * b + 6] += -sign * s.frame.T @ _skew(s.point - ref[b])
+            B[3:, 6 * b + 3:6 * b + 6] += sign * s.frame.T
+    return B
+
+
+def assemble(mass, com, inertia, springs, reference=None, weight=None) -> tuple[np.ndarray, np.ndarray]:
+    """Mass and stiffness matrices (6n x 6n) of n rigid bodies joined by springs.
+
+    mass (n,), com (n, 3) global centres of mass, inertia (n, 3, 3) global, about the centre of mass.
+    Coordinates of body b: translation of its point ``reference[b]`` (default the centre of mass) and
+    small rotation, global frame. A displacement at x is u_b + phi_b x (x - r_b). weight (n, 3): each
+    body's weight m g, a dead load at its centre of mass (no stiffness when the reference is the centre of
+    mass; the springs' static forces must balance it for the pose to be an equilibrium).
+    """
+    mass = np.asarray(mass, float)
+    com = np.asarray(com, float)
+    n = mass.size
+    ref = com if reference is None else np.asarray(reference, float)
+    M = np.zeros((6 * n, 6 * n))
+    for b in range(n):
+        d = com[b] - ref[b]  # the centre of mass seen from the reference point
+        S = _skew(d)
+        sl = slice(6 * b, 6 * b + 6)
+        M[sl, sl] = np.block([[mass[b] * np.eye(3), -mass[b] * S],
+                              [mass[b] * S, inertia[b] - mass[b] * S @ S]])  # parallel axes
+    K = np.zeros_like(M)
+    for s in springs:
+        B = spring_map(s, n, ref)
+        K += B.T @ (s.k[:, None] * B)
+        if s.armature:
+            a = B[3 + s.axis]
+            M += s.armature * np.outer(a, a)
+        # Geometric stiffness of the static reactions: the force F on the child at x (and -F on the
+        # parent) as a dead load moves to second order with phi x (phi x r), which adds
+        # 1/2 phi^T [(F.r) I - (F r^T + r F^T)/2] phi to the potential energy; the moment's spring
+        # composes rotations, R_p^T R_c = exp(phi_c - phi_p - phi_p x phi_c / 2 + ...) (BCH), which adds
+        # -1/2 phi_p^T [M]x phi_c.
+        for b, f in ((s.child, s.force), (s.parent, -s.force)):
+            if b < 0 or not np.any(f):
+                continue
+            r = s.point - ref[b]
+            G = np.dot(f, r) * np.eye(3) - 0.5 * (np.outer(f, r) + np.outer(r, f))
+            K[6 * b + 3:6 * b + 6, 6 * b + 3:6 * b + 6] += G
+        if s.parent >= 0 and s.child >= 0 and np.any(s.moment):
+            C = -0.5 * _skew(s.moment)
+            p, c = 6 * s.parent + 3, 6 * s.child + 3
+            K[p:p + 3, c:c + 3] += C
+            K[c:c + 3, p:p + 3] += C.T
+    if weight is not None:
+        for b in range(n):
+            f, r = np.asarray(weight[b], float), com[b] - ref[b]
+            K[6 * b + 3:6 * b + 6, 6 * b + 3:6 * b + 6] += np.dot(f, r) * np.eye(3) - 0.5 * (
+                np.outer(f, r) + np.outer(r, f))
+    return M, K
+
+
+def modes(M: np.ndarray, K: np.ndarray, count: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Frequencies (Hz; negative where omega^2 < 0: unstable) and M-normalised mode shapes (columns),
+    lowest first.
+
+    The pencil is stiff (a finger's links have 1e-10 kg m^2 about their axes on 1e6 N/m joints:
+    omega^2 spans 1e5 ... 1e16), and K v = omega^2 M v loses the low modes' digits to the high ones'. So
+    the reciprocal pencil M v = mu (K + sigma M) v is solved instead, mu = 1 / (omega^2 + sigma): the low
+    modes are its largest mu, accurate to rounding relative to them; sigma = 0 when K is positive
+    definite, else the least power of 100 (1/s^2) that makes K + sigma M so (gravity's negative stiffness,
+    mechanism modes). Both matrices are scaled by diag(M)^-1/2 first (Jacobi).
+    """
+    d = 1.0 / np.sqrt(np.diag(M))
+    Ms = M * np.outer(d, d)
+    Ks = K * np.outer(d, d)
+    Ms = 0.5 * (Ms + Ms.T)
+    Ks = 0.5 * (Ks + Ks.T)
+    n = M.shape[0]
+    sub = None if count is None else [n - min(count, n), n - 1]
+    sigma = 0.0
+    for sigma in [0.0] + [100.0**i for i in range(1, 12)]:
+        try:
+            mu, V = linalg.eigh(Ms, Ks + sigma * Ms, subset_by_index=sub)
+            break
+        except linalg.LinAlgError:
+            continue
+    else:
+        raise ModalError("the stiffness matrix is not bounded below by any shift up to 1e22 1/s^2")
+    mu, V = mu[::-1], V[:, ::-1]
+    w2 = 1.0 / mu - sigma
+    V = V * d[:, None]
+    V = V / np.sqrt(np.einsum("ij,ik,kj->j", V, M, V))  # M-normalised
+    return np.sign(w2) * np.sqrt(np.abs(w2)) / (2 * np.pi), V
+
+
+# --------------------------------------------------------------------------- the hand-arm model
+
+LINK_WORDS = {11: "actuator rod", 12: "connecting rod O12A", 13: "proximal phalanx", 14: "middle phalanx",
+              15: "link O15B", 16: "distal phalanx", 17: "link O17D"}
+SCOPES = ("finger", "hand", "arm")
+
+
+def scope_bodies(model: Model, scope: str, finger: int | None = None) -> np.ndarray:
+    """Indices of the free bodies: one finger on its fixed base (bodies 11-17; finger 1's thumb plate,
+    which carries its actuator, is the support of the thesis' test), the hand (plate, thumb four-bar and
+    fingers) on the wrist joint O7 of a fixed forearm, or the whole robot on the ground."""
+    if scope == "finger":
+        if finger not in (1, 2, 3, 4, 5):
+            raise ModalError(f"finger must be 1 ... 5, got {finger}")
+        return np.array([finger_body(finger, k) for k in range(11, 18)])
+    if scope == "hand":
+        return np.arange(PLATE, len(model.body_names))
+    if scope == "arm":
+        return np.arange(len(model.body_names))
+    raise ModalError(f"scope must be one of {', '.join(SCOPES)}, got {scope!r}")
+
+
+def finger_stroke(model: Model, finger: int, theta: float) -> float:
+    """Stroke of finger's actuator that sets theta_13 (rad, the flexion of fig. 8.1) inside its usable
+    stroke; theta = 0 is the extended reference pose."""
+    lo, hi = model.linkages[finger - 1].usable_stroke
+    j = model.joint_index(f"finger_{finger}_joint_O13")
+    col = CONTROL_NAMES.index(f"finger_{finger}_actuator")
+    grid = np.linspace(lo, hi, 201)
+    base = pose(model)
+    q = np.tile(base, (grid.size, 1))
+    q[:, col] = grid
+    th = kinematics(model, q).jq[:, j]
+    if not (th.min() - 1e-12 <= theta <= th.max() + 1e-12):
+        raise ModalError(f"finger {finger}: theta_13 = {np.degrees(theta):.2f} deg is outside what its usable "
+                         f"stroke reaches, {np.degrees(th.min()):.2f} ... {np.degrees(th.max()):.2f} deg")
+    k = int(np.argmin(np.abs(th - theta)))
+    if abs(th[k] - theta) < 1e-12:
+        return float(grid[k])
+
+    def err(s):
+        qq = base.copy()[None]
+        qq[0, col] = s
+        return kinematics(model, qq).jq[0, j] - theta
+
+    sign = np.sign(th - theta)
+    i = int(np.flatnonzero(sign[:-1] * sign[1:] <= 0)[0])
+    return float(optimize.brentq(err, grid[i], grid[i + 1], xtol=1e-13))
+
+
+def pose(model: Model, thetas: dict[int, float] | None = None, q=None) -> np.ndarray:
+    """(13,) configuration: q (default the arm at 0, the thumb at its reference) with each finger d of
+    ``thetas`` flexed to theta_13 = thetas[d] rad; the other fingers extended (theta_13 = 0)."""
+    out = np.zeros(len(CONTROL_NAMES)) if q is None else np.array(q, float)
+    if q is None:
+        out[7] = model.thumb.psi78_ref
+        for d in range(1, 6):
+            out[8 + d - 1] = model.linkages[d - 1].s_ref
+    for d, th in (thetas or {}).items():
+        out[8 + d - 1] = finger_stroke(model, d, th)
+    return out
+
+
+@dataclass(frozen=True)
+class Mode:
+    frequency: float  # Hz (negative: unstable, omega^2 < 0)
+    shape: np.ndarray = field(repr=False)  # (6n,) M-normalised
+    energy: dict = field(repr=False)  # body name -> share of the kinetic energy
+    lateral_share: float = 0.0  # share of the translational kinetic energy along the finger's y (hand, arm: z7)
+    rotation_share: float = 0.0  # share of the kinetic energy in rotations about the centres of mass
+    description: str = ""
+    strain: dict = field(repr=False, default_factory=dict)  # joint name -> share of the elastic energy
+
+
+@dataclass(frozen=True)
+class ModalResult:
+    scope: str
+    finger: int | None
+    q: np.ndarray
+    bodies: np.ndarray  # free bodies (model indices)
+    modes: tuple[Mode, ...]
+    M: np.ndarray = field(repr=False)
+    K: np.ndarray = field(repr=False)
+    com: np.ndarray = field(repr=False)  # (n, 3) global centres of mass of the free bodies
+    R: np.ndarray = field(repr=False)  # (n, 3, 3)
+    plate_normal: np.ndarray = field(repr=False)
+
+    @property
+    def frequencies(self) -> np.ndarray:
+        return np.array([m.frequency for m in self.modes])
+
+
+def body_words(model: Model, b: int) -> str:
+    nm = model.body_names[b]
+    if nm.startswith("finger_") and "_link_" in nm:
+        d, k = nm.split("_")[1], int(nm.rsplit("_", 1)[1])
+        return f"finger {d} {LINK_WORDS.get(k, 'thumb plate')}"
+    if nm == "arm_link_7":
+        return "hand plate"
+    return nm.replace("_", " ")
+
+
+def _describe(model, bodies, mass_blocks, v, lateral) -> tuple[dict, float, float, str]:
+    """Which bodies move (share of the kinetic energy >= 10 %) and in which plane: the share of the
+    translational kinetic energy along ``lateral`` (a finger's y axis, normal to its flexion plane; for
+    the hand and the arm the plate's normal z7). Along a finger's y: bending in a plane parallel to the
+    plate (the thesis' first mode); across it: in the flexion plane, perpendicular to the plate."""
+    e = np.array([v[6 * i:6 * i + 6] @ mass_blocks[i] @ v[6 * i:6 * i + 6] for i in range(len(bodies))])
+    total = float(e.sum())
+    e = e / total
+    energy = {model.body_names[b]: float(s) for b, s in zip(bodies, e)}
+    u = np.array([v[6 * i:6 * i + 3] for i in range(len(bodies))])
+    m = np.array([mass_blocks[i][0, 0] for i in range(len(bodies))])
+    t_all = float(np.sum(m * np.sum(u * u, axis=1)))
+    along = float(np.sum(m * (u @ lateral) ** 2)) / t_all if t_all > 0 else 0.0
+    rot = max(0.0, 1.0 - t_all / total)
+    order = np.argsort(-e)
+    movers = [body_words(model, int(bodies[i])) for i in order if e[i] >= 0.1][:4]
+    share = float(np.sum(e[e >= 0.1]))
+    finger = len(bodies) == 7
+    parallel = along >= 0.5 if finger else along < 0.5
+    plane = "in a plane parallel to the plate" if parallel else "in a plane perpendicular to the plate"
+    what = "twist" if rot >= 0.5 else "move"
+    desc = f"{', '.join(movers)} {what} {plane} ({share:.0%} of the kinetic energy)"
+    return energy, along, rot, desc
+
+
+def analyse_pose(model: Model, q, scope: str = "finger", finger: int | None = None,
+                 stiffness: Stiffness | None = None, *, gravity: bool = True, armature: bool = True,
+                 reference: str = "com", count: int | None = 10) -> ModalResult:
+    """The first ``count`` modes of ``scope`` at configuration q (13,)."""
+    stiffness = stiffness or Stiffness()
+    if reference not in ("com", "origin"):
+        raise ModalError(f"reference must be com or origin, got {reference!r}")
+    q = np.asarray(q, float).reshape(1, -1)
+    bodies = scope_bodies(model, scope, finger)
+    kin = kinematics(model, q)
+    nb = len(model.body_names)
+    where = -np.ones(nb, dtype=int)
+    where[bodies] = np.arange(bodies.size)
+    R = kin.R[0, bodies]
+    com = kin.p[0, -nb:][bodies]
+    inertia = np.einsum("bij,bjk,blk->bil", R, model.inertia[bodies], R)
+    if gravity and np.any(model.gravity):
+        dyn = inverse_dynamics(model, kin, Loads())
+        F, Mo = dyn.R[0], dyn.M[0]
+    else:
+        F = Mo = np.zeros((len(model.joints), 3))
+    drives = drive_stiffness(model, stiffness)
+    arm = model.armature
+    springs, names = [], []
+    for ji, j in enumerate(model.joints):
+        p = where[j.parent] if j.parent >= 0 else -1
+        c = where[j.child]
+        if p < 0 and c < 0:
+            continue
+        kt, kr = stiffness.per_type[j.thesis_type]
+        kt, kr = kt * stiffness.scale, kr * stiffness.scale
+        ax = int(np.argmax(np.abs(j.axis)))
+        k = np.full(6, kt)
+        nrot = MOMENT_UNKNOWNS[j.thesis_type]
+        if nrot == 3:
+            k[3:] = kr
+        elif nrot == 2:
+            k[3:] = kr
+            k[3 + ax] = 0.0
+        elif nrot == 1:  # universal: the rotation about x of the body it carries (dynamics.MOMENT_UNKNOWNS)
+            k[3:] = 0.0
+            k[3] = kr
+        else:
+            k[3:] = 0.0
+        a = 0.0
+        if j.thesis_type in (CONTROLLED_CYLINDRICAL, CONTROLLED_PRISMATIC):
+            ci = CONTROL_NAMES.index(j.name)
+            k[(0 if j.prismatic else 3) + ax] = drives[ci]
+            # servos back-drive their rotor through the gears: its reflected inertia moves with the joint;
+            # a linear actuator's lead screw does not back-drive, its rotor stays still
+            a = float(arm[ci]) if (armature and not j.prismatic) else 0.0
+        names.append(j.name)
+        springs.append(Spring(p, c, kin.p[0, model.point_index(j.point)], kin.R[0, j.child], k,
+                              force=F[ji], moment=Mo[ji], armature=a, axis=ax))
+    ref = None if reference == "com" else kin.origin[0, bodies]
+    weight = model.mass[bodies, None] * model.gravity[None] if gravity else None
+    Mm, K = assemble(model.mass[bodies], com, inertia, springs, reference=ref, weight=weight)
+    freqs, V = modes(Mm, K, count)
+    # mode descriptions in centre-of-mass terms, whatever the coordinates
+    if ref is not None:
+        T = np.eye(6 * bodies.size)
+        for i in range(bodies.size):
+            T[6 * i:6 * i + 3, 6 * i + 3:6 * i + 6] = -_skew(com[i] - ref[i])  # u_com = u_ref + phi x (c - r)
+        Vc = T @ V
+    else:
+        Vc = V
+    blocks = [np.block([[model.mass[b] * np.eye(3), np.zeros((3, 3))], [np.zeros((3, 3)), inertia[i]]])
+              for i, b in enumerate(bodies)]
+    n_plate = kin.R[0, PLATE][:, 2]
+    lateral = kin.R[0, bodies[2]][:, 1] if scope == "finger" else n_plate  # y13: normal to the flexion plane
+    Bs = [spring_map(sp, bodies.size, com if ref is None else ref) for sp in springs]
+    out = []
+    for i in range(freqs.size):
+        energy, normal, rot, desc = _describe(model, bodies, blocks, Vc[:, i], lateral)
+        se = np.array([float(np.sum(sp.k * (B @ V[:, i]) ** 2)) for sp, B in zip(springs, Bs)])
+        se = se / se.sum() if se.sum() > 0 else se
+        strain = {nm: float(x) for nm, x in sorted(zip(names, se), key=lambda t: -t[1]) if x >= 0.01}
+        if strain:
+            top = next(iter(strain))
+            desc += f"; the joint {top} takes {strain[top]:.0%} of the elastic energy"
+        out.append(Mode(float(freqs[i]), V[:, i], energy, normal, rot, desc, strain))
+    return ModalResult(scope, finger, q[0], bodies, tuple(out), Mm, K, com, R, n_plate)
+
+
+def analyse_finger(model: Model, finger: int, theta: float = 0.0, stiffness: Stiffness | None = None,
+                   **kw) -> ModalResult:
+    """One finger on its fixed base, flexed to theta_13 = theta (rad)."""
+    return analyse_pose(model, pose(model, {finger: theta}), "finger", finger, stiffness, **kw)
+
+
+# Section 8.1's poses: extended, and flexed to theta_13-1 = 64 deg, theta_13-2-5 = 32 deg, in 8 and 4 deg steps
+FLEXED = {1: np.radians(64.0), 2: np.radians(32.0), 3: np.radians(32.0), 4: np.radians(32.0), 5: np.radians(32.0)}
+
+
+def sweep_angles(finger: int) -> np.ndarray:
+    """Tables 8.1-8.2: theta from 0 to the flexed pose in 8 steps (8 deg for finger 1, 4 deg for 2-5)."""
+    return np.linspace(0.0, FLEXED[finger], 9)
+
+
+def sweep(model: Model, finger: int, stiffness: Stiffness | None = None, thetas=None, count: int = 4,
+          **kw) -> tuple[np.ndarray, list[ModalResult]]:
+    thetas = sweep_angles(finger) if thetas is None else np.asarray(thetas, float)
+    return thetas, [analyse_finger(model, finger, float(t), stiffness, count=count, **kw) for t in thetas]
+
+
+def hand_pose(model: Model, flexed: bool) -> np.ndarray:
+    return pose(model, FLEXED if flexed else {d: 0.0 for d in range(1, 6)})
+
+
+def fit_scale(model: Model, target_hz: float, stiffness: Stiffness | None = None, finger: int = 1,
+              theta: float = 0.0, bounds=(1e-8, 1e8), **kw) -> float:
+    """Factor on every joint stiffness that makes ``finger``'s first frequency (the thesis' test set-up:
+    the finger and its actuator on a fixed support, extended) equal to target_hz. Gravity's part does not
+    scale, so this is a root search (brentq on log scale), not a square law."""
+    stiffness = stiffness or Stiffness()
+    if not (np.isfinite(target_hz) and target_hz > 0):
+        raise ModalError(f"target frequency must be positive, got {target_hz}")
+    q = pose(model, {finger: theta})
+
+    def f1(log_s):
+        r = analyse_pose(model, q, "finger", finger, stiffness.scaled(float(np.exp(log_s))), count=1, **kw)
+        return r.frequencies[0] - target_hz
+
+    lo, hi = np.log(bounds[0]), np.log(bounds[1])
+    flo, fhi = f1(lo), f1(hi)
+    if flo > 0 or fhi < 0:
+        raise ModalError(f"no stiffness scale in {bounds[0]:g} ... {bounds[1]:g} gives {target_hz:g} Hz "
+                         f"(from {flo + target_hz:.4g} to {fhi + target_hz:.4g} Hz)")
+    return float(np.exp(optimize.brentq(f1, lo, hi, xtol=1e-12, rtol=1e-12)))
