@@ -22,6 +22,13 @@ Subcommands:
       print the deviation from the scenario.
   handarm urdf [--config FILE] [--out FILE]
       print (or write) the URDF of the model.
+  handarm modal-signal FILE [--column NAME] [--topic TOPIC] [--fmin HZ] [--fmax HZ] [--out DIR]
+      first natural frequency ('<number> Hz' first), resolution, confidence,
+      next peaks, damping of a tapped record from a CSV or a bag (section 8.2).
+  handarm modal (--finger N | --hand | --arm) [--theta DEG] [--sweep] [--out DIR] [--scale S]
+      natural frequencies and modes of rigid bodies on elastic joints (8.1).
+  handarm modal-fit --target HZ [--finger N] [--theta DEG]
+      the joint stiffness scale that matches a measured first frequency.
 
 Any length runs in bounded memory: the work goes in chunks of samples
 (SCENARIO_CHUNK, SIMULATE_CHUNK), each table is streamed to a temporary file
@@ -66,7 +73,7 @@ __all__ = ["main", "build_parser", "CliError", "Progress", "MAX_SAMPLES", "SUBCO
 
 
 # The modules of the subcommands, in the order of `handarm --help`.
-SUBCOMMANDS = ("scenario", "simulate", "urdf")
+SUBCOMMANDS = ("scenario", "simulate", "urdf", "modal_signal", "modal", "modal_fit")
 
 
 class _Parser(argparse.ArgumentParser):

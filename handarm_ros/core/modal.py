@@ -331,13 +331,18 @@ def _describe(model, bodies, mass_blocks, v, lateral) -> tuple[dict, float, floa
     along = float(np.sum(m * (u @ lateral) ** 2)) / t_all if t_all > 0 else 0.0
     rot = max(0.0, 1.0 - t_all / total)
     order = np.argsort(-e)
-    movers = [body_words(model, int(bodies[i])) for i in order if e[i] >= 0.1][:4]
-    share = float(np.sum(e[e >= 0.1]))
     finger = len(bodies) == 7
+    words = [body_words(model, int(bodies[i])) for i in order if e[i] >= 0.1][:4]
+    if finger:  # one finger: "finger 3 " on every name says nothing
+        words = [w.split(" ", 2)[2] for w in words]
+    share = float(np.sum(e[e >= 0.1]))
     parallel = along >= 0.5 if finger else along < 0.5
     plane = "in a plane parallel to the plate" if parallel else "in a plane perpendicular to the plate"
-    what = "twist" if rot >= 0.5 else "move"
-    desc = f"{', '.join(movers)} {what} {plane} ({share:.0%} of the kinetic energy)"
+    verb = "moves" if len(words) == 1 else "move"
+    if rot >= 0.5:
+        verb, plane = ("twists" if len(words) == 1 else "twist"), "about its own axis" if len(words) == 1 else \
+            "about their own axes"
+    desc = f"{', '.join(words)} {verb} {plane} ({share:.0%} of the kinetic energy)"
     return energy, along, rot, desc
 
 
