@@ -19,6 +19,7 @@ CONSOLE_SCRIPTS = [
     'kinematics = handarm_ros.nodes.kinematics:main',
     'inverse_dynamics = handarm_ros.nodes.inverse_dynamics:main',
     'bringup = handarm_ros.nodes.bringup:main',
+    'vibration_monitor = handarm_ros.nodes.vibration_monitor:main',
 ]
 
 

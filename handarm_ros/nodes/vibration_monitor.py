@@ -1,0 +1,188 @@
+"""vibration_monitor node: the dominant frequency of a live signal over a sliding window.
+
+Subscribes to ``topic`` (message type ``msg_type``, any type) and reads one number of each message
+at the field path ``field`` (``position[3]``, ``wrench.force.z``: :mod:`handarm_ros.signals`), timed by
+the message's header stamp when it has one, else by the node's clock at arrival. Every ``1 / rate``
+seconds, the last ``window`` seconds are resampled on a uniform grid and analysed as a stationary
+record (:func:`handarm_ros.core.vibration.dominant`: linear detrend, Hann window, parabolic peak
+interpolation on the log magnitude), and the node publishes
+
+* ``handarm/vibration/frequency`` (std_msgs/Float64, Hz; NaN until a window holds a peak),
+* ``handarm/vibration/confidence`` (std_msgs/Float64, 0 ... 1: 1 - floor / peak of the spectrum),
+
+and on /diagnostics: OK with the frequency; WARN when the frequency is within ``band_margin`` Hz of
+the band [``band_low``, ``band_high``] (the natural frequency to keep clear of, e.g. 24.2 Hz of
+section 8.2) with at least ``min_confidence``; WARN when no data came for a window. A message whose
+field is missing or not finite, or whose stamp goes back, is refused (a throttled log line, counted
+in /diagnostics); the node never dies on one. The window is bounded (``MAX_SAMPLES`` samples), so
+memory is bounded whatever the input rate.
+"""
+from __future__ import annotations
+
+import importlib
+import math
+import sys
+from collections import deque
+
+import numpy as np
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
+from std_msgs.msg import Float64
+
+from ..core.vibration import SignalError, dominant, resample_uniform
+from ..signals import field_value, parse_field_path
+from . import common
+from .common import Param
+
+MAX_SAMPLES = 200_000  # 20 s at 10 kHz
+FREQUENCY = "handarm/vibration/frequency"
+CONFIDENCE = "handarm/vibration/confidence"
+
+PARAMS = (
+    Param("topic", "handarm/actuator_states", "topic of the signal", read_only=True),
+    Param("msg_type", "sensor_msgs/msg/JointState", "its message type, package/msg/Type", read_only=True),
+    Param("field", "position[3]", "field path of the number in each message (name.name[index]...)"),
+    Param("window", 2.0, "length of the analysed window (s)", range=(0.05, 60.0)),
+    Param("rate", 2.0, "analyses per second (Hz)", range=(0.1, 50.0)),
+    Param("fmin", 1.0, "lowest frequency searched (Hz)", range=(0.0, 1e5)),
+    Param("fmax", 0.0, "highest frequency searched (Hz), 0 = the Nyquist frequency", range=(0.0, 1e5)),
+    Param("band_low", 0.0, "lower edge of the band to keep clear of (Hz); band_low = band_high = 0: none",
+          range=(0.0, 1e5)),
+    Param("band_high", 0.0, "upper edge of that band (Hz)", range=(0.0, 1e5)),
+    Param("band_margin", 1.0, "warn within this many Hz of the band", range=(0.0, 1e5)),
+    Param("min_confidence", 0.5, "confidence needed for a band warning", range=(0.0, 1.0)),
+)
+
+
+def message_class(type_name: str):
+    """``sensor_msgs/msg/JointState`` -> the Python class (what rosidl_runtime_py's get_message does)."""
+    parts = type_name.strip().split("/")
+    if len(parts) == 2:
+        parts = [parts[0], "msg", parts[1]]
+    if len(parts) != 3 or parts[1] != "msg" or not all(parts):
+        raise ValueError(f"parameter msg_type must be package/msg/Type, got {type_name!r}")
+    try:
+        return getattr(importlib.import_module(f"{parts[0]}.msg"), parts[2])
+    except (ImportError, AttributeError):
+        raise ValueError(f"parameter msg_type: no message type {type_name!r} here") from None
+
+
+class VibrationMonitorNode(Node):
+    def __init__(self, node_name: str = "vibration_monitor", **kwargs):
+        super().__init__(node_name, **kwargs)
+        v = common.declare(self, PARAMS)
+        cls = message_class(v["msg_type"])
+        try:
+            self._steps = parse_field_path(v["field"])
+        except SignalError as exc:
+            raise ValueError(f"parameter field: {exc}") from None
+        problem = self._band_problem(v["band_low"], v["band_high"])
+        if problem:
+            raise ValueError(problem)
+        self._v = dict(v)
+        self._buf: deque = deque(maxlen=MAX_SAMPLES)
+        self.samples = 0
+        self.analyses = 0
+        self.frequency = math.nan
+        self.confidence = 0.0
+        self.refusals = common.Refusals(self)
+        self.freq_pub = self.create_publisher(Float64, FREQUENCY, common.STREAM)
+        self.conf_pub = self.create_publisher(Float64, CONFIDENCE, common.STREAM)
+        self.add_on_set_parameters_callback(self._check)
+        self.add_post_set_parameters_callback(self._apply)
+        self._timer = self.create_timer(1.0 / v["rate"], self._analyse)
+        self.diagnostics = common.Diagnostics(self, self._collect)
+        self._sub = self.create_subscription(cls, v["topic"], self._on_msg, common.STREAM)
+
+    # ------------------------------------------------------------------ parameters
+
+    @staticmethod
+    def _band_problem(lo, hi) -> str | None:
+        if hi < lo:
+            return f"band_high ({hi:g} Hz) is below band_low ({lo:g} Hz)"
+        return None
+
+    def _check(self, changes) -> SetParametersResult:
+        new = dict(self._v)
+        for c in changes:
+            new[c.name] = c.value
+            if c.name == "field":
+                try:
+                    parse_field_path(c.value)
+                except SignalError as exc:
+                    return SetParametersResult(successful=False, reason=f"field: {exc}")
+        problem = self._band_problem(new["band_low"], new["band_high"])
+        return SetParametersResult(successful=problem is None, reason=problem or "")
+
+    def _apply(self, changes) -> None:
+        for c in changes:
+            self._v[c.name] = c.value
+            if c.name == "field":
+                self._steps = parse_field_path(c.value)
+                self._buf.clear()  # another signal: the window starts afresh
+            elif c.name == "rate":
+                self.destroy_timer(self._timer)
+                self._timer = self.create_timer(1.0 / c.value, self._analyse)
+
+    # ------------------------------------------------------------------ input and analysis
+
+    def _on_msg(self, msg) -> None:
+        try:
+            x = field_value(msg, self._steps)
+        except SignalError as exc:
+            self.refusals("message", str(exc))
+            return
+        st = getattr(getattr(msg, "header", None), "stamp", None)
+        t = st.sec + 1e-9 * st.nanosec if st is not None and (st.sec or st.nanosec) else \
+            self.get_clock().now().nanoseconds * 1e-9
+        if self._buf and t <= self._buf[-1][0]:
+            self.refusals("message", f"stamp {t:.9f} s does not follow {self._buf[-1][0]:.9f} s")
+            return
+        self._buf.append((t, x))
+        self.samples += 1
+
+    def _analyse(self) -> None:
+        f, conf = math.nan, 0.0
+        if len(self._buf) >= 16:
+            data = np.array(self._buf)
+            keep = data[:, 0] >= data[-1, 0] - self._v["window"]
+            t, x = data[keep, 0], data[keep, 1]
+            if t.size >= 16:
+                try:
+                    tu, xu = resample_uniform(t, x)
+                    fs = 1.0 / (tu[1] - tu[0])
+                    fmax = self._v["fmax"] or None
+                    f, conf = dominant(xu, fs, self._v["fmin"], fmax)
+                except SignalError:
+                    pass
+        self.frequency, self.confidence = f, conf
+        self.analyses += 1
+        self.freq_pub.publish(Float64(data=float(f)))
+        self.conf_pub.publish(Float64(data=float(conf)))
+        self.diagnostics.changed()
+
+    def near_band(self) -> bool:
+        lo, hi, m = self._v["band_low"], self._v["band_high"], self._v["band_margin"]
+        if hi <= 0 or not math.isfinite(self.frequency) or self.confidence < self._v["min_confidence"]:
+            return False
+        return lo - m <= self.frequency <= hi + m
+
+    def _collect(self):
+        values = {"frequency_hz": self.frequency, "confidence": self.confidence, "samples": self.samples,
+                  "field": self._v["field"], **self.refusals.values()}
+        if not math.isfinite(self.frequency):
+            return [common.status(self, "vibration", common.WARN, "no peak: too few samples in the window",
+                                  values)]
+        if self.near_band():
+            return [common.status(self, "vibration", common.WARN,
+                                  f"{self.frequency:.2f} Hz near the band {self._v['band_low']:g} ... "
+                                  f"{self._v['band_high']:g} Hz", values)]
+        return [common.status(self, "vibration", common.OK, f"{self.frequency:.2f} Hz", values)]
+
+
+def main(args=None) -> int:
+    return common.run(VibrationMonitorNode, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
