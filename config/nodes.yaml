@@ -34,3 +34,11 @@
     publish_reactions: true
     tip_wrench_timeout: 0.0   # s, 0 = a wrench on handarm/tip_wrench/finger_N holds until the next
     wrench_markers: false
+/**/vibration_monitor:
+  ros__parameters:
+    field: position[3]        # finger 1's actuator (the 4th of handarm/actuator_states' default topic)
+    window: 2.0               # s analysed (0.5 Hz bins, interpolated to ~0.05 Hz)
+    rate: 2.0                 # analyses per second
+    band_low: 0.0             # Hz; band_low = band_high = 0: no band warning (e.g. 24.2 for 8.2's finger 1)
+    band_high: 0.0
+    band_margin: 1.0          # Hz

@@ -11,10 +11,12 @@ from handarm_ros.nodes.hardware_sim import HardwareSimNode
 from handarm_ros.nodes.inverse_dynamics import InverseDynamicsNode
 from handarm_ros.nodes.kinematics import KinematicsNode
 from handarm_ros.nodes.trajectory_generator import TrajectoryGeneratorNode
+from handarm_ros.nodes.vibration_monitor import VibrationMonitorNode
 
 NODES_YAML = Path(__file__).resolve().parents[1] / "config" / "nodes.yaml"
 CLASSES = {"trajectory_generator": TrajectoryGeneratorNode, "hardware_sim": HardwareSimNode,
-           "kinematics": KinematicsNode, "inverse_dynamics": InverseDynamicsNode}
+           "kinematics": KinematicsNode, "inverse_dynamics": InverseDynamicsNode,
+           "vibration_monitor": VibrationMonitorNode}
 
 
 @pytest.mark.parametrize("namespace", ["", "/left"])

@@ -149,7 +149,8 @@ def test_colcon_build_installs_ros_layout(tmp_path):
         assert 'efforts    0 Hz' not in last and 'joint_states    0 Hz' not in last, last
 
 
-NODE_EXECUTABLES = ('trajectory_generator', 'hardware_sim', 'kinematics', 'inverse_dynamics', 'bringup')
+NODE_EXECUTABLES = ('trajectory_generator', 'hardware_sim', 'kinematics', 'inverse_dynamics', 'bringup',
+                    'vibration_monitor')
 
 
 def _can_build_wheels():
