@@ -180,7 +180,8 @@ def test_fit_recovers_the_stiffness_of_a_synthetic_measurement(model):
 def test_section_8_1_on_the_default_model(model):
     # What holds, what does not and why (docs/vibrations.md): finger 1's second frequency is above the
     # other fingers', extended and flexed, and so is the first when flexed; extended, finger 1's first is
-    # below (its slider-crank works near its dead centre, a soft lever on the rod: 58.6 against 97.0 Hz).
+    # below, 58.6 against 97.0 Hz: extended, finger 1's slider-crank turns theta_13 by 190 rad per m of rod
+    # (finger 3: 43), so the rod's stiffness reaches the joint divided by 190^2 against 43^2.
     # The mode order is the other way round: with rigid bodies on pin joints the first mode flexes the
     # finger in its own plane (perpendicular to the plate; the actuator and the four-bars' short cranks are
     # the soft part), the second bends it parallel to the plate, at O13. The thesis' FEM, rigid joints and
