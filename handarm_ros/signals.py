@@ -98,7 +98,7 @@ def read_bag_signal(path, topic: str, field: str) -> tuple[np.ndarray, np.ndarra
     try:
         reader = AnyReader([p], default_typestore=get_typestore(Stores.ROS2_JAZZY))
         reader.open()
-    except Exception as exc:  # rosbags raises its own errors for anything that is not a bag
+    except Exception as exc:  # noqa: BLE001  (rosbags raises its own errors, and others, for a non-bag)
         raise SignalError(f"{path}: not a readable bag ({exc})") from None
     try:
         conns = [c for c in reader.connections if c.topic == topic]

@@ -3,13 +3,11 @@ import math
 
 import numpy as np
 import pytest
+from test_vibration import FS, HALF_BIN, T, tapped
 
 from handarm_ros.cli import main
-from handarm_ros.core import load_model
-from handarm_ros.core import modal
+from handarm_ros.core import load_model, modal
 from handarm_ros.export import read_csv, write_table
-
-from test_vibration import FS, HALF_BIN, T, tapped
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
@@ -33,7 +31,7 @@ def write_bag(path, t, x, stamps=True):
         conn = w.add_connection("handarm/actuator_states", JointState.__msgtype__, typestore=ts)
         for tk, xk in zip(t, x):
             sec = int(tk)
-            stamp = Time(sec=sec, nanosec=int(round((tk - sec) * 1e9))) if stamps else Time(sec=0, nanosec=0)
+            stamp = Time(sec=sec, nanosec=round((tk - sec) * 1e9)) if stamps else Time(sec=0, nanosec=0)
             msg = JointState(header=Header(stamp=stamp, frame_id=""), name=["a", "b", "c", "d"],
                              position=np.array([0.0, 1.0, 2.0, xk]), velocity=np.zeros(4), effort=np.zeros(4))
             w.write(conn, int((tk + 100.0) * 1e9), ts.serialize_cdr(msg, JointState.__msgtype__))

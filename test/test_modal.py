@@ -11,8 +11,7 @@ import numpy as np
 import pytest
 import yaml
 
-from handarm_ros.core import build_model, kinematics, load_model
-from handarm_ros.core import modal
+from handarm_ros.core import build_model, kinematics, load_model, modal
 from handarm_ros.core.model import CONTROL_NAMES, default_model_path
 from handarm_ros.core.rotations import tx, ty, tz
 
@@ -24,9 +23,9 @@ def model():
     return load_model()
 
 
-def spring(parent, child, point, k, frame=np.eye(3), force=np.zeros(3)):
-    return modal.Spring(parent, child, np.asarray(point, float), np.asarray(frame, float), np.asarray(k, float),
-                        force=np.asarray(force, float))
+def spring(parent, child, point, k, frame=None, force=(0.0, 0.0, 0.0)):
+    return modal.Spring(parent, child, np.asarray(point, float), np.eye(3) if frame is None else np.asarray(frame),
+                        np.asarray(k, float), force=np.asarray(force, float))
 
 
 def test_one_degree_of_freedom():
@@ -51,9 +50,8 @@ def test_two_mass_chain(turn):
     m1, m2, k1, k2 = 0.2, 0.05, 3.0e4, 1.0e4
     a = turn[:, 0]
     big = 1e12  # every other direction locked hard, far above (decoupled from the axis anyway)
-    kk = lambda kax: [kax, big, big, big, big, big]  # noqa: E731
     M, K = modal.assemble([m1, m2], [0.1 * a, 0.2 * a], [np.eye(3) * 1e-5] * 2,
-                          [spring(-1, 0, 0.05 * a, kk(k1), turn), spring(0, 1, 0.15 * a, kk(k2), turn)])
+                          [spring(-1, 0, 0.05 * a, [k1] + [big] * 5, turn), spring(0, 1, 0.15 * a, [k2] + [big] * 5, turn)])
     f = modal.modes(M, K)[0][:2]
     b = k1 * m2 + k2 * (m1 + m2)
     w2 = np.array([b - math.sqrt(b * b - 4 * m1 * m2 * k1 * k2), b + math.sqrt(b * b - 4 * m1 * m2 * k1 * k2)])

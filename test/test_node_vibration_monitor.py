@@ -7,15 +7,19 @@ import subprocess
 from pathlib import Path
 
 import numpy as np
+from _ros import params, stop_process
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
-from _ros import params, stop_process
 from handarm_ros.nodes import common
-from handarm_ros.nodes.vibration_monitor import CONFIDENCE, FREQUENCY, VibrationMonitorNode
+from handarm_ros.nodes.vibration_monitor import (
+    CONFIDENCE,
+    FREQUENCY,
+    VibrationMonitorNode,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 FS = 1000.0
@@ -49,7 +53,8 @@ class Rig:
             chunk = xs[b:b + batch]
             for k, x in enumerate(chunk):
                 self.pub.publish(msg(start + b + k, x))
-            self.ros.spin_until(lambda: self.node.samples + self.node.refusals.total() >= before + len(chunk),
+            want = before + len(chunk)
+            self.ros.spin_until(lambda want=want: self.node.samples + self.node.refusals.total() >= want,
                                 10, "the node to take a batch")
 
     def status(self):
@@ -107,7 +112,8 @@ def test_bad_parameters_are_refused_with_the_reason(ros):
 def test_console_script_bad_start_parameter_is_one_line_and_exit_2():
     exe = ROOT / ".venv/bin/vibration_monitor"
     for arg, text in (("msg_type:=nope/msg/Nothing", "no message type"), ("field:=a..b", "field")):
-        p = subprocess.run([str(exe), "--ros-args", "-p", arg], capture_output=True, text=True, timeout=60)
+        p = subprocess.run([str(exe), "--ros-args", "-p", arg], capture_output=True, text=True, timeout=60,
+                           check=False)
         assert p.returncode == 2, p.stderr
         lines = p.stderr.strip().splitlines()
         assert len(lines) == 1 and "error" in lines[0] and text in lines[0], p.stderr
@@ -122,6 +128,6 @@ def test_console_script_runs_and_stops_on_sigint(ros):
         ros.spin_until(lambda: len(got) >= 2, 30, "the console script's output")
         assert math.isnan(got[-1].data)  # no signal yet: NaN, not a made-up number
     finally:
-        out, err = stop_process(p)
+        _, err = stop_process(p)
     assert p.returncode == 0, err
     assert "Traceback" not in err

@@ -10,7 +10,14 @@ import math
 import numpy as np
 import pytest
 
-from handarm_ros.core.vibration import SignalError, analyse, dominant, find_taps, resample_uniform, sampling_rate
+from handarm_ros.core.vibration import (
+    SignalError,
+    analyse,
+    dominant,
+    find_taps,
+    resample_uniform,
+    sampling_rate,
+)
 
 FS = 1000.0
 T = np.arange(0.0, 10.0, 1.0 / FS)  # the thesis' record: 10 s at 1000 Hz

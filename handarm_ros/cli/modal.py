@@ -43,8 +43,7 @@ def register(sub):
 
 
 def run(args) -> int:
-    from ..core import load_model
-    from ..core import modal
+    from ..core import load_model, modal
 
     if not 1 <= args.count <= 200:
         raise CliError(f"--count: 1 ... 200 modes, got {args.count}")
@@ -58,7 +57,7 @@ def run(args) -> int:
         raise CliError("--sweep writes tables and plots: give --out DIR")
     st = stiffness_from(args)
     model = load_model(args.config)
-    kw = dict(gravity=not args.no_gravity)
+    kw = {"gravity": not args.no_gravity}
     out = Path(args.out) if args.out else None
     if out:
         out.mkdir(parents=True, exist_ok=True)

@@ -22,8 +22,7 @@ def register(sub):
 
 
 def run(args) -> int:
-    from ..core import load_model
-    from ..core import modal
+    from ..core import load_model, modal
 
     if not (math.isfinite(args.target) and args.target > 0):
         raise CliError(f"--target: a positive frequency in Hz, got {args.target:g}")
@@ -32,7 +31,7 @@ def run(args) -> int:
     if not math.isfinite(args.theta):
         raise CliError(f"--theta: must be a number of degrees, got {args.theta}")
     model = load_model(args.config)
-    kw = dict(gravity=not args.no_gravity)
+    kw = {"gravity": not args.no_gravity}
     base = modal.Stiffness()
     theta = math.radians(args.theta)
     s = modal.fit_scale(model, args.target, base, finger=args.finger, theta=theta, **kw)

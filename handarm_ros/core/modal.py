@@ -72,7 +72,7 @@ class Stiffness:
     scale: float = 1.0
     drive_scale: float = 1.0
 
-    def scaled(self, s: float) -> "Stiffness":
+    def scaled(self, s: float) -> Stiffness:
         return replace(self, scale=self.scale * s)
 
 

@@ -139,7 +139,7 @@ def _envelope(x: np.ndarray, fs: float, smooth: float = 0.05) -> np.ndarray:
     """Hilbert envelope, moving mean over ``smooth`` s: a tap's response beating with hum (24 against 50 Hz
     beat at 26 Hz) would otherwise look like a train of taps."""
     env = np.abs(sps.hilbert(x))
-    n = max(1, int(round(smooth * fs)))
+    n = max(1, round(smooth * fs))
     return np.convolve(env, np.ones(n) / n, mode="same")
 
 
@@ -153,17 +153,18 @@ def find_taps(x: np.ndarray, fs: float, onset: float = 0.3, min_gap: float = 0.2
     env = _envelope(x, fs, rise)
     floor = float(np.percentile(env, 20))
     top = float(env.max())
-    w = max(1, int(round(rise * fs)))
+    w = max(1, round(rise * fs))
     if top <= 2 * floor or env.size <= 2 * w:  # nothing stands out of the steady part: a stationary record
         return []
     jump = np.zeros(env.size)
     jump[w:] = env[w:] - env[:-w]
     hits = np.flatnonzero(jump > onset * (top - floor))
     starts: list[int] = []
+    last = -np.inf
     for i in hits:
-        if not starts or i - last > min_gap * fs:
+        if i - last > min_gap * fs:
             starts.append(max(0, int(i) - 2 * w))  # the envelope rose over the last w; smoothing spread it by w
-        last = int(i)
+        last = float(i)
     ends = starts[1:] + [x.size]
     return [(s, e) for s, e in zip(starts, ends) if e - s >= 32]
 
@@ -291,7 +292,7 @@ def analyse(x, fs: float, fmin: float = 1.0, fmax: float | None = None, *, promi
     benv = _band_envelope(x, fs, first.frequency)
     bfloor = float(np.percentile(benv, 20)) if benv is not None else 0.0
     for (s, e), p in zip(segs, tap_spectra):
-        kk = int(round(first.frequency / df))
+        kk = round(first.frequency / df)
         lo, hi = max(1, int(kk * 0.8)), min(p.size - 2, int(kk * 1.2) + 1)
         k = lo + int(np.argmax(p[lo:hi + 1]))
         ft = interpolate_peak(np.sqrt(p), k)[0] * df
