@@ -114,9 +114,11 @@ def test_modal_prints_modes_and_writes_the_sweep(tmp_path, capsys):
 
 
 def test_modal_hand_and_theta(capsys):
-    assert main(["modal", "--hand", "--count", "3"]) == 0
+    assert main(["modal", "--hand", "--flexed", "--count", "3"]) == 0
     out = capsys.readouterr().out
-    assert out.count(" Hz ") >= 3 and "arm_joint_7" in out
+    model = load_model()
+    h = modal.analyse_pose(model, modal.hand_pose(model, True), "hand", None, count=3).frequencies
+    assert all(f"mode {i + 1}: {h[i]:9.2f} Hz" in out for i in range(3)) and "fingers flexed" in out
     assert main(["modal", "--finger", "3", "--theta", "20", "--count", "2"]) == 0
     f = modal.analyse_finger(load_model(), 3, math.radians(20.0), count=1).frequencies[0]
     assert f"mode 1: {f:9.2f} Hz" in capsys.readouterr().out
@@ -127,6 +129,8 @@ def test_modal_hand_and_theta(capsys):
     (["modal", "--finger", "3", "--theta", "80"], "outside what its usable stroke reaches"),
     (["modal", "--finger", "3", "--sweep"], "give --out DIR"),
     (["modal", "--hand", "--sweep", "--out", "x"], "--sweep is for one finger"),
+    (["modal", "--hand", "--theta", "10"], "--theta is the flexion of one finger"),
+    (["modal", "--finger", "2", "--flexed"], "--flexed is for --hand/--arm"),
     (["modal", "--finger", "3", "--scale", "0"], "--scale: must be a positive number"),
     (["modal", "--finger", "3", "--count", "0"], "--count"),
     (["modal-fit", "--target", "-1"], "--target: a positive frequency"),

@@ -25,7 +25,7 @@ Subcommands:
   handarm modal-signal FILE [--column NAME] [--topic TOPIC] [--fmin HZ] [--fmax HZ] [--out DIR]
       first natural frequency ('<number> Hz' first), resolution, confidence,
       next peaks, damping of a tapped record from a CSV or a bag (section 8.2).
-  handarm modal (--finger N | --hand | --arm) [--theta DEG] [--sweep] [--out DIR] [--scale S]
+  handarm modal (--finger N [--theta DEG] [--sweep] | --hand | --arm) [--flexed] [--out DIR] [--scale S]
       natural frequencies and modes of rigid bodies on elastic joints (8.1).
   handarm modal-fit --target HZ [--finger N] [--theta DEG]
       the joint stiffness scale that matches a measured first frequency.

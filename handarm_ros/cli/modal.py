@@ -31,9 +31,9 @@ def register(sub):
     g.add_argument("--finger", type=int, metavar="N", help="finger N (1 = thumb ... 5) on its fixed base")
     g.add_argument("--hand", action="store_true", help="the hand on the wrist joint O7 of a fixed forearm")
     g.add_argument("--arm", action="store_true", help="the whole robot on the ground")
-    p.add_argument("--theta", type=float, metavar="DEG",
-                   help="flexion theta_13 in degrees (default 0, extended; --hand/--arm: every finger at "
-                        "section 8.1's flexed pose if given at all, 64 deg thumb, 32 deg others)")
+    p.add_argument("--theta", type=float, metavar="DEG", help="--finger: flexion theta_13 in degrees (default 0, extended)")
+    p.add_argument("--flexed", action="store_true",
+                   help="--hand/--arm: every finger at section 8.1's flexed pose (64 deg thumb, 32 deg others)")
     p.add_argument("--count", type=int, default=6, metavar="K", help="how many modes to print (default 6)")
     p.add_argument("--sweep", action="store_true",
                    help="also the sweep of tables 8.1-8.2 (9 poses, extended to flexed) into --out")
@@ -51,6 +51,10 @@ def run(args) -> int:
         raise CliError(f"--finger: 1 ... 5 (1 is the thumb), got {args.finger}")
     if args.theta is not None and not math.isfinite(args.theta):
         raise CliError(f"--theta: must be a number of degrees, got {args.theta}")
+    if args.theta is not None and args.finger is None:
+        raise CliError("--theta is the flexion of one finger: give --finger N (--hand/--arm take --flexed)")
+    if args.flexed and args.finger is not None:
+        raise CliError("--flexed is for --hand/--arm: a finger takes --theta DEG")
     if args.sweep and args.finger is None:
         raise CliError("--sweep is for one finger: give --finger N")
     if args.sweep and not args.out:
@@ -68,10 +72,10 @@ def run(args) -> int:
         print(f"finger {d} on its fixed base, theta_13 = {math.degrees(theta):.1f} deg, joint stiffness x {st.scale:g}:")
     else:
         scope = "hand" if args.hand else "arm"
-        r = modal.analyse_pose(model, modal.hand_pose(model, args.theta is not None), scope, None, st,
+        r = modal.analyse_pose(model, modal.hand_pose(model, args.flexed), scope, None, st,
                                count=args.count, **kw)
         print(f"{'the hand on the wrist' if args.hand else 'the whole robot'}, fingers "
-              f"{'flexed' if args.theta is not None else 'extended'}, joint stiffness x {st.scale:g}:")
+              f"{'flexed' if args.flexed else 'extended'}, joint stiffness x {st.scale:g}:")
     for i, m in enumerate(r.modes):
         f = f"{m.frequency:9.2f} Hz" if m.frequency >= 0 else f"{m.frequency:9.2f} Hz (unstable: gravity beats the joints)"
         print(f"  mode {i + 1}: {f}  {m.description}")
