@@ -196,3 +196,69 @@ def test_section_8_1_on_the_default_model(model):
     assert f[1, True].frequencies[0] > f[3, True].frequencies[0]
     assert f[1, False].frequencies[0] == pytest.approx(58.6, abs=0.1)
     assert f[3, False].frequencies[0] == pytest.approx(97.0, abs=0.1)
+
+
+# --------------------------------------------------------------------------- elastic phalanges (PyNite beams)
+
+
+@pytest.mark.parametrize("plane", ["y", "z"])
+def test_beam_cantilever_against_euler_bernoulli(plane):
+    # PyNite's elements through our assembly: a cantilever's first bending frequency in each plane,
+    # (1.8751^2 / 2 pi L^2) sqrt(E I / rho A); 10 elements: within 0.1 %
+    L, E, G, rho, w, h = 0.04, 2.1e9, 0.8e9, 744.0, 0.018, 0.012
+    A, Iy, Iz = w * h, w * h**3 / 12, h * w**3 / 12
+    K, M = modal.beam_matrices(L, 10, E, G, A, Iy, Iz, 1e-9, rho)
+    free = slice(6, None)  # node 0 clamped
+    f, V = modal.modes(M[free, free], K[free, free], count=6)
+    I = Iy if plane == "z" else Iz  # bending towards z turns about y: Iy
+    expect = 1.8751**2 / (2 * math.pi * L**2) * math.sqrt(E * I / (rho * A))
+    axis = {"y": 1, "z": 2}[plane]
+    i = next(k for k in range(6) if np.argmax([np.sum(V[a::6, k] ** 2) for a in range(3)]) == axis)
+    assert f[i] == pytest.approx(expect, rel=1e-3)
+
+
+def test_beam_phalanx_has_the_bodys_mass_and_inertia(model):
+    # a rigid motion of the beam's nodes carries exactly the body's mass and inertia about its centre of mass
+    b = modal.finger_body(3, 13)
+    x, Kb, Mb, sec = modal._body_beam(float(model.mass[b]), float(model.com[b][0]), model.inertia[b],
+                                      modal.ElasticPhalanges(), "p")
+    c = np.array([sec["L"] / 2, 0, 0])
+    rig = np.zeros((Mb.shape[0], 6))
+    for i in range(x.shape[0]):
+        rig[6 * i:6 * i + 3, :3] = np.eye(3)
+        rig[6 * i:6 * i + 3, 3:] = -np.array([[0, -(x[i] - c)[2], (x[i] - c)[1]], [(x[i] - c)[2], 0, -(x[i] - c)[0]],
+                                               [-(x[i] - c)[1], (x[i] - c)[0], 0]])
+        rig[6 * i + 3:6 * i + 6, 3:] = np.eye(3)
+    m6 = rig.T @ Mb @ rig
+    np.testing.assert_allclose(m6[:3, :3], model.mass[b] * np.eye(3), rtol=1e-12)
+    np.testing.assert_allclose(m6[3:, 3:], model.inertia[b], rtol=1e-9, atol=1e-15)
+    np.testing.assert_allclose(m6[:3, 3:], 0.0, atol=1e-12 * model.mass[b])
+    np.testing.assert_allclose(Kb @ rig, 0.0, atol=1e-6 * np.abs(Kb).max())  # rigid motions cost nothing
+    assert sec["L"] == pytest.approx(model.linkages[2].proximal)  # the box spans O13 ... O14
+
+
+def test_elastic_phalanges_limits(model):
+    # stiff bodies: the rigid-body model (without gravity, which the beam mode leaves out); stiff joints and
+    # drives: the frequencies tend to a finite limit, the bodies' own (the FEM's rigidly bound elastic solids)
+    q = modal.pose(model, {3: math.radians(16.0)})
+    rigid = modal.analyse_pose(model, q, "finger", 3, gravity=False, count=3).frequencies
+    errs = [np.max(np.abs(modal.analyse_pose(model, q, "finger", 3, count=3,
+                                             elastic=modal.ElasticPhalanges(modulus=3.5e9 * s))
+                          .frequencies / rigid - 1)) for s in (1e2, 1e4)]
+    assert errs[1] < errs[0] / 50 and errs[1] < 1e-4
+    lim = [modal.analyse_pose(model, q, "finger", 3, modal.Stiffness(scale=s), count=3,
+                              elastic=modal.ElasticPhalanges()).frequencies for s in (1e4, 1e6, 1e8)]
+    assert np.max(np.abs(lim[2] / lim[1] - 1)) < 1e-4 < np.max(np.abs(lim[0] / lim[2] - 1))
+    assert 100 < lim[2][0] < 1e4  # finite: the phalanges' bending
+
+
+def test_elastic_frequencies_do_not_depend_on_the_global_frame(model, raw):
+    data = yaml.safe_load(yaml.safe_dump(raw))
+    data["arm"]["base_position"] = [0.4, -1.2, 2.5]
+    data["arm"]["base_pitch"] = -math.pi / 2 + 0.7
+    moved = build_model(data)
+    q = modal.hand_pose(model, True)
+    el = modal.ElasticPhalanges()
+    a = modal.analyse_pose(model, q, "finger", 1, count=5, elastic=el).frequencies
+    b = modal.analyse_pose(moved, q, "finger", 1, count=5, elastic=el).frequencies
+    np.testing.assert_allclose(a, b, rtol=1e-8)

@@ -214,6 +214,125 @@ def modes(M: np.ndarray, K: np.ndarray, count: int | None = None) -> tuple[np.nd
     return np.sign(w2) * np.sqrt(np.abs(w2)) / (2 * np.pi), V
 
 
+# --------------------------------------------------------------------------- elastic phalanges
+
+PLA_MODULUS = 3.5e9  # Pa, printed PLA along its layers (datasheets give 2.3 ... 3.6 GPa)
+PLA_DENSITY = 1240.0  # kg/m^3
+
+
+@dataclass(frozen=True)
+class ElasticPhalanges:
+    """The phalanges (bodies 13, 14, 16 of each finger) as beams along their x axis, from PyNite's 3D
+    frame elements (pynitefea): a box section w (lateral, y) x h (z) and length L = 2 x_com found from
+    the body's own mass and inertia (the box of uniform density that has them), the modulus of solid PLA
+    scaled by the part's density over PLA's (a printed part's infill: the rule of mixtures), nu 0.35.
+    The cross-sections' rotary inertia, which the Euler-Bernoulli mass leaves out, is lumped on the
+    nodes, so a rigid phalanx has exactly the model's mass and inertia. Gravity's geometric stiffness is
+    left out in this mode (1e-4 of a finger's frequencies, measured on the rigid model)."""
+
+    modulus: float = PLA_MODULUS
+    density: float = PLA_DENSITY
+    poisson: float = 0.35
+    elements: int = 4
+    links: tuple[int, ...] = (13, 14, 16)
+
+
+@dataclass(frozen=True)
+class Beam:
+    nodes: np.ndarray  # (n + 1, 3) global
+    K: np.ndarray  # 6(n + 1) square, global directions
+    M: np.ndarray
+    section: dict  # L, w, h, A, Iy, Iz, J, E, rho
+
+
+def _is_phalanx(model: Model, b: int, elastic: ElasticPhalanges) -> bool:
+    nm = model.body_names[b]
+    return nm.startswith("finger_") and int(nm.rsplit("_", 1)[1]) in elastic.links
+
+
+def box_section(mass: float, com_x: float, inertia: np.ndarray) -> dict:
+    """The box of uniform density along x from 0 to L = 2 com_x with the body's principal inertia:
+    Iyy = m (L^2 + h^2) / 12, Izz = m (L^2 + w^2) / 12; its area, second moments and Roark's torsion
+    constant of a rectangle."""
+    L = 2.0 * com_x
+    h2 = 12.0 * inertia[1, 1] / mass - L * L
+    w2 = 12.0 * inertia[2, 2] / mass - L * L
+    if not (L > 0 and h2 > 0 and w2 > 0):
+        raise ModalError(f"no box of length {L:g} m has this inertia: not a phalanx-like body")
+    w, h = float(np.sqrt(w2)), float(np.sqrt(h2))
+    a, c = max(w, h), min(w, h)
+    return {"L": L, "w": w, "h": h, "A": w * h, "Iy": w * h**3 / 12, "Iz": h * w**3 / 12,
+            "J": a * c**3 * (1 / 3 - 0.21 * c / a * (1 - c**4 / (12 * a**4))), "rho": mass / (w * h * L)}
+
+
+def beam_matrices(L: float, n: int, E: float, G: float, A: float, Iy: float, Iz: float, J: float,
+                  rho: float) -> tuple[np.ndarray, np.ndarray]:
+    """Stiffness and consistent mass (6(n+1) square) of a straight beam along x from 0 to L in n frame
+    elements, local y and z along y and z, nodes' DOFs (dx dy dz rx ry rz): PyNite's Member3D matrices."""
+    try:
+        from Pynite import FEModel3D
+    except ImportError:
+        raise ModalError("elastic phalanges need PyNite: pip install pynitefea==3.2.0") from None
+    fe = FEModel3D()
+    for i in range(n + 1):
+        fe.add_node(f"N{i}", L * i / n, 0.0, 0.0)
+    fe.add_material("m", E=E, G=G, nu=E / (2 * G) - 1, rho=rho)
+    fe.add_section("s", A=A, Iy=Iy, Iz=Iz, J=J)
+    for i in range(n):
+        fe.add_member(f"M{i}", f"N{i}", f"N{i + 1}", "m", "s")
+    fe.add_member_self_weight("FY", 1.0, "Case 1")  # PyNite's mass comes from self-weight over g = 1
+    fe.add_load_combo("Combo 1", {"Case 1": 1.0})
+    K = np.zeros((6 * (n + 1), 6 * (n + 1)))
+    M = np.zeros_like(K)
+    for i in range(n):
+        member = fe.members[f"M{i}"]
+        member.descritize()
+        (el,) = member.sub_members.values()
+        sl = slice(6 * i, 6 * i + 12)
+        K[sl, sl] += el.Ke()
+        M[sl, sl] += el.M("Combo 1", "Y", 1.0)
+    return K, M
+
+
+_BEAMS: dict = {}  # body-frame matrices by (mass, com, inertia, ElasticPhalanges): the same in every pose
+
+
+def _body_beam(m: float, com_x: float, J: np.ndarray, elastic: ElasticPhalanges, name: str):
+    key = (m, com_x, J.tobytes(), elastic)
+    if key in _BEAMS:
+        return _BEAMS[key]
+    sec = box_section(m, com_x, J)
+    E = elastic.modulus * sec["rho"] / elastic.density
+    G = E / (2 * (1 + elastic.poisson))
+    sec["E"] = E
+    n = elastic.elements
+    Kb, Mb = beam_matrices(sec["L"], n, E, G, sec["A"], sec["Iy"], sec["Iz"], sec["J"], sec["rho"])
+    x = np.zeros((n + 1, 3))
+    x[:, 0] = np.linspace(0.0, sec["L"], n + 1)
+    c = np.array([sec["L"] / 2, 0.0, 0.0])
+    rig = np.zeros((6 * (n + 1), 6))  # rigid motions of the nodes: translation u and rotation phi at c
+    for i in range(n + 1):
+        rig[6 * i:6 * i + 3, :3] = np.eye(3)
+        rig[6 * i:6 * i + 3, 3:] = -_skew(x[i] - c)
+        rig[6 * i + 3:6 * i + 6, 3:] = np.eye(3)
+    missing = J - (rig.T @ Mb @ rig)[3:, 3:]  # the sections' rotary inertia (and torsion's shortfall)
+    if np.linalg.eigvalsh(missing).min() < -1e-9 * np.trace(J):
+        raise ModalError(f"{name}: the beam has more inertia than the body")
+    for i in range(n + 1):
+        Mb[6 * i + 3:6 * i + 6, 6 * i + 3:6 * i + 6] += missing / (n + 1)
+    _BEAMS[key] = (x, Kb, Mb, sec)
+    return _BEAMS[key]
+
+
+def _phalanx_beam(model: Model, b: int, R: np.ndarray, com: np.ndarray, elastic: ElasticPhalanges) -> Beam:
+    """Body b as a beam in the pose (R, com): nodes and matrices in global directions."""
+    x, Kb, Mb, sec = _body_beam(float(model.mass[b]), float(model.com[b][0]), model.inertia[b], elastic,
+                                model.body_names[b])
+    T = np.kron(np.eye(2 * x.shape[0]), R)  # body frame to global, for every 3-vector
+    origin = com - R @ np.asarray(model.com[b])  # the body frame's origin
+    return Beam(origin + x @ R.T, T @ Kb @ T.T, T @ Mb @ T.T, dict(sec))
+
+
 # --------------------------------------------------------------------------- the hand-arm model
 
 LINK_WORDS = {11: "actuator rod", 12: "connecting rod O12A", 13: "proximal phalanx", 14: "middle phalanx",
@@ -300,6 +419,7 @@ class ModalResult:
     com: np.ndarray = field(repr=False)  # (n, 3) global centres of mass of the free bodies
     R: np.ndarray = field(repr=False)  # (n, 3, 3)
     plate_normal: np.ndarray = field(repr=False)
+    elastic: bool = False  # phalanges as beams: the coordinates are not 6 per body
 
     @property
     def frequencies(self) -> np.ndarray:
@@ -316,41 +436,50 @@ def body_words(model: Model, b: int) -> str:
     return nm.replace("_", " ")
 
 
-def _describe(model, bodies, mass_blocks, v, lateral) -> tuple[dict, float, float, str]:
+def _describe(model, groups, M, v, lateral, finger) -> tuple[dict, float, float, str]:
     """Which bodies move (share of the kinetic energy >= 10 %) and in which plane: the share of the
     translational kinetic energy along ``lateral`` (a finger's y axis, normal to its flexion plane; for
     the hand and the arm the plate's normal z7). Along a finger's y: bending in a plane parallel to the
-    plate (the thesis' first mode); across it: in the flexion plane, perpendicular to the plate."""
-    e = np.array([v[6 * i:6 * i + 6] @ mass_blocks[i] @ v[6 * i:6 * i + 6] for i in range(len(bodies))])
-    total = float(e.sum())
-    e = e / total
-    energy = {model.body_names[b]: float(s) for b, s in zip(bodies, e)}
-    u = np.array([v[6 * i:6 * i + 3] for i in range(len(bodies))])
-    m = np.array([mass_blocks[i][0, 0] for i in range(len(bodies))])
-    t_all = float(np.sum(m * np.sum(u * u, axis=1)))
-    along = float(np.sum(m * (u @ lateral) ** 2)) / t_all if t_all > 0 else 0.0
+    plate (the thesis' first mode); across it: in the flexion plane, perpendicular to the plate.
+
+    groups: (model body, slice of its coordinates) for each node (a rigid body is one node: its centre
+    of mass; an elastic phalanx several). v is in centre-of-mass terms for rigid bodies."""
+    Mv = M @ v
+    total = float(v @ Mv)
+    e: dict[int, float] = {}
+    t_all = t_lat = 0.0
+    for b, sl in groups:
+        e[b] = e.get(b, 0.0) + float(v[sl] @ Mv[sl]) / total
+        u = v[sl][:3]
+        m = float(np.mean(np.diag(M)[sl][:3]))  # the node's translational mass (exact for a rigid body)
+        t_all += m * float(u @ u)
+        t_lat += m * float(u @ lateral) ** 2
+    along = t_lat / t_all if t_all > 0 else 0.0
     rot = max(0.0, 1.0 - t_all / total)
-    order = np.argsort(-e)
-    finger = len(bodies) == 7
-    words = [body_words(model, int(bodies[i])) for i in order if e[i] >= 0.1][:4]
+    energy = {model.body_names[b]: x for b, x in e.items()}
+    ranked = sorted(e.items(), key=lambda kv: -kv[1])
+    words = [body_words(model, b) for b, x in ranked if x >= 0.1][:4]
     if finger:  # one finger: "finger 3 " on every name says nothing
         words = [w.split(" ", 2)[2] for w in words]
-    share = float(np.sum(e[e >= 0.1]))
+    share = float(sum(x for _, x in ranked if x >= 0.1))
     parallel = along >= 0.5 if finger else along < 0.5
     plane = "in a plane parallel to the plate" if parallel else "in a plane perpendicular to the plate"
     verb = "moves" if len(words) == 1 else "move"
     if rot >= 0.5:
-        verb, plane = ("twists" if len(words) == 1 else "twist"), "about its own axis" if len(words) == 1 else \
-            "about their own axes"
+        verb, plane = ("twists", "about its own axis") if len(words) == 1 else ("twist", "about their own axes")
     desc = f"{', '.join(words)} {verb} {plane} ({share:.0%} of the kinetic energy)"
     return energy, along, rot, desc
 
 
 def analyse_pose(model: Model, q, scope: str = "finger", finger: int | None = None,
                  stiffness: Stiffness | None = None, *, gravity: bool = True, armature: bool = True,
-                 reference: str = "com", count: int | None = 10) -> ModalResult:
-    """The first ``count`` modes of ``scope`` at configuration q (13,)."""
+                 reference: str = "com", count: int | None = 10,
+                 elastic: ElasticPhalanges | None = None) -> ModalResult:
+    """The first ``count`` modes of ``scope`` at configuration q (13,). ``elastic``: the phalanges as
+    beams (then without gravity's geometric stiffness, see ElasticPhalanges)."""
     stiffness = stiffness or Stiffness()
+    if elastic is not None:
+        gravity = False
     if reference not in ("com", "origin"):
         raise ModalError(f"reference must be com or origin, got {reference!r}")
     q = np.asarray(q, float).reshape(1, -1)
@@ -400,34 +529,65 @@ def analyse_pose(model: Model, q, scope: str = "finger", finger: int | None = No
         names.append(j.name)
         springs.append(Spring(p, c, kin.p[0, model.point_index(j.point)], kin.R[0, j.child], k,
                               force=F[ji], moment=Mo[ji], armature=a, axis=ax))
-    ref = None if reference == "com" else kin.origin[0, bodies]
+    ref = com.copy() if reference == "com" else kin.origin[0, bodies].copy()
     weight = model.mass[bodies, None] * model.gravity[None] if gravity else None
-    Mm, K = assemble(model.mass[bodies], com, inertia, springs, reference=ref, weight=weight)
+    # coordinate groups: one per rigid body, (elements + 1) nodes per elastic phalanx
+    beams = {} if elastic is None else {i: _phalanx_beam(model, int(b), R[i], com[i], elastic)
+                                        for i, b in enumerate(bodies) if _is_phalanx(model, int(b), elastic)}
+    node_of, g_body, g_mass, g_com, g_inertia, g_ref = [], [], [], [], [], []
+    for i, b in enumerate(bodies):
+        node_of.append(len(g_body))
+        if i in beams:
+            for x in beams[i].nodes:
+                g_body.append(int(b)); g_mass.append(0.0); g_com.append(x); g_inertia.append(np.zeros((3, 3)))
+                g_ref.append(x)
+        else:
+            g_body.append(int(b)); g_mass.append(model.mass[b]); g_com.append(com[i]); g_inertia.append(inertia[i])
+            g_ref.append(ref[i])
+
+    def group(i, x):  # the coordinate group of body i that carries the point x
+        if i < 0:
+            return -1
+        if i not in beams:
+            return node_of[i]
+        return node_of[i] + int(np.argmin(np.linalg.norm(beams[i].nodes - x, axis=1)))
+
+    springs = [replace(sp, parent=group(sp.parent, sp.point), child=group(sp.child, sp.point)) for sp in springs]
+    Mm, K = assemble(g_mass, g_com, g_inertia, springs, reference=np.array(g_ref), weight=weight)
+    for i, bm in beams.items():
+        sl = slice(6 * node_of[i], 6 * node_of[i] + bm.K.shape[0])
+        Mm[sl, sl] += bm.M
+        K[sl, sl] += bm.K
     freqs, V = modes(Mm, K, count)
     # mode descriptions in centre-of-mass terms, whatever the coordinates
-    if ref is not None:
-        T = np.eye(6 * bodies.size)
-        for i in range(bodies.size):
-            T[6 * i:6 * i + 3, 6 * i + 3:6 * i + 6] = -_skew(com[i] - ref[i])  # u_com = u_ref + phi x (c - r)
-        Vc = T @ V
-    else:
-        Vc = V
-    blocks = [np.block([[model.mass[b] * np.eye(3), np.zeros((3, 3))], [np.zeros((3, 3)), inertia[i]]])
-              for i, b in enumerate(bodies)]
+    ng = len(g_body)
+    T = np.eye(6 * ng)
+    for g in range(ng):
+        if g_mass[g] > 0:
+            T[6 * g:6 * g + 3, 6 * g + 3:6 * g + 6] = -_skew(g_com[g] - g_ref[g])  # u_com = u_ref + phi x (c - r)
+    Vc = T @ V
+    Mc = np.linalg.solve(T.T, np.linalg.solve(T.T, Mm.T).T)  # the same kinetic energy in those terms
+    groups = [(g_body[g], slice(6 * g, 6 * g + 6)) for g in range(ng)]
     n_plate = kin.R[0, PLATE][:, 2]
     lateral = kin.R[0, bodies[2]][:, 1] if scope == "finger" else n_plate  # y13: normal to the flexion plane
-    Bs = [spring_map(sp, bodies.size, com if ref is None else ref) for sp in springs]
+    Bs = [spring_map(sp, ng, np.array(g_ref)) for sp in springs]
     out = []
     for i in range(freqs.size):
-        energy, normal, rot, desc = _describe(model, bodies, blocks, Vc[:, i], lateral)
+        energy, normal, rot, desc = _describe(model, groups, Mc, Vc[:, i], lateral, scope == "finger")
         se = np.array([float(np.sum(sp.k * (B @ V[:, i]) ** 2)) for sp, B in zip(springs, Bs)])
+        if beams:
+            se = np.append(se, sum(float(V[6 * node_of[j]:6 * node_of[j] + bm.K.shape[0], i]
+                                         @ bm.K @ V[6 * node_of[j]:6 * node_of[j] + bm.K.shape[0], i])
+                                   for j, bm in beams.items()))
         se = se / se.sum() if se.sum() > 0 else se
-        strain = {nm: float(x) for nm, x in sorted(zip(names, se), key=lambda t: -t[1]) if x >= 0.01}
+        labels = names + (["the phalanges' bending"] if beams else [])
+        strain = {nm: float(x) for nm, x in sorted(zip(labels, se), key=lambda t: -t[1]) if x >= 0.01}
         if strain:
             top = next(iter(strain))
-            desc += f"; the joint {top} takes {strain[top]:.0%} of the elastic energy"
+            desc += (f"; {top} takes" if top.startswith("the ") else f"; the joint {top} takes") + \
+                f" {strain[top]:.0%} of the elastic energy"
         out.append(Mode(float(freqs[i]), V[:, i], energy, normal, rot, desc, strain))
-    return ModalResult(scope, finger, q[0], bodies, tuple(out), Mm, K, com, R, n_plate)
+    return ModalResult(scope, finger, q[0], bodies, tuple(out), Mm, K, com, R, n_plate, elastic=bool(beams))
 
 
 def analyse_finger(model: Model, finger: int, theta: float = 0.0, stiffness: Stiffness | None = None,
