@@ -59,19 +59,10 @@ def mode_shape(path, model, result, mode_index: int, amplitude: float = 0.3) -> 
 
     d = result.finger
     kin = kinematics(model, result.q[None])
-    where = {int(b): i for i, b in enumerate(result.bodies)}
-    v = result.modes[mode_index].shape
     names = sorted({p for s in SEGMENTS for p in s})
     P = {n: kin.p[0, model.point_index(f"finger_{d}_{n}")] for n in names}
-    U = {}
-    for n in names:
-        pi = model.point_index(f"finger_{d}_{n}")
-        b = int(model.point_body[pi])
-        if b in where:
-            i = where[b]
-            U[n] = v[6 * i:6 * i + 3] + np.cross(v[6 * i + 3:6 * i + 6], P[n] - result.com[i])
-        else:
-            U[n] = np.zeros(3)
+    U = {n: result.displacement(mode_index, int(model.point_body[model.point_index(f"finger_{d}_{n}")]), P[n])
+         for n in names}
     length = np.linalg.norm(P["E"] - P["O13"])
     umax = max(np.linalg.norm(u) for u in U.values()) or 1.0
     s = amplitude * length / umax

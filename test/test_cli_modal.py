@@ -160,3 +160,18 @@ def test_modal_fit_recovers_a_synthetic_measurement(capsys):
     row = next(line for line in out.splitlines() if line.strip().startswith("finger 3"))
     np.testing.assert_allclose([float(v) for v in row.split()[-2:]], f3, rtol=1e-3)
     assert "hand on the wrist, extended" in out
+
+
+def test_modal_elastic_phalanges(tmp_path, capsys):
+    model = load_model()
+    assert main(["modal", "--finger", "3", "--elastic", "--count", "2", "--scale", "1e6", "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    f = modal.analyse_finger(model, 3, 0.0, modal.Stiffness(scale=1e6), count=2,
+                             elastic=modal.ElasticPhalanges()).frequencies
+    assert "elastic phalanges" in out and f"mode 1: {f[0]:9.2f} Hz" in out and "phalanges' bending" in out
+    assert (tmp_path / "mode_1_finger_3_flexed.png").read_bytes()[:8] == PNG_MAGIC
+    truth = 0.05
+    f1 = modal.analyse_finger(model, 1, 0.0, modal.Stiffness(scale=truth), count=1,
+                              elastic=modal.ElasticPhalanges()).frequencies[0]
+    assert main(["modal-fit", "--target", repr(float(f1)), "--elastic"]) == 0
+    assert float(capsys.readouterr().out.split()[1]) == pytest.approx(truth, rel=1e-5)

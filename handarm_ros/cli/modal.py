@@ -12,6 +12,15 @@ def add_stiffness_options(p):
     p.add_argument("--scale", type=float, default=1.0, metavar="S",
                    help="factor on every joint stiffness (what modal-fit finds; default 1: docs/vibrations.md)")
     p.add_argument("--no-gravity", action="store_true", help="leave out gravity's geometric stiffness")
+    p.add_argument("--elastic", action="store_true",
+                   help="the phalanges as elastic beams (PyNite frame elements; gravity's part left out)")
+
+
+def model_options(args) -> dict:
+    """The keyword arguments of core.modal's analyses from the shared options."""
+    from ..core.modal import ElasticPhalanges
+
+    return {"gravity": not args.no_gravity, "elastic": ElasticPhalanges() if args.elastic else None}
 
 
 def stiffness_from(args):
@@ -61,7 +70,7 @@ def run(args) -> int:
         raise CliError("--sweep writes tables and plots: give --out DIR")
     st = stiffness_from(args)
     model = load_model(args.config)
-    kw = {"gravity": not args.no_gravity}
+    kw = model_options(args)
     out = Path(args.out) if args.out else None
     if out:
         out.mkdir(parents=True, exist_ok=True)
@@ -69,13 +78,15 @@ def run(args) -> int:
         d = args.finger
         theta = math.radians(args.theta or 0.0)
         r = modal.analyse_finger(model, d, theta, st, count=args.count, **kw)
-        print(f"finger {d} on its fixed base, theta_13 = {math.degrees(theta):.1f} deg, joint stiffness x {st.scale:g}:")
+        print(f"finger {d} on its fixed base, theta_13 = {math.degrees(theta):.1f} deg, joint stiffness x {st.scale:g}"
+              f"{', elastic phalanges' if args.elastic else ''}:")
     else:
         scope = "hand" if args.hand else "arm"
         r = modal.analyse_pose(model, modal.hand_pose(model, args.flexed), scope, None, st,
                                count=args.count, **kw)
         print(f"{'the hand on the wrist' if args.hand else 'the whole robot'}, fingers "
-              f"{'flexed' if args.flexed else 'extended'}, joint stiffness x {st.scale:g}:")
+              f"{'flexed' if args.flexed else 'extended'}, joint stiffness x {st.scale:g}"
+              f"{', elastic phalanges' if args.elastic else ''}:")
     for i, m in enumerate(r.modes):
         f = f"{m.frequency:9.2f} Hz" if m.frequency >= 0 else f"{m.frequency:9.2f} Hz (unstable: gravity beats the joints)"
         print(f"  mode {i + 1}: {f}  {m.description}")

@@ -18,6 +18,8 @@ def register(sub):
     p.add_argument("--theta", type=float, default=0.0, metavar="DEG", help="its flexion when measured (default 0)")
     p.add_argument("--config", metavar="FILE", help="model YAML (default: config/handarm.yaml)")
     p.add_argument("--no-gravity", action="store_true", help="leave out gravity's geometric stiffness")
+    p.add_argument("--elastic", action="store_true",
+                   help="the phalanges as elastic beams (their stiffness is not scaled: only the joints')")
     p.set_defaults(func=run)
 
 
@@ -31,7 +33,9 @@ def run(args) -> int:
     if not math.isfinite(args.theta):
         raise CliError(f"--theta: must be a number of degrees, got {args.theta}")
     model = load_model(args.config)
-    kw = {"gravity": not args.no_gravity}
+    from .modal import model_options
+
+    kw = model_options(args)
     base = modal.Stiffness()
     theta = math.radians(args.theta)
     s = modal.fit_scale(model, args.target, base, finger=args.finger, theta=theta, **kw)

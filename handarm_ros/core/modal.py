@@ -420,6 +420,18 @@ class ModalResult:
     R: np.ndarray = field(repr=False)  # (n, 3, 3)
     plate_normal: np.ndarray = field(repr=False)
     elastic: bool = False  # phalanges as beams: the coordinates are not 6 per body
+    group_body: np.ndarray = field(repr=False, default=None)  # (G,) model body of each 6-coordinate group
+    group_ref: np.ndarray = field(repr=False, default=None)  # (G, 3) the point whose translation it holds
+
+    def displacement(self, mode: int, body: int, x) -> np.ndarray:
+        """Displacement along a mode of the material point at x (global) of model body ``body``."""
+        x = np.asarray(x, float)
+        gs = np.flatnonzero(self.group_body == body)
+        if gs.size == 0:
+            return np.zeros(3)
+        g = int(gs[np.argmin(np.linalg.norm(self.group_ref[gs] - x, axis=1))])
+        v = self.modes[mode].shape[6 * g:6 * g + 6]
+        return v[:3] + np.cross(v[3:], x - self.group_ref[g])
 
     @property
     def frequencies(self) -> np.ndarray:
@@ -587,7 +599,8 @@ def analyse_pose(model: Model, q, scope: str = "finger", finger: int | None = No
             desc += (f"; {top} takes" if top.startswith("the ") else f"; the joint {top} takes") + \
                 f" {strain[top]:.0%} of the elastic energy"
         out.append(Mode(float(freqs[i]), V[:, i], energy, normal, rot, desc, strain))
-    return ModalResult(scope, finger, q[0], bodies, tuple(out), Mm, K, com, R, n_plate, elastic=bool(beams))
+    return ModalResult(scope, finger, q[0], bodies, tuple(out), Mm, K, com, R, n_plate, elastic=bool(beams),
+                       group_body=np.array(g_body), group_ref=np.array(g_ref))
 
 
 def analyse_finger(model: Model, finger: int, theta: float = 0.0, stiffness: Stiffness | None = None,
