@@ -123,6 +123,16 @@ def resample_uniform(t, x) -> tuple[np.ndarray, np.ndarray]:
     return grid, np.interp(grid, t, x)
 
 
+MAX_PADDED = 2**22  # FFT length up to which a record is zero-padded 4x (64 MB of complex spectrum)
+
+
+def padded(n: int) -> int:
+    """FFT length for n samples: 4x zero padding (smooth lobes for the parabola), rounded up to a power of
+    two, but no padding beyond MAX_PADDED: memory stays bounded whatever the record's length."""
+    four = int(2 ** np.ceil(np.log2(4 * n)))
+    return four if four <= MAX_PADDED else int(2 ** np.ceil(np.log2(n)))
+
+
 def interpolate_peak(mag: np.ndarray, k: int) -> tuple[float, float]:
     """Parabola through the log magnitudes of bins k-1, k, k+1: (fractional bin, magnitude)."""
     if k <= 0 or k >= mag.size - 1:
@@ -235,22 +245,21 @@ def analyse(x, fs: float, fmin: float = 1.0, fmax: float | None = None, *, promi
         raise SignalError("the signal is constant")
     x = sps.detrend(x, type="linear")
     segs = find_taps(x, fs, onset=onset)
+    def tap_power(s, e, nfft):
+        seg = sps.detrend(x[s:e], type="constant") * _taper_end(e - s)
+        return np.abs(np.fft.rfft(seg, nfft)) ** 2
+
     if segs:
         longest = max(e - s for s, e in segs)
-        nfft = int(2 ** np.ceil(np.log2(4 * longest)))  # 4x zero padding: smooth lobes for the parabola
+        nfft = padded(longest)
         power = np.zeros(nfft // 2 + 1)
-        tap_spectra = []
         for s, e in segs:
-            seg = sps.detrend(x[s:e], type="constant") * _taper_end(e - s)
-            p = np.abs(np.fft.rfft(seg, nfft)) ** 2
-            tap_spectra.append(p)
-            power += p
+            power += tap_power(s, e, nfft)
         mag = np.sqrt(power / len(segs))
     else:
-        nfft = int(2 ** np.ceil(np.log2(4 * x.size)))
+        nfft = padded(x.size)
         win = sps.get_window("hann", x.size)
         mag = np.abs(np.fft.rfft(x * win, nfft))
-        tap_spectra = []
     resolution = fs / x.size  # the bin of the whole record's FFT, as the thesis' 10 s at 1 kHz: 0.1 Hz
     freqs = np.fft.rfftfreq(nfft, 1.0 / fs)
     df = freqs[1]
@@ -272,7 +281,7 @@ def analyse(x, fs: float, fmin: float = 1.0, fmax: float | None = None, *, promi
         if not is_steady(kf * df):
             peaks.append(Peak(float(kf * df), m, False))
     if segs:
-        nh = int(2 ** np.ceil(np.log2(4 * x.size)))
+        nh = padded(x.size)
         hmag = np.abs(np.fft.rfft(x * sps.get_window("hann", x.size), nh))
         hidx, _ = _peaks(np.fft.rfftfreq(nh, 1.0 / fs), hmag, fmin, fmax, prominence, 3 * nh // x.size)
         hdf = fs / nh
@@ -291,7 +300,8 @@ def analyse(x, fs: float, fmin: float = 1.0, fmax: float | None = None, *, promi
     taps, zetas, tap_f = [], [], []
     benv = _band_envelope(x, fs, first.frequency)
     bfloor = float(np.percentile(benv, 20)) if benv is not None else 0.0
-    for (s, e), p in zip(segs, tap_spectra):
+    for s, e in segs:  # each tap's spectrum again (not kept: a long record may hold many taps)
+        p = tap_power(s, e, nfft)
         kk = round(first.frequency / df)
         lo, hi = max(1, int(kk * 0.8)), min(p.size - 2, int(kk * 1.2) + 1)
         k = lo + int(np.argmax(p[lo:hi + 1]))
@@ -317,7 +327,7 @@ def dominant(x, fs: float, fmin: float = 1.0, fmax: float | None = None) -> tupl
     if x.size < 16 or not np.all(np.isfinite(x)) or not fs > 0:
         return float("nan"), 0.0
     x = sps.detrend(x, type="linear")
-    nfft = int(2 ** np.ceil(np.log2(4 * x.size)))
+    nfft = padded(x.size)
     mag = np.abs(np.fft.rfft(x * sps.get_window("hann", x.size), nfft))
     freqs = np.fft.rfftfreq(nfft, 1.0 / fs)
     fmax = 0.5 * fs if fmax is None else fmax
