@@ -91,6 +91,7 @@ def test_launch_file_starts_only_installed_executables_with_existing_config(monk
 
 def test_nodes_yaml_sections_name_the_nodes():
     data = {k.removeprefix("/**/"): v for k, v in yaml.safe_load((REPO / "config" / "nodes.yaml").read_text()).items()}
-    assert set(data) == {"trajectory_generator", "hardware_sim", "kinematics", "inverse_dynamics"}
+    # the four of the launch file, and vibration_monitor, started on its own where a signal is to watch
+    assert set(data) == {"trajectory_generator", "hardware_sim", "kinematics", "inverse_dynamics", "vibration_monitor"}
     for name, section in data.items():
         assert set(section) == {"ros__parameters"}, name

@@ -542,7 +542,6 @@ def analyse_pose(model: Model, q, scope: str = "finger", finger: int | None = No
         springs.append(Spring(p, c, kin.p[0, model.point_index(j.point)], kin.R[0, j.child], k,
                               force=F[ji], moment=Mo[ji], armature=a, axis=ax))
     ref = com.copy() if reference == "com" else kin.origin[0, bodies].copy()
-    weight = model.mass[bodies, None] * model.gravity[None] if gravity else None
     # coordinate groups: one per rigid body, (elements + 1) nodes per elastic phalanx
     beams = {} if elastic is None else {i: _phalanx_beam(model, int(b), R[i], com[i], elastic)
                                         for i, b in enumerate(bodies) if _is_phalanx(model, int(b), elastic)}
@@ -565,6 +564,7 @@ def analyse_pose(model: Model, q, scope: str = "finger", finger: int | None = No
         return node_of[i] + int(np.argmin(np.linalg.norm(beams[i].nodes - x, axis=1)))
 
     springs = [replace(sp, parent=group(sp.parent, sp.point), child=group(sp.child, sp.point)) for sp in springs]
+    weight = np.array(g_mass)[:, None] * model.gravity[None] if gravity else None
     Mm, K = assemble(g_mass, g_com, g_inertia, springs, reference=np.array(g_ref), weight=weight)
     for i, bm in beams.items():
         sl = slice(6 * node_of[i], 6 * node_of[i] + bm.K.shape[0])
