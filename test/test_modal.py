@@ -4,6 +4,7 @@ Checks independent of the assembly: closed forms (one degree of freedom, a two-m
 pendulums under gravity), invariance to the coordinates and to the global frame, the rigid-joint limit
 against the mechanism's own generalised mass computed from kinematics(), and the fit's round trip.
 """
+import dataclasses
 import math
 from pathlib import Path
 
@@ -262,3 +263,76 @@ def test_elastic_frequencies_do_not_depend_on_the_global_frame(model, raw):
     a = modal.analyse_pose(model, q, "finger", 1, count=5, elastic=el).frequencies
     b = modal.analyse_pose(moved, q, "finger", 1, count=5, elastic=el).frequencies
     np.testing.assert_allclose(a, b, rtol=1e-8)
+
+
+def test_geometric_stiffness_is_the_hessian_of_the_exact_potential():
+    # Two bodies in a general 3-D pose, each joint isotropic: 1/2 k_t |x_c - x_p - d0|^2 and a rotation spring
+    # 1/2 k_r |log(R_p^T R_c C^-1) - theta0|^2 in the parent's frame, pre-stressed (d0, theta0) by the static
+    # reactions under gravity so that the pose is an equilibrium. The Hessian of that nonlinear potential,
+    # by finite differences (scipy's rotations, nothing of the assembly), is K: force and moment terms
+    # included (without the moment term the error is 0.11 N m/rad, with it the differencing's 1e-6).
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(3)
+    g = np.array([0.1, -0.3, -9.81])
+    m = np.array([0.4, 0.25])
+    c0 = np.array([[0.12, 0.02, 0.01], [0.33, -0.05, 0.04]])
+    R0 = [Rotation.from_rotvec(rng.normal(size=3)).as_matrix() for _ in range(2)]
+    J = [np.diag([1e-3, 2e-3, 2.5e-3]), np.diag([5e-4, 7e-4, 9e-4])]
+    x1, x2 = np.zeros(3), np.array([0.24, -0.01, 0.02])
+    kt, kr = 2e5, 40.0
+    W = m[:, None] * g
+    F2 = -W[1]
+    M2 = -np.cross(c0[1] - x2, W[1])  # joint 2 holds body 2: its moment about x2 balances the weight's
+    F1 = -(W[0] + W[1])
+    M1 = M2 - np.cross(x2 - x1, -F2) - np.cross(c0[0] - x1, W[0])
+
+    def V(z):
+        u = z.reshape(2, 6)
+        turn = [Rotation.from_rotvec(u[b, 3:]).as_matrix() for b in range(2)]
+        R = [turn[b] @ R0[b] for b in range(2)]
+
+        def pt(b, x):
+            return c0[b] + u[b, :3] + turn[b] @ (x - c0[b])
+
+        e = 0.5 * kt * np.sum((pt(0, x1) - x1 - F1 / kt) ** 2)
+        e += 0.5 * kr * np.sum((Rotation.from_matrix(R[0] @ R0[0].T).as_rotvec() - M1 / kr) ** 2)
+        e += 0.5 * kt * np.sum((pt(1, x2) - pt(0, x2) - F2 / kt) ** 2)
+        rel = Rotation.from_matrix(R[0].T @ R[1] @ (R0[0].T @ R0[1]).T).as_rotvec()
+        e += 0.5 * kr * np.sum((rel - R0[0].T @ M2 / kr) ** 2)
+        return e - float(np.sum(m * ((c0 + u[:, :3]) @ g)))
+
+    h, n = 1e-5, 12
+    E = np.eye(n) * h
+    grad = np.array([(V(E[i]) - V(-E[i])) / (2 * h) for i in range(n)])
+    assert np.abs(grad).max() < 1e-9  # the pre-stress makes the pose an equilibrium
+    H = np.array([[(V(E[i] + E[j]) - V(E[i] - E[j]) - V(-E[i] + E[j]) + V(-E[i] - E[j])) / (4 * h * h)
+                   for j in range(n)] for i in range(n)])
+    k6 = np.array([kt] * 3 + [kr] * 3)
+    springs = [modal.Spring(-1, 0, x1, np.eye(3), k6, force=F1, moment=M1),
+               modal.Spring(0, 1, x2, np.eye(3), k6, force=F2, moment=M2)]
+    _, K = modal.assemble(m, c0, [R0[b] @ J[b] @ R0[b].T for b in range(2)], springs, weight=W)
+    np.testing.assert_allclose(K, H, atol=5e-6)
+    without = [dataclasses.replace(s, moment=np.zeros(3)) for s in springs]
+    _, K0 = modal.assemble(m, c0, [R0[b] @ J[b] @ R0[b].T for b in range(2)], without, weight=W)
+    assert np.abs(K0 - H).max() > 0.05  # the moment term is needed, and this test sees it
+
+
+def test_horizontal_two_link_arm_gravity_adds_no_pitch_stiffness():
+    # V = m g z is stationary to second order in the pitch of a horizontal link (z ~ l sin(theta)): the two
+    # pitch frequencies are those of the springs alone, Lagrange's 2 x 2 problem with K = [[k1 + k2, -k2],
+    # [-k2, k2]], though every joint carries gravity's force and moment
+    m1, m2, L1, a1, a2, I1, I2, k1, k2 = 0.4, 0.2, 0.3, 0.14, 0.1, 3e-3, 8e-4, 3.0, 1.0
+    big = 1e10
+    F1, F2 = np.array([0, 0, (m1 + m2) * G]), np.array([0, 0, m2 * G])
+    M1, M2 = np.array([0, -(m1 * a1 + m2 * L1) * G, 0]), np.array([0, -a2 * m2 * G, 0])
+    springs = [modal.Spring(-1, 0, np.zeros(3), np.eye(3), np.array([big] * 4 + [k1, big]), force=F1, moment=M1),
+               modal.Spring(0, 1, np.array([L1, 0, 0]), np.eye(3), np.array([big] * 4 + [k2, big]), force=F2,
+                            moment=M2)]
+    M, K = modal.assemble([m1, m2], [[a1, 0, 0], [L1 + a2, 0, 0]], [np.eye(3) * I1, np.eye(3) * I2], springs,
+                          weight=[[0, 0, -m1 * G], [0, 0, -m2 * G]])
+    f = np.sort(modal.modes(M, K)[0])[:2]
+    Mq = np.array([[I1 + m1 * a1**2 + m2 * L1**2, m2 * L1 * a2], [m2 * L1 * a2, I2 + m2 * a2**2]])
+    Kq = np.array([[k1 + k2, -k2], [-k2, k2]])
+    w2 = np.sort(np.linalg.eigvals(np.linalg.solve(Mq, Kq)).real)
+    np.testing.assert_allclose(f, np.sqrt(w2) / (2 * math.pi), rtol=1e-7)
