@@ -36,7 +36,7 @@
     wrench_markers: false
 /**/vibration_monitor:
   ros__parameters:
-    field: position[3]        # finger 1's actuator (the 4th of handarm/actuator_states' default topic)
+    field: position[8]        # finger_1_actuator, the 9th of the 13 in handarm/actuator_states
     window: 2.0               # s analysed (0.5 Hz bins, interpolated to ~0.05 Hz)
     rate: 2.0                 # analyses per second
     band_low: 0.0             # Hz; band_low = band_high = 0: no band warning (e.g. 24.2 for 8.2's finger 1)

@@ -38,6 +38,7 @@ def msg(i, x, n=4):
 class Rig:
     def __init__(self, ros, **kw):
         self.ros = ros
+        kw.setdefault("field", "position[3]")  # the test's messages carry 4 positions
         self.node = ros.add(VibrationMonitorNode(context=ros.context, parameter_overrides=params(**kw)))
         self.freq = ros.collect(Float64, FREQUENCY)
         self.conf = ros.collect(Float64, CONFIDENCE)

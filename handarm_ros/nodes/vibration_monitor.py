@@ -41,7 +41,8 @@ CONFIDENCE = "handarm/vibration/confidence"
 PARAMS = (
     Param("topic", "handarm/actuator_states", "topic of the signal", read_only=True),
     Param("msg_type", "sensor_msgs/msg/JointState", "its message type, package/msg/Type", read_only=True),
-    Param("field", "position[3]", "field path of the number in each message (name.name[index]...)"),
+    Param("field", "position[8]", "field path of the number in each message (name.name[index]...); "
+          "default: finger_1_actuator's stroke in handarm/actuator_states"),
     Param("window", 2.0, "length of the analysed window (s)", range=(0.05, 60.0)),
     Param("rate", 2.0, "analyses per second (Hz)", range=(0.1, 50.0)),
     Param("fmin", 1.0, "lowest frequency searched (Hz)", range=(0.0, 1e5)),
