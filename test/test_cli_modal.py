@@ -175,3 +175,20 @@ def test_modal_elastic_phalanges(tmp_path, capsys):
                               elastic=modal.ElasticPhalanges()).frequencies[0]
     assert main(["modal-fit", "--target", repr(float(f1)), "--elastic"]) == 0
     assert float(capsys.readouterr().out.split()[1]) == pytest.approx(truth, rel=1e-5)
+
+
+def test_modal_signal_reads_an_mcap_without_headers(tmp_path, capsys):
+    # std_msgs/Float64 has no header: the bag's receive times are the time base; field 'data' by default
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    Float64 = ts.types["std_msgs/msg/Float64"]
+    x = tapped(taps=(0.3, 1.9), amps=(1.0, 0.8))[:3000]
+    with Writer(tmp_path / "rec", version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        conn = w.add_connection("vibrometer", Float64.__msgtype__, typestore=ts)
+        for k, xk in enumerate(x):
+            w.write(conn, 5_000_000_000 + k * 1_000_000, ts.serialize_cdr(Float64(data=float(xk)), Float64.__msgtype__))
+    mcap = next((tmp_path / "rec").glob("*.mcap"))
+    assert main(["modal-signal", str(mcap), "--topic", "vibrometer"]) == 0
+    assert abs(first_line_hz(capsys.readouterr().out) - 24.2) < 0.03
