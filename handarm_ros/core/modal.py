@@ -184,12 +184,14 @@ def modes(M: np.ndarray, K: np.ndarray, count: int | None = None) -> tuple[np.nd
     """Frequencies (Hz; negative where omega^2 < 0: unstable) and M-normalised mode shapes (columns),
     lowest first.
 
-    The pencil is stiff (a finger's links have 1e-10 kg m^2 about their axes on 1e6 N/m joints:
-    omega^2 spans 1e5 ... 1e16), and K v = omega^2 M v loses the low modes' digits to the high ones'. So
-    the reciprocal pencil M v = mu (K + sigma M) v is solved instead, mu = 1 / (omega^2 + sigma): the low
-    modes are its largest mu, accurate to rounding relative to them; sigma = 0 when K is positive
-    definite, else the least power of 100 (1/s^2) that makes K + sigma M so (gravity's negative stiffness,
-    mechanism modes). Both matrices are scaled by diag(M)^-1/2 first (Jacobi).
+    Stiffening joints without bound makes the pencil stiff (locked directions of 1e12 against the modes
+    of interest), and K v = omega^2 M v then loses the low modes' digits to the high ones' (the two-mass
+    chain of the tests, locked at 1e12: 4e-5 wrong). So the reciprocal pencil M v = mu (K + sigma M) v
+    is solved instead, mu = 1 / (omega^2 + sigma): the low modes are its largest mu, accurate relative
+    to themselves (1e-8 there); sigma = 0 when K is positive definite, else the least power of 100
+    (1/s^2) that makes K + sigma M so (gravity's negative stiffness, mechanism modes). Both matrices are
+    scaled by diag(M)^-1/2 first (Jacobi). On a finger at the default stiffness (omega^2 from 1e5 to
+    1.6e11) both ways agree to 5e-12.
     """
     d = 1.0 / np.sqrt(np.diag(M))
     Ms = M * np.outer(d, d)
