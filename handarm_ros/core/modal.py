@@ -230,7 +230,7 @@ class ElasticPhalanges:
     scaled by the part's density over PLA's (a printed part's infill: the rule of mixtures), nu 0.35.
     The cross-sections' rotary inertia, which the Euler-Bernoulli mass leaves out, is lumped on the
     nodes, so a rigid phalanx has exactly the model's mass and inertia. Gravity's geometric stiffness is
-    left out in this mode (1e-4 of a finger's frequencies, measured on the rigid model)."""
+    left out in this mode (at most 6e-4 of a finger's frequencies, measured on the rigid model)."""
 
     modulus: float = PLA_MODULUS
     density: float = PLA_DENSITY
