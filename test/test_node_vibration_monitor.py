@@ -101,6 +101,8 @@ def test_bad_parameters_are_refused_with_the_reason(ros):
     assert not r.successful and "field" in r.reason
     r = rig.node.set_parameters([Parameter("band_low", value=30.0)])[0]  # above band_high = 0
     assert not r.successful and "below band_low" in r.reason
+    r = rig.node.set_parameters([Parameter("fmax", value=0.5)])[0]  # below fmin = 1 Hz
+    assert not r.successful and "not above fmin" in r.reason
     r = rig.node.set_parameters([Parameter("window", value=1000.0)])[0]
     assert not r.successful
     assert rig.node.get_parameter("field").value == "position[3]"
@@ -112,7 +114,8 @@ def test_bad_parameters_are_refused_with_the_reason(ros):
 
 def test_console_script_bad_start_parameter_is_one_line_and_exit_2():
     exe = ROOT / ".venv/bin/vibration_monitor"
-    for arg, text in (("msg_type:=nope/msg/Nothing", "no message type"), ("field:=a..b", "field")):
+    for arg, text in (("msg_type:=nope/msg/Nothing", "no message type"), ("field:=a..b", "field"),
+                      ("band_high:=-1.0", "band_high")):
         p = subprocess.run([str(exe), "--ros-args", "-p", arg], capture_output=True, text=True, timeout=60,
                            check=False)
         assert p.returncode == 2, p.stderr

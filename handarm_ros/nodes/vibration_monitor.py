@@ -77,7 +77,7 @@ class VibrationMonitorNode(Node):
             self._steps = parse_field_path(v["field"])
         except SignalError as exc:
             raise ValueError(f"parameter field: {exc}") from None
-        problem = self._band_problem(v["band_low"], v["band_high"])
+        problem = self._problem(v)
         if problem:
             raise ValueError(problem)
         self._v = dict(v)
@@ -98,9 +98,12 @@ class VibrationMonitorNode(Node):
     # ------------------------------------------------------------------ parameters
 
     @staticmethod
-    def _band_problem(lo, hi) -> str | None:
-        if hi < lo:
-            return f"band_high ({hi:g} Hz) is below band_low ({lo:g} Hz)"
+    def _problem(v) -> str | None:
+        """What is wrong with a set of values that each range allows, or None."""
+        if v["band_high"] < v["band_low"]:
+            return f"band_high ({v['band_high']:g} Hz) is below band_low ({v['band_low']:g} Hz)"
+        if v["fmax"] and v["fmax"] <= v["fmin"]:
+            return f"fmax ({v['fmax']:g} Hz) is not above fmin ({v['fmin']:g} Hz)"
         return None
 
     def _check(self, changes) -> SetParametersResult:
@@ -112,7 +115,7 @@ class VibrationMonitorNode(Node):
                     parse_field_path(c.value)
                 except SignalError as exc:
                     return SetParametersResult(successful=False, reason=f"field: {exc}")
-        problem = self._band_problem(new["band_low"], new["band_high"])
+        problem = self._problem(new)
         return SetParametersResult(successful=problem is None, reason=problem or "")
 
     def _apply(self, changes) -> None:
