@@ -29,7 +29,7 @@ F = 24.2
 def msg(i, x, n=4):
     t = 100.0 + i / FS
     m = JointState()
-    m.header.stamp = Time(sec=int(t), nanosec=int(round((t - int(t)) * 1e9)))
+    m.header.stamp = Time(sec=int(t), nanosec=round((t - int(t)) * 1e9))
     m.name = [f"j{k}" for k in range(n)]
     m.position = [0.0] * (n - 1) + [float(x)] if n >= 4 else [0.0] * n
     return m
