@@ -93,7 +93,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog=PROG,
         description="Offline tools for the hand-arm robot: kinematics and dynamics of the thesis "
-                    "scenario, direct-dynamics simulation, CSV export, plots, URDF.",
+                    "scenario, direct-dynamics simulation, CSV export, plots, URDF, natural frequencies "
+                    "from signals and from the model.",
     )
     parser.add_argument("--version", action="version", version=f"{PROG} {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
