@@ -27,7 +27,8 @@ def signal_and_spectrum(path, t, x, result, title="") -> Path:
     b.semilogy(f[keep], np.maximum(m[keep], 1e-300), linewidth=0.7)
     for p in result.peaks:
         if p.frequency <= f[keep][-1]:
-            b.annotate(f"{p.frequency:.2f} Hz" + (" (steady)" if p.steady else ""), (p.frequency, float(np.interp(p.frequency, f, m))),
+            b.annotate(f"{p.frequency:.2f} Hz" + (" (steady)" if p.steady else ""),
+                       (p.frequency, float(np.interp(p.frequency, f, m))),
                        textcoords="offset points", xytext=(4, 4), fontsize=8)
     b.axvline(result.frequency, color="tab:red", linewidth=0.6)
     _style(b, "|X(f)|", "f [Hz]")

@@ -52,7 +52,8 @@ def test_two_mass_chain(turn):
     a = turn[:, 0]
     big = 1e12  # every other direction locked hard, far above (decoupled from the axis anyway)
     M, K = modal.assemble([m1, m2], [0.1 * a, 0.2 * a], [np.eye(3) * 1e-5] * 2,
-                          [spring(-1, 0, 0.05 * a, [k1] + [big] * 5, turn), spring(0, 1, 0.15 * a, [k2] + [big] * 5, turn)])
+                          [spring(-1, 0, 0.05 * a, [k1] + [big] * 5, turn),
+                           spring(0, 1, 0.15 * a, [k2] + [big] * 5, turn)])
     f = modal.modes(M, K)[0][:2]
     b = k1 * m2 + k2 * (m1 + m2)
     w2 = np.array([b - math.sqrt(b * b - 4 * m1 * m2 * k1 * k2), b + math.sqrt(b * b - 4 * m1 * m2 * k1 * k2)])
@@ -63,13 +64,13 @@ def test_two_mass_chain(turn):
 def test_compound_pendulum_geometric_stiffness(sign):
     # a body hanging (sign +1) or standing (-1) at a distance l from a pin with torsion spring k about y:
     # w^2 = (k + sign m g l) / (I_c + m l^2); the pin carries m g up: the gravity stiffness is its preload
-    m, l, Ic, k = 0.3, 0.12, 4e-4, 2.0
-    com = np.array([0, 0, -sign * l])
+    m, arm, Ic, k = 0.3, 0.12, 4e-4, 2.0
+    com = np.array([0, 0, -sign * arm])
     big = 1e10  # the pin's translational compliance shifts w^2 by ~ m w^2 / big; 1e12 meets rounding instead
     M, K = modal.assemble([m], [com], [np.diag([Ic, Ic, Ic])],
                           [spring(-1, 0, [0, 0, 0], [big, big, big, big, k, big], force=[0, 0, m * G])])
     f = modal.modes(M, K)[0][0]
-    w2 = (k + sign * m * G * l) / (Ic + m * l * l)
+    w2 = (k + sign * m * G * arm) / (Ic + m * arm * arm)
     assert f == pytest.approx(math.sqrt(w2) / (2 * math.pi), rel=1e-7)
 
 
@@ -211,8 +212,8 @@ def test_beam_cantilever_against_euler_bernoulli(plane):
     K, M = modal.beam_matrices(L, 10, E, G, A, Iy, Iz, 1e-9, rho)
     free = slice(6, None)  # node 0 clamped
     f, V = modal.modes(M[free, free], K[free, free], count=6)
-    I = Iy if plane == "z" else Iz  # bending towards z turns about y: Iy
-    expect = 1.8751**2 / (2 * math.pi * L**2) * math.sqrt(E * I / (rho * A))
+    second = Iy if plane == "z" else Iz  # bending towards z turns about y: Iy
+    expect = 1.8751**2 / (2 * math.pi * L**2) * math.sqrt(E * second / (rho * A))
     axis = {"y": 1, "z": 2}[plane]
     i = next(k for k in range(6) if np.argmax([np.sum(V[a::6, k] ** 2) for a in range(3)]) == axis)
     assert f[i] == pytest.approx(expect, rel=1e-3)

@@ -40,7 +40,8 @@ def register(sub):
     g.add_argument("--finger", type=int, metavar="N", help="finger N (1 = thumb ... 5) on its fixed base")
     g.add_argument("--hand", action="store_true", help="the hand on the wrist joint O7 of a fixed forearm")
     g.add_argument("--arm", action="store_true", help="the whole robot on the ground")
-    p.add_argument("--theta", type=float, metavar="DEG", help="--finger: flexion theta_13 in degrees (default 0, extended)")
+    p.add_argument("--theta", type=float, metavar="DEG",
+                   help="--finger: flexion theta_13 in degrees (default 0, extended)")
     p.add_argument("--flexed", action="store_true",
                    help="--hand/--arm: every finger at section 8.1's flexed pose (64 deg thumb, 32 deg others)")
     p.add_argument("--count", type=int, default=6, metavar="K", help="how many modes to print (default 6)")
@@ -88,7 +89,7 @@ def run(args) -> int:
               f"{'flexed' if args.flexed else 'extended'}, joint stiffness x {st.scale:g}"
               f"{', elastic phalanges' if args.elastic else ''}:")
     for i, m in enumerate(r.modes):
-        f = f"{m.frequency:9.2f} Hz" if m.frequency >= 0 else f"{m.frequency:9.2f} Hz (unstable: gravity beats the joints)"
+        f = f"{m.frequency:9.2f} Hz" + ("" if m.frequency >= 0 else " (unstable: gravity beats the joints)")
         print(f"  mode {i + 1}: {f}  {m.description}")
     if out is None:
         return 0

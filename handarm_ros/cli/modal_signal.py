@@ -14,7 +14,8 @@ def register(sub):
                     "position[3]), find the taps, and print the first natural frequency first, as '<number> Hz', "
                     "then its resolution, a confidence, the next peaks, the stationary lines (hum) and the "
                     "damping ratio from the decay. Method: docs/vibrations.md.")
-    p.add_argument("file", metavar="FILE", help="a CSV table with a column t, or a bag (a rosbag2 directory, an .mcap file, a ROS 1 .bag)")
+    p.add_argument("file", metavar="FILE",
+                   help="a CSV table with a column t, or a bag (a rosbag2 directory, an .mcap file, a ROS 1 .bag)")
     p.add_argument("--column", metavar="NAME",
                    help="CSV: the column (default the first besides t); bag: the field path (default data)")
     p.add_argument("--topic", metavar="TOPIC", help="read FILE as a bag, this topic")

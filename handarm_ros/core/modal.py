@@ -8,7 +8,7 @@ Linear model about one configuration of the model file:
   the global frame (6 coordinates per body);
 * every joint an elastic connection at its point: a stiffness in each direction
   that its thesis type locks (the reaction unknowns of section 6.1,
-  ``dynamics.MOMENT_UNKNOWNS``: controlled and free joints lock three
+  ``packed.MOMENT_UNKNOWNS``: controlled and free joints lock three
   translations, a controlled joint three rotations, a free cylindrical the two
   normal to its axis, a universal the one about the x axis of the body it
   carries, a spherical none), and in the driven direction of an actuated joint
@@ -29,7 +29,8 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from scipy import linalg, optimize
 
-from .dynamics import MOMENT_UNKNOWNS, Loads, inverse_dynamics
+from .data import Loads
+from .dynamics import inverse_dynamics
 from .errors import HandarmError
 from .kinematics import kinematics
 from .model import (
@@ -43,6 +44,7 @@ from .model import (
     Model,
     finger_body,
 )
+from .packed import MOMENT_UNKNOWNS
 
 
 class ModalError(HandarmError, ValueError):
@@ -422,8 +424,8 @@ class ModalResult:
     R: np.ndarray = field(repr=False)  # (n, 3, 3)
     plate_normal: np.ndarray = field(repr=False)
     elastic: bool = False  # phalanges as beams: the coordinates are not 6 per body
-    group_body: np.ndarray = field(repr=False, default=None)  # (G,) model body of each 6-coordinate group
-    group_ref: np.ndarray = field(repr=False, default=None)  # (G, 3) the point whose translation it holds
+    group_body: np.ndarray = field(repr=False, default_factory=lambda: np.zeros(0, int))  # (G,) body of each group
+    group_ref: np.ndarray = field(repr=False, default_factory=lambda: np.zeros((0, 3)))  # (G, 3) its point
 
     def displacement(self, mode: int, body: int, x) -> np.ndarray:
         """Displacement along a mode of the material point at x (global) of model body ``body``."""
@@ -506,7 +508,7 @@ def analyse_pose(model: Model, q, scope: str = "finger", finger: int | None = No
     com = kin.p[0, -nb:][bodies]
     inertia = np.einsum("bij,bjk,blk->bil", R, model.inertia[bodies], R)
     if gravity and np.any(model.gravity):
-        dyn = inverse_dynamics(model, kin, Loads())
+        dyn = inverse_dynamics(model, q, loads=Loads())
         F, Mo = dyn.R[0], dyn.M[0]
     else:
         F = Mo = np.zeros((len(model.joints), 3))
@@ -528,7 +530,7 @@ def analyse_pose(model: Model, q, scope: str = "finger", finger: int | None = No
         elif nrot == 2:
             k[3:] = kr
             k[3 + ax] = 0.0
-        elif nrot == 1:  # universal: the rotation about x of the body it carries (dynamics.MOMENT_UNKNOWNS)
+        elif nrot == 1:  # universal: the rotation about x of the body it carries (packed.MOMENT_UNKNOWNS)
             k[3:] = 0.0
             k[3] = kr
         else:
@@ -547,16 +549,23 @@ def analyse_pose(model: Model, q, scope: str = "finger", finger: int | None = No
     # coordinate groups: one per rigid body, (elements + 1) nodes per elastic phalanx
     beams = {} if elastic is None else {i: _phalanx_beam(model, int(b), R[i], com[i], elastic)
                                         for i, b in enumerate(bodies) if _is_phalanx(model, int(b), elastic)}
-    node_of, g_body, g_mass, g_com, g_inertia, g_ref = [], [], [], [], [], []
+    node_of: list[int] = []
+    g_body: list[int] = []
+    g_mass: list[float] = []
+    g_com: list[np.ndarray] = []
+    g_inertia: list[np.ndarray] = []
+    g_ref: list[np.ndarray] = []
     for i, b in enumerate(bodies):
         node_of.append(len(g_body))
-        if i in beams:
-            for x in beams[i].nodes:
-                g_body.append(int(b)); g_mass.append(0.0); g_com.append(x); g_inertia.append(np.zeros((3, 3)))
-                g_ref.append(x)
-        else:
-            g_body.append(int(b)); g_mass.append(model.mass[b]); g_com.append(com[i]); g_inertia.append(inertia[i])
-            g_ref.append(ref[i])
+        # a beam's nodes carry its mass through its own matrices; a rigid body, at its centre of mass
+        parts = [(x, 0.0, x, np.zeros((3, 3))) for x in beams[i].nodes] if i in beams else \
+            [(com[i], float(model.mass[b]), ref[i], inertia[i])]
+        for c_, m_, r_, j_ in parts:
+            g_body.append(int(b))
+            g_mass.append(m_)
+            g_com.append(c_)
+            g_inertia.append(j_)
+            g_ref.append(r_)
 
     def group(i, x):  # the coordinate group of body i that carries the point x
         if i < 0:
