@@ -81,8 +81,9 @@ def set_params(node, **kw):
 def test_lifecycle_through_its_services(ros):
     """unconfigured (nothing published) -> configure: the plant runs unpowered, its states are published,
     commands refused -> activate: powered, commands applied -> deactivate: power cut -> cleanup: nothing
-    published -> shutdown: finalized."""
-    node = make(ros, autostart=False, rate=200.0)
+    published -> shutdown: finalized. rate_factor 0.2: the unpowered arm sags while the test waits on
+    service replies, so simulated time runs slower than the wall's to keep that sag small under load."""
+    node = make(ros, autostart=False, rate=200.0, rate_factor=0.2)
     states = ros.collect(JointState, common.ACTUATOR_STATES)
     mirror = ros.collect(JointState, common.ROBOT_JOINT_STATES)
     get = ros.helper.create_client(GetState, "hardware_sim/get_state")
@@ -233,8 +234,9 @@ def test_coupled_mode_reproduces_simulate_coupled(ros, reference):
     the published states equal, bit for bit, the plant stepped offline with the same held commands, and
     `handarm simulate --coupled` (continuous command) within what holding a command for 1 ms costs:
     measured 1.2e-3 rad, 7e-6 m over 0.3 s (test_plant.py); asserted 2.5e-3 rad, 2e-5 m. rate_factor
-    0.25 leaves the node 4 x the time it needs, so it does not slip."""
-    node = make(ros, rate=200.0, rate_factor=0.25)
+    0.1 leaves the node 10 x the time it needs, so it does not slip even on a loaded machine (at 0.25 it
+    did, once, with two other test suites running)."""
+    node = make(ros, rate=200.0, rate_factor=0.1)
     states = ros.collect(JointState, common.ACTUATOR_STATES)
     pub = publisher(ros, JointTrajectory, common.SETPOINT)
     ros.spin_until(lambda: states, 10, "first state")

@@ -100,8 +100,9 @@ def _publisher_namespaces(node, topic):
 
 
 def test_two_namespaced_hand_arms_without_crosstalk(ros, procs):
-    # left plays at 50 Hz, right at 100 Hz: the rates tell whose stream a topic carries
-    for ns, rate in (("left", 50.0), ("right", 100.0)):
+    # left plays at 20 Hz, right at 100 Hz: the rates tell whose stream a topic carries (a loaded machine
+    # holds the 100 Hz one to ~40 Hz at worst, still twice the 20 Hz one)
+    for ns, rate in (("left", 20.0), ("right", 100.0)):
         # rate: both trajectory_generator's and hardware_sim's; nodes.yaml's sections apply in any namespace
         procs("bringup", "--quiet", "--ros-args", "-r", f"__ns:=/{ns}", "-p", f"rate:={rate}")
     got = {ns: _counter(ros, JointState, f"/{ns}/{common.ACTUATOR_EFFORTS}") for ns in ("left", "right")}
@@ -110,7 +111,7 @@ def test_two_namespaced_hand_arms_without_crosstalk(ros, procs):
                    "both hand-arms")
     n0 = {ns: len(v) for ns, v in got.items()}
     t0 = time.monotonic()
-    ros.spin_until(lambda: len(got["left"]) >= n0["left"] + 50, 20, "50 more efforts on the left")
+    ros.spin_until(lambda: len(got["left"]) >= n0["left"] + 30, 20, "30 more efforts on the left")
     span = time.monotonic() - t0
     rate_left = (len(got["left"]) - n0["left"]) / span
     rate_right = (len(got["right"]) - n0["right"]) / span
