@@ -19,6 +19,8 @@ CONSOLE_SCRIPTS = [
     'kinematics = handarm_ros.nodes.kinematics:main',
     'inverse_dynamics = handarm_ros.nodes.inverse_dynamics:main',
     'bringup = handarm_ros.nodes.bringup:main',
+    'recorder = handarm_ros.nodes.recorder:main',
+    'player = handarm_ros.nodes.player:main',
 ]
 
 

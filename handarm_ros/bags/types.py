@@ -101,3 +101,17 @@ def qos_objects(records) -> list[Qos]:
         return parse_qos(records)
     except Exception as exc:
         raise BagError(f"offered_qos_profiles do not parse: {exc}") from None
+
+
+def qos_record(*, history: str, depth: int, reliability: str, durability: str, deadline_ns: int,
+               lifespan_ns: int, liveliness: str, lease_ns: int,
+               avoid_ros_namespace_conventions: bool = False) -> dict:
+    """One offered QoS profile as metadata version 9 writes it (times as sec/nsec)."""
+    def t(ns):
+        s, n = divmod(int(ns), 1_000_000_000)
+        return {"sec": s, "nsec": n}
+
+    return {"history": history, "depth": int(depth), "reliability": reliability, "durability": durability,
+            "deadline": t(deadline_ns), "lifespan": t(lifespan_ns), "liveliness": liveliness,
+            "liveliness_lease_duration": t(lease_ns),
+            "avoid_ros_namespace_conventions": bool(avoid_ros_namespace_conventions)}

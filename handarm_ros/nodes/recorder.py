@@ -1,0 +1,205 @@
+"""recorder node: the suite's topics into a rosbag2 bag (MCAP by default), as ``ros2 bag record`` would.
+
+Subscriptions are raw: the CDR bytes go from the middleware into the bag as
+they came, never deserialized (bench/bench_bag.py). Each topic is recorded
+with its type, the QoS its publishers offer and its message definition
+(:mod:`handarm_ros.bags`). Topics of ``topics`` that are not there yet are
+picked up when they appear (checked every ``discovery_period`` s), with the
+QoS their publishers offer: reliable unless one of them is best effort,
+transient local when all of them are (a latched /robot_description is then
+recorded even when it was published before the recorder started).
+
+SIGINT and SIGTERM stop it cleanly: the spin ends between callbacks, the
+messages that are already waiting in the subscriptions' queues are taken
+too, and the bag is closed (every message received is in it; the last line
+says how many). A bag cut short by SIGKILL keeps every chunk finished before
+(a chunk is closed at least every ``flush_period`` s) and ``handarm info``
+says it was cut short.
+"""
+from __future__ import annotations
+
+import importlib
+import sys
+import time
+from datetime import datetime
+from pathlib import Path
+
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from ..bags import COMPRESSIONS, STORAGES, BagWriter
+from ..bags.types import qos_record
+from . import common
+from .common import Param
+
+SUITE_TOPICS = (
+    common.SETPOINT, common.ACTUATOR_STATES, common.ACTUATOR_EFFORTS, common.JOINT_STATES,
+    common.POINT_STATES, common.POINT_STATES + "/names", common.JOINT_REACTIONS, common.JOINT_REACTIONS + "/names",
+    common.MARKERS, common.WRENCH_MARKERS, *(common.TIP_WRENCH.format(d) for d in range(1, 6)),
+    common.ROBOT_DESCRIPTION, common.ROBOT_JOINT_COMMAND, common.ROBOT_JOINT_STATES, common.DIAGNOSTICS_TOPIC,
+    "/clock", "trajectory_generator/goal",
+)
+
+PARAMS = (
+    Param("topics", list(SUITE_TOPICS), "topics to record (relative names take the node's namespace)",
+          read_only=True),
+    Param("output", "", "bag folder to create ('' = handarm_YYYY_MM_DD-HH_MM_SS in the working directory)",
+          read_only=True),
+    Param("storage", "mcap", "storage of the bag", choices=STORAGES, read_only=True),
+    Param("compression", "none", "chunk compression (mcap: zstd or lz4; sqlite3: zstd per message)",
+          choices=COMPRESSIONS, read_only=True),
+    Param("max_bag_size", 0, "start a new file after this many bytes (0 = never; mcap only)",
+          range=(0, 2**62), read_only=True),
+    Param("max_bag_duration", 0.0, "start a new file after this many seconds (0 = never; mcap only)",
+          range=(0.0, 1e9), read_only=True),
+    Param("flush_period", 1.0, "close the chunk in progress at least this often (s): what a crash may lose",
+          range=(0.01, 3600.0), read_only=True),
+    Param("discovery_period", 0.5, "look for the topics not yet recorded this often (s)",
+          range=(0.05, 60.0), read_only=True),
+)
+
+
+def message_class(type_name: str):
+    """The rclpy message class of 'pkg/msg/Name' (None if its package is not installed)."""
+    pkg, _, name = type_name.split("/") if type_name.count("/") == 2 else ("", "", "")
+    try:
+        return getattr(importlib.import_module(f"{pkg}.msg"), name)
+    except (ImportError, AttributeError, ValueError):
+        return None
+
+
+def offered_qos(infos) -> tuple[QoSProfile, list[dict]]:
+    """The QoS to subscribe with, and the offered profiles as bag records, from
+    the publishers' endpoint infos (rosbag2's adaptation: reliable unless one is
+    best effort, transient local only when all are)."""
+    records = []
+    reliable, latched = True, bool(infos)
+    for i in infos:
+        q = i.qos_profile
+        reliable &= q.reliability == ReliabilityPolicy.RELIABLE
+        latched &= q.durability == DurabilityPolicy.TRANSIENT_LOCAL
+        records.append(qos_record(
+            history=q.history.name.lower(), depth=q.depth, reliability=q.reliability.name.lower(),
+            durability=q.durability.name.lower(), deadline_ns=q.deadline.nanoseconds,
+            lifespan_ns=q.lifespan.nanoseconds, liveliness=q.liveliness.name.lower(),
+            lease_ns=q.liveliness_lease_duration.nanoseconds,
+            avoid_ros_namespace_conventions=q.avoid_ros_namespace_conventions))
+    profile = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                         reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
+    return profile, records
+
+
+def default_output() -> str:
+    return datetime.now().strftime("handarm_%Y_%m_%d-%H_%M_%S")
+
+
+class Recorder(Node):
+    """Raw subscriptions on ``topics`` into one bag at ``output``."""
+
+    def __init__(self, **kwargs):
+        super().__init__("recorder", **kwargs)
+        p = common.declare(self, PARAMS)
+        self.output = Path(p["output"] or default_output()).absolute()
+        self.wanted = sorted({self.resolve_topic_name(t) for t in p["topics"] if t})
+        self.writer = BagWriter(self.output, storage=p["storage"], compression=p["compression"],
+                                split_size=int(p["max_bag_size"]),
+                                split_duration_ns=int(p["max_bag_duration"] * 1e9))
+        self.count = 0
+        self.subs: dict[str, object] = {}
+        self.skipped: set[str] = set()
+        self._flush_timer = self.create_timer(p["flush_period"], self.writer.flush)
+        self._discover_timer = self.create_timer(p["discovery_period"], self.discover)
+        self.get_logger().info(f"recording {len(self.wanted)} topics into {self.output}")
+        self.discover()
+
+    def discover(self) -> None:
+        """Subscribe to the wanted topics that now have publishers."""
+        if len(self.subs) == len(self.wanted):
+            return
+        types = dict(self.get_topic_names_and_types())
+        for topic in self.wanted:
+            if topic in self.subs or topic in self.skipped or topic not in types:
+                continue
+            infos = self.get_publishers_info_by_topic(topic)
+            if not infos:
+                continue
+            type_name = types[topic][0]
+            cls = message_class(type_name)
+            if cls is None:
+                self.skipped.add(topic)
+                self.get_logger().warning(f"not recording {topic}: its type {type_name} is not installed")
+                continue
+            profile, records = offered_qos(infos)
+            tid = self.writer.add_topic(topic, type_name, records)
+            self.subs[topic] = self.create_subscription(cls, topic, self._callback(tid), profile, raw=True)
+            self.get_logger().info(f"recording {topic} ({type_name})")
+
+    def _callback(self, tid: int):
+        writer, clock = self.writer, self.get_clock()
+
+        def on_message(data: bytes) -> None:
+            writer.write(tid, clock.now().nanoseconds, data)
+            self.count += 1
+
+        return on_message
+
+    def close(self) -> Path:
+        return self.writer.close()
+
+    def destroy_node(self):
+        self.close()
+        return super().destroy_node()
+
+
+def drain(executor, node: Recorder, idle: float = 0.05, most: float = 2.0) -> None:
+    """Take what is already waiting in the subscriptions: spin until ``idle`` s
+    pass without a message (at most ``most`` s)."""
+    end = time.monotonic() + most
+    while time.monotonic() < end:
+        before = node.count
+        executor.spin_once(timeout_sec=idle)
+        if node.count == before:
+            break
+
+
+def main(args=None) -> int:
+    import rclpy
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+
+    from ..core.errors import HandarmError
+
+    common.init(args)
+    stop = common.StopSignal()
+    node, code = None, 0
+    try:
+        node = Recorder()
+        # One thread and no EventsExecutor: the drain below needs spin_once to
+        # return after a wait with nothing to do.
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        common.spin(executor, stop)
+        drain(executor, node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (HandarmError, ValueError, OSError) as exc:
+        print(f"recorder: error: {exc}", file=sys.stderr)
+        code = 2
+    except Exception as exc:  # noqa: BLE001
+        code = common.internal_error("recorder", exc)
+    finally:
+        if node is not None:
+            try:
+                path = node.close()
+                print(f"recorder: closed {path}: {node.count} messages", flush=True)
+            except Exception as exc:  # noqa: BLE001
+                print(f"recorder: error: {exc}", file=sys.stderr)
+                code = code or 1
+            node.destroy_node()
+        rclpy.try_shutdown()
+        stop.restore()
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())
