@@ -113,7 +113,7 @@ class Bag:
         with fh:
             summary = None
             try:
-                reader = SeekingReader(fh)
+                reader = SeekingReader(fh, validate_crcs=True)
                 summary = reader.get_summary()
             except Exception:  # no footer or a damaged summary: read it as a stream
                 summary = None
@@ -126,7 +126,8 @@ class Bag:
                 except (McapError, ValueError, EOFError) as exc:
                     # a damaged chunk behind a valid summary: fall back to reading what is there
                     self._note_cut(path, f"{path.name}: damaged ({_line(exc)})")
-                    fh.seek(0)
+                    return
+            fh.seek(0)
             yield from self._stream_messages(fh, path, want)
 
     def _stream_messages(self, fh, path: Path, want) -> Iterator[Record]:
