@@ -84,7 +84,9 @@ def offered_qos(infos) -> tuple[QoSProfile, list[dict]]:
             lifespan_ns=q.lifespan.nanoseconds, liveliness=q.liveliness.name.lower(),
             lease_ns=q.liveliness_lease_duration.nanoseconds,
             avoid_ros_namespace_conventions=q.avoid_ros_namespace_conventions))
-    profile = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+    # Keep-all: a reliable publisher then waits for the recorder rather than the
+    # reader's queue dropping the oldest message of a burst.
+    profile = QoSProfile(history=HistoryPolicy.KEEP_ALL if reliable else HistoryPolicy.KEEP_LAST, depth=1000,
                          reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
     return profile, records
@@ -152,15 +154,16 @@ class Recorder(Node):
         return super().destroy_node()
 
 
-def drain(executor, node: Recorder, idle: float = 0.05, most: float = 2.0) -> None:
+def drain(executor, node: Recorder, idle: float = 0.1, most: float = 10.0) -> None:
     """Take what is already waiting in the subscriptions: spin until ``idle`` s
-    pass without a message (at most ``most`` s)."""
-    end = time.monotonic() + most
-    while time.monotonic() < end:
-        before = node.count
-        executor.spin_once(timeout_sec=idle)
-        if node.count == before:
-            break
+    pass without a message (at most ``most`` s). One spin_once runs one callback,
+    which may be a timer: only a quiet ``idle`` span ends the drain."""
+    now = time.monotonic()
+    end, quiet_since, seen = now + most, now, node.count
+    while time.monotonic() < end and time.monotonic() - quiet_since < idle:
+        executor.spin_once(timeout_sec=idle / 4)
+        if node.count != seen:
+            seen, quiet_since = node.count, time.monotonic()
 
 
 def main(args=None) -> int:
