@@ -42,7 +42,8 @@ def publish(rate: float, seconds: float, burst: int) -> None:
     from trajectory_msgs.msg import JointTrajectory
 
     from handarm_ros.core.model import CONTROL_NAMES
-    from handarm_ros.nodes import common, messages as m
+    from handarm_ros.nodes import common
+    from handarm_ros.nodes import messages as m
 
     rclpy.init()
     node = rclpy.create_node("bench_publisher")
@@ -103,10 +104,9 @@ def run_pair(out: Path, topics, pub_args):
 
     rec = recorder(out, topics)
     time.sleep(1.0)  # the recorder's start (imports), before it can subscribe
-    pub = subprocess.run([sys.executable, __file__, "--publish", *pub_args], capture_output=True, text=True,
-                         timeout=600)
+    pub = subprocess.run([sys.executable, __file__, "--publish", *pub_args], check=False, capture_output=True, text=True, timeout=600)
     rec.send_signal(signal.SIGINT)
-    so, se = rec.communicate(timeout=120)
+    _, se = rec.communicate(timeout=120)
     if rec.returncode != 0 or pub.returncode != 0:
         sys.exit(f"bench failed: {se}{pub.stderr}")
     return pub.stdout.strip(), bag_info(out)

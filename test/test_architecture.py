@@ -27,3 +27,14 @@ def test_core_sources_do_not_mention_rclpy_imports():
         for line in p.read_text().splitlines():
             s = line.strip()
             assert not (s.startswith("import rclpy") or s.startswith("from rclpy")), f"{p.name}: {s}"
+
+
+def test_bag_tools_never_import_rclpy():
+    """Writing, reading and inspecting bags works where ROS is not installed."""
+    code = ("import sys, handarm_ros.bags, handarm_ros.cli.info\n"
+            "from handarm_ros.bags import bag_info\n"
+            "bad = sorted(m for m in sys.modules if m.split('.')[0] in ('rclpy', 'rosidl_runtime_py', 'sensor_msgs'))\n"
+            "print(','.join(bad))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, check=False)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "", f"the bag tools imported {out.stdout.strip()}"

@@ -4,14 +4,24 @@ Checks against readers that are not ours: rosbags' rosbag2 Reader and
 typestore (MCAP and sqlite3), and the mcap package's own ROS 2 decoder
 (mcap-ros2-support), which builds its decoder from the ros2msg schema the
 file embeds. Damaged input: a one-line error, or what can be recovered is."""
-import shutil
 
 import numpy as np
 import pytest
 import yaml
 
-from handarm_ros.bags import (BagError, BagExists, BagWriter, CorruptBag, NotABag, bag_info, deserialize,
-                              format_info, open_bag, qos_records, typestore)
+from handarm_ros.bags import (
+    BagError,
+    BagExists,
+    BagWriter,
+    CorruptBag,
+    NotABag,
+    bag_info,
+    deserialize,
+    format_info,
+    open_bag,
+    qos_records,
+    typestore,
+)
 from handarm_ros.bags.types import qos_record
 
 TS = typestore()
@@ -225,10 +235,9 @@ def test_writer_refuses(tmp_path):
 
 
 def test_abort_leaves_nothing(tmp_path):
-    with pytest.raises(RuntimeError):
-        with BagWriter(tmp_path / "bag") as w:
-            w.add_topic("/s", "std_msgs/msg/String")
-            raise RuntimeError("failed run")
+    with pytest.raises(RuntimeError), BagWriter(tmp_path / "bag") as w:
+        w.add_topic("/s", "std_msgs/msg/String")
+        raise RuntimeError("failed run")
     assert not (tmp_path / "bag").exists()
 
 

@@ -6,7 +6,7 @@ from test_bags import N, write_bag
 
 
 def handarm(*args):
-    return subprocess.run([sys.executable, "-m", "handarm_ros.cli", *map(str, args)], capture_output=True,
+    return subprocess.run([sys.executable, "-m", "handarm_ros.cli", *map(str, args)], check=False, capture_output=True,
                           text=True, timeout=120)
 
 

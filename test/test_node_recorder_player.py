@@ -3,7 +3,6 @@
 Checks are independent of the code under test: the bag is read back with
 rclpy's own deserializer (not rosbags), and compared with what the test
 published, message for message."""
-import os
 import signal
 import subprocess
 import time
@@ -11,13 +10,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _ros import params, stop_process
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
-from trajectory_msgs.msg import JointTrajectory
 
-from _ros import params, stop_process
 from handarm_ros.bags import bag_info, open_bag
 from handarm_ros.nodes import common, messages
 from handarm_ros.nodes.player import Player
@@ -239,6 +237,6 @@ def test_player_refuses_a_bad_bag_and_bad_parameters(ros, tmp_path):
     with pytest.raises(NotABag, match="not a bag"):
         Player(context=ros.context, parameter_overrides=params(bag=str(tmp_path / "empty")))
     p = subprocess.run([str(VENV_BIN / "player"), "--ros-args", "-p", f"bag:={tmp_path / 'empty'}"],
-                       capture_output=True, text=True, timeout=60)
+                       check=False, capture_output=True, text=True, timeout=60)
     assert p.returncode == 2 and p.stderr.strip().startswith("player: error:") and "not a bag" in p.stderr
     assert len(p.stderr.strip().splitlines()) == 1

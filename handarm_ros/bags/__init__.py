@@ -9,6 +9,27 @@ from .reader import Bag, Record, open_bag
 from .types import deserialize, qos_records, serialize, type_info, typestore
 from .writer import COMPRESSIONS, STORAGES, BagWriter
 
-__all__ = ["Bag", "BagError", "BagExists", "BagInfo", "BagMeta", "BagWriter", "COMPRESSIONS", "CorruptBag",
-           "FileMeta", "NotABag", "Record", "STORAGES", "TopicMeta", "bag_info", "deserialize", "format_info",
-           "open_bag", "qos_records", "read_metadata", "serialize", "type_info", "typestore"]
+__all__ = [
+           "COMPRESSIONS",
+           "STORAGES",
+           "Bag",
+           "BagError",
+           "BagExists",
+           "BagInfo",
+           "BagMeta",
+           "BagWriter",
+           "CorruptBag",
+           "FileMeta",
+           "NotABag",
+           "Record",
+           "TopicMeta",
+           "bag_info",
+           "deserialize",
+           "format_info",
+           "open_bag",
+           "qos_records",
+           "read_metadata",
+           "serialize",
+           "type_info",
+           "typestore",
+]

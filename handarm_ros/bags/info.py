@@ -63,8 +63,8 @@ def format_info(info: BagInfo) -> str:
 
     lines = [
         f"bag:          {info.path}",
-        f"storage:      {info.storage}, {len(info.files)} file{'s' if len(info.files) != 1 else ''} "
-        f"({', '.join(info.files)}), {info.size_bytes / 1e6:.3f} MB, compression {info.compression}",
+        (f"storage:      {info.storage}, {len(info.files)} file{'s' if len(info.files) != 1 else ''} "
+         f"({', '.join(info.files)}), {info.size_bytes / 1e6:.3f} MB, compression {info.compression}"),
         f"duration:     {info.duration_s:.6f} s",
         f"start, end:   {stamp(info.start_ns)}, {stamp(info.end_ns)}",
         f"messages:     {info.count}",

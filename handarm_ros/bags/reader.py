@@ -11,9 +11,9 @@ files or messages rosbag2 compressed, are read by rosbags' reader.
 """
 from __future__ import annotations
 
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterable, Iterator
 
 from .errors import BagError, CorruptBag, NotABag
 from .metadata import METADATA, BagMeta, FileMeta, TopicMeta, read_metadata
@@ -107,7 +107,7 @@ class Bag:
         from mcap.reader import SeekingReader
 
         try:
-            fh = open(path, "rb")
+            fh = open(path, "rb")  # noqa: SIM115 -- the with below
         except OSError as exc:
             raise CorruptBag(f"cannot open {path}: {exc.strerror or exc}") from None
         with fh:
@@ -115,7 +115,7 @@ class Bag:
             try:
                 reader = SeekingReader(fh, validate_crcs=True)
                 summary = reader.get_summary()
-            except Exception:  # no footer or a damaged summary: read it as a stream
+            except Exception:  # noqa: BLE001 -- no footer or a damaged summary: read it as a stream
                 summary = None
             if summary is not None and path not in self._cut:
                 self._learn(summary.schemas.values(), summary.channels.values())
@@ -152,7 +152,7 @@ class Bag:
                         yield Record(ch.topic, sc.name if sc else "", r.log_time, r.data)
                 elif isinstance(r, Footer):
                     complete = True
-        except Exception as exc:  # EndOfFile, a CRC mismatch, a bad record: the file stops here
+        except Exception as exc:  # noqa: BLE001 -- EndOfFile, a CRC mismatch, a bad record: the file stops here
             self._note_cut(path, f"{path.name} is cut short ({_line(exc)}): read up to its last complete chunk")
             return
         if not complete:
@@ -195,7 +195,7 @@ class Bag:
                     yield Record(conn.topic, conn.msgtype, t_ns, bytes(data))
         except BagError:
             raise
-        except Exception as exc:  # rosbags' ReaderError, sqlite3.DatabaseError, ...
+        except Exception as exc:  # noqa: BLE001 -- rosbags' ReaderError, sqlite3.DatabaseError, ...
             raise CorruptBag(f"{self.path}: {_line(exc)}") from None
 
 
@@ -277,7 +277,7 @@ def _topics_from_mcap(bag: Bag) -> None:
                 summary = None
                 try:
                     summary = SeekingReader(fh).get_summary()
-                except Exception:
+                except Exception:  # noqa: BLE001
                     summary = None
                 if summary is not None:
                     schemas, channels = dict(summary.schemas), list(summary.channels.values())
@@ -289,7 +289,7 @@ def _topics_from_mcap(bag: Bag) -> None:
                                 schemas[r.id] = r
                             elif isinstance(r, Channel):
                                 channels.append(r)
-                    except Exception:
+                    except Exception:  # noqa: BLE001, S110 -- what follows the damage is not read
                         pass
                     bag._cut.add(path)
                     bag.problems.append(f"{path.name} has no summary (the writer did not finish): "

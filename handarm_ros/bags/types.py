@@ -59,7 +59,7 @@ def register_definition(msgtype: str, definition: str) -> None:
         return
     try:
         ts.register(get_types_from_msg(definition, msgtype))
-    except Exception as exc:  # rosbags raises its own parse errors
+    except Exception as exc:  # noqa: BLE001 -- rosbags raises its own parse errors
         raise BagError(f"the definition of {msgtype} in the bag does not parse: {exc}") from None
     type_info.cache_clear()
 
@@ -70,7 +70,7 @@ def deserialize(data, msgtype: str):
         return typestore().deserialize_cdr(bytes(data), msgtype)
     except KeyError:
         raise BagError(f"no definition of the type {msgtype}") from None
-    except Exception as exc:
+    except Exception as exc:  # noqa: BLE001
         raise BagError(f"a {msgtype} message does not decode: {exc}") from None
 
 
@@ -99,7 +99,7 @@ def qos_objects(records) -> list[Qos]:
         return []
     try:
         return parse_qos(records)
-    except Exception as exc:
+    except Exception as exc:  # noqa: BLE001
         raise BagError(f"offered_qos_profiles do not parse: {exc}") from None
 
 

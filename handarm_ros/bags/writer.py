@@ -165,7 +165,7 @@ class BagWriter:
             try:
                 if closer:
                     closer()
-            except Exception:
+            except Exception:  # noqa: BLE001, S110 -- the folder is removed next anyway
                 pass
         shutil.rmtree(self.path, ignore_errors=True)
 
@@ -189,7 +189,7 @@ class BagWriter:
         self.meta.files.append(self._file)
         # A chunk is one large write, which BufferedWriter hands to the OS at once:
         # a killed process leaves every finished chunk in the file.
-        self._stream = open(self.path / name, "xb")
+        self._stream = open(self.path / name, "xb")  # noqa: SIM115 -- closed by _finish_mcap
         self._mcap = Writer(self._stream, chunk_size=self.chunk_size,
                             compression={"none": CompressionType.NONE, "zstd": CompressionType.ZSTD,
                                          "lz4": CompressionType.LZ4}[self.compression])
@@ -228,7 +228,11 @@ class BagWriter:
 
     def _open_sqlite(self) -> None:
         from rosbags.rosbag2 import Writer
-        from rosbags.rosbag2.enums import CompressionFormat, CompressionMode, StoragePlugin
+        from rosbags.rosbag2.enums import (
+            CompressionFormat,
+            CompressionMode,
+            StoragePlugin,
+        )
 
         self._rb = Writer(self.path, version=9, storage_plugin=StoragePlugin.SQLITE3)
         if self.compression == "zstd":

@@ -99,7 +99,7 @@ class Player(Node):
             self.pubs[t.name] = self.create_publisher(cls, remaps.get(t.name, t.name), qos_of(t.qos))
         self.clock_pub = self.create_publisher(Clock, "/clock", common.STREAM) if self.clock_on else None
         first = next(iter(self.bag.messages(topics=list(self.pubs))), None)  # reads one chunk, not the bag
-        self.start_ns = (first.t_ns if first else 0) + int(round(p["start_offset"] * 1e9))
+        self.start_ns = (first.t_ns if first else 0) + round(p["start_offset"] * 1e9)
         self.published = 0
         self.lateness: list[float] = []  # s each message went out after its due time (bounded below)
         self.done = False
@@ -133,7 +133,7 @@ class Player(Node):
                 self._play_once()
                 if not self.loop:
                     break
-        except Exception as exc:  # a bag that turns out damaged midway: say so, keep the node alive
+        except Exception as exc:  # noqa: BLE001 -- a bag that turns out damaged midway: say so, keep the node alive
             self.error = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
             self.get_logger().error(f"playback stopped: {self.error}")
         self.done = True
@@ -160,9 +160,8 @@ class Player(Node):
                 left = due - time.monotonic()
                 if left <= 0:
                     break
-                if left > SPIN_AHEAD:
-                    if self._stop.wait(left - SPIN_AHEAD):
-                        return
+                if left > SPIN_AHEAD and self._stop.wait(left - SPIN_AHEAD):
+                    return
             now = time.monotonic()
             if self.clock_pub is not None and now - last_clock >= self.clock_period:
                 self.clock_pub.publish(Clock(clock=messages.ns_to_stamp(rec.t_ns)))
