@@ -154,7 +154,7 @@ class InverseDynamicsNode(Node):
         self.reactions_pub = self.create_publisher(PointCloud2, common.JOINT_REACTIONS, common.STREAM)
         self.names_pub = self.create_publisher(String, common.JOINT_REACTIONS + "/names", common.LATCHED)
         self.markers_pub = self.create_publisher(MarkerArray, common.WRENCH_MARKERS, common.STREAM)
-        self.names_pub.publish(String(data="\n".join(self.joint_names)))
+        self.names_pub.publish(messages.names_msg(self.joint_names))
 
         self._wrench_subs = [
             self.create_subscription(WrenchStamped, common.TIP_WRENCH.format(d),

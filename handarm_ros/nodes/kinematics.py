@@ -86,7 +86,7 @@ class KinematicsNode(Node):
         self.markers_pub = self.create_publisher(MarkerArray, common.MARKERS, common.STREAM)
         self._pub_names = self.create_publisher(String, common.POINT_STATES + "/names", common.LATCHED)
         self._pub_urdf = self.create_publisher(String, common.ROBOT_DESCRIPTION, common.LATCHED)
-        self._pub_names.publish(String(data="\n".join(self.point_names)))
+        self._pub_names.publish(messages.names_msg(self.point_names))
         self._pub_urdf.publish(String(data=urdf_xml(model)))
 
         self._trail_length = 0
@@ -119,9 +119,7 @@ class KinematicsNode(Node):
         jq = k.jq[0, self._tree]
         jqd = k.jqd[0, self._tree]
         cloud = self._scratch
-        cloud[:, 0:3] = k.p[0]
-        cloud[:, 3:6] = k.v[0]
-        cloud[:, 6:9] = k.a[0]
+        messages.point_state_rows(k.p[0], k.v[0], k.a[0], out=cloud)
         # One sum is non-finite if any term is (inf, NaN) or if it overflows (terms near 1e308: no
         # kinematics either); a third of the cost of three element-wise checks.
         if not math.isfinite(cloud.sum() + jq.sum() + jqd.sum()):
