@@ -36,6 +36,11 @@ def register(sub):
                    help=f"comma-separated tables to write, of {', '.join(SCENARIO_TABLES)} (default: all; "
                         "points.csv is 60 %% of the output); the sizing uses every sample whatever is "
                         "written")
+    p.add_argument("--bag", metavar="BAGDIR",
+                   help="also write the run as a rosbag2 bag (MCAP): the topics and types the node suite "
+                        "publishes, stamped on the scenario's clock")
+    p.add_argument("--bag-storage", choices=("mcap", "sqlite3"), default="mcap",
+                   help="storage of --bag (default: %(default)s)")
     add_quiet(p)
     d = p.add_argument_group("dynamics and sizing")
     add_load_options(d)
@@ -123,5 +128,11 @@ def run(args) -> int:
 
 
 def extra_sinks(args) -> list:
-    """More sinks chosen by options (e.g. a bag writer): none yet."""
-    return []
+    """More sinks chosen by options: the bag of ``--bag``."""
+    if not getattr(args, "bag", None):
+        return []
+    from ..bags.scenario import ScenarioBag
+
+    if Path(args.bag).exists():
+        raise CliError(f"--bag {args.bag} exists already: a bag is never overwritten")
+    return [ScenarioBag(args.bag, storage=args.bag_storage)]

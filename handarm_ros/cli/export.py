@@ -1,0 +1,30 @@
+"""``handarm export BAG --csv DIR``: the CSV tables of ``handarm scenario`` from a bag of the suite."""
+from __future__ import annotations
+
+import sys
+
+from ._common import print_written
+
+
+def register(sub):
+    p = sub.add_parser("export", help="the CSV tables of a bag of the suite (joints, points, efforts, ...)",
+                       description="Write joints.csv (the kinematics of the recorded set-points), points.csv, "
+                                   "efforts.csv, reactions.csv (the recorded clouds and efforts) and "
+                                   "actuator_states.csv (the measured states) from a rosbag2 bag of the "
+                                   "suite; a bag of `handarm scenario --bag` gives back the scenario's CSVs "
+                                   "exactly.")
+    p.add_argument("bag", metavar="BAG", help="bag folder, or one .mcap file")
+    p.add_argument("--csv", required=True, metavar="DIR", help="output directory (created if missing)")
+    p.add_argument("--config", metavar="FILE", help="model YAML (default: config/handarm.yaml)")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from ..bags.export import export_csv
+    from ..core import load_model
+
+    written, notes = export_csv(args.bag, args.csv, load_model(args.config))
+    for n in notes:
+        print(f"note: {n}", file=sys.stderr)
+    print_written(args.csv, written)
+    return 0
