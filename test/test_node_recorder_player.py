@@ -240,3 +240,32 @@ def test_player_refuses_a_bad_bag_and_bad_parameters(ros, tmp_path):
                        check=False, capture_output=True, text=True, timeout=60)
     assert p.returncode == 2 and p.stderr.strip().startswith("player: error:") and "not a bag" in p.stderr
     assert len(p.stderr.strip().splitlines()) == 1
+
+
+def test_file_side_layouts_serialize_as_the_nodes_messages(tmp_path):
+    """One layout, two bindings: the bag's messages (rosbags' classes), decoded by rclpy, equal the
+    nodes' own messages of the same arrays. (Not compared as bytes: rclpy's CDR leaves its padding
+    bytes uninitialised.)"""
+
+    from handarm_ros import layouts as L
+    from handarm_ros.bags import serialize
+    from handarm_ros.bags.layouts import ROSBAGS
+    from handarm_ros.core.model import CONTROL_NAMES
+
+    rng = np.random.default_rng(1)
+    q, qd, qdd = rng.normal(size=(3, 13))
+    cloud = rng.normal(size=(115, 9))
+    ns = 1_234_567_890_123
+    pairs = [
+        (messages.setpoint_msg(messages.ns_to_stamp(ns), q, qd, qdd),
+         L.setpoint_msg(ROSBAGS, L.ns_to_stamp(ROSBAGS, ns), q, qd, qdd)),
+        (messages.joint_state_msg(messages.ns_to_stamp(ns), CONTROL_NAMES, q, qd, qdd),
+         L.joint_state_msg(ROSBAGS, L.ns_to_stamp(ROSBAGS, ns), CONTROL_NAMES, q, qd, qdd)),
+        (messages.joint_state_msg(messages.ns_to_stamp(ns), CONTROL_NAMES, effort=q),
+         L.joint_state_msg(ROSBAGS, L.ns_to_stamp(ROSBAGS, ns), CONTROL_NAMES, effort=q)),
+        (messages.cloud_msg(messages.ns_to_stamp(ns), "world", messages.cloud_fields(messages.POINT_FIELDS), cloud),
+         L.cloud_msg(ROSBAGS, L.ns_to_stamp(ROSBAGS, ns), "world", L.cloud_fields(ROSBAGS, L.POINT_FIELDS), cloud)),
+        (messages.names_msg(["a", "b"]), L.names_msg(ROSBAGS, ["a", "b"])),
+    ]
+    for ours, theirs in pairs:
+        assert deserialize_message(serialize(theirs), type(ours)) == ours

@@ -57,7 +57,7 @@ def _times(meta):
 
     def t_of(ns: int) -> float:
         if grid is not None:
-            k = int(round((ns * 1e-9 - grid.t0) / grid.dt))
+            k = round((ns * 1e-9 - grid.t0) / grid.dt)
             for kk in (k, grid.size - 1):
                 if 0 <= kk < grid.size:
                     t = float(grid.times(kk, kk + 1)[0])
