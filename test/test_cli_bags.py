@@ -84,3 +84,54 @@ def test_export_and_scenario_bag_errors(tmp_path):
     write_bag(tmp_path / "other")  # a bag of other topics
     p = handarm("export", tmp_path / "other", "--csv", tmp_path / "csv")
     assert p.returncode == 2 and "nothing to export" in p.stderr
+
+
+def test_plot_of_a_scenario_bag_and_of_its_csvs_are_the_scenarios_own_figures(tmp_path):
+    p = handarm("scenario", "--out", tmp_path / "run", "--bag", tmp_path / "bag", "--dt", "0.01", "--quiet")
+    assert p.returncode == 0, p.stderr
+    own = sorted(x.name for x in (tmp_path / "run").glob("*.png"))
+    assert len(own) == 15
+    for source, out in ((tmp_path / "bag", tmp_path / "from_bag"), (tmp_path / "run", tmp_path / "from_csv")):
+        p = handarm("plot", source, "--out", out)
+        assert p.returncode == 0, p.stderr
+        assert sorted(x.name for x in out.glob("*.png")) == own
+        for name in own:  # the same data through the same figure code: the same PNG, byte for byte
+            assert (out / name).read_bytes() == (tmp_path / "run" / name).read_bytes(), (source.name, name)
+
+
+def test_plot_draws_commanded_against_measured_states(tmp_path):
+    import numpy as np
+
+    from handarm_ros import layouts as L
+    from handarm_ros.bags import BagWriter
+    from handarm_ros.bags.layouts import ROSBAGS as C
+    from handarm_ros.core import load_motion
+    from handarm_ros.core.model import CONTROL_NAMES
+
+    t = np.arange(0, 81) * 0.01
+    q, qd, qdd = load_motion().evaluate(t)
+    with BagWriter(tmp_path / "bag") as w:
+        sp = w.add_topic("/handarm/setpoint", "trajectory_msgs/msg/JointTrajectory")
+        st = w.add_topic("/handarm/actuator_states", "sensor_msgs/msg/JointState")
+        for k in range(len(t)):
+            ns = round(t[k] * 1e9)
+            w.write_message(sp, ns, L.setpoint_msg(C, L.ns_to_stamp(C, ns), q[k], qd[k], qdd[k]))
+            # a measured state 2 ms later, lagging by 0.01 rad / m
+            w.write_message(st, ns + 2_000_000, L.joint_state_msg(C, L.ns_to_stamp(C, ns + 2_000_000), CONTROL_NAMES,
+                                                                  q[k] - 0.01, qd[k], np.zeros(13)))
+    p = handarm("plot", tmp_path / "bag", "--out", tmp_path / "fig")
+    assert p.returncode == 0, p.stderr
+    names = {x.name for x in (tmp_path / "fig").glob("*.png")}
+    assert "fig_7_deviation.png" in names and "fig_7_01_arm_joint_1.png" in names
+    assert "fig_4_07_driving_angles.png" in names and "fig_6_13_arm_joint_forces.png" not in names  # no efforts
+
+
+def test_plot_errors_are_one_line(tmp_path):
+    (tmp_path / "empty").mkdir()
+    (tmp_path / "bad").mkdir()
+    (tmp_path / "bad" / "joints.csv").write_text("t,x\n0,1\n")
+    for source, what in ((tmp_path / "nothing", "does not exist"), (tmp_path / "empty", "nothing to plot"),
+                         (tmp_path / "bad", "has no column")):
+        p = handarm("plot", source, "--out", tmp_path / "out")
+        assert p.returncode == 2 and p.stderr.startswith("handarm: error: ") and what in p.stderr, p.stderr
+        assert len(p.stderr.strip().splitlines()) == 1

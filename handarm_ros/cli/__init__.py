@@ -66,7 +66,7 @@ __all__ = ["main", "build_parser", "CliError", "Progress", "MAX_SAMPLES", "SUBCO
 
 
 # The modules of the subcommands, in the order of `handarm --help`.
-SUBCOMMANDS = ("scenario", "simulate", "urdf", "info", "export")
+SUBCOMMANDS = ("scenario", "simulate", "urdf", "info", "export", "plot")
 
 
 class _Parser(argparse.ArgumentParser):
