@@ -23,7 +23,7 @@ import numpy as np
 from .. import layouts as L
 from ..core.model import CONTROL_NAMES
 from .errors import BagError
-from .export import EFFORTS, POINTS, REACTIONS, SETPOINT, STATES, _times
+from .export import EFFORTS, REACTIONS, SETPOINT, STATES, _times
 from .scenario import EFFORTS_VP
 from .types import deserialize
 
