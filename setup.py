@@ -21,6 +21,7 @@ CONSOLE_SCRIPTS = [
     'bringup = handarm_ros.nodes.bringup:main',
     'recorder = handarm_ros.nodes.recorder:main',
     'player = handarm_ros.nodes.player:main',
+    'live_view = handarm_ros.nodes.live_view:main',
 ]
 
 
@@ -70,6 +71,7 @@ setup(
         'matplotlib>=3.8',
         'rosbags>=0.10',
         'mcap>=1.1',
+        'foxglove-sdk>=0.30',
         'numba>=0.60',
     ],
     tests_require=['pytest'],

@@ -125,6 +125,8 @@ def _record_suite(ros, out, seconds=1.0):
     kin = ros.add(KinematicsNode(context=ros.context, parameter_overrides=params(marker_rate=0.0)))
     dyn = ros.add(InverseDynamicsNode(context=ros.context))
     ros.spin_until(lambda: len(rec.subs) == 2, 60, "recorder on the outputs")
+    ros.spin_until(lambda: kin.joint_states_pub.get_subscription_count() > 0
+                   and dyn.efforts_pub.get_subscription_count() > 0, 30, "the outputs matched with the recorder")
     gen = ros.add(TrajectoryGeneratorNode(context=ros.context, parameter_overrides=params(rate=200.0, autostart=False)))
     ros.spin_until(lambda: len(rec.subs) == 3, 60, "recorder on the set-points")
     start = ros.helper.create_client(Trigger, "trajectory_generator/start")
@@ -160,6 +162,8 @@ def test_round_trip_record_replay_record_is_identical(ros, tmp_path):
     topics = ["/handarm/setpoint", "/joint_states", "/handarm/actuator_efforts"]
     rec, player = _play(ros, a, b, topics)
     ros.spin_until(lambda: len(rec.subs) == 3, 30, "recorder subscribed to the player")
+    ros.spin_until(lambda: all(p.get_subscription_count() > 0 for p in player.pubs.values()), 30,
+                   "the player's publishers matched")
     ros.call(ros.helper.create_client(Trigger, "player/resume"), Trigger.Request())
     ros.spin_until(lambda: player.done, 60, "playback")
     ros.spin_until(lambda: rec.count == 3 * n, 30, "every replayed message")
@@ -182,9 +186,11 @@ def test_replayed_setpoints_reproduce_kinematics_and_inverse_dynamics(ros, tmp_p
     n = _record_suite(ros, a)
     rec, player = _play(ros, a, b, [common.JOINT_STATES, common.ACTUATOR_EFFORTS], topics=["/handarm/setpoint"],
                         rate=2.0)
-    ros.add(KinematicsNode(context=ros.context, parameter_overrides=params(marker_rate=0.0)))
-    ros.add(InverseDynamicsNode(context=ros.context))
+    kin = ros.add(KinematicsNode(context=ros.context, parameter_overrides=params(marker_rate=0.0)))
+    dyn = ros.add(InverseDynamicsNode(context=ros.context))
     ros.spin_until(lambda: len(rec.subs) == 2, 60, "recorder on the new outputs")
+    ros.spin_until(lambda: kin.joint_states_pub.get_subscription_count() > 0
+                   and dyn.efforts_pub.get_subscription_count() > 0, 30, "the outputs matched with the recorder")
     ros.spin_until(lambda: player.pubs["/handarm/setpoint"].get_subscription_count() >= 2, 30, "nodes on the player")
     ros.call(ros.helper.create_client(Trigger, "player/resume"), Trigger.Request())
     ros.spin_until(lambda: player.done, 60, "playback")

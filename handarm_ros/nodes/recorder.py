@@ -96,6 +96,40 @@ def default_output() -> str:
     return datetime.now().strftime("handarm_%Y_%m_%d-%H_%M_%S")
 
 
+class TopicDiscovery:
+    """Raw subscriptions to the ``wanted`` topics of ``node`` as their publishers appear:
+    ``on_new(topic, type_name, offered_qos_records)`` returns the callback of the CDR bytes
+    (the recorder writes them into the bag, live_view forwards them to Foxglove)."""
+
+    def __init__(self, node: Node, wanted, on_new):
+        self.node, self.wanted, self.on_new = node, list(wanted), on_new
+        self.subs: dict[str, object] = {}
+        self.skipped: set[str] = set()
+
+    def discover(self) -> None:
+        """Subscribe to the wanted topics that now have publishers."""
+        if len(self.subs) + len(self.skipped) == len(self.wanted):
+            return
+        node = self.node
+        types = dict(node.get_topic_names_and_types())
+        for topic in self.wanted:
+            if topic in self.subs or topic in self.skipped or topic not in types:
+                continue
+            infos = node.get_publishers_info_by_topic(topic)
+            if not infos:
+                continue
+            type_name = types[topic][0]
+            cls = message_class(type_name)
+            if cls is None:
+                self.skipped.add(topic)
+                node.get_logger().warning(f"not taking {topic}: its type {type_name} is not installed")
+                continue
+            profile, records = offered_qos(infos)
+            self.subs[topic] = node.create_subscription(cls, topic, self.on_new(topic, type_name, records), profile,
+                                                        raw=True)
+            node.get_logger().info(f"subscribed to {topic} ({type_name})")
+
+
 class Recorder(Node):
     """Raw subscriptions on ``topics`` into one bag at ``output``."""
 
@@ -108,36 +142,15 @@ class Recorder(Node):
                                 split_size=int(p["max_bag_size"]),
                                 split_duration_ns=int(p["max_bag_duration"] * 1e9))
         self.count = 0
-        self.subs: dict[str, object] = {}
-        self.skipped: set[str] = set()
+        self.discovery = TopicDiscovery(self, self.wanted, self._new_topic)
+        self.subs = self.discovery.subs
         self._flush_timer = self.create_timer(p["flush_period"], self.writer.flush)
-        self._discover_timer = self.create_timer(p["discovery_period"], self.discover)
+        self._discover_timer = self.create_timer(p["discovery_period"], self.discovery.discover)
         self.get_logger().info(f"recording {len(self.wanted)} topics into {self.output}")
-        self.discover()
+        self.discovery.discover()
 
-    def discover(self) -> None:
-        """Subscribe to the wanted topics that now have publishers."""
-        if len(self.subs) == len(self.wanted):
-            return
-        types = dict(self.get_topic_names_and_types())
-        for topic in self.wanted:
-            if topic in self.subs or topic in self.skipped or topic not in types:
-                continue
-            infos = self.get_publishers_info_by_topic(topic)
-            if not infos:
-                continue
-            type_name = types[topic][0]
-            cls = message_class(type_name)
-            if cls is None:
-                self.skipped.add(topic)
-                self.get_logger().warning(f"not recording {topic}: its type {type_name} is not installed")
-                continue
-            profile, records = offered_qos(infos)
-            tid = self.writer.add_topic(topic, type_name, records)
-            self.subs[topic] = self.create_subscription(cls, topic, self._callback(tid), profile, raw=True)
-            self.get_logger().info(f"recording {topic} ({type_name})")
-
-    def _callback(self, tid: int):
+    def _new_topic(self, topic: str, type_name: str, records):
+        tid = self.writer.add_topic(topic, type_name, records)
         writer, clock = self.writer, self.get_clock()
 
         def on_message(data: bytes) -> None:
