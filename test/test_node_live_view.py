@@ -5,11 +5,11 @@ import json
 import struct
 import time
 
+from _ros import params
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from websockets.sync.client import connect
 
-from _ros import params
 from handarm_ros.nodes import common, messages
 from handarm_ros.nodes.live_view import LiveView
 
