@@ -275,3 +275,23 @@ def test_file_side_layouts_serialize_as_the_nodes_messages(tmp_path):
     ]
     for ours, theirs in pairs:
         assert deserialize_message(serialize(theirs), type(ours)) == ours
+
+
+def test_player_waits_for_subscribers_so_a_recorder_started_alongside_misses_nothing(ros, tmp_path):
+    from rclpy.serialization import serialize_message
+
+    from handarm_ros.bags import BagWriter
+
+    bag = tmp_path / "bag"
+    with BagWriter(bag) as w:
+        tid = w.add_topic("/handarm/actuator_states", "sensor_msgs/msg/JointState")
+        for i in range(50):
+            w.write(tid, 10**9 + i * 1_000_000, serialize_message(numbered(i)))
+    player = ros.add(Player(context=ros.context, parameter_overrides=params(bag=str(bag), wait_for_subscribers=1)))
+    ros.spin_for(0.3)  # the player holds: nobody listens yet
+    assert player.published == 0
+    rec = ros.add(Recorder(context=ros.context, parameter_overrides=params(
+        output=str(tmp_path / "out"), discovery_period=0.05, topics=["/handarm/actuator_states"])))
+    ros.spin_until(lambda: player.done and rec.count == 50, 30, "playback into the late recorder")
+    rec.close()
+    assert bag_seqs(tmp_path / "out") == list(range(50))

@@ -14,7 +14,8 @@ message) for nodes with ``use_sim_time``. Each topic is published with the QoS
 its publishers offered when it was recorded (reliable unless best effort,
 transient local when latched). ``~/pause`` and ``~/resume`` (std_srvs/Trigger)
 hold and continue playback: the pause is not counted in the timing; a pause
-can also start it (``start_paused``). At the end (without ``loop``) the
+can also start it (``start_paused``), or ``wait_for_subscribers`` (N) holds the
+first message until every topic played has N subscribers. At the end (without ``loop``) the
 console script exits 0; ``done`` is True.
 """
 from __future__ import annotations
@@ -44,6 +45,8 @@ PARAMS = (
     Param("clock", False, "publish the bag's time on /clock", read_only=True),
     Param("clock_rate", 100.0, "largest /clock rate (Hz)", range=(1.0, 10000.0), read_only=True),
     Param("start_paused", False, "wait for ~/resume before the first message", read_only=True),
+    Param("wait_for_subscribers", 0, "before the first message, wait until each topic played has this many "
+          "subscribers (a recorder started alongside then misses nothing)", range=(0, 1000), read_only=True),
 )
 
 SPIN_AHEAD = 1e-3  # s: sleep until this long before a message is due, then wait actively
@@ -108,6 +111,7 @@ class Player(Node):
         if not p["start_paused"]:
             self._resume.set()
         self._stop = threading.Event()
+        self.wait_for = int(p["wait_for_subscribers"])
         self.create_service(Trigger, "~/pause", self._pause)
         self.create_service(Trigger, "~/resume", self._resume_srv)
         self._thread = threading.Thread(target=self._play, name="player", daemon=True)
@@ -129,6 +133,13 @@ class Player(Node):
 
     def _play(self) -> None:
         try:
+            if self.wait_for:
+                waiting = [n for n, pub in self.pubs.items() if pub.get_subscription_count() < self.wait_for]
+                if waiting:
+                    self.get_logger().info(f"waiting for {self.wait_for} subscriber(s) on {', '.join(waiting)}")
+                while any(pub.get_subscription_count() < self.wait_for for pub in self.pubs.values()):
+                    if self._stop.wait(0.02):
+                        return
             while not self._stop.is_set():
                 self._play_once()
                 if not self.loop:
