@@ -9,7 +9,7 @@ there; where the measured actuator states are there too (hardware_sim's
 ``/handarm/actuator_states``, or actuator_states.csv), figs. 7.1-7.13 and the
 deviation figure draw the commanded motion (interpolated to the measured
 stamps) against the measured one (its accelerations: the difference of the
-measured velocities). At most plots.PLOT_SAMPLES evenly spaced samples of any
+measured velocities). Times are counted from the first sample. At most plots.PLOT_SAMPLES evenly spaced samples of any
 table are drawn (two passes over the data; memory does not grow with it).
 """
 from __future__ import annotations
@@ -133,6 +133,12 @@ def plot(source, out, model) -> list[Path]:
     is_csv_dir = source.is_dir() and not (source / "metadata.yaml").exists() and not any(source.glob("*.mcap"))
     series = _dir_series(source, model) if is_csv_dir else _bag_series(source)
     out.mkdir(parents=True, exist_ok=True)
+    # Times from the first sample on: a live recording's stamps are wall-clock seconds since 1970
+    # (a scenario's start at 0, so its figures are unchanged).
+    t0 = min(series[k][0][0] for k in ("setpoint", "states") if k in series)
+    for k in ("setpoint", "states"):
+        if k in series:
+            series[k] = (series[k][0] - t0, *series[k][1:])
     written = []
     if "setpoint" in series:
         t, q, qd, qdd = series["setpoint"]
