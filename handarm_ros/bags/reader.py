@@ -159,9 +159,14 @@ class Bag:
             self._note_cut(path, f"{path.name} has no footer: read up to its last complete chunk")
 
     def _note_cut(self, path: Path, text: str) -> None:
+        """One line per damaged file: a later, more precise reason replaces the first."""
         self._cut.add(path)
-        if text not in self.problems:
-            self.problems.append(text)
+        prefix = f"{path.name} "
+        for i, p in enumerate(self.problems):
+            if p.startswith(prefix):
+                self.problems[i] = text
+                return
+        self.problems.append(text)
 
     @property
     def _cut(self) -> set:
@@ -291,8 +296,7 @@ def _topics_from_mcap(bag: Bag) -> None:
                                 channels.append(r)
                     except Exception:  # noqa: BLE001, S110 -- what follows the damage is not read
                         pass
-                    bag._cut.add(path)
-                    bag.problems.append(f"{path.name} has no summary (the writer did not finish): "
+                    bag._note_cut(path, f"{path.name} has no summary (the writer did not finish): "
                                         f"read up to its last complete chunk")
         except OSError as exc:
             raise CorruptBag(f"cannot read {path}: {exc.strerror or exc}") from None
