@@ -39,7 +39,8 @@ def reference(model):
 @pytest.fixture(scope="module")
 def reference_dynamics(model, reference):
     """The inverse dynamics the CLI must have written, from one direct core call."""
-    return inverse_dynamics(model, reference[1])
+    motion = load_motion()
+    return inverse_dynamics(model, *motion.evaluate(reference[0]))
 
 
 @pytest.fixture(scope="module")
@@ -255,7 +256,7 @@ def test_tip_force_against_flexion_raises_the_actuator_force(tmp_path, model, re
     # NE and VP still agree under the load, and match a direct core call
     tip = np.zeros((5, 3))
     tip[1] = force
-    direct = inverse_dynamics(model, kin, Loads(tip_force=tip)).efforts
+    direct = inverse_dynamics(model, *load_motion().evaluate(t), loads=Loads(tip_force=tip)).efforts
     np.testing.assert_allclose(loaded[:, 1::2], direct, rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(loaded[:, 2::2], direct, rtol=1e-9, atol=1e-9 * np.abs(direct).max())
 
@@ -273,7 +274,7 @@ def test_tip_moment_option_matches_the_core(tmp_path, model, reference):
     m[1] = [0.0, 0.02, 0.0]
     f = np.zeros((5, 3))
     f[3] = [0.0, 0.0, 1.0]
-    direct = inverse_dynamics(model, kin, Loads(tip_force=f, tip_moment=m)).efforts
+    direct = inverse_dynamics(model, *load_motion().evaluate(t), loads=Loads(tip_force=f, tip_moment=m)).efforts
     np.testing.assert_allclose(data[:, 1::2], direct, rtol=1e-12, atol=1e-15)
     # a moment on finger 2's distal phalanx loads finger 2's rod, not finger 3's
     _, free = run_efforts(tmp_path)
@@ -285,7 +286,7 @@ def test_tip_moment_option_matches_the_core(tmp_path, model, reference):
 def test_gravity_option(tmp_path, model, reference):
     t, kin = reference
     cols, data = run_efforts(tmp_path, "--gravity", "0", "0", "0")
-    direct = inverse_dynamics(model, kin, Loads(gravity=np.zeros(3))).efforts
+    direct = inverse_dynamics(model, *load_motion().evaluate(t), loads=Loads(gravity=np.zeros(3))).efforts
     np.testing.assert_allclose(data[:, 1::2], direct, rtol=1e-12, atol=1e-15)
     # the default is the model's gravity; the efforts are affine in g:
     # E(2 g) + E(0) = 2 E(g)
@@ -579,7 +580,6 @@ def test_simulate_round_trip_reproduces_the_imposed_motion(sim_run, scenario_out
 def test_simulate_summary(sim_run):
     _, out = sim_run
     lines = out.splitlines()
-    assert "backend:  auto -> fast (efforts_fast)" in out or "backend:  auto -> numpy (efforts_numpy)" in out
     assert "solver:   The solver successfully reached the end of the integration interval." in out
     assert any(ln.startswith("right-hand sides: ") and int(ln.split()[2]) > 10 for ln in lines)
     assert "simulated s per wall s" in out and "wall time" in out
@@ -764,30 +764,12 @@ def test_simulate_bad_options_are_refused(tmp_path, capsys, options, words):
     assert not out.exists()
 
 
-@pytest.mark.parametrize("option", [["--backend", "fast"], ["--fast"]])
-def test_simulate_fast_backend_missing_is_a_one_line_error(tmp_path, capsys, monkeypatch, option):
-    monkeypatch.setitem(sys.modules, "handarm_ros.core.fast", None)  # import fails: not built
-    rc = main(["simulate", "--out", str(tmp_path / "out"), *option, *SIM_OPTIONS])
-    line = _one_line_error(capsys.readouterr().err)
-    assert rc == 2 and "--backend fast" in line and "not available" in line
-
-
-def test_simulate_backend_auto_is_the_default_and_falls_back_to_numpy(tmp_path, monkeypatch):
-    from handarm_ros.core import direct
-
-    monkeypatch.setitem(sys.modules, "handarm_ros.core.fast", None)  # as if numba were missing
-    rc, out = run_simulate(tmp_path / "auto", "--no-plots", "--t-end", "0.05", "--dt", str(DT))
-    assert rc == 0 and "backend:  auto -> numpy (efforts_numpy)" in out
-    real_default = direct.default_efforts_fn
-
-    def no_default():  # numpy mode must never let the core pick a backend itself
-        raise AssertionError("default_efforts_fn called")
-
-    monkeypatch.setattr(direct, "default_efforts_fn", no_default)
-    rc, out = run_simulate(tmp_path / "numpy", "--no-plots", "--backend", "numpy", "--t-end", "0.05", "--dt", str(DT))
-    assert rc == 0 and "backend:  numpy (efforts_numpy)" in out
-    monkeypatch.setattr(direct, "default_efforts_fn", real_default)
-    assert (tmp_path / "auto" / "joints.csv").read_bytes() == (tmp_path / "numpy" / "joints.csv").read_bytes()
+def test_simulate_has_no_backend_choice_left(tmp_path, capsys):
+    """One implementation of the inverse dynamics: the former --backend option is refused by argparse."""
+    with pytest.raises(SystemExit) as exc:
+        main(["simulate", "--out", str(tmp_path / "out"), "--backend", "numpy", *SIM_OPTIONS])
+    assert exc.value.code == 2 and "unrecognized arguments: --backend" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
 
 
 def test_simulate_solver_failure_exits_1_and_keeps_what_it_has(tmp_path, capsys, monkeypatch):
