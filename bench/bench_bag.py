@@ -104,7 +104,8 @@ def run_pair(out: Path, topics, pub_args):
 
     rec = recorder(out, topics)
     time.sleep(1.0)  # the recorder's start (imports), before it can subscribe
-    pub = subprocess.run([sys.executable, __file__, "--publish", *pub_args], check=False, capture_output=True, text=True, timeout=600)
+    pub = subprocess.run([sys.executable, __file__, "--publish", *pub_args], check=False, capture_output=True,
+                         text=True, timeout=600)
     rec.send_signal(signal.SIGINT)
     _, se = rec.communicate(timeout=120)
     if rec.returncode != 0 or pub.returncode != 0:

@@ -81,7 +81,8 @@ def test_written_bag_reads_back_identically_with_rosbags(tmp_path, storage, kw):
         files = sorted(p.name for p in path.glob("*.mcap"))
         assert len(files) >= 3 and files[0] == "bag_0.mcap"
         meta = yaml.safe_load((path / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
-        assert [f["path"] for f in meta["files"]] == meta["relative_file_paths"] == [f"bag_{i}.mcap" for i in range(len(files))]
+        names = [f"bag_{i}.mcap" for i in range(len(files))]
+        assert [f["path"] for f in meta["files"]] == meta["relative_file_paths"] == names
         assert sum(f["message_count"] for f in meta["files"]) == N + 1
 
 
