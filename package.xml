@@ -15,13 +15,15 @@
   <exec_depend>trajectory_msgs</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <!-- numba (required: its compiled kernels are the one implementation of
        the kinematics and the inverse dynamics; Ubuntu's python3-numba is too
-       old for numpy 2), rosbags and mcap are also run-time dependencies that
+       old for numpy 2), rosbags, mcap and foxglove-sdk (the live view) are also run-time dependencies that
        rosdep cannot install: they come from PyPI (requirements.txt / setup.py
        install_requires). -->
 

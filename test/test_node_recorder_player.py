@@ -179,29 +179,38 @@ def test_round_trip_record_replay_record_is_identical(ros, tmp_path):
 
 
 def test_replayed_setpoints_reproduce_kinematics_and_inverse_dynamics(ros, tmp_path):
+    """Every output computed from a replayed set-point equals the recorded output of that set-point
+    (matched by stamp), value for value. The nodes' set-point queues are the suite's keep-last 10: on a
+    machine loaded enough that the one test executor lags 10 samples behind, a node skips set-points (it
+    computes from the newest), so at least 95 % of them, not all, are required to come back."""
     from handarm_ros.nodes.inverse_dynamics import InverseDynamicsNode
     from handarm_ros.nodes.kinematics import KinematicsNode
 
     a, b = tmp_path / "a", tmp_path / "b"
     n = _record_suite(ros, a)
-    rec, player = _play(ros, a, b, [common.JOINT_STATES, common.ACTUATOR_EFFORTS], topics=["/handarm/setpoint"],
-                        rate=2.0)
+    rec, player = _play(ros, a, b, [common.SETPOINT, common.JOINT_STATES, common.ACTUATOR_EFFORTS],
+                        topics=["/handarm/setpoint"])
     kin = ros.add(KinematicsNode(context=ros.context, parameter_overrides=params(marker_rate=0.0)))
     dyn = ros.add(InverseDynamicsNode(context=ros.context))
-    ros.spin_until(lambda: len(rec.subs) == 2, 60, "recorder on the new outputs")
+    ros.spin_until(lambda: len(rec.subs) == 3, 60, "recorder on the set-points and the new outputs")
     ros.spin_until(lambda: kin.joint_states_pub.get_subscription_count() > 0
                    and dyn.efforts_pub.get_subscription_count() > 0, 30, "the outputs matched with the recorder")
-    ros.spin_until(lambda: player.pubs["/handarm/setpoint"].get_subscription_count() >= 2, 30, "nodes on the player")
+    ros.spin_until(lambda: player.pubs["/handarm/setpoint"].get_subscription_count() >= 3, 30, "nodes on the player")
     ros.call(ros.helper.create_client(Trigger, "player/resume"), Trigger.Request())
     ros.spin_until(lambda: player.done, 60, "playback")
-    ros.spin_until(lambda: rec.count == 2 * n, 60, "outputs of every replayed set-point")
+    sp = lambda: rec.writer.topics[rec.writer.topic_id("/handarm/setpoint")].meta.count  # noqa: E731
+    ros.spin_until(lambda: sp() == n, 30, "every replayed set-point at the recorder")
+    ros.spin_until(lambda: kin.samples >= 0.95 * n and dyn.samples >= 0.95 * n, 60, "the nodes' outputs")
+    ros.spin_until(lambda: rec.count == n + kin.samples + dyn.samples, 30, "every output recorded")
     rec.close()
     for topic in ("/joint_states", "/handarm/actuator_efforts"):
-        before = [deserialize_message(m.data, JointState) for m in open_bag(a).messages(topics=[topic])]
+        before = {messages.stamp_to_ns(m.header.stamp): m for m in (
+            deserialize_message(r.data, JointState) for r in open_bag(a).messages(topics=[topic]))}
         after = [deserialize_message(m.data, JointState) for m in open_bag(b).messages(topics=[topic])]
-        assert len(after) == len(before) == n
-        for x, y in zip(before, after):  # the outputs carry their set-point's stamp: matched exactly
-            assert x.header.stamp == y.header.stamp and list(x.name) == list(y.name)
+        assert len(before) == n and 0.95 * n <= len(after) <= n
+        for y in after:  # the outputs carry their set-point's stamp: matched exactly
+            x = before[messages.stamp_to_ns(y.header.stamp)]
+            assert list(x.name) == list(y.name)
             for f in ("position", "velocity", "effort"):
                 assert np.array_equal(np.asarray(getattr(x, f)), np.asarray(getattr(y, f))), (topic, f)
 
