@@ -20,6 +20,9 @@ CONSOLE_SCRIPTS = [
     'inverse_dynamics = handarm_ros.nodes.inverse_dynamics:main',
     'bringup = handarm_ros.nodes.bringup:main',
     'vibration_monitor = handarm_ros.nodes.vibration_monitor:main',
+    'recorder = handarm_ros.nodes.recorder:main',
+    'player = handarm_ros.nodes.player:main',
+    'live_view = handarm_ros.nodes.live_view:main',
 ]
 
 
@@ -71,6 +74,7 @@ setup(
         'matplotlib>=3.8',
         'rosbags>=0.10',
         'mcap>=1.1',
+        'foxglove-sdk>=0.30',
         'numba>=0.60',
     ],
     tests_require=['pytest'],

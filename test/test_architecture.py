@@ -37,3 +37,14 @@ def test_the_model_imports_no_algorithm():
     imports = {line.split()[1] for line in src.splitlines() if line.strip().startswith("from .") and " . " not in line}
     imports |= {line.split()[3] for line in src.splitlines() if line.strip().startswith("from . import")}
     assert imports <= {".rotations", "packed"}, imports
+
+
+def test_bag_tools_never_import_rclpy():
+    """Writing, reading and inspecting bags works where ROS is not installed."""
+    code = ("import sys, handarm_ros.bags, handarm_ros.cli.info\n"
+            "from handarm_ros.bags import bag_info\n"
+            "bad = sorted(m for m in sys.modules if m.split('.')[0] in ('rclpy', 'rosidl_runtime_py', 'sensor_msgs'))\n"
+            "print(','.join(bad))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, check=False)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "", f"the bag tools imported {out.stdout.strip()}"

@@ -22,6 +22,9 @@ Subcommands:
       print the deviation from the scenario.
   handarm urdf [--config FILE] [--out FILE]
       print (or write) the URDF of the model.
+  handarm info BAG | handarm export BAG --csv DIR | handarm plot BAG_OR_DIR --out DIR
+      a bag's topics, counts, rates and whether it was cut short; the scenario's CSV tables from any bag of
+      the suite; the figure set from a bag or a CSV folder (handarm scenario --bag BAGDIR writes one).
   handarm modal-signal FILE [--column NAME] [--topic TOPIC] [--fmin HZ] [--fmax HZ] [--out DIR]
       first natural frequency ('<number> Hz' first), resolution, confidence,
       next peaks, damping of a tapped record from a CSV or a bag (section 8.2).
@@ -31,11 +34,11 @@ Subcommands:
       the joint stiffness scale that matches a measured first frequency.
 
 Any length runs in bounded memory: the work goes in chunks of samples
-(SCENARIO_CHUNK, SIMULATE_CHUNK), each table is streamed to a temporary file
+(runs.SCENARIO_CHUNK, runs.SIMULATE_CHUNK), each table is streamed to a temporary file
 renamed into place at the end (export.TableWriter), the sizing is carried
 from chunk to chunk (sizing.Sizer) and the plots are drawn from at most
 plots.PLOT_SAMPLES samples. The output size is estimated from the first
-chunk: announced on stderr above ANNOUNCE_BYTES, refused when the disk
+chunk: announced on stderr above export.Tables.ANNOUNCE_BYTES, refused when the disk
 cannot hold it. Progress goes to stderr (Progress: a line rewritten in place
 on a terminal, a plain line every 15 s otherwise, nothing with --quiet).
 
@@ -44,8 +47,10 @@ assemble, a file that cannot be written, an absurd sample count) end with
 one line ``handarm: error: <message>`` on stderr and exit code 2; valid but
 implausible values give ``handarm: warning: ...`` lines and go on. Heavy
 imports (numpy-based core, matplotlib) happen inside the subcommands, so
-``handarm --help`` stays fast. A simulation whose integrator fails or stalls
-writes what it has, prints the cause and exits with code 1 (130 on Ctrl-C).
+``handarm --help`` stays fast. A simulation whose integrator fails or stalls,
+or whose motion leaves an assembly range or turns non-finite, writes what it
+has, prints the cause (the time, the finger) and exits with code 1 (130 on
+Ctrl-C).
 A closed stdout pipe (``handarm ... | head``) silences the summary and
 changes nothing else.
 
@@ -73,7 +78,7 @@ __all__ = ["main", "build_parser", "CliError", "Progress", "MAX_SAMPLES", "SUBCO
 
 
 # The modules of the subcommands, in the order of `handarm --help`.
-SUBCOMMANDS = ("scenario", "simulate", "urdf", "modal_signal", "modal", "modal_fit")
+SUBCOMMANDS = ("scenario", "simulate", "urdf", "info", "export", "plot", "modal_signal", "modal", "modal_fit")
 
 
 class _Parser(argparse.ArgumentParser):
