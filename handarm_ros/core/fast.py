@@ -750,21 +750,30 @@ def _inputs(q, qd, qdd):
     return qa, qda, qdda
 
 
+def _ro(x):
+    """x as a C-contiguous, read-only float64 array: the one type the kernels take for the loads, which they
+    only read (so the model's own read-only defaults go in without a copy)."""
+    a = np.ascontiguousarray(x, dtype=np.float64)
+    if a.flags.writeable:
+        a = a.view()
+        a.setflags(write=False)
+    return a
+
+
 def _tip(zero, x, n):
     if x is None:
         return zero
     rows = n if (x.ndim == 3 and x.shape[0] != 1) else 1  # per sample, or one for all
-    return _f64(np.broadcast_to(x, (rows, N_FINGERS, 3)))
+    return _ro(np.broadcast_to(x, (rows, N_FINGERS, 3)))
 
 
 def _load_arrays(model: Model, loads: Loads | None, n: int):
-    """Gravity (3,) and tip force and moment (1 or N, 5, 3), checked by data.check_loads."""
+    """Gravity (3,) and tip force and moment (1 or N, 5, 3), read-only, checked by data.check_loads."""
     pk = model.packed
     if loads is None:
-        return _f64(pk.gravity), pk.zero_tips.copy(), pk.zero_tips.copy()
+        return pk.gravity, pk.zero_tips, pk.zero_tips
     g, tf, tm = check_loads(pk.gravity, loads, n)
-    zero = np.zeros((1, N_FINGERS, 3))
-    return _f64(g), _tip(zero, tf, n), _tip(zero, tm, n)
+    return _ro(g), _tip(pk.zero_tips, tf, n), _tip(pk.zero_tips, tm, n)
 
 
 def _raise_assembly(st, sd):

@@ -157,8 +157,9 @@ class Plant:
         self._par[pk.LINEAR] = self._linear
         self.voltage = np.array([a.nominal_voltage for a in acts], dtype=float)
         self._blobs = model.packed.blobs
-        self._gravity = np.array(model.gravity, dtype=np.float64)
-        self._no_tip = np.zeros((5, 3))
+        # the loads as the compiled step takes them (fast._load_arrays: C-contiguous, read-only float64)
+        self._gravity = model.packed.gravity
+        self._no_tip = model.packed.zero_tips[0]
         self.set_voltage("servo", self.voltage[self.is_servo][0] if servo_voltage is None else servo_voltage)
         self.set_voltage("linear", self.voltage[self._linear][0] if linear_voltage is None else linear_voltage)
 
