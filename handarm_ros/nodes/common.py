@@ -289,11 +289,17 @@ def default_executor():
     return EventsExecutor
 
 
-def run(make_node: Callable[..., Any], args=None, executor_cls=None) -> int:
+def run(make_node: Callable[..., Any], args=None, executor_cls=None, *,
+        serve: Callable[[Any, Any, "StopSignal"], int | None] | None = None,
+        finish: Callable[[Any], int | None] | None = None) -> int:
     """The body of a node's main(): init, build, spin until Ctrl-C, SIGTERM or shutdown,
     tear down. A HandarmError or ValueError while building the node (a model
     file that does not load, a bad parameter) is one line on stderr and exit 2,
-    never a traceback."""
+    never a traceback.
+
+    ``serve(executor, node, stop)`` replaces the plain spin (a node that ends by itself, or drains
+    before it stops) and may return an exit code; ``finish(node)`` runs before the node is destroyed,
+    whatever happened (a recorder closes its bag there), and may return an exit code."""
     from ..core.errors import HandarmError
 
     init(args)
@@ -304,7 +310,10 @@ def run(make_node: Callable[..., Any], args=None, executor_cls=None) -> int:
         node = make_node()
         executor = (executor_cls or default_executor())()
         executor.add_node(node)
-        spin(executor, stop)
+        if serve is None:
+            spin(executor, stop)
+        else:
+            code = serve(executor, node, stop) or 0
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (HandarmError, ValueError, OSError, ParameterException) as exc:
@@ -315,6 +324,12 @@ def run(make_node: Callable[..., Any], args=None, executor_cls=None) -> int:
             code = internal_error(_prog(make_node), exc)
     finally:
         if node is not None:
+            if finish is not None:
+                try:
+                    code = finish(node) or code
+                except Exception as exc:  # noqa: BLE001 - the node is torn down whatever finish() does
+                    print(f"{_prog(make_node)}: error: {exc}", file=sys.stderr)
+                    code = code or 1
             node.destroy_node()
         rclpy.try_shutdown()
         stop.restore()

@@ -189,37 +189,22 @@ class Player(Node):
         return super().destroy_node()
 
 
-def main(args=None) -> int:
+def _serve(executor, node: "Player", stop) -> int:
+    """Spin until the bag has been played (or a signal); exit 1 if it could not be."""
     import rclpy
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
-    from ..core.errors import HandarmError
+    while not stop.stop and rclpy.ok() and not node.done:
+        executor.spin_once(timeout_sec=0.1)
+    if node.error:
+        print(f"player: error: {node.error}", file=sys.stderr)
+        return 1
+    return 0
 
-    common.init(args)
-    stop = common.StopSignal()
-    node, code = None, 0
-    try:
-        node = Player()
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        while not stop.stop and rclpy.ok() and not node.done:
-            executor.spin_once(timeout_sec=0.1)
-        if node.error:
-            print(f"player: error: {node.error}", file=sys.stderr)
-            code = 1
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (HandarmError, ValueError, OSError) as exc:
-        print(f"player: error: {exc}", file=sys.stderr)
-        code = 2
-    except Exception as exc:  # noqa: BLE001
-        code = common.internal_error("player", exc)
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-        stop.restore()
-    return code
+
+def main(args=None) -> int:
+    from rclpy.executors import SingleThreadedExecutor
+
+    return common.run(Player, args, SingleThreadedExecutor, serve=_serve)
 
 
 if __name__ == "__main__":

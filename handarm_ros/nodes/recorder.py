@@ -179,42 +179,21 @@ def drain(executor, node: Recorder, idle: float = 0.1, most: float = 10.0) -> No
             seen, quiet_since = node.count, time.monotonic()
 
 
+def _serve(executor, node: "Recorder", stop) -> None:
+    common.spin(executor, stop)
+    drain(executor, node)
+
+
+def _finish(node: "Recorder") -> None:
+    path = node.close()
+    print(f"recorder: closed {path}: {node.count} messages", flush=True)
+
+
 def main(args=None) -> int:
-    import rclpy
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    # One thread and no EventsExecutor: the drain needs spin_once to return after a wait with nothing to do.
+    from rclpy.executors import SingleThreadedExecutor
 
-    from ..core.errors import HandarmError
-
-    common.init(args)
-    stop = common.StopSignal()
-    node, code = None, 0
-    try:
-        node = Recorder()
-        # One thread and no EventsExecutor: the drain below needs spin_once to
-        # return after a wait with nothing to do.
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        common.spin(executor, stop)
-        drain(executor, node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (HandarmError, ValueError, OSError) as exc:
-        print(f"recorder: error: {exc}", file=sys.stderr)
-        code = 2
-    except Exception as exc:  # noqa: BLE001
-        code = common.internal_error("recorder", exc)
-    finally:
-        if node is not None:
-            try:
-                path = node.close()
-                print(f"recorder: closed {path}: {node.count} messages", flush=True)
-            except Exception as exc:  # noqa: BLE001
-                print(f"recorder: error: {exc}", file=sys.stderr)
-                code = code or 1
-            node.destroy_node()
-        rclpy.try_shutdown()
-        stop.restore()
-    return code
+    return common.run(Recorder, args, SingleThreadedExecutor, serve=_serve, finish=_finish)
 
 
 if __name__ == "__main__":
