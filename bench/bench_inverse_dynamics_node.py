@@ -29,19 +29,16 @@ import numpy as np
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-import rclpy  # noqa: E402
 from geometry_msgs.msg import WrenchStamped  # noqa: E402
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from sensor_msgs.msg import JointState, PointCloud2  # noqa: E402
 from std_msgs.msg import Header  # noqa: E402
-from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 
+from _node_rig import NodeRig, require_isolation  # noqa: E402
 from _timing import best_time  # noqa: E402
 from handarm_ros.core import load_motion  # noqa: E402
 from handarm_ros.core.dynamics import inverse_dynamics  # noqa: E402
 from handarm_ros.core.kinematics import kinematics  # noqa: E402
-from handarm_ros.core.model import CONTROL_NAMES  # noqa: E402
 from handarm_ros.nodes import common, messages  # noqa: E402
 from handarm_ros.nodes.inverse_dynamics import InverseDynamicsNode  # noqa: E402
 
@@ -50,28 +47,13 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=7)
     args = ap.parse_args()
-    if os.environ.get("HANDARM_NET_ISOLATED") != "1":
-        print("run it inside tools/isolated", file=sys.stderr)
+    if not require_isolation():
         return 2
-
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    node = InverseDynamicsNode(context=ctx)
-    sink = rclpy.create_node("bench_sink", context=ctx)
-    ex = SingleThreadedExecutor(context=ctx)
-    ex.add_node(node)
-    ex.add_node(sink)
-    got = []
-    for typ, topic in ((JointState, common.ACTUATOR_EFFORTS), (PointCloud2, common.JOINT_REACTIONS)):
-        sink.create_subscription(typ, topic, got.append, 10)
-    pub = sink.create_publisher(JointTrajectory, common.SETPOINT, common.STREAM)
-    deadline = time.monotonic() + 10
-    while not (node.efforts_pub.get_subscription_count() and node.reactions_pub.get_subscription_count()
-               and pub.get_subscription_count()):
-        ex.spin_once(timeout_sec=0.01)
-        if time.monotonic() > deadline:
-            print("discovery did not complete", file=sys.stderr)
-            return 1
+    rig = NodeRig(lambda ctx: InverseDynamicsNode(context=ctx),
+                  ((JointState, common.ACTUATOR_EFFORTS), (PointCloud2, common.JOINT_REACTIONS)))
+    node, got = rig.node, rig.got
+    if not rig.discover((node.efforts_pub, node.reactions_pub)):
+        return 1
 
     motion = load_motion()
     q, qd, qdd = (x[0] for x in motion.evaluate(np.array([0.3])))
@@ -82,7 +64,7 @@ def main() -> int:
     rows = []
     dyn = node.dynamics
 
-    rows.append(("set-point callback, whole (efforts + reactions)", best_time(lambda: node._on_setpoint(sp), r)))
+    rows.append(("set-point callback, whole (efforts + reactions)", best_time(lambda: node.input._on_setpoint(sp), r)))
     got.clear()
     rows.append(("  read_setpoint", best_time(lambda: messages.read_setpoint(sp), r)))
     rows.append(("  SampleDynamics: the one compiled call", best_time(lambda: dyn(q, qd, qdd), r)))
@@ -116,7 +98,7 @@ def main() -> int:
     rows.append(("  (instead: kinematics() + inverse_dynamics(Loads))", best_time(two_wrappers, r)))
 
     node.set_parameters([Parameter("publish_reactions", value=False)])
-    rows.append(("set-point callback, efforts only", best_time(lambda: node._on_setpoint(sp), r)))
+    rows.append(("set-point callback, efforts only", best_time(lambda: node.input._on_setpoint(sp), r)))
     got.clear()
     node.set_parameters([Parameter("publish_reactions", value=True)])
 
@@ -125,18 +107,12 @@ def main() -> int:
     node._on_wrench(2, w)
     node.set_parameters_atomically([Parameter("payload.mass", value=0.2),
                                     Parameter("payload.com", value=[0.05, 0.0, -0.03])])
-    rows.append(("set-point callback, tip wrench + payload", best_time(lambda: node._on_setpoint(sp), r)))
+    rows.append(("set-point callback, tip wrench + payload", best_time(lambda: node.input._on_setpoint(sp), r)))
     got.clear()
     rows.append(("  tip wrench message (check + new loads)", best_time(lambda: node._on_wrench(2, w), r)))
 
     node.set_parameters([Parameter("source", value="measured")])
-    ms = messages.joint_state_msg(st, CONTROL_NAMES, q, qd, np.zeros(13))
-    tick = [10**9]
-
-    def measured():
-        tick[0] += 1_000_000
-        ms.header.stamp = messages.ns_to_stamp(tick[0])
-        node._on_state(ms)
+    measured = rig.measured_state(st, q, qd)
 
     rows.append(("measured-state callback, whole (with the estimator)", best_time(measured, r)))
     got.clear()
@@ -152,24 +128,15 @@ def main() -> int:
     for rep in range(6):
         for msg in msgs:
             t0 = time.perf_counter_ns()
-            node._on_setpoint(msg)
+            node.input._on_setpoint(msg)
             times.append(time.perf_counter_ns() - t0)
-        node._restart()
+        node.input.restart()
         got.clear()
     times = np.array(times[:5000]) * 1e-3
     assert node.refusals.total() == 0, node.refusals.last
 
-    while not pub.get_subscription_count():
-        ex.spin_once(timeout_sec=0.01)
-
-    def loop():
-        n = node.samples
-        pub.publish(sp)
-        while node.samples == n:
-            ex.spin_once(timeout_sec=1.0)
-        got.clear()
-
-    node._restart()
+    loop = rig.loopback(sp)
+    node.input.restart()
     rows.append(("loopback per sample (publish + executor + callback)", best_time(loop, r)))
     assert node.refusals.total() == 0, node.refusals.last
 
@@ -181,10 +148,7 @@ def main() -> int:
           f"p99 {np.percentile(times, 99):.1f}, max {times.max():.1f}")
     whole = rows[0][1]
     print(f"  -> the set-point callback alone would sustain {1 / whole:,.0f} samples/s on one core")
-    ex.shutdown()
-    node.destroy_node()
-    sink.destroy_node()
-    ctx.try_shutdown()
+    rig.close()
     return 0
 
 

@@ -21,20 +21,17 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-import time
 
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-import rclpy  # noqa: E402
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from sensor_msgs.msg import JointState, PointCloud2  # noqa: E402
-from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 from visualization_msgs.msg import MarkerArray  # noqa: E402
 
+from _node_rig import NodeRig, require_isolation  # noqa: E402
 from _timing import best_time  # noqa: E402
 from handarm_ros.core import load_motion  # noqa: E402
 from handarm_ros.core.kinematics import kinematics  # noqa: E402
@@ -47,29 +44,14 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=7)
     args = ap.parse_args()
-    if os.environ.get("HANDARM_NET_ISOLATED") != "1":
-        print("run it inside tools/isolated", file=sys.stderr)
+    if not require_isolation():
         return 2
-
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    node = KinematicsNode(context=ctx, parameter_overrides=[Parameter("marker_rate", value=0.0)])
-    sink = rclpy.create_node("bench_sink", context=ctx)
-    ex = SingleThreadedExecutor(context=ctx)
-    ex.add_node(node)
-    ex.add_node(sink)
-    got = []
-    for typ, topic in ((JointState, common.JOINT_STATES), (PointCloud2, common.POINT_STATES),
-                       (MarkerArray, common.MARKERS)):
-        sink.create_subscription(typ, topic, got.append, 10)
-    pub = sink.create_publisher(JointTrajectory, common.SETPOINT, common.STREAM)
-    deadline = time.monotonic() + 10
-    while not (node.joint_states_pub.get_subscription_count() and node.point_states_pub.get_subscription_count()
-               and node.markers_pub.get_subscription_count() and pub.get_subscription_count()):
-        ex.spin_once(timeout_sec=0.01)
-        if time.monotonic() > deadline:
-            print("discovery did not complete", file=sys.stderr)
-            return 1
+    rig = NodeRig(lambda ctx: KinematicsNode(context=ctx, parameter_overrides=[Parameter("marker_rate", value=0.0)]),
+                  ((JointState, common.JOINT_STATES), (PointCloud2, common.POINT_STATES),
+                   (MarkerArray, common.MARKERS)))
+    node, got = rig.node, rig.got
+    if not rig.discover((node.joint_states_pub, node.point_states_pub, node.markers_pub)):
+        return 1
 
     q, qd, qdd = (x[0] for x in load_motion().evaluate(np.array([0.3])))
     st = messages.ns_to_stamp(10**9)
@@ -81,7 +63,7 @@ def main() -> int:
         got.clear()
 
     rows = []
-    rows.append(("set-point callback, whole", best_time(lambda: node._on_setpoint(sp), r)))
+    rows.append(("set-point callback, whole", best_time(lambda: node.input._on_setpoint(sp), r)))
     drain()
     rows.append(("  read_setpoint", best_time(lambda: messages.read_setpoint(sp), r)))
     rows.append(("  kinematics() (1 sample)", best_time(lambda: kinematics(node.model, q, qd, qdd), r)))
@@ -101,12 +83,7 @@ def main() -> int:
     # Measured states: stamps must increase, one per call.
     node.set_parameters([Parameter("source", value="measured")])
     ms = messages.joint_state_msg(st, CONTROL_NAMES, q, qd, np.zeros(13))
-    tick = [10**9]
-
-    def measured():
-        tick[0] += 1_000_000
-        ms.header.stamp = messages.ns_to_stamp(tick[0])
-        node._on_state(ms)
+    measured = rig.measured_state(st, q, qd)
 
     rows.append(("measured-state callback, whole", best_time(measured, r)))
     drain()
@@ -125,17 +102,7 @@ def main() -> int:
 
     # Loopback through the executor: publish, take, deserialize, compute, publish.
     node.set_parameters([Parameter("source", value="setpoint")])
-    while not pub.get_subscription_count():
-        ex.spin_once(timeout_sec=0.01)
-
-    def loop():
-        n = node.samples
-        pub.publish(sp)
-        while node.samples == n:
-            ex.spin_once(timeout_sec=1.0)
-        got.clear()
-
-    rows.append(("loopback per sample (publish + executor + callback)", best_time(loop, r)))
+    rows.append(("loopback per sample (publish + executor + callback)", best_time(rig.loopback(sp), r)))
     assert node.refusals.total() == 0, node.refusals.last
 
     print(f"kinematics node, per sample, best of {r} (us); python {sys.version.split()[0]}, "
@@ -144,10 +111,7 @@ def main() -> int:
         print(f"  {name:<56s} {t * us:8.1f}")
     whole = rows[0][1]
     print(f"  -> set-point callback alone would sustain {1 / whole:,.0f} samples/s on one core")
-    ex.shutdown()
-    node.destroy_node()
-    sink.destroy_node()
-    ctx.try_shutdown()
+    rig.close()
     return 0
 
 

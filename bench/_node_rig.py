@@ -1,0 +1,82 @@
+"""What the per-node benchmarks share: a node under test on a private rclpy context, a sink node
+subscribed to its outputs (so publishing serializes and delivers, as in use) and publishing its
+set-points, one executor for both, and the timed pieces built on them."""
+from __future__ import annotations
+
+import os
+import sys
+import time
+
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from trajectory_msgs.msg import JointTrajectory
+
+from handarm_ros.core.model import CONTROL_NAMES
+from handarm_ros.nodes import common, messages
+
+
+def require_isolation() -> bool:
+    if os.environ.get("HANDARM_NET_ISOLATED") != "1":
+        print("run it inside tools/isolated", file=sys.stderr)
+        return False
+    return True
+
+
+class NodeRig:
+    """``make_node(context)`` builds the node under test; ``outputs`` are (type, topic) pairs the sink
+    subscribes to. ``got`` collects what arrives (clear it after timing a publication)."""
+
+    def __init__(self, make_node, outputs):
+        self.ctx = rclpy.Context()
+        rclpy.init(context=self.ctx)
+        self.node = make_node(self.ctx)
+        self.sink = rclpy.create_node("bench_sink", context=self.ctx)
+        self.ex = SingleThreadedExecutor(context=self.ctx)
+        self.ex.add_node(self.node)
+        self.ex.add_node(self.sink)
+        self.got: list = []
+        self.subs = [self.sink.create_subscription(typ, topic, self.got.append, 10) for typ, topic in outputs]
+        self.pub = self.sink.create_publisher(JointTrajectory, common.SETPOINT, common.STREAM)
+
+    def discover(self, node_publishers, timeout: float = 10.0) -> bool:
+        """Spin until every one of the node's publishers and the set-point publisher are matched."""
+        deadline = time.monotonic() + timeout
+        while not (all(p.get_subscription_count() for p in node_publishers) and self.pub.get_subscription_count()):
+            self.ex.spin_once(timeout_sec=0.01)
+            if time.monotonic() > deadline:
+                print("discovery did not complete", file=sys.stderr)
+                return False
+        return True
+
+    def measured_state(self, stamp, q, qd):
+        """A callable feeding the node's measured-state callback one sample, each 1 ms after the last
+        (the estimator needs increasing stamps)."""
+        ms = messages.joint_state_msg(stamp, CONTROL_NAMES, q, qd, [0.0] * len(CONTROL_NAMES))
+        tick = [messages.stamp_to_ns(stamp)]
+
+        def feed():
+            tick[0] += 1_000_000
+            ms.header.stamp = messages.ns_to_stamp(tick[0])
+            self.node.input._on_state(ms)
+
+        return feed
+
+    def loopback(self, setpoint):
+        """A callable publishing one set-point and spinning until the node has computed it."""
+        while not self.pub.get_subscription_count():
+            self.ex.spin_once(timeout_sec=0.01)
+
+        def loop():
+            n = self.node.samples
+            self.pub.publish(setpoint)
+            while self.node.samples == n:
+                self.ex.spin_once(timeout_sec=1.0)
+            self.got.clear()
+
+        return loop
+
+    def close(self) -> None:
+        self.ex.shutdown()
+        self.node.destroy_node()
+        self.sink.destroy_node()
+        self.ctx.try_shutdown()
