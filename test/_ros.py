@@ -47,6 +47,7 @@ class Ros:
         self.executor = SingleThreadedExecutor(context=self.context)
         self.nodes = []
         self._helper = None
+        self._clock = None
 
     @property
     def helper(self):
@@ -78,6 +79,18 @@ class Ros:
         deadline = time.monotonic() + seconds
         while time.monotonic() < deadline:
             self.executor.spin_once(timeout_sec=0.005)
+
+    def set_clock(self, node, sec: int, timeout: float = 10.0) -> None:
+        """Publish /clock at ``sec`` s and wait until ``node`` (use_sim_time) reads exactly that time."""
+        from rosgraph_msgs.msg import Clock
+        from builtin_interfaces.msg import Time
+
+        if self._clock is None:
+            self._clock = self.helper.create_publisher(Clock, "/clock", 10)
+        clock = self._clock
+        self.spin_until(lambda: clock.get_subscription_count() > 0, timeout, "/clock subscriber")
+        clock.publish(Clock(clock=Time(sec=sec)))
+        self.spin_until(lambda: node.get_clock().now().nanoseconds == sec * 10**9, timeout, f"clock at {sec} s")
 
     def call(self, client, request, timeout: float = 10.0):
         self.spin_until(lambda: client.service_is_ready(), timeout, f"service {client.srv_name}")

@@ -21,7 +21,6 @@ from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.srv import SetParameters
-from rosgraph_msgs.msg import Clock
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState, PointCloud2
 from std_msgs.msg import Header, String
@@ -455,19 +454,12 @@ def test_measured_states_with_estimated_accelerations_and_bad_states(ros):
 
 def test_a_clock_jumping_back_restarts_the_order_of_stamps(ros):
     rig = Rig(ros, use_sim_time=True)
-    clock = ros.helper.create_publisher(Clock, "/clock", 10)
-    node = rig.node
-
-    def set_clock(sec):
-        ros.spin_until(lambda: clock.get_subscription_count() > 0, 10, "/clock subscriber")
-        clock.publish(Clock(clock=Time(sec=sec)))
-        ros.spin_until(lambda: node.get_clock().now().nanoseconds == sec * 10**9, 10, f"clock at {sec} s")
 
     q, qd, qdd = (x[1] for x in samples(2))
-    set_clock(100)
+    ros.set_clock(rig.node, 100)
     rig.send(messages.setpoint_msg(Time(sec=100), q, qd, qdd))
     rig.send(messages.setpoint_msg(Time(sec=5), q, qd, qdd), accepted=False)
-    set_clock(5)  # the simulator restarted
+    ros.set_clock(rig.node, 5)  # the simulator restarted
     e, r = rig.send(messages.setpoint_msg(Time(sec=5), q, qd, qdd))
     check_outputs(e, r, MODEL, q, qd, qdd)
 

@@ -13,7 +13,6 @@ import pytest
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.parameter import Parameter
-from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState, PointCloud2
 from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
@@ -349,19 +348,12 @@ def test_parameter_refusals_and_changes(ros):
 
 def test_a_clock_jumping_back_restarts_the_order_of_stamps(ros):
     rig = Rig(ros, marker_rate=0.0, use_sim_time=True)
-    clock = ros.helper.create_publisher(Clock, "/clock", 10)
-    node = rig.node
-
-    def set_clock(sec):
-        ros.spin_until(lambda: clock.get_subscription_count() > 0, 10, "/clock subscriber")
-        clock.publish(Clock(clock=Time(sec=sec)))
-        ros.spin_until(lambda: node.get_clock().now().nanoseconds == sec * 10**9, 10, f"clock at {sec} s")
 
     q, qd, qdd = (x[1] for x in motion_samples(2))
-    set_clock(100)
+    ros.set_clock(rig.node, 100)
     rig.send(messages.setpoint_msg(Time(sec=100), q, qd, qdd))
     rig.send(messages.setpoint_msg(Time(sec=5), q, qd, qdd), accepted=False)
-    set_clock(5)  # the simulator restarted
+    ros.set_clock(rig.node, 5)  # the simulator restarted
     rig.send(messages.setpoint_msg(Time(sec=5), q, qd, qdd))
 
 
