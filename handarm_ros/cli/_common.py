@@ -31,6 +31,10 @@ def os_message(exc: OSError) -> str:
 
 
 
+def add_config(p):
+    p.add_argument("--config", metavar="FILE", help="model YAML (default: config/handarm.yaml)")
+
+
 def add_quiet(p):
     p.add_argument("--quiet", "-q", action="store_true",
                    help="no progress line and no output-size notice on stderr (warnings and errors stay)")

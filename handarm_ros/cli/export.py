@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import sys
 
-from ._common import print_written
+from ._common import add_config, print_written
 
 
 def register(sub):
@@ -15,7 +15,7 @@ def register(sub):
                                    "exactly.")
     p.add_argument("bag", metavar="BAG", help="bag folder, or one .mcap file")
     p.add_argument("--csv", required=True, metavar="DIR", help="output directory (created if missing)")
-    p.add_argument("--config", metavar="FILE", help="model YAML (default: config/handarm.yaml)")
+    add_config(p)
     p.set_defaults(func=run)
 
 

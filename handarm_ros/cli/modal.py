@@ -4,11 +4,11 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from ._common import CliError
+from ._common import CliError, add_config
 
 
 def add_stiffness_options(p):
-    p.add_argument("--config", metavar="FILE", help="model YAML (default: config/handarm.yaml)")
+    add_config(p)
     p.add_argument("--scale", type=float, default=1.0, metavar="S",
                    help="factor on every joint stiffness (what modal-fit finds; default 1: docs/vibrations.md)")
     p.add_argument("--no-gravity", action="store_true", help="leave out gravity's geometric stiffness")

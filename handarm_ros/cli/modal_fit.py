@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-from ._common import CliError
+from ._common import CliError, add_config
 
 
 def register(sub):
@@ -16,7 +16,7 @@ def register(sub):
     p.add_argument("--target", type=float, required=True, metavar="HZ", help="measured first frequency (24.2 in 8.2)")
     p.add_argument("--finger", type=int, default=1, metavar="N", help="the finger measured (default 1)")
     p.add_argument("--theta", type=float, default=0.0, metavar="DEG", help="its flexion when measured (default 0)")
-    p.add_argument("--config", metavar="FILE", help="model YAML (default: config/handarm.yaml)")
+    add_config(p)
     p.add_argument("--no-gravity", action="store_true", help="leave out gravity's geometric stiffness")
     p.add_argument("--elastic", action="store_true",
                    help="the phalanges as elastic beams (their stiffness is not scaled: only the joints')")

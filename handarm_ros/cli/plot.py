@@ -1,7 +1,7 @@
 """``handarm plot BAG_OR_DIR --out DIR``: the thesis-style figure set of a bag or of a scenario's CSV folder."""
 from __future__ import annotations
 
-from ._common import print_written
+from ._common import add_config, print_written
 
 
 def register(sub):
@@ -13,7 +13,7 @@ def register(sub):
                                    "(figs. 7.1-7.13).")
     p.add_argument("source", metavar="BAG_OR_DIR", help="bag folder, .mcap file, or folder of CSV tables")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory (created if missing)")
-    p.add_argument("--config", metavar="FILE", help="model YAML (default: config/handarm.yaml)")
+    add_config(p)
     p.set_defaults(func=run)
 
 

@@ -9,8 +9,8 @@ import sys
 import time
 from pathlib import Path
 
-from ._common import PROG, CliError, Progress, add_load_options, add_quiet, last_step_note, model_and_loads, \
-    print_written, time_grid
+from ._common import PROG, CliError, Progress, add_config, add_load_options, add_quiet, last_step_note, \
+    model_and_loads, print_written, time_grid
 
 SCENARIO_TABLES = ("joints", "points", "efforts", "reactions")  # = runs.SCENARIO_TABLES (no numpy for --help)
 
@@ -27,7 +27,7 @@ def register(sub):
                     "the model file).",
     )
     p.add_argument("--out", required=True, metavar="DIR", help="output directory (created if missing)")
-    p.add_argument("--config", metavar="FILE", help="model YAML (default: config/handarm.yaml)")
+    add_config(p)
     p.add_argument("--scenario", metavar="FILE", help="scenario YAML (default: config/scenario_thesis.yaml)")
     p.add_argument("--dt", type=float, default=1e-3, metavar="SECONDS",
                    help="sampling step in seconds (default: %(default)g)")

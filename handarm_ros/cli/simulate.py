@@ -10,8 +10,8 @@ import sys
 import time
 from pathlib import Path
 
-from ._common import EXIT_FAILED, EXIT_INTERRUPTED, PROG, CliError, Progress, add_load_options, add_quiet, \
-    last_step_note, model_and_loads, print_written, time_grid
+from ._common import EXIT_FAILED, EXIT_INTERRUPTED, PROG, CliError, Progress, add_config, add_load_options, \
+    add_quiet, last_step_note, model_and_loads, print_written, time_grid
 
 INTERP_KINDS = ("cubic", "linear", "previous")
 RTOL_ROUND_TRIP = 1e-10
@@ -43,7 +43,7 @@ def register(sub):
                     "the integration fails or stalls (what it computed is still written).",
     )
     p.add_argument("--out", required=True, metavar="DIR", help="output directory (created if missing)")
-    p.add_argument("--config", metavar="FILE", help="model YAML (default: config/handarm.yaml)")
+    add_config(p)
     p.add_argument("--scenario", metavar="FILE",
                    help="scenario YAML (default: config/scenario_thesis.yaml): the imposed motion, "
                         "the initial state and, with --coupled, the position commands")

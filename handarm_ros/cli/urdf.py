@@ -4,13 +4,13 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from ._common import CliError
+from ._common import CliError, add_config
 
 def register(sub):
     p = sub.add_parser("urdf", help="print or write the URDF of the model",
                        description="Generate the URDF of the model (the kinematic tree; loop-closing "
                                    "joints are not part of URDF).")
-    p.add_argument("--config", metavar="FILE", help="model YAML (default: config/handarm.yaml)")
+    add_config(p)
     p.add_argument("--out", metavar="FILE", help="write to FILE instead of standard output")
     p.set_defaults(func=run)
 
