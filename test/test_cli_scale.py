@@ -67,7 +67,7 @@ def test_scenario_chunks_change_nothing(tmp_path, capsys, monkeypatch):
 def test_simulate_chunks_change_no_byte(tmp_path, capsys, monkeypatch):
     options = ("--no-plots", "--t-end", "0.2", "--dt", "0.01")
     assert run(capsys, "simulate", "--out", tmp_path / "one", *options)[0] == 0
-    monkeypatch.setattr(cli_simulate, "SIMULATE_CHUNK", 4)
+    monkeypatch.setattr(runs, "SIMULATE_CHUNK", 4)
     assert run(capsys, "simulate", "--out", tmp_path / "many", *options)[0] == 0
     for name in ("joints.csv", "imposed_vs_simulated.csv", "efforts_applied.csv", "events.csv"):
         assert (tmp_path / "many" / name).read_bytes() == (tmp_path / "one" / name).read_bytes(), name

@@ -30,7 +30,6 @@ def os_message(exc: OSError) -> str:
     return f"{exc.filename}: {what}" if exc.filename else what
 
 
-
 def add_config(p):
     p.add_argument("--config", metavar="FILE", help="model YAML (default: config/handarm.yaml)")
 

@@ -23,7 +23,6 @@ ATOL = 1e-12
 # The actuator controllers of the coupled mode are sampled at this rate (Hz),
 # and RK4 steps once per tick: 1 kHz is the rate of a digital servo's loop.
 CONTROL_RATE = 1000.0
-SIMULATE_CHUNK = 200  # output samples per chunk (= runs.SIMULATE_CHUNK; here so a test can shrink it)
 EVENTS_SHOWN = 12
 
 
@@ -224,7 +223,7 @@ def run(args) -> int:
     progress = Progress("simulate", t0, t_end, quiet=args.quiet)
     plots = None if args.no_plots else SimulationPlotSamples()
     sinks = [SimulationTables(out, announce)] + ([plots] if plots is not None else [])
-    result = run_simulation(setup, sinks, progress=progress.update, chunk_size=SIMULATE_CHUNK)
+    result = run_simulation(setup, sinks, progress=progress.update)
     progress.close()
     run, n_out = result.run, result.samples
     written = result.written
