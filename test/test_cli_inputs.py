@@ -89,9 +89,17 @@ def test_utf8_with_bom_is_read(tmp_path):
     assert load_motion(path).name == "thesis section 4.5"
 
 
-def test_endless_file_is_refused_without_reading_it_all(tmp_path, capsys):
+def test_endless_device_is_refused_without_reading_it(tmp_path, capsys):
     line = refused(tmp_path, capsys, "--config", "/dev/zero")
-    assert "/dev/zero is larger than 16 MiB: not a model file" in line
+    assert "cannot read model file /dev/zero: a device, not a regular file" in line
+
+
+def test_huge_file_is_refused_without_reading_it_all(tmp_path, capsys):
+    path = tmp_path / "huge.yaml"
+    with open(path, "wb") as fh:  # sparse: 17 MiB of zeros on no disk
+        fh.truncate(17 * 2**20)
+    line = refused(tmp_path, capsys, "--config", path)
+    assert f"{path} is larger than 16 MiB: not a model file" in line
 
 
 def test_directory_as_scenario(tmp_path, capsys):
@@ -122,7 +130,8 @@ def test_duplicate_key_in_one_flow_mapping(tmp_path, capsys):
     path = write(tmp_path, "dup.yaml", text)
     line = refused(tmp_path, capsys, "--scenario", path)
     n = next(i for i, ln in enumerate(text.splitlines(), 1) if "arm_joint_6" in ln)
-    assert f"key 'law' is written twice, at lines {n} and {n}" in line
+    col = text.splitlines()[n - 1].index("law") + 1
+    assert f"key 'law' is written twice, at line {n}, columns {col} and {col + 13}" in line
 
 
 def test_merge_keys_may_be_overridden():
@@ -154,7 +163,7 @@ def test_expression_of_2000_terms(tmp_path, capsys):
     line = refused(tmp_path, capsys, "--scenario", path)
     assert "parameters.arm_joint_1.waypoints[1][1]: cannot read 'pi/8000+pi/8000" in line
     assert f"longer than {MAX_EXPRESSION_CHARS} characters" in line
-    assert len(line) < 300
+    assert len(line) < 300 + len(str(path))  # the expression cut, not quoted whole
 
 
 def test_expression_of_too_many_terms_within_the_length(tmp_path, capsys):
@@ -166,7 +175,8 @@ def test_expression_of_too_many_terms_within_the_length(tmp_path, capsys):
 def test_huge_integer(tmp_path, capsys):
     text = scenario_text().replace("[0.8, 0.0078]", "[0.8, " + "9" * 400 + "]")
     line = refused(tmp_path, capsys, "--scenario", write(tmp_path, "big.yaml", text))
-    assert "parameters.finger_1_actuator.waypoints[1][1]: must be finite, got an integer of 400 digits" in line
+    assert (f"scenario file {tmp_path / 'big.yaml'}: line 17, parameters.finger_1_actuator.waypoints[1][1]: "
+            "a number of 400 characters, more than 64") in line
 
 
 @pytest.mark.parametrize("edit, words", [

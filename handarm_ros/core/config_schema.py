@@ -12,8 +12,10 @@ from __future__ import annotations
 import ast
 import math
 import operator
+import os
+import stat
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any, Callable, Iterable
 
 import numpy as np
 import yaml
@@ -26,6 +28,9 @@ MAX_EXPRESSION_CHARS = 120
 MAX_EXPRESSION_NODES = 40
 # The default model is 13 kB; a scenario of thousands of waypoints stays far below.
 MAX_FILE_BYTES = 16 * 2**20
+# No length, mass, angle or time of a model or scenario comes near this: a bound
+# that keeps every product of them finite.
+MAX_MAGNITUDE = 1e15
 
 
 class PlausibilityWarning(UserWarning):
@@ -58,7 +63,9 @@ def _expression(text: str) -> float:
         raise ValueError(f"longer than {MAX_EXPRESSION_CHARS} characters ({len(text)}): "
                          "write the value, or a short expression such as 3*pi/4")
     tree = ast.parse(text, mode="eval")
-    nodes = sum(1 for _ in ast.walk(tree))
+    # terms (numbers, names) and operators as written: not the parser's context nodes
+    nodes = sum(isinstance(n, (ast.Constant, ast.Name, ast.BinOp, ast.UnaryOp, ast.Call, ast.Attribute,
+                               ast.Subscript, ast.Compare, ast.BoolOp)) for n in ast.walk(tree))
     if nodes > MAX_EXPRESSION_NODES:
         raise ValueError(f"more than {MAX_EXPRESSION_NODES} terms and operators ({nodes}): "
                          "write the value, or a short expression such as 3*pi/4")
@@ -85,6 +92,8 @@ def number(value: Any, key: str) -> float:
         raise ConfigError(key, f"expected a number, got {type(value).__name__} {shown(value)}")
     if not math.isfinite(out):
         raise ConfigError(key, f"must be finite, got {value!r}")
+    if abs(out) > MAX_MAGNITUDE:
+        raise ConfigError(key, f"must be at most {MAX_MAGNITUDE:g} in magnitude, got {out:g}")
     return out
 
 
@@ -143,9 +152,12 @@ def choice(value: Any, key: str, options: Iterable[str]) -> str:
 class DuplicateKeyError(yaml.YAMLError):
     """A key written twice in one YAML mapping."""
 
-    def __init__(self, key: Any, first_line: int, line: int):
-        self.key, self.first_line, self.line = key, first_line, line
-        super().__init__(f"key {key!r} is written twice, at lines {first_line} and {line}")
+    def __init__(self, key: Any, first: Any, second: Any):
+        self.key = key
+        self.first_line, self.line = first.line + 1, second.line + 1
+        where = (f"at lines {first.line + 1} and {second.line + 1}" if first.line != second.line
+                 else f"at line {first.line + 1}, columns {first.column + 1} and {second.column + 1}")
+        super().__init__(f"key {key!r} is written twice, {where}")
 
 
 class UniqueKeyLoader(yaml.SafeLoader):
@@ -162,11 +174,71 @@ class UniqueKeyLoader(yaml.SafeLoader):
                 key = self.construct_object(key_node, deep=True)
                 try:
                     if key in seen:
-                        raise DuplicateKeyError(key, seen[key], key_node.start_mark.line + 1)
-                    seen[key] = key_node.start_mark.line + 1
+                        raise DuplicateKeyError(key, seen[key], key_node.start_mark)
+                    seen[key] = key_node.start_mark
                 except TypeError:  # unhashable: the base class refuses it
                     continue
         return super().construct_mapping(node, deep=deep)
+
+
+# A number is written in a few characters; beyond these, it is not a quantity of
+# this robot (and Python's int() of over 4300 digits raises, its float() of huge
+# strings takes long).
+MAX_NUMBER_CHARS = 64
+_INT_TAG = "tag:yaml.org,2002:int"
+_FLOAT_TAG = "tag:yaml.org,2002:float"
+
+
+class AliasRefused(yaml.YAMLError):
+    def __init__(self, mark):
+        self.mark = mark
+        super().__init__("anchors and aliases (&name, *name) are not accepted: write each value out "
+                         "(an alias can expand a small file into gigabytes)")
+
+
+class ValueRefused(yaml.YAMLError):
+    """A scalar the YAML library cannot turn into a value (a date of month 13, ``!!int abc``,
+    ``!!bool maybe``), or a number of too many characters: the node and the reason."""
+
+    def __init__(self, node, reason: str):
+        self.node, self.reason = node, reason
+        super().__init__(reason)
+
+
+class StrictLoader(UniqueKeyLoader):
+    """The loader of model and scenario files: UniqueKeyLoader that also
+    refuses anchors and aliases at the event level, before anything is
+    expanded (an alias bomb of 2 kB would expand to gigabytes), bounds the
+    length of numbers, and turns any error a constructor raises outside
+    PyYAML's own class (ValueError, KeyError, OverflowError ...) into a
+    :class:`ValueRefused` carrying the node."""
+
+    def compose_node(self, parent, index):
+        if self.check_event(yaml.AliasEvent):
+            raise AliasRefused(self.peek_event().start_mark)
+        event = self.peek_event()
+        if getattr(event, "anchor", None) is not None:
+            raise AliasRefused(event.start_mark)
+        return super().compose_node(parent, index)
+
+    def construct_object(self, node, deep=False):
+        if isinstance(node, yaml.ScalarNode) and node.tag in (_INT_TAG, _FLOAT_TAG) \
+                and len(node.value) > MAX_NUMBER_CHARS:
+            raise ValueRefused(node, f"a number of {len(node.value)} characters, more than {MAX_NUMBER_CHARS}: "
+                                     f"not a quantity of this robot")
+        try:
+            return super().construct_object(node, deep=deep)
+        except (yaml.YAMLError, RecursionError):
+            raise
+        except Exception as exc:  # noqa: BLE001 - PyYAML's constructors raise bare builtins
+            text = node.value if isinstance(node, yaml.ScalarNode) else ""
+            shown_text = text if len(text) <= 40 else text[:37] + "..."
+            tag = node.tag.rpartition(":")[2] if node.tag.startswith("tag:yaml.org,2002:") else node.tag
+            raise ValueRefused(node, f"cannot read {shown_text!r} as {_article(tag)} {tag}") from None
+
+
+def _article(word: str) -> str:
+    return "an" if word[:1].lower() in "aeiou" else "a"
 
 
 def _one_line(exc: yaml.YAMLError) -> str:
@@ -177,11 +249,59 @@ def _one_line(exc: yaml.YAMLError) -> str:
     return " ".join(f"{problem}{where}".split())
 
 
-def read_yaml(path: str | Path, what: str) -> Any:
-    """The data of a YAML file, or a one-line ConfigError naming the file:
-    unreadable, larger than MAX_FILE_BYTES, not UTF-8 text, not valid YAML,
-    or a key written twice in one mapping."""
-    path = Path(path)
+def _key_path(root, target) -> str | None:
+    """The dotted key of ``target`` in the composed tree ``root`` (the
+    builders' spelling: ``parameters.arm_joint_1.waypoints[1][1]``), or None."""
+    stack = [(root, "")]
+    while stack:
+        node, key = stack.pop()
+        if node is target:
+            return key
+        if isinstance(node, yaml.MappingNode):
+            for k, v in node.value:
+                name = k.value if isinstance(k, yaml.ScalarNode) else "?"
+                if k is target:
+                    return f"{key}.{name}" if key else name
+                stack.append((v, f"{key}.{name}" if key else name))
+        elif isinstance(node, yaml.SequenceNode):
+            stack.extend((v, f"{key}[{i}]") for i, v in enumerate(node.value))
+    return None
+
+
+def key_lines(root) -> dict[str, int]:
+    """The 1-based line of every dotted key of a composed tree."""
+    out: dict[str, int] = {}
+    stack = [(root, "")]
+    while stack:
+        node, key = stack.pop()
+        if isinstance(node, yaml.MappingNode):
+            for k, v in node.value:
+                name = k.value if isinstance(k, yaml.ScalarNode) else "?"
+                path = f"{key}.{name}" if key else name
+                out.setdefault(path, k.start_mark.line + 1)
+                stack.append((v, path))
+        elif isinstance(node, yaml.SequenceNode):
+            for i, v in enumerate(node.value):
+                path = f"{key}[{i}]"
+                out.setdefault(path, v.start_mark.line + 1)
+                stack.append((v, path))
+    return out
+
+
+def _file_error(path: Path, what: str, reason: str) -> ConfigError:
+    return ConfigError("", f"{what} {path}: {reason}")
+
+
+def _read_text(path: Path, what: str) -> str:
+    try:
+        mode = os.stat(path).st_mode  # stat never blocks, even on a FIFO
+    except OSError as exc:
+        raise ConfigError("", f"cannot read {what} {path}: {exc.strerror or exc}") from None
+    if not stat.S_ISREG(mode):
+        kind = ("a directory" if stat.S_ISDIR(mode) else "a FIFO (named pipe)" if stat.S_ISFIFO(mode)
+                else "a device" if stat.S_ISCHR(mode) or stat.S_ISBLK(mode)
+                else "a socket" if stat.S_ISSOCK(mode) else "a special file")
+        raise ConfigError("", f"cannot read {what} {path}: {kind}, not a regular file")
     try:
         with open(path, "rb") as fh:
             raw = fh.read(MAX_FILE_BYTES + 1)
@@ -192,18 +312,66 @@ def read_yaml(path: str | Path, what: str) -> Any:
     if b"\0" in raw[:65536]:
         raise ConfigError("", f"{path} is a binary file, not a YAML {what}")
     try:
-        text = raw.decode("utf-8-sig")
+        return raw.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
         line = raw.count(b"\n", 0, exc.start) + 1
         column = exc.start - (raw.rfind(b"\n", 0, exc.start) + 1) + 1
         raise ConfigError("", f"{path} is not UTF-8 text: byte 0x{raw[exc.start]:02x} at line {line}, "
                               f"column {column} (save the {what} as UTF-8)") from None
+
+
+def read_yaml_lines(path: str | Path, what: str) -> tuple[Any, dict[str, int]]:
+    """The data of a YAML file and the line of each dotted key, or a one-line
+    ConfigError naming the file, its role (``what``), the line and the key:
+    not a regular file (a FIFO, a device, a directory), unreadable, larger than
+    MAX_FILE_BYTES, not UTF-8 text, not valid YAML, empty, an anchor or alias,
+    a key written twice in one mapping, or a value the YAML library cannot
+    construct."""
+    path = Path(path)
+    text = _read_text(path, what)
+    loader = StrictLoader(text)
     try:
-        return yaml.load(text, Loader=UniqueKeyLoader)  # noqa: S506 - a SafeLoader subclass
+        root = loader.get_single_node()
+        if root is None:
+            raise _file_error(path, what, "empty (no YAML mapping: only blanks or comments)")
+        try:
+            data = loader.construct_document(root)
+        except ValueRefused as exc:
+            key = _key_path(root, exc.node)
+            where = f"line {exc.node.start_mark.line + 1}" + (f", {key}" if key else "")
+            raise _file_error(path, what, f"{where}: {exc.reason}") from None
+        return data, key_lines(root)
+    except AliasRefused as exc:
+        raise _file_error(path, what, f"line {exc.mark.line + 1}: {exc}") from None
     except DuplicateKeyError as exc:
-        raise ConfigError("", f"{path}: {exc} (each key may appear once; PyYAML would keep the last "
+        raise ConfigError("", f"{what} {path}: {exc} (each key may appear once; PyYAML would keep the last "
                               "silently)") from None
     except yaml.YAMLError as exc:
-        raise ConfigError("", f"{path} is not valid YAML: {_one_line(exc)}") from None
+        raise ConfigError("", f"{what} {path} is not valid YAML: {_one_line(exc)}") from None
     except RecursionError:
-        raise ConfigError("", f"{path} is not valid YAML: nested too deeply") from None
+        raise ConfigError("", f"{what} {path} is not valid YAML: nested too deeply") from None
+    finally:
+        loader.dispose()
+
+
+def read_yaml(path: str | Path, what: str) -> Any:
+    """The data of a YAML file (:func:`read_yaml_lines` without the lines)."""
+    return read_yaml_lines(path, what)[0]
+
+
+def load_file(path: str | Path, what: str, build: Callable[..., Any]) -> Any:
+    """``build(data, source=path)`` of a YAML file, any ConfigError it raises
+    prefixed with the file, its role and the line of the key."""
+    data, lines = read_yaml_lines(path, what)
+    try:
+        return build(data, source=str(path))
+    except ConfigError as exc:
+        key, line = exc.key, None
+        probe = key
+        while probe and line is None:
+            line = lines.get(probe)
+            probe = probe.rpartition("[")[0] if probe.endswith("]") else probe.rpartition(".")[0]
+        where = f"line {line}, " if line is not None else ""
+        refused = ConfigError("", f"{what} {path}: {where}{exc}")
+        refused.key, refused.reason = key, exc.reason
+        raise refused from None

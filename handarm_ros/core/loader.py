@@ -219,7 +219,7 @@ def load_model(path: str | os.PathLike | None = None) -> Model:
     Values that are valid but implausible for this robot (a 100 m link, a
     1 t body) are kept, each with a :class:`~.config_schema.PlausibilityWarning`."""
     path = Path(path) if path is not None else default_model_path()
-    return build_model(cs.read_yaml(path, "model file"), source=str(path))
+    return cs.load_file(path, "model file", build_model)
 
 
 def build_model(data: Any, source: str = "<dict>") -> Model:

@@ -141,7 +141,7 @@ def build_motion(data: Any, source: str = "<dict>") -> Motion:
 
 def load_motion(path: str | os.PathLike | None = None) -> Motion:
     path = Path(path) if path is not None else default_scenario_path()
-    return build_motion(cs.read_yaml(path, "scenario file"), source=str(path))
+    return cs.load_file(path, "scenario file", build_motion)
 
 
 RANGE_CHECK_CHUNK = 20_000  # samples per evaluation: memory independent of the motion's length
