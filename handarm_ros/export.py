@@ -74,7 +74,10 @@ class TableWriter:
         self._write(DELIMITER.join(self.header) + "\n")
 
     def _write(self, text: str) -> None:
-        self._fh.write(text)
+        try:
+            self._fh.write(text)
+        except OSError as exc:  # a full disk says "No space left on device": say where
+            raise _named(exc, self.path) from None
         self.bytes += len(text)  # ASCII: one byte a character
 
     def append(self, t, data) -> None:
@@ -111,6 +114,10 @@ class TableWriter:
             try:
                 self._fh.close()
                 os.replace(self._tmp, self.path)
+            except OSError as exc:
+                self._fh = None
+                self._remove()
+                raise _named(exc, self.path) from None
             except BaseException:
                 self._fh = None
                 self._remove()
@@ -144,6 +151,14 @@ class TableWriter:
             self.abort()
 
 
+def _named(exc: OSError, path: Path) -> OSError:
+    """The OSError with the table's path as its file name when it has none
+    (or the temporary file's, which the user never asked for)."""
+    if exc.filename and ".tmp" not in str(exc.filename):
+        return exc
+    return OSError(exc.errno, exc.strerror or str(exc), str(path))
+
+
 def write_rows(path, header: Sequence[str], rows) -> Path:
     """A small table of text cells (each row a sequence of str), written
     atomically like the others: e.g. the end-stop events of a simulation."""
@@ -158,11 +173,13 @@ def write_rows(path, header: Sequence[str], rows) -> Path:
         with open(tmp, "w", encoding="ascii", newline="\n") as fh:
             fh.writelines(DELIMITER.join(r) + "\n" for r in [header, *rows])
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as exc:
         try:
             tmp.unlink()
         except OSError:
             pass
+        if isinstance(exc, OSError):
+            raise _named(exc, path) from None
         raise
     return path
 
@@ -218,48 +235,66 @@ def read_csv(path, max_rows: int | None = None) -> tuple[list[str], np.ndarray]:
 EFFORT_INPUT_SUFFIXES = (".effort_ne", ".effort", "")
 
 
-def read_efforts_csv(path) -> tuple[np.ndarray, np.ndarray, list[str]]:
+# No actuator of this robot comes near these efforts (the servos stall at ~1 N m, the
+# rods at ~100 N): beyond, a table is in the wrong unit or broken, and its spline
+# would overflow.
+MAX_TABLE_EFFORT = 1e6  # N m or N
+MAX_TABLE_TIME = 1e9  # s
+
+
+def read_efforts_csv(path, notes: list | None = None) -> tuple[np.ndarray, np.ndarray, list[str]]:
     """An effort table to drive a simulation: (t (K,), efforts (K, 13) in
     CONTROL_NAMES order, the column used for each actuator).
 
     Accepts the efforts.csv of ``handarm scenario`` (``<actuator>.effort_ne``
     is used, ``.effort_vp`` ignored) or any table written like
     :func:`write_table` with a column ``t`` and, per actuator,
-    ``<actuator>.effort`` or ``<actuator>``; other columns are ignored. A
-    malformed table raises ValueError with a one-line message naming the file
-    and the missing or bad column.
+    ``<actuator>.effort`` or ``<actuator>``. Another column is ignored (a
+    line for it is appended to ``notes``), unless it names an effort of an
+    actuator the robot does not have (a misspelt name would otherwise be
+    dropped silently). A malformed table raises ValueError
+    (:class:`~handarm_ros.inputs.TableError`) with one line naming the file,
+    the data row (1-based) and the column.
     """
-    path = Path(path)
-    try:
-        columns, data = read_csv(path, max_rows=MAX_EFFORT_ROWS)
-    except UnicodeDecodeError:
-        raise ValueError(f"{path}: not an ASCII CSV table") from None
-    except ValueError as exc:
-        text = " ".join(str(exc).split())
-        raise ValueError(text if text.startswith(str(path)) else f"{path}: {text}") from None
-    if "t" not in columns:
-        raise ValueError(f"{path}: missing column 't' (time in s); the header is {','.join(columns)[:120]!r}")
-    used = []
-    for name in CONTROL_NAMES:
-        for suffix in EFFORT_INPUT_SUFFIXES:
-            if name + suffix in columns:
-                used.append(name + suffix)
-                break
-        else:
-            raise ValueError(f"{path}: missing column {name}.effort_ne, {name}.effort or {name} "
-                             f"(effort of {name})")
+    from .inputs import TableError, read_table
+
+    role = "efforts table"
+    chosen: list[str] = []
+
+    def pick(columns):
+        if "t" not in columns:
+            raise TableError(f"{role} {path}: missing column 't' (time in s); the header is "
+                             f"{','.join(columns)[:120]!r}")
+        for name in CONTROL_NAMES:
+            for suffix in EFFORT_INPUT_SUFFIXES:
+                if name + suffix in columns:
+                    chosen.append(name + suffix)
+                    break
+            else:
+                raise TableError(f"{role} {path}: missing column {name}.effort_ne, {name}.effort or {name} "
+                                 f"(effort of {name})")
+        for c in columns:
+            stem, dot, suffix = c.rpartition(".")
+            if dot and suffix in ("effort", "effort_ne", "effort_vp") and stem not in CONTROL_NAMES:
+                raise TableError(f"{role} {path}: unknown column {c!r}: no actuator {stem!r} (the actuators: "
+                                 f"{', '.join(CONTROL_NAMES[:2])}, ..., {CONTROL_NAMES[-1]})")
+        return ["t", *chosen]
+
+    limits = {"t": MAX_TABLE_TIME, **{c: MAX_TABLE_EFFORT for c in CONTROL_NAMES + tuple(
+        n + s for n in CONTROL_NAMES for s in EFFORT_INPUT_SUFFIXES)}}
+    columns, used, data = read_table(path, role, pick, max_rows=MAX_EFFORT_ROWS, limits=limits)
+    used = used[1:]
+    ignored = [c for c in columns if c != "t" and c not in used and not c.endswith(".effort_vp")]
+    if ignored and notes is not None:
+        notes.append(f"{role} {path}: column{'s' if len(ignored) > 1 else ''} "
+                     f"{', '.join(ignored[:5])}{', ...' if len(ignored) > 5 else ''} ignored (not an effort)")
     if data.shape[0] < 2:
-        raise ValueError(f"{path}: an effort table needs at least 2 rows, got {data.shape[0]}")
-    t = data[:, columns.index("t")]
-    values = data[:, [columns.index(c) for c in used]]
-    for c, col in zip(["t", *used], np.column_stack([t, values]).T):
-        bad = np.flatnonzero(~np.isfinite(col))
-        if bad.size:
-            raise ValueError(f"{path}: column {c} has a non-finite value in data row {bad[0] + 1}")
+        raise TableError(f"{role} {path}: an effort table needs at least 2 data rows, got {data.shape[0]}")
+    t, values = data[:, 0], data[:, 1:]
     steps = np.diff(t)
     if np.any(steps <= 0.0):
         k = int(np.argmax(steps <= 0.0))
-        raise ValueError(f"{path}: column t must increase strictly, but data row {k + 2} has "
+        raise TableError(f"{role} {path}: column t must increase strictly, but data row {k + 2} has "
                          f"t = {float(t[k + 1])!r} after {float(t[k])!r}")
     return t, values, used
 

@@ -56,25 +56,35 @@ def field_value(msg, steps) -> float:
 
 def read_csv_signal(path, column: str | None = None) -> tuple[np.ndarray, np.ndarray, str]:
     """(t, x, column) from a CSV with a time column ``t`` (the project's tables); column default: the
-    first other one."""
-    from .export import read_csv
+    first other one. Other columns (text included) are not read. A SignalError names the file, the data
+    row (1-based) and the column."""
+    from .inputs import TableError, read_table
+
+    role = "signal"
+    chosen: list[str] = []
+
+    def pick(names):
+        if "t" not in names:
+            raise TableError(f"{role} {path}: no time column 't' (columns: {', '.join(names[:8])})")
+        others = [n for n in names if n != "t"]
+        if column is None and not others:
+            raise TableError(f"{role} {path}: no column besides 't'")
+        name = others[0] if column is None else column
+        if name not in names:
+            raise TableError(f"{role} {path}: no column {name!r} (columns: {', '.join(names[:8])}"
+                             f"{', ...' if len(names) > 8 else ''})")
+        if name == "t":
+            raise TableError(f"{role} {path}: --column t is the time, not a signal")
+        chosen.append(name)
+        return ["t", name]
 
     try:
-        names, data = read_csv(path, max_rows=MAX_SAMPLES)
-    except ValueError as exc:
+        _, _, data = read_table(path, role, pick, max_rows=MAX_SAMPLES)
+    except TableError as exc:
         raise SignalError(str(exc)) from None
-    names = [n.strip() for n in names]
-    if "t" not in names:
-        raise SignalError(f"{path}: no time column 't' (columns: {', '.join(names[:8])})")
-    others = [n for n in names if n != "t"]
-    if column is None:
-        if not others:
-            raise SignalError(f"{path}: no column besides 't'")
-        column = others[0]
-    if column not in names:
-        raise SignalError(f"{path}: no column {column!r} (columns: {', '.join(names[:8])}"
-                          f"{', ...' if len(names) > 8 else ''})")
-    return data[:, names.index("t")], data[:, names.index(column)], column
+    if data.shape[0] == 0:
+        raise SignalError(f"{role} {path}: no data rows, only the header")
+    return data[:, 0], data[:, 1], chosen[0]
 
 
 def _stamp(msg) -> float | None:

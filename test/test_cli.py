@@ -671,17 +671,17 @@ def _set(row, column, value):
     (_drop("finger_3_actuator"), ["finger_3_actuator.effort_ne", "finger_3_actuator.effort", "missing column"]),
     (_drop("arm_joint_1"), ["missing column arm_joint_1.effort_ne"]),
     (lambda c, d: (["time"] + c[1:], d), ["missing column 't'"]),
-    (lambda c, d: (c, d[:1]), ["at least 2 rows"]),
+    (lambda c, d: (c, d[:1]), ["at least 2 data rows"]),
     (_set(5, "t", 0.0), ["column t must increase strictly", "data row 6 has t = 0.0 after 0.04"]),
-    (_set(3, "arm_joint_4.effort_ne", np.nan), ["column arm_joint_4.effort_ne", "non-finite", "data row 4"]),
-    (lambda c, d: (c + ["extra"], d), ["28 header columns but rows of 27 values"]),
+    (_set(3, "arm_joint_4.effort_ne", np.nan), ["data row 4, column arm_joint_4.effort_ne: nan is not a finite"]),
+    (lambda c, d: (c + ["extra"], d), ["data row 1 has 27 values, the header 28 columns"]),
 ], ids=["no-finger-3", "no-arm-1", "no-t", "one-row", "t-not-increasing", "nan", "ragged"])
 def test_simulate_malformed_efforts_table_names_the_column(tmp_path, capsys, scenario_out, edit, words):
     path = _efforts_table(scenario_out, tmp_path, edit)
     rc = main(["simulate", "--out", str(tmp_path / "out"), "--efforts", str(path), *SIM_OPTIONS])
     line = _one_line_error(capsys.readouterr().err)
     assert rc == 2
-    assert line.startswith(f"handarm: error: --efforts: {path}: "), line
+    assert line.startswith(f"handarm: error: --efforts: efforts table {path}: "), line
     for w in words:
         assert w in line, line
     assert not (tmp_path / "out").exists()  # refused before any work
@@ -692,10 +692,10 @@ def test_simulate_unreadable_efforts_tables(tmp_path, capsys):
     assert main(["simulate", "--out", str(tmp_path / "o"), "--efforts", str(missing), *SIM_OPTIONS]) == 2
     assert str(missing) in _one_line_error(capsys.readouterr().err)
     text = tmp_path / "text.csv"
-    text.write_text("t,arm_joint_1\n0,abc\n")
+    text.write_text("t," + ",".join(CONTROL_NAMES) + "\n" + "0" + ",1" * 13 + "\n" + "1,1,abc" + ",1" * 11 + "\n")
     assert main(["simulate", "--out", str(tmp_path / "o"), "--efforts", str(text), *SIM_OPTIONS]) == 2
     line = _one_line_error(capsys.readouterr().err)
-    assert str(text) in line and "abc" in line
+    assert f"efforts table {text}: data row 2, column arm_joint_2: cannot read 'abc' as a number" in line
     empty = tmp_path / "empty.csv"
     empty.write_text("")
     assert main(["simulate", "--out", str(tmp_path / "o"), "--efforts", str(empty), *SIM_OPTIONS]) == 2

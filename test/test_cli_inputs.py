@@ -325,13 +325,14 @@ def test_single_sample_scenario_has_no_false_disagreement(tmp_path, capsys):
 def test_endless_effort_table(tmp_path, capsys):
     rc, _, err = run(capsys, "simulate", "--out", tmp_path / "out", "--efforts", "/dev/zero")
     assert rc == 2
-    assert "--efforts: /dev/zero: the first line is longer than 1 MiB: not a CSV table" in one_line_error(err)
+    assert "--efforts: cannot read efforts table /dev/zero: a character device, not a regular file" in \
+        one_line_error(err)
 
 
 def test_binary_effort_table(tmp_path, capsys):
     path = write(tmp_path, "e.csv", b"t,arm_joint_1\n\x00\x01\xff\xfe")
     rc, _, err = run(capsys, "simulate", "--out", tmp_path / "out", "--efforts", path)
-    assert rc == 2 and f"--efforts: {path}: not an ASCII CSV table" in one_line_error(err)
+    assert rc == 2 and f"--efforts: efforts table {path} is a binary file, not a CSV table" in one_line_error(err)
 
 
 def test_read_yaml_refusals_are_config_errors(tmp_path):

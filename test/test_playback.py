@@ -204,8 +204,8 @@ def test_check_in_range(model):
 
 
 def test_check_in_range_of_a_long_goal_is_bounded(model, monkeypatch):
-    """A goal of 11 days is checked on at most MAX_RANGE_SAMPLES samples (in all, whatever the chunking),
-    not on 1e9 samples at 1 ms: bounded memory and time."""
+    """A goal of 11 days is checked exactly at its waypoints, not on 1e9 samples at 1 ms: no motion is
+    sampled at all (bounded memory and time), and a goal beyond the range is still refused."""
     import handarm_ros.core.playback as pb
     from handarm_ros.core.motion import Motion
 
@@ -218,7 +218,9 @@ def test_check_in_range_of_a_long_goal_is_bounded(model, monkeypatch):
 
     monkeypatch.setattr(Motion, "evaluate", counting)
     pb.check_in_range(goal_motion(start_pose(), [0], [1e6], [[0.5]], "smooth"), model)
-    assert 0 < sum(sizes) <= pb.MAX_RANGE_SAMPLES + 2
+    assert sum(sizes) <= 2  # the start pose at most, never the span
+    with pytest.raises(MotionError, match="arm_joint_1 would reach 10"):
+        pb.check_in_range(goal_motion(start_pose(), [0], [1e6], [[10.0]], "smooth"), model)
 
 
 # --------------------------------------------------------------------------- playback

@@ -68,11 +68,13 @@ import importlib
 import io
 import os
 import re
+import signal
 import sys
 import warnings
 
 from .. import __version__
-from ._common import EXIT_INTERRUPTED, EXIT_USAGE, MAX_SAMPLES, PROG, CliError, Progress, error, os_message
+from ._common import EXIT_INTERRUPTED, EXIT_TERMINATED, EXIT_USAGE, MAX_SAMPLES, PROG, CliError, Progress, \
+    Terminated, error, os_message
 
 __all__ = ["main", "build_parser", "CliError", "Progress", "MAX_SAMPLES", "SUBCOMMANDS"]
 
@@ -155,7 +157,27 @@ def _show_warning(message, category, filename, lineno, file=None, line=None):
     print(f"{PROG}: warning: {message}", file=sys.stderr)
 
 
+def _on_sigterm(signum, frame):
+    # SIGTERM unwinds like Ctrl-C: every temporary file is removed on the way out and a
+    # simulation keeps what it computed. A second SIGTERM kills at once.
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    raise Terminated()
+
+
 def main(argv=None) -> int:
+    Terminated.received = False
+    try:  # before any heavy import: a SIGTERM while numpy loads leaves nothing behind either
+        previous = signal.signal(signal.SIGTERM, _on_sigterm)
+    except ValueError:  # not the main thread (main() called from a test's thread)
+        previous = None
+    try:
+        return _main(argv)
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _main(argv) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)  # usage errors: argparse exits 2 itself
     if args.command is None:
@@ -169,7 +191,8 @@ def main(argv=None) -> int:
         with warnings.catch_warnings():
             warnings.simplefilter("always", UserWarning)
             warnings.showwarning = _show_warning
-            return int(args.func(args) or 0)
+            rc = int(args.func(args) or 0)
+        return EXIT_TERMINATED if Terminated.received else rc
     except (HandarmError, CliError) as exc:
         return error(str(exc))
     except BrokenPipeError:  # a pipe closed on stderr too: nothing left to tell
@@ -177,7 +200,7 @@ def main(argv=None) -> int:
     except OSError as exc:
         return error(os_message(exc))
     except KeyboardInterrupt:
-        print(f"{PROG}: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
+        print(f"{PROG}: {'terminated' if Terminated.received else 'interrupted'}", file=sys.stderr)
+        return EXIT_TERMINATED if Terminated.received else EXIT_INTERRUPTED
     finally:
         sys.stdout = stdout

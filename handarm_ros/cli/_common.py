@@ -11,6 +11,7 @@ PROG = "handarm"
 EXIT_USAGE = 2
 EXIT_FAILED = 1  # the work ran but did not complete (solver failure)
 EXIT_INTERRUPTED = 130  # Ctrl-C, as a shell reports SIGINT
+EXIT_TERMINATED = 143  # SIGTERM, as a shell reports it
 # A run of more samples is refused before any work: at ~25 kB of CSV a sample,
 # it could not be written anyway (and --dt 1e-300 would ask for 1e299).
 MAX_SAMPLES = 100_000_000
@@ -18,6 +19,17 @@ MAX_SAMPLES = 100_000_000
 
 class CliError(Exception):
     """A one-line error for the user."""
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where the program is, so that it unwinds as from Ctrl-C
+    (temporary files removed, a simulation's outputs kept)."""
+
+    received = False
+
+    def __init__(self, *args):
+        super().__init__(*args)
+        Terminated.received = True
 
 
 def error(message: str) -> int:
@@ -28,6 +40,35 @@ def error(message: str) -> int:
 def os_message(exc: OSError) -> str:
     what = exc.strerror or str(exc)
     return f"{exc.filename}: {what}" if exc.filename else what
+
+
+def output_dir(path, option="--out"):
+    """An output directory checked before any work (outputs.output_dir), as a CliError."""
+    from ..outputs import PathError, output_dir as checked
+
+    try:
+        return checked(path, option)
+    except PathError as exc:
+        raise CliError(str(exc)) from None
+
+
+def output_file(path, option="--out"):
+    from ..outputs import PathError, output_file as checked
+
+    try:
+        return checked(path, option)
+    except PathError as exc:
+        raise CliError(str(exc)) from None
+
+
+def input_file(path, role, option=None):
+    """A regular file to read (outputs.input_file), as a CliError naming it and its role."""
+    from ..outputs import PathError, input_file as checked
+
+    try:
+        return checked(path, role)
+    except PathError as exc:
+        raise CliError(f"{option}: {exc}" if option else str(exc)) from None
 
 
 def add_config(p):
@@ -138,6 +179,19 @@ def model_and_loads(args):
     if payload is not None:
         text.append(f"payload {payload[0]:g} kg at {vector_text(payload[1], 'm')} in frame 7")
     return model, loads, text
+
+
+def motion_in_range(motion, model, scenario_path):
+    """The scenario checked against the model's ranges (exactly, at its waypoints), a refusal
+    naming the scenario file and the model's."""
+    from ..core.errors import ConfigError
+    from ..core.motion import check_motion_in_range, default_scenario_path
+
+    try:
+        check_motion_in_range(motion, model)
+    except ConfigError as exc:
+        path = scenario_path if scenario_path is not None else default_scenario_path()
+        raise CliError(f"scenario file {path}: {exc} (the ranges of model file {model.source})") from None
 
 
 def time_grid(t0, t1, dt, end_option=None):

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import sys
 
-from ._common import add_config, print_written
+from ._common import add_config, output_dir, print_written
 
 
 def register(sub):
@@ -23,6 +23,7 @@ def run(args) -> int:
     from ..bags.export import export_csv
     from ..core import load_model
 
+    output_dir(args.csv, "--csv")
     written, notes = export_csv(args.bag, args.csv, load_model(args.config))
     for n in notes:
         print(f"note: {n}", file=sys.stderr)

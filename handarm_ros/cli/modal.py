@@ -4,7 +4,11 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from ._common import CliError, add_config
+from ._common import CliError, add_config, output_dir
+
+# The factor on the joint stiffnesses: a million either way moves the frequencies a thousandfold, far
+# past any fit to a measurement; beyond it the eigenproblem overflows.
+SCALE_RANGE = (1e-6, 1e6)
 
 
 def add_stiffness_options(p):
@@ -28,6 +32,9 @@ def stiffness_from(args):
 
     if not (math.isfinite(args.scale) and args.scale > 0):
         raise CliError(f"--scale: must be a positive number, got {args.scale:g}")
+    lo, hi = SCALE_RANGE
+    if not lo <= args.scale <= hi:
+        raise CliError(f"--scale: must be within {lo:g} ... {hi:g}, got {args.scale:g}")
     return Stiffness(scale=args.scale)
 
 
@@ -69,6 +76,8 @@ def run(args) -> int:
         raise CliError("--sweep is for one finger: give --finger N")
     if args.sweep and not args.out:
         raise CliError("--sweep writes tables and plots: give --out DIR")
+    if args.out is not None:
+        output_dir(args.out)
     st = stiffness_from(args)
     model = load_model(args.config)
     kw = model_options(args)

@@ -1,7 +1,7 @@
 """``handarm plot BAG_OR_DIR --out DIR``: the thesis-style figure set of a bag or of a scenario's CSV folder."""
 from __future__ import annotations
 
-from ._common import add_config, print_written
+from ._common import add_config, output_dir, print_written
 
 
 def register(sub):
@@ -21,5 +21,6 @@ def run(args) -> int:
     from ..bags.plot import plot
     from ..core import load_model
 
+    output_dir(args.out)
     print_written(args.out, plot(args.source, args.out, load_model(args.config)))
     return 0

@@ -10,7 +10,7 @@ import time
 from pathlib import Path
 
 from ._common import PROG, CliError, Progress, add_config, add_load_options, add_quiet, last_step_note, \
-    model_and_loads, print_written, time_grid
+    model_and_loads, motion_in_range, output_dir, print_written, time_grid
 
 SCENARIO_TABLES = ("joints", "points", "efforts", "reactions")  # = runs.SCENARIO_TABLES (no numpy for --help)
 
@@ -62,17 +62,17 @@ def _table_list(text):
 def run(args) -> int:
     import numpy as np
 
-    from ..core.motion import check_motion_in_range, load_motion
+    from ..core.motion import load_motion
     from ..runs import CsvTables, PlotSamples, run_scenario
 
     wall0 = time.perf_counter()
+    output_dir(args.out)
     if args.tables is not None and args.no_dynamics and set(args.tables) & {"efforts", "reactions"}:
         raise CliError("--tables efforts and reactions need the dynamics: drop --no-dynamics")
     model, loads, loads_text = model_and_loads(args)
     motion = load_motion(args.scenario)
     grid = time_grid(motion.t_start, motion.t_end, args.dt)
-    # Range check at least as fine as the default 1 ms, whatever --dt is.
-    check_motion_in_range(motion, model, dt=min(args.dt, 1e-3))
+    motion_in_range(motion, model, args.scenario)  # exact, whatever --dt is
     dynamics = not args.no_dynamics
     tables = args.tables or (SCENARIO_TABLES if dynamics else SCENARIO_TABLES[:2])
 

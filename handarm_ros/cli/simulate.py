@@ -11,7 +11,8 @@ import time
 from pathlib import Path
 
 from ._common import EXIT_FAILED, EXIT_INTERRUPTED, PROG, CliError, Progress, add_config, add_load_options, \
-    add_quiet, last_step_note, model_and_loads, print_written, time_grid
+    add_quiet, input_file, last_step_note, model_and_loads, motion_in_range, output_dir, \
+    print_written, time_grid
 
 INTERP_KINDS = ("cubic", "linear", "previous")
 RTOL_ROUND_TRIP = 1e-10
@@ -169,7 +170,7 @@ def _event_line(model, ev):
 
 def run(args) -> int:
     from ..core.model import CONTROL_NAMES
-    from ..core.motion import check_motion_in_range, load_motion
+    from ..core.motion import load_motion
     from ..export import read_efforts_csv, write_events
     from ..runs import SimulationPlotSamples, SimulationSpec, SimulationTables, prepare_simulation, run_simulation
 
@@ -194,20 +195,26 @@ def run(args) -> int:
     rtol = args.rtol if args.rtol is not None else (RTOL_COUPLED if args.coupled else RTOL_ROUND_TRIP)
     rate = args.control_rate or CONTROL_RATE
     step = args.step or (1.0 / rate if args.coupled else 1e-3)
+    output_dir(args.out)
+    if args.efforts is not None:
+        input_file(args.efforts, "efforts table", "--efforts")
 
     model, loads, loads_text = model_and_loads(args)
     motion = load_motion(args.scenario)
     grid = _simulation_times(motion, args.dt, args.t_end)
     t0, t_end = grid.t0, grid.t_end
-    check_motion_in_range(motion, model, dt=min(args.dt, 1e-3))
+    motion_in_range(motion, model, args.scenario)  # exact, whatever --dt is
     spec = SimulationSpec(mode="coupled" if args.coupled else "table" if args.efforts else "round-trip",
                           interp=args.interp or "cubic", control_rate=rate, method=method, rtol=rtol,
                           atol=args.atol, step=step)
     if args.efforts:
+        notes: list[str] = []
         try:
-            table_t, table_values, used = read_efforts_csv(args.efforts)
+            table_t, table_values, used = read_efforts_csv(args.efforts, notes)
         except ValueError as exc:
             raise CliError(f"--efforts: {exc}") from None
+        for text in notes:
+            print(f"{PROG}: note: {text}", file=sys.stderr)
         suffixes = sorted({c[len(n):] or "<name>" for c, n in zip(used, CONTROL_NAMES)})
         spec = dataclasses.replace(spec, table=(table_t, table_values), table_name=str(args.efforts),
                                    table_columns=", ".join("*" + x if x != "<name>" else x for x in suffixes))

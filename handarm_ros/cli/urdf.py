@@ -4,7 +4,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from ._common import CliError, add_config
+from ._common import CliError, add_config, output_file
 
 def register(sub):
     p = sub.add_parser("urdf", help="print or write the URDF of the model",
@@ -18,6 +18,8 @@ def register(sub):
 def run(args) -> int:
     from ..core.loader import load_model
 
+    if args.out is not None:
+        output_file(args.out)  # a device, FIFO, directory or '' refused before any work
     model = load_model(args.config)
     try:
         from ..core.urdf import urdf_xml
@@ -27,11 +29,10 @@ def run(args) -> int:
                 from None
         raise
     xml = urdf_xml(model)
-    if args.out:
-        out = Path(args.out)
-        tmp = out.with_name(f".{out.name}.tmp")
-        tmp.write_text(xml)
-        tmp.replace(out)
+    if args.out is not None:
+        from ..outputs import write_text
+
+        out = write_text(Path(args.out), xml if xml.endswith("\n") else xml + "\n")
         print(f"wrote {out}", file=sys.stderr)
     else:
         sys.stdout.write(xml if xml.endswith("\n") else xml + "\n")

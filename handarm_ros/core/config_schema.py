@@ -230,7 +230,7 @@ class StrictLoader(UniqueKeyLoader):
             return super().construct_object(node, deep=deep)
         except (yaml.YAMLError, RecursionError):
             raise
-        except Exception as exc:  # noqa: BLE001 - PyYAML's constructors raise bare builtins
+        except Exception:  # noqa: BLE001 - PyYAML's constructors raise bare builtins
             text = node.value if isinstance(node, yaml.ScalarNode) else ""
             shown_text = text if len(text) <= 40 else text[:37] + "..."
             tag = node.tag.rpartition(":")[2] if node.tag.startswith("tag:yaml.org,2002:") else node.tag

@@ -144,21 +144,47 @@ def load_motion(path: str | os.PathLike | None = None) -> Motion:
     return cs.load_file(path, "scenario file", build_motion)
 
 
-RANGE_CHECK_CHUNK = 20_000  # samples per evaluation: memory independent of the motion's length
+def check_motion_in_range(motion: Motion, model) -> None:
+    """Refuse a motion that leaves an actuator's range or a linkage's usable stroke.
 
-
-def check_motion_in_range(motion: Motion, model, dt: float = 1e-3) -> None:
-    """Refuse a motion that leaves an actuator's range or a linkage's usable stroke."""
-    t_all = motion.sample_times(dt)
+    Exact and free of any sampling: between two waypoints both laws are
+    monotone ((4.1)'s rate df/T (1 - cos 2 pi tau) keeps the sign of df, (4.2)
+    is a line) and a parameter holds outside its waypoints, so its values fill
+    exactly the span of its waypoints. The first parameter to leave its range
+    is named, with the waypoint that lies outside and the time it crosses the
+    limit (bisection on the monotone segment)."""
     ranges = model.admissible_ranges
-    for k0 in range(0, t_all.size, RANGE_CHECK_CHUNK):
-        t = t_all[k0:k0 + RANGE_CHECK_CHUNK]
-        q, _, _ = motion.evaluate(t)
-        for i, (act, (lo, hi)) in enumerate(zip(model.actuators, ranges)):
-            bad = (q[:, i] < lo - 1e-12) | (q[:, i] > hi + 1e-12)
-            if np.any(bad):
-                k = int(np.argmax(bad))
-                raise ConfigError(
-                    f"parameters.{act.name}",
-                    f"reaches {q[k, i]:.6g} at t = {t[k]:.6g} s, outside [{lo:.6g}, {hi:.6g}]",
-                )
+    worst = None
+    for i, (act, law) in enumerate(zip(model.actuators, motion.laws)):
+        lo, hi = float(ranges[i][0]), float(ranges[i][1])
+        values = np.asarray(law.values, dtype=float)
+        bad = np.flatnonzero((values < lo - 1e-12) | (values > hi + 1e-12))
+        if not bad.size:
+            continue
+        k = int(bad[0])
+        crossing = float(law.times[k]) if k == 0 else _crossing(law, k, lo, hi)
+        if worst is None or crossing < worst[0]:
+            worst = (crossing, act.name, k, values[k], float(law.times[k]), lo, hi)
+    if worst is not None:
+        crossing, name, k, value, tk, lo, hi = worst
+        leaves = "" if k == 0 else f", leaving it at t = {crossing:.6g} s"
+        raise ConfigError(f"parameters.{name}",
+                          f"reaches {value:.6g} at t = {tk:.6g} s (waypoint {k + 1}), outside [{lo:.6g}, {hi:.6g}]"
+                          f"{leaves}")
+
+
+def _crossing(law: ParameterLaw, k: int, lo: float, hi: float) -> float:
+    """The first time in (t_k-1, t_k] where the monotone segment towards waypoint k leaves [lo, hi]."""
+    a, b = float(law.times[k - 1]), float(law.times[k])
+    outside = law.values[k] > hi + 1e-12
+
+    def out(t):
+        q = float(law.evaluate(np.array([t]))[0][0])
+        return q > hi + 1e-12 if outside else q < lo - 1e-12
+
+    for _ in range(80):  # halves the segment down to rounding whatever its length
+        m = 0.5 * (a + b)
+        if m <= a or m >= b:
+            break
+        a, b = (a, m) if out(m) else (m, b)
+    return b

@@ -27,7 +27,7 @@ import numpy as np
 
 from .errors import MotionError
 from .model import CONTROL_NAMES, N_CONTROL
-from .motion import LINEAR, SMOOTH, Motion, ParameterLaw, check_motion_in_range, linear_law, smooth_law
+from .motion import LINEAR, SMOOTH, Motion, ParameterLaw, linear_law, smooth_law
 
 NONE, FORTH_BACK, REPEAT = "none", "forth_back", "repeat"
 LOOPS = (NONE, FORTH_BACK, REPEAT)
@@ -36,9 +36,6 @@ SCENARIO_SOURCE, GOAL_SOURCE = "scenario", "goal"
 
 # Range check tolerance, the one of motion.check_motion_in_range.
 RANGE_TOL = 1e-12
-# check_motion_in_range samples the whole motion; a goal may be hours long,
-# so its step grows to keep the sampled check under this many samples.
-MAX_RANGE_SAMPLES = 20_000
 
 
 # --------------------------------------------------------------------------- sampling
@@ -195,9 +192,8 @@ def check_in_range(motion: Motion, model) -> None:
     """Refuse (MotionError / ConfigError) a motion that leaves ``model.admissible_ranges``.
 
     Exact: (4.1) and (4.2) are monotone on each segment, so every parameter's
-    extremes are at its waypoints, which are checked first. Then, as a second
-    net, motion.check_motion_in_range on samples (1 ms, coarser for long
-    motions so that at most MAX_RANGE_SAMPLES are taken).
+    extremes are at its waypoints (the argument of motion.check_motion_in_range):
+    nothing is sampled, however long the goal.
     """
     ranges = model.admissible_ranges
     for i, law in enumerate(motion.laws):
@@ -208,8 +204,6 @@ def check_in_range(motion: Motion, model) -> None:
             k = int(np.argmax(bad))
             raise MotionError(f"{law.name} would reach {vals[k]:.6g} at t = {float(law.times[k]):.6g} s, "
                               f"outside its range [{lo:.6g}, {hi:.6g}]")
-    span = motion.t_end - motion.t_start
-    check_motion_in_range(motion, model, dt=max(1e-3, span / MAX_RANGE_SAMPLES))
 
 
 # --------------------------------------------------------------------------- playback
