@@ -4,7 +4,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from ._common import CliError
+from ._common import CliError, output_dir
 
 
 def register(sub):
@@ -26,31 +26,48 @@ def register(sub):
 
 
 def run(args) -> int:
-    from ..core.vibration import SignalError, analyse, resample_uniform
+    from ..core.vibration import LOW_CONFIDENCE, SignalError, analyse, uniform_record
     from ..signals import read_bag_signal, read_csv_signal
 
-    path = Path(args.file)
-    if not path.exists():
-        raise CliError(f"{path}: no such file")
+    from ..outputs import PathError, input_file_or_dir
+
     for name in ("fmin", "fmax"):
         v = getattr(args, name)
         if v is not None and not (math.isfinite(v) and v >= 0):
             raise CliError(f"--{name}: must be a non-negative number of Hz, got {v:g}")
+    if args.out is not None:
+        output_dir(args.out)
+    try:
+        path = input_file_or_dir(args.file, "bag" if args.topic else "signal")
+    except PathError as exc:
+        raise CliError(str(exc)) from None
     try:
         if args.topic:
             t, x = read_bag_signal(path, args.topic, args.column or "data")
-            what = f"{args.topic} {args.column or 'data'}"
+            what, unit = f"{args.topic} {args.column or 'data'}", "message"
         else:
             if path.is_dir():
                 raise CliError(f"{path} is a directory: a bag needs --topic")
             t, x, col = read_csv_signal(path, args.column)
-            what = col
-        t, x = resample_uniform(t, x)  # exact on a uniform grid, linear between jittery bag stamps
+            what, unit = col, "data row"
+        try:
+            t, x, note = uniform_record(t, x, unit)
+        except SignalError as exc:
+            raise SignalError(f"{'bag' if args.topic else 'signal'} {path}: {exc}") from None
         fs = 1.0 / (t[1] - t[0])
-        r = analyse(x, fs, fmin=args.fmin, fmax=args.fmax)
+        try:
+            r = analyse(x, fs, fmin=args.fmin, fmax=args.fmax)
+        except SignalError as exc:
+            raise SignalError(f"{'bag' if args.topic else 'signal'} {path}: {exc}") from None
     except SignalError as exc:
         raise CliError(str(exc)) from None
-    print(f"{r.frequency:.3f} Hz")
+    if r.confidence < LOW_CONFIDENCE:
+        print(f"{r.frequency:.3f} Hz  low confidence: {r.confidence:.2f} (below {LOW_CONFIDENCE:g}: the peak stands "
+              f"little above the spectrum's floor or the taps disagree; try --fmin above a drift or hum)")
+    else:
+        print(f"{r.frequency:.3f} Hz")
+    if note:
+        print(f"note        {note}")
     print(f"resolution  {r.resolution:.4f} Hz (FFT bin of the {t[-1] - t[0] + 1 / fs:.3g} s record at "
           f"{fs:.6g} Hz; the peak interpolated between bins)")
     print(f"confidence  {r.confidence:.3f}")
@@ -74,7 +91,7 @@ def run(args) -> int:
         from ..vibration_plots import signal_and_spectrum
 
         out = Path(args.out)
-        out.mkdir(parents=True, exist_ok=True)
+        out.mkdir(parents=True, exist_ok=True)  # checked before the work
         png = signal_and_spectrum(out / "signal_spectrum.png", t, x, r, title=f"{path.name}: {what}")
         print(f"wrote {png}")
     return 0

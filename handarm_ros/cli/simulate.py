@@ -25,6 +25,19 @@ ATOL = 1e-12
 # and RK4 steps once per tick: 1 kHz is the rate of a digital servo's loop.
 CONTROL_RATE = 1000.0
 EVENTS_SHOWN = 12
+# What each integrator can do, checked before any work. RK4's fixed step: below
+# 1 us a second of motion is millions of steps; above 10 ms it cannot follow the
+# scenario's motions (80 steps for the thesis' 0.8 s) and chatters on the end
+# stops (at 0.1 s it catches and lets go of arm_joint_7 thousands of times).
+STEP_RANGE = (1e-6, 1e-2)  # s
+# scipy's error control: below 1e-13 rounding dominates (scipy raises it to
+# 100 eps itself), above 1e-2 the solution is no solution (at 10 the steps
+# break the mass matrix).
+RTOL_RANGE = (1e-13, 1e-2)
+ATOL_RANGE = (1e-16, 1e-3)  # rad, m, rad/s, m/s
+# The controllers' rate: RK4 takes one step a tick, so it is the step's range
+# seen from the other side; below 10 Hz no servo loop runs.
+CONTROL_RATE_RANGE = (10.0, 1.0 / STEP_RANGE[0])  # Hz
 
 
 def register(sub):
@@ -122,6 +135,12 @@ def _positive(value, option):
     return value
 
 
+def _within(value, option, bounds, unit=""):
+    lo, hi = bounds
+    if value is not None and not lo <= value <= hi:
+        raise CliError(f"{option} {value:g}{unit} is outside what the integrator can do: {lo:g} ... {hi:g}{unit}")
+
+
 def _simulation_times(motion, dt, t_end):
     """Output times t0, t0 + dt, ... up to the end (the scenario's, or --t-end):
     the very samples of `handarm scenario` for the same dt, and the end itself."""
@@ -192,6 +211,10 @@ def run(args) -> int:
         raise CliError(f"--step is RK4's fixed step; --method {method} chooses its own steps")
     if args.rtol is not None and method == "RK4":
         raise CliError("--rtol applies to an error-controlled --method, not to RK4 (a fixed step: --step)")
+    _within(args.rtol, "--rtol", RTOL_RANGE)
+    _within(args.atol, "--atol", ATOL_RANGE)
+    _within(args.step, "--step", STEP_RANGE, " s")
+    _within(args.control_rate, "--control-rate", CONTROL_RATE_RANGE, " Hz")
     rtol = args.rtol if args.rtol is not None else (RTOL_COUPLED if args.coupled else RTOL_ROUND_TRIP)
     rate = args.control_rate or CONTROL_RATE
     step = args.step or (1.0 / rate if args.coupled else 1e-3)

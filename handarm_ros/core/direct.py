@@ -16,6 +16,7 @@ The coupled mode (servo torques from their envelopes) uses the same.
 """
 from __future__ import annotations
 
+import collections
 from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Callable
@@ -261,6 +262,12 @@ STALL_MEAN_STEP = 1e-7  # s
 # rounding of a parameter released exactly on its stop is not a new impact.
 STOP_TOLERANCE = 1e-12
 STILL_EVENTS = 50  # end-stop events in a row at one instant: a chatter, not a motion
+# A parameter caught by its stop more than CHATTER_STOPS times within CHATTER_WINDOW s of
+# simulated time (2,000 impacts a second) chatters: the time advances, slowly, between
+# impacts the step cannot resolve. Sampled efforts may legitimately re-press a stop at each
+# tick, so the count allowed is at least twice the ticks in the window.
+CHATTER_STOPS = 200
+CHATTER_WINDOW = 0.1  # s
 CHUNK = 200  # output samples per Chunk: the accelerations there are one batched call
 
 
@@ -515,6 +522,8 @@ class DirectRun:
             yield from buf.full()
             h_next = None
             stall_t, stall_n, tiny, still = t, 0, 0, 0
+            chatter = max(CHATTER_STOPS, int(2 * CHATTER_WINDOW / efforts.period) if efforts.period else 0)
+            stop_times = [collections.deque(maxlen=chatter) for _ in range(N_CONTROL)]
             while t < self.t1:
                 b = self._boundary(t)
                 solver = self._solver(self._rhs(free_eff, b), t, x, b, h_next)
@@ -548,6 +557,15 @@ class DirectRun:
                             finish(f"the integration stalled at t = {t:.9g} s: end stops of {', '.join(names)} "
                                    f"caught and let go {still} times without the time advancing", False)
                             break
+                        if what[0] == "stop":
+                            caught = stop_times[what[1]]
+                            caught.append(te)
+                            if len(caught) == chatter and te - caught[0] < CHATTER_WINDOW:
+                                finish(f"the integration stalled at t = {t:.9g} s: the end stop of "
+                                       f"{CONTROL_NAMES[what[1]]} chatters, {chatter} impacts in "
+                                       f"{te - caught[0]:.3g} s of simulated time (more than {chatter} in "
+                                       f"{CHATTER_WINDOW:g} s): a step too long for the impacts", False)
+                                break
                     else:
                         emit(t_new, interp, x_new)
                         if self.grid is None:

@@ -6,8 +6,12 @@ off the FFT's sharpest peak (24.2 Hz). This module does that job, and says how
 sure it is:
 
 * **Detrending.** The mean and a straight line are removed from the record
-  (and from each tap's segment), so a sensor offset or a slow drift does not
-  leak into the low bins.
+  (and the mean from each tap's segment), then a zero-phase high-pass
+  (Butterworth, order 4 run forwards and backwards: 8th-order slope, no phase)
+  at half ``fmin`` (:data:`HIGHPASS_FRACTION`) removes what a line does not:
+  a slow wander of the support (0.07 Hz is cut by 1e-7), which would
+  otherwise leak through the taps' rectangular starts into the low bins and
+  be taken for the first mode.
 * **Taps.** The signal's envelope (Hilbert transform) rises sharply at each
   tap; onsets are found with a hysteresis on that envelope (up through
   ``onset`` of the record's peak above its quiet floor, re-armed once it fell
@@ -48,6 +52,61 @@ from .errors import HandarmError
 
 class SignalError(HandarmError, ValueError):
     """A signal cannot be analysed (too short, not finite, not uniformly sampled...)."""
+
+
+# The drift high-pass corner, as a fraction of the lowest frequency searched.
+HIGHPASS_FRACTION = 0.5
+# Below this confidence the answer is said to be doubtful on its first line (the
+# vibration monitor's default min_confidence).
+LOW_CONFIDENCE = 0.5
+# Time stamps that jitter by less than this fraction of the median step (RMS) and never
+# leave a gap of more than MAX_GAP steps are resampled on a uniform grid; beyond,
+# the record is not a sampled signal an FFT can read.
+MAX_JITTER = 0.25
+MAX_GAP = 5.0
+
+
+def highpass(x: np.ndarray, fs: float, fc: float) -> np.ndarray:
+    """x with what lies below fc removed: zero-phase Butterworth (order 4, forwards and backwards),
+    the record extended by its odd reflection so that the filter's start-up falls outside it."""
+    if not (fc > 0 and fc < 0.5 * fs):
+        return x
+    sos = sps.butter(4, fc / (0.5 * fs), btype="highpass", output="sos")
+    pad = min(x.size - 1, int(3 * fs / fc))
+    return sps.sosfiltfilt(sos, x, padtype="odd", padlen=pad)
+
+
+def uniform_record(t, x, unit: str = "data row") -> tuple[np.ndarray, np.ndarray, str | None]:
+    """(t, x, note) on a uniform grid, or a SignalError: time that goes back or repeats is refused
+    (``unit`` 1-based names where), jitter under MAX_JITTER of the step is resampled linearly at the
+    median step (the note says so), irregular sampling is refused."""
+    t = np.asarray(t, dtype=float)
+    x = np.asarray(x, dtype=float)
+    if t.size < 2:
+        raise SignalError(f"need at least 64 samples, got {t.size}")
+    if not np.all(np.isfinite(t)):
+        k = int(np.argmax(~np.isfinite(t)))
+        raise SignalError(f"{unit} {k + 1}: the time is not finite")
+    dt = np.diff(t)
+    if np.any(dt < 0):
+        k = int(np.argmax(dt < 0))
+        raise SignalError(f"the time goes back at {unit} {k + 2} (t = {t[k + 1]:.9g} s after {t[k]:.9g} s): "
+                          f"sort the record")
+    if np.any(dt == 0):
+        k = int(np.argmax(dt == 0))
+        raise SignalError(f"{unit} {k + 2} repeats t = {t[k]:.9g} s: each time may appear once")
+    step = float(np.median(dt))
+    jitter = float(np.sqrt(np.mean((dt - step) ** 2))) / step
+    gap = float(dt.max()) / step
+    if jitter > MAX_JITTER or gap > MAX_GAP:
+        raise SignalError(f"not uniformly sampled: the steps scatter by {100 * jitter:.0f} % RMS of the median "
+                          f"{step:.6g} s, the longest is {gap:.3g} steps (at most {100 * MAX_JITTER:.0f} % and "
+                          f"{MAX_GAP:g} steps can be resampled): resample it at a uniform rate first")
+    if np.all(np.abs(dt - step) <= 1e-6 * step):
+        return t, x, None
+    grid, xu = resample_uniform(t, x)
+    return grid, xu, (f"resampled linearly on a uniform grid at the median step {step:.6g} s (the stamps "
+                      f"jitter by {100 * jitter:.2g} % RMS, the longest step is {gap:.3g} steps)")
 
 
 @dataclass(frozen=True)
@@ -133,8 +192,16 @@ def padded(n: int) -> int:
     return four if four <= MAX_PADDED else int(2 ** np.ceil(np.log2(n)))
 
 
+# A peak whose half-power region spans this many bins or more is fitted over it, not by three bins.
+WIDE_PEAK_BINS = 8
+
+
 def interpolate_peak(mag: np.ndarray, k: int) -> tuple[float, float]:
-    """Parabola through the log magnitudes of bins k-1, k, k+1: (fractional bin, magnitude)."""
+    """(fractional bin, magnitude) of the peak at bin k: the parabola through the log magnitudes of
+    bins k-1, k, k+1; for a broad peak (a damped mode of zeta ~0.02 or more over a tap's segment,
+    a half-power region of WIDE_PEAK_BINS or more) the least-squares parabola over the central half
+    of that region, which averages the noise that moves its top bins (at zeta 0.05 and the tests'
+    noise: 0.1 Hz by three bins, 0.025 Hz so)."""
     if k <= 0 or k >= mag.size - 1:
         return float(k), float(mag[k])
     a, b, c = np.log(np.maximum(mag[k - 1:k + 2], 1e-300))
@@ -142,7 +209,21 @@ def interpolate_peak(mag: np.ndarray, k: int) -> tuple[float, float]:
     if den >= 0:
         return float(k), float(mag[k])
     p = 0.5 * (a - c) / den
-    return k + p, float(np.exp(b - 0.25 * (a - c) * p))
+    out = (k + p, float(np.exp(b - 0.25 * (a - c) * p)))
+    half = mag[k] / np.sqrt(2.0)
+    lo = hi = k
+    while lo > 1 and mag[lo - 1] >= half:
+        lo -= 1
+    while hi < mag.size - 2 and mag[hi + 1] >= half:
+        hi += 1
+    if hi - lo < WIDE_PEAK_BINS:
+        return out
+    idx = np.arange(k - (k - lo) // 2, k + (hi - k) // 2 + 1)
+    coef = np.polyfit(idx - k, np.log(np.maximum(mag[idx], 1e-300)), 2)
+    vertex = -coef[1] / (2.0 * coef[0]) if coef[0] < 0 else np.inf
+    if not abs(vertex) <= 0.5 * (idx[-1] - idx[0]):  # no top inside the fitted bins: keep three bins'
+        return out
+    return k + float(vertex), float(np.exp(np.polyval(coef, vertex)))
 
 
 def _envelope(x: np.ndarray, fs: float, smooth: float = 0.05) -> np.ndarray:
@@ -177,6 +258,13 @@ def find_taps(x: np.ndarray, fs: float, onset: float = 0.3, min_gap: float = 0.2
         last = float(i)
     ends = starts[1:] + [x.size]
     return [(s, e) for s, e in zip(starts, ends) if e - s >= 32]
+
+
+def _cubic_detrended(seg: np.ndarray) -> np.ndarray:
+    """The segment less its least-squares cubic: a drift or wander over a tap's segment goes, the
+    mode's tens of periods stay (a high-pass there would ring after the tap's own small mean)."""
+    u = np.linspace(-1.0, 1.0, seg.size)
+    return seg - np.polyval(np.polyfit(u, seg, 3), u)
 
 
 def _taper_end(n: int) -> np.ndarray:
@@ -238,15 +326,22 @@ def analyse(x, fs: float, fmin: float = 1.0, fmax: float | None = None, *, promi
         raise SignalError(f"{int(np.sum(~np.isfinite(x)))} samples are not finite")
     if not (np.isfinite(fs) and fs > 0):
         raise SignalError(f"sampling rate {fs} is not positive")
-    fmax = 0.9 * 0.5 * fs if fmax is None else min(float(fmax), 0.5 * fs)
+    if fmax is not None and fmax > 0.5 * fs:
+        raise SignalError(f"fmax = {fmax:g} Hz is above the Nyquist frequency {0.5 * fs:g} Hz of a record "
+                          f"sampled at {fs:g} Hz")
+    fmax = 0.9 * 0.5 * fs if fmax is None else float(fmax)
     if not fmin < fmax:
-        raise SignalError(f"empty band {fmin} ... {fmax} Hz")
+        raise SignalError(f"empty band {fmin:g} ... {fmax:g} Hz")
+    if fmin > 0 and x.size / fs < 1.0 / fmin:
+        raise SignalError(f"the record lasts {x.size / fs:.3g} s ({x.size} samples), shorter than one period of "
+                          f"fmin = {fmin:g} Hz ({1.0 / fmin:.3g} s): a longer record, or a higher fmin")
     if float(np.ptp(x)) == 0.0:
         raise SignalError("the signal is constant")
-    x = sps.detrend(x, type="linear")
+    raw = sps.detrend(x, type="linear")
+    x = highpass(raw, fs, HIGHPASS_FRACTION * fmin)
     segs = find_taps(x, fs, onset=onset)
     def tap_power(s, e, nfft):
-        seg = sps.detrend(x[s:e], type="constant") * _taper_end(e - s)
+        seg = _cubic_detrended(raw[s:e]) * _taper_end(e - s)
         return np.abs(np.fft.rfft(seg, nfft)) ** 2
 
     if segs:
