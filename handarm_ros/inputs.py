@@ -15,6 +15,7 @@ where, so a good table of a million rows costs what numpy takes.
 from __future__ import annotations
 
 import math
+import warnings
 from pathlib import Path
 from typing import Callable, Mapping, Sequence
 
@@ -79,8 +80,10 @@ def read_table(path, role: str, pick: Callable[[list[str]], Sequence[str]], *, m
         start = fh.tell()
         data = None
         try:
-            data = np.loadtxt(fh, delimiter=DELIMITER, usecols=idx, dtype=float, ndmin=2, max_rows=max_rows + 1,
-                              encoding="utf-8")
+            with warnings.catch_warnings():  # a header without rows is said below, in words
+                warnings.simplefilter("ignore", UserWarning)
+                data = np.loadtxt(fh, delimiter=DELIMITER, usecols=idx, dtype=float, ndmin=2,
+                                  max_rows=max_rows + 1, encoding="utf-8")
         except (ValueError, UnicodeDecodeError, IndexError):
             pass
         if data is not None and not _counts_add_up(p, start, len(names), data.shape[0]):

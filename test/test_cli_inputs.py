@@ -167,9 +167,9 @@ def test_expression_of_2000_terms(tmp_path, capsys):
 
 
 def test_expression_of_too_many_terms_within_the_length(tmp_path, capsys):
-    text = scenario_text().replace('[0.8, "pi/4"]]}', '[0.8, "' + "+".join(["1"] * 30) + '"]]}', 1)
+    text = scenario_text().replace('[0.8, "pi/4"]]}', '[0.8, "' + "+".join(["1"] * 40) + '"]]}', 1)
     line = refused(tmp_path, capsys, "--scenario", write(tmp_path, "expr.yaml", text))
-    assert "more than 40 terms and operators" in line
+    assert "more than 64 terms and operators (79)" in line
 
 
 def test_huge_integer(tmp_path, capsys):

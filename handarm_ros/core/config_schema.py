@@ -25,7 +25,7 @@ from .errors import ConfigError
 _OPS = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul, ast.Div: operator.truediv}
 # An angle is written like "-5*pi/12"; anything much longer is not an angle.
 MAX_EXPRESSION_CHARS = 120
-MAX_EXPRESSION_NODES = 40
+MAX_EXPRESSION_NODES = 64  # numbers, names and operators as written: 16 terms of "pi/64" are 63
 # The default model is 13 kB; a scenario of thousands of waypoints stays far below.
 MAX_FILE_BYTES = 16 * 2**20
 # No length, mass, angle or time of a model or scenario comes near this: a bound
