@@ -38,6 +38,7 @@ def test_the_unmutated_inputs_are_accepted(work):
     ([("value", 8, "*a", 0)], "anchors and aliases"),
     ([("value", 8, "2024-13-45", 1)], "cannot read '2024-13-45' as a timestamp"),
     ([("flip", 0, "", 8 * 300 + 7)], "scenario file"),
+    ([("value", 8, "\x0f", 0)], "line 9: character 0x0f is not allowed in YAML"),  # found by the long run
 ])
 def test_known_mutations_of_the_scenario(work, edits, words):
     w, targets = work

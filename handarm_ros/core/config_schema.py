@@ -329,7 +329,12 @@ def read_yaml_lines(path: str | Path, what: str) -> tuple[Any, dict[str, int]]:
     construct."""
     path = Path(path)
     text = _read_text(path, what)
-    loader = StrictLoader(text)
+    try:
+        loader = StrictLoader(text)  # its reader refuses control characters here already
+    except yaml.reader.ReaderError as exc:
+        line = text.count("\n", 0, exc.position) + 1
+        raise _file_error(path, what, f"line {line}: character 0x{exc.character:02x} is not allowed in YAML "
+                                      f"(a control character: a binary file?)") from None
     try:
         root = loader.get_single_node()
         if root is None:
