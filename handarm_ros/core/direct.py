@@ -523,7 +523,7 @@ class DirectRun:
             h_next = None
             stall_t, stall_n, tiny, still = t, 0, 0, 0
             chatter = max(CHATTER_STOPS, int(2 * CHATTER_WINDOW / efforts.period) if efforts.period else 0)
-            stop_times = [collections.deque(maxlen=chatter) for _ in range(N_CONTROL)]
+            stop_times: list[collections.deque[float]] = [collections.deque(maxlen=chatter) for _ in range(N_CONTROL)]
             while t < self.t1:
                 b = self._boundary(t)
                 solver = self._solver(self._rhs(free_eff, b), t, x, b, h_next)
