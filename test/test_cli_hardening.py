@@ -492,3 +492,14 @@ def test_a_scenario_too_large_for_the_disk_is_refused_at_once(tmp_path, capsys, 
     assert "and only 100.00 GB are free" in err
     assert sum(calls) < 10_000  # the first chunks, not 5e7 samples
     assert list((tmp_path / "out").iterdir()) == []
+
+
+@pytest.mark.parametrize("command, words", [
+    (["modal", "--finger", "1", "--theta", "1e300"], "--theta: must be a number of degrees within -360 ... 360"),
+    (["scenario", "--out", "OUT", "--gravity", "1e300", "0", "0"], "--gravity: GX GY GZ must be at most 1e+15"),
+    (["scenario", "--out", "OUT", "--tip-force", "1", "0", "0", "-1e300"], "must be at most 1e+15 in magnitude"),
+])
+def test_option_numbers_are_bounded_in_magnitude(tmp_path, capsys, command, words):
+    rc, _, err = run(capsys, *[str(tmp_path / "out") if a == "OUT" else a for a in command])
+    assert rc == 2 and words in one_line(err)
+    assert not (tmp_path / "out").exists()

@@ -102,7 +102,12 @@ def numbers(values, option, what):
         raise CliError(f"{option}: {what} must be numbers, got {' '.join(values)!r}") from None
     if not all(math.isfinite(x) for x in out):
         raise CliError(f"{option}: {what} must be finite, got {' '.join(values)!r}")
+    if any(abs(x) > MAX_MAGNITUDE for x in out):
+        raise CliError(f"{option}: {what} must be at most {MAX_MAGNITUDE:g} in magnitude, got {' '.join(values)!r}")
     return out
+
+
+MAX_MAGNITUDE = 1e15  # = core.config_schema.MAX_MAGNITUDE: the bound of every number of a model file
 
 
 # Plausibility of the load options: warned about, never refused (see core.loader.implausible).

@@ -66,8 +66,8 @@ def run(args) -> int:
         raise CliError(f"--count: 1 ... 200 modes, got {args.count}")
     if args.finger is not None and args.finger not in (1, 2, 3, 4, 5):
         raise CliError(f"--finger: 1 ... 5 (1 is the thumb), got {args.finger}")
-    if args.theta is not None and not math.isfinite(args.theta):
-        raise CliError(f"--theta: must be a number of degrees, got {args.theta}")
+    if args.theta is not None and not (math.isfinite(args.theta) and abs(args.theta) <= 360.0):
+        raise CliError(f"--theta: must be a number of degrees within -360 ... 360, got {args.theta:g}")
     if args.theta is not None and args.finger is None:
         raise CliError("--theta is the flexion of one finger: give --finger N (--hand/--arm take --flexed)")
     if args.flexed and args.finger is not None:
