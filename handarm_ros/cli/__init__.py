@@ -43,14 +43,17 @@ cannot hold it. Progress goes to stderr (Progress: a line rewritten in place
 on a terminal, a plain line every 15 s otherwise, nothing with --quiet).
 
 Errors the user can fix (a refused model or scenario, a loop that does not
-assemble, a file that cannot be written, an absurd sample count) end with
-one line ``handarm: error: <message>`` on stderr and exit code 2; valid but
+assemble, a file that cannot be written, an absurd sample count, an output
+path that is a device, a FIFO, a socket or empty: handarm_ros.outputs checks
+every path before any work) end with one line ``handarm: error: <message>``
+on stderr naming the file and its role, and exit code 2; valid but
 implausible values give ``handarm: warning: ...`` lines and go on. Heavy
 imports (numpy-based core, matplotlib) happen inside the subcommands, so
 ``handarm --help`` stays fast. A simulation whose integrator fails or stalls,
 or whose motion leaves an assembly range or turns non-finite, writes what it
 has, prints the cause (the time, the finger) and exits with code 1 (130 on
-Ctrl-C).
+Ctrl-C, 143 on SIGTERM, which unwinds the same way: temporary files removed,
+the outputs computed kept).
 A closed stdout pipe (``handarm ... | head``) silences the summary and
 changes nothing else.
 
