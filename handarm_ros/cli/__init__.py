@@ -43,14 +43,17 @@ cannot hold it. Progress goes to stderr (Progress: a line rewritten in place
 on a terminal, a plain line every 15 s otherwise, nothing with --quiet).
 
 Errors the user can fix (a refused model or scenario, a loop that does not
-assemble, a file that cannot be written, an absurd sample count) end with
-one line ``handarm: error: <message>`` on stderr and exit code 2; valid but
+assemble, a file that cannot be written, an absurd sample count, an output
+path that is a device, a FIFO, a socket or empty: handarm_ros.outputs checks
+every path before any work) end with one line ``handarm: error: <message>``
+on stderr naming the file and its role, and exit code 2; valid but
 implausible values give ``handarm: warning: ...`` lines and go on. Heavy
 imports (numpy-based core, matplotlib) happen inside the subcommands, so
 ``handarm --help`` stays fast. A simulation whose integrator fails or stalls,
 or whose motion leaves an assembly range or turns non-finite, writes what it
 has, prints the cause (the time, the finger) and exits with code 1 (130 on
-Ctrl-C).
+Ctrl-C, 143 on SIGTERM, which unwinds the same way: temporary files removed,
+the outputs computed kept).
 A closed stdout pipe (``handarm ... | head``) silences the summary and
 changes nothing else.
 
@@ -68,11 +71,13 @@ import importlib
 import io
 import os
 import re
+import signal
 import sys
 import warnings
 
 from .. import __version__
-from ._common import EXIT_INTERRUPTED, EXIT_USAGE, MAX_SAMPLES, PROG, CliError, Progress, error, os_message
+from ._common import EXIT_INTERRUPTED, EXIT_TERMINATED, EXIT_USAGE, MAX_SAMPLES, PROG, CliError, Progress, \
+    Terminated, error, os_message
 
 __all__ = ["main", "build_parser", "CliError", "Progress", "MAX_SAMPLES", "SUBCOMMANDS"]
 
@@ -155,7 +160,27 @@ def _show_warning(message, category, filename, lineno, file=None, line=None):
     print(f"{PROG}: warning: {message}", file=sys.stderr)
 
 
+def _on_sigterm(signum, frame):
+    # SIGTERM unwinds like Ctrl-C: every temporary file is removed on the way out and a
+    # simulation keeps what it computed. A second SIGTERM kills at once.
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    raise Terminated()
+
+
 def main(argv=None) -> int:
+    Terminated.received = False
+    try:  # before any heavy import: a SIGTERM while numpy loads leaves nothing behind either
+        previous = signal.signal(signal.SIGTERM, _on_sigterm)
+    except ValueError:  # not the main thread (main() called from a test's thread)
+        previous = None
+    try:
+        return _main(argv)
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _main(argv) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)  # usage errors: argparse exits 2 itself
     if args.command is None:
@@ -169,7 +194,8 @@ def main(argv=None) -> int:
         with warnings.catch_warnings():
             warnings.simplefilter("always", UserWarning)
             warnings.showwarning = _show_warning
-            return int(args.func(args) or 0)
+            rc = int(args.func(args) or 0)
+        return EXIT_TERMINATED if Terminated.received else rc
     except (HandarmError, CliError) as exc:
         return error(str(exc))
     except BrokenPipeError:  # a pipe closed on stderr too: nothing left to tell
@@ -177,7 +203,7 @@ def main(argv=None) -> int:
     except OSError as exc:
         return error(os_message(exc))
     except KeyboardInterrupt:
-        print(f"{PROG}: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
+        print(f"{PROG}: {'terminated' if Terminated.received else 'interrupted'}", file=sys.stderr)
+        return EXIT_TERMINATED if Terminated.received else EXIT_INTERRUPTED
     finally:
         sys.stdout = stdout

@@ -11,7 +11,8 @@ import time
 from pathlib import Path
 
 from ._common import EXIT_FAILED, EXIT_INTERRUPTED, PROG, CliError, Progress, add_config, add_load_options, \
-    add_quiet, last_step_note, model_and_loads, print_written, time_grid
+    add_quiet, input_file, last_step_note, model_and_loads, motion_in_range, output_dir, \
+    print_written, time_grid
 
 INTERP_KINDS = ("cubic", "linear", "previous")
 RTOL_ROUND_TRIP = 1e-10
@@ -24,6 +25,19 @@ ATOL = 1e-12
 # and RK4 steps once per tick: 1 kHz is the rate of a digital servo's loop.
 CONTROL_RATE = 1000.0
 EVENTS_SHOWN = 12
+# What each integrator can do, checked before any work. RK4's fixed step: below
+# 1 us a second of motion is millions of steps; above 10 ms it cannot follow the
+# scenario's motions (80 steps for the thesis' 0.8 s) and chatters on the end
+# stops (at 0.1 s it catches and lets go of arm_joint_7 thousands of times).
+STEP_RANGE = (1e-6, 1e-2)  # s
+# scipy's error control: below 1e-13 rounding dominates (scipy raises it to
+# 100 eps itself), above 1e-2 the solution is no solution (at 10 the steps
+# break the mass matrix).
+RTOL_RANGE = (1e-13, 1e-2)
+ATOL_RANGE = (1e-16, 1e-3)  # rad, m, rad/s, m/s
+# The controllers' rate: RK4 takes one step a tick, so it is the step's range
+# seen from the other side; below 10 Hz no servo loop runs.
+CONTROL_RATE_RANGE = (10.0, 1.0 / STEP_RANGE[0])  # Hz
 
 
 def register(sub):
@@ -121,6 +135,12 @@ def _positive(value, option):
     return value
 
 
+def _within(value, option, bounds, unit=""):
+    lo, hi = bounds
+    if value is not None and not lo <= value <= hi:
+        raise CliError(f"{option} {value:g}{unit} is outside what the integrator can do: {lo:g} ... {hi:g}{unit}")
+
+
 def _simulation_times(motion, dt, t_end):
     """Output times t0, t0 + dt, ... up to the end (the scenario's, or --t-end):
     the very samples of `handarm scenario` for the same dt, and the end itself."""
@@ -169,7 +189,7 @@ def _event_line(model, ev):
 
 def run(args) -> int:
     from ..core.model import CONTROL_NAMES
-    from ..core.motion import check_motion_in_range, load_motion
+    from ..core.motion import load_motion
     from ..export import read_efforts_csv, write_events
     from ..runs import SimulationPlotSamples, SimulationSpec, SimulationTables, prepare_simulation, run_simulation
 
@@ -191,23 +211,33 @@ def run(args) -> int:
         raise CliError(f"--step is RK4's fixed step; --method {method} chooses its own steps")
     if args.rtol is not None and method == "RK4":
         raise CliError("--rtol applies to an error-controlled --method, not to RK4 (a fixed step: --step)")
+    _within(args.rtol, "--rtol", RTOL_RANGE)
+    _within(args.atol, "--atol", ATOL_RANGE)
+    _within(args.step, "--step", STEP_RANGE, " s")
+    _within(args.control_rate, "--control-rate", CONTROL_RATE_RANGE, " Hz")
     rtol = args.rtol if args.rtol is not None else (RTOL_COUPLED if args.coupled else RTOL_ROUND_TRIP)
     rate = args.control_rate or CONTROL_RATE
     step = args.step or (1.0 / rate if args.coupled else 1e-3)
+    output_dir(args.out)
+    if args.efforts is not None:
+        input_file(args.efforts, "efforts table", "--efforts")
 
     model, loads, loads_text = model_and_loads(args)
     motion = load_motion(args.scenario)
     grid = _simulation_times(motion, args.dt, args.t_end)
     t0, t_end = grid.t0, grid.t_end
-    check_motion_in_range(motion, model, dt=min(args.dt, 1e-3))
+    motion_in_range(motion, model, args.scenario)  # exact, whatever --dt is
     spec = SimulationSpec(mode="coupled" if args.coupled else "table" if args.efforts else "round-trip",
                           interp=args.interp or "cubic", control_rate=rate, method=method, rtol=rtol,
                           atol=args.atol, step=step)
     if args.efforts:
+        notes: list[str] = []
         try:
-            table_t, table_values, used = read_efforts_csv(args.efforts)
+            table_t, table_values, used = read_efforts_csv(args.efforts, notes)
         except ValueError as exc:
             raise CliError(f"--efforts: {exc}") from None
+        for text in notes:
+            print(f"{PROG}: note: {text}", file=sys.stderr)
         suffixes = sorted({c[len(n):] or "<name>" for c, n in zip(used, CONTROL_NAMES)})
         spec = dataclasses.replace(spec, table=(table_t, table_values), table_name=str(args.efforts),
                                    table_columns=", ".join("*" + x if x != "<name>" else x for x in suffixes))
