@@ -59,7 +59,7 @@ def write_bag(path, storage="mcap", n=N, **kw):
 
 
 @pytest.mark.parametrize("storage,kw", [("mcap", {}), ("mcap", {"compression": "zstd", "chunk_size": 4096}),
-                                        ("mcap", {"compression": "lz4", "split_size": 20_000, "chunk_size": 2048}),
+                                        ("mcap", {"compression": "lz4", "split_size": 8_000, "chunk_size": 2048}),
                                         ("sqlite3", {}), ("sqlite3", {"compression": "zstd"})])
 def test_written_bag_reads_back_identically_with_rosbags(tmp_path, storage, kw):
     from rosbags.rosbag2 import Reader
@@ -84,6 +84,12 @@ def test_written_bag_reads_back_identically_with_rosbags(tmp_path, storage, kw):
         names = [f"bag_{i}.mcap" for i in range(len(files))]
         assert [f["path"] for f in meta["files"]] == meta["relative_file_paths"] == names
         assert sum(f["message_count"] for f in meta["files"]) == N + 1
+        # max_bag_size counts the file's bytes (compressed), as rosbag2 does: each file but the last
+        # passes the limit by less than one chunk and its message indexes before its summary starts (the footer says where)
+        for n in names[:-1]:
+            data = (path / n).read_bytes()
+            summary_start = int.from_bytes(data[-28:-20], "little")
+            assert kw["split_size"] <= summary_start < kw["split_size"] + kw["chunk_size"] + 1024, (n, summary_start)
 
 
 def test_mcap_decodes_with_mcap_ros2_support_from_the_embedded_schemas(tmp_path):
@@ -176,7 +182,16 @@ def test_flipped_byte_in_a_chunk_is_found(tmp_path):
     bag = open_bag(path)
     got = [(m.topic, m.t_ns, m.data) for m in bag.messages()]
     assert bag.cut_short
-    assert got == written[: len(got)]
+    # the chunk index reaches past the damaged chunk: what is missing is one contiguous run of messages,
+    # and the problem names its time range and count
+    lost = [w for w in written if w not in got]
+    assert lost and len(got) + len(lost) == len(written)
+    i = written.index(lost[0])
+    assert written[i:i + len(lost)] == lost and got == written[:i] + written[i + len(lost):]
+    assert len(got) > len(written) - 2 * 8192 // 100
+    (problem,) = bag.problems
+    assert "1 damaged chunk" in problem and f"{len(lost)} messages lost" in problem
+    assert f"{lost[0][1] * 1e-9:.9f}-{lost[-1][1] * 1e-9:.9f} s" in problem
 
 
 @pytest.mark.parametrize("make,match", [

@@ -34,6 +34,7 @@ class BagInfo:
     topics: list[TopicInfo]
     cut_short: bool
     problems: list[str]
+    warnings: list[str] = ()  # type: ignore[assignment]
 
     @property
     def duration_s(self) -> float:
@@ -50,11 +51,14 @@ def bag_info(path_or_bag) -> BagInfo:
         topics.append(TopicInfo(name, s.meta.type, s.count, rate, s.first_ns, s.last_ns))
     firsts = [t.first_ns for t in topics if t.first_ns is not None]
     lasts = [t.last_ns for t in topics if t.last_ns is not None]
-    comp = bag.meta.compression_mode and f"{bag.meta.compression_format} ({bag.meta.compression_mode})"
+    comp = bag.meta.compression_mode and f"{bag.meta.compression_format} ({bag.meta.compression_mode.lower()})"
+    if not comp:  # MCAP's own chunk compression, as its chunk index says
+        chunks = sorted(c for c in bag.compressions if c)
+        comp = ", ".join(f"{c} (chunk)" for c in chunks) if chunks else ""
     size = sum(f.stat().st_size for f in bag.files if f.is_file())
     return BagInfo(bag.path, bag.storage, [f.name for f in bag.files], size, comp or "none",
                    sum(t.count for t in topics), min(firsts) if firsts else None, max(lasts) if lasts else None,
-                   topics, bag.cut_short, list(bag.problems))
+                   topics, bag.cut_short, list(bag.problems), list(bag.warnings))
 
 
 def format_info(info: BagInfo) -> str:
@@ -71,6 +75,7 @@ def format_info(info: BagInfo) -> str:
         f"state:        {'CUT SHORT' if info.cut_short else 'complete'}",
     ]
     lines += [f"  {p}" for p in info.problems]
+    lines += [f"  warning: {w}" for w in info.warnings]
     w = max([len(t.name) for t in info.topics] + [5])
     wt = max([len(t.type) for t in info.topics] + [4])
     lines.append(f"{'topic':<{w}}  {'type':<{wt}}  {'count':>8}  {'rate Hz':>9}")

@@ -90,8 +90,15 @@ def metadata_dict(meta: BagMeta) -> dict:
     }}
 
 
+class _NoAliases(yaml.SafeDumper):
+    """rosbag2's yaml-cpp emitter writes each repeated value out in full: no anchors, no aliases."""
+
+    def ignore_aliases(self, data):
+        return True
+
+
 def metadata_text(meta: BagMeta) -> str:
-    return yaml.safe_dump(metadata_dict(meta), sort_keys=False, default_flow_style=False)
+    return yaml.dump(metadata_dict(meta), Dumper=_NoAliases, sort_keys=False, default_flow_style=False)
 
 
 def write_metadata(folder: Path, meta: BagMeta) -> None:

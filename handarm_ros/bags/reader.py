@@ -44,13 +44,17 @@ class TopicStats:
 class Bag:
     """An opened bag. ``meta`` is its metadata (rebuilt from the files when
     metadata.yaml is missing); ``problems`` lists, one line each, what is not
-    as a finished bag would be (a file cut short, a missing file)."""
+    as a finished bag would be (a file cut short, a damaged chunk, a missing
+    file): messages were lost; ``warnings`` what is readable but not decodable
+    (a schema that does not parse)."""
 
     path: Path
     meta: BagMeta
     files: list[Path]
     has_metadata: bool = True
     problems: list[str] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)
+    compressions: set = field(default_factory=set)  # the MCAP chunk compressions seen
     _definitions: dict = field(default_factory=dict)
     _scanned: dict | None = None
 
@@ -75,7 +79,7 @@ class Bag:
         """Every message (of ``topics``), file after file, each file in time order
         (a cut-short file in the order written), from ``start_ns`` on."""
         want = None if topics is None else set(topics)
-        rosbags_path = self.storage == "sqlite3" or self.meta.compression_mode in ("file", "message")
+        rosbags_path = self.storage == "sqlite3" or self.meta.compression_mode.lower() in ("file", "message")
         if rosbags_path:
             yield from self._rosbags_messages(want, start_ns)
             return
@@ -103,7 +107,6 @@ class Bag:
     # ----------------------------------------------------------------- mcap
 
     def _mcap_messages(self, path: Path, want) -> Iterator[Record]:
-        from mcap.exceptions import McapError
         from mcap.reader import SeekingReader
 
         try:
@@ -113,22 +116,61 @@ class Bag:
         with fh:
             summary = None
             try:
-                reader = SeekingReader(fh, validate_crcs=True)
-                summary = reader.get_summary()
+                summary = SeekingReader(fh, validate_crcs=True).get_summary()
             except Exception:  # noqa: BLE001 -- no footer or a damaged summary: read it as a stream
                 summary = None
-            if summary is not None and path not in self._cut:
+            if summary is not None and summary.chunk_indexes and path not in self._no_summary:
                 self._learn(summary.schemas.values(), summary.channels.values())
-                try:
-                    for schema, channel, msg in reader.iter_messages(topics=want, log_time_order=True):
-                        yield Record(channel.topic, schema.name if schema else "", msg.log_time, msg.data)
-                    return
-                except (McapError, ValueError, EOFError) as exc:
-                    # a damaged chunk behind a valid summary: fall back to reading what is there
-                    self._note_cut(path, f"{path.name}: damaged ({_line(exc)})")
-                    return
+                yield from self._indexed_messages(fh, path, summary, want)
+                return
             fh.seek(0)
             yield from self._stream_messages(fh, path, want)
+
+    def _indexed_messages(self, fh, path: Path, summary, want) -> Iterator[Record]:
+        """The messages of a file with a summary, chunk by chunk through its chunk
+        index, in log-time order (chunks that overlap in time are merged). A chunk
+        that does not read (a bad CRC, a bad record) is skipped and its time range
+        and message count named in :attr:`problems`; the chunks after it are read."""
+        import heapq
+
+        from mcap.data_stream import ReadDataStream
+        from mcap.records import Chunk, Message
+        from mcap.stream_reader import breakup_chunk
+
+        channels, schemas = summary.channels, summary.schemas
+        ids = None if want is None else {i for i, c in channels.items() if c.topic in want}
+        chunks = sorted(summary.chunk_indexes, key=lambda c: (c.message_start_time, c.chunk_start_offset))
+        pending: list = []  # (log_time, chunk offset, index in chunk, Record)
+        lost: list[str] = []
+        n_lost = 0
+        for ci in chunks:
+            if ids is not None and ci.message_index_offsets and not ids & set(ci.message_index_offsets):
+                continue
+            while pending and pending[0][0] < ci.message_start_time:
+                yield heapq.heappop(pending)[3]
+            try:
+                fh.seek(ci.chunk_start_offset + 1 + 8)
+                records = breakup_chunk(Chunk.read(ReadDataStream(fh)), validate_crc=True)
+            except Exception as exc:  # noqa: BLE001 -- a CRC mismatch, a bad length, a bad compressed frame
+                n = _chunk_count(fh, ci)
+                n_lost += n
+                lost.append(f"{ci.message_start_time * 1e-9:.9f}-{ci.message_end_time * 1e-9:.9f} s"
+                            f"{f' ({n} messages)' if n else ''}: {_line(exc)}")
+                continue
+            for k, r in enumerate(records):
+                if isinstance(r, Message) and (ids is None or r.channel_id in ids):
+                    ch = channels.get(r.channel_id)
+                    if ch is None:
+                        continue
+                    sc = schemas.get(ch.schema_id)
+                    heapq.heappush(pending, (r.log_time, ci.chunk_start_offset, k,
+                                             Record(ch.topic, sc.name if sc else "", r.log_time, r.data)))
+        while pending:
+            yield heapq.heappop(pending)[3]
+        if lost:
+            self._note_cut(path, f"{path.name} has {len(lost)} damaged chunk{'s' if len(lost) > 1 else ''}, "
+                                 f"skipped: {n_lost or 'their'} messages lost, at " + "; ".join(lost[:5])
+                                 + (f"; and {len(lost) - 5} more" if len(lost) > 5 else ""))
 
     def _stream_messages(self, fh, path: Path, want) -> Iterator[Record]:
         from mcap.records import Channel, Footer, Message, Schema
@@ -169,6 +211,13 @@ class Bag:
         self.problems.append(text)
 
     @property
+    def _no_summary(self) -> set:
+        """Files whose summary was found missing or unreadable when the bag was opened."""
+        if not hasattr(self, "_no_summary_set"):
+            self._no_summary_set = set()
+        return self._no_summary_set
+
+    @property
     def _cut(self) -> set:
         if not hasattr(self, "_cut_set"):
             self._cut_set = set()
@@ -179,11 +228,11 @@ class Bag:
             if s.name and s.name not in self._definitions:
                 text = s.data.decode("utf-8", "replace")
                 self._definitions[s.name] = text
-                if s.encoding == "ros2msg":
+                if s.encoding in ("ros2msg", "ros2idl"):
                     try:
-                        register_definition(s.name, text)
+                        register_definition(s.name, text, s.encoding)
                     except BagError as exc:
-                        self.problems.append(str(exc))
+                        self.warnings.append(f"{exc}: its messages are read as bytes, not decoded")
 
     # ----------------------------------------------------------------- rosbags
 
@@ -202,6 +251,22 @@ class Bag:
             raise
         except Exception as exc:  # noqa: BLE001 -- rosbags' ReaderError, sqlite3.DatabaseError, ...
             raise CorruptBag(f"{self.path}: {_line(exc)}") from None
+
+
+def _chunk_count(fh, ci) -> int:
+    """How many messages a chunk held, from its message indexes (0 if they do not read)."""
+    try:
+        fh.seek(ci.chunk_start_offset + ci.chunk_length)
+        data = fh.read(ci.message_index_length)
+        n, pos = 0, 0
+        while pos + 9 <= len(data):
+            length = int.from_bytes(data[pos + 1:pos + 9], "little")
+            body = data[pos + 9:pos + 9 + length]
+            n += max(0, (len(body) - 2 - 4) // 16)  # channel id u16, then a u32-prefixed array of (u64, u64)
+            pos += 9 + length
+        return n
+    except (OSError, ValueError):
+        return 0
 
 
 def _line(exc) -> str:
@@ -286,6 +351,7 @@ def _topics_from_mcap(bag: Bag) -> None:
                     summary = None
                 if summary is not None:
                     schemas, channels = dict(summary.schemas), list(summary.channels.values())
+                    bag.compressions.update(c.compression for c in summary.chunk_indexes)
                 else:
                     fh.seek(0)
                     try:
@@ -296,6 +362,7 @@ def _topics_from_mcap(bag: Bag) -> None:
                                 channels.append(r)
                     except Exception:  # noqa: BLE001, S110 -- what follows the damage is not read
                         pass
+                    bag._no_summary.add(path)
                     bag._note_cut(path, f"{path.name} has no summary (the writer did not finish): "
                                         f"read up to its last complete chunk")
         except OSError as exc:

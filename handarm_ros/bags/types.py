@@ -1,15 +1,25 @@
 """Message types on the file side: definitions, type hashes, QoS records.
 
-No rclpy here: the type definitions come from rosbags' typestore of ROS 2
-Jazzy (the same ``.msg`` texts that rosbag2 embeds), so a bag can be written,
-read and decoded where ROS is not installed. Deserializing is for the tools
-that need the values (export, plot, info); the recorder and the player move
-raw CDR bytes only.
+No rclpy here. A type's definition comes, as rosbag2's
+LocalMessageDefinitionSource finds it, from the installed interface files:
+``share/<pkg>/msg/<Name>.msg`` (or ``.idl``) under each prefix of
+``AMENT_PREFIX_PATH`` and of this Python environment (where the ROS wheels put
+them), with its dependencies concatenated after lines of '='; its RIHS01 hash
+from the ``.json`` type description beside it. A type with no installed file
+falls back to rosbags' typestore of ROS 2 Jazzy, so a bag can be written, read
+and decoded where ROS is not installed. Deserializing is for the tools that
+need the values (export, plot, info); the recorder and the player move raw CDR
+bytes only.
 """
 from __future__ import annotations
 
 import functools
+import json
+import os
+import re
+import sys
 from dataclasses import dataclass
+from pathlib import Path
 
 from rosbags.interfaces import Qos
 from rosbags.rosbag2.metadata import dump_qos_v9
@@ -36,29 +46,156 @@ class TypeInfo:
     encoding: str = "ros2msg"
 
 
+SEPARATOR = "=" * 80
+PRIMITIVES = frozenset("bool byte char float32 float64 int8 uint8 int16 uint16 int32 uint32 int64 uint64 "
+                       "string wstring".split())
+
+
+def _prefixes() -> list[Path]:
+    seen, out = set(), []
+    for p in [*os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep), sys.prefix]:
+        if p and p not in seen:
+            seen.add(p)
+            out.append(Path(p))
+    return out
+
+
+def _interface_file(msgtype: str, ext: str) -> Path | None:
+    """share/<pkg>/msg/<Name>.<ext> of the first prefix that has it."""
+    pkg, _, name = msgtype.partition("/msg/")
+    if not pkg or not name:
+        return None
+    for prefix in _prefixes():
+        f = prefix / "share" / pkg / "msg" / f"{name}.{ext}"
+        if f.is_file():
+            return f
+    return None
+
+
+def _msg_dependencies(pkg: str, text: str) -> list[str]:
+    """The message types a .msg text uses, as pkg/msg/Name, in order of appearance."""
+    deps = []
+    for line in text.splitlines():
+        line = line.split("#", 1)[0].strip()
+        if not line:
+            continue
+        base = re.sub(r"\[.*\]$", "", line.split()[0]).split("<=", 1)[0]
+        if base in PRIMITIVES:  # constants are primitive too
+            continue
+        if base == "Header":
+            full = "std_msgs/msg/Header"
+        elif "/" in base:
+            p, _, n = base.rpartition("/")
+            full = f"{p.split('/')[0]}/msg/{n}"
+        else:
+            full = f"{pkg}/msg/{base}"
+        if full not in deps:
+            deps.append(full)
+    return deps
+
+
+def _installed_msgdef(msgtype: str) -> tuple[str, str] | None:
+    """(definition, encoding) from the installed files, or None where a file is missing."""
+    root = _interface_file(msgtype, "msg")
+    if root is not None:
+        parts, done, todo = [], set(), [msgtype]
+        while todo:
+            t = todo.pop(0)
+            if t in done:
+                continue
+            done.add(t)
+            f = _interface_file(t, "msg")
+            if f is None:
+                return None
+            text = f.read_text(encoding="utf-8")
+            parts.append(text if t == msgtype else f"{SEPARATOR}\nMSG: {t.replace('/msg/', '/')}\n{text}")
+            todo += [d for d in _msg_dependencies(t.split("/")[0], text) if d not in done]
+        return "\n".join(p.rstrip("\n") for p in parts) + "\n", "ros2msg"
+    root = _interface_file(msgtype, "idl")
+    if root is None:
+        return None
+    parts, done, todo = [], set(), [msgtype]
+    while todo:
+        t = todo.pop(0)
+        if t in done:
+            continue
+        done.add(t)
+        f = _interface_file(t, "idl")
+        if f is None:
+            return None
+        text = f.read_text(encoding="utf-8")
+        parts.append(f"{SEPARATOR}\nIDL: {t}\n{text}")
+        for inc in re.findall(r'#include\s+"([\w/]+)\.idl"', text):
+            if inc.count("/") == 2 and inc.split("/")[1] == "msg" and inc not in done:
+                todo.append(inc)
+    return "\n".join(p.rstrip("\n") for p in parts) + "\n", "ros2idl"
+
+
+def _installed_hash(msgtype: str) -> str:
+    f = _interface_file(msgtype, "json")
+    if f is None:
+        return ""
+    try:
+        for h in json.loads(f.read_text(encoding="utf-8")).get("type_hashes", []):
+            if h.get("type_name") == msgtype:
+                return str(h.get("hash_string", ""))
+    except (OSError, ValueError, AttributeError):
+        pass
+    return ""
+
+
 @functools.lru_cache(maxsize=256)
 def type_info(msgtype: str) -> TypeInfo:
     """The definition of ``msgtype`` (e.g. ``sensor_msgs/msg/JointState``).
 
-    A type outside the Jazzy typestore gets an empty definition: its messages
-    are still recorded (raw bytes), only a reader without the type cannot decode them."""
+    From the installed interface files first, then rosbags' Jazzy typestore. A
+    type found in neither gets an empty definition and encoding (the MCAP
+    specification's schema for "no schema"): its messages are still recorded
+    as raw bytes, only a reader without the type cannot decode them. A type
+    found installed is taught to the typestore, so that its messages decode."""
     ts = typestore()
+    try:
+        found = _installed_msgdef(msgtype)
+    except (OSError, UnicodeDecodeError):
+        found = None
+    if found is not None:
+        text, encoding = found
+        type_hash = _installed_hash(msgtype)
+        if msgtype not in ts.types:
+            try:
+                _register(text, msgtype, encoding)
+            except Exception:  # noqa: BLE001, S110 -- recorded all the same; only decoding it here fails
+                pass
+        if not type_hash and msgtype in ts.types:
+            type_hash = ts.hash_rihs01(msgtype)
+        return TypeInfo(msgtype, text, type_hash, encoding)
     if msgtype not in ts.types:
-        return TypeInfo(msgtype, "", "")
+        return TypeInfo(msgtype, "", "", "")
     text, _ = ts.generate_msgdef(msgtype, ros_version=2)
     return TypeInfo(msgtype, text, ts.hash_rihs01(msgtype))
 
 
-def register_definition(msgtype: str, definition: str) -> None:
+def _register(definition: str, msgtype: str, encoding: str = "ros2msg") -> None:
+    from rosbags.typesys import get_types_from_idl, get_types_from_msg
+
+    ts = typestore()
+    if encoding == "ros2idl":
+        types: dict = {}
+        for part in definition.split(SEPARATOR + "\nIDL: ")[1:]:
+            types.update(get_types_from_idl(part.split("\n", 1)[1]))
+        ts.register(types)
+    else:
+        ts.register(get_types_from_msg(definition, msgtype))
+
+
+def register_definition(msgtype: str, definition: str, encoding: str = "ros2msg") -> None:
     """Teach the typestore a type found in a bag (its embedded ros2msg text), so
     that bags of custom types can be decoded."""
-    from rosbags.typesys import get_types_from_msg
-
     ts = typestore()
     if msgtype in ts.types or not definition:
         return
     try:
-        ts.register(get_types_from_msg(definition, msgtype))
+        _register(definition, msgtype, encoding)
     except Exception as exc:  # noqa: BLE001 -- rosbags raises its own parse errors
         raise BagError(f"the definition of {msgtype} in the bag does not parse: {exc}") from None
     type_info.cache_clear()

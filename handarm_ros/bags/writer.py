@@ -7,11 +7,14 @@ topic's ``ros2msg`` definition is embedded as its schema, its offered QoS and
 type hash are on its channel as rosbag2_storage_mcap puts them, messages go
 into chunks (``chunk_size``, optionally zstd or lz4 compressed) that are
 written out whole, so a process killed mid-run leaves a file readable up to
-its last complete chunk. ``split_size`` / ``split_duration`` start a new file
-(``<bag>_1.mcap``, ...) as ``ros2 bag record --max-bag-size/--max-bag-duration``
-does. A sqlite3 bag is written by rosbags' writer (one file, optional zstd
-per message). metadata.yaml (:mod:`.metadata`) is written at open, at each
-split and at close.
+its last complete chunk. ``split_size`` (bytes of the file on disk) /
+``split_duration`` start a new file (``<bag>_1.mcap``, ...) as ``ros2 bag
+record --max-bag-size/--max-bag-duration`` does. A sqlite3 bag is written by
+rosbags' writer (one file, optional zstd per message) in write-ahead-log mode,
+committed and checkpointed at every :meth:`BagWriter.flush`: a killed process
+loses only what came after the last flush, and the database file holds every
+flushed message even for readers that ignore the log. metadata.yaml
+(:mod:`.metadata`) is written at open, at each split and at close.
 """
 from __future__ import annotations
 
@@ -63,7 +66,7 @@ class BagWriter:
         self.split_size, self.split_duration_ns, self.chunk_size = int(split_size), int(split_duration_ns), chunk_size
         self.topics: list[_Topic] = []
         self._by_name: dict[str, int] = {}
-        mode = "" if storage == "mcap" or compression == "none" else "message"
+        mode = "" if storage == "mcap" or compression == "none" else "MESSAGE"  # Jazzy's spelling
         self.meta = BagMeta(storage, [], [], compression_format="" if mode == "" else compression,
                             compression_mode=mode, custom_data=dict(custom_data or {}) or None)
         self._file = None  # FileMeta of the file being written
@@ -94,6 +97,9 @@ class BagWriter:
                 raise BagError(f"topic {name} is already recorded as {self.topics[tid].meta.type}, not {msgtype}")
             return tid
         info = type_info(msgtype)
+        if self.storage == "sqlite3" and not (definition or info.definition):
+            raise BagError(f"type {msgtype} of {name} has no installed definition: the sqlite3 storage "
+                           f"needs one (record it in mcap)")
         t = _Topic(TopicMeta(name, msgtype, "cdr", qos_records(qos), info.hash if type_hash is None else type_hash),
                    info.definition if definition is None else definition, encoding if definition else info.encoding)
         self.topics.append(t)
@@ -122,7 +128,9 @@ class BagWriter:
             self._mcap.add_message(t.channel, int(t_ns), bytes(data), int(t_ns if publish_ns is None else publish_ns))
         else:
             self._rb.write(t.channel, int(t_ns), bytes(data))
-        self._bytes += len(data) + 31  # message record overhead
+        if self._stream is not None:
+            # on file bytes, as rosbag2's get_bagfile_size: what the finished chunks occupy on disk
+            self._bytes = self._stream.tell()
         if f.count == 0 or t_ns < f.start_ns:
             end = f.start_ns + f.duration_ns if f.count else t_ns
             f.start_ns = int(t_ns)
@@ -140,6 +148,11 @@ class BagWriter:
         """Write out the chunk in progress (a later crash loses nothing before this)."""
         if self._mcap is not None:
             self._mcap.flush()
+            self._stream.flush()
+        elif self._rb is not None and self._rb.storage is not None:
+            conn = self._rb.storage.conn
+            conn.commit()
+            conn.execute("PRAGMA wal_checkpoint(PASSIVE)")
 
     # ----------------------------------------------------------------- close
 
@@ -210,8 +223,6 @@ class BagWriter:
             t.channel = self._mcap.register_channel(t.meta.name, "cdr", sid, {
                 "offered_qos_profiles": qos_text, "topic_type_hash": t.meta.type_hash})
         else:
-            if not t.definition:
-                raise BagError(f"type {t.meta.type} has no known definition: record it in mcap")
             t.channel = self._rb.add_connection(t.meta.name, t.meta.type, msgdef=t.definition,
                                                 rihs01=t.meta.type_hash or "RIHS01_" + "0" * 64,
                                                 offered_qos_profiles=qos_objects(t.meta.qos))
@@ -238,6 +249,9 @@ class BagWriter:
         if self.compression == "zstd":
             self._rb.set_compression(CompressionMode.MESSAGE, CompressionFormat.ZSTD)
         self._rb.open()
+        conn = self._rb.storage.conn
+        conn.commit()
+        conn.execute("PRAGMA journal_mode=WAL")
         self._file = FileMeta(f"{self.path.name}.db3")
         self.meta.files.append(self._file)
         write_metadata(self.path, self.meta)
