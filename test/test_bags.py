@@ -85,7 +85,8 @@ def test_written_bag_reads_back_identically_with_rosbags(tmp_path, storage, kw):
         assert [f["path"] for f in meta["files"]] == meta["relative_file_paths"] == names
         assert sum(f["message_count"] for f in meta["files"]) == N + 1
         # max_bag_size counts the file's bytes (compressed), as rosbag2 does: each file but the last
-        # passes the limit by less than one chunk and its message indexes before its summary starts (the footer says where)
+        # passes the limit by less than one chunk and its message indexes before its summary starts
+        # (the footer says where)
         for n in names[:-1]:
             data = (path / n).read_bytes()
             summary_start = int.from_bytes(data[-28:-20], "little")

@@ -74,8 +74,10 @@ class _Table:
     def __init__(self, tables, name, convert):
         self.tables, self.name, self.convert = tables, name, convert
         self.t, self.rows = [], []
+        self.n = 0
 
     def add(self, t, row):
+        self.n += 1
         self.t.append(t)
         self.rows.append(row)
         if len(self.t) >= CHUNK:
@@ -87,11 +89,15 @@ class _Table:
             self.t, self.rows = [], []
 
 
-def export_csv(bag_path, out, model, progress=None) -> tuple[list[Path], list[str]]:
-    """Write the tables the bag has data for into ``out``; returns (paths, notes)."""
+def export_csv(bag_path, out, model, progress=None) -> tuple[list[Path], list[str], bool]:
+    """Write the tables the bag has data for into ``out``; returns (paths, notes,
+    whether messages were lost to damage). Each table is a temporary file until
+    all are complete: a bag with no readable message raises BagError and leaves
+    ``out`` as it was; a table with no row is not written (an existing one is
+    kept) and a note says so."""
     bag = open_bag(bag_path)
     types = bag.topic_types
-    notes = [f"{p}" for p in bag.problems]
+    notes: list[str] = []
     if SETPOINT not in types and POINTS not in types and EFFORTS not in types and STATES not in types:
         raise BagError(f"{bag_path} has none of {SETPOINT}, {POINTS}, {EFFORTS}, {STATES}: nothing to export")
     vp_present = EFFORTS_VP in types
@@ -175,8 +181,16 @@ def export_csv(bag_path, out, model, progress=None) -> tuple[list[Path], list[st
             notes.append(f"efforts.csv: {len(ne_waiting)} efforts without their virtual-power twin left out")
         for s in sinks.values():
             s.flush()
+        empty = [name for name in columns if sinks[name].n == 0]
+        if len(empty) == len(columns):
+            lost = "; ".join(bag.problems) or "its topics hold no message"
+            raise BagError(f"{bag_path} has no readable message to export ({lost}): nothing written")
+        for name in empty:
+            tables.drop(name)
+            notes.append(f"{name}.csv not written: no readable message of its topic")
         written = tables.close()
     except BaseException:
         tables.abort()
         raise
-    return written, notes
+    notes[:0] = [f"{p}" for p in bag.problems] + [f"warning: {w}" for w in bag.warnings]
+    return written, notes, bool(bag.problems)

@@ -35,9 +35,9 @@ def _decimated(stream, n):
     return [x for i, x in enumerate(stream) if i in keep]
 
 
-def _bag_series(path):
+def _bag_series(path, notes=None):
     """{'setpoint': (t, q, qd, qdd), 'efforts': {ns: ne}, 'vp': {...}, 'reactions': {ns: (61, 9)},
-    'states': (t, q, qd)} from a bag, decimated."""
+    'states': (t, q, qd)} from a bag, decimated; what the bag lost goes into ``notes``."""
     from .reader import open_bag
 
     bag = open_bag(path)
@@ -45,6 +45,12 @@ def _bag_series(path):
     t_of = _times(bag.meta)
     if SETPOINT not in stats and STATES not in stats:
         raise BagError(f"{path} has neither {SETPOINT} nor {STATES}: nothing to plot")
+    stats = {k: s for k, s in stats.items() if s.count}
+    if SETPOINT not in stats and STATES not in stats:
+        lost = "; ".join(bag.problems) or "the topics hold no message"
+        raise BagError(f"{path} has no readable message of {SETPOINT} or {STATES} ({lost}): nothing drawn")
+    if notes is not None:
+        notes += bag.problems
     out = {}
     if SETPOINT in stats:
         rows = []
@@ -122,8 +128,10 @@ def _dir_series(folder: Path, model):
     return out
 
 
-def plot(source, out, model) -> list[Path]:
-    """Draw the figures of a bag (folder or .mcap) or of a CSV folder into ``out``; returns the paths."""
+def plot(source, out, model, notes: list | None = None) -> list[Path]:
+    """Draw the figures of a bag (folder or .mcap) or of a CSV folder into ``out``; returns the paths.
+    Nothing is drawn from a bag with no readable message (BagError); what a
+    damaged bag lost is appended to ``notes``."""
     from ..core import kinematics
     from ..plots import save_dynamics_plots, save_scenario_plots, save_simulation_plots
 
@@ -131,7 +139,7 @@ def plot(source, out, model) -> list[Path]:
     if not source.exists():
         raise BagError(f"{source} does not exist")
     is_csv_dir = source.is_dir() and not (source / "metadata.yaml").exists() and not any(source.glob("*.mcap"))
-    series = _dir_series(source, model) if is_csv_dir else _bag_series(source)
+    series = _dir_series(source, model) if is_csv_dir else _bag_series(source, notes)
     out.mkdir(parents=True, exist_ok=True)
     # Times from the first sample on: a live recording's stamps are wall-clock seconds since 1970
     # (a scenario's start at 0, so its figures are unchanged).

@@ -308,6 +308,13 @@ def open_bag(path) -> Bag:
             bag.problems.append(f"{', '.join(f.name for f in missing)} listed in metadata.yaml "
                                 f"but missing")
             bag.files = [f for f in files if f not in missing]
+        if meta.storage == "sqlite3":
+            for f in bag.files:
+                hot = [p.name for p in (f.with_name(f.name + "-wal"), f.with_name(f.name + "-journal"))
+                       if p.is_file() and p.stat().st_size]
+                if hot:
+                    bag.problems.append(f"{f.name} was not closed (its writer was killed?): {', '.join(hot)} "
+                                        f"holds its last writes; `handarm reindex {path}` takes them in")
         if meta.storage == "mcap" and meta.compression_mode == "":
             _topics_from_mcap(bag)
         return bag

@@ -22,9 +22,10 @@ Subcommands:
       print the deviation from the scenario.
   handarm urdf [--config FILE] [--out FILE]
       print (or write) the URDF of the model.
-  handarm info BAG | handarm export BAG --csv DIR | handarm plot BAG_OR_DIR --out DIR
+  handarm info BAG | handarm export BAG --csv DIR | handarm plot BAG_OR_DIR --out DIR | handarm reindex BAG
       a bag's topics, counts, rates and whether it was cut short; the scenario's CSV tables from any bag of
-      the suite; the figure set from a bag or a CSV folder (handarm scenario --bag BAGDIR writes one).
+      the suite; the figure set from a bag or a CSV folder (handarm scenario --bag BAGDIR writes one); a
+      killed recorder's bag made whole (summaries, journal, metadata.yaml).
   handarm modal-signal FILE [--column NAME] [--topic TOPIC] [--fmin HZ] [--fmax HZ] [--out DIR]
       first natural frequency ('<number> Hz' first), resolution, confidence,
       next peaks, damping of a tapped record from a CSV or a bag (section 8.2).
@@ -78,7 +79,8 @@ __all__ = ["main", "build_parser", "CliError", "Progress", "MAX_SAMPLES", "SUBCO
 
 
 # The modules of the subcommands, in the order of `handarm --help`.
-SUBCOMMANDS = ("scenario", "simulate", "urdf", "info", "export", "plot", "modal_signal", "modal", "modal_fit")
+SUBCOMMANDS = ("scenario", "simulate", "urdf", "info", "export", "plot", "reindex", "modal_signal", "modal",
+               "modal_fit")
 
 
 class _Parser(argparse.ArgumentParser):

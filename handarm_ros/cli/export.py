@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import sys
 
-from ._common import add_config, print_written
+from ._common import EXIT_FAILED, add_config, print_written
 
 
 def register(sub):
@@ -12,7 +12,9 @@ def register(sub):
                                    "efforts.csv, reactions.csv (the recorded clouds and efforts) and "
                                    "actuator_states.csv (the measured states) from a rosbag2 bag of the "
                                    "suite; a bag of `handarm scenario --bag` gives back the scenario's CSVs "
-                                   "exactly.")
+                                   "exactly. Exit 2 (nothing written) on a bag with no readable message, "
+                                   "1 when the bag is damaged (what could be read is written, a note "
+                                   "names what was lost).")
     p.add_argument("bag", metavar="BAG", help="bag folder, or one .mcap file")
     p.add_argument("--csv", required=True, metavar="DIR", help="output directory (created if missing)")
     add_config(p)
@@ -23,8 +25,12 @@ def run(args) -> int:
     from ..bags.export import export_csv
     from ..core import load_model
 
-    written, notes = export_csv(args.bag, args.csv, load_model(args.config))
+    written, notes, lost = export_csv(args.bag, args.csv, load_model(args.config))
     for n in notes:
         print(f"note: {n}", file=sys.stderr)
     print_written(args.csv, written)
+    if lost:
+        print("note: the bag is damaged: the tables hold what could be read (handarm info BAG says what was lost)",
+              file=sys.stderr)
+        return EXIT_FAILED
     return 0

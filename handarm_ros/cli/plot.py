@@ -1,7 +1,9 @@
 """``handarm plot BAG_OR_DIR --out DIR``: the thesis-style figure set of a bag or of a scenario's CSV folder."""
 from __future__ import annotations
 
-from ._common import add_config, print_written
+import sys
+
+from ._common import EXIT_FAILED, add_config, print_written
 
 
 def register(sub):
@@ -10,7 +12,9 @@ def register(sub):
                                    "paths, velocities, accelerations, efforts, reactions, loads) from a "
                                    "rosbag2 bag of the suite or a folder of its CSV tables; where measured "
                                    "actuator states are there, the commanded motion against them "
-                                   "(figs. 7.1-7.13).")
+                                   "(figs. 7.1-7.13). Exit 2 (nothing drawn) on a bag with no readable "
+                                   "message, 1 when the bag is damaged (what could be read is drawn, a note "
+                                   "names what was lost).")
     p.add_argument("source", metavar="BAG_OR_DIR", help="bag folder, .mcap file, or folder of CSV tables")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory (created if missing)")
     add_config(p)
@@ -21,5 +25,11 @@ def run(args) -> int:
     from ..bags.plot import plot
     from ..core import load_model
 
-    print_written(args.out, plot(args.source, args.out, load_model(args.config)))
+    notes: list[str] = []
+    print_written(args.out, plot(args.source, args.out, load_model(args.config), notes))
+    for n in notes:
+        print(f"note: {n}", file=sys.stderr)
+    if notes:
+        print("note: the bag is damaged: the figures show what could be read", file=sys.stderr)
+        return EXIT_FAILED
     return 0
