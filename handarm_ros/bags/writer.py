@@ -154,6 +154,15 @@ class BagWriter:
             conn.commit()
             conn.execute("PRAGMA wal_checkpoint(PASSIVE)")
 
+    def split(self) -> str:
+        """Finish the current file and go on in a new one (MCAP only); returns its name."""
+        if self.closed:
+            raise BagError(f"the bag {self.path} is closed")
+        if self._mcap is None:
+            raise BagError("splitting needs the mcap storage")
+        self._split()
+        return self._file.path
+
     # ----------------------------------------------------------------- close
 
     def close(self) -> Path:

@@ -9,16 +9,28 @@ QoS their publishers offer: reliable unless one of them is best effort,
 transient local when all of them are (a latched /robot_description is then
 recorded even when it was published before the recorder started).
 
+The selection is rosbag2's (RecordOptions): ``topics`` by name, ``regex``
+(re.search on the full name), ``all_topics`` (hidden ones, a name part
+starting with '_', only with ``include_hidden_topics``), less
+``exclude_regex`` and ``exclude_topics``; with ``all_topics`` or ``regex`` the
+default suite list is not added. Services, each std_srvs/Trigger where
+rosbag2_interfaces (not installable here) has its own empty request:
+``~/pause``, ``~/resume`` (messages received while paused are dropped, as
+rosbag2 does; ``start_paused`` starts so), ``~/is_paused`` (success = paused)
+and ``~/split_bagfile`` (a new MCAP file now).
+
 SIGINT and SIGTERM stop it cleanly: the spin ends between callbacks, the
 messages that are already waiting in the subscriptions' queues are taken
 too, and the bag is closed (every message received is in it; the last line
-says how many). A bag cut short by SIGKILL keeps every chunk finished before
-(a chunk is closed at least every ``flush_period`` s) and ``handarm info``
-says it was cut short.
+says how many). A bag cut short by SIGKILL keeps every message received
+before the last flush (every ``flush_period`` s: the MCAP chunk in progress is
+written out, the sqlite3 transaction committed), ``handarm info`` says it was
+cut short and ``handarm reindex`` makes it whole.
 """
 from __future__ import annotations
 
 import importlib
+import re
 import sys
 import time
 from datetime import datetime
@@ -26,8 +38,9 @@ from pathlib import Path
 
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from std_srvs.srv import Trigger
 
-from ..bags import COMPRESSIONS, STORAGES, BagWriter
+from ..bags import COMPRESSIONS, STORAGES, BagError, BagWriter
 from ..bags.types import qos_record
 from . import common
 from .common import Param
@@ -43,16 +56,26 @@ SUITE_TOPICS = (
 PARAMS = (
     Param("topics", list(SUITE_TOPICS), "topics to record (relative names take the node's namespace)",
           read_only=True),
+    Param("all_topics", False, "record every topic there is (rosbag2's --all)", read_only=True),
+    Param("include_hidden_topics", False, "with all_topics or regex, also topics with a name part starting "
+          "with '_'", read_only=True),
+    Param("regex", "", "record the topics whose full name matches this regular expression (re.search)",
+          read_only=True),
+    Param("exclude_regex", "", "do not record the topics whose full name matches this regular expression",
+          read_only=True),
+    Param("exclude_topics", [""], "do not record these topics", read_only=True),
+    Param("start_paused", False, "start paused: nothing is written until ~/resume", read_only=True),
     Param("output", "", "bag folder to create ('' = handarm_YYYY_MM_DD-HH_MM_SS in the working directory)",
           read_only=True),
     Param("storage", "mcap", "storage of the bag", choices=STORAGES, read_only=True),
     Param("compression", "none", "chunk compression (mcap: zstd or lz4; sqlite3: zstd per message)",
           choices=COMPRESSIONS, read_only=True),
-    Param("max_bag_size", 0, "start a new file after this many bytes (0 = never; mcap only)",
+    Param("max_bag_size", 0, "start a new file once the file holds this many bytes (0 = never; mcap only)",
           range=(0, 2**62), read_only=True),
     Param("max_bag_duration", 0.0, "start a new file after this many seconds (0 = never; mcap only)",
           range=(0.0, 1e9), read_only=True),
-    Param("flush_period", 1.0, "close the chunk in progress at least this often (s): what a crash may lose",
+    Param("flush_period", 1.0, "write out the chunk in progress (mcap) or commit (sqlite3) this often (s): "
+          "what a crash may lose",
           range=(0.01, 3600.0), read_only=True),
     Param("discovery_period", 0.5, "look for the topics not yet recorded this often (s)",
           range=(0.05, 60.0), read_only=True),
@@ -96,68 +119,157 @@ def default_output() -> str:
     return datetime.now().strftime("handarm_%Y_%m_%d-%H_%M_%S")
 
 
+def is_hidden(topic: str) -> bool:
+    """A hidden topic, as rclpy's topic_or_service_is_hidden: a name part starting with '_'."""
+    return any(part.startswith("_") for part in topic.split("/"))
+
+
+class TopicSelection:
+    """Which topics to take, as rosbag2's RecordOptions choose them: the names of
+    ``topics``, or every topic (``all_topics``), or those matching ``regex``;
+    hidden ones only with ``include_hidden``; less ``exclude_regex`` and
+    ``exclude_topics``. A bad regular expression raises ValueError naming it."""
+
+    def __init__(self, topics=(), *, all_topics=False, regex="", exclude_regex="", exclude_topics=(),
+                 include_hidden=False):
+        self.names = set(topics)
+        self.all, self.include_hidden = bool(all_topics), bool(include_hidden)
+        self.excluded = set(exclude_topics)
+        try:
+            self.regex = re.compile(regex) if regex else None
+            self.exclude = re.compile(exclude_regex) if exclude_regex else None
+        except re.error as exc:
+            raise ValueError(f"parameter regex / exclude_regex: {exc}") from None
+
+    @property
+    def open_ended(self) -> bool:
+        """Whether topics beyond a fixed list can match (the discovery then never ends)."""
+        return self.all or self.regex is not None
+
+    def __call__(self, topic: str) -> bool:
+        if topic in self.excluded or (self.exclude is not None and self.exclude.search(topic)):
+            return False
+        if topic in self.names:
+            return True
+        if is_hidden(topic) and not self.include_hidden:
+            return False
+        return self.all or (self.regex is not None and self.regex.search(topic) is not None)
+
+
 class TopicDiscovery:
-    """Raw subscriptions to the ``wanted`` topics of ``node`` as their publishers appear:
-    ``on_new(topic, type_name, offered_qos_records)`` returns the callback of the CDR bytes
-    (the recorder writes them into the bag, live_view forwards them to Foxglove)."""
+    """Raw subscriptions to the ``wanted`` topics of ``node`` (a list of names, or a
+    :class:`TopicSelection`) as their publishers appear: ``on_new(topic,
+    type_name, offered_qos_records)`` returns the callback of the CDR bytes (the
+    recorder writes them into the bag, live_view forwards them to Foxglove), or
+    None to leave the topic out."""
 
     def __init__(self, node: Node, wanted, on_new):
-        self.node, self.wanted, self.on_new = node, list(wanted), on_new
+        self.node, self.on_new = node, on_new
+        self.select = wanted if isinstance(wanted, TopicSelection) else TopicSelection(wanted)
+        self.wanted = sorted(self.select.names)
         self.subs: dict[str, object] = {}
         self.skipped: set[str] = set()
 
     def discover(self) -> None:
         """Subscribe to the wanted topics that now have publishers."""
-        if len(self.subs) + len(self.skipped) == len(self.wanted):
+        if not self.select.open_ended and len(self.subs) + len(self.skipped) >= len(self.wanted):
             return
         node = self.node
-        types = dict(node.get_topic_names_and_types())
-        for topic in self.wanted:
-            if topic in self.subs or topic in self.skipped or topic not in types:
+        for topic, type_names in node.get_topic_names_and_types():
+            if topic in self.subs or topic in self.skipped or not self.select(topic):
                 continue
             infos = node.get_publishers_info_by_topic(topic)
             if not infos:
                 continue
-            type_name = types[topic][0]
+            type_name = type_names[0]
             cls = message_class(type_name)
             if cls is None:
                 self.skipped.add(topic)
                 node.get_logger().warning(f"not taking {topic}: its type {type_name} is not installed")
                 continue
             profile, records = offered_qos(infos)
-            self.subs[topic] = node.create_subscription(cls, topic, self.on_new(topic, type_name, records), profile,
-                                                        raw=True)
+            callback = self.on_new(topic, type_name, records)
+            if callback is None:
+                self.skipped.add(topic)
+                continue
+            self.subs[topic] = node.create_subscription(cls, topic, callback, profile, raw=True)
             node.get_logger().info(f"subscribed to {topic} ({type_name})")
 
 
 class Recorder(Node):
-    """Raw subscriptions on ``topics`` into one bag at ``output``."""
+    """Raw subscriptions on the selected topics into one bag at ``output``."""
 
     def __init__(self, **kwargs):
         super().__init__("recorder", **kwargs)
         p = common.declare(self, PARAMS)
         self.output = Path(p["output"] or default_output()).absolute()
-        self.wanted = sorted({self.resolve_topic_name(t) for t in p["topics"] if t})
+        open_ended = p["all_topics"] or p["regex"]
+        names = [] if open_ended and list(p["topics"]) == list(SUITE_TOPICS) else p["topics"]
+        self.select = TopicSelection(
+            {self.resolve_topic_name(t) for t in names if t}, all_topics=p["all_topics"], regex=p["regex"],
+            exclude_regex=p["exclude_regex"], exclude_topics={self.resolve_topic_name(t) for t in p["exclude_topics"]
+                                                              if t},
+            include_hidden=p["include_hidden_topics"])
+        self.wanted = sorted(self.select.names)
         self.writer = BagWriter(self.output, storage=p["storage"], compression=p["compression"],
                                 split_size=int(p["max_bag_size"]),
                                 split_duration_ns=int(p["max_bag_duration"] * 1e9))
         self.count = 0
-        self.discovery = TopicDiscovery(self, self.wanted, self._new_topic)
+        self.dropped = 0  # received while paused
+        self.paused = bool(p["start_paused"])
+        self.discovery = TopicDiscovery(self, self.select, self._new_topic)
         self.subs = self.discovery.subs
         self._flush_timer = self.create_timer(p["flush_period"], self.writer.flush)
         self._discover_timer = self.create_timer(p["discovery_period"], self.discovery.discover)
-        self.get_logger().info(f"recording {len(self.wanted)} topics into {self.output}")
+        self.create_service(Trigger, "~/pause", self._pause)
+        self.create_service(Trigger, "~/resume", self._resume)
+        self.create_service(Trigger, "~/is_paused", self._is_paused)
+        self.create_service(Trigger, "~/split_bagfile", self._split)
+        what = ("every topic" if p["all_topics"] else
+                f"the topics matching {p['regex']!r}" + (f" and {len(self.wanted)} more" if self.wanted else "")
+                if p["regex"] else f"{len(self.wanted)} topics")
+        self.get_logger().info(f"recording {what} into {self.output}" + (" (paused)" if self.paused else ""))
         self.discovery.discover()
 
     def _new_topic(self, topic: str, type_name: str, records):
-        tid = self.writer.add_topic(topic, type_name, records)
+        try:
+            tid = self.writer.add_topic(topic, type_name, records)
+        except BagError as exc:  # a type the storage cannot take: the other topics are recorded all the same
+            self.get_logger().warning(f"not recording {topic}: {exc}")
+            return None
         writer, clock = self.writer, self.get_clock()
 
         def on_message(data: bytes) -> None:
+            if self.paused:
+                self.dropped += 1
+                return
             writer.write(tid, clock.now().nanoseconds, data)
             self.count += 1
 
         return on_message
+
+    def _pause(self, request, response):
+        response.success, response.message = not self.paused, "paused" if not self.paused else "already paused"
+        self.paused = True
+        return response
+
+    def _resume(self, request, response):
+        response.success, response.message = self.paused, "resumed" if self.paused else "not paused"
+        self.paused = False
+        return response
+
+    def _is_paused(self, request, response):
+        response.success, response.message = self.paused, "paused" if self.paused else "recording"
+        return response
+
+    def _split(self, request, response):
+        try:
+            name = self.writer.split()
+        except BagError as exc:
+            response.success, response.message = False, str(exc)
+        else:
+            response.success, response.message = True, f"now writing {name}"
+        return response
 
     def close(self) -> Path:
         return self.writer.close()
