@@ -2,12 +2,19 @@
 
 For users without a ROS install on their own computer: open Foxglove, "Open
 connection", Foxglove WebSocket, ``ws://HOST:PORT`` (default
-``ws://127.0.0.1:8765``). Every topic of ``topics`` is subscribed raw (as
-the recorder does) and each message's CDR bytes are forwarded unchanged on a
+``ws://127.0.0.1:8765``). Every topic there is (hidden ones aside), or those
+of ``topics`` and those matching ``regex``, less ``exclude_regex``, is
+subscribed raw as it appears (as the recorder does), and each message's CDR bytes are forwarded unchanged on a
 Foxglove channel with message encoding ``cdr`` and the type's ``ros2msg``
-schema (:mod:`handarm_ros.bags.types`), so the app decodes and plots it
-(joint states, point clouds, markers, diagnostics) as from a ROS 2 bridge.
-The protocol is foxglove-sdk's (its WebSocket server), not written here.
+schema (:mod:`handarm_ros.bags.types`: the installed definition; a type
+without one gets no schema), so the app decodes and plots it (joint states,
+point clouds, markers, diagnostics) as from a ROS 2 bridge. The server offers
+the ``time`` capability: the time it broadcasts is /clock's where /clock is
+published (a player with ``clock``, a simulation), else the node's clock, ten
+times a second. The protocol is foxglove-sdk's (its WebSocket server), not
+written here; it speaks the subprotocol ``foxglove.sdk.v1`` only, as
+foxglove_bridge 3.x does (a client offering only ``foxglove.websocket.v1``
+is refused with HTTP 400).
 ``port`` 0 takes a free port (the log line says which).
 """
 from __future__ import annotations
@@ -15,14 +22,19 @@ from __future__ import annotations
 import sys
 
 from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
 
 from ..bags.types import type_info
 from . import common
 from .common import Param
-from .recorder import SUITE_TOPICS, TopicDiscovery
+from .messages import stamp_to_ns
+from .recorder import TopicDiscovery, TopicSelection
 
 PARAMS = (
-    Param("topics", list(SUITE_TOPICS), "topics to serve (relative names take the node's namespace)",
+    Param("topics", [""], "topics to serve (relative names take the node's namespace); with regex also "
+          "empty: every topic", read_only=True),
+    Param("regex", "", "serve the topics whose full name matches this regular expression", read_only=True),
+    Param("exclude_regex", "", "do not serve the topics whose full name matches this regular expression",
           read_only=True),
     Param("host", "127.0.0.1", "address to listen on (0.0.0.0: every interface)", read_only=True),
     Param("port", 8765, "TCP port of the WebSocket server (0 = any free one)", range=(0, 65535), read_only=True),
@@ -39,22 +51,31 @@ class LiveView(Node):
         p = common.declare(self, PARAMS)
         self._fox = foxglove
         self.context_fox = foxglove.Context()
+        from foxglove.websocket import Capability
+
         self.server = foxglove.start_server(name="handarm_ros", host=p["host"], port=p["port"],
-                                            context=self.context_fox)
+                                            context=self.context_fox, capabilities=[Capability.Time])
         self.port = self.server.port
         self.channels: dict[str, object] = {}
         self.forwarded = 0
-        wanted = sorted({self.resolve_topic_name(t) for t in p["topics"] if t})
-        self.discovery = TopicDiscovery(self, wanted, self._new_topic)
+        names = {self.resolve_topic_name(t) for t in p["topics"] if t}
+        select = TopicSelection(names, all_topics=not names and not p["regex"], regex=p["regex"],
+                                exclude_regex=p["exclude_regex"])
+        self.discovery = TopicDiscovery(self, select, self._new_topic)
         self.create_timer(p["discovery_period"], self.discovery.discover)
-        self.get_logger().info(f"serving {len(wanted)} topics to Foxglove at ws://{p['host']}:{self.port}")
+        self.last_clock: float | None = None  # monotonic time of the last /clock message
+        self.create_subscription(Clock, "/clock", self._on_clock, 10)
+        self.create_timer(0.1, self._broadcast_node_time)
+        what = ("every topic" if select.all else ", ".join(sorted(names) + ([f"/{p['regex']}/"] if p["regex"]
+                                                                              else [])))
+        self.get_logger().info(f"serving {what} to Foxglove at ws://{p['host']}:{self.port}")
         self.discovery.discover()
 
     def _new_topic(self, topic: str, type_name: str, qos_records):
         info = type_info(type_name)
-        ch = self._fox.Channel(topic, message_encoding="cdr", context=self.context_fox,
-                               schema=self._fox.Schema(name=type_name, encoding=info.encoding,
-                                                       data=info.definition.encode()))
+        schema = (self._fox.Schema(name=type_name, encoding=info.encoding, data=info.definition.encode())
+                  if info.definition else None)
+        ch = self._fox.Channel(topic, message_encoding="cdr", context=self.context_fox, schema=schema)
         self.channels[topic] = ch
         clock = self.get_clock()
 
@@ -63,6 +84,18 @@ class LiveView(Node):
             self.forwarded += 1
 
         return forward
+
+    def _on_clock(self, msg: Clock) -> None:
+        import time
+
+        self.last_clock = time.monotonic()
+        self.server.broadcast_time(stamp_to_ns(msg.clock))
+
+    def _broadcast_node_time(self) -> None:
+        import time
+
+        if self.last_clock is None or time.monotonic() - self.last_clock > 1.0:
+            self.server.broadcast_time(self.get_clock().now().nanoseconds)
 
     def destroy_node(self):
         self.server.stop()
