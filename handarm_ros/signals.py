@@ -107,7 +107,13 @@ def read_bag_signal(path, topic: str, field: str) -> tuple[np.ndarray, np.ndarra
             raise SignalError(f"{path}: no topic {topic!r} (topics: {', '.join(topics[:8])})")
         ts, xs = [], []
         for conn, t_rx, raw in reader.messages(connections=conns):
-            msg = reader.deserialize(raw, conn.msgtype)
+            try:
+                msg = reader.deserialize(raw, conn.msgtype)
+            except KeyError:
+                raise SignalError(f"{topic}: the bag has no definition of its type {conn.msgtype}: its messages "
+                                  f"cannot be decoded") from None
+            except Exception as exc:  # noqa: BLE001 -- rosbags' own decoding errors
+                raise SignalError(f"{topic} ({conn.msgtype}): a message does not decode ({exc})") from None
             try:
                 xs.append(field_value(msg, steps))
             except SignalError as exc:

@@ -320,3 +320,12 @@ def test_the_scenario_bags_metadata_has_no_aliases(suite_bag):
     text = (suite_bag / "metadata.yaml").read_text()
     assert "&id" not in text and "*id" not in text
     assert yaml.safe_load(text)["rosbag2_bagfile_information"]["message_count"] > 0
+
+
+def test_modal_signal_on_a_type_without_definition_is_one_line(tmp_path):
+    with BagWriter(tmp_path / "b") as w:
+        tid = w.add_topic("/x", "no_such_msgs/msg/Thing", [QOS])
+        for i in range(100):
+            w.write(tid, 10**9 + i * 1_000_000, b"\x00\x01\x00\x00abcd")
+    p = handarm("modal-signal", tmp_path / "b", "--topic", "/x", "--column", "a")
+    assert p.returncode == 2 and "no definition" in p.stderr and len(p.stderr.strip().splitlines()) == 1, p.stderr
