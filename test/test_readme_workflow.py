@@ -23,7 +23,8 @@ def test_the_recording_workflow_runs_verbatim_on_a_fresh_clone(tmp_path):
     subprocess.run(["git", "clone", "--quiet", "--no-hardlinks", str(REPO), str(clone)], check=True, timeout=120)
     (clone / ".venv").symlink_to(REPO / ".venv")
     env = dict(os.environ, PYTHONPATH=str(clone))
-    where = subprocess.run([str(clone / ".venv" / "bin" / "python"), "-c", "import handarm_ros; print(handarm_ros.__file__)"],
+    where = subprocess.run([str(clone / ".venv" / "bin" / "python"), "-c",
+                            "import handarm_ros; print(handarm_ros.__file__)"],
                            cwd=clone, env=env, capture_output=True, text=True, timeout=60, check=True)
     assert where.stdout.strip().startswith(str(clone))  # the clone's sources, not this worktree's
     p = subprocess.run(["bash", "-c", commands], cwd=clone, env=env, capture_output=True, text=True, timeout=900,
