@@ -329,3 +329,45 @@ def test_modal_signal_on_a_type_without_definition_is_one_line(tmp_path):
             w.write(tid, 10**9 + i * 1_000_000, b"\x00\x01\x00\x00abcd")
     p = handarm("modal-signal", tmp_path / "b", "--topic", "/x", "--column", "a")
     assert p.returncode == 2 and "no definition" in p.stderr and len(p.stderr.strip().splitlines()) == 1, p.stderr
+
+
+def test_definitions_from_an_ament_prefix_msg_and_idl(tmp_path, monkeypatch):
+    """A prefix of AMENT_PREFIX_PATH with a package of its own: a .msg using a sibling type by its bare
+    name, and a type installed only as .idl (rosbag2 then embeds the IDL, encoding ros2idl)."""
+    msg_dir = tmp_path / "share" / "demo18_msgs" / "msg"
+    msg_dir.mkdir(parents=True)
+    (msg_dir / "Thing.msg").write_text("# a thing\nint32 a\nstring b\n")
+    (msg_dir / "Pair.msg").write_text("Thing first\nThing[] more\nstd_msgs/Header header\n")
+    (msg_dir / "Blob.idl").write_text(textwrap.dedent("""\
+        module demo18_msgs {
+          module msg {
+            struct Blob {
+              int32 size;
+              string name;
+            };
+          };
+        };
+        """))
+    monkeypatch.setenv("AMENT_PREFIX_PATH", str(tmp_path))
+    type_info.cache_clear()
+    try:
+        pair = type_info("demo18_msgs/msg/Pair")
+        assert pair.encoding == "ros2msg" and pair.definition.startswith("Thing first\n")
+        assert "\nMSG: demo18_msgs/Thing\n# a thing\nint32 a\n" in pair.definition
+        assert "\nMSG: std_msgs/Header\n" in pair.definition and pair.hash.startswith("RIHS01_")
+        blob = type_info("demo18_msgs/msg/Blob")
+        assert blob.encoding == "ros2idl" and blob.definition.startswith("=" * 80 + "\nIDL: demo18_msgs/msg/Blob\n")
+        B = TS.types["demo18_msgs/msg/Blob"]  # taught to the typestore: its messages decode
+        data = TS.serialize_cdr(B(size=3, name="abc"), "demo18_msgs/msg/Blob")
+        out = tmp_path / "bag"
+        with BagWriter(out) as w:
+            w.write(w.add_topic("/blob", "demo18_msgs/msg/Blob", [QOS]), 10**9, data)
+        from mcap.reader import make_reader
+
+        with open(out / "bag_0.mcap", "rb") as fh:
+            (schema,) = make_reader(fh).get_summary().schemas.values()
+        assert schema.encoding == "ros2idl" and b"struct Blob" in schema.data
+        (rec,) = open_bag(out).messages()
+        assert TS.deserialize_cdr(rec.data, "demo18_msgs/msg/Blob").name == "abc"
+    finally:
+        type_info.cache_clear()
