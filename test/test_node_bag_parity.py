@@ -175,9 +175,13 @@ def test_a_recorder_killed_at_random_moments_loses_at_most_its_last_flush_period
         times, killed_at = _publish_and_kill(ros, out, topic, storage, flush_period, rng)
         reindex(out)
         got = seqs(out, topic)
-        assert got == list(range(len(got)))  # an exact prefix of what was published: nothing reordered or invented
+        # The first messages may go before the recorder's reader has matched the publisher (DDS discovery:
+        # the publisher can see the match first); that is not what is tested. From the first one recorded
+        # on, the bag is an unbroken run of what was published, nothing reordered or invented, and it
+        # reaches every message published before the last flush period (and the delivery) before the kill.
         must = sum(1 for t in times if t < killed_at - flush_period - latency)
-        assert len(got) >= must, (storage, len(got), must, len(times))
+        assert got and got == list(range(got[0], got[0] + len(got)))
+        assert got[0] < must // 2 and got[-1] + 1 >= must, (storage, got[0], got[-1], must, len(times))
         from rosbags.rosbag2 import Reader
 
         with Reader(out) as r:
