@@ -371,3 +371,16 @@ def test_definitions_from_an_ament_prefix_msg_and_idl(tmp_path, monkeypatch):
         assert TS.deserialize_cdr(rec.data, "demo18_msgs/msg/Blob").name == "abc"
     finally:
         type_info.cache_clear()
+
+
+def test_a_closed_sqlite3_bag_is_one_plain_database_file(tmp_path):
+    import sqlite3
+
+    write_bag(tmp_path / "s", "sqlite3", n=20)
+    assert sorted(p.name for p in (tmp_path / "s").iterdir()) == ["metadata.yaml", "s.db3"]
+    conn = sqlite3.connect(f"file:{tmp_path / 's' / 's.db3'}?mode=ro", uri=True)
+    try:
+        assert conn.execute("PRAGMA journal_mode").fetchone()[0] == "delete"
+        assert conn.execute("SELECT COUNT(*) FROM messages").fetchone()[0] == 21
+    finally:
+        conn.close()

@@ -174,6 +174,9 @@ class BagWriter:
             if self._mcap is not None:
                 self._finish_mcap()
             else:
+                conn = self._rb.storage.conn
+                conn.commit()
+                conn.execute("PRAGMA journal_mode=DELETE")  # a finished file is one file, as rosbag2 leaves it
                 self._rb.close()
             write_metadata(self.path, self.meta)
         except OSError as exc:
