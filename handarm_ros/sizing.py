@@ -35,6 +35,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .core.drive import envelope_ratio_v
 from .core.model import CONTROL_NAMES
 
 SERVO = "servo"
@@ -140,16 +141,9 @@ def _peak(t, x):
 
 
 def _envelope(tau, w, stall, w0):
-    """|tau| / available torque at |w|; inf where nothing is available."""
-    available = stall * (1.0 - np.abs(w) / w0)
-    need = np.abs(tau)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        r = need / available
-    dead = available <= 0.0
-    # At or beyond the no-load speed nothing is left; exactly at it with no
-    # load the operating point is the envelope's corner (ratio 1).
-    r[dead] = np.where((need[dead] > 0.0) | (np.abs(w[dead]) > w0), np.inf, 1.0)
-    return r
+    """|tau| / available torque at |w|; inf where nothing is available (core.drive.envelope_ratio, the rule
+    the nodes' diagnostics apply too)."""
+    return envelope_ratio_v(stall, w0, tau, w)
 
 
 def _check(arr, n, name):

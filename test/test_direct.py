@@ -27,16 +27,18 @@ import yaml
 
 from handarm_ros.core import CONTROL_NAMES, kinematics, load_motion
 from handarm_ros.core.direct import (
+    THESIS,
     DynamicsError,
     EffortInput,
     actuator_states,
     coupled_efforts,
     mass_matrix_and_bias,
+    mass_matrix_and_bias_batch,
     round_trip_efforts,
     simulate,
     solve_accelerations,
 )
-from handarm_ros.core.dynamics import efforts, efforts_virtual_power, energies, jacobians
+from handarm_ros.core.dynamics import Loads, efforts, efforts_virtual_power, energies, jacobians
 from handarm_ros.core.loader import build_model
 from handarm_ros.core.model import default_model_path
 from _states import random_states
@@ -479,3 +481,30 @@ def test_mass_matrix_and_bias_by_virtual_powers(model):
         worst = max(worst, np.abs(A1 - A0).max() / np.abs(A0).max(), np.abs(D1 - D0).max() / np.abs(D0).max())
     report("Newton-Euler vs virtual powers: A, D max relative difference", worst)
     assert worst <= 1e-10
+
+
+def test_mass_matrix_from_jacobians_is_the_thesis_one(model):
+    """A from the body Jacobians (core.eom_kernel: sum m J_v^T J_v + J_w^T I J_w + armature) against the
+    thesis' (7.23)-(7.24), 13 more inverse dynamics at qdd = e_l, over the whole scenario (every 10 ms, with
+    random velocities, which enter D but must not enter A), also with tip loads and tilted gravity (which
+    must cancel from the thesis' columns). Measured 4e-16 of max |A|; asserted 1e-12. D, one inverse
+    dynamics at qdd = 0 with the loads in both, is the same bits."""
+    motion = load_motion()
+    t = np.linspace(0.0, motion.t_end, 81)
+    q, qd, _ = motion.evaluate(t)
+    rng = np.random.default_rng(SEED + 4)
+    qd = qd + rng.normal(size=qd.shape) * 0.5 * np.r_[np.ones(8), np.full(5, 0.01)]
+    loads = Loads(gravity=np.array([1.0, -2.0, -9.0]), tip_force=rng.normal(size=(5, 3)),
+                  tip_moment=rng.normal(size=(5, 3)) * 0.01)
+    worst = 0.0
+    for ld in (None, loads):
+        for i in range(t.size):
+            A0, D0 = mass_matrix_and_bias(model, q[i], qd[i], ld, method=THESIS)
+            A1, D1 = mass_matrix_and_bias(model, q[i], qd[i], ld)
+            assert np.array_equal(A1, A1.T) and np.array_equal(D1, D0)
+            worst = max(worst, np.abs(A1 - A0).max() / np.abs(A0).max())
+    report("A from the body Jacobians vs the thesis' 13 inverse dynamics, max relative difference", worst)
+    assert worst <= 1e-12
+    Ab, Db = mass_matrix_and_bias_batch(model, q, qd, loads)
+    assert np.array_equal(Ab[40], mass_matrix_and_bias(model, q[40], qd[40], loads)[0])
+    assert np.array_equal(Db[40], mass_matrix_and_bias(model, q[40], qd[40], loads)[1])

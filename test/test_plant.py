@@ -18,9 +18,9 @@ from handarm_ros.core import CONTROL_NAMES, kinematics, load_motion
 from handarm_ros.core.actuators import Status
 from handarm_ros.core.direct import coupled_efforts, mass_matrix_and_bias, simulate
 from handarm_ros.core.dynamics import Loads, energies
-from handarm_ros.core.errors import AssemblyError
 from handarm_ros.core.loader import build_model
 from handarm_ros.core.plant import DT, EFFORT, FAULTED, METHOD, Plant, PlantError, Sensors
+from _plant_oracle import ReferencePlant
 from _states import random_states
 
 ZERO_G = Loads(gravity=np.zeros(3))
@@ -122,9 +122,9 @@ def test_coupled_plant_reproduces_the_reference(model, motion, reference, held):
     2.5e-3 rad, 2e-5 m."""
     t, sim = reference
     commands = motion.evaluate(t)[0]
-    p = Plant(model, q0=commands[0])
+    p = Plant(model, q0=commands[0]) if held else ReferencePlant(model, q0=commands[0])
     assert p.method == METHOD and p.dt == DT and p.substeps == 1
-    if not held:
+    if not held:  # the oracle's step with the command at every stage: the integrator's own error
         p.command_fn = lambda tt: motion.evaluate(np.array([tt]))[0][0]
     qs = [p.q]
     for k in range(t.size - 1):
@@ -402,6 +402,8 @@ def test_refused_step_keeps_the_state(model, pose):
         p = Plant(model, dynamics=dynamics, q0=pose, efforts_fn=poisoned)
         p.step()
         poison["on"] = True
+        if dynamics == "coupled":  # its step is the compiled one: loads that overflow the dynamics
+            p.loads = Loads(gravity=np.array([0.0, 0.0, -1e308]))
         before = (p.t, p.q.copy(), p.qd.copy(), p.effort.copy(), p.steps)
         for _ in range(3):
             with pytest.raises(PlantError, match="t = "):
@@ -409,14 +411,13 @@ def test_refused_step_keeps_the_state(model, pose):
         assert (p.t, p.steps) == (before[0], before[4])
         assert all(np.array_equal(a, b) for a, b in zip((p.q, p.qd, p.effort), before[1:4]))
 
-    def jammed(m, q, qd, qdd, loads):
-        raise AssemblyError("finger_1 slider-crank", "test")
-
     p = Plant(model, q0=pose)
-    p.efforts_fn = jammed
+    q = p.q.copy()
+    q[9] = 0.2  # finger 2's rod far beyond its stroke: the slider-crank cannot close
+    p.q = q
     with pytest.raises(PlantError, match="cannot assemble"):
         p.step()
-    assert p.t == 0.0 and np.array_equal(p.q, pose)
+    assert p.t == 0.0 and np.array_equal(p.q, q)
 
 
 def test_refusals(model, pose):
@@ -504,8 +505,8 @@ def test_sensors_noise_and_latency():
 
 
 def _twins(model, rng, q, qd, method):
-    """Two plants in one random state of commands, faults, supply and loads: the compiled step (default)
-    and the reference path (compiled=False)."""
+    """Two plants in one random state of commands, faults, supply and loads: the compiled step (Plant) and
+    the Python oracle (test/_plant_oracle.ReferencePlant)."""
     vs, vl = rng.uniform(4.8, 7.4), rng.uniform(6.0, 12.0)
     loads = None if rng.random() < 0.5 else Loads(gravity=rng.normal(size=3) * 5.0,
                                                   tip_force=rng.normal(size=(5, 3)),
@@ -516,10 +517,9 @@ def _twins(model, rng, q, qd, method):
     q[ends] = np.where(rng.random(13) < 0.5, lo, hi)[ends]
     qd = np.where(ends & (rng.random(13) < 0.5), 0.0, qd)
     plants = []
-    for compiled in (True, False):
-        p = Plant(model, q0=q, qd0=qd, method=method, servo_voltage=vs, linear_voltage=vl, loads=loads,
-                  powered=rng.random() < 0.85 if compiled else plants[0].powered)
-        p.compiled = compiled
+    for cls in (Plant, ReferencePlant):
+        p = cls(model, q0=q, qd0=qd, method=method, servo_voltage=vs, linear_voltage=vl, loads=loads,
+                powered=rng.random() < 0.85 if cls is Plant else plants[0].powered)
         plants.append(p)
     r = plants[0].range
     span = r[:, 1] - r[:, 0]
@@ -538,9 +538,9 @@ def _twins(model, rng, q, qd, method):
 
 @pytest.mark.parametrize("method", ["rk2", "euler", "rk4"])
 def test_compiled_step_is_the_reference_step(model, method):
-    """The compiled step (one call: the 14 inverse dynamics of (7.21)-(7.24) per stage by the fast path's
-    kernels, the drive, Cholesky) against the reference path (mass_matrix_and_bias, solve_accelerations,
-    numpy) from the same random states: commands of every mode (beyond the range, onto the limit switches,
+    """The compiled step (one call: per stage A from the body Jacobians and D by one inverse dynamics, the
+    drive, Cholesky) against the Python oracle (the thesis' 14 inverse dynamics of (7.21)-(7.24), scipy's
+    Cholesky, numpy) from the same random states: commands of every mode (beyond the range, onto the limit switches,
     effort), parameters on their stops and switches, stalls, power cuts, bus voltages, loads; 5 steps
     each. Measured up to 1.8e-13 of each array's largest magnitude (the Cholesky's rounding against
     LAPACK's); asserted 1e-12. The limit-switch latches and the statuses are the same."""
@@ -561,30 +561,23 @@ def test_compiled_step_is_the_reference_step(model, method):
     assert worst < 1e-12
 
 
-def test_compiled_step_refusals_are_the_reference_ones(model, pose):
+def test_compiled_step_refusals_name_the_cause(model, pose):
     """What the compiled step cannot take (a non-finite state, a pose a linkage cannot assemble, equations
-    of motion that are not finite) it leaves to the reference path: the same PlantError, the state kept."""
-    bad = [("qd", 3, np.nan), ("q", 9, 0.2)]  # finger 2's rod far beyond its stroke: the slider-crank fails
-    for what, k, value in bad:
-        messages = []
-        for compiled in (True, False):
-            p = Plant(model, q0=pose)
-            p.compiled = compiled
+    of motion that are not finite) it refuses with a PlantError naming the cause, the state kept; the oracle
+    refuses the same steps."""
+    bad = [("qd", 3, np.nan, "not finite|non-finite"), ("q", 9, 0.2, "cannot assemble")]
+    for what, k, value, reason in bad:
+        for cls in (Plant, ReferencePlant):
+            p = cls(model, q0=pose)
             x = getattr(p, what).copy()
             x[k] = value
             setattr(p, what, x)
-            with pytest.raises(PlantError) as exc:
+            with pytest.raises(PlantError, match=reason if cls is Plant else "t = 0"):
                 p.step()
             assert p.steps == 0 and p.t == 0.0
-            messages.append(str(exc.value))
-        assert messages[0] == messages[1]
-    assert "cannot assemble" in messages[0]
-    messages = []
-    for compiled in (True, False):
-        p = Plant(model, q0=pose)
-        p.compiled = compiled
+    for cls in (Plant, ReferencePlant):
+        p = cls(model, q0=pose)
         p.loads = Loads(gravity=np.array([0.0, 0.0, -1e308]))  # finite, but the dynamics overflows
-        with pytest.raises(PlantError) as exc:
+        with pytest.raises(PlantError, match="is refused|non-finite"):
             p.step()
-        messages.append(str(exc.value))
-    assert messages[0] == messages[1] and "is refused" in messages[0]
+        assert p.steps == 0

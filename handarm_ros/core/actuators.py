@@ -25,6 +25,7 @@ from enum import Enum
 
 import numpy as np
 
+from . import drive
 from .model import ActuatorSpec
 
 
@@ -34,6 +35,10 @@ class Status(str, Enum):
     TORQUE_LIMITED = "torque-limited"  # force-limited, for the linear actuator
     AT_STROKE_END = "at stroke end"  # range limit, for the servo
     STALLED = "stalled"
+
+
+# by the status codes of core.drive (the one status rule)
+STATUSES = tuple(Status(v) for v in drive.STATUS_NAMES)
 
 
 @dataclass(frozen=True)
@@ -86,11 +91,10 @@ class ServoModel:
         return self.stall_torque * r, self.no_load_speed * r
 
     def envelope(self, speed, voltage: float | None = None):
-        """Lowest and highest torque the motor can exert at ``speed``."""
+        """Lowest and highest torque the motor can exert at ``speed``: the drive law at u = -1 and +1
+        (core.drive)."""
         ts, w0 = self.limits(voltage)
-        if w0 == 0.0:
-            return 0.0 * speed, 0.0 * speed
-        return -ts * (1.0 + speed / w0), ts * (1.0 - speed / w0)
+        return drive.effort_v(ts, w0, -1.0, speed), drive.effort_v(ts, w0, 1.0, speed)
 
     def target(self, command: float) -> float:
         if not np.isfinite(command):
@@ -105,27 +109,15 @@ class ServoModel:
         brakes (-T_s w / w_0); a spur gear train does not hold a load, so
         gravity can back-drive the servo until its loop pushes back."""
         ts, w0 = self.limits(voltage)
-        err = np.clip(command, self.lower, self.upper) - position
-        # fraction of the supply the loop applies: proportional, saturated
-        u = np.clip(self.gain * err / w0, -1.0, 1.0) if w0 > 0 else 0.0 * err
-        u = np.where(np.abs(err) <= self.deadband, 0.0, u)
-        return ts * (u - speed / w0) if w0 > 0 else 0.0 * err
+        u = drive.duty_v(self.gain, w0, self.deadband, self.lower, self.upper, command, position)
+        return drive.effort_v(ts, w0, u, speed)
 
     def status_at(self, command, position, speed, voltage: float | None = None) -> Status:
-        """Status of the drive of ``effort`` at this command and motion."""
+        """Status of the drive of ``effort`` at this command and motion (core.drive.status): saturated, or
+        braking harder than stall while the load back-drives it, is limited."""
         ts, w0 = self.limits(voltage)
-        goal = float(np.clip(command, self.lower, self.upper))
-        err = goal - position
-        if abs(err) <= self.deadband:
-            return Status.AT_STROKE_END if goal != command else Status.OK
-        u = self.gain * err / w0
-        tau = self.effort(command, position, speed, voltage)
-        if abs(u) < 1.0 and abs(tau) < ts:
-            return Status.AT_STROKE_END if goal != command else Status.OK
-        if speed * np.sign(err) >= w0 * (1 - 1e-9):
-            return Status.SPEED_LIMITED
-        # saturated, or braking harder than stall while the load back-drives it
-        return Status.STALLED if abs(speed) < 1e-9 * w0 and abs(tau) >= ts * (1 - 1e-9) else Status.TORQUE_LIMITED
+        return STATUSES[drive.status(False, ts, w0, self.gain, self.deadband, self.lower, self.upper,
+                                     float(command), float(position), float(speed))]
 
     def step(self, position: float, command: float, load: float, dt: float,
              voltage: float | None = None) -> Step:
@@ -196,27 +188,16 @@ class LinearActuatorModel:
         motor brakes (force -F_s v / v_0): with the armature, that is the
         lead screw's resistance to back-driving."""
         fs, v0 = self.limits(voltage)
-        u = self._duty(command, position, v0)
-        return fs * (u - speed / v0) if v0 > 0 else 0.0 * speed
-
-    def _duty(self, command, position, v0):
         # The command is clipped to the stroke, so the controller never drives
         # into an end; the limit switches act in ``drive`` (polarity control).
-        err = float(np.clip(command, 0.0, self.stroke)) - position
-        if abs(err) <= self.deadband or v0 <= 0:
-            return 0.0
-        return float(np.clip(self.gain * err / v0, -1.0, 1.0))
+        u = drive.duty_v(self.gain, v0, self.deadband, 0.0, self.stroke, command, position)
+        return drive.effort_v(fs, v0, u, speed)
 
     def status_at(self, command, position, speed, voltage: float | None = None) -> Status:
+        """Status of the drive of ``effort`` at this command and motion (core.drive.status)."""
         fs, v0 = self.limits(voltage)
-        goal = float(np.clip(command, 0.0, self.stroke))
-        err = goal - position
-        u = self._duty(command, position, v0)
-        if abs(u) < 1.0:
-            return Status.AT_STROKE_END if goal != command and abs(err) <= self.deadband else Status.OK
-        if speed * np.sign(err) >= v0 * (1 - 1e-9):
-            return Status.SPEED_LIMITED
-        return Status.STALLED if abs(speed) < 1e-9 * v0 else Status.TORQUE_LIMITED
+        return STATUSES[drive.status(True, fs, v0, self.gain, self.deadband, 0.0, self.stroke, float(command),
+                                     float(position), float(speed))]
 
     def speed_at_load(self, load: float, polarity: int, voltage: float | None = None) -> float:
         """Rod speed with the motor powered in ``polarity`` (+1 extends, -1

@@ -24,10 +24,9 @@ import numpy as np
 import scipy.integrate
 import scipy.interpolate
 import scipy.linalg
-import scipy.linalg.lapack
 import scipy.optimize
 
-from . import dynamics
+from . import drive, dynamics
 from .dynamics import Loads
 from .errors import AssemblyError, HandarmError
 from .model import CONTROL_NAMES, N_CONTROL, Model
@@ -186,12 +185,41 @@ def _vector13(v, what):
 # --------------------------------------------------------------------------- equations of motion
 
 _QDD14 = np.vstack([np.zeros(N_CONTROL), np.eye(N_CONTROL)])
+THESIS = "thesis"  # mass_matrix_and_bias's method: (7.23)-(7.24), 13 more inverse dynamics for A
+JACOBIANS = "jacobians"  # A from the body Jacobians (core.eom_kernel), the default
+
+
+def _compiled_eom(model: Model, q, qd, loads: Loads | None, thesis: bool):
+    """A (K, 13, 13), D (K, 13) at K states by the compiled assembly (core.eom_kernel), or raise what
+    dynamics.efforts raises for the first state it cannot take (a non-finite input, a loop that cannot
+    close)."""
+    from . import eom_kernel, fast
+
+    q = fast._f64(np.atleast_2d(q))
+    qd = fast._f64(np.atleast_2d(qd))
+    k = q.shape[0]
+    if q.shape != (k, N_CONTROL) or qd.shape != q.shape:
+        raise ValueError(f"q and qd must be (K, 13), got {q.shape} and {qd.shape}")
+    g, tf, tm = fast._load_arrays(model, loads, k)
+    A = np.empty((k, N_CONTROL, N_CONTROL))
+    D = np.empty((k, N_CONTROL))
+    st = np.zeros((k, 6), dtype=np.int64)
+    sd = np.empty((k, 6, 3))
+    done = eom_kernel.eom_batch(*model.packed.blobs, q, qd, g, tf, tm, A, D, thesis, st, sd)
+    if done < k:
+        dynamics.efforts(model, q[done:done + 1], qd[done:done + 1], None, loads)  # raises, naming it
+        raise AssertionError("the compiled equations of motion refused a state the inverse dynamics took")
+    return A, D
 
 
 def mass_matrix_and_bias(model: Model, q, qd, loads: Loads | None = None,
-                         efforts_fn: EffortFn | None = None):
-    """A (13 x 13) and D (13,) of (7.12) at one state, by (7.21)-(7.24)."""
-    efforts_fn = efforts_fn or dynamics.efforts
+                         efforts_fn: EffortFn | None = None, method: str = JACOBIANS):
+    """A (13 x 13) and D (13,) of (7.12) at one state: D by one inverse dynamics at qdd = 0 (7.22), A from
+    the body Jacobians (core.eom_kernel) or, with ``method`` THESIS or another ``efforts_fn``, by the
+    thesis' (7.23)-(7.24): column l = Q(q, qd, e_l) - D, 13 more inverse dynamics (the check)."""
+    if efforts_fn is None or efforts_fn is dynamics.efforts:
+        A, D = _compiled_eom(model, q, qd, loads, method == THESIS)
+        return A[0], D[0]
     q14 = np.broadcast_to(np.asarray(q, dtype=float), (N_CONTROL + 1, N_CONTROL))
     qd14 = np.broadcast_to(np.asarray(qd, dtype=float), (N_CONTROL + 1, N_CONTROL))
     Q = efforts_fn(model, q14, qd14, _QDD14, loads)
@@ -202,10 +230,12 @@ def mass_matrix_and_bias(model: Model, q, qd, loads: Loads | None = None,
 
 def mass_matrix_and_bias_batch(model: Model, q, qd, loads: Loads | None = None,
                                efforts_fn: EffortFn | None = None):
-    """A (K, 13, 13) and D (K, 13) at K states, in one call of 14 K samples."""
-    efforts_fn = efforts_fn or dynamics.efforts
+    """A (K, 13, 13) and D (K, 13) at K states (one compiled call; with another ``efforts_fn``, one call
+    of 14 K samples by (7.23)-(7.24))."""
     q = np.asarray(q, dtype=float)
     qd = np.asarray(qd, dtype=float)
+    if efforts_fn is None or efforts_fn is dynamics.efforts:
+        return _compiled_eom(model, q, qd, loads, False)
     k = q.shape[0]
     m = N_CONTROL + 1
     Q = efforts_fn(model, np.repeat(q, m, axis=0), np.repeat(qd, m, axis=0), np.tile(_QDD14, (k, 1)), loads)
@@ -214,37 +244,34 @@ def mass_matrix_and_bias_batch(model: Model, q, qd, loads: Loads | None = None,
     return np.swapaxes(Q[:, 1:] - D[:, None], 1, 2), D
 
 
-_POTRF, _POTRS = scipy.linalg.lapack.get_lapack_funcs(("potrf", "potrs"), (np.zeros((2, 2)),))
-
-
 def solve_accelerations(A, D, Q, free=None):
-    """qdd = A^-1 (Q - D), (7.17)-(7.20), by Cholesky; with ``free`` given,
-    only those parameters move (the others have qdd = 0)."""
-    if not (np.all(np.isfinite(A)) and np.all(np.isfinite(D)) and np.all(np.isfinite(Q))):
-        raise DynamicsError("the equations of motion contain non-finite values (A, D or the efforts)")
-    asym = np.abs(A - A.T).max()
-    scale = np.abs(A).max()
-    if not asym <= 1e-9 * scale:
-        raise DynamicsError(f"mass matrix is not symmetric (asymmetry {asym:.3g} of {scale:.3g})")
-    rhs = Q - D
-    if free is not None:
-        idx = np.flatnonzero(free)
-        A = A[np.ix_(idx, idx)]
-        rhs = rhs[idx]
-    if A.size == 0:
-        x = np.zeros(0)
-    else:
-        # LAPACK directly: the scipy wrappers cost more than the 13 x 13 solve
-        c, info = _POTRF(A, lower=1, clean=0)
-        if info != 0:
-            raise DynamicsError(f"mass matrix is not positive definite: the {info}-th leading minor is not "
-                                "positive")
-        x, info = _POTRS(c, rhs, lower=1)
-    if free is None:
-        return x
-    out = np.zeros(N_CONTROL)
-    out[idx] = x
-    return out
+    """qdd = A^-1 (Q - D), (7.17)-(7.20), by Cholesky (core.eom_kernel.solve, the one the plant's step
+    runs); with ``free`` given, only those parameters move (the others have qdd = 0)."""
+    from . import eom_kernel, fast
+
+    A = fast._f64(A)
+    D = fast._f64(D)
+    Q = fast._f64(Q)
+    fr = np.ones(N_CONTROL, bool) if free is None else np.ascontiguousarray(free, dtype=bool)
+    x = np.empty(N_CONTROL)
+    status = eom_kernel.solve(A, D, Q, fr, np.empty((N_CONTROL, N_CONTROL)), np.empty(N_CONTROL), x)
+    if status:
+        raise DynamicsError(eom_error(status, A))
+    return x
+
+
+def eom_error(status: int, A) -> str:
+    """The message of a status of core.eom_kernel.solve."""
+    from . import eom_kernel
+
+    if status == eom_kernel.NOT_FINITE:
+        return "the equations of motion contain non-finite values (A, D or the efforts)"
+    if status == eom_kernel.NOT_SYMMETRIC:
+        A = np.asarray(A)
+        return (f"mass matrix is not symmetric (asymmetry {np.abs(A - A.T).max():.3g} of "
+                f"{np.abs(A).max():.3g})")
+    return (f"mass matrix is not positive definite: the {(status - eom_kernel.NOT_POSITIVE) // 16}-th leading "
+            "minor is not positive")
 
 
 # --------------------------------------------------------------------------- simulation
@@ -1003,36 +1030,21 @@ class ActuatorBank:
                    lower, upper, linear)
 
     def duty(self, command, position):
-        """u of each loop at (command, position), (..., 13)."""
-        err = np.clip(command, self.lower, self.upper) - position
-        u = np.clip(self.gain * err / self.w0, -1.0, 1.0)
-        return np.where(np.abs(err) <= self.deadband, 0.0, u)
+        """u of each loop at (command, position), (..., 13): core.drive.duty."""
+        return drive.duty_v(self.gain, self.w0, self.deadband, self.lower, self.upper, command, position)
 
     def effort(self, duty, speed):
-        return self.stall * (duty - speed / self.w0)
+        return drive.effort_v(self.stall, self.w0, duty, speed)
 
     def status(self, command, position, speed):
-        """actuators.Status values (..., 13), as ServoModel.status_at and
-        LinearActuatorModel.status_at give them one by one."""
-        from .actuators import Status
+        """actuators.Status values (..., 13) by core.drive.status, the rule of ServoModel.status_at and
+        LinearActuatorModel.status_at."""
+        code = drive.status_v(self.linear, self.stall, self.w0, self.gain, self.deadband, self.lower, self.upper,
+                              command, position, speed)
+        return _STATUS_NAMES[code]
 
-        goal = np.clip(command, self.lower, self.upper)
-        err = goal - position
-        u = self.duty(command, position)
-        clipped = goal != command
-        in_band = np.abs(err) <= self.deadband
-        tau = self.effort(u, speed)
-        raw = self.gain * err / self.w0
-        servo_quiet = in_band | ((np.abs(raw) < 1.0) & (np.abs(tau) < self.stall))
-        quiet = np.where(self.linear, np.abs(u) < 1.0, servo_quiet)
-        quiet_end = clipped & np.where(self.linear, in_band, True)
-        fast = speed * np.sign(err) >= self.w0 * (1 - 1e-9)
-        still = np.abs(speed) < 1e-9 * self.w0
-        stalled = still & np.where(self.linear, True, np.abs(tau) >= self.stall * (1 - 1e-9))
-        return np.select(
-            [quiet & quiet_end, quiet, fast, stalled],
-            [Status.AT_STROKE_END.value, Status.OK.value, Status.SPEED_LIMITED.value, Status.STALLED.value],
-            Status.TORQUE_LIMITED.value).astype(object)
+
+_STATUS_NAMES = np.array(drive.STATUS_NAMES, dtype=object)
 
 
 def coupled_efforts(model: Model, commands, voltages=None, control_rate: float | None = None) -> EffortInput:

@@ -82,16 +82,16 @@ stops inelastically at its admissible range.
 from __future__ import annotations
 
 from collections import deque
-from typing import Callable, Sequence
+from typing import Sequence
 
 import numpy as np
 
-from . import fast, plant_kernel as pk
+from . import drive, fast, plant_kernel as pk
 from .actuators import LinearActuatorModel, Status, actuator_models
-from .direct import mass_matrix_and_bias, solve_accelerations
+from .direct import DynamicsError, mass_matrix_and_bias
 from .dynamics import Loads
 from .dynamics import efforts as id_efforts  # not `dynamics`: the plant takes a parameter of that name
-from .errors import HandarmError
+from .errors import AssemblyError, HandarmError
 from .model import CONTROL_NAMES, N_CONTROL, Model
 
 DT = 1e-3  # s, the fixed step (chosen by measurement: module docstring)
@@ -186,9 +186,7 @@ class Plant:
         self.velocity_command = np.zeros(N_CONTROL)
         self.effort_command = np.zeros(N_CONTROL)
         self.qdd_command = np.zeros(N_CONTROL)  # kinematic mode: the command's acceleration, for the load
-        self.command_fn: Callable[[float], np.ndarray] | None = None
         self.steps = 0
-        self.compiled = True
         self._step_status = [Status.OK] * N_CONTROL  # kinematic mode
         # coupled mode: the rods whose limit switch has cut the power (the drive in kinematic mode)
         self.latch = self._switch_latch(self.q) if dynamics == "coupled" else np.zeros(N_CONTROL, int)
@@ -333,21 +331,16 @@ class Plant:
         for _ in range(int(n)):
             self._advance_targets()
             h = self.dt / self.substeps
-            t, q, qd = self.t, self.q, self.qd
+            q, qd = self.q, self.qd
             try:
-                done = self._compiled_step(h) if self.dynamics == "coupled" else None
-                if done is not None:
-                    q, qd, effort, latch = done
-                else:  # the reference path (and what the compiled step refused: it raises the error)
-                    for i in range(self.substeps):
-                        if self.dynamics == "coupled":
-                            q, qd = self._coupled_step(t + i * h, q, qd, h)
-                        else:
-                            q, qd, status = self._kinematic_step(q, qd, h)
+                if self.dynamics == "coupled":
+                    q, qd, effort, latch = self._compiled_step(h)
+                else:
+                    for _i in range(self.substeps):
+                        q, qd, status = self._kinematic_step(q, qd, h)
+                    effort = self._load_effort
                 if not (np.isfinite(q).all() and np.isfinite(qd).all()):
                     raise PlantError(f"the step from t = {self.t:.6g} s gives a non-finite state")
-                if done is None:
-                    effort = self._drive(t + self.dt, q, qd) if self.dynamics == "coupled" else self._load_effort
             except PlantError:
                 raise
             except (HandarmError, ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
@@ -358,7 +351,7 @@ class Plant:
             self.t = self.steps * self.dt  # no rounding drift over hours of steps
             self.q, self.qd, self.effort = q, qd, effort
             if self.dynamics == "coupled":
-                self.latch = latch if done is not None else self._switch_latch(q)
+                self.latch = latch
                 self._latch_step = self.latch
             else:
                 self._step_status = status
@@ -382,9 +375,6 @@ class Plant:
         each costs ~9 us, more than the rest of a step); with ``switches``, the rods' limit switches cut
         the power."""
         target = self.target
-        if self.command_fn is not None:
-            target = np.where(self.mode == POSITION, np.clip(self.command_fn(t), self.range[:, 0],
-                                                             self.range[:, 1]), target)
         out = np.empty(N_CONTROL)
         pk.drive(self._par, self.powered, fast._f64(target), self.mode, fast._f64(self.effort_command),
                  self._latch_step, fast._f64(q), fast._f64(qd), bool(switches), out)
@@ -392,19 +382,12 @@ class Plant:
 
     def _compiled_step(self, h: float):
         """One step (its substeps of h) of the coupled mode in one compiled call (plant_kernel.coupled_step):
-        (q, qd, effort, limit-switch latches) at its end, or None for the reference path (``_coupled_step``)
-        to take it: a Python command_fn or another efforts_fn than dynamics.efforts, per-sample loads, or a
-        step the kernel refused (the reference raises the error, with its message)."""
-        if not self.compiled or self.command_fn is not None or self.efforts_fn is not id_efforts:
-            return None
+        (q, qd, effort, limit-switch latches) at its end. A step the kernel refuses raises the error that
+        names why (a non-finite state, a linkage that cannot assemble, equations of motion that cannot be
+        solved)."""
         g, tf, tm = self._gravity, self._no_tip, self._no_tip
         if self.loads is not None:
-            try:
-                g, tf, tm = fast._load_arrays(self.model, self.loads, N_CONTROL + 1)
-            except ValueError:
-                return None
-            if tf.shape[0] != 1 or tm.shape[0] != 1:
-                return None
+            g, tf, tm = fast._load_arrays(self.model, self.loads, 1)
             tf, tm = tf[0], tm[0]
         out = np.empty((3, N_CONTROL))
         latch = np.empty(N_CONTROL, dtype=np.int64)
@@ -413,8 +396,19 @@ class Plant:
                                  fast._f64(self.q), fast._f64(self.qd), float(h), int(self.substeps),
                                  pk.METHOD_CODES[self.method], out, latch)
         if status:
-            return None
+            self._refuse(status)
         return out[0], out[1], out[2], latch
+
+    def _refuse(self, status: int):
+        """Raise the error of a step the compiled kernel refused (its status): the inverse dynamics at the state
+        names a non-finite input or the loop that cannot close; else the equations failed within the step."""
+        if status == 2:
+            raise PlantError(f"the step from t = {self.t:.6g} s gives a non-finite state")
+        mass_matrix_and_bias(self.model, self.q, self.qd, self.loads)  # raises, naming the cause, if it is here
+        if status == 1:
+            raise AssemblyError("linkage", "within the step", reason="a loop cannot close within the step")
+        raise DynamicsError("the equations of motion within the step are not finite, or the mass matrix is not "
+                            "positive definite on the free parameters")
 
     def _switch_latch(self, q) -> np.ndarray:
         """+1 for a rod on its outer limit switch, -1 on its inner one, 0 otherwise."""
@@ -425,60 +419,6 @@ class Plant:
         polarity onto the limit switch, as LinearActuatorModel.drive does, instead of stopping within its
         deadband short of it. (Finger 1's usable stroke ends inside the stroke: no switch there.)"""
         return self._linear & (self.mode != EFFORT) & ((target >= self._chi) | (target <= self._clo))
-
-    def _accel(self, t, q, qd, free, A=None, D=None):
-        """qdd at (q, qd), (7.17)-(7.26): A and D there (unless given), the drive's efforts, Cholesky."""
-        if A is None:
-            A, D = mass_matrix_and_bias(self.model, q, qd, self.loads, self.efforts_fn)
-        return solve_accelerations(A, D, self._drive(t, q, qd), None if free.all() else free)
-
-    def _coupled_step(self, t, q, qd, h):
-        lo, hi = self._lo, self._hi
-        latch = self.latch
-        if latch.any():
-            # a rod on its limit switch stays cut (and held by its lead screw) until its drive reverses
-            raw = self._drive(t, q, np.where(latch != 0, 0.0, qd), switches=False)
-            latch = np.where(((latch > 0) & (raw < 0)) | ((latch < 0) & (raw > 0)), 0, latch)
-        self._latch_step = latch
-        free = ~self.stalled & (latch == 0)
-        if not free.all():
-            qd = np.where(free, qd, 0.0)
-        A, D = mass_matrix_and_bias(self.model, q, qd, self.loads, self.efforts_fn)
-        a1 = self._accel(t, q, qd, free, A, D)
-        at_lo, at_hi = q <= lo, q >= hi
-        if at_lo.any() or at_hi.any():
-            # a parameter resting on its stop and pushed into it is locked for this step
-            pressing = free & ((at_lo & (a1 < 0) & (qd <= 0)) | (at_hi & (a1 > 0) & (qd >= 0)))
-            if pressing.any():
-                free = free & ~pressing
-                qd = np.where(free, qd, 0.0)
-                a1 = self._accel(t, q, qd, free, A, D)
-        m = self.method
-        if m == "euler":  # semi-implicit (symplectic) Euler
-            qd1 = qd + h * a1
-            q1 = q + h * qd1
-        elif m == "rk2":  # explicit midpoint
-            qm, qdm = q + 0.5 * h * qd, qd + 0.5 * h * a1
-            a2 = self._accel(t + 0.5 * h, qm, qdm, free)
-            q1, qd1 = q + h * qdm, qd + h * a2
-        else:  # classical RK4
-            q2, qd2 = q + 0.5 * h * qd, qd + 0.5 * h * a1
-            a2 = self._accel(t + 0.5 * h, q2, qd2, free)
-            q3, qd3 = q + 0.5 * h * qd2, qd + 0.5 * h * a2
-            a3 = self._accel(t + 0.5 * h, q3, qd3, free)
-            q4, qd4 = q + h * qd3, qd + h * a3
-            a4 = self._accel(t + h, q4, qd4, free)
-            q1 = q + (h / 6.0) * (qd + 2.0 * qd2 + 2.0 * qd3 + qd4)
-            qd1 = qd + (h / 6.0) * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
-        if not free.all():
-            q1 = np.where(free, q1, q)
-            qd1 = np.where(free, qd1, 0.0)
-        # inelastic stops at the admissible range
-        out = (q1 < lo) | (q1 > hi)
-        if out.any():
-            q1 = np.minimum(np.maximum(q1, lo), hi)
-            qd1 = np.where(out, 0.0, qd1)
-        return q1, qd1
 
     def _kinematic_step(self, q, qd, h):
         lo, hi = self.range[:, 0], self.range[:, 1]
@@ -522,36 +462,26 @@ class Plant:
         return meas[0], meas[1], meas[2]
 
     def statuses(self) -> list[str]:
-        """Per actuator: ok, speed-limited, torque-limited, at stroke end, stalled (core.actuators.Status,
-        status_at of the drive), or 'faulted' (stalled by a fault, sensor frozen, unpowered)."""
-        out = []
-        for k, a in enumerate(self.actuators):
-            if self.stalled[k] or self.frozen[k] or not self.powered:
-                out.append(FAULTED)
-                continue
-            if self.dynamics == "kinematic":
-                st = self._step_status[k]
-            elif self.mode[k] == EFFORT:
-                st = self._effort_status(k)
-            elif self.latch[k]:
-                st = Status.AT_STROKE_END  # on its limit switch, power cut
-            else:
-                cmd = self.command[k] if self.is_servo[k] and self.mode[k] == POSITION else self.target[k]
-                st = a.status_at(cmd, self.q[k], self.qd[k], self.voltage[k])
-                if self.mode[k] == POSITION and self.clamped[k] and st is Status.OK and self._linear[k] and (
-                        abs(self.target[k] - self.q[k]) <= self._deadband[k]):
-                    st = Status.AT_STROKE_END  # finger 1 at the end of its usable stroke
-            out.append(st.value)
-        return out
-
-    def _effort_status(self, k) -> Status:
-        ts, w0, v, q = self._ts[k], self._w0[k], self.qd[k], self.q[k]
-        e = self.effort_command[k]
-        if self._linear[k] and ((q >= self._chi[k] and e > 0) or (q <= self._clo[k] and e < 0)):
-            return Status.AT_STROKE_END
-        if not (-ts * (1.0 + v / w0) <= e <= ts * (1.0 - v / w0)):
-            return Status.SPEED_LIMITED if v * np.sign(e) >= w0 * (1 - 1e-9) else Status.TORQUE_LIMITED
-        return Status.OK
+        """Per actuator: ok, speed-limited, torque-limited, at stroke end, stalled (the status rule of
+        core.drive for the 13 at once: core.drive.status for position and velocity commands, effort_status for
+        effort commands), or 'faulted' (stalled by a fault, sensor frozen, unpowered)."""
+        if self.dynamics == "kinematic":
+            codes = [s.value for s in self._step_status]
+        else:
+            servo_pos = self.is_servo & (self.mode == POSITION)
+            cmd = np.where(servo_pos, self.command, self.target)  # a servo reports a command beyond its range
+            code = drive.status_v(self._linear, self._ts, self._w0, self._gain, self._deadband, self._clo,
+                                  self._chi, cmd, self.q, self.qd)
+            # finger 1 at the end of its usable stroke (inside the rod's, so no switch there)
+            code = np.where((self.mode == POSITION) & self.clamped & (code == drive.OK) & self._linear
+                            & (np.abs(self.target - self.q) <= self._deadband), drive.AT_STROKE_END, code)
+            code = np.where(self.latch != 0, drive.AT_STROKE_END, code)  # on its limit switch, power cut
+            eff = drive.effort_status_v(self._linear, self._ts, self._w0, self._clo, self._chi,
+                                        self.effort_command, self.q, self.qd)
+            code = np.where(self.mode == EFFORT, eff, code)
+            codes = [drive.STATUS_NAMES[c] for c in code]
+        faulted = self.stalled | self.frozen | (not self.powered)
+        return [FAULTED if f else c for f, c in zip(faulted, codes)]
 
     def fault_reasons(self) -> list[str]:
         """Why each 'faulted' actuator is (comma-separated), '' for the others."""
@@ -569,7 +499,7 @@ class Plant:
         the current state (the position loops' stiffness T_s gain / w_0 and the motors' damping T_s / w_0
         over A(q)): 1 for the default model; more for a model without rotor inertia (armature 0), whose
         roll joints are then stiff."""
-        A, _ = mass_matrix_and_bias(self.model, self.q, self.qd, self.loads, self.efforts_fn)
+        A, _ = mass_matrix_and_bias(self.model, self.q, self.qd, self.loads)
         c = self._ts / self._w0
         k = c * self._gain
         ainv = np.linalg.inv(A)

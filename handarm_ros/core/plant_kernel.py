@@ -29,8 +29,10 @@ from pathlib import Path
 import numpy as np
 from numba import njit
 
-from . import fast, packed, planar
-from .fast import dynamics_one, kinematics_one, unpack
+from . import drive as dl
+from . import eom_kernel, fast, packed, planar
+from .eom_kernel import MAX_COLS, mass_and_bias, solve
+from .fast import unpack
 from .packed import N_JOINTS
 
 # Rows of the per-actuator parameter block (Plant._par): stall effort and no-load speed at the bus
@@ -41,49 +43,6 @@ N_PAR = 9
 EFFORT = 2  # the command mode of plant.EFFORT (plant imports this module: the value is checked there)
 METHOD_CODES = {"euler": 0, "rk2": 1, "rk4": 2}
 N = 13  # control parameters
-
-
-@njit(cache=True)
-def drive(par, powered, target, mode, effort_command, latch, q, qd, switches, out):
-    """The 13 efforts into out (Plant._drive, its docstring): ServoModel.effort / LinearActuatorModel.effort
-    at (q, qd) towards target, effort commands clipped to the envelope, the rods' limit switches (with
-    ``switches``) cutting the power, for the latched rods (latch != 0) until the drive reverses."""
-    n = q.shape[0]
-    if not powered:
-        for k in range(n):
-            out[k] = par[TS, k] * (-qd[k] / par[W0, k])  # the shorted motor, drive off (the models' u = 0)
-        return
-    cut_any = False
-    for k in range(n):
-        ts, w0, clo, chi = par[TS, k], par[W0, k], par[CLO, k], par[CHI, k]
-        tg = target[k]
-        c = tg if tg >= clo else clo
-        c = c if c <= chi else chi
-        err = c - q[k]
-        u = par[GAIN, k] * err / w0
-        u = -1.0 if u < -1.0 else (1.0 if u > 1.0 else u)
-        if abs(err) <= par[DEADBAND, k]:
-            u = 0.0
-        if par[LINEAR, k] != 0.0 and mode[k] != EFFORT and (tg >= chi or tg <= clo):
-            u = 1.0 if tg >= chi else -1.0  # full polarity onto the limit switch
-            cut_any = True
-        tau = ts * (u - qd[k] / w0)
-        if mode[k] == EFFORT:  # ServoModel.envelope
-            lo, hi = -ts * (1.0 + qd[k] / w0), ts * (1.0 - qd[k] / w0)
-            e = effort_command[k]
-            e = e if e >= lo else lo
-            tau = e if e <= hi else hi
-            cut_any = True
-        if latch[k] != 0:
-            cut_any = True
-        out[k] = tau
-    if switches and cut_any:
-        for k in range(n):
-            brake = par[TS, k] * (-qd[k] / par[W0, k])
-            chi, clo = par[CHI, k], par[CLO, k]
-            cut = par[LINEAR, k] != 0.0 and ((q[k] >= chi and out[k] > brake) or (q[k] <= clo and out[k] < brake))
-            if cut or latch[k] != 0:
-                out[k] = brake
 
 
 @njit(cache=True)
@@ -98,65 +57,12 @@ def switch_latch(par, q, out):
                 out[k] = -1
 
 
-@njit(cache=True)
-def solve(A, D, Q, free, L, rhs, x):
-    """qdd = A^-1 (Q - D) on the free parameters, 0 on the others, (7.17)-(7.20), by Cholesky; the checks of
-    direct.solve_accelerations. Returns 0, or 1 (not finite, not symmetric, not positive definite)."""
-    n = D.shape[0]
-    asym = 0.0
-    scale = 0.0
-    for i in range(n):
-        if not (math.isfinite(D[i]) and math.isfinite(Q[i])):
-            return 1
-        for j in range(n):
-            if not math.isfinite(A[i, j]):
-                return 1
-            asym = max(asym, abs(A[i, j] - A[j, i]))
-            scale = max(scale, abs(A[i, j]))
-    if not asym <= 1e-9 * scale:
-        return 1
-    idx = np.empty(n, np.int64)
-    m = 0
-    for i in range(n):
-        x[i] = 0.0
-        if free[i]:
-            idx[m] = i
-            rhs[m] = Q[i] - D[i]
-            m += 1
-    # A_ff = L L^T, lower, as LAPACK's potrf (the lower triangle of A_ff)
-    for j in range(m):
-        s = A[idx[j], idx[j]]
-        for p in range(j):
-            s -= L[j, p] * L[j, p]
-        if not s > 0.0:
-            return 1
-        d = math.sqrt(s)
-        L[j, j] = d
-        for i in range(j + 1, m):
-            s = A[idx[i], idx[j]]
-            for p in range(j):
-                s -= L[i, p] * L[j, p]
-            L[i, j] = s / d
-    for i in range(m):  # L y = rhs
-        s = rhs[i]
-        for p in range(i):
-            s -= L[i, p] * rhs[p]
-        rhs[i] = s / L[i, i]
-    for i in range(m - 1, -1, -1):  # L^T x = y
-        s = rhs[i]
-        for p in range(i + 1, m):
-            s -= L[p, i] * rhs[p]
-        rhs[i] = s / L[i, i]
-    for i in range(m):
-        x[idx[i]] = rhs[i]
-    return 0
-
-
 # numba keys its on-disk cache by this module's file and by the kernel's own bytecode only: the mechanics it
 # inlines from fast.py (and the constants it takes from packed.py and planar.py) would not invalidate it.
 # The kernel is a closure over a hash of those sources, and a closure's contents are part of numba's cache key (as in
 # core.stream).
-_SALT = hashlib.sha256(b"".join(Path(str(m.__file__)).read_bytes() for m in (fast, packed, planar))).hexdigest()
+_SALT = hashlib.sha256(b"".join(Path(str(m.__file__)).read_bytes()
+                                for m in (fast, packed, planar, dl, eom_kernel))).hexdigest()
 
 
 # Each salted kernel is a closure over the salt only: another dispatcher among a closure's contents would
@@ -164,49 +70,59 @@ _SALT = hashlib.sha256(b"".join(Path(str(m.__file__)).read_bytes() for m in (fas
 # kernels call each other as module globals.
 
 
-def _make_mass_and_bias(salt: str):
+def _make_drive(salt: str):
     @njit(cache=True)
-    def mass_and_bias(fm, q, qd, g, tf, tm, A, D, qdd, es, R, w, pts, jq, rm, st, sd):
-        """A, D of (7.12) at (q, qd) by (7.21)-(7.24): the 14 inverse dynamics with qdd = 0, e_1 ... e_13, as
-        direct.mass_matrix_and_bias (and fast._dyn_range per sample). Returns 0, or 1 (a loop cannot close)."""
+    def drive(par, powered, target, mode, effort_command, latch, q, qd, switches, out):
+        """The 13 efforts into out (Plant._drive, its docstring): ServoModel.effort / LinearActuatorModel.effort
+        at (q, qd) towards target, effort commands clipped to the envelope, the rods' limit switches (with
+        ``switches``) cutting the power, for the latched rods (latch != 0) until the drive reverses: the drive
+        law, envelope and switch rule of core.drive for the 13."""
         if len(salt) == 0:  # never true: it only makes the salt part of the compiled closure
-            return -1
-        o, vo, ao, om, ep, rf, rt = w[0], w[1], w[2], w[3], w[4], w[5], w[6]
-        p, v, a = pts[0], pts[1], pts[2]
-        Rj, Mj = rm[0], rm[1]
+            return
         n = q.shape[0]
-        for s in range(n + 1):
+        if not powered:
             for k in range(n):
-                qdd[k] = 0.0
-            if s > 0:
-                qdd[s - 1] = 1.0
-            if kinematics_one(fm, q, qd, qdd, False, R, o, vo, ao, om, ep, jq, jq, jq, p, v, a, st, sd):
-                return 1
-            dynamics_one(fm, qdd, g, tf, tm, R, om, ep, p, a, rf, rt, Rj, Mj, es)
-            if s == 0:
-                for k in range(n):
-                    D[k] = es[k]  # (7.22)
-            else:
-                for k in range(n):
-                    A[k, s - 1] = es[k] - D[k]  # (7.24): column l from qdd = e_l
-        return 0
+                out[k] = dl.effort(par[TS, k], par[W0, k], 0.0, qd[k])  # the shorted motor, drive off
+            return
+        cut_any = False
+        for k in range(n):
+            ts, w0, clo, chi = par[TS, k], par[W0, k], par[CLO, k], par[CHI, k]
+            tg = target[k]
+            u = dl.duty(par[GAIN, k], w0, par[DEADBAND, k], clo, chi, tg, q[k])
+            if par[LINEAR, k] != 0.0 and mode[k] != EFFORT and (tg >= chi or tg <= clo):
+                u = 1.0 if tg >= chi else -1.0  # full polarity onto the limit switch
+                cut_any = True
+            tau = dl.effort(ts, w0, u, qd[k])
+            if mode[k] == EFFORT:
+                tau = dl.clip_to_envelope(ts, w0, qd[k], effort_command[k])
+                cut_any = True
+            if latch[k] != 0:
+                cut_any = True
+            out[k] = tau
+        if switches and cut_any:
+            for k in range(n):
+                brake = dl.effort(par[TS, k], par[W0, k], 0.0, qd[k])
+                chi, clo = par[CHI, k], par[CLO, k]
+                cut = par[LINEAR, k] != 0.0 and ((q[k] >= chi and out[k] > brake) or (q[k] <= clo and out[k] < brake))
+                if cut or latch[k] != 0:
+                    out[k] = brake
 
-    return mass_and_bias
+    return drive
 
 
-mass_and_bias = _make_mass_and_bias(_SALT)
+drive = _make_drive(_SALT)
 
 
 def _make_acceleration(salt: str):
     @njit(cache=True)
-    def acceleration(fm, q, qd, g, tf, tm, par, powered, target, mode, effort_command, latch, free, A, D, qdd, es, R,
-                     w, pts, jq, rm, st, sd, Q, L, rhs, out):
+    def acceleration(fm, q, qd, g, tf, tm, par, powered, target, mode, effort_command, latch, free, A, D, qdd, jac,
+                     R, w, pts, jq, rm, st, sd, Q, L, rhs, out):
         """qdd of (7.17) at one RK stage (q, qd) into out: A and D there, the drives there (the actuators'
         efforts at that state), the free parameters solved. Returns 0, 1 (a loop cannot close) or 3 (A not
         positive definite on the free parameters)."""
         if len(salt) == 0:  # never true: it only makes the salt part of the compiled closure
             return -1
-        if mass_and_bias(fm, q, qd, g, tf, tm, A, D, qdd, es, R, w, pts, jq, rm, st, sd):
+        if mass_and_bias(fm, q, qd, g, tf, tm, A, D, qdd, R, w, pts, jq, rm, st, sd, jac):
             return 1
         drive(par, powered, target, mode, effort_command, latch, q, qd, True, Q)
         if solve(A, D, Q, free, L, rhs, out):
@@ -244,7 +160,7 @@ def _make_kernel(salt: str):
         rm = np.empty((2, nj, 3))
         st = np.empty(6, np.int64)
         sd = np.empty((6, 3))
-        es = np.empty(n)
+        jac = np.empty((3, 3, MAX_COLS))
         qdd = np.empty(n)
         A = np.empty((n, n))
         D = np.empty(n)
@@ -279,7 +195,7 @@ def _make_kernel(salt: str):
                 free[k] = not stalled[k] and latch[k] == 0
                 if not free[k]:
                     qd[k] = 0.0
-            if mass_and_bias(fm, q, qd, g, tf, tm, A, D, qdd, es, R, w, pts, jq, rm, st, sd):
+            if mass_and_bias(fm, q, qd, g, tf, tm, A, D, qdd, R, w, pts, jq, rm, st, sd, jac):
                 return 1
             drive(par, powered, target, mode, effort_command, latch, q, qd, True, Q)
             if solve(A, D, Q, free, L, rhs, a1):
@@ -307,7 +223,7 @@ def _make_kernel(salt: str):
                     qs[k] = q[k] + 0.5 * h * qd[k]
                     qds[k] = qd[k] + 0.5 * h * a1[k]
                 status = acceleration(fm, qs, qds, g, tf, tm, par, powered, target, mode, effort_command, latch,
-                                      free, A, D, qdd, es, R, w, pts, jq, rm, st, sd, Q, L, rhs, a2)
+                                      free, A, D, qdd, jac, R, w, pts, jq, rm, st, sd, Q, L, rhs, a2)
                 if status:
                     return status
                 for k in range(n):
@@ -318,21 +234,21 @@ def _make_kernel(salt: str):
                     q2[k] = q[k] + 0.5 * h * qd[k]
                     qd2[k] = qd[k] + 0.5 * h * a1[k]
                 status = acceleration(fm, q2, qd2, g, tf, tm, par, powered, target, mode, effort_command, latch,
-                                      free, A, D, qdd, es, R, w, pts, jq, rm, st, sd, Q, L, rhs, a2)
+                                      free, A, D, qdd, jac, R, w, pts, jq, rm, st, sd, Q, L, rhs, a2)
                 if status:
                     return status
                 for k in range(n):
                     q3[k] = q[k] + 0.5 * h * qd2[k]
                     qd3[k] = qd[k] + 0.5 * h * a2[k]
                 status = acceleration(fm, q3, qd3, g, tf, tm, par, powered, target, mode, effort_command, latch,
-                                      free, A, D, qdd, es, R, w, pts, jq, rm, st, sd, Q, L, rhs, a3)
+                                      free, A, D, qdd, jac, R, w, pts, jq, rm, st, sd, Q, L, rhs, a3)
                 if status:
                     return status
                 for k in range(n):
                     qs[k] = q[k] + h * qd3[k]
                     qds[k] = qd[k] + h * a3[k]
                 status = acceleration(fm, qs, qds, g, tf, tm, par, powered, target, mode, effort_command, latch,
-                                      free, A, D, qdd, es, R, w, pts, jq, rm, st, sd, Q, L, rhs, a4)
+                                      free, A, D, qdd, jac, R, w, pts, jq, rm, st, sd, Q, L, rhs, a4)
                 if status:
                     return status
                 for k in range(n):
