@@ -4,7 +4,9 @@
 Prints the first-call time of each compiled entry point in this process (compile, or load from numba's
 cache), then the best of several repetitions (the least disturbed by the machine) of
 ``kinematics()``, ``inverse_dynamics()`` (all 61 reactions and the efforts) and ``efforts()``, for one
-sample at a time (what a 1 kHz node does), for the 14-sample batch of one direct-dynamics right-hand
+sample at a time (what a 1 kHz node does), the equations of motion of one state (A, D, the solve: one
+direct-dynamics right-hand side), the ratio of ``efforts()`` to Pinocchio's RNEA on the project's URDF
+(when pinocchio is installed), for the 14-sample batch of one direct-dynamics right-hand
 side, and batched over the thesis scenario, serial and threaded (``parallel=True``). For scale it also
 times the two independent numpy checks of the test suite, the virtual powers (6.28) and the dense
 270 x 270 solve.
@@ -26,7 +28,7 @@ import time
 
 import numpy as np
 
-from handarm_ros.core import fast, kinematics, load_model, load_motion
+from handarm_ros.core import direct, fast, kinematics, load_model, load_motion
 from handarm_ros.core.dynamics import efforts, efforts_virtual_power, inverse_dynamics, inverse_dynamics_dense
 
 from _timing import best_time
@@ -89,6 +91,7 @@ def main(argv=None) -> int:
 
     model = load_model(args.config)
     motion = load_motion()
+    print(f"load average at start: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     print(f"handarm core benchmark: numba {numba.__version__}, numpy {np.__version__}, "
           f"Python {platform.python_version()}, {platform.machine()}, {os.cpu_count()} CPUs, "
           f"{numba.get_num_threads()} numba threads")
@@ -125,6 +128,42 @@ def main(argv=None) -> int:
             t_thr = best_time(lambda fn=fn, x=x: fn(x, True), args.repeat) if n >= fast.PARALLEL_MIN else float("nan")
             best = np.nanmin([t_ser, t_thr])
             print(f"  {name:46s} {t_ser / n * 1e6:9.2f} {t_thr / n * 1e6:9.2f} {n / best:12,.0f}")
+
+    print("\nthe equations of motion of one state (7.12), one compiled call each (core.eom_kernel):")
+    x1 = (q[i], qd[i])
+    t_jac = best_time(lambda: direct.mass_matrix_and_bias(model, *x1), args.repeat)
+    t_thesis = best_time(lambda: direct.mass_matrix_and_bias(model, *x1, method=direct.THESIS), args.repeat)
+    A, D = direct.mass_matrix_and_bias(model, *x1)
+    Q = efforts(model, q[i], qd[i], qdd[i])[0]
+    t_solve = best_time(lambda: direct.solve_accelerations(A, D, Q), args.repeat)
+    print(f"  A from the body Jacobians + D by one inverse dynamics    {t_jac * 1e6:9.2f} us")
+    print(f"  A, D by the thesis' 14 inverse dynamics (7.21)-(7.24)   {t_thesis * 1e6:9.2f} us  (the check)")
+    print(f"  qdd = A^-1 (Q - D), Cholesky (7.17)                       {t_solve * 1e6:9.2f} us")
+    print(f"  one right-hand side: A, D and the solve                   {(t_jac + t_solve) * 1e6:9.2f} us")
+
+    print("\nagainst Pinocchio's RNEA on the project's URDF (a tree: no loops, no reactions):")
+    try:
+        import pinocchio as pin
+    except ImportError:
+        print("  pinocchio not installed (pip install pin, requirements-dev.txt): skipped")
+    else:
+        from handarm_ros.core.urdf import urdf_xml
+
+        pm = pin.buildModelFromXML(urdf_xml(model))
+        pdata = pm.createData()
+        rng = np.random.default_rng(0)
+        pq = pin.randomConfiguration(pm) if np.all(np.isfinite(pm.upperPositionLimit)) else pin.neutral(pm)
+        pv, pa = rng.normal(size=pm.nv), rng.normal(size=pm.nv)
+        x1 = (q[i], qd[i], qdd[i])
+        ratios = []
+        for _ in range(3):  # interleaved, so that both see the same load
+            t_pin = best_time(lambda: pin.rnea(pm, pdata, pq, pv, pa), args.repeat)
+            t_eff = best_time(lambda: efforts(model, *x1), args.repeat)
+            ratios.append((t_eff / t_pin, t_eff, t_pin))
+        r, t_eff, t_pin = min(ratios)
+        print(f"  pinocchio {pin.__version__}: rnea(), {pm.nv} joints             {t_pin * 1e6:9.2f} us")
+        print(f"  efforts() of one sample, 45 bodies with the loops          {t_eff * 1e6:9.2f} us")
+        print(f"  ratio efforts() / rnea()                                   {r:9.2f}  (best of 3 interleaved)")
 
     print("\nthe independent checks (numpy, test suite only), per sample over 81 scenario samples:")
     x = motion.evaluate(motion.sample_times(1e-2))

@@ -15,15 +15,19 @@ Compared over t = 0 ... 0.56 s: the reference, which has no hard stops, takes
 servo 2 beyond its mechanical range (pi) at 0.565 s, where the plant stops it.
 
 Cost: best time of one step (coupled: each method, by the compiled step of
-core.plant_kernel and by the reference path in Python, ``Plant.compiled =
-False``; kinematic) at a mid-motion state, and of one statuses() call; then
-the mean over the scenario's steps as the node runs them.
+core.plant_kernel, the plant's only step, and by the Python oracle of the
+tests, test/_plant_oracle.py, for scale; kinematic) at a mid-motion state, and
+of one statuses() call; then the mean and median over the scenario's steps as
+the node runs them. The "exact" command (evaluated at every stage) needs a
+Python command, so it runs on the oracle.
 
     .venv/bin/python bench/bench_plant.py [--quick]
 """
 from __future__ import annotations
 
 import argparse
+import os
+import sys
 import time
 
 import numpy as np
@@ -32,6 +36,9 @@ from _timing import best_time
 from handarm_ros.core import load_model, load_motion
 from handarm_ros.core.direct import coupled_efforts, simulate
 from handarm_ros.core.plant import DT, METHOD, METHODS, Plant
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "test"))
+from _plant_oracle import ReferencePlant  # noqa: E402 - the tests' Python step
 
 T_COMPARE = 0.56
 SAMPLE = 1e-3
@@ -50,7 +57,8 @@ def reference(model, motion, rtol, efforts_fn):
 def run_plant(model, motion, method, dt, held):
     tt = np.round(np.arange(0.0, T_COMPARE + 1e-9, SAMPLE), 12)
     commands = motion.evaluate(tt)[0]
-    p = Plant(model, q0=commands[0], dt=dt, method=method)
+    p = Plant(model, q0=commands[0], dt=dt, method=method) if held else \
+        ReferencePlant(model, q0=commands[0], dt=dt, method=method)
     if not held:
         p.command_fn = lambda t: motion.evaluate(np.array([t]))[0][0]
     n = int(round(T_COMPARE / dt))
@@ -78,14 +86,14 @@ def main(argv=None) -> int:
     efforts_fn = efforts
     q0 = motion.evaluate(np.array([0.3]))[0][0]
     step_cmd = q0 + np.r_[0.05 * np.ones(8), np.zeros(5)]
+    print(f"load average at start: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     print(f"plant default: {METHOD} at dt = {DT * 1e3:g} ms")
     print("\ncost per step (best of 7, mid-motion state of the thesis scenario):")
     for dyn, methods in (("coupled", METHODS), ("kinematic", (METHOD,))):
         for m in methods:
             cost = {}
             for compiled in ((True, False) if dyn == "coupled" else (False,)):
-                p = Plant(model, dynamics=dyn, q0=q0, method=m)
-                p.compiled = compiled
+                p = (Plant if compiled or dyn == "kinematic" else ReferencePlant)(model, dynamics=dyn, q0=q0, method=m)
                 p.command_position(step_cmd)
 
                 def one(p=p):
@@ -93,7 +101,7 @@ def main(argv=None) -> int:
                     p.step()
 
                 us = cost[compiled] = best_time(one, 7) * 1e6
-                path = ("compiled" if compiled else "python") if dyn == "coupled" else "python"
+                path = ("compiled" if compiled else "oracle") if dyn == "coupled" else "python"
                 print(f"  {dyn:9s} {m if dyn == 'coupled' else '-':6s} {path:8s} {us:7.0f} us/step   "
                       f"{us / (DT * 1e6) * 100:5.1f} % of one core at real time (dt {DT * 1e3:g} ms)")
             if len(cost) == 2:
@@ -103,18 +111,22 @@ def main(argv=None) -> int:
     commands = motion.evaluate(motion.sample_times(DT))[0]
     print(f"sustained (mean over the {commands.shape[0]} steps of the thesis scenario, commands applied, as the "
           "node runs it; best of 3 runs):")
-    for dyn, compiled in (("coupled", True), ("coupled", False), ("kinematic", False)):
-        best = float("inf")
+    for dyn in ("coupled", "kinematic"):
+        best, med = float("inf"), float("inf")
         for _ in range(3):
             p = Plant(model, dynamics=dyn, q0=commands[0])
-            p.compiled = compiled
+            each = np.empty(commands.shape[0])
             t0 = time.perf_counter()
-            for c in commands:
+            for k, c in enumerate(commands):
+                t1 = time.perf_counter()
                 p.command_position(c)
                 p.step()
+                each[k] = time.perf_counter() - t1
             best = min(best, (time.perf_counter() - t0) / commands.shape[0])
-        path = "compiled" if compiled else "python"
-        print(f"  {dyn:9s} {METHOD if dyn == 'coupled' else '-':6s} {path:8s} {best * 1e6:7.0f} us/step")
+            med = min(med, float(np.median(each)))
+        path = "compiled" if dyn == "coupled" else "python"
+        print(f"  {dyn:9s} {METHOD if dyn == 'coupled' else '-':6s} {path:8s} {best * 1e6:7.0f} us/step mean, "
+              f"{med * 1e6:5.0f} us median")
     if args.quick:
         return 0
 

@@ -104,8 +104,9 @@ def envelope_ratio(ts, w0, e, speed):
     with no load, the envelope's corner (1)."""
     left = effort(ts, w0, 1.0, abs(speed))
     need = abs(e)
+    ratio = need / (left if left > 0.0 else 1.0)  # (no division by 0, even one the compiler hoists)
     if left > 0.0:
-        return need / left
+        return ratio
     return math.inf if (need > 0.0 or abs(speed) > w0) else 1.0
 
 

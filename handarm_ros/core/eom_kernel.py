@@ -73,27 +73,44 @@ def _planar_column(m, w, n0, n1, n2, e0, e1, e2, f0, f1, f2, zd, ox, oy, oz, cx,
 
 
 @njit
-def _accumulate(fm, R, b, ncol, cols, jv, jw, iw, A):
-    """A += m J_v^T J_v + J_w^T (R I R^T) J_w of body b over its ncol non-zero columns (upper triangle)."""
-    m = fm.mass[b]
-    J = fm.inertia[b]
-    for c in range(ncol):
-        # J_b R^T J_w in the body frame, then back: R I R^T J_w
-        b0 = R[b, 0, 0] * jw[0, c] + R[b, 1, 0] * jw[1, c] + R[b, 2, 0] * jw[2, c]
-        b1 = R[b, 0, 1] * jw[0, c] + R[b, 1, 1] * jw[1, c] + R[b, 2, 1] * jw[2, c]
-        b2 = R[b, 0, 2] * jw[0, c] + R[b, 1, 2] * jw[1, c] + R[b, 2, 2] * jw[2, c]
+def _accumulate(m, J, R, first, ncol, cols, jv, jw, iw, A):
+    """A += m J_v^T J_v + J_w^T (R J R^T) J_w of one body (mass m, inertia J about its centre in the frame R)
+    over its ncol non-zero columns, the pairs whose later column is at or after ``first`` (upper triangle)."""
+    for c in range(first, ncol):
+        # J R^T J_w in the body frame, then back: R J R^T J_w
+        b0 = R[0, 0] * jw[0, c] + R[1, 0] * jw[1, c] + R[2, 0] * jw[2, c]
+        b1 = R[0, 1] * jw[0, c] + R[1, 1] * jw[1, c] + R[2, 1] * jw[2, c]
+        b2 = R[0, 2] * jw[0, c] + R[1, 2] * jw[1, c] + R[2, 2] * jw[2, c]
         t0 = J[0, 0] * b0 + J[0, 1] * b1 + J[0, 2] * b2
         t1 = J[1, 0] * b0 + J[1, 1] * b1 + J[1, 2] * b2
         t2 = J[2, 0] * b0 + J[2, 1] * b1 + J[2, 2] * b2
-        iw[0, c] = R[b, 0, 0] * t0 + R[b, 0, 1] * t1 + R[b, 0, 2] * t2
-        iw[1, c] = R[b, 1, 0] * t0 + R[b, 1, 1] * t1 + R[b, 1, 2] * t2
-        iw[2, c] = R[b, 2, 0] * t0 + R[b, 2, 1] * t1 + R[b, 2, 2] * t2
-    for c in range(ncol):
+        iw[0, c] = R[0, 0] * t0 + R[0, 1] * t1 + R[0, 2] * t2
+        iw[1, c] = R[1, 0] * t0 + R[1, 1] * t1 + R[1, 2] * t2
+        iw[2, c] = R[2, 0] * t0 + R[2, 1] * t1 + R[2, 2] * t2
+    for c in range(first, ncol):
         kc = cols[c]
         for r in range(c + 1):
             kr = cols[r]
             A[kr, kc] += (m * (jv[0, r] * jv[0, c] + jv[1, r] * jv[1, c] + jv[2, r] * jv[2, c])
                           + jw[0, r] * iw[0, c] + jw[1, r] * iw[1, c] + jw[2, r] * iw[2, c])
+
+
+@njit
+def _add_to_composite(m, J, R, cx, cy, cz, hand):
+    """hand = (mass, first moments (3), inertia about the origin of frame 0 (3 x 3, by rows)) += the body's:
+    R J R^T + m (|C|^2 E - C C^T) by the parallel-axis theorem."""
+    hand[0] += m
+    hand[1] += m * cx
+    hand[2] += m * cy
+    hand[3] += m * cz
+    c = (cx, cy, cz)
+    cc = cx * cx + cy * cy + cz * cz
+    for i in range(3):
+        for k in range(3):
+            s = 0.0
+            for p in range(3):
+                s += R[i, p] * (J[p, 0] * R[k, 0] + J[p, 1] * R[k, 1] + J[p, 2] * R[k, 2])
+            hand[4 + 3 * i + k] += s + m * ((cc if i == k else 0.0) - c[i] * c[k])
 
 
 @njit
@@ -119,10 +136,26 @@ def mass_matrix(fm, q, R, o, p, A, jv, jw, iw, cols):
     v9 = complex(-r9.imag, r9.real)
     res = _two_bar(tc[TC_O8] + r9, v9, zero, tc[TC_O10], zero, zero, tr[TR_COUPLER], tr[TR_LF], tr[TR_BRANCH])
     w9, w10 = res[5], res[8]
-    for b in range(7):  # the arm bodies: arm joints only
+    # The arm joints move the plate and everything it carries as one rigid body: their block of A is that of
+    # the composite body (its mass, centre and inertia), the bodies' own columns (psi, the rods) are added
+    # body by body with their cross terms.
+    hand = np.zeros(13)
+    for b in range(PLATE, nb):
+        _add_to_composite(fm.mass[b], fm.inertia[b], R[b], p[c0 + b, 0], p[c0 + b, 1], p[c0 + b, 2], hand)
+    for b in range(PLATE):  # the arm bodies 1 ... 6: arm joints only
         cx, cy, cz = p[c0 + b, 0], p[c0 + b, 1], p[c0 + b, 2]
         ncol = _arm_columns(fm, R, o, b, cx, cy, cz, jv, jw, cols)
-        _accumulate(fm, R, b, ncol, cols, jv, jw, iw, A)
+        _accumulate(fm.mass[b], fm.inertia[b], R[b], 0, ncol, cols, jv, jw, iw, A)
+    mh = hand[0]
+    hx, hy, hz = hand[1] / mh, hand[2] / mh, hand[3] / mh
+    hc = (hx, hy, hz)
+    hh = hx * hx + hy * hy + hz * hz
+    Jh = np.empty((3, 3))  # about the composite's centre, frame 0
+    for i in range(3):
+        for k in range(3):
+            Jh[i, k] = hand[4 + 3 * i + k] - mh * ((hh if i == k else 0.0) - hc[i] * hc[k])
+    ncol = _arm_columns(fm, R, o, PLATE, hx, hy, hz, jv, jw, cols)
+    _accumulate(mh, Jh, np.eye(3), 0, ncol, cols, jv, jw, iw, A)
     for k in range(3):  # bodies 8, 9, 10
         b = LINK8 + k
         cx, cy, cz = p[c0 + b, 0], p[c0 + b, 1], p[c0 + b, 2]
@@ -132,7 +165,7 @@ def mass_matrix(fm, q, R, o, p, A, jv, jw, iw, cols):
         _planar_column(ncol, w, n0, n1, n2, e0, e1, e2, f0, f1, f2, zd, o[b, 0], o[b, 1], o[b, 2], cx, cy, cz,
                        jv, jw)
         cols[ncol] = 7
-        _accumulate(fm, R, b, ncol + 1, cols, jv, jw, iw, A)
+        _accumulate(fm.mass[b], fm.inertia[b], R[b], ncol, ncol + 1, cols, jv, jw, iw, A)
     fc, fr = fm.finger_c, fm.finger_r
     for d in range(N_FINGERS):
         # frame 10 of the finger: body 10 for the thumb, fixed on the plate for the others
@@ -179,6 +212,7 @@ def mass_matrix(fm, q, R, o, p, A, jv, jw, iw, cols):
             b = b0 + k
             cx, cy, cz = p[c0 + b, 0], p[c0 + b, 1], p[c0 + b, 2]
             ncol = _arm_columns(fm, R, o, b, cx, cy, cz, jv, jw, cols)
+            first = ncol
             if d == 0:  # carried by body 10 when the thumb turns
                 _planar_column(ncol, w10, n0, n1, n2, e0, e1, e2, f0, f1, f2, zero, o[THUMB10, 0],
                                o[THUMB10, 1], o[THUMB10, 2], cx, cy, cz, jv, jw)
@@ -201,7 +235,7 @@ def mass_matrix(fm, q, R, o, p, A, jv, jw, iw, cols):
             _planar_column(ncol, w, g01, g11, g21, g00, g10, g20, -g02, -g12, -g22, zd, o[b, 0], o[b, 1],
                            o[b, 2], cx, cy, cz, jv, jw)
             cols[ncol] = 8 + d
-            _accumulate(fm, R, b, ncol + 1, cols, jv, jw, iw, A)
+            _accumulate(fm.mass[b], fm.inertia[b], R[b], first, ncol + 1, cols, jv, jw, iw, A)
     arm = fm.armature
     for i in range(n):
         A[i, i] += arm[i]

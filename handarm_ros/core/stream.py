@@ -26,6 +26,7 @@ from numba import njit
 from ..sizing import RATIO_TOL
 from . import fast, packed, planar
 from .actuators import ServoModel, actuator_models
+from .drive import envelope_ratio_v
 from .data import Loads, check_loads
 from .dynamics import efforts
 from .fast import dynamics_one, kinematics_one, unpack
@@ -175,7 +176,6 @@ class ActuatorLoad:
         self.models = actuator_models(model)
         self.names = CONTROL_NAMES
         self.servo = np.array([isinstance(m, ServoModel) for m in self.models])
-        self._servos = [(i, m) for i, m in enumerate(self.models) if isinstance(m, ServoModel)]
         self.rating = np.array([m.stall_torque if isinstance(m, ServoModel) else m.nominal_force
                                 for m in self.models], dtype=float)
         self.speed_rating = np.array([m.no_load_speed if isinstance(m, ServoModel) else m.nominal_speed
@@ -186,6 +186,7 @@ class ActuatorLoad:
         self.load = np.zeros(N_CONTROL)
         self.speed = np.zeros(N_CONTROL)
         self.envelope = np.where(self.servo, 0.0, np.nan)
+        self._ratio = np.zeros(N_CONTROL)
         self.worst = np.zeros(N_CONTROL)
         self.exceeds = np.zeros(N_CONTROL, dtype=bool)
 
@@ -198,12 +199,9 @@ class ActuatorLoad:
         w = np.abs(self.rate)
         np.divide(need, self.rating, out=self.load)
         np.divide(w, self.speed_rating, out=self.speed)
-        for i, m in self._servos:
-            available = m.envelope(float(w[i]))[1]
-            if available > 0.0:
-                self.envelope[i] = need[i] / available
-            else:  # at or beyond the no-load speed; exactly at it unloaded: the envelope's corner
-                self.envelope[i] = math.inf if (need[i] > 0.0 or w[i] > m.no_load_speed) else 1.0
+        # the servos' torque-speed ratio by the rule sizing applies (core.drive.envelope_ratio)
+        envelope_ratio_v(self.rating, self.speed_rating, self.effort, w, out=self._ratio)
+        np.copyto(self.envelope, self._ratio, where=self.servo)
         np.fmax(self.load, self.speed, out=self.worst)
         np.fmax(self.worst, self.envelope, out=self.worst)
         np.greater(self.worst, 1.0 + RATIO_TOL, out=self.exceeds)

@@ -20,6 +20,9 @@ import numpy as np
 def warm(out=sys.stderr) -> float:
     """Call each compiled entry point once on the default model; returns the total seconds."""
     from . import load_model
+    from . import drive
+    from .actuators import actuator_models
+    from .direct import THESIS, mass_matrix_and_bias, solve_accelerations
     from .dynamics import Loads, efforts, inverse_dynamics
     from .kinematics import kinematics
     from .plant import Plant
@@ -35,6 +38,12 @@ def warm(out=sys.stderr) -> float:
         ("kinematics, threaded batch", lambda: kinematics(model, np.tile(q, (64, 1)), parallel=True)),
         ("efforts, threaded batch", lambda: efforts(model, np.tile(q, (64, 1)), parallel=True)),
         ("one-sample dynamics (nodes)", lambda: SampleDynamics(model, Loads())(q, z, z)),
+        ("equations of motion (simulate)", lambda: solve_accelerations(*mass_matrix_and_bias(model, q, z), z)),
+        ("equations of motion, the thesis' check", lambda: mass_matrix_and_bias(model, q, z, method=THESIS)),
+        ("drive law, envelope, status rule", lambda: (
+            [(a.effort(0.0, 0.0, 0.0), a.status_at(0.0, 0.0, 0.0)) for a in actuator_models(model)],
+            drive.effort_status_v(True, 1.0, 1.0, 0.0, 1.0, 0.0, 0.0, 0.0),
+            drive.envelope_ratio_v(1.0, 1.0, 0.0, 0.0))),
         ("coupled plant step (hardware_sim)", lambda: Plant(model, dynamics="coupled").step()),
         ("kinematic plant step (hardware_sim)", lambda: Plant(model, dynamics="kinematic").step()),
     ]

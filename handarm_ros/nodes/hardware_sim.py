@@ -71,6 +71,7 @@ from ..core.model import CONTROL_NAMES, N_CONTROL
 from ..core.plant import DT, DYNAMICS, EFFORT, FAULTED, POSITION, VELOCITY, Plant, PlantError, Sensors
 from . import common, messages
 from .common import Param
+from .cost import CallbackCost
 
 CLOCK_TOPIC = "/clock"  # absolute, as rclpy's TimeSource subscribes to it
 FIELD_MODES = {"position": POSITION, "velocity": VELOCITY, "effort": EFFORT}
@@ -214,6 +215,7 @@ class HardwareSimNode(LifecycleNode):
         self._cost_ns = 0  # wall time of the steps in the current diagnostics window
         self._cost_steps = 0
         self._cost_max_ns = 0
+        self._step_cost = CallbackCost()  # per step, median and worst over the last second
         self._margin = float("nan")
         self._worst_step_us = float("nan")
         self._diag_ns = 0
@@ -252,6 +254,7 @@ class HardwareSimNode(LifecycleNode):
         self._measured = False
         self.states_pub = self.create_publisher(JointState, common.ACTUATOR_STATES, common.STREAM)
         self.mirror_pub = self.create_publisher(JointState, common.ROBOT_JOINT_STATES, common.STREAM)
+        self._states_out = messages.JointStateOut(CONTROL_NAMES)  # names set once, refilled per state
         self._pubs = [self.states_pub, self.mirror_pub]
         self._subs = [self.create_subscription(JointTrajectory, common.SETPOINT, self._on_setpoint, common.STREAM),
                       self.create_subscription(JointState, common.ROBOT_JOINT_COMMAND, self._on_command,
@@ -471,6 +474,7 @@ class HardwareSimNode(LifecycleNode):
             self._cost_ns += cost
             self._cost_steps += stepped
             self._cost_max_ns = max(self._cost_max_ns, cost // stepped)
+            self._step_cost.add(cost // stepped)
         if stepped or not self._measured:
             self._measure()
         self._publish()
@@ -495,8 +499,7 @@ class HardwareSimNode(LifecycleNode):
             return  # nothing new: a measurement is published once
         t, q, qd, eff = m
         self._last_published_t = t
-        msg = messages.joint_state_msg(messages.ns_to_stamp(self.epoch_ns + round(t * 1e9)), CONTROL_NAMES,
-                                       q, qd, eff)
+        msg = self._states_out.fill(messages.ns_to_stamp(self.epoch_ns + round(t * 1e9)), q, qd, eff)
         self.states_pub.publish(msg)
         self.mirror_pub.publish(msg)
         self.published += 1
@@ -579,6 +582,7 @@ class HardwareSimNode(LifecycleNode):
             self._worst_step_us = self._cost_max_ns * 1e-3
             values["step cost (us)"] = per_step * 1e-3
             self._cost_ns = self._cost_steps = self._cost_max_ns = 0
+        values.update(self._step_cost.values("step"))
         values.update({
             "dynamics": plant.dynamics, "method": plant.method, "step (s)": plant.dt, "substeps": plant.substeps,
             "simulated time (s)": plant.t, "real-time margin": self._margin,

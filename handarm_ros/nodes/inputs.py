@@ -27,6 +27,7 @@ from ..core.estimation import AccelerationEstimator
 from ..core.model import CONTROL_NAMES, N_CONTROL
 from . import common, messages
 from .common import Param
+from .cost import CallbackCost
 
 SOURCES = {"setpoint": common.SETPOINT, "measured": common.ACTUATOR_STATES}
 ACCEL_MAX_GAP = 0.5  # s: a gap this long is a new motion, not a slow sample (the estimator restarts)
@@ -56,6 +57,7 @@ class MotionInput:
         self.estimator = AccelerationEstimator(N_CONTROL, cutoff_hz, ACCEL_MAX_GAP)
         self.samples = 0  # accepted since start
         self.compute_ns = 0  # callback time of the last accepted sample
+        self.cost = CallbackCost()  # the callbacks' median and worst over the last second
         self.last_reason = ""
         self.stamp = None  # header stamp of the last accepted sample
         self._max_ns = 0
@@ -143,6 +145,7 @@ class MotionInput:
         self.samples += 1
         self._rate_count += 1
         self.compute_ns = time.perf_counter_ns() - t0
+        self.cost.add(self.compute_ns)
         if self.compute_ns > self._max_ns:
             self._max_ns = self.compute_ns
         if self.samples == 1:
@@ -161,7 +164,8 @@ class MotionInput:
         topic = self.topic
         values = {"source": self.source, "input topic": topic, "input rate (Hz)": self._rate,
                   "samples": self.samples, "refused": self.refusals.total(), **(extra or {}),
-                  "last compute time (us)": self.compute_ns * 1e-3, "max compute time (us)": compute_max * 1e-3}
+                  "last compute time (us)": self.compute_ns * 1e-3, "max compute time (us)": compute_max * 1e-3,
+                  **self.cost.values()}
         values.update(self.refusals.values())
         if time.monotonic_ns() - self._refused_at_ns < REFUSAL_HOLD_NS:
             level, message = common.WARN, f"refused {self.last_reason}"

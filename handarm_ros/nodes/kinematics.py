@@ -77,6 +77,9 @@ class KinematicsNode(Node):
         self._cloud = np.zeros((len(self.point_names), len(messages.POINT_FIELDS)))  # last accepted sample
         self._scratch = np.zeros_like(self._cloud)  # the sample being computed
         self._frame_id: str = values["frame_id"]
+        # the outgoing messages, their names and fields set once
+        self._joint_states_out = messages.JointStateOut(self.joint_names)
+        self._cloud_out = messages.CloudOut(self._frame_id, self._fields, len(self.point_names))
         # The first call of a compiled entry point loads (or compiles) it: pay that now, not on the
         # first sample.
         kinematics(model, np.mean(model.admissible_ranges, axis=1), np.zeros(N_CONTROL), np.zeros(N_CONTROL))
@@ -125,8 +128,8 @@ class KinematicsNode(Node):
         if not math.isfinite(cloud.sum() + jq.sum() + jqd.sum()):
             return "the kinematics of this state is not finite (values too large)"
         self._cloud, self._scratch = cloud, self._cloud
-        self.joint_states_pub.publish(messages.joint_state_msg(stamp, self.joint_names, jq, jqd))
-        self.point_states_pub.publish(messages.cloud_msg(stamp, self._frame_id, self._fields, cloud))
+        self.joint_states_pub.publish(self._joint_states_out.fill(stamp, jq, jqd))
+        self.point_states_pub.publish(self._cloud_out.fill(stamp, cloud, self._frame_id))
         self._trail[:, self._trail_i] = k.p[0, self._tips]
         self._trail_i = (self._trail_i + 1) % self._trail_length
         self._trail_n = min(self._trail_n + 1, self._trail_length)

@@ -28,6 +28,7 @@ holds at rest. A goal plays at once, also while stopped.
 from __future__ import annotations
 
 import sys
+import time
 
 from rclpy.node import Node
 from std_srvs.srv import Trigger
@@ -37,6 +38,7 @@ from ..core.errors import HandarmError
 from ..core.motion import LINEAR, SMOOTH
 from ..core.playback import FORTH_BACK, GOAL, HOLDING, LOOPS, NONE, PLAYING, Playback, check_in_range
 from . import common, messages
+from .cost import CallbackCost
 
 PARAMS = (
     common.Param("scenario", "", "scenario YAML file of the motion to play ('' = config/scenario_thesis.yaml)",
@@ -74,6 +76,8 @@ class TrajectoryGeneratorNode(Node):
         self._state = HOLDING
 
         self._pub = self.create_publisher(JointTrajectory, common.SETPOINT, common.STREAM)
+        self._setpoint_out = messages.SetpointOut()  # names set once, refilled per tick
+        self.tick_cost = CallbackCost()  # the ticks' median and worst over the last second
         self.create_subscription(JointTrajectory, "~/goal", self._on_goal, common.STREAM)
         for name, call in (("start", self.playback.start), ("stop", self.playback.stop),
                            ("reset", self.playback.reset)):
@@ -91,6 +95,7 @@ class TrajectoryGeneratorNode(Node):
         return self.get_clock().now().nanoseconds
 
     def _tick(self) -> None:
+        t0 = time.perf_counter_ns()
         now = self.get_clock().now()
         ns = now.nanoseconds
         if self._first_tick:
@@ -101,7 +106,7 @@ class TrajectoryGeneratorNode(Node):
                 self.playback.start(ns)
         q, qd, qdd = self.playback.sample(ns)
         try:
-            self._pub.publish(messages.setpoint_msg(now.to_msg(), q, qd, qdd))
+            self._pub.publish(self._setpoint_out.fill(now.to_msg(), q, qd, qdd))
         except Exception:
             # Ctrl-C: rclpy's signal thread shuts the context down while a tick
             # may be running; the publisher then refuses (RCLError). Not an error.
@@ -112,6 +117,7 @@ class TrajectoryGeneratorNode(Node):
         if state != self._state:
             self._state = state
             self.diagnostics.changed()
+        self.tick_cost.add(time.perf_counter_ns() - t0)
 
     # ------------------------------------------------------------------ commands
 
@@ -175,6 +181,7 @@ class TrajectoryGeneratorNode(Node):
             "goal law": self._goal_law,
             "goals accepted": self.goals_accepted,
             "goals refused": self.refusals.count.get("goal", 0),
+            **self.tick_cost.values("tick"),
         }
         if pb.loop == FORTH_BACK and pb.source == "scenario":
             values["direction"] = "back" if pb.backwards(ns) else "forth"
