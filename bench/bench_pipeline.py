@@ -13,7 +13,11 @@ What is measured, per rate:
 * drops: set-points whose stamp never came back on the efforts;
 * latency: set-point stamp (taken when the generator publishes) to the
   efforts carrying that stamp received by the measuring node, p50 / p99;
-* hardware_sim's real-time margin: from its /diagnostics values, if it reports one.
+* measured states: hardware_sim's handarm/actuator_states received per second;
+* where the time goes: each node's own callback cost from its /diagnostics (median and worst over the
+  last second: kinematics' and inverse_dynamics' sample callback, the generator's tick, hardware_sim's
+  step and real-time margin), as last reported in the window;
+* the machine's load average at the start and before each run (the figures depend on it).
 
 The measuring node runs in the bench process; in the one-process mode it
 shares the executor with the four nodes (what a user's monitor does in
@@ -52,10 +56,12 @@ def _measurer(context=None):
             self.lat: list[float] = []
             self.n_eff = 0
             self.n_js = 0
+            self.n_states = 0
             self.diag: dict[str, str] = {}
             self.create_subscription(JointTrajectory, common.SETPOINT, self._sp, common.STREAM)
             self.create_subscription(JointState, common.ACTUATOR_EFFORTS, self._eff, common.STREAM)
             self.create_subscription(JointState, common.JOINT_STATES, self._js, common.STREAM)
+            self.create_subscription(JointState, common.ACTUATOR_STATES, self._states, common.STREAM)
             self.create_subscription(DiagnosticArray, common.DIAGNOSTICS_TOPIC, self._diag, common.DIAGNOSTICS)
 
         def _sp(self, m):
@@ -74,12 +80,20 @@ def _measurer(context=None):
             if self.on:
                 self.n_js += 1
 
+        def _states(self, m):
+            if self.on:
+                self.n_states += 1
+
         def _diag(self, m):
+            if not self.on:
+                return
             for s in m.status:
-                if "hardware_sim" in s.name:
-                    for kv in s.values:
-                        if "margin" in kv.key or "step" in kv.key:
-                            self.diag[kv.key] = kv.value
+                node = s.name.split(":")[0]
+                if node not in NODES:
+                    continue
+                for kv in s.values:
+                    if " cost " in kv.key or "margin" in kv.key:
+                        self.diag[f"{node}: {kv.key}"] = kv.value
 
     return Measurer()
 
@@ -89,11 +103,16 @@ def _report(mode, rate, m, seconds):
     # the last few set-points may still be in flight when the window closes
     drops = sum(1 for ns, ok in m.sp.items() if not ok) if n_sp else 0
     lat = np.array(m.lat) if m.lat else np.array([np.nan])
-    diag = ", ".join(f"{k} {v}" for k, v in sorted(m.diag.items()))
     print(f"{mode:6s} {rate:6.0f} Hz  setpoints {n_sp / seconds:7.1f}/s  efforts {m.n_eff / seconds:7.1f}/s  "
-          f"joint_states {m.n_js / seconds:7.1f}/s  drops {drops:5d} ({100 * drops / max(n_sp, 1):4.1f}%)  "
-          f"latency p50 {np.percentile(lat, 50):6.2f} p99 {np.percentile(lat, 99):6.2f} ms  {diag}",
-          flush=True)
+          f"measured states {m.n_states / seconds:7.1f}/s  joint_states {m.n_js / seconds:7.1f}/s  "
+          f"drops {drops:5d} ({100 * drops / max(n_sp, 1):4.1f}%)  "
+          f"latency p50 {np.percentile(lat, 50):6.2f} p99 {np.percentile(lat, 99):6.2f} ms", flush=True)
+    for k, v in sorted(m.diag.items()):
+        try:
+            v = f"{float(v):.1f}"
+        except ValueError:
+            pass
+        print(f"         {k}: {v}", flush=True)
 
 
 def _window(executor, m, seconds, warmup):
@@ -198,6 +217,10 @@ def multi_process(rate, seconds, warmup, dynamics, executor_name):
         ctx.try_shutdown()
 
 
+def _load() -> str:
+    return " ".join(f"{x:.2f}" for x in os.getloadavg())
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--rates", type=float, nargs="+", default=[100.0, 500.0, 1000.0])
@@ -213,7 +236,9 @@ def main():
         sys.exit("bench_pipeline: run it inside tools/isolated")
     print(f"pipeline benchmark: {os.cpu_count()} cores, Python {sys.version.split()[0]}, "
           f"executor {a.executor}, hardware_sim {a.dynamics}, {a.seconds:g} s per rate", flush=True)
+    print(f"load average at start: {_load()}", flush=True)
     for rate in a.rates:
+        print(f"load average before {rate:g} Hz: {_load()}", flush=True)
         if a.mode in ("both", "one"):
             one_process(rate, a.seconds, a.warmup, a.executor, a.dynamics)
         if a.mode in ("both", "multi"):
