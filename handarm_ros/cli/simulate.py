@@ -248,7 +248,7 @@ def run(args) -> int:
     if grid.t_last is not None:
         print(last_step_note(grid))
     print(f"solver:   {run.message}" + ("" if run.success else f" (stopped at t = {ts_last:g} s)"))
-    print(f"right-hand sides: {run.nfev} (each {len(CONTROL_NAMES) + 1} batched inverse dynamics)")
+    print(f"right-hand sides: {run.nfev} (each A from the body Jacobians and D by one inverse dynamics)")
     sim_rate = span / wall_sim if wall_sim > 0 else float("inf")
     print(f"integration wall time: {wall_sim:.3f} s ({sim_rate:.3g} simulated s per wall s); with the "
           f"outputs {wall_sim + wall_out:.3f} s ({span / max(wall_sim + wall_out, 1e-300):.3g} simulated s per "

@@ -47,7 +47,7 @@ def effort(ts, w0, u, speed):
     """T_s (u - w / w_0): the DC motor's effort at duty u and speed w (u = 0: the shorted motor brakes)."""
     if w0 <= 0.0:
         return 0.0
-    return ts * (u - speed / w0)
+    return ts * (u - speed / w0)  # (w0 > 0 here)
 
 
 @njit(cache=True)
