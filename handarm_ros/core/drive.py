@@ -104,7 +104,9 @@ def envelope_ratio(ts, w0, e, speed):
     with no load, the envelope's corner (1)."""
     left = effort(ts, w0, 1.0, abs(speed))
     need = abs(e)
-    ratio = need / (left if left > 0.0 else 1.0)  # (no division by 0, even one the compiler hoists)
+    # never a zero divisor, not even in a division the compiler computes ahead of the branch (numpy would
+    # warn of the floating-point flag it leaves)
+    ratio = need / max(left, 1e-300)
     if left > 0.0:
         return ratio
     return math.inf if (need > 0.0 or abs(speed) > w0) else 1.0
