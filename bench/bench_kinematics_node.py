@@ -73,6 +73,10 @@ def main() -> int:
     rows.append(("  joint_state_msg (45 joints)",
                  best_time(lambda: messages.joint_state_msg(st, node.joint_names, k.jq[0, tree], k.jqd[0, tree]), r)))
     rows.append(("  cloud_msg (115 x 9)", best_time(lambda: messages.cloud_msg(st, "world", node._fields, cloud), r)))
+    rows.append(("  joint_states refilled (the node's: names set once)",
+                 best_time(lambda: node._joint_states_out.fill(st, k.jq[0, tree], k.jqd[0, tree]), r)))
+    rows.append(("  point_states refilled (the node's)",
+                 best_time(lambda: node._cloud_out.fill(st, cloud, "world"), r)))
     js = messages.joint_state_msg(st, node.joint_names, k.jq[0, tree], k.jqd[0, tree])
     pc = messages.cloud_msg(st, "world", node._fields, cloud)
     rows.append(("  publish joint_states", best_time(lambda: node.joint_states_pub.publish(js), r)))
