@@ -322,3 +322,26 @@ def test_scenario_statics_match_virtual_powers(model):
     d = rel_diff(efforts(model, q), efforts_virtual_power(model, q, np.zeros_like(q), np.zeros_like(q)))
     report("statics, compiled Newton-Euler vs virtual powers", d)
     assert d <= REL
+
+
+def test_one_sample_call_is_the_batch_one(model):
+    """efforts() of one sample takes a compiled call of few arguments (fast._dyn_one): the same bits as the
+    same sample in a batch, with qd, qdd omitted too; a pose that cannot assemble and a non-finite input are
+    refused with the batch path's errors."""
+    from handarm_ros.core.dynamics import efforts
+    from handarm_ros.core.errors import AssemblyError
+
+    rng = np.random.default_rng(7)
+    q, qd, qdd = random_states(model, rng, 20)
+    for i in range(20):
+        assert np.array_equal(efforts(model, q[i], qd[i], qdd[i]), efforts(model, q[i:i + 1], qd[i:i + 1],
+                                                                             qdd[i:i + 1]))
+    assert np.array_equal(efforts(model, q[0]), efforts(model, q[:1], np.zeros((1, 13)), np.zeros((1, 13))))
+    bad = q[0].copy()
+    bad[9] = 0.2  # finger 2's rod far beyond its stroke
+    with pytest.raises(AssemblyError, match="finger 2"):
+        efforts(model, bad)
+    bad = qd[0].copy()
+    bad[3] = np.nan
+    with pytest.raises(ValueError, match="qd"):
+        efforts(model, q[0], bad)

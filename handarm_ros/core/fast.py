@@ -719,6 +719,34 @@ def _dyn_parallel(fb, ib, cb, q, qd, qdd, g, tf, tm, Rout, Mout, eff, st, sd, st
 
 
 
+@njit(cache=True)
+def _dyn_one(fb, ib, cb, x, lb, out):
+    """The efforts of one sample in a call of few arguments (numba's dispatcher checks each argument, ~0.3 us
+    an array, more than a third of the kernels for one sample): x (3, 13) q, qd, qdd; lb (33,) gravity, the
+    tip forces (5, 3) and moments (5, 3); out (13,) the efforts. Returns 0, or non-zero (a non-finite input,
+    a loop that cannot close) for the batch path to raise the error."""
+    fm = _unpack(fb, ib, cb)
+    q, qd, qdd = x[0], x[1], x[2]
+    if not (_finite(q) and _finite(qd) and _finite(qdd)):
+        return 2
+    nb = fm.mass.shape[0]
+    npt = fm.point_body.shape[0]
+    R = np.empty((nb, 3, 3))
+    w = np.empty((7, nb, 3))
+    o, vo, ao, om, ep, rf, rt = w[0], w[1], w[2], w[3], w[4], w[5], w[6]
+    pts = np.empty((3, npt, 3))
+    p, v, a = pts[0], pts[1], pts[2]
+    jq = np.empty(N_JOINTS)
+    rm = np.empty((2, N_JOINTS, 3))
+    st = np.empty(6, np.int64)
+    sd = np.empty((6, 3))
+    if kinematics_one(fm, q, qd, qdd, False, R, o, vo, ao, om, ep, jq, jq, jq, p, v, a, st, sd):
+        return 1
+    dynamics_one(fm, qdd, lb[0:3], lb[3:18].reshape((5, 3)), lb[18:33].reshape((5, 3)), R, om, ep, p, a, rf, rt,
+                 rm[0], rm[1], out)
+    return 0
+
+
 # --------------------------------------------------------------------------- Python drivers
 
 # With parallel=True, below this many samples the serial loop is used anyway: starting the threads costs more
@@ -848,7 +876,28 @@ def inverse_dynamics_batch(model: Model, q, qd=None, qdd=None, loads=None, paral
 
 def efforts_batch(model: Model, q, qd=None, qdd=None, loads=None, parallel: bool = False) -> np.ndarray:
     """The engine of core.dynamics.efforts (see there): the 13 efforts only."""
+    if loads is None and _one_sample(q, qd, qdd):
+        # one sample, the model's loads: one compiled call of few arguments (_dyn_one)
+        pk = model.packed
+        x = np.zeros((3, N_CONTROL))
+        x[0] = q
+        if qd is not None:
+            x[1] = qd
+        if qdd is not None:
+            x[2] = qdd
+        lb = np.zeros(33)
+        lb[:3] = pk.gravity
+        out = np.empty((1, N_CONTROL))
+        if _dyn_one(*pk.blobs, x, lb, out[0]) == 0:
+            return out
     return _dynamics(model, q, qd, qdd, loads, False, parallel)[2]
+
+
+def _one_sample(q, qd, qdd) -> bool:
+    """q, qd, qdd (or None) each one sample of 13 numbers as numpy arrays."""
+    return (type(q) is np.ndarray and q.shape == (N_CONTROL,)
+            and (qd is None or (type(qd) is np.ndarray and qd.shape == (N_CONTROL,)))
+            and (qdd is None or (type(qdd) is np.ndarray and qdd.shape == (N_CONTROL,))))
 
 
 def _dynamics(model: Model, q, qd, qdd, loads, store: bool, parallel: bool):
