@@ -205,7 +205,8 @@ def _compiled_eom(model: Model, q, qd, loads: Loads | None, thesis: bool):
     D = np.empty((k, N_CONTROL))
     st = np.zeros((k, 6), dtype=np.int64)
     sd = np.empty((k, 6, 3))
-    done = eom_kernel.eom_batch(*model.packed.blobs, q, qd, g, tf, tm, A, D, thesis, st, sd)
+    kernel = eom_kernel.eom_batch_thesis if thesis else eom_kernel.eom_batch
+    done = kernel(*model.packed.blobs, q, qd, g, tf, tm, A, D, st, sd)
     if done < k:
         dynamics.efforts(model, q[done:done + 1], qd[done:done + 1], None, loads)  # raises, naming it
         raise AssertionError("the compiled equations of motion refused a state the inverse dynamics took")

@@ -364,9 +364,10 @@ def _make_thesis(salt: str):
 mass_and_bias_thesis = _make_thesis(_SALT)
 
 
-def _make_batch(salt: str):
+def _make_batch(salt: str, thesis: bool):
+    # one entry point per method, so that a process compiles only the one it uses
     @njit(cache=True)
-    def eom_batch(fb, ib, cb, q, qd, g, tf, tm, A, D, thesis, st, sd):
+    def eom_batch(fb, ib, cb, q, qd, g, tf, tm, A, D, st, sd):
         """A (K, 13, 13), D (K, 13) at K states (tf, tm: (1 or K, 5, 3)); st (K, 6), sd (K, 6, 3) the loop
         status of each. Returns the number of states whose loops closed (stops at the first that fails)."""
         if len(salt) == 0:  # never true: it only makes the salt part of the compiled closure
@@ -399,4 +400,5 @@ def _make_batch(salt: str):
     return eom_batch
 
 
-eom_batch = _make_batch(_SALT)
+eom_batch = _make_batch(_SALT, False)
+eom_batch_thesis = _make_batch(_SALT, True)

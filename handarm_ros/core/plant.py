@@ -3,13 +3,13 @@ driving the robot (ROS-free; the hardware_sim node steps it).
 
 Two fidelities:
 
-* ``coupled`` (default): the 13 actuator models of ``core.actuators`` give
-  the efforts for the current commands at the current state and supply
-  voltages, and the direct dynamics of chapter 7 gives the accelerations,
-  A(q) qdd + D(q, qd) = Q with A, D by (7.21)-(7.24) and qdd by (7.17)-(7.20)
-  (``core.direct.mass_matrix_and_bias``, ``solve_accelerations``, the fast
-  path's efforts). A servo too weak for its load sags and lags (servo 2
-  cannot hold the extended arm).
+* ``coupled`` (default): the 13 actuators' drive law (``core.drive``, the one
+  the models of ``core.actuators`` run) gives the efforts for the current
+  commands at the current state and supply voltages, and the direct dynamics
+  of chapter 7 gives the accelerations, A(q) qdd + D(q, qd) = Q with A from
+  the body Jacobians, D by one inverse dynamics at qdd = 0 (7.22) and qdd by
+  (7.17)-(7.20) (``core.eom_kernel``, the assembly ``simulate`` uses). A servo
+  too weak for its load sags and lags (servo 2 cannot hold the extended arm).
 * ``kinematic``: each actuator model's ``step(position, command, load, dt,
   voltage)``, the load being the inverse dynamics (compiled kernels) at the current
   state with the command's acceleration: the motion each actuator can deliver,
@@ -23,31 +23,30 @@ at rtol 1e-9, within 4e-7 rad of the CLI's rtol 1e-6) on the thesis scenario
 from rest, t = 0 ... 0.56 s (after that the reference, which has no hard
 stops, takes servo 2 past its range), max |q - q_ref|:
 
-    method                 step    command exact       held 1 ms       us/step (compiled)
-    semi-implicit Euler    1 ms    9.6e-3 rad          9.6e-3 rad         85
+    method                 step    command exact       held 1 ms       us/step (compiled, load ~3.7)
+    semi-implicit Euler    1 ms    9.6e-3 rad          9.6e-3 rad         38
     RK2 (midpoint)         0.5 ms  1.7e-5              1.7e-3
-    RK2 (midpoint)         1 ms    8.1e-5 rad, 1.1 um  1.7e-3, 7 um      150
+    RK2 (midpoint)         1 ms    8.1e-5 rad, 1.1 um  1.7e-3, 7 um       60
     RK2 (midpoint)         2 ms    2.7e-4              3.3e-3
-    RK4                    1 ms    3.2e-5 rad, 0.6 um  1.7e-3, 7 um      280
+    RK4                    1 ms    3.2e-5 rad, 0.6 um  1.7e-3, 7 um       95
     RK4, A held per step   1 ms    1.4e-2              1.5e-2      (not kept)
 
 "exact": the command evaluated at every stage (the integrator's own error);
 "held": sampled every 1 ms and held, as the node applies 1 kHz set-points,
 which lags the command by dt / 2 on average: speed x 0.5 ms = 1.6e-3 rad at
 joint 5's 3.3 rad/s, whatever the method. RK2 at 1 ms is 20 x below that
-for half the cost of RK4 (two evaluations of A and D, each 14 inverse
-dynamics of the compiled kernels, ~70 us); Euler is first order and 6 x worse than
+for half the cost of RK4 (two evaluations of A and D); Euler is first order and 6 x worse than
 the command sampling. Holding A over an RK4 step (one evaluation, D at each
 stage) is first order too. Stability: the fastest modes of the default model
 (the motors' damping T_s / w_0 and position loops over A) are ~60 1/s, dt
 |lambda| = 0.06; ``stable_substeps`` adds substeps for a stiffer model (91
 at 1 ms without rotor inertia).
 
-A step is one compiled call (``core.plant_kernel.coupled_step``: the fast
-path's per-sample kernels, the drive, Cholesky; ~1.75 x faster than the
-Python path, which stays the reference, ``compiled = False``, and takes what
-the kernel cannot: a Python ``command_fn``, another ``efforts_fn``, and every
-step it refuses, so that the errors are the reference's).
+A step is one compiled call (``core.plant_kernel.coupled_step``: the
+equations of motion of ``core.eom_kernel``, the drive, Cholesky), the only
+step; a step it refuses raises the PlantError that names why. The same step
+in Python is the tests' oracle (test/_plant_oracle.py). ``efforts_fn`` (the
+inverse dynamics of the load) serves the kinematic mode.
 
 The states of a step are refused (PlantError, state kept) if anything in them
 is not finite or the linkages cannot assemble there.

@@ -1,24 +1,16 @@
-"""Compiled step of the plant's coupled mode (numba): what :class:`.plant.Plant` runs at 1 kHz.
+"""Compiled step of the plant's coupled mode (numba): what :class:`.plant.Plant` runs at 1 kHz, its only step.
 
 One call advances one fixed step (all its substeps) of the coupled mode: at each stage of the method
-the 14 inverse dynamics of (7.21)-(7.24) at the stage's state, by the compiled per-sample
-kernels (:func:`.fast.kinematics_one`, :func:`.fast.dynamics_one`: the same numbers as
-:func:`.dynamics.efforts`, hence as :func:`.direct.mass_matrix_and_bias`), the actuators' drive
-(:func:`drive`: the expressions of ``ServoModel.effort`` / ``LinearActuatorModel.effort``, held equal to
-them bit for bit by test_plant), the checks of :func:`.direct.solve_accelerations` (finite, symmetric)
-and a Cholesky solve of (7.17)-(7.20) on the free parameters. The logic around them (limit-switch
-latches, stalls, parameters pressed against their stops, inelastic stops) is that of
-``Plant._coupled_step``, which stays the reference and the path for what cannot enter compiled code
-(a Python ``command_fn``, another ``efforts_fn``).
+A and D of (7.12) at the stage's state (:func:`.eom_kernel.mass_and_bias`: A from the body Jacobians, D by
+one inverse dynamics at qdd = 0 with the loads; the assembly :func:`.direct.simulate` runs too), the
+actuators' drive (:func:`drive`, on the drive law of :mod:`.drive`), and the solve of (7.17)-(7.20) on the
+free parameters (:func:`.eom_kernel.solve`); around them the limit-switch latches, stalls, parameters
+pressed against their stops and the inelastic stops. The same step in Python, written independently, is
+the tests' oracle (test/_plant_oracle.py).
 
-Why: the Python step spends most of its ~300-470 us in per-call overhead (two batched fast-path calls
-of ~125 us whose kernels take ~70 us, numpy on 13-vectors); compiled, the step is the 28 samples of
-mechanics and little else.
-
-A step the kernel cannot take (non-finite input or result, a loop that cannot close, A not symmetric
-or not positive definite) returns a non-zero status and nothing else: the caller re-runs the step by the
-reference path, which raises the error with its message (or, at a threshold the two round
-differently, takes it).
+A step the kernel cannot take (non-finite input or result, a loop that cannot close, A not symmetric or
+not positive definite) returns a non-zero status and nothing else: the plant raises the error naming the
+cause.
 """
 from __future__ import annotations
 

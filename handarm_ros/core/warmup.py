@@ -28,6 +28,10 @@ def warm(out=sys.stderr) -> float:
     from .plant import Plant
     from .stream import SampleDynamics
 
+    def eom(model, q, z):
+        A, D = mass_matrix_and_bias(model, q, z)
+        return solve_accelerations(A, D, z)
+
     model = load_model()
     q = np.mean(model.admissible_ranges, axis=1)
     z = np.zeros_like(q)
@@ -38,7 +42,7 @@ def warm(out=sys.stderr) -> float:
         ("kinematics, threaded batch", lambda: kinematics(model, np.tile(q, (64, 1)), parallel=True)),
         ("efforts, threaded batch", lambda: efforts(model, np.tile(q, (64, 1)), parallel=True)),
         ("one-sample dynamics (nodes)", lambda: SampleDynamics(model, Loads())(q, z, z)),
-        ("equations of motion (simulate)", lambda: solve_accelerations(*mass_matrix_and_bias(model, q, z), z)),
+        ("equations of motion (simulate)", lambda: eom(model, q, z)),
         ("equations of motion, the thesis' check", lambda: mass_matrix_and_bias(model, q, z, method=THESIS)),
         ("drive law, envelope, status rule", lambda: (
             [(a.effort(0.0, 0.0, 0.0), a.status_at(0.0, 0.0, 0.0)) for a in actuator_models(model)],
