@@ -14,15 +14,15 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 # Console scripts, one 'name = module:function' per line: add new ones here.
 CONSOLE_SCRIPTS = [
     'handarm = handarm_ros.cli:main',
-    'trajectory_generator = handarm_ros.nodes.trajectory_generator:main',
-    'hardware_sim = handarm_ros.nodes.hardware_sim:main',
-    'kinematics = handarm_ros.nodes.kinematics:main',
-    'inverse_dynamics = handarm_ros.nodes.inverse_dynamics:main',
-    'bringup = handarm_ros.nodes.bringup:main',
-    'vibration_monitor = handarm_ros.nodes.vibration_monitor:main',
-    'recorder = handarm_ros.nodes.recorder:main',
-    'player = handarm_ros.nodes.player:main',
-    'live_view = handarm_ros.nodes.live_view:main',
+    'trajectory_generator = handarm_ros.entry:trajectory_generator',
+    'hardware_sim = handarm_ros.entry:hardware_sim',
+    'kinematics = handarm_ros.entry:kinematics',
+    'inverse_dynamics = handarm_ros.entry:inverse_dynamics',
+    'bringup = handarm_ros.entry:bringup',
+    'vibration_monitor = handarm_ros.entry:vibration_monitor',
+    'recorder = handarm_ros.entry:recorder',
+    'player = handarm_ros.entry:player',
+    'live_view = handarm_ros.entry:live_view',
 ]
 
 

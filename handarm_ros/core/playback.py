@@ -25,6 +25,7 @@ from typing import Sequence
 
 import numpy as np
 
+from .actuators import ServoModel, actuator_models
 from .errors import MotionError
 from .model import CONTROL_NAMES, N_CONTROL
 from .motion import LINEAR, SMOOTH, Motion, ParameterLaw, check_motion_in_range, linear_law, smooth_law
@@ -212,6 +213,42 @@ def check_in_range(motion: Motion, model) -> None:
     check_motion_in_range(motion, model, dt=max(1e-3, span / MAX_RANGE_SAMPLES))
 
 
+def no_load_speeds(model, servo_voltage: float | None = None, linear_voltage: float | None = None) -> np.ndarray:
+    """Each actuator's no-load speed (13,) at its bus voltage (rad/s; m/s), the nominal voltage for None:
+    the fastest it moves unloaded (actuators.py: both ~ V). A voltage outside an actuator's
+    voltage_range raises ValueError."""
+    out = np.empty(N_CONTROL)
+    for i, a in enumerate(actuator_models(model)):
+        out[i] = a.limits(servo_voltage if isinstance(a, ServoModel) else linear_voltage)[1]
+    return out
+
+
+# peak speed of one segment over |dq| / T: (4.1)'s derivative dq/T (1 - cos 2 pi tau) peaks at 2 dq/T
+# (tau = 1/2); (4.2) runs at dq/T throughout
+PEAK_OVER_MEAN = {SMOOTH: 2.0, LINEAR: 1.0}
+SPEED_TOL = 1e-9  # relative: a goal at exactly the no-load speed (as the thesis drives its rods) is taken
+
+
+def check_speed(motion: Motion, speeds, model_kinds=None) -> None:
+    """Refuse (MotionError) a motion whose segment asks more than an actuator's no-load speed
+    ``speeds`` (13,): the actuator could not follow it, however light its load. Exact: the peak
+    speed of each segment in closed form (PEAK_OVER_MEAN)."""
+    for i, law in enumerate(motion.laws):
+        t = np.asarray(law.times, float)
+        if t.size < 2:
+            continue
+        dq = np.abs(np.diff(np.asarray(law.values, float)))
+        peak = PEAK_OVER_MEAN[law.law] * dq / np.diff(t)
+        k = int(np.argmax(peak))
+        if peak[k] > speeds[i] * (1.0 + SPEED_TOL):
+            unit = "m/s" if model_kinds[i] == "linear" else "rad/s"
+            raise MotionError(
+                f"{law.name} would move {dq[k]:.6g} in {t[k + 1] - t[k]:.6g} s (segment {k}, peak speed "
+                f"{peak[k]:.6g} {unit} by the {law.law} law), over its no-load speed {speeds[i]:.6g} {unit} at "
+                f"its bus voltage: give that waypoint a later time_from_start (at least "
+                f"{PEAK_OVER_MEAN[law.law] * dq[k] / speeds[i]:.6g} s for this segment)")
+
+
 # --------------------------------------------------------------------------- playback
 
 
@@ -371,12 +408,13 @@ class Playback:
             return True, "back to the start of the scenario (a jump to its first point), playing"
         return True, "back to the start of the scenario (a jump to its first point), held there until ~/start"
 
-    def goal(self, now_ns: int, joints: Sequence[int], times, values, law: str, model) -> Motion:
+    def goal(self, now_ns: int, joints: Sequence[int], times, values, law: str, model, speeds=None) -> Motion:
         """Accept a goal (see :func:`goal_motion`) from the current position and play it at once.
 
         Raises MotionError / ConfigError with the reason, the playback
         unchanged, for a goal that is ill-formed or leaves
-        ``model.admissible_ranges``. The position is continuous; the velocity
+        ``model.admissible_ranges`` or asks more than the no-load ``speeds`` (13,; default those of
+        :func:`no_load_speeds` at the nominal voltages). The position is continuous; the velocity
         steps to the goal's start value (0 for 'smooth', the first segment's
         speed for 'linear'), the parameters not in the goal stop where they are.
         """
@@ -384,6 +422,8 @@ class Playback:
         q0 = self.position(now_ns)
         motion = goal_motion(q0, joints, times, values, law)
         check_in_range(motion, model)
+        check_speed(motion, no_load_speeds(model) if speeds is None else speeds,
+                    [a.kind for a in model.actuators])
         self._goal = MotionSampler(motion)
         self.source = GOAL_SOURCE
         self.running = True

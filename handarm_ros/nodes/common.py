@@ -15,6 +15,7 @@ The QoS of each topic is chosen here once:
 from __future__ import annotations
 
 import os
+import re
 import signal
 import sys
 import time
@@ -33,6 +34,8 @@ from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Header
+
+from ..entry import Interrupted
 
 STREAM = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
                     durability=DurabilityPolicy.VOLATILE)
@@ -101,9 +104,9 @@ def declare(node, params: Sequence[Param]) -> dict[str, Any]:
     overrides = getattr(node, "_parameter_overrides", {})  # rclpy keeps the --ros-args / overrides here
     for p in params:
         ov = overrides.get(p.name)
-        if (ov is not None and isinstance(p.default, float) and ov.type_ == Parameter.Type.INTEGER):
+        if ov is not None and _is_double(p.default):
             # `-p rate:=500` is an integer to rclpy; a double parameter takes it as 500.0
-            overrides[p.name] = Parameter(p.name, value=float(ov.value))
+            overrides[p.name] = _as_double(ov)
         try:
             node.declare_parameter(p.name, p.default, _descriptor(p))
         except ParameterException as exc:  # an override out of range or of the wrong type
@@ -125,7 +128,42 @@ def declare(node, params: Sequence[Param]) -> dict[str, Any]:
         return SetParametersResult(successful=True)
 
     node.add_on_set_parameters_callback(check)
+    if not getattr(node, "_handarm_typed_sets", False):
+        node._handarm_typed_sets = True
+        node.add_pre_set_parameters_callback(lambda changes: _typed_sets(node, changes))
     return {p.name: node.get_parameter(p.name).value for p in params}
+
+
+def _is_double(default) -> bool:
+    return (isinstance(default, float)
+            or (isinstance(default, (list, tuple)) and len(default) > 0 and isinstance(default[0], float)))
+
+
+def _as_double(prm: Parameter) -> Parameter:
+    """An integer (array) value given for a double (array) parameter, as the double (array) it means."""
+    if prm.type_ == Parameter.Type.INTEGER:
+        return Parameter(prm.name, value=float(prm.value))
+    if prm.type_ == Parameter.Type.INTEGER_ARRAY:
+        return Parameter(prm.name, value=[float(x) for x in prm.value])
+    return prm
+
+
+def _typed_sets(node, changes: list) -> list:
+    """Run-time sets as at start: an integer for a double parameter is that double (`ros2 param set
+    /node rate 500`); a name the node does not have is refused naming it (rclpy's own refusal loses
+    the names)."""
+    from rclpy.exceptions import ParameterNotDeclaredException
+
+    unknown = [c.name for c in changes if not node.has_parameter(c.name)]
+    if unknown:
+        raise ParameterNotDeclaredException(unknown)
+    out = []
+    for c in changes:
+        kind = node.get_parameter(c.name).type_
+        if kind in (Parameter.Type.DOUBLE, Parameter.Type.DOUBLE_ARRAY):
+            c = _as_double(c)
+        out.append(c)
+    return out
 
 
 # --------------------------------------------------------------------------- diagnostics
@@ -243,14 +281,21 @@ class StopSignal:
     publishing: that callback then fails on an invalid context and the executor
     prints its stack (and Ctrl-C can race the wait set, ros2/ros2cli#854). Here
     the loop ends between callbacks, the nodes are destroyed, then rclpy shuts
-    down: every stop is clean, every message taken is handled."""
+    down: every stop is clean, every message taken is handled.
 
-    def __init__(self):
+    While ``raising`` is true (the nodes are being built: loading a model, compiling kernels) a signal
+    also raises :class:`handarm_ros.entry.Interrupted`, so that a stop does not wait for the build."""
+
+    def __init__(self, raising: bool = False):
         self.stop = False
+        self.raising = raising
         self._old = {sig: signal.signal(sig, self._set) for sig in (signal.SIGINT, signal.SIGTERM)}
 
     def _set(self, signum, frame) -> None:
         self.stop = True
+        if self.raising:
+            self.raising = False
+            raise Interrupted(signum)
 
     def restore(self) -> None:
         for sig, old in self._old.items():
@@ -258,8 +303,50 @@ class StopSignal:
 
 
 def init(args=None, **kwargs) -> None:
-    """rclpy.init without rclpy's signal handlers (see StopSignal)."""
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO, **kwargs)
+    """rclpy.init without rclpy's signal handlers (see StopSignal).
+
+    Malformed ROS arguments (an unknown flag, a rule that does not parse, a parameters file that does
+    not open or parse) raise ValueError with rcl's reason in one line; rcl's own log line about it is
+    held back (stderr is captured while rcl parses) so that the user reads one line, not three."""
+    import tempfile
+
+    sys.stderr.flush()
+    saved = os.dup(2)
+    failed = True
+    with tempfile.TemporaryFile() as held:
+        os.dup2(held.fileno(), 2)
+        try:
+            rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO, **kwargs)
+            failed = False
+        except Exception as exc:  # noqa: BLE001 - RCLError, UnknownROSArgsError: rclpy's own classes
+            raise ValueError(ros_args_error(exc)) from None
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            held.seek(0)
+            text = held.read()
+            if text and not failed:  # what rcl said about arguments it took goes out as it was
+                sys.stderr.buffer.write(text)
+                sys.stderr.flush()
+
+
+def ros_args_error(exc: BaseException) -> str:
+    """One line from rclpy's exception about the ROS arguments: rcl's reason, without its source paths."""
+    if type(exc).__name__ == "UnknownROSArgsError":
+        bad = exc.args[0] if exc.args else str(exc)
+        return f"unknown ROS argument(s) after --ros-args: {bad if isinstance(bad, str) else ' '.join(bad)}"
+    text = " ".join(str(exc).split())
+    text = text.replace("failed to initialize rcl: ", "")
+    text = re.sub(r", at /\S+:\d+", "", text)
+    return f"bad ROS arguments: {text}"
+
+
+def warn_unknown_parameters(node) -> None:
+    """A warning line naming each ``-p`` / params-file name that ``node`` did not declare (rclpy drops
+    those silently: a typo would never be noticed)."""
+    for name in getattr(node, "_parameter_overrides", {}):
+        if not node.has_parameter(name):
+            node.get_logger().warning(f"parameter {name!r} is not a parameter of this node: ignored")
 
 
 def spin(executor, stop: StopSignal, duration: float | None = None) -> None:
@@ -302,20 +389,24 @@ def run(make_node: Callable[..., Any], args=None, executor_cls=None, *,
     whatever happened (a recorder closes its bag there), and may return an exit code."""
     from ..core.errors import HandarmError
 
-    init(args)
-    stop = StopSignal()
+    stop = StopSignal(raising=True)
     node = None
     code = 0
     try:
+        init(args)
         node = make_node()
+        stop.raising = False
+        warn_unknown_parameters(node)
+        if stop.stop:
+            return 0
         executor = (executor_cls or default_executor())()
         executor.add_node(node)
         if serve is None:
             spin(executor, stop)
         else:
             code = serve(executor, node, stop) or 0
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+    except (KeyboardInterrupt, ExternalShutdownException, Interrupted):
+        code = 0
     except (HandarmError, ValueError, OSError, ParameterException) as exc:
         print(f"{_prog(make_node)}: error: {exc}", file=sys.stderr)
         code = 2
@@ -323,6 +414,7 @@ def run(make_node: Callable[..., Any], args=None, executor_cls=None, *,
         if rclpy.ok():
             code = internal_error(_prog(make_node), exc)
     finally:
+        stop.raising = False
         if node is not None:
             if finish is not None:
                 try:

@@ -62,10 +62,12 @@ from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
+from lifecycle_msgs.srv import ChangeState
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
+from ..core.admission import StampGate
 from ..core.errors import HandarmError
 from ..core.model import CONTROL_NAMES, N_CONTROL
 from ..core.plant import DT, DYNAMICS, EFFORT, FAULTED, POSITION, VELOCITY, Plant, PlantError, Sensors
@@ -191,6 +193,7 @@ class HardwareSimNode(LifecycleNode):
         self._clock_pub = None
         self._reset_counters()
         self.diagnostics = common.Diagnostics(self, self._collect)
+        self._guard_change_state()
         if self.values["autostart"]:
             if self.trigger_configure() != TransitionCallbackReturn.SUCCESS:
                 raise ValueError(f"configure failed: {self.error}")
@@ -201,7 +204,10 @@ class HardwareSimNode(LifecycleNode):
         self.skipped_ns = 0
         self._queue: list = []  # heap of (stamp_ns, arrival, source, mode, values, mask, qdd)
         self._arrivals = 0
-        self._last_stamp = {"setpoint": None, "command": None}
+        # a zero stamp means "now": no order to keep (the ros2_control topic interface stamps now())
+        lead = self.values["max_lead"]
+        self._gates = {"setpoint": StampGate("set-point", lead, zero_is_now=True),
+                       "command": StampGate("command", lead, zero_is_now=True)}
         self.applied = 0  # commands applied
         self.applied_late = 0  # of which applied more than a step after their stamp
         self.clamped = 0  # position commands clamped to a range
@@ -219,6 +225,28 @@ class HardwareSimNode(LifecycleNode):
         self._diag_ns = 0
 
     # ------------------------------------------------------------------ lifecycle
+
+    def _guard_change_state(self) -> None:
+        """A change_state request that is not valid now (an unknown id or label, a transition not
+        allowed from the current state) is answered success: false with a log line; rclpy's own
+        callback raises there, and the exception would end the executor, hence the process."""
+        for srv in self.services:
+            if srv.srv_type is ChangeState:
+                served = srv.callback
+
+                def guarded(request, response, served=served):
+                    before = self.lifecycle_state
+                    try:
+                        return served(request, response)
+                    except Exception as exc:  # noqa: BLE001 - rclpy's RCLError; the state is unchanged
+                        t = request.transition
+                        what = f"label {t.label!r}" if t.label else f"id {t.id}"
+                        self.get_logger().warning(f"change_state refused: transition {what} is not "
+                                                  f"available from {before} ({exc})")
+                        response.success = False
+                        return response
+
+                srv.callback = guarded
 
     @property
     def lifecycle_state(self) -> str:
@@ -332,14 +360,10 @@ class HardwareSimNode(LifecycleNode):
         """Why a command stamped ns cannot be queued (None if it can)."""
         if not self.active:
             return f"the node is {self.lifecycle_state}: commands are accepted when active"
-        last = self._last_stamp[source]
-        if ns and last is not None and ns < last:  # a zero stamp means "now": no order to keep
-            return f"stamp {ns * 1e-9:.9f} s is earlier than the previous one's {last * 1e-9:.9f} s"
-        lead = (ns - self._sim_ns()) * 1e-9
-        if ns and lead > self.values["max_lead"]:
-            return (f"stamp {ns * 1e-9:.9f} s is {lead:.3g} s ahead of the simulated time (max_lead "
-                    f"{self.values['max_lead']:g} s): is the publisher on another clock? (use_sim_time with "
-                    f"publish_clock, or rate_factor 1)")
+        why = self._gates[source].check(ns, self._sim_ns())
+        if why:
+            return why + (" (the simulated time; use_sim_time with publish_clock, or rate_factor 1)"
+                          if "ahead" in why else "")
         if len(self._queue) >= MAX_QUEUE:
             return f"{MAX_QUEUE} commands are already waiting for their stamps"
         return None
@@ -357,8 +381,8 @@ class HardwareSimNode(LifecycleNode):
             self._diag_soon()
 
     def _queue_command(self, source, ns, mode, values, mask, qdd=None) -> None:
-        if ns:
-            self._last_stamp[source] = ns
+        if self._gates[source].accept(ns):
+            self.get_logger().warning(self._gates[source].last_reanchor)
         self._arrivals += 1
         heapq.heappush(self._queue, (ns, self._arrivals, mode, values, mask, qdd))
 
@@ -553,6 +577,9 @@ class HardwareSimNode(LifecycleNode):
                 self._wall0 = None  # the new factor applies from the next tick, without a jump
             elif c.name == "publish_clock":
                 self._set_clock(c.value)
+            elif c.name == "max_lead":
+                for gate in self._gates.values():
+                    gate.max_lead = float(c.value)
         self._diag_now()
 
     # ------------------------------------------------------------------ diagnostics
@@ -569,6 +596,9 @@ class HardwareSimNode(LifecycleNode):
         state = self.lifecycle_state
         values = {"lifecycle state": state, "refused commands": self.refusals.total()}
         values.update(self.refusals.values())
+        for gate in self._gates.values():
+            if gate.last_reanchor:
+                values[f"last {gate.what} stamp re-anchor"] = gate.last_reanchor
         if plant is None:
             msg = f"{state}" + (f": configure failed: {self.error}" if self.error else "")
             return [common.status(self, "plant", common.ERROR if self.error else common.WARN, msg, values)]
@@ -615,8 +645,17 @@ class HardwareSimNode(LifecycleNode):
         return out
 
 
+def _serve(executor, node: HardwareSimNode, stop) -> int:
+    """Spin until a signal, or until the node is finalized (the shutdown transition): then exit 0."""
+    while not stop.stop and node.context.ok() and node.lifecycle_state != "finalized":
+        executor.spin_once(timeout_sec=0.1)
+    if node.lifecycle_state == "finalized":
+        node.get_logger().info("finalized: exiting")
+    return 0
+
+
 def main(args=None) -> int:
-    return common.run(HardwareSimNode, args)
+    return common.run(HardwareSimNode, args, serve=_serve)
 
 
 if __name__ == "__main__":

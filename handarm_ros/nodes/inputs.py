@@ -2,11 +2,17 @@
 
 Parameter ``source`` picks it:
 
-* ``setpoint``: ``handarm/setpoint`` (trajectory_msgs/JointTrajectory): q, qd, qdd as commanded; a stamp
-  earlier than the previous one is refused (an equal one is accepted: a repeated command);
+* ``setpoint``: ``handarm/setpoint`` (trajectory_msgs/JointTrajectory): q, qd, qdd as commanded (empty
+  velocities or accelerations are zeros); an equal stamp is accepted (a repeated command);
 * ``measured``: ``handarm/actuator_states`` (sensor_msgs/JointState, position and velocity of the 13):
   qdd from :class:`handarm_ros.core.estimation.AccelerationEstimator` (filtered backward difference of
   the velocities, cut-off ``accel_cutoff_hz``); each stamp must be later than the previous one.
+
+Stamps follow :class:`handarm_ros.core.admission.StampGate`: more than ``max_lead`` s ahead of the
+node's clock is refused; earlier than the previous accepted one is refused until 3 consecutive
+in-order stamps re-anchor the stream (a restarted publisher), with a log line and a diagnostics note.
+Positions outside the model's admissible ranges, widened by ``range_tolerance`` of each span, are
+refused (hardware_sim clamps its commands to the same ranges).
 
 A change of source, and a backward jump of the ROS clock (a simulator restarted /clock), start a new
 time line: no order to keep with the old stamps, no velocity to difference. The estimator advances
@@ -23,6 +29,7 @@ from rclpy.duration import Duration
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
+from ..core.admission import RANGE_TOLERANCE, StampGate, out_of_range
 from ..core.estimation import AccelerationEstimator
 from ..core.model import CONTROL_NAMES, N_CONTROL
 from . import common, messages
@@ -38,6 +45,10 @@ PARAMS = (
     Param("accel_cutoff_hz", 50.0, "cut-off of the low-pass filter on the backward difference of the measured "
           "velocities (Hz); the estimate lags about 1 / (2 pi f_c); far above the sample rate it is the raw "
           "difference", range=(0.1, 1.0e5)),
+    Param("max_lead", 1.0, "an input stamped further ahead of this node's clock is refused (s)",
+          range=(0.0, 3600.0)),
+    Param("range_tolerance", RANGE_TOLERANCE, "positions outside the admissible ranges widened by this "
+          "fraction of each span are refused", range=(0.0, 1.0)),
 )
 
 # compute(stamp, q, qd, qdd) publishes the node's outputs and returns None, or returns the reason it refuses
@@ -67,15 +78,32 @@ class MotionInput:
         self._rate_t0 = time.monotonic()
         self.source = ""
         self._sub = None
+        self._ranges = node.model.admissible_ranges
+        self._tolerance = RANGE_TOLERANCE
+        self.gate = StampGate("set-point")
+        if node.has_parameter("max_lead"):
+            self.gate.max_lead = float(node.get_parameter("max_lead").value)
+        if node.has_parameter("range_tolerance"):
+            self._tolerance = float(node.get_parameter("range_tolerance").value)
+        node.add_post_set_parameters_callback(self._on_params)
         self.subscribe(source)
         self._jump = node.get_clock().create_jump_callback(
             JumpThreshold(min_forward=None, min_backward=Duration(nanoseconds=-1), on_clock_change=True),
             post_callback=lambda jump: self.restart())
 
+    def _on_params(self, changes) -> None:
+        for c in changes:
+            if c.name == "max_lead":
+                self.gate.max_lead = float(c.value)
+            elif c.name == "range_tolerance":
+                self._tolerance = float(c.value)
+
     def subscribe(self, source: str) -> None:
         if self._sub is not None:
             self.node.destroy_subscription(self._sub)
         self.source = source
+        self.gate.what = "state" if source == "measured" else "set-point"
+        self.gate.strict = source == "measured"
         if source == "measured":
             self._sub = self.node.create_subscription(JointState, SOURCES[source], self._on_state, common.STREAM)
         else:
@@ -85,6 +113,7 @@ class MotionInput:
 
     def restart(self) -> None:
         self._last_ns = None
+        self.gate.reset()
         self.estimator.reset()
         if self._on_restart is not None:
             self._on_restart()
@@ -108,10 +137,17 @@ class MotionInput:
             ns, q, qd, qdd = messages.read_setpoint(msg)
         except messages.BadMessage as exc:
             return self.refuse("setpoint", str(exc))
-        if self._last_ns is not None and ns < self._last_ns:
-            return self.refuse("setpoint", f"stamp {ns * 1e-9:.9f} s is earlier than the previous set-point's "
-                               f"{self._last_ns * 1e-9:.9f} s")
+        why = self._admit(ns, q)
+        if why:
+            return self.refuse("setpoint", why)
         self._accept(msg.header.stamp, ns, q, qd, qdd, None, t0)
+
+    def _admit(self, ns: int, q) -> str | None:
+        """Why a sample stamped ns at positions q is refused before any computation, or None."""
+        why = self.gate.check(ns, self.node.get_clock().now().nanoseconds)
+        if why is None:
+            why = out_of_range(q, self._ranges, self._tolerance)
+        return why
 
     def _on_state(self, msg: JointState) -> None:
         t0 = time.perf_counter_ns()
@@ -119,13 +155,15 @@ class MotionInput:
             ns, _, f = messages.read_joint_state(msg, CONTROL_NAMES, ("position", "velocity"))
         except messages.BadMessage as exc:
             return self.refuse("measured", str(exc))
-        if self._last_ns is None:
-            self._origin_ns = ns
-        elif ns <= self._last_ns:
-            return self.refuse("measured", f"stamp {ns * 1e-9:.9f} s does not follow the previous state's "
-                               f"{self._last_ns * 1e-9:.9f} s")
+        why = self._admit(ns, f["position"])
+        if why:
+            return self.refuse("measured", why)
         # update() replaces the estimator's arrays, never writes into them: a shallow copy is a snapshot
         trial = copy.copy(self.estimator)
+        if self.gate.last_ns is None or ns < self.gate.last_ns:
+            # a new time line: the first sample, or a stream re-anchored behind the last one
+            self._origin_ns = ns
+            trial.reset()
         try:
             qdd = trial.update((ns - self._origin_ns) * 1e-9, f["velocity"])
         except ValueError as exc:  # two stamps closer than the float seconds resolve
@@ -138,6 +176,9 @@ class MotionInput:
             return self.refuse(self.source, reason)
         if estimator is not None:
             self.estimator = estimator
+        if self.gate.accept(ns):
+            self.node.get_logger().warning(self.gate.last_reanchor)
+            self.node.diagnostics.changed()
         self._last_ns = ns
         self.stamp = stamp
         self.samples += 1
@@ -163,6 +204,9 @@ class MotionInput:
                   "samples": self.samples, "refused": self.refusals.total(), **(extra or {}),
                   "last compute time (us)": self.compute_ns * 1e-3, "max compute time (us)": compute_max * 1e-3}
         values.update(self.refusals.values())
+        values["stamp re-anchors"] = self.gate.reanchors
+        if self.gate.last_reanchor:
+            values["last stamp re-anchor"] = self.gate.last_reanchor
         if time.monotonic_ns() - self._refused_at_ns < REFUSAL_HOLD_NS:
             level, message = common.WARN, f"refused {self.last_reason}"
         elif self.samples == 0:

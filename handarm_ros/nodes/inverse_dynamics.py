@@ -52,6 +52,7 @@ from sensor_msgs.msg import JointState, PointCloud2
 from std_msgs.msg import ColorRGBA, Header, String
 from visualization_msgs.msg import Marker, MarkerArray
 
+from ..core.admission import StampGate, wrench_too_large
 from ..core.dynamics import Loads, check_loads, with_payload
 from ..core.errors import HandarmError
 from ..core.model import CONTROL_NAMES, N_CONTROL, N_FINGERS
@@ -90,6 +91,10 @@ def params(gravity) -> tuple[Param, ...]:
     out += [
         Param("tip_wrench_timeout", 0.0, "seconds after its arrival that a tip wrench received on "
               "handarm/tip_wrench/finger_N is dropped (0 = held until the next one)", range=(0.0, 3600.0)),
+        Param("max_tip_force", 1000.0, "a tip wrench on handarm/tip_wrench/finger_N with a larger |force| is "
+              "refused (N; the CLI warns above the same figure)", range=(0.0, 1.0e9)),
+        Param("max_tip_moment", 1000.0, "a tip wrench on handarm/tip_wrench/finger_N with a larger |moment| is "
+              "refused (N m)", range=(0.0, 1.0e9)),
         Param("frame_id", "world", "frame of the reaction cloud and the markers: the global frame 0, the "
               "URDF's root link"),
         Param("wrench_markers", False, "publish handarm/wrench_markers"),
@@ -128,6 +133,8 @@ class InverseDynamicsNode(Node):
         self._wrench_active = np.zeros(N_FINGERS, dtype=bool)
         self._wrench_at_ns = np.zeros(N_FINGERS, dtype=np.int64)
         self._wrench_expiry_ns: int | None = None
+        # a zero stamp means "now", as for hardware_sim's commands: no order to keep
+        self._wrench_gates = [StampGate("wrench", values["max_lead"], zero_is_now=True) for _ in FINGERS]
         self._timeout_ns = int(values["tip_wrench_timeout"] * 1e9)
         self.model = self._payload_model(values)
         self.dynamics = SampleDynamics(self.model, self._total_loads())
@@ -216,6 +223,13 @@ class InverseDynamicsNode(Node):
         except messages.BadMessage as exc:
             return self.input.refuse(f"tip_wrench finger_{finger}", str(exc))
         i = finger - 1
+        ns = messages.stamp_to_ns(msg.header.stamp)
+        gate = self._wrench_gates[i]
+        gate.max_lead = float(self._values["max_lead"])
+        why = (gate.check(ns, self.get_clock().now().nanoseconds)
+               or wrench_too_large(f, t, self._values["max_tip_force"], self._values["max_tip_moment"]))
+        if why:
+            return self.input.refuse(f"tip_wrench finger_{finger}", why)
         saved = (self._wrench_f[i].copy(), self._wrench_m[i].copy(), bool(self._wrench_active[i]))
         self._wrench_f[i], self._wrench_m[i], self._wrench_active[i] = f, t, True
         try:
@@ -223,6 +237,8 @@ class InverseDynamicsNode(Node):
         except ValueError as exc:  # finite but its sum with the parameter is not
             self._wrench_f[i], self._wrench_m[i], self._wrench_active[i] = saved
             return self.input.refuse(f"tip_wrench finger_{finger}", str(exc))
+        if gate.accept(ns):
+            self.get_logger().warning(f"finger_{finger}: {gate.last_reanchor}")
         self._wrench_at_ns[i] = self.get_clock().now().nanoseconds
         self.wrenches += 1
         self._next_expiry()
@@ -233,6 +249,8 @@ class InverseDynamicsNode(Node):
         """A new input time line (a change of source, the ROS clock jumped back): the tip wrenches'
         timeouts count from now."""
         self._wrench_at_ns[self._wrench_active] = self.get_clock().now().nanoseconds
+        for gate in self._wrench_gates:
+            gate.reset()
         self._next_expiry()
 
     @property
@@ -254,7 +272,7 @@ class InverseDynamicsNode(Node):
         try:
             eff = dyn(q, qd, qdd)
         except (HandarmError, ValueError) as exc:  # AssemblyError: a loop cannot close; results too large
-            return str(exc)
+            return self._blame_wrenches(q, qd, qdd, exc)
         first = self.samples == 0
 
         m = self._efforts_msg
@@ -274,6 +292,25 @@ class InverseDynamicsNode(Node):
         if first or (exceeds != self._reported).any():
             self.diagnostics.changed()
         return None
+
+    def _blame_wrenches(self, q, qd, qdd, exc) -> str:
+        """The reason a sample failed: if it computes without the topics' tip wrenches, those are the
+        cause, named and dropped (the next sample is computed without them)."""
+        if not self._wrench_active.any():
+            return str(exc)
+        held = self._wrench_active.copy()
+        self._wrench_active[:] = False
+        self.dynamics.set_loads(self._total_loads())
+        try:
+            self.dynamics(q, qd, qdd)
+        except (HandarmError, ValueError):
+            self._wrench_active[:] = held
+            self.dynamics.set_loads(self._total_loads())
+            return str(exc)
+        fingers = ", ".join(f"finger_{d + 1}" for d in np.flatnonzero(held))
+        self._next_expiry()
+        self.input.refuse("tip_wrench", f"the tip wrench of {fingers} makes the dynamics fail ({exc}): dropped")
+        return f"{exc}: caused by the tip wrench of {fingers}, dropped; the next sample is computed without it"
 
     # ------------------------------------------------------------------ markers
 

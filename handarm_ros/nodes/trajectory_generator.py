@@ -35,7 +35,10 @@ from trajectory_msgs.msg import JointTrajectory
 
 from ..core.errors import HandarmError
 from ..core.motion import LINEAR, SMOOTH
-from ..core.playback import FORTH_BACK, GOAL, HOLDING, LOOPS, NONE, PLAYING, Playback, check_in_range
+from rcl_interfaces.msg import SetParametersResult
+
+from ..core.playback import (FORTH_BACK, GOAL, HOLDING, LOOPS, NONE, PLAYING, Playback, check_in_range,
+                             no_load_speeds)
 from . import common, messages
 
 PARAMS = (
@@ -49,6 +52,10 @@ PARAMS = (
                  choices=LOOPS, read_only=True),
     common.Param("autostart", True, "play the scenario at the first tick; false: hold its first point "
                  "until ~/start", read_only=True),
+    common.Param("servo_voltage", 6.0, "servo bus supply (V), as hardware_sim's: a goal asking more than a servo's "
+                 "no-load speed at it is refused", range=(0.0, 100.0)),
+    common.Param("linear_voltage", 12.0, "linear actuators' bus supply (V), as hardware_sim's: a goal asking more "
+                 "than a rod's no-load speed at it is refused", range=(0.0, 100.0)),
     common.Param("goal_law", SMOOTH, "law between the waypoints of a goal: (4.1), at rest at each waypoint, "
                  "or (4.2), constant speed", choices=(SMOOTH, LINEAR)),
 )
@@ -64,6 +71,8 @@ class TrajectoryGeneratorNode(Node):
         motion = common.load_motion_param(p["scenario"])
         check_in_range(motion, self.model)
         self.playback = Playback(motion, p["loop"])
+        self._voltages = {"servo_voltage": p["servo_voltage"], "linear_voltage": p["linear_voltage"]}
+        self.speeds = self._speeds(self._voltages)  # ValueError naming the parameter: exit 2
         self.refusals = common.Refusals(self)
         self._rate = float(p["rate"])
         self._goal_law = p["goal_law"]
@@ -78,6 +87,7 @@ class TrajectoryGeneratorNode(Node):
         for name, call in (("start", self.playback.start), ("stop", self.playback.stop),
                            ("reset", self.playback.reset)):
             self.create_service(Trigger, f"~/{name}", self._trigger(name, call))
+        self.add_on_set_parameters_callback(self._check_parameters)
         self.add_post_set_parameters_callback(self._on_parameters)
         self._timer = self.create_timer(1.0 / self._rate, self._tick)
         self.diagnostics = common.Diagnostics(self, self._statuses)
@@ -127,7 +137,8 @@ class TrajectoryGeneratorNode(Node):
     def _on_goal(self, msg: JointTrajectory) -> None:
         try:
             joints, times, values = messages.read_goal(msg)
-            motion = self.playback.goal(self._now_ns(), joints, times, values, self._goal_law, self.model)
+            motion = self.playback.goal(self._now_ns(), joints, times, values, self._goal_law, self.model,
+                                        self.speeds)
         except (HandarmError, ValueError) as exc:  # BadMessage, MotionError, ConfigError: the reason
             self._goal_refused = True
             self.refusals("goal", str(exc))
@@ -140,6 +151,21 @@ class TrajectoryGeneratorNode(Node):
                                f"{motion.t_end:.6g} s, law {self._goal_law}")
         self.diagnostics.changed()
 
+    def _speeds(self, volts: dict):
+        try:
+            return no_load_speeds(self.model, volts["servo_voltage"], volts["linear_voltage"])
+        except ValueError as exc:
+            raise ValueError(f"parameter servo_voltage / linear_voltage: {exc}") from None
+
+    def _check_parameters(self, changes) -> SetParametersResult:
+        volts = dict(self._voltages)
+        volts.update({c.name: c.value for c in changes if c.name in volts})
+        try:
+            self._speeds(volts)
+        except ValueError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)
+
     def _on_parameters(self, changed) -> None:
         # Validity (ranges, choices, read-only) was checked before the change.
         for prm in changed:
@@ -149,6 +175,9 @@ class TrajectoryGeneratorNode(Node):
                 self._timer = self.create_timer(1.0 / self._rate, self._tick)
             elif prm.name == "goal_law":
                 self._goal_law = prm.value
+            elif prm.name in self._voltages:
+                self._voltages[prm.name] = prm.value
+                self.speeds = self._speeds(self._voltages)
 
     # ------------------------------------------------------------------ diagnostics
 

@@ -1,0 +1,75 @@
+"""The console scripts of the nodes: SIGINT and SIGTERM handlers first, the heavy imports after.
+
+Importing a node module takes rclpy, numpy and the compiled kernels: up to a second, a minute when
+numba compiles. A signal in that time must stop the script cleanly (exit 0, no traceback), also when
+the script was started in the background by a non-interactive shell, which starts it with SIGINT
+ignored (Python then installs no handler of its own). So this module imports only ``signal`` and
+``sys``, installs its handlers for both signals whatever they were, and only then imports the node.
+:class:`handarm_ros.nodes.common.StopSignal` takes over from it once rclpy is up.
+"""
+import signal
+import sys
+
+
+class Interrupted(BaseException):
+    """SIGINT or SIGTERM before the node spins: unwinds whatever is being imported or built.
+    A BaseException, so that no ``except Exception`` on the way swallows it."""
+
+
+def _interrupt(signum, frame):
+    raise Interrupted(signum)
+
+
+def install() -> None:
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, _interrupt)
+
+
+def _run(module: str, argv=None) -> int:
+    install()
+    try:
+        import importlib
+
+        return int(importlib.import_module(module).main(argv) or 0)
+    except Interrupted:
+        return 0
+
+
+def trajectory_generator(argv=None) -> int:
+    return _run("handarm_ros.nodes.trajectory_generator", argv)
+
+
+def hardware_sim(argv=None) -> int:
+    return _run("handarm_ros.nodes.hardware_sim", argv)
+
+
+def kinematics(argv=None) -> int:
+    return _run("handarm_ros.nodes.kinematics", argv)
+
+
+def inverse_dynamics(argv=None) -> int:
+    return _run("handarm_ros.nodes.inverse_dynamics", argv)
+
+
+def bringup(argv=None) -> int:
+    return _run("handarm_ros.nodes.bringup", argv)
+
+
+def vibration_monitor(argv=None) -> int:
+    return _run("handarm_ros.nodes.vibration_monitor", argv)
+
+
+def recorder(argv=None) -> int:
+    return _run("handarm_ros.nodes.recorder", argv)
+
+
+def player(argv=None) -> int:
+    return _run("handarm_ros.nodes.player", argv)
+
+
+def live_view(argv=None) -> int:
+    return _run("handarm_ros.nodes.live_view", argv)
+
+
+if __name__ == "__main__":
+    sys.exit(_run(f"handarm_ros.nodes.{sys.argv.pop(1)}"))
