@@ -16,7 +16,12 @@ class Interrupted(BaseException):
     A BaseException, so that no ``except Exception`` on the way swallows it."""
 
 
+signalled = False  # a SIGINT or SIGTERM came: whatever error the unwinding causes is that stop, not a fault
+
+
 def _interrupt(signum, frame):
+    global signalled
+    signalled = True
     raise Interrupted(signum)
 
 
@@ -33,6 +38,11 @@ def _run(module: str, argv=None) -> int:
         return int(importlib.import_module(module).main(argv) or 0)
     except Interrupted:
         return 0
+    except BaseException:
+        # an Interrupted raised inside a C extension's import comes out as that module's ImportError
+        if signalled:
+            return 0
+        raise
 
 
 def trajectory_generator(argv=None) -> int:

@@ -56,7 +56,7 @@ def command(names, field, values, stamp=None):
 def status_of(node, name):
     """The DiagnosticStatus of one actuator (None if absent)."""
     for s in node._collect():
-        if s.name == f"{node.get_name()}: {name}":
+        if s.name == f"{node.get_fully_qualified_name()}: {name}":
             return s
     return None
 
@@ -310,7 +310,7 @@ def test_faults_at_run_time(ros):
     after = np.array([m.position for m in states[n:]])
     assert np.all(after[:, 1] == after[0, 1])  # stalled
     assert np.all(after[:, 0] == after[0, 0]) and abs(node.plant.q[0] - after[0, 0]) > 0.1  # frozen
-    ros.spin_until(lambda: any(s.name == "hardware_sim: arm_joint_2" and s.message == "faulted: stalled (fault)"
+    ros.spin_until(lambda: any(s.name == "/hardware_sim: arm_joint_2" and s.message == "faulted: stalled (fault)"
                                for d in diags for s in d.status), 5, "stall diagnostic")
     s = status_of(node, "arm_joint_1")
     assert s.message == "faulted: sensor frozen" and s.level == common.ERROR
@@ -480,7 +480,7 @@ def test_bad_inputs_are_refused_and_the_node_goes_on(ros):
     n = len(states)
     ros.spin_until(lambda: len(states) >= n + 5, 5, "states go on")
     assert all(np.all(np.isfinite(np.r_[m.position, m.velocity, m.effort])) for m in states)
-    s = [x for x in node._collect() if x.name == "hardware_sim: plant"][0]
+    s = [x for x in node._collect() if x.name == "/hardware_sim: plant"][0]
     assert any(kv.key == "refused setpoint" and kv.value == str(n_sp) for kv in s.values)
 
 

@@ -138,7 +138,7 @@ class Rig:
         def look():
             for arr in self.diags[start:]:
                 for s in arr.status:
-                    if s.name == f"{NODE}: {name}" and (level is None or s.level == level):
+                    if s.name == f"/{NODE}: {name}" and (level is None or s.level == level):
                         found.append(s)
                         return True
             return False
@@ -339,9 +339,9 @@ def test_diagnostics_warn_for_servo_2_at_the_thesis_peak_and_ok_for_small_loads(
     arr = next(a for a in reversed(rig.diags) if s2 in a.status)
     by_name = {s.name: s for s in arr.status}
     for r in size_actuators(MODEL, [t[i]], eff[i:i + 1], QD[i:i + 1]):
-        assert by_name[f"{NODE}: {r.name}"].level == (common.WARN if r.status == EXCEEDS else common.OK), r.name
-    assert by_name[f"{NODE}: arm_joint_7"].level == common.OK  # 0.18 N m, 31 % of its stall torque
-    assert by_name[f"{NODE}: input"].level == common.OK
+        assert by_name[f"/{NODE}: {r.name}"].level == (common.WARN if r.status == EXCEEDS else common.OK), r.name
+    assert by_name[f"/{NODE}: arm_joint_7"].level == common.OK  # 0.18 N m, 31 % of its stall torque
+    assert by_name[f"/{NODE}: input"].level == common.OK
 
     # without gravity and at rest servo 2 carries nothing: OK, published on the change
     assert rig.node.set_parameters([Parameter("gravity", value=[0.0, 0.0, 0.0])])[0].successful
@@ -382,7 +382,7 @@ def test_every_bad_setpoint_is_refused_and_the_node_answers_after(ros):
         (sp(stamp(28), names=names[:12] + [names[0]]), "appears twice"),
         (two, "exactly one trajectory point"),
         (none, "exactly one trajectory point"),
-        (sp(stamp(29), q=with_(q, 9, 1.0)), "cannot assemble"),  # finger 2's rod a metre out
+        (sp(stamp(29), q=with_(q, 9, 1.0)), "outside its admissible range"),  # finger 2's rod a metre out
         (sp(stamp(30), qd=np.full(13, 1e200)), "not finite"),  # finite, but the dynamics overflows
         (sp(stamp(5)), "earlier than the previous"),
     ]
@@ -437,7 +437,7 @@ def test_measured_states_with_estimated_accelerations_and_bad_states(ros):
     last = messages.ns_to_stamp(base + 2_000_000 * 3)
     no_velocity = messages.joint_state_msg(messages.ns_to_stamp(base + 10_000_000), CONTROL_NAMES, Q[4])
     for msg, reason in [(state_msg(last, Q[4], QD[4]), "does not follow"),
-                        (state_msg(messages.ns_to_stamp(base), Q[4], QD[4]), "does not follow"),
+                        (state_msg(messages.ns_to_stamp(base), Q[4], QD[4]), "earlier than the previous state's"),
                         (no_velocity, "velocity is empty"),
                         (state_msg(messages.ns_to_stamp(base + 10_000_000), Q[4], np.full(13, math.nan)),
                          "not a finite number"),

@@ -231,7 +231,7 @@ def _bad_setpoints(q, qd, qdd):
          "missing joint name finger_5_actuator"),
         ("duplicated name", sp(27, names=names[:12] + [names[0]]), "appears twice"),
         ("two points", two, "exactly one trajectory point"),
-        ("no assembly", sp(28, positions=list(far)), "cannot assemble"),
+        ("out of range", sp(28, positions=list(far)), "outside its admissible range"),
         ("overflow", sp(29, velocities=list(huge)), "not finite"),
         ("stamp backwards", messages.setpoint_msg(stamp(1), q, qd, qdd), "earlier than the previous"),
     ]
@@ -253,7 +253,7 @@ def test_every_bad_setpoint_is_refused_and_the_node_answers_after(ros):
     ros.spin_until(lambda: any(s.level == common.WARN and "earlier than the previous" in s.message
                                for d in rig.diags for s in d.status), 10, "a diagnostics warning")
     st = [s for d in rig.diags for s in d.status if s.level == common.WARN][-1]
-    assert st.name == "kinematics: kinematics"
+    assert st.name == "/kinematics: kinematics"
     values = {kv.key: kv.value for kv in st.values}
     assert values["refused setpoint"] == str(len(bad)) and "input rate (Hz)" in values
     assert float(values["last compute time (us)"]) > 0
@@ -291,14 +291,14 @@ def test_every_bad_state_is_refused_and_the_estimate_keeps_its_last_good_state(r
     no_velocity = state_msg(messages.ns_to_stamp(ns[2]), q[2], qd[2])
     no_velocity.velocity = []
     bad = [
-        (state_msg(messages.ns_to_stamp(ns[2]), far, qd[2]), "cannot assemble"),
+        (state_msg(messages.ns_to_stamp(ns[2]), far, qd[2]), "outside its admissible range"),
         (state_msg(messages.ns_to_stamp(ns[2]), q[2], nan), "not a finite number"),
         (no_velocity, "velocity is empty"),
         (state_msg(messages.ns_to_stamp(ns[2]), q[2][:12], qd[2][:12], names=CONTROL_NAMES[:12]),
          "missing joint name"),
         (state_msg(messages.ns_to_stamp(ns[2]), q[2], qd[2], names=CONTROL_NAMES[:12] + ("arm_joint_1",)),
          "appears twice"),
-        (state_msg(messages.ns_to_stamp(ns[0]), q[2], qd[2]), "does not follow"),  # backwards
+        (state_msg(messages.ns_to_stamp(ns[0]), q[2], qd[2]), "earlier than the previous state's"),  # backwards
         (state_msg(messages.ns_to_stamp(ns[1]), q[2], qd[2]), "does not follow"),  # equal
     ]
     for msg, reason in bad:

@@ -104,7 +104,7 @@ def goal_msg(names, points, vel=None):
 
 
 def our_statuses(diag, node):
-    return [s for a in diag for s in a.status if s.name == f"{node.get_name()}: playback"]
+    return [s for a in diag for s in a.status if s.name == f"{node.get_fully_qualified_name()}: playback"]
 
 
 # --------------------------------------------------------------------------- the scenario
@@ -266,7 +266,8 @@ def test_goal_of_a_subset_reaches_its_waypoints(ros, law, moving):
     scenario_origin = node.playback.origin_ns
     spin_past(ros, got, now_ns(node) + 200_000_000)
     names = ["finger_3_actuator", "arm_joint_2"]  # any order, a subset
-    wp = [(0.2, [0.010, 2.0]), (0.45, [0.004, 1.9])]
+    # slow enough for the actuators' no-load speeds (15 mm/s for the rods): faster goals are refused
+    wp = [(1.5, [0.010, 2.0]), (2.5, [0.004, 1.9])]
     pub = ros.helper.create_publisher(JointTrajectory, f"/{node.get_name()}/goal", common.STREAM)
     ros.spin_until(lambda: pub.get_subscription_count() > 0, 10, "goal subscription")
     pub.publish(goal_msg(names, wp))
@@ -275,12 +276,12 @@ def test_goal_of_a_subset_reaches_its_waypoints(ros, law, moving):
     g0 = node.playback.origin_ns
     # Where the goal starts: the set-point position at its arrival (no jump).
     q0 = MOTION.evaluate((g0 - scenario_origin) * 1e-9)[0] if moving else FIRST
-    spin_past(ros, got, g0 + 600_000_000)
+    spin_past(ros, got, g0 + 2_700_000_000)
     laws = []
     for i, n in enumerate(CONTROL_NAMES):
         if n in names:
             k = names.index(n)
-            laws.append(ParameterLaw(n, law, np.array([0.0, 0.2, 0.45]),
+            laws.append(ParameterLaw(n, law, np.array([0.0, 1.5, 2.5]),
                                      np.array([q0[i], wp[0][1][k], wp[1][1][k]])))
         else:
             laws.append(ParameterLaw(n, "smooth", np.array([0.0]), np.array([q0[i]])))
@@ -293,19 +294,19 @@ def test_goal_of_a_subset_reaches_its_waypoints(ros, law, moving):
         close(q[held], q0[held])
         np.testing.assert_array_equal(q[held], samples[0][1][held])
         assert not qd[held].any() and not qdd[held].any()
-    # Each waypoint reached at its time: the set-points nearest 0.2 s and at the end.
-    near = min(samples, key=lambda s: abs((s[0] - g0) * 1e-9 - 0.2))
+    # Each waypoint reached at its time: the set-points nearest 1.5 s and at the end.
+    near = min(samples, key=lambda s: abs((s[0] - g0) * 1e-9 - 1.5))
     v_max = max(float(np.max(np.abs(sp[2][moved]))) for sp in samples)  # this goal's top speed
-    assert abs((near[0] - g0) * 1e-9 - 0.2) < 0.02
-    np.testing.assert_allclose(near[1][moved], wp[0][1], atol=v_max * abs((near[0] - g0) * 1e-9 - 0.2) + 1e-12)
-    final = [s for s in samples if s[0] - g0 > 450_000_000]
+    assert abs((near[0] - g0) * 1e-9 - 1.5) < 0.02
+    np.testing.assert_allclose(near[1][moved], wp[0][1], atol=v_max * abs((near[0] - g0) * 1e-9 - 1.5) + 1e-12)
+    final = [s for s in samples if s[0] - g0 > 2_500_000_000]
     assert final
     for s, q, qd, qdd in final:
         close(q[moved], wp[1][1])
         assert not qd.any() and not qdd.any()
     if law == "linear":  # (4.2): constant speed between waypoints
-        mid = [s for s in samples if 0.21 < (s[0] - g0) * 1e-9 < 0.44]
-        close(mid[0][2][IDX["arm_joint_2"]], (1.9 - 2.0) / 0.25)
+        mid = [s for s in samples if 1.51 < (s[0] - g0) * 1e-9 < 2.49]
+        close(mid[0][2][IDX["arm_joint_2"]], (1.9 - 2.0) / 1.0)
 
 
 BAD_GOALS = [

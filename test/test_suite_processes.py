@@ -152,10 +152,12 @@ def test_bringup_runs_for_its_duration_and_prints_status(tmp_path):
     assert lines, proc.stdout
     last = lines[-1]
     # every stream flowed in the last second, and the efforts carried set-point stamps
-    for stream in ("setpoint", "states", "joint_states", "efforts"):
-        word = last.split(f"{stream} ")[1].split()[0]
+    for stream in ("setpoint", "states", "joints", "efforts"):
+        word = last.split(f" {stream} ")[1].split()[0]
         assert int(word) > 0, last
-    assert "latency p50" in last and "worst load arm_joint_2" in last, last
+    assert "set-point to efforts p50" in last and "peak load arm_joint_2" in last, last
+    # the status line fits 160 columns whatever is not ok, and the statuses it lists do not flicker
+    assert all(len(ln) <= 160 for ln in lines), max(lines, key=len)
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
@@ -200,6 +202,6 @@ def test_bringup_monitor_reads_only_its_own_hardware_diagnostics(ros):
                                            "torque-limited")]))
     ros.spin_until(lambda: mon.not_ok, 10, "the left hardware's status")
     assert mon.not_ok == {"arm_joint_2": "torque-limited"}
-    assert "not ok: arm_joint_2 torque-limited" in mon.line()
+    assert "not ok: 1 (arm_joint_2 torque-limited)" in mon.line()
     pub.publish(DiagnosticArray(status=[st("/left/hardware_sim", "arm_joint_2", DiagnosticStatus.OK, "ok")]))
     ros.spin_until(lambda: not mon.not_ok, 10, "arm_joint_2 ok again")

@@ -232,7 +232,9 @@ SPEED_TOL = 1e-9  # relative: a goal at exactly the no-load speed (as the thesis
 def check_speed(motion: Motion, speeds, model_kinds=None) -> None:
     """Refuse (MotionError) a motion whose segment asks more than an actuator's no-load speed
     ``speeds`` (13,): the actuator could not follow it, however light its load. Exact: the peak
-    speed of each segment in closed form (PEAK_OVER_MEAN)."""
+    speed of each segment in closed form (PEAK_OVER_MEAN). ``model_kinds``: each actuator's kind
+    ("servo", "linear"), for the unit in the reason (default: the 8 servos then the 5 rods)."""
+    kinds = model_kinds or ["servo"] * (N_CONTROL - 5) + ["linear"] * 5
     for i, law in enumerate(motion.laws):
         t = np.asarray(law.times, float)
         if t.size < 2:
@@ -241,7 +243,7 @@ def check_speed(motion: Motion, speeds, model_kinds=None) -> None:
         peak = PEAK_OVER_MEAN[law.law] * dq / np.diff(t)
         k = int(np.argmax(peak))
         if peak[k] > speeds[i] * (1.0 + SPEED_TOL):
-            unit = "m/s" if model_kinds[i] == "linear" else "rad/s"
+            unit = "m/s" if kinds[i] == "linear" else "rad/s"
             raise MotionError(
                 f"{law.name} would move {dq[k]:.6g} in {t[k + 1] - t[k]:.6g} s (segment {k}, peak speed "
                 f"{peak[k]:.6g} {unit} by the {law.law} law), over its no-load speed {speeds[i]:.6g} {unit} at "

@@ -11,10 +11,50 @@ and how long each took.
 """
 from __future__ import annotations
 
+import os
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
+
+# What the first start costs, measured (python -m handarm_ros.core.warmup): 56 s on an idle 2-core
+# machine, 123 s with the machine loaded by four other test runs.
+COLD_START = "about a minute, up to two on a busy machine"
+
+
+def cache_is_cold() -> bool:
+    """True when numba has no up-to-date cache of some compiled module, so that the next start compiles.
+
+    Cheap (a directory listing, no numba import): each core module with cached kernels must
+    have an index file (``__pycache__/<module>.<function>-<line>.py<ver>.nbi``, or under
+    NUMBA_CACHE_DIR) at least as new as its source; numba itself recompiles when the source changed."""
+    here = Path(__file__).resolve().parent
+    tag = f"py{sys.version_info.major}{sys.version_info.minor}"
+    custom = os.environ.get("NUMBA_CACHE_DIR")  # numba then caches there only, in a tree of the source paths
+    for src in sorted(here.glob("*.py")):
+        if src.name == Path(__file__).name:
+            continue
+        try:
+            if "cache=True" not in src.read_text(encoding="utf-8"):
+                continue
+            pattern = f"{src.stem}.*.{tag}.nbi"
+            found = Path(custom).rglob(pattern) if custom else (here / "__pycache__").glob(pattern)
+            newest = max((f.stat().st_mtime for f in found), default=None)
+            if newest is None or newest < src.stat().st_mtime:
+                return True
+        except OSError:
+            return True
+    return False
+
+
+def announce_if_cold(prog: str, out=None) -> bool:
+    """Tell the user, before it happens, that this start compiles the kernels and about how long."""
+    if not cache_is_cold():
+        return False
+    print(f"{prog}: first start: compiling the numba kernels ({COLD_START}; cached for later starts; "
+          f"`python -m handarm_ros.core.warmup` does it ahead)", file=out or sys.stderr, flush=True)
+    return True
 
 
 def warm(out=sys.stderr) -> float:

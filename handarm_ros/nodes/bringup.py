@@ -1,23 +1,27 @@
 """``bringup``: the whole suite in one process, one executor.
 
-    bringup [--duration SECONDS] [--executor events|single] [--quiet] [--params-file YAML] [--ros-args ...]
+    bringup [--duration SECONDS] [--executor events|single] [--quiet] [--verbose] [--params-file YAML]
+            [--ros-args ...]
 
 Starts trajectory_generator (the thesis scenario forth and back in a loop),
 hardware_sim, kinematics and inverse_dynamics with the parameters of
 ``config/nodes.yaml`` (the installed copy; more ``--ros-args`` after it
 override it, e.g. ``-p trajectory_generator:rate:=500.0`` or a second
 ``--params-file``), plus a small monitor node that prints one status line a
-second:
+second, at most 160 columns:
 
-    t=3.0s  setpoint 100 Hz  states 100 Hz  joint_states 100 Hz  efforts 100 Hz  |  latency p50 0.4 p99 0.9 ms  |
-    worst load arm_joint_2 735%  |  not ok: arm_joint_2 torque-limited
+    t=3.0s Hz: setpoint 100 states 100 joints 100 efforts 100 | set-point to efforts p50 0.40 p99 0.90 ms |
+    peak load arm_joint_2 735% | not ok: 5 (arm_joint_2 torque-limited, ...)
 
-* rates: messages received in the last second on each stream;
-* latency: set-point stamp to efforts received (inverse_dynamics follows the
-  set-points, so its output carries their stamp), over the last second;
-* worst load: the largest |effort| / rating over the last second among the
+* Hz: messages received in the last second on each stream;
+* set-point to efforts: the time from a set-point's stamp to the reception of its efforts
+  (inverse_dynamics follows the set-points, so its output carries their stamp), over the last second;
+* peak load: the largest |effort| / rating over the last second among the
   13 actuators (the ratings of the sizing report: stall torque, nominal force);
-* not ok: the actuators whose hardware_sim status on /diagnostics is not ok.
+* not ok: the actuators whose hardware_sim status on /diagnostics was not ok at any time in the last
+  second, with every status word seen in it (so a status alternating between two words reads
+  ``torque/speed-limited``, not a different word each second); the whole list on a second line with
+  ``--verbose``, else as much as fits.
 
 It runs until Ctrl-C (or SIGTERM), or for ``--duration`` seconds, then stops
 every node cleanly and exits 0. A bad configuration is one line on stderr and
@@ -51,6 +55,7 @@ def _parser() -> argparse.ArgumentParser:
                    help="rclpy executor: the EventsExecutor (default: a fifth of the latency, see bench/"
                         "bench_pipeline.py) or the SingleThreadedExecutor")
     p.add_argument("--quiet", action="store_true", help="no status line")
+    p.add_argument("--verbose", action="store_true", help="a second line with every actuator not ok")
     p.add_argument("--params-file", default=None, metavar="YAML",
                    help="parameters of the nodes (default: the installed config/nodes.yaml)")
     return p
@@ -84,6 +89,20 @@ class _Window:
         return np.fromiter(self._v, float, len(self._v))
 
 
+LINE_WIDTH = 160
+
+
+def _merge_words(words: set[str]) -> str:
+    """'speed-limited' and 'torque-limited' as 'speed/torque-limited'; other words joined by '/'."""
+    limited = sorted(w[:-len("-limited")] for w in words if w.endswith("-limited"))
+    rest = sorted(w for w in words if not w.endswith("-limited"))
+    return "/".join(rest + (["/".join(limited) + "-limited"] if limited else []))
+
+
+def _fit(text: str, width: int) -> str:
+    return text if len(text) <= width else text[:width - 4] + " ..."
+
+
 def make_monitor(node_cls, context=None, model=None, hardware: str = "", **kwargs):
     """The status-line node (built here so that rclpy is imported lazily)."""
     from diagnostic_msgs.msg import DiagnosticArray
@@ -101,7 +120,8 @@ def make_monitor(node_cls, context=None, model=None, hardware: str = "", **kwarg
             self.rates = {k: _Window() for k in ("setpoint", "states", "joint_states", "efforts")}
             self.latency = _Window()
             self.worst = ("", 0.0)  # since the last status line
-            self.not_ok: dict[str, str] = {}
+            self.not_ok: dict[str, str] = {}  # the current status word of each actuator not ok
+            self._seen: dict[str, set[str]] = {}  # every word not ok seen since the last line
             # the ratings of the sizing report and of inverse_dynamics' diagnostics: stall torque, nominal force
             self.ratings = ActuatorLoad(model).rating if model is not None else None
             self.index = {n: i for i, n in enumerate(CONTROL_NAMES)}
@@ -136,16 +156,33 @@ def make_monitor(node_cls, context=None, model=None, hardware: str = "", **kwarg
                         self.not_ok.pop(act, None)
                     else:
                         self.not_ok[act] = s.message
+                        self._seen.setdefault(act, set()).add(s.message)
+
+        def not_ok_last_second(self) -> dict[str, str]:
+            """Each actuator not ok at any time since the last line: its words, merged ('torque/speed-limited')."""
+            seen = {k: set(v) for k, v in self._seen.items()}
+            for k, v in self.not_ok.items():
+                seen.setdefault(k, set()).add(v)
+            return {k: _merge_words(v) for k, v in sorted(seen.items(), key=lambda kv: self.index[kv[0]])}
+
+        def lines(self) -> tuple[str, str]:
+            """The status line (<= LINE_WIDTH columns) and the detail line (every actuator not ok)."""
+            names = {"setpoint": "setpoint", "states": "states", "joint_states": "joints", "efforts": "efforts"}
+            rates = " ".join(f"{names[k]} {w.count()}" for k, w in self.rates.items())
+            lat = self.latency.values()
+            lat_s = (f"set-point to efforts p50 {np.percentile(lat, 50):.2f} p99 {np.percentile(lat, 99):.2f} ms"
+                     if lat.size else "set-point to efforts -")
+            peak = f"peak load {self.worst[0]} {self.worst[1] * 100:.0f}%" if self.worst[0] else "peak load -"
+            bad = self.not_ok_last_second()
+            self.worst = ("", 0.0)
+            self._seen = {}
+            listed = ", ".join(f"{k} {v}" for k, v in bad.items())
+            head = f"t={time.monotonic() - self.t0:.1f}s Hz: {rates} | {lat_s} | {peak} | not ok: "
+            tail = f"{len(bad)} ({listed})" if bad else "none"
+            return _fit(head + tail, LINE_WIDTH), ("not ok: " + listed if bad else "")
 
         def line(self) -> str:
-            rates = "  ".join(f"{k} {w.count():4d} Hz" for k, w in self.rates.items())
-            lat = self.latency.values()
-            lat_s = (f"latency p50 {np.percentile(lat, 50):.2f} p99 {np.percentile(lat, 99):.2f} ms"
-                     if lat.size else "latency -")
-            worst = f"worst load {self.worst[0]} {self.worst[1] * 100:.0f}%" if self.worst[0] else "worst load -"
-            bad = ", ".join(f"{k} {v}" for k, v in sorted(self.not_ok.items())) or "none"
-            self.worst = ("", 0.0)
-            return f"t={time.monotonic() - self.t0:5.1f}s  {rates}  |  {lat_s}  |  {worst}  |  not ok: {bad}"
+            return self.lines()[0]
 
     return Monitor()
 
@@ -158,6 +195,8 @@ def main(argv=None) -> int:
     from rclpy.exceptions import ParameterException
 
     from ..core.errors import HandarmError
+    from ..core.warmup import announce_if_cold
+    from ..entry import Interrupted
     from . import common
     from .common import internal_error
 
@@ -173,12 +212,13 @@ def main(argv=None) -> int:
     if not params_file.is_file():
         print(f"bringup: error: parameters file {params_file} not found", file=sys.stderr)
         return USAGE_ERROR
-    # The default file first, so that the user's own arguments override it.
-    common.init(["bringup", "--ros-args", "--params-file", str(params_file), *ros_args])
-    stop = common.StopSignal()
+    stop = common.StopSignal(raising=True)
     nodes = []
     code = 0
     try:
+        # The default file first, so that the user's own arguments override it.
+        common.init(["bringup", "--ros-args", "--params-file", str(params_file), *ros_args])
+        announce_if_cold("bringup")
         from .hardware_sim import HardwareSimNode
         from .inverse_dynamics import InverseDynamicsNode
         from .kinematics import KinematicsNode
@@ -187,6 +227,7 @@ def main(argv=None) -> int:
 
         for cls in (HardwareSimNode, KinematicsNode, InverseDynamicsNode, TrajectoryGeneratorNode):
             nodes.append(cls())
+            common.warn_unknown_parameters(nodes[-1])
         model = load_model_param(nodes[0].get_parameter("model").value)
         monitor = None if args.quiet else make_monitor(Node, model=model,
                                                        hardware=nodes[0].get_fully_qualified_name())
@@ -200,23 +241,34 @@ def main(argv=None) -> int:
         if monitor is not None:
             nodes.append(monitor)
             executor.add_node(monitor)
-            monitor.create_timer(1.0, lambda: print(monitor.line(), flush=True))
-        common.spin(executor, stop, args.duration)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (HandarmError, ValueError, OSError, ParameterException) as exc:
-        print(f"bringup: error: {exc}", file=sys.stderr)
-        code = USAGE_ERROR
+            monitor.create_timer(1.0, lambda: _print(monitor.lines(), args.verbose))
+        stop.raising = False
+        if not stop.stop:
+            common.spin(executor, stop, args.duration)
+    except (KeyboardInterrupt, ExternalShutdownException, Interrupted):
+        code = 0
     except Exception as exc:  # noqa: BLE001
-        if rclpy.ok():
+        if stop.stop:  # the signal's Interrupted, turned into another error by the code it unwound
+            code = 0
+        elif isinstance(exc, (HandarmError, ValueError, OSError, ParameterException)):
+            print(f"bringup: error: {exc}", file=sys.stderr)
+            code = USAGE_ERROR
+        elif rclpy.ok():
             code = internal_error("bringup", exc)
         # else: Ctrl-C's shutdown raced the executor (ros2/ros2cli#854): a clean stop
     finally:
+        stop.raising = False
         for n in reversed(nodes):
             n.destroy_node()
         rclpy.try_shutdown()
         stop.restore()
     return code
+
+
+def _print(lines: tuple[str, str], verbose: bool) -> None:
+    print(lines[0], flush=True)
+    if verbose and lines[1]:
+        print(lines[1], flush=True)
 
 
 if __name__ == "__main__":

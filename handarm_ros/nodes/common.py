@@ -175,11 +175,12 @@ def kv(key: str, value) -> KeyValue:
 
 
 def status(node, name: str, level: int, message: str, values: dict | None = None) -> DiagnosticStatus:
-    """A DiagnosticStatus named '<node name>: <name>' with hardware_id the node's full name.
+    """A DiagnosticStatus named '<node's fully qualified name>: <name>' (``/left/hardware_sim: plant``:
+    /diagnostics is global, two namespaced arms must not publish the same names), hardware_id the same.
 
     ``level``: OK, WARN, ERROR or STALE of this module (bytes, as the message holds them) or 0..3."""
     return DiagnosticStatus(level=level if isinstance(level, bytes) else bytes([level]),
-                            name=f"{node.get_name()}: {name}", message=message,
+                            name=f"{node.get_fully_qualified_name()}: {name}", message=message,
                             hardware_id=node.get_fully_qualified_name(),
                             values=[kv(k, v) for k, v in (values or {}).items()])
 
@@ -295,6 +296,9 @@ class StopSignal:
         self.stop = True
         if self.raising:
             self.raising = False
+            from .. import entry
+
+            entry.signalled = True
             raise Interrupted(signum)
 
     def restore(self) -> None:
@@ -334,7 +338,9 @@ def ros_args_error(exc: BaseException) -> str:
     """One line from rclpy's exception about the ROS arguments: rcl's reason, without its source paths."""
     if type(exc).__name__ == "UnknownROSArgsError":
         bad = exc.args[0] if exc.args else str(exc)
-        return f"unknown ROS argument(s) after --ros-args: {bad if isinstance(bad, str) else ' '.join(bad)}"
+        if isinstance(bad, str):  # rclpy gives the list's repr
+            bad = re.findall(r"'((?:[^'\\]|\\.)*)'", bad) or [bad]
+        return f"unknown ROS argument(s) after --ros-args: {' '.join(bad)}"
     text = " ".join(str(exc).split())
     text = text.replace("failed to initialize rcl: ", "")
     text = re.sub(r", at /\S+:\d+", "", text)
@@ -378,7 +384,7 @@ def default_executor():
 
 def run(make_node: Callable[..., Any], args=None, executor_cls=None, *,
         serve: Callable[[Any, Any, "StopSignal"], int | None] | None = None,
-        finish: Callable[[Any], int | None] | None = None) -> int:
+        finish: Callable[[Any], int | None] | None = None, compiles: bool = False) -> int:
     """The body of a node's main(): init, build, spin until Ctrl-C, SIGTERM or shutdown,
     tear down. A HandarmError or ValueError while building the node (a model
     file that does not load, a bad parameter) is one line on stderr and exit 2,
@@ -386,7 +392,8 @@ def run(make_node: Callable[..., Any], args=None, executor_cls=None, *,
 
     ``serve(executor, node, stop)`` replaces the plain spin (a node that ends by itself, or drains
     before it stops) and may return an exit code; ``finish(node)`` runs before the node is destroyed,
-    whatever happened (a recorder closes its bag there), and may return an exit code."""
+    whatever happened (a recorder closes its bag there), and may return an exit code. ``compiles``: the
+    node calls compiled kernels, so a first start (numba's cache cold) says that it compiles them."""
     from ..core.errors import HandarmError
 
     stop = StopSignal(raising=True)
@@ -394,6 +401,10 @@ def run(make_node: Callable[..., Any], args=None, executor_cls=None, *,
     code = 0
     try:
         init(args)
+        if compiles:
+            from ..core.warmup import announce_if_cold
+
+            announce_if_cold(_prog(make_node))
         node = make_node()
         stop.raising = False
         warn_unknown_parameters(node)
@@ -407,11 +418,13 @@ def run(make_node: Callable[..., Any], args=None, executor_cls=None, *,
             code = serve(executor, node, stop) or 0
     except (KeyboardInterrupt, ExternalShutdownException, Interrupted):
         code = 0
-    except (HandarmError, ValueError, OSError, ParameterException) as exc:
-        print(f"{_prog(make_node)}: error: {exc}", file=sys.stderr)
-        code = 2
     except Exception as exc:  # noqa: BLE001
-        if rclpy.ok():
+        if stop.stop:  # the signal's Interrupted, turned into another error by the code it unwound
+            code = 0
+        elif isinstance(exc, (HandarmError, ValueError, OSError, ParameterException)):
+            print(f"{_prog(make_node)}: error: {exc}", file=sys.stderr)
+            code = 2
+        elif rclpy.ok():
             code = internal_error(_prog(make_node), exc)
     finally:
         stop.raising = False

@@ -655,7 +655,7 @@ def _serve(executor, node: HardwareSimNode, stop) -> int:
 
 
 def main(args=None) -> int:
-    return common.run(HardwareSimNode, args, serve=_serve)
+    return common.run(HardwareSimNode, args, serve=_serve, compiles=True)
 
 
 if __name__ == "__main__":

@@ -454,7 +454,7 @@ class InverseDynamicsNode(Node):
 
 
 def main(args=None) -> int:
-    return common.run(InverseDynamicsNode, args)
+    return common.run(InverseDynamicsNode, args, compiles=True)
 
 
 if __name__ == "__main__":

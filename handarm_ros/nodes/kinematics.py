@@ -228,7 +228,7 @@ def _fill(points: list, xyz: np.ndarray) -> None:
 
 
 def main(args=None) -> int:
-    return common.run(KinematicsNode, args)
+    return common.run(KinematicsNode, args, compiles=True)
 
 
 if __name__ == "__main__":

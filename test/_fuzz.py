@@ -1,0 +1,286 @@
+"""The fuzzing both the fuzz suite (test/test_fuzz_nodes.py) and bench/fuzz_nodes.py run: every node of
+the suite in one private rclpy context, random messages of each subscribed topic's type and random
+service requests, and the checks of what the nodes publish meanwhile.
+
+The messages are drawn by hypothesis strategies: values including NaN, inf, -inf, 1e308 and
+subnormals; random lengths; joint names that are the 13, a subset, a permutation, repeated, or
+random text; stamps random, zero, far future and far past, or near the receiver's now; in random
+order across topics. Lifecycle requests exclude the shutdown transitions (a finalized node stays
+finalized by design; test_robustness covers it), parameter sets are random names, types and values
+and are undone after a run, so that "normal input gives normal output again" is a fair check."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from hypothesis import strategies as st
+from builtin_interfaces.msg import Duration, Time
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import WrenchStamped
+from lifecycle_msgs.msg import Transition
+from lifecycle_msgs.srv import ChangeState, GetState
+from rcl_interfaces.msg import Parameter as ParameterMsg
+from rcl_interfaces.msg import ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState, PointCloud2
+from std_msgs.msg import Float64, Header
+from std_srvs.srv import Trigger
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from handarm_ros.core import load_model
+from handarm_ros.core.model import CONTROL_NAMES
+from handarm_ros.nodes import common, messages
+
+MODEL = load_model()
+RANGES = MODEL.admissible_ranges
+PAD = 0.01 * (RANGES[:, 1] - RANGES[:, 0])  # the nodes' default range_tolerance
+S = 1_000_000_000
+
+# --------------------------------------------------------------------------- strategies
+
+NASTY = st.sampled_from([math.nan, math.inf, -math.inf, 1e308, -1e308, 5e-324, 0.0, -0.0, 1e200, 40.0])
+FLOATS = st.one_of(NASTY, st.floats(allow_nan=True, allow_infinity=True), st.floats(-3.5, 3.5),
+                   st.floats(-0.05, 0.05))
+
+
+def floats(n=None):
+    return st.lists(FLOATS, min_size=0 if n is None else n, max_size=16 if n is None else n)
+
+
+def names():
+    return st.one_of(
+        st.just(list(CONTROL_NAMES)),
+        st.permutations(list(CONTROL_NAMES)),
+        st.lists(st.sampled_from(CONTROL_NAMES), max_size=15),  # subsets, repeats
+        st.lists(st.text(max_size=12), max_size=14),
+    )
+
+
+def stamps(now_ns: int):
+    offsets = st.one_of(st.just(0), st.integers(-10 * S, 10 * S), st.sampled_from([2 * S, 10**6 * S, -3600 * S]))
+    near = offsets.map(lambda d: _time(now_ns + d))
+    raw = st.builds(Time, sec=st.integers(-(2**31), 2**31 - 1), nanosec=st.integers(0, 2**32 - 1))
+    return st.one_of(near, near, raw, st.just(Time()))
+
+
+def _time(ns: int) -> Time:
+    ns = max(ns, 0)
+    return Time(sec=min(ns // S, 2**31 - 1), nanosec=ns % S)
+
+
+def _plausible(draw, n):
+    """Mostly good values with a few bad ones: the paths past the first check get exercised too."""
+    if draw(st.booleans()):
+        return draw(floats(n))
+    mid = RANGES.mean(axis=1)
+    out = [float(x) for x in mid]
+    for i in draw(st.lists(st.integers(0, 12), max_size=3)):
+        out[i] = draw(FLOATS)
+    return out
+
+
+@st.composite
+def setpoint(draw, now_ns):
+    nm = draw(names())
+    n = len(nm) if draw(st.booleans()) else draw(st.integers(0, 15))
+    pts = []
+    for _ in range(draw(st.sampled_from([1, 1, 1, 0, 2]))):
+        pts.append(JointTrajectoryPoint(positions=_plausible(draw, n) if n == 13 else draw(floats(n)),
+                                        velocities=draw(st.one_of(st.just([]), floats(n))),
+                                        accelerations=draw(st.one_of(st.just([]), floats(n)))))
+    return JointTrajectory(header=Header(stamp=draw(stamps(now_ns))), joint_names=nm, points=pts)
+
+
+@st.composite
+def joint_state(draw, now_ns):
+    nm = draw(names())
+    n = len(nm) if draw(st.booleans()) else draw(st.integers(0, 15))
+    field = st.one_of(st.just([]), floats(n))
+    return JointState(header=Header(stamp=draw(stamps(now_ns))), name=nm,
+                      position=_plausible(draw, n) if n == 13 else draw(field),
+                      velocity=draw(field), effort=draw(field))
+
+
+@st.composite
+def wrench(draw, now_ns):
+    m = WrenchStamped(header=Header(stamp=draw(stamps(now_ns)),
+                                    frame_id=draw(st.sampled_from(["", "world", "base", "ü"]))))
+    v = [draw(st.one_of(FLOATS, st.floats(-20, 20))) for _ in range(6)]
+    m.wrench.force.x, m.wrench.force.y, m.wrench.force.z, m.wrench.torque.x, m.wrench.torque.y, \
+        m.wrench.torque.z = v
+    return m
+
+
+@st.composite
+def goal(draw, now_ns):
+    nm = draw(names())
+    pts = []
+    for _ in range(draw(st.integers(0, 3))):
+        k = len(nm) if draw(st.booleans()) else draw(st.integers(0, 15))
+        t = draw(st.one_of(st.floats(-1, 5), NASTY))
+        sec = int(t) if math.isfinite(t) and abs(t) < 2**30 else 0
+        pts.append(JointTrajectoryPoint(positions=draw(floats(k)), velocities=draw(st.one_of(st.just([]), floats(k))),
+                                        time_from_start=Duration(sec=max(min(sec, 2**31 - 1), -(2**31)),
+                                                                 nanosec=draw(st.integers(0, 2**32 - 1)))))
+    return JointTrajectory(header=Header(stamp=draw(stamps(now_ns))), joint_names=nm, points=pts)
+
+
+PARAM_NAMES = ["rate", "max_lead", "range_tolerance", "accel_cutoff_hz", "tip_wrench_timeout", "max_tip_force",
+               "gravity", "payload.mass", "frame_id", "goal_law", "servo_voltage", "noise.position_std",
+               "fault.stall", "latency", "trail_length", "marker_rate", "no_such", "", "tip_force.finger_2"]
+
+
+@st.composite
+def parameter(draw):
+    kind = draw(st.sampled_from(["int", "double", "string", "bool", "doubles", "strings", "none"]))
+    v = ParameterValue()
+    if kind == "int":
+        v.type, v.integer_value = ParameterType.PARAMETER_INTEGER, draw(st.integers(-(2**63), 2**63 - 1))
+    elif kind == "double":
+        v.type, v.double_value = ParameterType.PARAMETER_DOUBLE, draw(FLOATS)
+    elif kind == "string":
+        v.type, v.string_value = ParameterType.PARAMETER_STRING, draw(st.text(max_size=8))
+    elif kind == "bool":
+        v.type, v.bool_value = ParameterType.PARAMETER_BOOL, draw(st.booleans())
+    elif kind == "doubles":
+        v.type, v.double_array_value = ParameterType.PARAMETER_DOUBLE_ARRAY, draw(floats())
+    elif kind == "strings":
+        v.type, v.string_array_value = ParameterType.PARAMETER_STRING_ARRAY, draw(
+            st.lists(st.one_of(st.sampled_from(CONTROL_NAMES), st.text(max_size=5)), max_size=3))
+    return ParameterMsg(name=draw(st.one_of(st.sampled_from(PARAM_NAMES), st.text(max_size=10))), value=v)
+
+
+@st.composite
+def transition(draw):
+    ids = st.sampled_from([Transition.TRANSITION_CONFIGURE, Transition.TRANSITION_CLEANUP,
+                           Transition.TRANSITION_ACTIVATE, Transition.TRANSITION_DEACTIVATE, 0, 8, 99, 255])
+    labels = st.sampled_from(["", "configure", "activate", "deactivate", "cleanup", "bogus", "ACTIVATE"])
+    return Transition(id=draw(ids), label=draw(labels))
+
+
+# --------------------------------------------------------------------------- the suite under fuzz
+
+
+class Suite:
+    """The nodes of the suite on ``ros`` (test/_ros.Ros), the fuzzers' publishers and clients, and
+    collectors of everything the nodes publish."""
+
+    def __init__(self, ros):
+        from handarm_ros.nodes.hardware_sim import HardwareSimNode
+        from handarm_ros.nodes.inverse_dynamics import InverseDynamicsNode
+        from handarm_ros.nodes.kinematics import KinematicsNode
+        from handarm_ros.nodes.trajectory_generator import TrajectoryGeneratorNode
+        from handarm_ros.nodes.vibration_monitor import VibrationMonitorNode
+
+        self.ros = ros
+        ctx = ros.context
+        P = Parameter
+        self.tg = ros.add(TrajectoryGeneratorNode(context=ctx, parameter_overrides=[P("autostart", value=False)]))
+        self.hw = ros.add(HardwareSimNode(context=ctx, parameter_overrides=[P("rate", value=100.0)]))
+        self.kin = ros.add(KinematicsNode(context=ctx, parameter_overrides=[P("marker_rate", value=0.0)]))
+        self.idyn = ros.add(InverseDynamicsNode(context=ctx, parameter_overrides=[P("source", value="measured")]))
+        self.vib = ros.add(VibrationMonitorNode(context=ctx))
+        self.nodes = [self.tg, self.hw, self.kin, self.idyn, self.vib]
+        self.saved = {n.get_name(): {name: n.get_parameter(name) for name in n._parameters} for n in self.nodes}
+        h = ros.helper
+        self.pubs = {
+            "setpoint": h.create_publisher(JointTrajectory, common.SETPOINT, common.STREAM),
+            "states": h.create_publisher(JointState, common.ACTUATOR_STATES, common.STREAM),
+            "command": h.create_publisher(JointState, common.ROBOT_JOINT_COMMAND, common.STREAM),
+            "goal": h.create_publisher(JointTrajectory, "/trajectory_generator/goal", common.STREAM),
+            **{f"wrench{d}": h.create_publisher(WrenchStamped, common.TIP_WRENCH.format(d), common.STREAM)
+               for d in range(1, 6)},
+        }
+        self.params = {n.get_name(): h.create_client(SetParameters, f"/{n.get_name()}/set_parameters")
+                       for n in self.nodes}
+        self.triggers = {s: h.create_client(Trigger, f"/trajectory_generator/{s}") for s in ("start", "stop", "reset")}
+        self.change = h.create_client(ChangeState, "/hardware_sim/change_state")
+        self.get_state = h.create_client(GetState, "/hardware_sim/get_state")
+        self.out = {k: ros.collect(t, topic, common.STREAM) for k, (t, topic) in {
+            "setpoints": (JointTrajectory, common.SETPOINT), "states": (JointState, common.ACTUATOR_STATES),
+            "joints": (JointState, common.JOINT_STATES), "points": (PointCloud2, common.POINT_STATES),
+            "efforts": (JointState, common.ACTUATOR_EFFORTS), "reactions": (PointCloud2, common.JOINT_REACTIONS),
+            "frequency": (Float64, "handarm/vibration/frequency"),
+            "diagnostics": (DiagnosticArray, common.DIAGNOSTICS_TOPIC)}.items()}
+        ros.spin_until(lambda: all(p.get_subscription_count() > 0 for p in self.pubs.values())
+                       and all(c.service_is_ready() for c in (*self.params.values(), *self.triggers.values(),
+                                                              self.change, self.get_state)), 20, "discovery")
+        self.tried: dict[str, int] = {}
+
+    def now(self) -> int:
+        return self.kin.get_clock().now().nanoseconds
+
+    def send(self, kind: str, msg) -> None:
+        self.tried[kind] = self.tried.get(kind, 0) + 1
+        self.pubs[kind].publish(msg)
+
+    def request(self, kind: str, client, req) -> None:
+        """A service request, answered within a deadline (a node that does not answer is a failure)."""
+        self.tried[kind] = self.tried.get(kind, 0) + 1
+        fut = client.call_async(req)
+        self.ros.spin_until(fut.done, 10, f"the answer to {kind}")
+        assert fut.exception() is None, fut.exception()
+
+    def drain(self, n: int = 20) -> None:
+        """Let the nodes take what was sent (a bounded number of executor turns)."""
+        for _ in range(n):
+            self.ros.executor.spin_once(timeout_sec=0.001)
+
+    def restore(self) -> None:
+        """Undo the parameter sets and bring hardware_sim back to active, as an operator would."""
+        for n in self.nodes:
+            saved = self.saved[n.get_name()]
+            back = [p for name, p in saved.items() if n.get_parameter(name).value != p.value
+                    and not n.describe_parameter(name).read_only]
+            for p in back:
+                n.set_parameters([p])
+        hw = self.hw
+        if hw.lifecycle_state == "unconfigured":
+            hw.trigger_configure()
+        if hw.lifecycle_state == "inactive":
+            hw.trigger_activate()
+
+    def check_outputs(self) -> None:
+        """Nothing non-finite or out of range was published; empties the collectors."""
+        for m in self.out["setpoints"]:
+            q = np.asarray(m.points[0].positions)
+            assert np.all(np.isfinite(m.points[0].positions + m.points[0].velocities + m.points[0].accelerations))
+            assert np.all((q >= RANGES[:, 0] - 1e-9) & (q <= RANGES[:, 1] + 1e-9)), q
+        for key in ("states", "efforts"):
+            for m in self.out[key]:
+                if list(m.name) != list(CONTROL_NAMES):  # a fuzzed message of ours on the same topic
+                    continue
+                arr = np.asarray([*m.position, *m.velocity, *m.effort])
+                if key == "states" and not np.all(np.isfinite(arr)):
+                    continue  # could be ours too (the fuzzer publishes on actuator_states)
+                if key == "efforts":
+                    assert np.all(np.isfinite(arr)), m
+                    q = np.asarray(m.position)
+                    assert np.all((q >= RANGES[:, 0] - PAD) & (q <= RANGES[:, 1] + PAD)), q
+        for m in self.out["joints"]:
+            assert np.all(np.isfinite(np.asarray([*m.position, *m.velocity]))), m
+        for key in ("points", "reactions"):
+            for m in self.out[key]:
+                assert np.all(np.isfinite(messages.read_cloud(m)[1]))
+        for m in self.out["frequency"]:
+            assert math.isfinite(m.data) or math.isnan(m.data) is False, m
+        for v in self.out.values():
+            v.clear()
+
+    def alive(self) -> None:
+        """Normal input gives normal output again within 1 s: a set-point stamped now reaches
+        kinematics and hardware_sim; hardware_sim's states reach inverse_dynamics; the generator
+        answers ~/start and publishes."""
+        self.restore()
+        for v in self.out.values():
+            v.clear()
+        t0 = time.monotonic()
+        q = RANGES.mean(axis=1)
+        self.pubs["setpoint"].publish(messages.setpoint_msg(_time(self.now()), q, np.zeros(13), np.zeros(13)))
+        fut = self.triggers["start"].call_async(Trigger.Request())
+        self.ros.spin_until(lambda: bool(self.out["joints"] and self.out["efforts"] and self.out["setpoints"]
+                                         and fut.done()), 1.0, "normal output within 1 s of the fuzzing")
+        assert fut.result().success, fut.result().message
+        self.check_outputs()
+        self.triggers["stop"].call_async(Trigger.Request())

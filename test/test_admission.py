@@ -1,0 +1,126 @@
+"""core.admission: the stamp rule of every stamped input, the range and wrench checks (no rclpy)."""
+import numpy as np
+import pytest
+
+from handarm_ros.core.admission import StampGate, out_of_range, wrench_too_large
+from handarm_ros.core.playback import check_speed, goal_motion, no_load_speeds
+
+S = 1_000_000_000
+
+
+def feed(gate, stamps, now):
+    """Check and, when admitted, accept each stamp; the list of reasons (None = taken)."""
+    out = []
+    for ns in stamps:
+        why = gate.check(ns, now)
+        if why is None:
+            gate.accept(ns)
+        out.append(why)
+    return out
+
+
+def test_one_future_stamp_is_refused_and_never_becomes_the_previous_one():
+    # case 1: one set-point stamped now + 1e6 s, then normal ones: the normal ones are all taken
+    g = StampGate("set-point", max_lead=1.0)
+    now = 1000 * S
+    why = feed(g, [now, now + 10**6 * S, now + S // 100, now + S // 50], now)
+    assert why[0] is None and "ahead of this node's clock" in why[1] and "max_lead 1 s" in why[1]
+    assert why[2] is None and why[3] is None and g.last_ns == now + S // 50
+
+
+def test_a_clock_2_s_ahead_is_refused_within_max_lead_taken():
+    g = StampGate("set-point", max_lead=1.0)
+    now = 50 * S
+    assert g.check(now + 2 * S, now) is not None
+    assert g.check(now + S - 1, now) is None
+
+
+def test_backward_jump_reanchors_after_three_in_order_stamps():
+    g = StampGate("state", strict=True)
+    now = 100 * S
+    feed(g, [90 * S, 91 * S], now)
+    why = feed(g, [10 * S, 11 * S], now)
+    assert all(w and "earlier than the previous state's" in w for w in why)
+    assert g.last_ns == 91 * S and g.reanchors == 0
+    assert g.check(12 * S, now) is None  # the third in order: taken
+    assert g.accept(12 * S) is True and g.reanchors == 1 and "re-anchored at 12" in g.last_reanchor
+    assert feed(g, [13 * S], now) == [None]
+
+
+def test_an_out_of_order_stray_restarts_the_count():
+    g = StampGate("set-point")
+    now = 100 * S
+    feed(g, [50 * S], now)
+    assert feed(g, [10 * S, 9 * S, 10 * S], now)[2] is not None  # 9 breaks the run; 9, 10 is 2 of 3
+    assert feed(g, [11 * S], now) == [None]
+    assert g.reanchors == 1
+
+
+def test_a_refused_stamp_checked_but_not_accepted_leaves_the_previous_one():
+    g = StampGate("set-point")
+    feed(g, [5 * S], 10 * S)
+    assert g.check(6 * S, 10 * S) is None  # the caller's computation then fails: no accept
+    assert g.last_ns == 5 * S
+
+
+def test_equal_stamps_strict_and_not_and_zero_as_now():
+    assert feed(StampGate("set-point"), [S, S], 2 * S) == [None, None]
+    why = feed(StampGate("state", strict=True), [S, S], 2 * S)
+    assert why[0] is None and "does not follow" in why[1]
+    g = StampGate("command", zero_is_now=True)
+    assert feed(g, [5 * S, 0, 0, 6 * S], 10 * S) == [None] * 4 and g.last_ns == 6 * S
+
+
+def test_no_clock_yet_skips_the_lead_check_and_reset_forgets_the_order():
+    g = StampGate("set-point")
+    assert feed(g, [10**9 * S], 0) == [None]  # use_sim_time before the first /clock
+    g.reset()
+    assert feed(g, [S], 0) == [None]
+    with pytest.raises(ValueError):
+        StampGate("x", max_lead=float("nan"))
+
+
+def test_out_of_range_with_tolerance(model):
+    r = model.admissible_ranges
+    mid = r.mean(axis=1)
+    assert out_of_range(mid, r) is None
+    q = mid.copy()
+    q[7] = 40.0  # case 4: the thumb at 40 rad, range [-0.785, 0.436]
+    why = out_of_range(q, r)
+    assert "thumb_rotation_joint at 40" in why and "[-0.785398, 0.436332]" in why
+    q[2] = 1e308
+    assert "arm_joint_3 at 1e+308" in out_of_range(q, r) and "1 more" in out_of_range(q, r)
+    edge = mid.copy()
+    edge[7] = r[7, 1] + 0.009 * (r[7, 1] - r[7, 0])  # inside the 1 % tolerance
+    assert out_of_range(edge, r) is None
+    edge[7] = r[7, 1] + 0.011 * (r[7, 1] - r[7, 0])
+    assert out_of_range(edge, r) is not None
+    nan = mid.copy()
+    nan[0] = np.nan
+    assert out_of_range(nan, r) is not None
+
+
+@pytest.mark.parametrize("f, m, ok", [((0, 0, 999.0), (0, 0, 0), True), ((0, 0, 1e4), (0, 0, 0), False),
+                                      ((1e200, 0, 0), (0, 0, 0), False), ((1e308, 1e308, 0), (0, 0, 0), False),
+                                      ((0, 0, 0), (0, 600.0, 900.0), False)])
+def test_wrench_limits(f, m, ok):
+    why = wrench_too_large(f, m, 1000.0, 1000.0)
+    assert (why is None) == ok, why
+
+
+def test_goal_faster_than_no_load_speed_is_refused(model):
+    # case 5: 0.71 rad in 1 ms on arm_joint_1, about 1400 rad/s by the smooth law
+    speeds = no_load_speeds(model, 6.0, 12.0)
+    q0 = model.admissible_ranges.mean(axis=1)
+    fast = goal_motion(q0, [0], [0.001], [[q0[0] + 0.71]], "smooth")
+    with pytest.raises(Exception, match="over its no-load speed 6.54 rad/s"):
+        check_speed(fast, speeds)
+    # closed form: the smooth law peaks at 2 dq / T; at exactly the no-load speed it is taken
+    T = 2 * 0.71 / speeds[0]
+    check_speed(goal_motion(q0, [0], [T], [[q0[0] + 0.71]], "smooth"), speeds)
+    with pytest.raises(Exception, match="no-load speed"):
+        check_speed(goal_motion(q0, [0], [T * 0.99], [[q0[0] + 0.71]], "smooth"), speeds)
+    # a rod by the linear law at its 15 mm/s no-load speed (as the thesis drives them)
+    check_speed(goal_motion(q0, [8], [0.002 / 0.015], [[q0[8] + 0.002]], "linear"), speeds)
+    # the speed is ~ the bus voltage
+    assert no_load_speeds(model, 4.8, 6.0)[0] == pytest.approx(speeds[0] * 4.8 / 6.0, rel=1e-12)
