@@ -176,7 +176,9 @@ class Suite:
         self.ros = ros
         ctx = ros.context
         P = Parameter
-        self.tg = ros.add(TrajectoryGeneratorNode(context=ctx, parameter_overrides=[P("autostart", value=False)]))
+        # the generator in a namespace of its own: its set-points are told apart from the fuzzer's
+        self.tg = ros.add(TrajectoryGeneratorNode(context=ctx, namespace="gen",
+                                                  parameter_overrides=[P("autostart", value=False)]))
         self.hw = ros.add(HardwareSimNode(context=ctx, parameter_overrides=[P("rate", value=100.0)]))
         self.kin = ros.add(KinematicsNode(context=ctx, parameter_overrides=[P("marker_rate", value=0.0)]))
         self.idyn = ros.add(InverseDynamicsNode(context=ctx, parameter_overrides=[P("source", value="measured")]))
@@ -188,17 +190,19 @@ class Suite:
             "setpoint": h.create_publisher(JointTrajectory, common.SETPOINT, common.STREAM),
             "states": h.create_publisher(JointState, common.ACTUATOR_STATES, common.STREAM),
             "command": h.create_publisher(JointState, common.ROBOT_JOINT_COMMAND, common.STREAM),
-            "goal": h.create_publisher(JointTrajectory, "/trajectory_generator/goal", common.STREAM),
+            "goal": h.create_publisher(JointTrajectory, "/gen/trajectory_generator/goal", common.STREAM),
             **{f"wrench{d}": h.create_publisher(WrenchStamped, common.TIP_WRENCH.format(d), common.STREAM)
                for d in range(1, 6)},
         }
-        self.params = {n.get_name(): h.create_client(SetParameters, f"/{n.get_name()}/set_parameters")
+        self.params = {n.get_name(): h.create_client(SetParameters, f"{n.get_fully_qualified_name()}/set_parameters")
                        for n in self.nodes}
-        self.triggers = {s: h.create_client(Trigger, f"/trajectory_generator/{s}") for s in ("start", "stop", "reset")}
+        self.triggers = {s: h.create_client(Trigger, f"/gen/trajectory_generator/{s}")
+                         for s in ("start", "stop", "reset")}
         self.change = h.create_client(ChangeState, "/hardware_sim/change_state")
         self.get_state = h.create_client(GetState, "/hardware_sim/get_state")
         self.out = {k: ros.collect(t, topic, common.STREAM) for k, (t, topic) in {
-            "setpoints": (JointTrajectory, common.SETPOINT), "states": (JointState, common.ACTUATOR_STATES),
+            "setpoints": (JointTrajectory, "/gen/" + common.SETPOINT),
+            "states": (JointState, common.ROBOT_JOINT_STATES),  # hardware_sim's mirror: only it publishes there
             "joints": (JointState, common.JOINT_STATES), "points": (PointCloud2, common.POINT_STATES),
             "efforts": (JointState, common.ACTUATOR_EFFORTS), "reactions": (PointCloud2, common.JOINT_REACTIONS),
             "frequency": (Float64, "handarm/vibration/frequency"),
@@ -249,22 +253,17 @@ class Suite:
             assert np.all((q >= RANGES[:, 0] - 1e-9) & (q <= RANGES[:, 1] + 1e-9)), q
         for key in ("states", "efforts"):
             for m in self.out[key]:
-                if list(m.name) != list(CONTROL_NAMES):  # a fuzzed message of ours on the same topic
-                    continue
-                arr = np.asarray([*m.position, *m.velocity, *m.effort])
-                if key == "states" and not np.all(np.isfinite(arr)):
-                    continue  # could be ours too (the fuzzer publishes on actuator_states)
-                if key == "efforts":
-                    assert np.all(np.isfinite(arr)), m
-                    q = np.asarray(m.position)
-                    assert np.all((q >= RANGES[:, 0] - PAD) & (q <= RANGES[:, 1] + PAD)), q
+                assert list(m.name) == list(CONTROL_NAMES), m
+                assert np.all(np.isfinite(np.asarray([*m.position, *m.velocity, *m.effort]))), m
+                q = np.asarray(m.position)
+                assert np.all((q >= RANGES[:, 0] - PAD) & (q <= RANGES[:, 1] + PAD)), (key, q)
         for m in self.out["joints"]:
             assert np.all(np.isfinite(np.asarray([*m.position, *m.velocity]))), m
         for key in ("points", "reactions"):
             for m in self.out[key]:
                 assert np.all(np.isfinite(messages.read_cloud(m)[1]))
-        for m in self.out["frequency"]:
-            assert math.isfinite(m.data) or math.isnan(m.data) is False, m
+        for m in self.out["frequency"]:  # NaN is documented: no peak in the window (yet)
+            assert math.isnan(m.data) or (math.isfinite(m.data) and m.data >= 0.0), m
         for v in self.out.values():
             v.clear()
 
@@ -275,7 +274,6 @@ class Suite:
         self.restore()
         for v in self.out.values():
             v.clear()
-        t0 = time.monotonic()
         q = RANGES.mean(axis=1)
         self.pubs["setpoint"].publish(messages.setpoint_msg(_time(self.now()), q, np.zeros(13), np.zeros(13)))
         fut = self.triggers["start"].call_async(Trigger.Request())

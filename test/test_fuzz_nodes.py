@@ -26,7 +26,7 @@ import _fuzz
 from _fuzz import Suite
 from handarm_ros.nodes import messages
 
-EXAMPLES = 25
+EXAMPLES = 60
 SETTINGS = settings(max_examples=EXAMPLES, deadline=None, derandomize=True, database=None,
                     suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow,
                                            HealthCheck.data_too_large])
@@ -91,9 +91,6 @@ def burst(draw, now_ns):
     return out
 
 
-NOW = None
-
-
 def test_topics_fuzzed_no_node_dies_nothing_absurd_published(suite, capfd):
     now = suite.now()
 
@@ -113,6 +110,12 @@ def test_topics_fuzzed_no_node_dies_nothing_absurd_published(suite, capfd):
     err = capfd.readouterr().err
     assert "Traceback" not in err and "internal error" not in err, err[-3000:]
     assert sum(suite.tried.values()) > EXAMPLES and set(suite.tried) >= set(KINDS), suite.tried
+    # the messages reached the nodes: each took (accepted or refused) most of what was sent to it
+    sent = suite.tried
+    assert suite.kin.samples + suite.kin.refusals.total() >= 0.9 * sent["setpoint"], (sent, suite.kin.refusals.count)
+    assert suite.hw.refusals.total() + suite.hw.applied > 0.9 * (sent["setpoint"] + sent["command"]) - 20
+    assert suite.idyn.refusals.total() > 0.5 * sent["states"]
+    assert suite.tg.refusals.count.get("goal", 0) + suite.tg.goals_accepted >= 0.9 * sent["goal"]
 
 
 def test_services_fuzzed_no_node_dies_and_it_answers_after(suite, capfd):
