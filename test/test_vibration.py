@@ -125,3 +125,20 @@ def test_resampling_of_jittered_stamps_keeps_the_frequency():
     fs = sampling_rate(tu)
     assert fs == pytest.approx(FS, rel=1e-3)
     assert abs(analyse(xu, fs).frequency - 24.2) < HALF_BIN
+
+
+def test_peak_interpolation_stays_within_half_a_bin_and_the_grid_is_bounded():
+    from handarm_ros.core.vibration import interpolate_peak
+
+    # bin 2 is the band's largest but not a local maximum (bin 1, below fmin, is larger): the
+    # parabola's vertex would be far outside; the bin itself is returned (found by the node fuzzer:
+    # a negative frequency)
+    mag = np.array([1.0, 10.0, 9.999999, 1e-3, 1e-3])
+    assert interpolate_peak(mag, 2) == (2.0, pytest.approx(9.999999))
+    # a true local maximum: the vertex of the parabola through the log magnitudes, closed form
+    mag = np.exp(-0.5 * (np.arange(7) - 3.3) ** 2)  # a Gaussian: its log is a parabola, vertex 3.3
+    kf, m = interpolate_peak(mag, 3)
+    assert kf == pytest.approx(3.3, abs=1e-12) and m == pytest.approx(1.0, abs=1e-12)
+    t = np.concatenate([np.arange(20) * 1e-9, [2.0]])  # 1 ns apart and one 2 s later
+    with pytest.raises(SignalError, match="too irregular"):
+        resample_uniform(t, np.zeros(t.size), max_points=4 * t.size + 16)

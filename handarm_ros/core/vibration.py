@@ -107,9 +107,10 @@ def sampling_rate(t) -> float:
     return 1.0 / step
 
 
-def resample_uniform(t, x) -> tuple[np.ndarray, np.ndarray]:
+def resample_uniform(t, x, max_points: int | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Linear interpolation of (t, x) on a uniform grid at the median step: what a bag's
-    jittery stamps need before an FFT."""
+    jittery stamps need before an FFT. ``max_points``: a SignalError instead of a grid longer than
+    that (stamps a nanosecond apart around one far off would ask for billions of points)."""
     t = np.asarray(t, dtype=float)
     x = np.asarray(x, dtype=float)
     order = np.argsort(t, kind="stable")
@@ -119,6 +120,10 @@ def resample_uniform(t, x) -> tuple[np.ndarray, np.ndarray]:
     if t.size < 16:
         raise SignalError(f"need at least 16 distinct samples, got {t.size}")
     step = float(np.median(np.diff(t)))
+    n = (t[-1] - t[0]) / step + 1
+    if max_points is not None and n > max_points:
+        raise SignalError(f"the stamps are too irregular: a uniform grid at their median step {step:.3g} s "
+                          f"would have {n:.3g} points for {t.size} samples")
     grid = t[0] + step * np.arange(int(np.floor((t[-1] - t[0]) / step)) + 1)
     return grid, np.interp(grid, t, x)
 
@@ -139,7 +144,7 @@ def interpolate_peak(mag: np.ndarray, k: int) -> tuple[float, float]:
         return float(k), float(mag[k])
     a, b, c = np.log(np.maximum(mag[k - 1:k + 2], 1e-300))
     den = a - 2 * b + c
-    if den >= 0:
+    if den >= 0 or b < a or b < c:  # no vertex within half a bin: k is not a local maximum
         return float(k), float(mag[k])
     p = 0.5 * (a - c) / den
     return k + p, float(np.exp(b - 0.25 * (a - c) * p))

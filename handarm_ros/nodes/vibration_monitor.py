@@ -13,7 +13,9 @@ interpolation on the log magnitude), and the node publishes
 and on /diagnostics: OK with the frequency; WARN when the frequency is within ``band_margin`` Hz of
 the band [``band_low``, ``band_high``] (the natural frequency to keep clear of, e.g. 24.2 Hz of
 section 8.2) with at least ``min_confidence``; WARN when no data came for a window. A message whose
-field is missing or not finite, or whose stamp goes back, is refused (a throttled log line, counted
+field is missing or not finite, or whose stamp does not follow the previous one or is more than
+``max_lead`` s ahead of the node's clock, is refused (:class:`handarm_ros.core.admission.StampGate`:
+3 consecutive in-order stamps behind re-anchor the stream, and the window starts afresh) (a throttled log line, counted
 in /diagnostics); the node never dies on one. The window is bounded (``MAX_SAMPLES`` samples), so
 memory is bounded whatever the input rate.
 """
@@ -29,6 +31,7 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from std_msgs.msg import Float64
 
+from ..core.admission import StampGate
 from ..core.vibration import SignalError, dominant, resample_uniform
 from ..signals import field_value, parse_field_path
 from . import common
@@ -52,6 +55,8 @@ PARAMS = (
     Param("band_high", 0.0, "upper edge of that band (Hz)", range=(0.0, 1e5)),
     Param("band_margin", 1.0, "warn within this many Hz of the band", range=(0.0, 1e5)),
     Param("min_confidence", 0.5, "confidence needed for a band warning", range=(0.0, 1.0)),
+    Param("max_lead", 1.0, "a message stamped further ahead of this node's clock is refused (s)",
+          range=(0.0, 3600.0)),
 )
 
 
@@ -82,6 +87,7 @@ class VibrationMonitorNode(Node):
             raise ValueError(problem)
         self._v = dict(v)
         self._buf: deque = deque(maxlen=MAX_SAMPLES)
+        self.gate = StampGate("message", v["max_lead"], strict=True)
         self.samples = 0
         self.analyses = 0
         self.frequency = math.nan
@@ -124,6 +130,9 @@ class VibrationMonitorNode(Node):
             if c.name == "field":
                 self._steps = parse_field_path(c.value)
                 self._buf.clear()  # another signal: the window starts afresh
+                self.gate.reset()
+            elif c.name == "max_lead":
+                self.gate.max_lead = float(c.value)
             elif c.name == "rate":
                 self.destroy_timer(self._timer)
                 self._timer = self.create_timer(1.0 / c.value, self._analyse)
@@ -137,12 +146,16 @@ class VibrationMonitorNode(Node):
             self.refusals("message", str(exc))
             return
         st = getattr(getattr(msg, "header", None), "stamp", None)
-        t = st.sec + 1e-9 * st.nanosec if st is not None and (st.sec or st.nanosec) else \
-            self.get_clock().now().nanoseconds * 1e-9
-        if self._buf and t <= self._buf[-1][0]:
-            self.refusals("message", f"stamp {t:.9f} s does not follow {self._buf[-1][0]:.9f} s")
+        now = self.get_clock().now().nanoseconds
+        ns = st.sec * 1_000_000_000 + st.nanosec if st is not None and (st.sec or st.nanosec) else now
+        why = self.gate.check(ns, now)
+        if why:
+            self.refusals("message", why)
             return
-        self._buf.append((t, x))
+        if self.gate.accept(ns):  # a stream taken up again behind the window: the window starts afresh
+            self.get_logger().warning(self.gate.last_reanchor)
+            self._buf.clear()
+        self._buf.append((ns * 1e-9, x))
         self.samples += 1
 
     def _analyse(self) -> None:
@@ -153,7 +166,7 @@ class VibrationMonitorNode(Node):
             t, x = data[keep, 0], data[keep, 1]
             if t.size >= 16:
                 try:
-                    tu, xu = resample_uniform(t, x)
+                    tu, xu = resample_uniform(t, x, max_points=4 * t.size + 16)
                     fs = 1.0 / (tu[1] - tu[0])
                     fmax = self._v["fmax"] or None
                     f, conf = dominant(xu, fs, self._v["fmin"], fmax)
