@@ -202,6 +202,6 @@ def test_bringup_monitor_reads_only_its_own_hardware_diagnostics(ros):
                                            "torque-limited")]))
     ros.spin_until(lambda: mon.not_ok, 10, "the left hardware's status")
     assert mon.not_ok == {"arm_joint_2": "torque-limited"}
-    assert "not ok: 1 (arm_joint_2 torque-limited)" in mon.line()
+    assert "not ok 1: arm_joint_2 torque-limited" in mon.line()
     pub.publish(DiagnosticArray(status=[st("/left/hardware_sim", "arm_joint_2", DiagnosticStatus.OK, "ok")]))
     ros.spin_until(lambda: not mon.not_ok, 10, "arm_joint_2 ok again")

@@ -99,8 +99,35 @@ def _merge_words(words: set[str]) -> str:
     return "/".join(rest + (["/".join(limited) + "-limited"] if limited else []))
 
 
+def _short(name: str) -> str:
+    return name.replace("_actuator", "").replace("thumb_rotation_joint", "thumb")
+
+
+def _grouped(bad: dict[str, str]) -> str:
+    """'arm_joint_2, finger_1 torque-limited; finger_2-5 speed/torque-limited': the actuators of each
+    status, in CONTROL_NAMES order, consecutive fingers as a range."""
+    by_word: dict[str, list[str]] = {}
+    for act, word in bad.items():
+        by_word.setdefault(word, []).append(_short(act))
+    parts = []
+    for word, acts in by_word.items():
+        out = [a for a in acts if not a.startswith(("arm_joint_", "finger_"))]
+        for prefix in ("arm_joint_", "finger_"):
+            ks = [int(a[len(prefix):]) for a in acts if a.startswith(prefix)]
+            if len(ks) > 2 and ks == list(range(ks[0], ks[-1] + 1)):
+                out.append(f"{prefix}{ks[0]}-{ks[-1]}")
+            elif ks:
+                out.append(prefix + ",".join(map(str, ks)))
+        parts.append(f"{' '.join(out)} {word}")
+    return "; ".join(parts)
+
+
 def _fit(text: str, width: int) -> str:
-    return text if len(text) <= width else text[:width - 4] + " ..."
+    """``text`` cut at a word to at most ``width`` columns, ' ...' saying so."""
+    if len(text) <= width:
+        return text
+    cut = text.rfind(" ", 0, width - 3)
+    return text[:cut if cut > 0 else width - 4] + " ..."
 
 
 def make_monitor(node_cls, context=None, model=None, hardware: str = "", **kwargs):
@@ -177,8 +204,8 @@ def make_monitor(node_cls, context=None, model=None, hardware: str = "", **kwarg
             self.worst = ("", 0.0)
             self._seen = {}
             listed = ", ".join(f"{k} {v}" for k, v in bad.items())
-            head = f"t={time.monotonic() - self.t0:.1f}s Hz: {rates} | {lat_s} | {peak} | not ok: "
-            tail = f"{len(bad)} ({listed})" if bad else "none"
+            head = f"t={time.monotonic() - self.t0:.1f}s Hz {rates} | {lat_s} | {peak} | not ok"
+            tail = f" {len(bad)}: {_grouped(bad)}" if bad else ": none"
             return _fit(head + tail, LINE_WIDTH), ("not ok: " + listed if bad else "")
 
         def line(self) -> str:
