@@ -19,7 +19,6 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "test"))
 
 from hypothesis import HealthCheck, Phase, given, seed, settings  # noqa: E402
-from hypothesis import strategies as st  # noqa: E402
 
 # which nodes each kind of message reaches
 REACHES = {"setpoint": ("kinematics", "hardware_sim"), "states": ("inverse_dynamics", "vibration_monitor"),
@@ -98,7 +97,8 @@ def main() -> int:
         print("  nasty values carried:  " + ", ".join(f"{k} {v}" for k, v in traits.most_common()))
         for node in suite.nodes:
             taken = getattr(node, "samples", None)
-            print(f"  {node.get_fully_qualified_name():24s} refused {node.refusals.total() if hasattr(node, 'refusals') else '-'}"
+            refused = node.refusals.total() if hasattr(node, "refusals") else "-"
+            print(f"  {node.get_fully_qualified_name():24s} refused {refused}"
                   + (f", accepted {taken}" if taken is not None else ""))
             if hasattr(node, "refusals"):
                 for kind, reason in sorted(node.refusals.last.items()):

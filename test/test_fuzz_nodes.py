@@ -122,7 +122,8 @@ def test_topics_fuzzed_no_node_dies_nothing_absurd_published(suite, capfd):
 def test_services_fuzzed_no_node_dies_and_it_answers_after(suite, capfd):
     @SETTINGS
     @given(st.lists(st.one_of(
-        st.tuples(st.just("parameters"), st.sampled_from(sorted(suite.params)), st.lists(_fuzz.parameter(), max_size=3)),
+        st.tuples(st.just("parameters"), st.sampled_from(sorted(suite.params)),
+                  st.lists(_fuzz.parameter(), max_size=3)),
         st.tuples(st.just("change_state"), st.just(""), _fuzz.transition()),
         st.tuples(st.just("trigger"), st.sampled_from(["start", "stop", "reset"]), st.just(None)),
     ), min_size=1, max_size=6))

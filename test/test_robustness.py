@@ -14,7 +14,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from builtin_interfaces.msg import Time
 from geometry_msgs.msg import WrenchStamped
 from lifecycle_msgs.msg import Transition
 from lifecycle_msgs.srv import ChangeState
@@ -71,9 +70,8 @@ class Feed:
         self.pub = ros.helper.create_publisher(typ, topic, common.STREAM)
         self.wrench = {d: ros.helper.create_publisher(WrenchStamped, common.TIP_WRENCH.format(d), common.STREAM)
                        for d in range(1, 6)} if cls is InverseDynamicsNode else {}
-        ros.spin_until(lambda: self.pub.get_subscription_count() > 0 and len(ros.helper.get_publisher_names_and_types_by_node(
-            self.node.get_name(), "/")) > 0 and all(p.get_subscription_count() > 0 for p in self.wrench.values()),
-                       10, "discovery")
+        ros.spin_until(lambda: self.pub.get_subscription_count() > 0
+                       and all(p.get_subscription_count() > 0 for p in self.wrench.values()), 10, "discovery")
         ros.spin_until(lambda: self._outputs_matched(), 10, "output discovery")
 
     def _outputs_matched(self):
@@ -269,9 +267,7 @@ def test_5_a_goal_faster_than_the_servo_is_refused_with_the_reason(ros):
     ros.spin_until(lambda: pub.get_subscription_count() > 0, 10, "discovery")
     q1 = float(node.playback.position(now_ns(node))[0])
     goal = JointTrajectory(joint_names=["arm_joint_1"],
-                           points=[JointTrajectoryPoint(positions=[q1 + 0.71], time_from_start=
-                                                        messages.layouts.Duration(sec=0, nanosec=1_000_000)
-                                                        if False else _dur(0.001))])
+                           points=[JointTrajectoryPoint(positions=[q1 + 0.71], time_from_start=_dur(0.001))])
     pub.publish(goal)
     ros.spin_until(lambda: node.refusals.total() == 1, 10, "the refusal")
     assert "over its no-load speed 6.54 rad/s" in node.refusals.last["goal"], node.refusals.last
