@@ -27,8 +27,10 @@ command stamped latest wins and, for equal stamps, the later arrival):
 
 Position commands beyond an actuator's admissible range (servo range, finger usable stroke) are
 clamped to it and reported (log, /diagnostics); anything else wrong (non-finite values, wrong lengths,
-unknown, missing or duplicated names, a stamp earlier than the same source's previous one or more than
-``max_lead`` seconds ahead of the simulated time) is refused and the last good command kept.
+unknown, missing or duplicated names, a stamp refused by :class:`handarm_ros.core.admission.StampGate`
+against the simulated time: more than ``max_lead`` seconds ahead, or earlier than the same source's
+previous one until 3 in order re-anchor it) is refused and the last good command kept. A change_state
+request not valid now is answered success: false; after shutdown (finalized) main() returns 0.
 
 Outputs, at ``rate`` Hz of the steady (wall) clock:
 

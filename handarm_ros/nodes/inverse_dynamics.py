@@ -35,10 +35,12 @@ over the rated speed, or, for servos, |torque| over the torque-speed line stall 
 the current speed; :class:`handarm_ros.core.stream.ActuatorLoad`), and one ``input`` status.
 
 Refused, with a throttled log line and a WARN on the ``input`` status, the node keeping its last good
-state: non-finite values, wrong lengths, unknown, missing or duplicated names, a set-point stamp
-earlier than the previous one or a measured stamp not later than it, a pose where a linkage cannot
-assemble, a sample whose results are not finite; a wrench with a non-finite value or in another frame;
-a parameter value the core refuses (the reason is the core's message).
+state: non-finite values, wrong lengths, unknown, missing or duplicated names, a stamp refused by the
+stamp rule of :mod:`handarm_ros.nodes.inputs`, a position outside its admissible range, a pose where a
+linkage cannot assemble, a sample whose results are not finite (caused by a topic's tip wrench: that
+wrench is named and dropped); a wrench with a non-finite value, in another frame, over
+``max_tip_force`` / ``max_tip_moment`` or refused by the stamp rule; a parameter value the core refuses
+(the reason is the core's message).
 """
 from __future__ import annotations
 

@@ -23,7 +23,9 @@ current position. No position jump; the velocity steps at the arrival to the
 goal's start value (0 for 'smooth', the first segment's speed for 'linear'),
 the parameters outside the goal stop where they are; a 'linear' goal also
 steps at each waypoint and to 0 at its end. After its last waypoint the goal
-holds at rest. A goal plays at once, also while stopped.
+holds at rest. A goal plays at once, also while stopped. A goal whose segment asks more than an
+actuator's no-load speed at the bus voltages ``servo_voltage``, ``linear_voltage`` is refused with the
+reason (:func:`handarm_ros.core.playback.check_speed`).
 """
 from __future__ import annotations
 
