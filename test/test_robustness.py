@@ -468,7 +468,7 @@ def test_10_the_monitor_line_fits_labels_peaks_and_does_not_flicker(ros):
             pub.publish(diag(word))
             ros.spin_until(lambda: set(mon.not_ok.values()) == {word}, 10, word)
         lines.append(mon.lines())
-    assert len({ln[0].split("not ok:")[1] for ln in lines}) == 1  # the same every second
+    assert len({ln[0].split("| not ok")[1] for ln in lines}) == 1  # the same every second
     assert all(len(ln[0]) <= 160 for ln in lines), lines[0][0]
     assert "not ok 13: thumb arm_joint_1-7 finger_1-5 speed/torque-limited" in lines[0][0], lines[0][0]
     assert "finger_5_actuator speed/torque-limited" in lines[0][1]  # the whole list on the detail line

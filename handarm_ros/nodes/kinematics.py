@@ -21,8 +21,8 @@ first sample, after a gap over 0.5 s, on a change of source and on a backward ju
 
 An input that cannot be computed (non-finite values, wrong lengths, unknown, missing or duplicated
 names, a stamp refused by the stamp rule of :mod:`handarm_ros.nodes.inputs`, a position outside its
-admissible range; a pose where a linkage cannot assemble) is refused: a throttled log line and a /diagnostics warning; the node keeps
-its last good state and never publishes a non-finite value.
+admissible range; a pose where a linkage cannot assemble) is refused: a throttled log line and a
+/diagnostics warning; the node keeps its last good state and never publishes a non-finite value.
 """
 from __future__ import annotations
 
