@@ -23,6 +23,7 @@ from hypothesis import HealthCheck, Phase, given, seed, settings  # noqa: E402
 # which nodes each kind of message reaches
 REACHES = {"setpoint": ("kinematics", "hardware_sim"), "states": ("inverse_dynamics", "vibration_monitor"),
            "command": ("hardware_sim",), "goal": ("trajectory_generator",),
+           "alt_setpoint": ("/alt/inverse_dynamics",), "alt_states": ("/alt/kinematics",),
            **{f"wrench{d}": ("inverse_dynamics",) for d in range(1, 6)}}
 
 

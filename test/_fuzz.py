@@ -186,19 +186,26 @@ class Suite:
         self.kin = ros.add(KinematicsNode(context=ctx, parameter_overrides=[P("marker_rate", value=0.0)]))
         self.idyn = ros.add(InverseDynamicsNode(context=ctx, parameter_overrides=[P("source", value="measured")]))
         self.vib = ros.add(VibrationMonitorNode(context=ctx))
-        self.nodes = [self.tg, self.hw, self.kin, self.idyn, self.vib]
-        self.saved = {n.get_name(): {name: n.get_parameter(name) for name in n._parameters} for n in self.nodes}
+        # the other source of each: kinematics on measured states, inverse_dynamics on set-points
+        self.kin2 = ros.add(KinematicsNode(context=ctx, namespace="alt", parameter_overrides=[
+            P("marker_rate", value=0.0), P("source", value="measured")]))
+        self.idyn2 = ros.add(InverseDynamicsNode(context=ctx, namespace="alt"))
+        self.nodes = [self.tg, self.hw, self.kin, self.idyn, self.vib, self.kin2, self.idyn2]
+        self.saved = {n.get_fully_qualified_name(): {name: n.get_parameter(name) for name in n._parameters}
+                      for n in self.nodes}
         h = ros.helper
         self.pubs = {
             "setpoint": h.create_publisher(JointTrajectory, common.SETPOINT, common.STREAM),
             "states": h.create_publisher(JointState, common.ACTUATOR_STATES, common.STREAM),
             "command": h.create_publisher(JointState, common.ROBOT_JOINT_COMMAND, common.STREAM),
             "goal": h.create_publisher(JointTrajectory, "/gen/trajectory_generator/goal", common.STREAM),
+            "alt_setpoint": h.create_publisher(JointTrajectory, "/alt/" + common.SETPOINT, common.STREAM),
+            "alt_states": h.create_publisher(JointState, "/alt/" + common.ACTUATOR_STATES, common.STREAM),
             **{f"wrench{d}": h.create_publisher(WrenchStamped, common.TIP_WRENCH.format(d), common.STREAM)
                for d in range(1, 6)},
         }
-        self.params = {n.get_name(): h.create_client(SetParameters, f"{n.get_fully_qualified_name()}/set_parameters")
-                       for n in self.nodes}
+        self.params = {n.get_fully_qualified_name(): h.create_client(
+            SetParameters, f"{n.get_fully_qualified_name()}/set_parameters") for n in self.nodes}
         self.triggers = {s: h.create_client(Trigger, f"/gen/trajectory_generator/{s}")
                          for s in ("start", "stop", "reset")}
         self.change = h.create_client(ChangeState, "/hardware_sim/change_state")
@@ -209,6 +216,8 @@ class Suite:
             "joints": (JointState, common.JOINT_STATES), "points": (PointCloud2, common.POINT_STATES),
             "efforts": (JointState, common.ACTUATOR_EFFORTS), "reactions": (PointCloud2, common.JOINT_REACTIONS),
             "frequency": (Float64, "handarm/vibration/frequency"),
+            "joints2": (JointState, "/alt/" + common.JOINT_STATES),
+            "efforts2": (JointState, "/alt/" + common.ACTUATOR_EFFORTS),
             "diagnostics": (DiagnosticArray, common.DIAGNOSTICS_TOPIC)}.items()}
         ros.spin_until(lambda: all(p.get_subscription_count() > 0 for p in self.pubs.values())
                        and all(c.service_is_ready() for c in (*self.params.values(), *self.triggers.values(),
@@ -237,7 +246,7 @@ class Suite:
     def restore(self) -> None:
         """Undo the parameter sets and bring hardware_sim back to active, as an operator would."""
         for n in self.nodes:
-            saved = self.saved[n.get_name()]
+            saved = self.saved[n.get_fully_qualified_name()]
             back = [p for name, p in saved.items() if n.get_parameter(name).value != p.value
                     and not n.describe_parameter(name).read_only]
             for p in back:
@@ -254,13 +263,13 @@ class Suite:
             q = np.asarray(m.points[0].positions)
             assert np.all(np.isfinite(m.points[0].positions + m.points[0].velocities + m.points[0].accelerations))
             assert np.all((q >= RANGES[:, 0] - 1e-9) & (q <= RANGES[:, 1] + 1e-9)), q
-        for key in ("states", "efforts"):
+        for key in ("states", "efforts", "efforts2"):
             for m in self.out[key]:
                 assert list(m.name) == list(CONTROL_NAMES), m
                 assert np.all(np.isfinite(np.asarray([*m.position, *m.velocity, *m.effort]))), m
                 q = np.asarray(m.position)
                 assert np.all((q >= RANGES[:, 0] - PAD) & (q <= RANGES[:, 1] + PAD)), (key, q)
-        for m in self.out["joints"]:
+        for m in self.out["joints"] + self.out["joints2"]:
             assert np.all(np.isfinite(np.asarray([*m.position, *m.velocity]))), m
         for key in ("points", "reactions"):
             for m in self.out[key]:
@@ -278,10 +287,14 @@ class Suite:
         for v in self.out.values():
             v.clear()
         q = RANGES.mean(axis=1)
-        self.pubs["setpoint"].publish(messages.setpoint_msg(_time(self.now()), q, np.zeros(13), np.zeros(13)))
+        z = np.zeros(13)
+        self.pubs["setpoint"].publish(messages.setpoint_msg(_time(self.now()), q, z, z))
+        self.pubs["alt_setpoint"].publish(messages.setpoint_msg(_time(self.now()), q, z, z))
+        self.pubs["alt_states"].publish(messages.joint_state_msg(_time(self.now()), CONTROL_NAMES, q, z, z))
         fut = self.triggers["start"].call_async(Trigger.Request())
         self.ros.spin_until(lambda: bool(self.out["joints"] and self.out["efforts"] and self.out["setpoints"]
-                                         and fut.done()), 1.0, "normal output within 1 s of the fuzzing")
+                                         and self.out["joints2"] and self.out["efforts2"] and fut.done()), 1.0,
+                            "normal output within 1 s of the fuzzing")
         assert fut.result().message  # answered (success depends on the state the fuzzing left it in)
         self.check_outputs()
         self.triggers["stop"].call_async(Trigger.Request())

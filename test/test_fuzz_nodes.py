@@ -70,7 +70,7 @@ def _wrench(ns, fx):
     return m
 
 
-KINDS = ["setpoint", "states", "command", "goal"] + [f"wrench{d}" for d in range(1, 6)]
+KINDS = ["setpoint", "states", "command", "goal", "alt_setpoint", "alt_states"] + [f"wrench{d}" for d in range(1, 6)]
 
 
 @st.composite
@@ -79,9 +79,9 @@ def burst(draw, now_ns):
     out = []
     for _ in range(draw(st.integers(1, 10))):
         kind = draw(st.sampled_from(KINDS))
-        if kind == "setpoint":
+        if kind in ("setpoint", "alt_setpoint"):
             msg = draw(_fuzz.setpoint(now_ns))
-        elif kind in ("states", "command"):
+        elif kind in ("states", "command", "alt_states"):
             msg = draw(_fuzz.joint_state(now_ns))
         elif kind == "goal":
             msg = draw(_fuzz.goal(now_ns))
@@ -117,6 +117,8 @@ def test_topics_fuzzed_no_node_dies_nothing_absurd_published(suite, capfd):
     assert suite.hw.refusals.total() + suite.hw.applied > 0.6 * (sent["setpoint"] + sent["command"]) - 20
     assert suite.idyn.refusals.total() > 0.5 * sent["states"]
     assert suite.tg.refusals.count.get("goal", 0) + suite.tg.goals_accepted >= 0.6 * sent["goal"]
+    assert suite.kin2.samples + suite.kin2.refusals.total() >= 0.6 * sent["alt_states"]
+    assert suite.idyn2.samples + suite.idyn2.refusals.total() >= 0.6 * sent["alt_setpoint"]
 
 
 def test_services_fuzzed_no_node_dies_and_it_answers_after(suite, capfd):
@@ -130,8 +132,8 @@ def test_services_fuzzed_no_node_dies_and_it_answers_after(suite, capfd):
     @example([("change_state", "", Transition(id=Transition.TRANSITION_ACTIVATE)),  # 2: activate while active
               ("change_state", "", Transition(id=99)),  # 2: an unknown id
               ("change_state", "", Transition(label="bogus")),
-              ("parameters", "trajectory_generator", [_int_param("rate", 500)]),  # 7: an integer for a double
-              ("parameters", "trajectory_generator", [_int_param("no_such", 1)])])  # 7: an undeclared name
+              ("parameters", "/gen/trajectory_generator", [_int_param("rate", 500)]),  # 7: an integer for a double
+              ("parameters", "/gen/trajectory_generator", [_int_param("no_such", 1)])])  # 7: an undeclared name
     def run(calls):
         for kind, target, arg in calls:
             if kind == "parameters":
