@@ -16,13 +16,13 @@ vectors are in the global frame 0.
 """
 from __future__ import annotations
 
-import os
 from pathlib import Path
 from typing import Sequence
 
 import numpy as np
 
 from .core.errors import HandarmError
+from .outputs import remove_temporary, renamed, replacing, temporary_beside
 from .core.model import CONTROL_NAMES
 
 FLOAT_FORMAT = "%.17g"  # 17 significant digits: float64 round-trips exactly
@@ -67,7 +67,7 @@ class TableWriter:
         self.header = _checked_header(time_column, columns)
         self.n_columns = len(columns)
         self._row = DELIMITER.join([FLOAT_FORMAT] * (1 + self.n_columns)) + "\n"
-        self._tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}.tmp")
+        self._tmp = temporary_beside(self.path)
         self._fh = open(self._tmp, "w", encoding="ascii", newline="\n")
         self.rows = 0
         self.bytes = 0
@@ -113,7 +113,7 @@ class TableWriter:
         if self._fh is not None:
             try:
                 self._fh.close()
-                os.replace(self._tmp, self.path)
+                renamed(self._tmp, self.path)
             except OSError as exc:
                 self._fh = None
                 self._remove()
@@ -136,10 +136,7 @@ class TableWriter:
             self._remove()
 
     def _remove(self):
-        try:
-            self._tmp.unlink()
-        except OSError:
-            pass
+        remove_temporary(self._tmp)
 
     def __enter__(self) -> "TableWriter":
         return self
@@ -168,19 +165,11 @@ def write_rows(path, header: Sequence[str], rows) -> Path:
     bad = sorted({c for row in [header, *rows] for c in row if _bad_cell(c)})
     if bad or any(len(r) != len(header) for r in rows):
         raise ValueError(f"rows must have {len(header)} non-empty cells without ',', quotes or newlines")
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     try:
-        with open(tmp, "w", encoding="ascii", newline="\n") as fh:
+        with replacing(path) as tmp, open(tmp, "w", encoding="ascii", newline="\n") as fh:
             fh.writelines(DELIMITER.join(r) + "\n" for r in [header, *rows])
-        os.replace(tmp, path)
-    except BaseException as exc:
-        try:
-            tmp.unlink()
-        except OSError:
-            pass
-        if isinstance(exc, OSError):
-            raise _named(exc, path) from None
-        raise
+    except OSError as exc:
+        raise _named(exc, path) from None
     return path
 
 

@@ -121,10 +121,42 @@ def _existing_parent(p: Path) -> Path | None:
     return None
 
 
+# Every temporary file this process may have created and not yet renamed or
+# removed. A path is added before its file is opened, so a signal landing
+# between the open and the code that would remember it still finds it here.
+_LIVE: set[Path] = set()
+
+
 def temporary_beside(path: Path) -> Path:
     """The temporary file of ``path``: hidden, in its own directory (a rename
-    there is atomic), unique to this process."""
-    return path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    there is atomic), unique to this process, and registered until
+    :func:`renamed` or :func:`remove_temporary` so that
+    :func:`remove_temporaries` can sweep it on the way out."""
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    _LIVE.add(tmp)
+    return tmp
+
+
+def renamed(tmp: Path, path: Path) -> None:
+    """``tmp`` replaces ``path`` and is no longer a temporary file."""
+    os.replace(tmp, path)
+    _LIVE.discard(tmp)
+
+
+def remove_temporary(tmp: Path) -> None:
+    """``tmp`` removed if it exists."""
+    try:
+        tmp.unlink()
+    except OSError:
+        pass
+    _LIVE.discard(tmp)
+
+
+def remove_temporaries() -> None:
+    """Remove every temporary file still registered: the last step of a
+    command on any exit path, whatever was interrupted where."""
+    for tmp in list(_LIVE):
+        remove_temporary(tmp)
 
 
 @contextmanager
@@ -136,14 +168,14 @@ def replacing(path: Path) -> Iterator[Path]:
     tmp = temporary_beside(path)
     try:
         yield tmp
-        os.replace(tmp, path)
+        renamed(tmp, path)
     except OSError as exc:
-        _unlink(tmp)
+        remove_temporary(tmp)
         if not exc.filename:
             raise OSError(exc.errno, exc.strerror or str(exc), str(path)) from None
         raise
     except BaseException:
-        _unlink(tmp)
+        remove_temporary(tmp)
         raise
 
 
@@ -153,10 +185,3 @@ def write_text(path: Path, text: str) -> Path:
         with open(tmp, "w", encoding="utf-8", newline="\n") as fh:
             fh.write(text)
     return path
-
-
-def _unlink(p: Path) -> None:
-    try:
-        p.unlink()
-    except OSError:
-        pass

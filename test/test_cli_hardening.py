@@ -151,6 +151,21 @@ def test_sigterm_removes_every_temporary_file(tmp_path):
     assert list(out.iterdir()) == []
 
 
+
+def test_a_temporary_file_is_swept_even_if_no_writer_remembers_it(tmp_path):
+    """A signal can land between a temporary file's creation and the code that
+    would remember it; the command's last step still removes it, and leaves a
+    renamed (finished) output alone."""
+    from handarm_ros import outputs
+
+    lost = outputs.temporary_beside(tmp_path / "joints.csv")
+    lost.write_text("t\n")
+    done = outputs.temporary_beside(tmp_path / "points.csv")
+    done.write_text("t\n")
+    outputs.renamed(done, tmp_path / "points.csv")
+    outputs.remove_temporaries()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["points.csv"]
+
 # --------------------------------------------------------------------------- 2. no traceback
 
 

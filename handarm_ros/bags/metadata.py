@@ -8,12 +8,12 @@ releases (rosbags parses them).
 """
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import yaml
 
+from ..outputs import replacing
 from .errors import CorruptBag, NotABag
 
 VERSION = 9  # rosbag2 Jazzy
@@ -104,9 +104,8 @@ def metadata_text(meta: BagMeta) -> str:
 def write_metadata(folder: Path, meta: BagMeta) -> None:
     """Write metadata.yaml atomically (a crash leaves the old one or the new one)."""
     folder = Path(folder)
-    tmp = folder / f".{METADATA}.{os.getpid()}.tmp"
-    tmp.write_text(metadata_text(meta), encoding="utf-8")
-    os.replace(tmp, folder / METADATA)
+    with replacing(folder / METADATA) as tmp:
+        tmp.write_text(metadata_text(meta), encoding="utf-8")
 
 
 def _get(d, *keys, default=None):

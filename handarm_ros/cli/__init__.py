@@ -178,6 +178,10 @@ def main(argv=None) -> int:
     try:
         return _main(argv)
     finally:
+        # whatever was interrupted where (even between a file's creation and the code
+        # that would remember it), no temporary file outlives the command
+        from ..outputs import remove_temporaries
+        remove_temporaries()
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
 
