@@ -27,13 +27,15 @@ from dataclasses import replace
 import numpy as np
 
 from . import fast
+from .compensation import spring_energy, spring_virtual_power
 from .data import InverseDynamics, Kinematics, Loads, check_loads
 from .kinematics import cross, kinematics
 from .model import N_CONTROL, N_FINGERS, PLATE, Model, finger_body
 from .packed import MOMENT_UNKNOWNS
 
 __all__ = ["Loads", "InverseDynamics", "check_loads", "inverse_dynamics", "efforts", "inverse_dynamics_dense",
-           "efforts_virtual_power", "jacobians", "body_terms", "energies", "with_payload", "MOMENT_UNKNOWNS"]
+           "efforts_virtual_power", "jacobians", "body_terms", "energies", "spring_energy", "with_payload",
+           "MOMENT_UNKNOWNS"]
 
 # --------------------------------------------------------------------------- per-body terms
 
@@ -221,7 +223,7 @@ def efforts_virtual_power(model: Model, q, qd, qdd, loads: Loads | None = None,
     For the virtual motion of parameter k the virtual power of the inertia
     forces, gravity, the tip loads and the motor effort Q_k vanishes:
     Q_k = sum_i [m_i (a_Ci - g) . v'_Ci + (J_i eps_i + omega_i x J_i omega_i) . omega'_i]
-          - sum_d [R_E . v'_E + M_E . omega'_16], no reaction appearing.
+          - sum_d [R_E . v'_E + M_E . omega'_16] - (the springs' virtual power), no reaction appearing.
     q, qd, qdd: (13,) or (N, 13); returns (N, 13), N m (servos) and N (linear actuators).
     """
     kin = kinematics(model, q, qd, qdd) if kin is None else kin
@@ -234,6 +236,8 @@ def efforts_virtual_power(model: Model, q, qd, qdd, loads: Loads | None = None,
     e_idx = np.array([model.point_index(f"finger_{d}_E") for d in range(1, N_FINGERS + 1)])
     b16 = np.array([finger_body(d, 16) for d in range(1, N_FINGERS + 1)])
     q_eff -= np.einsum("nkdi,ndi->nk", v[:, :, e_idx], tip_f) + np.einsum("nkdi,ndi->nk", w[:, :, b16], tip_m)
+    if model.compensation.springs:  # the springs' virtual power, minus the gradient of their potential
+        q_eff -= spring_virtual_power(model, kin, v, w)
     # each rotor, turning with its own parameter only, adds armature x qdd_k
     return q_eff + model.armature * kin.jqdd[:, model.control_joint_indices]
 

@@ -52,6 +52,7 @@ except ImportError as exc:  # pragma: no cover - numba is a required dependency
     raise ImportError("handarm_ros needs numba (pip install numba==0.68.1)") from exc
 
 from .data import InverseDynamics, Kinematics, Loads, check_inputs, check_loads
+from . import springs
 from .errors import AssemblyError
 from .model import LINK8, N_CONTROL, N_FINGERS, PLATE, Model
 from .packed import (  # noqa: F401 - the kernels read these as compile-time constants
@@ -508,6 +509,8 @@ def dynamics_one(fm, qdd, g, tf, tm, R, om, ep, p, a, rf, rt, Rj, Mj, eff):
         rt[b, 0] -= tm[d, 0] + x0
         rt[b, 1] -= tm[d, 1] + x1
         rt[b, 2] -= tm[d, 2] + x2
+    # the springs, applied loads on the bodies they join (core.springs)
+    springs.apply(fm.spring_i, fm.spring_r, R, p, c0, rf, rt)
 
     steps = fm.steps
     for si in range(steps.shape[0]):
@@ -682,7 +685,7 @@ def _unpack(fb, ib, cb):
     return FastModel(_view1(ib, h, 0), _view1(fb, h, 1), _view2(fb, h, 2), _view1(cb, h, 3), _view1(fb, h, 4),
                      _view2(cb, h, 5), _view2(fb, h, 6), _view3(fb, h, 7), _view1(ib, h, 8), _view2(fb, h, 9),
                      _view1(fb, h, 10), _view3(fb, h, 11), _view2(ib, h, 12), _view2(ib, h, 13), _view2(ib, h, 14),
-                     _view1(fb, h, 15), _view1(fb, h, 16))
+                     _view1(fb, h, 15), _view1(fb, h, 16), _view2(ib, h, 17), _view2(fb, h, 18))
 
 
 unpack = _unpack  # public name, for compiled callers

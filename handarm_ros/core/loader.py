@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from . import compensation
 from . import config_schema as cs
 from .errors import AssemblyError, ConfigError
 from .model import (
@@ -223,7 +224,8 @@ def load_model(path: str | os.PathLike | None = None) -> Model:
 
 
 def build_model(data: Any, source: str = "<dict>") -> Model:
-    top = cs.mapping(data, "", ("gravity", "arm", "thumb_rotation", "linkages", "fingers", "bodies", "actuators"))
+    top = cs.mapping(data, "", ("gravity", "arm", "thumb_rotation", "linkages", "fingers", "bodies", "actuators"),
+                     ("compensation",))
     gravity = cs.vector(top["gravity"], "gravity", 3)
     arm = cs.mapping(top["arm"], "arm", ("base_position", "base_pitch", "joints"))
     base_position = cs.vector(arm["base_position"], "arm.base_position", 3)
@@ -288,6 +290,7 @@ def build_model(data: Any, source: str = "<dict>") -> Model:
     model = _assemble(source, gravity, base_position, base_rotation, tuple(axes), np.array(lengths), thumb,
                       tuple(linkages), np.array(mount_O10), np.array(mount_psi), mass, com, inertia, actuators)
     check_assembly(model)
+    model = compensation.with_compensation(model, compensation.parse(top.get("compensation"), model))
     for message in implausible(model):
         warnings.warn(f"{source}: {message}", cs.PlausibilityWarning, stacklevel=2)
     return model

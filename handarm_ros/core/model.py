@@ -23,6 +23,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from .elements import NONE, Compensation
 from .rotations import tz
 
 N_FINGERS = 5
@@ -150,6 +151,8 @@ class Model:
     point_body: np.ndarray  # (P,) body index of each point
     point_local: np.ndarray  # (P, 3) point in its body's frame
     actuators: tuple[ActuatorSpec, ...]
+    # counterweights (already folded into mass, com, inertia) and springs: core.compensation
+    compensation: Compensation = NONE
     # ---- derived in __post_init__ (not arguments: replace() derives them again)
     point_at_origin: np.ndarray = field(init=False, repr=False)  # (P,) bool: the point is its body's origin
     joint_names: tuple[str, ...] = field(init=False, repr=False)

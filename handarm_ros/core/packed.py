@@ -134,6 +134,8 @@ class FastModel(NamedTuple):
     tips: np.ndarray  # (5, 2) int64: distal phalanx 16, point E
     armature: np.ndarray  # (13,) reflected rotor inertia of each actuator (model.armature)
     gravity: np.ndarray  # (3,) the model's (the wrappers pass gravity explicitly)
+    spring_i: np.ndarray  # (S, springs.N_SI) int64: the springs of model.compensation (core.springs)
+    spring_r: np.ndarray  # (S, springs.N_SR)
 
 
 def _expected_joint_names() -> tuple[str, ...]:
@@ -230,6 +232,9 @@ def pack(model: "Model", subs: "tuple[Subsystem, ...]") -> Packed:
                         for n in CONTROL_NAMES], dtype=np.int64)
     tips = np.array([[finger_body(d, 16), pidx[f"finger_{d}_E"]] for d in range(1, N_FINGERS + 1)], dtype=np.int64)
 
+    from .compensation import spring_tables
+
+    spring_i, spring_r = spring_tables(model)
     fm = FastModel(
         arm_axes=np.array(model.arm_axes, dtype=np.int64),
         arm_len=np.ascontiguousarray(model.arm_lengths, dtype=f64),
@@ -242,6 +247,7 @@ def pack(model: "Model", subs: "tuple[Subsystem, ...]") -> Packed:
         steps=np.array(steps, dtype=np.int64), control=control, tips=tips,
         armature=np.ascontiguousarray(model.armature, dtype=f64),
         gravity=np.ascontiguousarray(model.gravity, dtype=f64),
+        spring_i=spring_i, spring_r=spring_r,
     )
     fm, blobs = _to_blobs(fm)
     gravity = np.array(model.gravity, dtype=f64)

@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 from numba import njit
 
-from . import fast, packed, planar
+from . import fast, packed, planar, springs
 from .fast import dynamics_one, kinematics_one, unpack
 from .packed import N_JOINTS
 
@@ -156,7 +156,7 @@ def solve(A, D, Q, free, L, rhs, x):
 # inlines from fast.py (and the constants it takes from packed.py and planar.py) would not invalidate it.
 # The kernel is a closure over a hash of those sources, and a closure's contents are part of numba's cache key (as in
 # core.stream).
-_SALT = hashlib.sha256(b"".join(Path(str(m.__file__)).read_bytes() for m in (fast, packed, planar))).hexdigest()
+_SALT = hashlib.sha256(b"".join(Path(str(m.__file__)).read_bytes() for m in (fast, packed, planar, springs))).hexdigest()
 
 
 # Each salted kernel is a closure over the salt only: another dispatcher among a closure's contents would
