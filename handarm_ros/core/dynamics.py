@@ -27,7 +27,7 @@ from dataclasses import replace
 import numpy as np
 
 from . import fast
-from .compensation import spring_energy, spring_virtual_power
+from .compensation import spring_energy, spring_forces, spring_virtual_power
 from .data import InverseDynamics, Kinematics, Loads, check_loads
 from .kinematics import cross, kinematics
 from .model import N_CONTROL, N_FINGERS, PLATE, Model, finger_body
@@ -111,10 +111,19 @@ def _external(model: Model, kin: Kinematics, tip_force, tip_moment):
 def _to_balance(model: Model, kin: Kinematics, loads: Loads | None):
     """What the joints of each body must balance, force and moment about its
     centre of mass: the left-hand sides of (6.1)-(6.2) less gravity, less
-    the applied tip loads."""
+    the applied tip loads and springs."""
     g, tip_f, tip_m = _loads(model, loads, kin.R.shape[0])
     f, tau = body_terms(model, kin, g)
     fe, me = _external(model, kin, tip_f, tip_m)
+    c = kin.p[:, -len(model.body_names):]
+    for b, x, force in spring_forces(model, kin):  # the springs: applied loads on the bodies they join
+        if b < 0:
+            continue
+        if x is None:
+            me[:, b] += force
+        else:
+            fe[:, b] += force
+            me[:, b] += cross(x - c[:, b], force)
     return f - fe, tau - me
 
 

@@ -28,6 +28,7 @@ import xml.etree.ElementTree as ET
 
 import numpy as np
 
+from .compensation import bare_mass_properties
 from .model import PLATE, THUMB10, Model
 from .rotations import rpy_from_matrix
 
@@ -135,6 +136,7 @@ MATERIALS = {"arm": "0.6 0.6 0.65 1", "hand": "0.9 0.9 0.88 1", "rod": "0.3 0.3 
 # thumb_rotation_joint_O10 are plain differences of planar angles), so a
 # -pi..pi revolute could be violated by a correct JointState.
 PASSIVE_TYPE = "continuous"
+STEEL_DENSITY = 7850.0  # kg/m^3: only the size of a counterweight's sphere in the view
 
 
 def _origin(parent: ET.Element, xyz, r: np.ndarray | None = None) -> None:
@@ -196,12 +198,14 @@ def urdf_xml(model: Model, name: str = "handarm") -> str:
 
     robot.append(ET.Comment(" the global frame 0 of the thesis (gravity along -z0) "))
     ET.SubElement(robot, "link", name="world")
+    # each body's own inertials; its counterweights (folded into the model's) are links of their own below
+    mass, com, inertia = bare_mass_properties(model)
     for b, bname in enumerate(model.body_names):
         link = ET.SubElement(robot, "link", name=bname)
         inertial = ET.SubElement(link, "inertial")
-        _origin(inertial, model.com[b])
-        ET.SubElement(inertial, "mass", value=_num(model.mass[b]))
-        i = model.inertia[b]
+        _origin(inertial, com[b])
+        ET.SubElement(inertial, "mass", value=_num(mass[b]))
+        i = inertia[b]
         ET.SubElement(inertial, "inertia", ixx=_num(i[0, 0]), ixy=_num(i[0, 1]), ixz=_num(i[0, 2]),
                       iyy=_num(i[1, 1]), iyz=_num(i[1, 2]), izz=_num(i[2, 2]))
         shape, attrs, xyz, rot, mat = _visual(model, b)
@@ -235,6 +239,26 @@ def urdf_xml(model: Model, name: str = "handarm") -> str:
                 effort, velocity = act.params["stall_force"], act.params["nominal_speed"]
             ET.SubElement(joint, "limit", lower=_num(lo), upper=_num(hi), effort=_num(effort),
                           velocity=_num(velocity))
+
+    for cw in model.compensation.counterweights:
+        robot.append(ET.Comment(f" counterweight {_comment_text(cw.name)} fixed to {model.body_names[cw.body]} "))
+        link = ET.SubElement(robot, "link", name=cw.name)
+        inertial = ET.SubElement(link, "inertial")
+        _origin(inertial, np.zeros(3))
+        ET.SubElement(inertial, "mass", value=_num(cw.mass))
+        i = cw.inertia
+        ET.SubElement(inertial, "inertia", ixx=_num(i[0, 0]), ixy=_num(i[0, 1]), ixz=_num(i[0, 2]),
+                      iyy=_num(i[1, 1]), iyz=_num(i[1, 2]), izz=_num(i[2, 2]))
+        visual = ET.SubElement(link, "visual")
+        _origin(visual, np.zeros(3))
+        radius = (3.0 * cw.mass / (4.0 * np.pi * STEEL_DENSITY)) ** (1.0 / 3.0)
+        ET.SubElement(ET.SubElement(visual, "geometry"), "sphere", radius=_num(radius))
+        ET.SubElement(visual, "material", name=next(iter(MATERIALS)))
+        joint = ET.SubElement(robot, "joint", name=f"{cw.name}_mount", type="fixed")
+        _origin(joint, cw.position)
+        ET.SubElement(joint, "parent", link=model.body_names[cw.body])
+        ET.SubElement(joint, "child", link=cw.name)
+    # springs have no URDF element: they act in the model's dynamics only (docs/dynamics.md)
 
     ET.indent(robot, space="  ")
     body = ET.tostring(robot, encoding="unicode")
