@@ -78,7 +78,8 @@ __all__ = ["main", "build_parser", "CliError", "Progress", "MAX_SAMPLES", "SUBCO
 
 
 # The modules of the subcommands, in the order of `handarm --help`.
-SUBCOMMANDS = ("scenario", "simulate", "urdf", "info", "export", "plot", "modal_signal", "modal", "modal_fit")
+SUBCOMMANDS = ("scenario", "simulate", "compensate", "urdf", "info", "export", "plot", "modal_signal", "modal",
+               "modal_fit")
 
 
 class _Parser(argparse.ArgumentParser):
