@@ -52,7 +52,7 @@ class Bounds:
     position: tuple[tuple[float, float], ...] = ((-0.15, -0.01), (0.0, 0.0), (0.0, 0.0))
     stiffness: tuple[float, float] = (1.0, 3000.0)
     anchor: tuple[tuple[float, float], ...] = ((-0.1, 0.1), (-0.1, 0.1), (-0.1, 0.1))
-    attach: tuple[tuple[float, float], ...] = ((-0.15, 0.15), (0.0, 0.0), (-0.15, 0.15))
+    attach: tuple[tuple[float, float], ...] = ((0.01, 0.15), (0.0, 0.0), (-0.15, 0.15))
 
 
 def _pair(value, key, lower_positive=False, lower_nonneg=False):

@@ -89,8 +89,20 @@ def _tree_joint_of(model: Model, body: int):
     return None  # pragma: no cover - every body has one
 
 
-def _check_not_through_joint(model: Model, body: int, x: np.ndarray, key: str) -> None:
-    if body == WORLD:
+def _carried_by(model: Model, body: int, ancestor: int) -> bool:
+    """Whether ``body`` is ``ancestor`` or hangs from it in the kinematic tree."""
+    while body != WORLD:
+        if body == ancestor:
+            return True
+        j = _tree_joint_of(model, body)
+        body = WORLD if j is None else j.parent
+    return False
+
+
+def _check_not_through_joint(model: Model, body: int, x: np.ndarray, other: int, key: str) -> None:
+    """Refuse an end on the axis of its body's own joint when the spring spans that joint (its other end is
+    not on a body the joint carries): the spring's line then passes through the joint, no moment about it."""
+    if body == WORLD or _carried_by(model, other, body):
         return
     j = _tree_joint_of(model, body)
     if j is None or j.prismatic:
@@ -154,8 +166,8 @@ def parse(value: Any, model: Model, key: str = "compensation") -> Compensation:
         if ba == bb:
             where = WORLD_NAME if ba == WORLD else model.body_names[ba]
             raise ConfigError(k, f"both ends are on {where}: the spring would act within one body")
-        _check_not_through_joint(model, ba, xa, f"{k}.a")
-        _check_not_through_joint(model, bb, xb, f"{k}.b")
+        _check_not_through_joint(model, ba, xa, bb, f"{k}.a")
+        _check_not_through_joint(model, bb, xb, ba, f"{k}.b")
         arrangement = cs.choice(d.get("arrangement", DIRECT), f"{k}.arrangement", ARRANGEMENTS)
         free = cs.nonneg(d.get("free_length", 0.0), f"{k}.free_length")
         preload = cs.nonneg(d.get("preload", 0.0), f"{k}.preload")
