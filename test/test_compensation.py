@@ -198,7 +198,6 @@ def test_power_balance_with_springs_over_the_scenario(mixed):
     mo = load_motion()
     t = mo.sample_times(1e-3)[1:-1]
     q, qd, qdd = mo.evaluate(t)
-    k0 = kinematics(mixed, q, qd, qdd)
     kp, km = (kinematics(mixed, *mo.evaluate(x)) for x in (t + H_T, t - H_T))
 
     def energy(k):

@@ -15,7 +15,7 @@ from sensor_msgs.msg import JointState
 
 from _ros import params
 from handarm_ros.core import kinematics, load_model, load_motion
-from handarm_ros.core.compensation import parse, to_yaml, with_compensation
+from handarm_ros.core.compensation import parse, to_yaml
 from handarm_ros.core.dynamics import efforts
 from handarm_ros.core.model import default_model_path
 from handarm_ros.nodes import common, messages

@@ -176,7 +176,7 @@ def parse(value: Any, model: Model, key: str = "compensation") -> Compensation:
                                  f"(got free_length {free:g} m, preload {preload:g} N)")
         ls.append(LinearSpring(_name(d, k, f"spring_{i + 1}"), ba, xa, bb, xb,
                                cs.positive(d["stiffness"], f"{k}.stiffness"), free, preload, arrangement))
-    names = [e.name for e in (*cws, *ts, *ls)]
+    names = [e.name for e in cws] + [e.name for e in ts] + [e.name for e in ls]
     dup = sorted({n for n in names if names.count(n) > 1})
     if dup:
         raise ConfigError(key, f"element names must be unique, repeated: {', '.join(dup)}")

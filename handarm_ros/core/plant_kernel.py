@@ -156,7 +156,8 @@ def solve(A, D, Q, free, L, rhs, x):
 # inlines from fast.py (and the constants it takes from packed.py and planar.py) would not invalidate it.
 # The kernel is a closure over a hash of those sources, and a closure's contents are part of numba's cache key (as in
 # core.stream).
-_SALT = hashlib.sha256(b"".join(Path(str(m.__file__)).read_bytes() for m in (fast, packed, planar, springs))).hexdigest()
+_SALT = hashlib.sha256(b"".join(Path(str(m.__file__)).read_bytes()
+                                 for m in (fast, packed, planar, springs))).hexdigest()
 
 
 # Each salted kernel is a closure over the salt only: another dispatcher among a closure's contents would

@@ -38,7 +38,8 @@ CLOUD_COLUMNS = ("x", "y", "z", "fx", "fy", "fz", "mx", "my", "mz")
 # numba keys its on-disk cache by this module's file and by the kernel's own bytecode only: code it
 # inlines from fast.py (and the constants it takes from packed.py and planar.py) would not invalidate it. The kernel is
 # a closure over a hash of those sources, and a closure's contents are part of numba's cache key.
-_SALT = hashlib.sha256(b"".join(Path(str(m.__file__)).read_bytes() for m in (fast, packed, planar, springs))).hexdigest()
+_SALT = hashlib.sha256(b"".join(Path(str(m.__file__)).read_bytes()
+                                 for m in (fast, packed, planar, springs))).hexdigest()
 
 
 NOT_FINITE = 2  # kernel status: the inputs were finite, a result is not (values too large)
