@@ -31,12 +31,16 @@ def test_core_sources_do_not_mention_rclpy_imports():
 
 def test_the_model_imports_no_algorithm():
     """core.model holds data and its layouts only (it may import core.packed, the layout of the kernels'
-    arrays, and core.rotations): building a model (core.loader) may use the kinematics, the model module never
+    arrays, core.elements, the data of the compensation elements a model carries,
+    and core.rotations): building a model (core.loader) may use the kinematics, the model module never
     imports an algorithm, so the two cannot import each other."""
     src = (CORE / "model.py").read_text()
     imports = {line.split()[1] for line in src.splitlines() if line.strip().startswith("from .") and " . " not in line}
     imports |= {line.split()[3] for line in src.splitlines() if line.strip().startswith("from . import")}
-    assert imports <= {".rotations", "packed"}, imports
+    assert imports <= {".rotations", "packed", ".elements"}, imports
+    # core.elements (the compensation elements a model carries) is plain data: it imports nothing of the core
+    elements = (CORE / "elements.py").read_text()
+    assert not [ln for ln in elements.splitlines() if ln.strip().startswith("from .")]
 
 
 def test_bag_tools_never_import_rclpy():

@@ -33,7 +33,7 @@ if TYPE_CHECKING:
 
 __all__ = ["Compensation", "Counterweight", "TorsionSpring", "LinearSpring", "parse", "with_compensation",
            "bare_mass_properties", "spring_energy", "spring_forces", "spring_virtual_power", "to_yaml",
-           "spring_tables", "WORLD"]
+           "WORLD"]
 
 WORLD_NAME = "world"
 SECTION_KEYS = ("counterweights", "torsion_springs", "linear_springs")
@@ -257,35 +257,6 @@ def bare_mass_properties(model: Model) -> tuple[np.ndarray, np.ndarray, np.ndarr
         inertia[b] = j0 - m0 * (d @ d * np.eye(3) - np.outer(d, d))
         mass[b], com[b] = m0, c0
     return mass, com, inertia
-
-
-def spring_tables(model: Model) -> tuple[np.ndarray, np.ndarray]:
-    """The springs as the compiled kernel's tables (:mod:`.springs`): int (S, N_SI), float (S, N_SR)."""
-    from . import springs as sp
-
-    comp = model.compensation
-    rows = len(comp.linear_springs) + len(comp.torsion_springs)
-    si = np.zeros((rows, sp.N_SI), dtype=np.int64)
-    sr = np.zeros((rows, sp.N_SR))
-
-    def rel(b, x):  # from the centre of mass (the kernel's moment point), body frame
-        return x if b == WORLD else x - model.com[b]
-
-    r = 0
-    for s in comp.linear_springs:
-        si[r] = (sp.LINEAR, s.body_a, s.body_b, int(s.zero_free_length))
-        sr[r, sp.SR_A:sp.SR_A + 3] = rel(s.body_a, s.a)
-        sr[r, sp.SR_B:sp.SR_B + 3] = rel(s.body_b, s.b)
-        sr[r, [sp.SR_K, sp.SR_L0, sp.SR_F0]] = (s.stiffness, s.free_length, s.preload)
-        r += 1
-    for t in comp.torsion_springs:
-        j = model.joints[t.joint]
-        si[r] = (sp.TORSION, j.child, j.parent, int(np.argmax(np.abs(j.axis))))
-        lo, hi = model.actuators[CONTROL_NAMES.index(j.name)].range
-        sr[r, [sp.SR_TK, sp.SR_T0, sp.SR_TC]] = (t.stiffness, t.neutral, 0.5 * (lo + hi))
-        sr[r, sp.SR_FRAME:sp.SR_FRAME + 9] = np.asarray(j.frame, dtype=float).ravel()
-        r += 1
-    return si, sr
 
 
 # --------------------------------------------------------------------------- energy and virtual powers (numpy)

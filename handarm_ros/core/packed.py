@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
+from .elements import WORLD
 from .model import (
     BODY_NAMES,
     CONTROL_NAMES,
@@ -107,6 +108,16 @@ N_ST = 15
 # control (int): joint, child body, axis (child frame), 1 if prismatic
 CT_JOINT, CT_CHILD, CT_AXIS, CT_PRISM = 0, 1, 2, 3
 
+# spring_i columns: kind, then (linear) body a, body b, zero free length; (torsion) child, parent, axis
+SI_KIND, SI_A, SI_B, SI_FLAG = 0, 1, 2, 3
+N_SI = 4
+LINEAR, TORSION = 0, 1
+# spring_r columns: linear: a, b (3 each: from the body's centre of mass in its frame, or global for the
+# frame 0), stiffness, free length, preload; torsion: stiffness, neutral, centre of the unwrapping, the
+# joint frame (9, row-major: the child's frame at q = 0 in the parent's)
+SR_A, SR_B, SR_K, SR_L0, SR_F0 = 0, 3, 6, 7, 8
+SR_TK, SR_T0, SR_TC, SR_FRAME = 0, 1, 2, 3
+N_SR = 12
 N_BODIES = len(BODY_NAMES)
 # loop failure codes, in the order the reference checks them: 2 * stage + 1 (bars cannot meet), + 2 (dead centre)
 LOOP_NAMES = ("thumb four-bar O8 O9 F O10", "finger slider-crank O11 O12 A O13", "finger four-bar O13 O14 B O15",
@@ -232,8 +243,6 @@ def pack(model: "Model", subs: "tuple[Subsystem, ...]") -> Packed:
                         for n in CONTROL_NAMES], dtype=np.int64)
     tips = np.array([[finger_body(d, 16), pidx[f"finger_{d}_E"]] for d in range(1, N_FINGERS + 1)], dtype=np.int64)
 
-    from .compensation import spring_tables
-
     spring_i, spring_r = spring_tables(model)
     fm = FastModel(
         arm_axes=np.array(model.arm_axes, dtype=np.int64),
@@ -255,6 +264,33 @@ def pack(model: "Model", subs: "tuple[Subsystem, ...]") -> Packed:
     for x in (gravity, zero):
         x.setflags(write=False)
     return Packed(fm, blobs, gravity, zero)
+
+
+def spring_tables(model: Model) -> tuple[np.ndarray, np.ndarray]:
+    """The springs of model.compensation as the tables of :mod:`.springs`: int (S, N_SI), float (S, N_SR)."""
+    comp = model.compensation
+    rows = len(comp.linear_springs) + len(comp.torsion_springs)
+    si = np.zeros((rows, N_SI), dtype=np.int64)
+    sr = np.zeros((rows, N_SR))
+
+    def rel(b, x):  # from the centre of mass (the kernel's moment point), body frame
+        return x if b == WORLD else x - model.com[b]
+
+    r = 0
+    for s in comp.linear_springs:
+        si[r] = (LINEAR, s.body_a, s.body_b, int(s.zero_free_length))
+        sr[r, SR_A:SR_A + 3] = rel(s.body_a, s.a)
+        sr[r, SR_B:SR_B + 3] = rel(s.body_b, s.b)
+        sr[r, [SR_K, SR_L0, SR_F0]] = (s.stiffness, s.free_length, s.preload)
+        r += 1
+    for t in comp.torsion_springs:
+        j = model.joints[t.joint]
+        si[r] = (TORSION, j.child, j.parent, int(np.argmax(np.abs(j.axis))))
+        lo, hi = model.actuators[CONTROL_NAMES.index(j.name)].range
+        sr[r, [SR_TK, SR_T0, SR_TC]] = (t.stiffness, t.neutral, 0.5 * (lo + hi))
+        sr[r, SR_FRAME:SR_FRAME + 9] = np.asarray(j.frame, dtype=float).ravel()
+        r += 1
+    return si, sr
 
 
 # The kernels' entry points take the packed model as three flat arrays (float, int, complex), not as 17

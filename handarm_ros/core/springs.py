@@ -3,7 +3,7 @@
 :func:`apply` adds each spring's force and moment to the bodies it joins, as the tip loads (6.21)-(6.22) are
 added: an applied load on the right-hand side of (6.1)-(6.2), so the joint reactions and the motor efforts
 balance the springs with the inertia and gravity. It reads only what the kinematics already gives the kernel:
-each body's R and centre of mass. The spring tables are packed once per model (:func:`.packed.pack`); the
+each body's R and centre of mass. The spring tables are packed once per model (:func:`.packed.spring_tables`); the
 numpy counterpart (energy, virtual powers) is :mod:`.compensation`.
 """
 from __future__ import annotations
@@ -12,16 +12,9 @@ import math
 
 from numba import njit
 
-# spring_i columns: kind, then (linear) body a, body b, zero free length; (torsion) child, parent, axis
-SI_KIND, SI_A, SI_B, SI_FLAG = 0, 1, 2, 3
-N_SI = 4
-LINEAR, TORSION = 0, 1
-# spring_r columns: linear: a, b (3 each: from the body's centre of mass in its frame, or global for the
-# frame 0), stiffness, free length, preload; torsion: stiffness, neutral, centre of the unwrapping, the
-# joint frame (9, row-major: the child's frame at q = 0 in the parent's)
-SR_A, SR_B, SR_K, SR_L0, SR_F0 = 0, 3, 6, 7, 8
-SR_TK, SR_T0, SR_TC, SR_FRAME = 0, 1, 2, 3
-N_SR = 12
+from .packed import (  # noqa: F401 - the kernel reads these as compile-time constants
+    LINEAR, SI_A, SI_B, SI_FLAG, SI_KIND, SR_A, SR_B, SR_F0, SR_FRAME, SR_K, SR_L0, SR_T0, SR_TC, SR_TK,
+)
 
 
 @njit(cache=True)
