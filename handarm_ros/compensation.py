@@ -197,7 +197,7 @@ class Problem:
         for s, d in zip(self.slots, vals):
             body = self.model.body_names[s.body]
             if s.kind == "counterweight":
-                if d["mass"] > 0.0:
+                if d["mass"] > 1e-9:  # kg: a zero-mass (lower bound) counterweight is no counterweight
                     cws.append(Counterweight(f"counterweight_{body}", s.body, d["mass"], d["position"],
                                              np.zeros((3, 3))))
             else:

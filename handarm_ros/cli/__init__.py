@@ -20,6 +20,10 @@ Subcommands:
       DIR/imposed_vs_simulated.csv, DIR/efforts_applied.csv (and
       DIR/status.csv when coupled), write DIR/events.csv, figs. 7.1-7.13, and
       print the deviation from the scenario.
+  handarm compensate --joints LIST --out FILE [--kind counterweight|spring|both] [--bounds FILE] [--plot FILE]
+                     [--hold-limit FRACTION] [--starts N] [--force] ...
+      design counterweights and/or springs for the named servos (section 6.4's conclusion) within bounds,
+      print the sizing before and after side by side, write the compensated model file (and the figure).
   handarm urdf [--config FILE] [--out FILE]
       print (or write) the URDF of the model.
   handarm info BAG | handarm export BAG --csv DIR | handarm plot BAG_OR_DIR --out DIR
