@@ -54,6 +54,20 @@ class Bounds:
     anchor: tuple[tuple[float, float], ...] = ((-0.1, 0.1), (-0.1, 0.1), (-0.1, 0.1))
     attach: tuple[tuple[float, float], ...] = ((0.01, 0.15), (0.0, 0.0), (-0.15, 0.15))
 
+    def within(self, reach: float) -> "Bounds":
+        """These bounds with every free position coordinate clipped to [-reach, reach] (a held one kept)."""
+        def clip(triple):
+            out = []
+            for lo, hi in triple:
+                if hi > lo:
+                    lo, hi = max(lo, -reach), min(hi, reach)
+                    if lo > hi:
+                        raise ValueError(f"--reach {reach:g} m leaves nothing of the bounds [{lo:g}, {hi:g}] m")
+                out.append((lo, hi))
+            return tuple(out)
+
+        return Bounds(self.mass, clip(self.position), self.stiffness, clip(self.anchor), clip(self.attach))
+
 
 def _pair(value, key, lower_positive=False, lower_nonneg=False):
     lo, hi = cs.vector(value, key, 2)

@@ -113,6 +113,22 @@ def test_command_writes_a_model_that_loads_with_the_design(tmp_path, capsys):
     assert out.read_text().startswith(Path(load_model().source).read_text().rstrip("\n"))
 
 
+def test_command_names_the_bounds_file_and_its_bad_key(tmp_path, capsys):
+    bad = tmp_path / "bounds.yaml"
+    bad.write_text("counterweight:\n  mass: [-1, 2]\n")
+    assert main(["compensate", "--joints", "arm_joint_2", "--bounds", str(bad), "--out", str(tmp_path / "o.yaml"),
+                 *FAST]) == 2
+    err = capsys.readouterr().err
+    assert f"--bounds {bad}: counterweight.mass: must not be negative" in err and err.count("\n") == 1
+
+
+def test_reach_clips_the_free_coordinates_only():
+    b = Bounds().within(0.05)
+    assert b.position == ((-0.05, -0.01), (0.0, 0.0), (0.0, 0.0))
+    assert b.attach == ((0.01, 0.05), (0.0, 0.0), (-0.05, 0.05))
+    assert b.mass == Bounds().mass and b.stiffness == Bounds().stiffness
+
+
 def test_command_refuses_to_replace_outputs(tmp_path, capsys):
     out = tmp_path / "exists.yaml"
     out.write_text("keep me\n")
@@ -133,6 +149,8 @@ def test_command_refuses_to_replace_outputs(tmp_path, capsys):
     (["--joints", "arm_joint_2", "--mass-max", "-1"], "--mass-max must be a positive number"),
     (["--joints", "arm_joint_2", "--hold-limit", "0"], "holding limit must be a positive"),
     (["--joints", "arm_joint_2", "--starts", "0"], "--starts must be at least 1"),
+    (["--joints", "arm_joint_2", "--reach", "0.001"], "--reach 0.001 m leaves nothing of the bounds"),
+    (["--joints", "arm_joint_2", "--reach", "-1"], "--reach must be a positive number"),
 ])
 def test_command_refuses_bad_options(tmp_path, capsys, argv, words):
     assert main(["compensate", *FAST, *argv, "--out", str(tmp_path / "o.yaml")]) == 2

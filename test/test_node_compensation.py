@@ -3,7 +3,7 @@ inverse_dynamics read it through their ``model`` parameter. With springs that ba
 the thesis scenario's start pose (the zero-free-length balancer, k a b = m g r, exact: test_compensation),
 the arm stays at its start pose when hardware_sim starts (the balanced servos within their deadband, the
 others within the droop of their proportional loops under the hand's small offset loads), and servo 2's
-measured effort is near zero; the same start without them lets the arm fall. The published efforts and
+measured effort is near zero and its status ok on /diagnostics; the same start without them lets the arm fall. The published efforts and
 point states are the core's for the compensated model, and differ from the uncompensated ones."""
 from __future__ import annotations
 
@@ -11,6 +11,7 @@ import copy
 
 import numpy as np
 import yaml
+from diagnostic_msgs.msg import DiagnosticArray
 from sensor_msgs.msg import JointState
 
 from _ros import params
@@ -67,6 +68,7 @@ def compensated_file(tmp_path):
 def watch(ros, model_path: str):
     """hardware_sim started at its default pose with no command: its states over T_WATCH simulated s."""
     states = ros.collect(JointState, common.ACTUATOR_STATES)
+    diags = ros.collect(DiagnosticArray, common.DIAGNOSTICS_TOPIC)
     node = ros.add(HardwareSimNode(context=ros.context, parameter_overrides=params(model=model_path, rate=200.0)))
     assert node.lifecycle_state == "active"
 
@@ -78,16 +80,29 @@ def watch(ros, model_path: str):
     ros.spin_until(lambda: elapsed() >= T_WATCH, 30, f"{T_WATCH} s of states")
     q = np.array([m.position for m in states])
     e = np.array([m.effort for m in states])
+    seen = len(diags)
+    name = f"{node.get_name()}: arm_joint_2"
+
+    def servo2():
+        for arr in diags[seen:]:
+            for s in arr.status:
+                if s.name == name:
+                    return s.message
+        return None
+
+    ros.spin_until(lambda: servo2() is not None, 10, "servo 2's status on /diagnostics")
+    status = servo2()
     ros.executor.remove_node(node)
     node.destroy_node()
     ros.nodes.remove(node)
-    return q, e
+    return q, e, status
 
 
 def test_hardware_sim_holds_the_start_pose_with_the_balancers_and_not_without(ros, tmp_path):
     path, model = compensated_file(tmp_path)
     assert np.abs(efforts(model, Q0)[0, [1, 3, 6]]).max() < 1e-9  # the design holds the pose, statically
-    q, e = watch(ros, str(path))
+    q, e, status = watch(ros, str(path))
+    assert status == "ok", status
     drift = np.abs(q[:, :7] - Q0[:7]).max(axis=0)
     print("MEASURED drift per arm joint", np.array2string(drift, precision=5))
     print(f"MEASURED compensated: drift of servos 2, 4, 7 {drift[[1, 3, 6]].max():.2e} rad (deadband {DEADBAND} rad); "
@@ -100,7 +115,8 @@ def test_hardware_sim_holds_the_start_pose_with_the_balancers_and_not_without(ro
     droop = DEADBAND + np.abs(efforts(model, Q0)[0, :7]) / stiffness
     assert np.all(drift <= 1.5 * droop), (drift, droop)
     assert np.abs(e[:, 1]).max() < 0.05 * MODEL.actuators[1].params["stall_torque"]
-    q_bare, e_bare = watch(ros, "")
+    q_bare, e_bare, status_bare = watch(ros, "")
+    assert status_bare != "ok", status_bare
     fall = abs(q_bare[-1, 1] - Q0[1])
     print(f"MEASURED uncompensated: arm_joint_2 moved {fall:.3f} rad in {T_WATCH} s")
     assert fall > 100 * DEADBAND  # without the springs servo 2 lets the arm fall

@@ -30,6 +30,9 @@ def register(sub):
                         "{stiffness: [lo, hi], anchor: [[lo, hi] x3], attach: [[lo, hi] x3]}")
     p.add_argument("--mass-max", type=float, metavar="KG", help="upper bound of each counterweight's mass")
     p.add_argument("--stiffness-max", type=float, metavar="N_PER_M", help="upper bound of each spring's stiffness")
+    p.add_argument("--reach", type=float, metavar="M",
+                   help="largest |x|, |y|, |z| of every free attachment coordinate (counterweight position, "
+                        "spring anchor and attach point), m")
     p.add_argument("--hold-limit", type=float, default=1.0, metavar="FRACTION",
                    help="largest holding torque at rest, as a fraction of the stall torque (default 1)")
     p.add_argument("--starts", type=int, default=4, metavar="N", help="starting points of the search (default 4)")
@@ -74,7 +77,12 @@ def _bounds(args):
     from ..compensation import Bounds, bounds_from_yaml
     from ..core import config_schema as cs
 
-    bounds = bounds_from_yaml(cs.read_yaml(Path(args.bounds), "bounds file"), "") if args.bounds else Bounds()
+    from ..core.errors import ConfigError
+
+    try:
+        bounds = bounds_from_yaml(cs.read_yaml(Path(args.bounds), "bounds file"), "") if args.bounds else Bounds()
+    except ConfigError as exc:
+        raise CliError(f"--bounds {args.bounds}: {exc}") from None
     for option, value, name, lo_key in (("--mass-max", args.mass_max, "mass", 0), ("--stiffness-max",
                                                                                    args.stiffness_max, "stiffness", 0)):
         if value is None:
@@ -83,6 +91,13 @@ def _bounds(args):
         if not (math.isfinite(value) and value > 0.0 and value >= lo):
             raise CliError(f"{option} must be a positive number not below the lower bound {lo:g}, got {value:g}")
         bounds = Bounds(**{**bounds.__dict__, name: (lo, float(value))})
+    if args.reach is not None:
+        if not (math.isfinite(args.reach) and args.reach > 0.0):
+            raise CliError(f"--reach must be a positive number of metres, got {args.reach:g}")
+        try:
+            bounds = bounds.within(args.reach)
+        except ValueError as exc:
+            raise CliError(str(exc)) from None
     return bounds
 
 
