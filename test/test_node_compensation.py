@@ -3,8 +3,9 @@ inverse_dynamics read it through their ``model`` parameter. With springs that ba
 the thesis scenario's start pose (the zero-free-length balancer, k a b = m g r, exact: test_compensation),
 the arm stays at its start pose when hardware_sim starts (the balanced servos within their deadband, the
 others within the droop of their proportional loops under the hand's small offset loads), and servo 2's
-measured effort is near zero and its status ok on /diagnostics; the same start without them lets the arm fall. The published efforts and
-point states are the core's for the compensated model, and differ from the uncompensated ones."""
+measured effort is near zero and its status ok on /diagnostics; the same start without them lets the arm
+fall. The published efforts and point states are the core's for the compensated model, and differ from the
+uncompensated ones."""
 from __future__ import annotations
 
 import copy
