@@ -113,6 +113,17 @@ def test_command_writes_a_model_that_loads_with_the_design(tmp_path, capsys):
     assert out.read_text().startswith(Path(load_model().source).read_text().rstrip("\n"))
 
 
+def test_command_says_what_the_best_design_reaches_and_which_bound_stops_it(tmp_path, capsys):
+    out = tmp_path / "cw.yaml"
+    assert main(["compensate", "--joints", "arm_joint_2", "--kind", "counterweight", "--mass-max", "0.01",
+                 "--out", str(out), *FAST]) == 0
+    printed = capsys.readouterr().out
+    assert "not met within the bounds: the best design reaches" in printed
+    assert "active bounds (widen them to do better):" in printed
+    assert "counterweight on arm_link_2: mass at its upper bound 0.01 kg" in printed
+    assert load_model(out).compensation.counterweights[0].mass == pytest.approx(0.01, rel=1e-3)
+
+
 def test_command_names_the_bounds_file_and_its_bad_key(tmp_path, capsys):
     bad = tmp_path / "bounds.yaml"
     bad.write_text("counterweight:\n  mass: [-1, 2]\n")

@@ -4,7 +4,8 @@
 added: an applied load on the right-hand side of (6.1)-(6.2), so the joint reactions and the motor efforts
 balance the springs with the inertia and gravity. It reads only what the kinematics already gives the kernel:
 each body's R and centre of mass. The spring tables are packed once per model (:func:`.packed.spring_tables`); the
-numpy counterpart (energy, virtual powers) is :mod:`.compensation`.
+numpy counterpart (energy, virtual powers) is :mod:`.compensation`. numba caches fast.py's kernels by fast.py's
+own source only: after a change here, touch fast.py (core.stream and core.plant_kernel hash this file).
 """
 from __future__ import annotations
 
