@@ -28,7 +28,7 @@ import numpy as np
 from .core import config_schema as cs
 from .core.compensation import with_compensation
 from .core.dynamics import efforts
-from .core.elements import NONE, WORLD, ZERO_FREE_LENGTH, Compensation, Counterweight, LinearSpring
+from .core.elements import WORLD, ZERO_FREE_LENGTH, Compensation, Counterweight, LinearSpring
 from .core.errors import ConfigError
 from .core.model import CONTROL_NAMES, Model
 from .sizing import size_actuators
@@ -300,5 +300,5 @@ def optimise(problem: Problem, starts: int = 4, seed: int = 0, maxfev: int = 150
         for side, b in (("lower", v.lo), ("upper", v.hi)):
             if abs(x[i] - b) <= ACTIVE_TOL * span:
                 active.append(f"{v.label} at its {side} bound {b:g} {v.unit}")
-    return Result(problem, x, best_f, model.compensation if model.compensation else NONE, model, before, after,
+    return Result(problem, x, best_f, model.compensation, model, before, after,
                   per_start, active)

@@ -164,6 +164,9 @@ def test_spring_balancer_compensates_gravity_of_a_link_exactly(model):
 
 
 def test_newton_euler_equals_virtual_powers_and_the_dense_solve_with_every_element(mixed):
+    """Two counterweights, torsion springs (an arm servo's and the thumb's), springs from the world, between
+    links and from the plate to a finger's phalanx: the compiled decoupled solve, the virtual powers and the
+    dense numpy solve agree."""
     rng = np.random.default_rng(SEED + 2)
     q, qd, qdd = random_states(mixed, rng, 40)
     ne = inverse_dynamics(mixed, q, qd, qdd)
