@@ -266,7 +266,8 @@ class Result:
 def optimise(problem: Problem, starts: int = 4, seed: int = 0, maxfev: int = 1500,
              progress: Callable[[str], None] | None = None) -> Result:
     """Minimise the problem's objective from ``starts`` starting points (the middle of the bounds; for both
-    kinds, the same with the counterweights at their least mass; then uniform random ones), each a bounded Powell search of at most ``maxfev`` evaluations; the best is kept."""
+    kinds, the same with the counterweights at their least mass; then uniform random ones), each a bounded
+    Powell search of at most ``maxfev`` evaluations; the best is kept."""
     from scipy.optimize import minimize
 
     free = problem.free
@@ -281,8 +282,8 @@ def optimise(problem: Problem, starts: int = 4, seed: int = 0, maxfev: int = 150
             x0 = 0.5 * (lo + hi)
         elif s == 1 and problem.kind == "both":  # the springs alone: the counterweights at their least mass
             x0 = 0.5 * (lo + hi)
-            x0[[k for k, i in enumerate(free) if problem.variables[i].field == "mass"]] = lo[
-                [k for k, i in enumerate(free) if problem.variables[i].field == "mass"]]
+            masses = [k for k, i in enumerate(free) if problem.variables[i].field == "mass"]
+            x0[masses] = lo[masses]
         else:
             x0 = lo + rng.random(lo.size) * (hi - lo)
         if not free:
