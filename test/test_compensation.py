@@ -279,3 +279,28 @@ def test_bad_elements_are_refused_with_their_key(model, section, key, words):
         parse(section, model)
     assert exc.value.key == key
     assert words in str(exc.value) and "\n" not in str(exc.value)
+
+
+def test_direct_dynamics_conserve_energy_with_the_springs(mixed):
+    """Zero efforts, the arm free (the hand's parameters locked): the direct dynamics (7.21)-(7.26), whose bias
+    is the inverse dynamics at qdd = 0 with the springs, keep KE + PE + V_springs constant. DOP853 at rtol
+    1e-10: the drift relative to the kinetic energy exchanged is a small multiple of rtol (as test_direct's
+    test_energy_is_conserved, asserted <= 10 rtol); without the springs' energy it is not constant at all."""
+    from handarm_ros.core.direct import EffortInput, simulate
+
+    rtol = 1e-10
+    q0 = load_motion().evaluate(np.array([0.4]))[0][0]
+    free = np.r_[np.ones(7, bool), np.zeros(6, bool)]
+    t = np.linspace(0.0, 0.1, 21)
+    sim = simulate(mixed, EffortInput.constant(np.zeros(13)), (0.0, 0.1), q0, np.zeros(13), free=free, t_eval=t,
+                   rtol=rtol, atol=rtol * 1e-2)
+    assert sim.success, sim.message
+    kin = kinematics(mixed, sim.q, sim.qd, sim.qdd)
+    ke, pe = energies(mixed, kin)
+    v = spring_energy(mixed, kin)
+    e = ke + pe + v
+    drift = np.abs(e - e[0]).max() / ke.max()
+    print(f"MEASURED energy drift with springs {drift:.2e} of max KE {ke.max():.3g} J")
+    assert ke.max() > 0.01
+    assert drift <= 10 * rtol
+    assert np.abs((ke + pe) - (ke + pe)[0]).max() > 1e3 * drift * ke.max()  # the springs' energy does move
