@@ -39,6 +39,7 @@ HOLD_SAMPLES = 25  # poses of each joint's range for the holding load
 # A variable this close to a bound (relative to the bound's span) is reported as at it.
 ACTIVE_TOL = 1e-3
 HOLD_PENALTY = 10.0
+PROGRESS_EVERY = 250  # evaluations between two progress lines within a start
 
 
 @dataclass(frozen=True)
@@ -289,7 +290,17 @@ def optimise(problem: Problem, starts: int = 4, seed: int = 0, maxfev: int = 150
         if not free:
             f, xs = problem.objective(x0), x0
         else:
-            res = minimize(problem.objective, x0, method="Powell", bounds=list(zip(lo, hi)),
+            seen = {"n": 0, "best": np.inf}
+
+            def objective(x, s=s, seen=seen):
+                f = problem.objective(x)
+                seen["n"] += 1
+                seen["best"] = min(seen["best"], f)
+                if progress is not None and seen["n"] % PROGRESS_EVERY == 0:
+                    progress(f"start {s + 1} of {starts}: {seen['n']} evaluations, score {100 * seen['best']:.1f} %")
+                return f
+
+            res = minimize(objective, x0, method="Powell", bounds=list(zip(lo, hi)),
                            options={"maxfev": maxfev, "xtol": 1e-6, "ftol": 1e-9})
             f, xs = float(res.fun), np.clip(res.x, lo, hi)
         per_start.append(f)

@@ -49,7 +49,8 @@ def test_optimiser_recovers_the_exact_counterweight(model):
     before = problem.loads(model)
     lines = []
     result = optimise(problem, starts=3, seed=1, maxfev=600, progress=lines.append)
-    assert len(lines) == 3 and "start 3 of 3" in lines[-1]
+    summaries = [ln for ln in lines if "(best" in ln]  # one per start, besides the lines every 250 evaluations
+    assert len(summaries) == 3 and "start 3 of 3" in summaries[-1]
     cw = result.compensation.counterweights[0]
     print(f"MEASURED counterweight {cw.mass:.6f} kg (exact {m_star:.6f}), z {cw.position[2]:.6f} m "
           f"(exact {z_star:.6f}), worst load {result.objective:.2e}")
