@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 from numba import njit
 
-from . import fast, packed, planar
+from . import fast, packed, planar, springs
 from .fast import _cross, _two_bar, _unit, dynamics_one, kinematics_one, unpack
 from .model import LINK8, N_FINGERS, PLATE, THUMB10
 from .packed import (
@@ -303,7 +303,8 @@ def solve(A, D, Q, free, L, rhs, x):
 # (as in core.stream); each is a closure over the salt only (another dispatcher among its contents would
 # enter the key by its pickle, which differs from process to process), and they call each other as module
 # globals.
-_SALT = hashlib.sha256(b"".join(Path(str(m.__file__)).read_bytes() for m in (fast, packed, planar))).hexdigest()
+_SALT = hashlib.sha256(b"".join(Path(str(m.__file__)).read_bytes()
+                                for m in (fast, packed, planar, springs))).hexdigest()
 
 
 def _make_mass_and_bias(salt: str):

@@ -22,7 +22,7 @@ import numpy as np
 from numba import njit
 
 from . import drive as dl
-from . import eom_kernel, fast, packed, planar
+from . import eom_kernel, fast, packed, planar, springs
 from .eom_kernel import MAX_COLS, mass_and_bias, solve
 from .fast import unpack
 from .packed import N_JOINTS
@@ -54,7 +54,7 @@ def switch_latch(par, q, out):
 # The kernel is a closure over a hash of those sources, and a closure's contents are part of numba's cache key (as in
 # core.stream).
 _SALT = hashlib.sha256(b"".join(Path(str(m.__file__)).read_bytes()
-                                for m in (fast, packed, planar, dl, eom_kernel))).hexdigest()
+                                for m in (fast, packed, planar, springs, dl, eom_kernel))).hexdigest()
 
 
 # Each salted kernel is a closure over the salt only: another dispatcher among a closure's contents would
