@@ -134,33 +134,47 @@ def test_recorder_takes_a_type_outside_rosbags_list(ros, tmp_path, storage):
 
 # --------------------------------------------------------------------- a recorder killed at random moments
 
+def _recorded_any(out, topic) -> bool:
+    try:
+        return bool(seqs(out, topic))
+    except Exception:  # noqa: BLE001 -- a bag being written may not read yet: not recorded yet
+        return False
+
+
 def _publish_and_kill(ros, out, topic, storage, flush_period, rng):
-    """A 1 kHz stream into a recorder console script, SIGKILLed at a random moment; returns
-    (the publish times, the kill time). A topic of its own each time: a killed recorder stays
-    in the graph as a subscriber until its lease expires."""
+    """A 1 kHz stream into a recorder console script, SIGKILLed at a random moment once the bag is
+    seen to hold a message of the stream (the recorder's reader has matched: DDS discovery can
+    take seconds on a loaded machine, and messages before it are not the recorder's to lose);
+    returns (the publish times, the kill time, how many were published when the bag first held
+    one). A topic of its own each time: a killed recorder stays in the graph as a subscriber
+    until its lease expires."""
     p = subprocess.Popen([str(VENV_BIN / "recorder"), "--ros-args", "-p", f"output:={out}",
                           "-p", f"topics:=['{topic}']", "-p", f"storage:={storage}",
                           "-p", f"flush_period:={flush_period}", "-p", "discovery_period:=0.05"],
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, text=True)
     try:
         pub = ros.helper.create_publisher(JointState, topic, 1000)
         ros.spin_until(lambda: pub.get_subscription_count() > 0, 30, "the recorder to subscribe")
         times = []
         run_for = rng.uniform(1.2, 2.5)
         t0 = time.monotonic()
+        matched_at = None
         i = 0
-        while time.monotonic() - t0 < run_for:
+        while matched_at is None or time.monotonic() - matched_at < run_for:
             due = t0 + i * 1e-3
             while time.monotonic() < due:
                 pass
             pub.publish(numbered(i))
             times.append(time.monotonic())
             i += 1
+            if matched_at is None and i % 100 == 0 and _recorded_any(out, topic):
+                matched_at, first_seen = time.monotonic(), i
+            assert matched_at is not None or time.monotonic() - t0 < 60, "the recorder recorded nothing in 60 s"
         p.kill()
         killed_at = time.monotonic()
     finally:
         stop_process(p, 10)
-    return times, killed_at
+    return times, killed_at, first_seen
 
 
 @pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
@@ -172,16 +186,15 @@ def test_a_recorder_killed_at_random_moments_loses_at_most_its_last_flush_period
     for k in range(2):
         out = tmp_path / f"bag{k}"
         topic = f"/stream_{k}"
-        times, killed_at = _publish_and_kill(ros, out, topic, storage, flush_period, rng)
+        times, killed_at, first_seen = _publish_and_kill(ros, out, topic, storage, flush_period, rng)
         reindex(out)
         got = seqs(out, topic)
-        # The first messages may go before the recorder's reader has matched the publisher (DDS discovery:
-        # the publisher can see the match first); that is not what is tested. From the first one recorded
-        # on, the bag is an unbroken run of what was published, nothing reordered or invented, and it
-        # reaches every message published before the last flush period (and the delivery) before the kill.
+        # From the first message recorded on (one published before the bag was seen to hold one), the bag
+        # is an unbroken run of what was published, nothing reordered or invented, and it reaches every
+        # message published before the last flush period (and the delivery) before the kill.
         must = sum(1 for t in times if t < killed_at - flush_period - latency)
         assert got and got == list(range(got[0], got[0] + len(got)))
-        assert got[0] < must // 2 and got[-1] + 1 >= must, (storage, got[0], got[-1], must, len(times))
+        assert got[0] < first_seen and got[-1] + 1 >= must, (storage, got[0], got[-1], must, first_seen, len(times))
         from rosbags.rosbag2 import Reader
 
         with Reader(out) as r:
