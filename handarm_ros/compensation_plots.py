@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .outputs import replacing
 from .plots import DPI, _figure
 
 
@@ -33,7 +34,6 @@ def torque_speed(path, model, names, qd, before, after) -> Path:
         ax.set_title(name)
         ax.legend(fontsize=8, loc="upper right")
     path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp")
-    fig.savefig(tmp, dpi=DPI, format="png")
-    tmp.replace(path)
+    with replacing(path) as tmp:
+        fig.savefig(tmp, dpi=DPI, format="png")
     return path

@@ -151,7 +151,7 @@ def test_command_refuses_to_replace_outputs(tmp_path, capsys):
     fifo = tmp_path / "fifo"
     os.mkfifo(fifo)
     assert main(["compensate", "--joints", "arm_joint_2", "--out", str(fifo), "--force", *FAST]) == 2
-    assert "is not a regular file" in capsys.readouterr().err
+    assert "is a FIFO (named pipe): only a regular file is written" in capsys.readouterr().err
     assert main(["compensate", "--joints", "arm_joint_2", "--out", str(tmp_path / "nodir" / "x.yaml"), *FAST]) == 2
     assert "does not exist" in capsys.readouterr().err
 

@@ -82,7 +82,7 @@ def watch(ros, model_path: str):
     q = np.array([m.position for m in states])
     e = np.array([m.effort for m in states])
     seen = len(diags)
-    name = f"{node.get_name()}: arm_joint_2"
+    name = f"{node.get_fully_qualified_name()}: arm_joint_2"
 
     def servo2():
         for arr in diags[seen:]:

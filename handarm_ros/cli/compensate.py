@@ -3,11 +3,11 @@ ratings over a scenario, print the sizing before and after side by side, and wri
 file. The design itself is :func:`handarm_ros.compensation.optimise`."""
 from __future__ import annotations
 
-import stat
 import sys
 from pathlib import Path
 
-from ._common import CliError, add_config, add_quiet
+from ..outputs import replacing
+from ._common import CliError, add_config, add_quiet, motion_in_range, output_file
 
 DESIGN_DT = 0.005  # s: the scenario's sampling during the search (the final table uses --dt)
 
@@ -51,16 +51,8 @@ def register(sub):
 
 
 def _target(path: str, option: str, force: bool) -> Path:
-    out = Path(path)
-    try:
-        st = out.stat()
-    except FileNotFoundError:
-        if not out.parent.is_dir():
-            raise CliError(f"{option} {path}: directory {out.parent} does not exist") from None
-        return out
-    if not stat.S_ISREG(st.st_mode):
-        raise CliError(f"{option} {path}: exists and is not a regular file; not replaced")
-    if not force:
+    out = output_file(path, option)  # never a device, a FIFO, a directory, or in a missing directory
+    if out.exists() and not force:
         raise CliError(f"{option} {path}: exists; not replaced (use --force to replace it)")
     return out
 
@@ -143,7 +135,7 @@ def run(args) -> int:
     from ..core.dynamics import Loads, efforts
     from ..core.loader import load_model
     from ..core.model import CONTROL_NAMES, default_model_path
-    from ..core.motion import check_motion_in_range, load_motion
+    from ..core.motion import load_motion
     from ..sizing import size_actuators
 
     joints = [j.strip() for j in args.joints.split(",") if j.strip()]
@@ -162,7 +154,7 @@ def run(args) -> int:
     if model.compensation:
         raise CliError(f"{source}: already has a compensation section; design from a model without one")
     motion = load_motion(args.scenario)
-    check_motion_in_range(motion, model, dt=min(args.dt, 1e-3))
+    motion_in_range(motion, model, args.scenario)
     t = motion.sample_times(args.design_dt)
     try:
         problem = Problem(model, joints, args.kind, bounds, t, *motion.evaluate(t), hold_limit=args.hold_limit)
@@ -217,14 +209,9 @@ def run(args) -> int:
                              default_flow_style=None, width=110)
     header = (f"\n# gravity compensation designed by `handarm compensate --joints {','.join(joints)} "
               f"--kind {args.kind}`\n")
-    tmp = out.with_name(f".{out.name}.tmp")
-    tmp.write_text(text.rstrip("\n") + "\n" + header + section)
-    try:
+    with replacing(out) as tmp:
+        tmp.write_text(text.rstrip("\n") + "\n" + header + section)
         load_model(tmp)  # the file reads back as the model designed
-    except Exception:
-        tmp.unlink(missing_ok=True)
-        raise
-    tmp.replace(out)
     print(f"wrote {out}", file=sys.stderr)
     if plot is not None:
         from ..compensation_plots import torque_speed
