@@ -70,25 +70,15 @@ def main() -> int:
     rows.append(("  SampleDynamics: the one compiled call", best_time(lambda: dyn(q, qd, qdd), r)))
     rows.append(("  ActuatorLoad.update (13 ratings, 8 envelopes)", best_time(lambda: node.load.update(
         dyn.efforts, qd), r)))
-    m = node._efforts_msg
-
-    def fill_efforts():
-        m.header.stamp = st
-        m.position = messages.darray(q)
-        m.velocity = messages.darray(qd)
-        m.effort = messages.darray(dyn.efforts)
-
-    c = node._cloud_msg
-
-    def fill_cloud():
-        c.header.stamp = st
-        c.data = dyn.cloud.astype("<f8", copy=False).tobytes()
-
-    rows.append(("  fill efforts message (preallocated)", best_time(fill_efforts, r)))
-    rows.append(("  fill reactions cloud (preallocated, 61 x 9)", best_time(fill_cloud, r)))
-    rows.append(("  publish efforts", best_time(lambda: node.efforts_pub.publish(m), r)))
+    m = node._efforts_out.fill(st, q, qd, dyn.efforts)
+    c = node._cloud_out.fill(st, dyn.cloud)
+    rows.append(("  fill efforts message (serialized, 13 x 3)",
+                 best_time(lambda: node._efforts_out.fill(st, q, qd, dyn.efforts), r)))
+    rows.append(("  fill reactions cloud (serialized, 61 x 9)",
+                 best_time(lambda: node._cloud_out.fill(st, dyn.cloud), r)))
+    rows.append(("  publish efforts (bytes)", best_time(lambda: node.efforts_pub.publish(m), r)))
     got.clear()
-    rows.append(("  publish reactions", best_time(lambda: node.reactions_pub.publish(c), r)))
+    rows.append(("  publish reactions (bytes)", best_time(lambda: node.reactions_pub.publish(c), r)))
     got.clear()
 
     def two_wrappers():
@@ -141,7 +131,7 @@ def main() -> int:
     assert node.refusals.total() == 0, node.refusals.last
 
     print(f"inverse_dynamics node, per sample, best of {r} (us); python {sys.version.split()[0]}, "
-          f"{os.cpu_count()} cores")
+          f"{os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f}")
     for name, tt in rows:
         print(f"  {name:<62s} {tt * us:8.1f}")
     print(f"  whole set-point callback over {len(times)} scenario samples: p50 {np.percentile(times, 50):.1f}, "

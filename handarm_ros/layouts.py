@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import array
 import functools
+import math
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -132,7 +133,8 @@ def _field(values, n: int, what: str, names: Sequence[str], *, required: bool) -
     if len(values) != n:
         raise BadMessage(f"{what} has {len(values)} values for {n} joint names")
     out = np.asarray(values, dtype=np.float64)
-    _finite(out, what, names)
+    if not math.isfinite(out.sum()):  # one sum is non-finite if any value is (or if finite ones overflow)
+        _finite(out, what, names)
     return out
 
 

@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from rclpy.serialization import deserialize_message
+from sensor_msgs.msg import JointState, PointCloud2
+from trajectory_msgs.msg import JointTrajectory
 
 from handarm_ros.core.model import CONTROL_NAMES
 from handarm_ros.nodes import messages
@@ -29,20 +32,37 @@ def test_cost_is_the_median_and_worst_of_the_last_second():
 
 
 def test_messages_built_once_are_the_layouts():
+    """Deserialized by rmw, each serialized message is the one the layouts build (an independent reader
+    of the bytes), sample after sample, whatever the stamp."""
     rng = np.random.default_rng(1)
-    stamp = messages.ns_to_stamp(1_234_567_890_123)
     js = messages.JointStateOut(CONTROL_NAMES)
+    jp = messages.JointStateOut(CONTROL_NAMES, ("position",), frame_id="base")
+    jv = messages.JointStateOut([f"j{i}" for i in range(45)], ("position", "velocity"))
     sp = messages.SetpointOut()
     fields = messages.cloud_fields(messages.POINT_FIELDS)
     cl = messages.CloudOut("world", fields, 115)
-    for _ in range(3):  # refilled: each fill is the message of that sample alone
+    for ns in (1_234_567_890_123, 0, -1_500_000_001, 2**31 * 10**9 - 1):  # refilled: each the sample alone
+        stamp = messages.ns_to_stamp(ns)
         q, qd, qdd = rng.normal(size=(3, 13))
         data = rng.normal(size=(115, 9))
-        assert js.fill(stamp, q, qd, qdd) == messages.joint_state_msg(stamp, CONTROL_NAMES, q, qd, qdd)
-        assert js.fill(stamp, q) == messages.joint_state_msg(stamp, CONTROL_NAMES, q)
-        assert sp.fill(stamp, q, qd, qdd) == messages.setpoint_msg(stamp, q, qd, qdd)
-        assert cl.fill(stamp, data, "world") == messages.cloud_msg(stamp, "world", fields, data)
-        names, back = messages.read_cloud(cl.fill(stamp, data, "base"))
-        assert cl.msg.header.frame_id == "base" and np.array_equal(back, data)
+        names45 = [f"j{i}" for i in range(45)]
+        p45, v45 = rng.normal(size=(2, 45))
+        assert deserialize_message(js.fill(stamp, q, qd, qdd), JointState) == \
+            messages.joint_state_msg(stamp, CONTROL_NAMES, q, qd, qdd)
+        assert deserialize_message(jp.fill(stamp, q), JointState) == \
+            messages.joint_state_msg(stamp, CONTROL_NAMES, q, frame_id="base")
+        assert deserialize_message(jv.fill(stamp, p45, v45), JointState) == \
+            messages.joint_state_msg(stamp, names45, p45, v45)
+        assert deserialize_message(sp.fill(stamp, q, qd, qdd), JointTrajectory) == \
+            messages.setpoint_msg(stamp, q, qd, qdd)
+        assert deserialize_message(cl.fill(stamp, data, "world"), PointCloud2) == \
+            messages.cloud_msg(stamp, "world", fields, data)
+        back = deserialize_message(cl.fill(stamp, data, "base_link"), PointCloud2)
+        assert back == messages.cloud_msg(stamp, "base_link", fields, data)
+        assert np.array_equal(messages.read_cloud(back)[1], data)
     with pytest.raises(ValueError, match="shape"):
         cl.fill(stamp, np.zeros((114, 9)))
+    with pytest.raises(ValueError):
+        js.fill(stamp, q, qd, np.zeros(12))
+    with pytest.raises(ValueError, match="arrays for the fields"):
+        js.fill(stamp, q, qd)

@@ -142,12 +142,10 @@ class InverseDynamicsNode(Node):
         self._reported = np.zeros(N_CONTROL, dtype=bool)  # exceedances as last sent to /diagnostics
         self._markers_ready = False
 
-        # Messages built once; per sample only the stamp and the arrays change.
-        zero = messages.ns_to_stamp(0)
-        self._efforts_msg = messages.joint_state_msg(zero, CONTROL_NAMES, np.zeros(N_CONTROL),
-                                                     np.zeros(N_CONTROL), np.zeros(N_CONTROL))
-        self._cloud_msg = messages.cloud_msg(zero, self._frame_id, messages.cloud_fields(messages.REACTION_FIELDS),
-                                             self.dynamics.cloud)
+        # Messages built once (serialized); per sample only the stamp and the arrays change.
+        self._efforts_out = messages.JointStateOut(CONTROL_NAMES)
+        self._cloud_out = messages.CloudOut(self._frame_id, messages.cloud_fields(messages.REACTION_FIELDS),
+                                            len(self.dynamics.cloud))
         self.joint_names = list(self.model.joint_names)
 
         self.efforts_pub = self.create_publisher(JointState, common.ACTUATOR_EFFORTS, common.STREAM)
@@ -257,17 +255,9 @@ class InverseDynamicsNode(Node):
             return str(exc)
         first = self.samples == 0
 
-        m = self._efforts_msg
-        m.header.stamp = stamp
-        m.position = messages.darray(q)
-        m.velocity = messages.darray(qd)
-        m.effort = messages.darray(eff)
-        self.efforts_pub.publish(m)
+        self.efforts_pub.publish(self._efforts_out.fill(stamp, q, qd, eff))
         if self._publish_reactions:
-            c = self._cloud_msg
-            c.header.stamp = stamp
-            c.data = dyn.cloud.astype("<f8", copy=False).tobytes()
-            self.reactions_pub.publish(c)
+            self.reactions_pub.publish(self._cloud_out.fill(stamp, dyn.cloud, self._frame_id))
 
         exceeds = self.load.update(eff, qd)
         self._markers_ready = True
@@ -366,7 +356,6 @@ class InverseDynamicsNode(Node):
             self._publish_reactions = bool(v["publish_reactions"])
         if "frame_id" in names:
             self._frame_id = v["frame_id"]
-            self._cloud_msg.header.frame_id = self._frame_id
         if names & {"wrench_markers", "wrench_marker_rate"}:
             self._set_markers(v["wrench_markers"], v["wrench_marker_rate"])
         self.diagnostics.changed()

@@ -1,7 +1,8 @@
 """kinematics node: the passive joints and every point from the set-points or the measured states.
 
-Per input sample one call of the compiled kinematics (:func:`handarm_ros.core.kinematics.kinematics`,
-chapters 4 and 5 of the thesis) and three messages, each with the header stamp of that input:
+Per input sample one call of the compiled kinematics (:class:`handarm_ros.core.stream.SampleKinematics`,
+the kernel of :func:`handarm_ros.core.kinematics.kinematics`, chapters 4 and 5 of the thesis) and three
+messages, each with the header stamp of that input:
 
 * ``joint_states`` (sensor_msgs/JointState): the 45 joints of the URDF's kinematic tree
   (``model.tree_joints``, the URDF's joint names and order), position and velocity (rad, rad/s;
@@ -26,7 +27,6 @@ its last good state and never publishes a non-finite value.
 """
 from __future__ import annotations
 
-import math
 import sys
 
 import numpy as np
@@ -39,8 +39,8 @@ from std_msgs.msg import ColorRGBA, Header, String
 from visualization_msgs.msg import Marker, MarkerArray
 
 from ..core.errors import HandarmError
-from ..core.kinematics import kinematics
 from ..core.model import N_CONTROL, N_FINGERS
+from ..core.stream import SampleKinematics
 from ..core.urdf import urdf_xml
 from . import common, inputs, messages
 from .common import Param
@@ -74,15 +74,17 @@ class KinematicsNode(Node):
         self.point_names = list(model.point_names)
         self._tips = np.array([model.point_index(f"finger_{d}_E") for d in range(1, N_FINGERS + 1)], dtype=np.intp)
         self._fields = messages.cloud_fields(messages.POINT_FIELDS)
-        self._cloud = np.zeros((len(self.point_names), len(messages.POINT_FIELDS)))  # last accepted sample
-        self._scratch = np.zeros_like(self._cloud)  # the sample being computed
+        # one compiled call a sample; its cloud (points, 9) holds the last accepted sample
+        self.sample = SampleKinematics(model, self._tree)
+        self._cloud = self.sample.cloud
         self._frame_id: str = values["frame_id"]
         # the outgoing messages, their names and fields set once
-        self._joint_states_out = messages.JointStateOut(self.joint_names)
+        self._joint_states_out = messages.JointStateOut(self.joint_names, ("position", "velocity"))
         self._cloud_out = messages.CloudOut(self._frame_id, self._fields, len(self.point_names))
         # The first call of a compiled entry point loads (or compiles) it: pay that now, not on the
         # first sample.
-        kinematics(model, np.mean(model.admissible_ranges, axis=1), np.zeros(N_CONTROL), np.zeros(N_CONTROL))
+        self.sample(np.mean(model.admissible_ranges, axis=1), np.zeros(N_CONTROL), np.zeros(N_CONTROL))
+        self.sample.cloud[:] = 0.0
 
         self.joint_states_pub = self.create_publisher(JointState, common.JOINT_STATES, common.STREAM)
         self.point_states_pub = self.create_publisher(PointCloud2, common.POINT_STATES, common.STREAM)
@@ -115,22 +117,14 @@ class KinematicsNode(Node):
     # ------------------------------------------------------------------ compute and publish
 
     def _compute(self, stamp, q, qd, qdd) -> str | None:
+        sk = self.sample
         try:
-            k = kinematics(self.model, q, qd, qdd)
-        except (HandarmError, ValueError) as exc:  # AssemblyError: a loop cannot close at this pose
+            cloud = sk(q, qd, qdd)  # refused: non-finite input or result, a loop that cannot close
+        except (HandarmError, ValueError) as exc:
             return str(exc)
-        jq = k.jq[0, self._tree]
-        jqd = k.jqd[0, self._tree]
-        cloud = self._scratch
-        messages.point_state_rows(k.p[0], k.v[0], k.a[0], out=cloud)
-        # One sum is non-finite if any term is (inf, NaN) or if it overflows (terms near 1e308: no
-        # kinematics either); a third of the cost of three element-wise checks.
-        if not math.isfinite(cloud.sum() + jq.sum() + jqd.sum()):
-            return "the kinematics of this state is not finite (values too large)"
-        self._cloud, self._scratch = cloud, self._cloud
-        self.joint_states_pub.publish(self._joint_states_out.fill(stamp, jq, jqd))
+        self.joint_states_pub.publish(self._joint_states_out.fill(stamp, sk.joints[0], sk.joints[1]))
         self.point_states_pub.publish(self._cloud_out.fill(stamp, cloud, self._frame_id))
-        self._trail[:, self._trail_i] = k.p[0, self._tips]
+        self._trail[:, self._trail_i] = cloud[self._tips, 0:3]
         self._trail_i = (self._trail_i + 1) % self._trail_length
         self._trail_n = min(self._trail_n + 1, self._trail_length)
         self._markers_dirty = True

@@ -6,6 +6,7 @@ in :mod:`handarm_ros.layouts`, where the bag tools take them too with rosbags'
 classes (:mod:`handarm_ros.bags.layouts`)."""
 from __future__ import annotations
 
+import array
 from collections.abc import Sequence
 
 import numpy as np
@@ -69,60 +70,134 @@ for _f in (ns_to_stamp, setpoint_msg, joint_state_msg, cloud_fields, cloud_msg, 
 
 
 # --------------------------------------------------------------------------- outgoing messages, built once
-# A node publishes the same layout thousands of times a second: each of these holds one message whose
-# names, fields and frame are set once (rosidl checks a list of names string by string), and a sample only
-# refills its stamp and its float arrays in bulk. rclpy serializes a message when it is published, so
-# refilling it for the next sample is safe.
+# A node publishes the same layout thousands of times a second. Each of these holds one message kept
+# serialized (CDR, as rmw serializes it): the names, fields and frame are written once, and a sample only
+# overwrites its stamp and its float arrays in that buffer, through numpy views, and publishes the bytes.
+# rclpy's publish of a message object converts every field to C first (the 45 names of a JointState, the
+# fields of a PointCloud2 one by one): measured 47 us for a 115-point cloud against 4 us for its bytes.
+# The layout is found, not written by hand: the message is serialized once by rmw with marker values
+# in its stamp and arrays, and the markers' places are the fields' offsets (see Serialized).
+
+_SEC_MARK = 0x2B3C4D5E  # a stamp no real message of the construction has (about year 2093)
+_NSEC_MARK = 0x1A2B3C4D  # < 1e9
+
+
+class Serialized:
+    """A message of fixed layout kept as its CDR bytes, with writable views on its stamp and float arrays.
+
+    ``msg``: the message, its fixed parts (names, fields, frame) set; ``stamp``: the Time inside it that
+    each sample sets; ``arrays``: (object, field name, length) of each float64[] field a sample fills, in
+    the order :meth:`fill` takes them (a uint8[] field holding an array.array('B') takes that many float64
+    values as their little-endian bytes, as PointCloud2's data). Each array is serialized with that length
+    whatever it held.
+    """
+
+    def __init__(self, msg, stamp, arrays: Sequence[tuple[object, str, int]]):
+        from rclpy.serialization import serialize_message  # needs rclpy's typesupport, loaded with the nodes
+
+        marks = []
+        for k, (obj, field, n) in enumerate(arrays):
+            # distinct values no stamp, length or string byte run produces
+            mark = np.pi * (1.0 + np.arange(n)) + 1.0e7 * (k + 1)
+            raw = isinstance(getattr(obj, field), array.array) and getattr(obj, field).typecode == "B"
+            setattr(obj, field, array.array("B", mark.astype("<f8").tobytes()) if raw else darray(mark))
+            marks.append(mark)
+        stamp.sec, stamp.nanosec = _SEC_MARK, _NSEC_MARK
+        blob = serialize_message(msg)
+        if blob[1] != 1:  # CDR encapsulation: 0x0001 is little-endian, the only one rmw writes here
+            raise RuntimeError("this rmw serializes big-endian CDR")
+        length = len(blob)
+        # the buffer placed so that the CDR body (after the 4-byte encapsulation) is 8-byte aligned in
+        # memory: CDR aligns float64[] relative to it, so their views are aligned arrays
+        self._raw = np.zeros(length + 8, dtype=np.uint8)
+        s = (-(self._raw.ctypes.data + 4)) % 8
+        self.buf = self._raw[s:s + length]
+        self.buf[:] = np.frombuffer(blob, dtype=np.uint8)
+        t = self._find(blob, np.array([_SEC_MARK, _NSEC_MARK], dtype="<u4").tobytes())
+        self._sec = self.buf[t:t + 4].view("<i4")
+        self._nsec = self.buf[t + 4:t + 8].view("<u4")
+        self.views = []
+        for mark in marks:
+            o = self._find(blob, mark.astype("<f8").tobytes())
+            self.views.append(self.buf[o:o + 8 * len(mark)].view("<f8"))
+        for v in self.views:
+            v[:] = 0.0
+        self._sec[0] = self._nsec[0] = 0
+
+    @staticmethod
+    def _find(blob: bytes, pattern: bytes) -> int:
+        at = blob.find(pattern)
+        if at < 0 or blob.find(pattern, at + 1) >= 0:
+            raise RuntimeError("a field of the message was not found once in its serialization")
+        return at
+
+    def fill(self, stamp, *arrays) -> bytes:
+        """The bytes of the message with this stamp (a builtin_interfaces Time) and these arrays (each of
+        its field's length; a wrong one is a ValueError)."""
+        self._sec[0] = stamp.sec
+        self._nsec[0] = stamp.nanosec
+        for v, x in zip(self.views, arrays):
+            v[:] = x
+        return self.buf.tobytes()
 
 
 class JointStateOut:
-    """One sensor_msgs/JointState of fixed names, refilled per sample (the layout of joint_state_msg)."""
+    """One sensor_msgs/JointState of fixed names, the given ``fields`` ('position', 'velocity', 'effort', in
+    that order, one value a name) and the others empty: joint_state_msg's layout, serialized."""
 
-    def __init__(self, names: Sequence[str], frame_id: str = ""):
-        self.msg = JointState(header=Header(frame_id=frame_id), name=list(names))
+    def __init__(self, names: Sequence[str], fields: Sequence[str] = ("position", "velocity", "effort"),
+                 frame_id: str = ""):
+        order = ("position", "velocity", "effort")
+        if list(fields) != [f for f in order if f in fields]:
+            raise ValueError(f"fields {tuple(fields)}: a subset of {order} in that order")
+        self.fields = tuple(fields)
+        msg = JointState(header=Header(frame_id=frame_id), name=list(names))
+        self._out = Serialized(msg, msg.header.stamp, [(msg, f, len(names)) for f in self.fields])
 
-    def fill(self, stamp: Time, position=None, velocity=None, effort=None) -> JointState:
-        m = self.msg
-        m.header.stamp = stamp
-        m.position = darray(() if position is None else position)
-        m.velocity = darray(() if velocity is None else velocity)
-        m.effort = darray(() if effort is None else effort)
-        return m
+    def fill(self, stamp: Time, *arrays) -> bytes:
+        """The message's bytes: ``arrays`` one per field, in the order of ``fields``."""
+        if len(arrays) != len(self.fields):
+            raise ValueError(f"{len(arrays)} arrays for the fields {self.fields}")
+        return self._out.fill(stamp, *arrays)
 
 
 class CloudOut:
-    """One sensor_msgs/PointCloud2 of fixed fields and size, refilled per sample (the layout of cloud_msg)."""
+    """One sensor_msgs/PointCloud2 of fixed fields and size (cloud_msg's layout), serialized; a new frame
+    re-serializes it once."""
 
     def __init__(self, frame_id: str, fields: Sequence[PointField], width: int):
         k = len(fields)
         self.shape = (int(width), k)
-        self.msg = PointCloud2(header=Header(frame_id=frame_id), height=1, width=int(width), fields=list(fields),
-                               is_bigendian=False, point_step=8 * k, row_step=8 * k * int(width), is_dense=True)
+        self._fields = list(fields)
+        self._make(frame_id)
 
-    def fill(self, stamp: Time, data, frame_id: str | None = None) -> PointCloud2:
-        data = np.ascontiguousarray(data, dtype="<f8")
-        if data.shape != self.shape:
-            raise ValueError(f"cloud data of shape {data.shape}, the cloud holds {self.shape}")
-        m = self.msg
-        m.header.stamp = stamp
-        if frame_id is not None and frame_id != m.header.frame_id:
-            m.header.frame_id = frame_id
-        m.data = data.tobytes()
-        return m
+    def _make(self, frame_id: str) -> None:
+        w, k = self.shape
+        msg = PointCloud2(header=Header(frame_id=frame_id), height=1, width=w, fields=self._fields,
+                          is_bigendian=False, point_step=8 * k, row_step=8 * k * w, is_dense=True)
+        msg.data = array.array("B")  # uint8[]: Serialized writes its float64 values as their bytes
+        self._out = Serialized(msg, msg.header.stamp, [(msg, "data", w * k)])
+        self.frame_id = frame_id
+
+    def fill(self, stamp: Time, data, frame_id: str | None = None) -> bytes:
+        """The message's bytes: ``data`` (width, fields) float64; ``frame_id`` the header's (None: as it is)."""
+        if frame_id is not None and frame_id != self.frame_id:
+            self._make(frame_id)
+        if np.shape(data) != self.shape:
+            raise ValueError(f"cloud data of shape {np.shape(data)}, the cloud holds {self.shape}")
+        return self._out.fill(stamp, np.ravel(data))
 
 
 class SetpointOut:
     """One handarm/setpoint JointTrajectory (one point) of fixed names, refilled per tick (setpoint_msg's
-    layout)."""
+    layout), serialized."""
 
     def __init__(self, names: Sequence[str] = CONTROL_NAMES, frame_id: str = ""):
-        self._point = JointTrajectoryPoint(effort=darray(()), time_from_start=Duration(sec=0, nanosec=0))
-        self.msg = JointTrajectory(header=Header(frame_id=frame_id), joint_names=list(names), points=[self._point])
+        pt = JointTrajectoryPoint(effort=darray(()), time_from_start=Duration(sec=0, nanosec=0))
+        msg = JointTrajectory(header=Header(frame_id=frame_id), joint_names=list(names), points=[pt])
+        n = len(names)
+        self._out = Serialized(msg, msg.header.stamp, [(pt, "positions", n), (pt, "velocities", n),
+                                                       (pt, "accelerations", n)])
 
-    def fill(self, stamp: Time, q, qd, qdd) -> JointTrajectory:
-        self.msg.header.stamp = stamp
-        pt = self.msg.points[0]
-        pt.positions = darray(q)
-        pt.velocities = darray(qd)
-        pt.accelerations = darray(qdd)
-        return self.msg
+    def fill(self, stamp: Time, q, qd, qdd) -> bytes:
+        return self._out.fill(stamp, q, qd, qdd)
