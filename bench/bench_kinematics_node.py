@@ -66,22 +66,35 @@ def main() -> int:
     rows.append(("set-point callback, whole", best_time(lambda: node.input._on_setpoint(sp), r)))
     drain()
     rows.append(("  read_setpoint", best_time(lambda: messages.read_setpoint(sp), r)))
-    rows.append(("  kinematics() (1 sample)", best_time(lambda: kinematics(node.model, q, qd, qdd), r)))
+    rows.append(("  SampleKinematics: the node's one compiled call", best_time(lambda: node.sample(q, qd, qdd), r)))
+    rows.append(("  (instead: kinematics() (1 sample), no gather)",
+                 best_time(lambda: kinematics(node.model, q, qd, qdd), r)))
     k = kinematics(node.model, q, qd, qdd)
     tree = node._tree
     cloud = np.concatenate([k.p[0], k.v[0], k.a[0]], axis=1)
-    rows.append(("  joint_state_msg (45 joints)",
+    rows.append(("  (instead: joint_state_msg, a new message, 45 joints)",
                  best_time(lambda: messages.joint_state_msg(st, node.joint_names, k.jq[0, tree], k.jqd[0, tree]), r)))
-    rows.append(("  cloud_msg (115 x 9)", best_time(lambda: messages.cloud_msg(st, "world", node._fields, cloud), r)))
-    rows.append(("  joint_states refilled (the node's: names set once)",
+    rows.append(("  (instead: cloud_msg, a new message, 115 x 9)",
+                 best_time(lambda: messages.cloud_msg(st, "world", node._fields, cloud), r)))
+    rows.append(("  joint_states filled (the node's: serialized once, 45 x 2)",
                  best_time(lambda: node._joint_states_out.fill(st, k.jq[0, tree], k.jqd[0, tree]), r)))
-    rows.append(("  point_states refilled (the node's)",
+    rows.append(("  point_states filled (the node's: serialized once, 115 x 9)",
                  best_time(lambda: node._cloud_out.fill(st, cloud, "world"), r)))
     js = messages.joint_state_msg(st, node.joint_names, k.jq[0, tree], k.jqd[0, tree])
     pc = messages.cloud_msg(st, "world", node._fields, cloud)
-    rows.append(("  publish joint_states", best_time(lambda: node.joint_states_pub.publish(js), r)))
+    rows.append(("  (publish joint_states as a message object)",
+                 best_time(lambda: node.joint_states_pub.publish(js), r)))
     drain()
-    rows.append(("  publish point_states", best_time(lambda: node.point_states_pub.publish(pc), r)))
+    rows.append(("  (publish point_states as a message object)",
+                 best_time(lambda: node.point_states_pub.publish(pc), r)))
+    drain()
+    jsb = node._joint_states_out.fill(st, k.jq[0, tree], k.jqd[0, tree])
+    pcb = node._cloud_out.fill(st, cloud, "world")
+    rows.append(("  publish joint_states (the node's: bytes)",
+                 best_time(lambda: node.joint_states_pub.publish(jsb), r)))
+    drain()
+    rows.append(("  publish point_states (the node's: bytes)",
+                 best_time(lambda: node.point_states_pub.publish(pcb), r)))
     drain()
 
     # Measured states: stamps must increase, one per call.
@@ -110,7 +123,7 @@ def main() -> int:
     assert node.refusals.total() == 0, node.refusals.last
 
     print(f"kinematics node, per sample, best of {r} (us); python {sys.version.split()[0]}, "
-          f"{os.cpu_count()} cores")
+          f"{os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f}")
     for name, t in rows:
         print(f"  {name:<56s} {t * us:8.1f}")
     whole = rows[0][1]

@@ -12,7 +12,7 @@ from handarm_ros.core.actuators import ServoModel
 from handarm_ros.core.dynamics import Loads, efforts_virtual_power, inverse_dynamics, with_payload
 from handarm_ros.core.errors import AssemblyError
 from handarm_ros.core.model import N_CONTROL
-from handarm_ros.core.stream import CLOUD_COLUMNS, ActuatorLoad, SampleDynamics
+from handarm_ros.core.stream import CLOUD_COLUMNS, ActuatorLoad, SampleDynamics, SampleKinematics
 from handarm_ros.sizing import EXCEEDS, size_actuators
 
 # The numpy reference against the compiled kernels: rounding only (the fast path's own tests: 1e-13 of
@@ -110,6 +110,40 @@ def test_refused_samples_raise_the_core_error_and_leave_the_outputs(model, scena
         sd(q[0][:12], qd[0][:12], qdd[0][:12])
     np.testing.assert_array_equal(sd.efforts, eff)
     np.testing.assert_array_equal(sd.cloud, cloud)
+
+
+def test_sample_kinematics_is_the_kinematics_bit_for_bit(model, scenario):
+    """The kinematics node's one call: the same kernel as kinematics(), so the same bits, gathered to the
+    URDF tree's joints and the point rows (x y z vx vy vz ax ay az)."""
+    _, q, qd, qdd = scenario
+    tree = np.array([model.joint_index(j.name) for j in model.tree_joints])
+    sk = SampleKinematics(model, tree)
+    for i in range(0, len(q), 3):
+        cloud = sk(q[i], qd[i], qdd[i])
+        k = kinematics(model, q[i], qd[i], qdd[i])
+        np.testing.assert_array_equal(sk.joints, np.stack([k.jq[0, tree], k.jqd[0, tree]]))
+        np.testing.assert_array_equal(cloud, np.concatenate([k.p[0], k.v[0], k.a[0]], axis=1))
+
+
+def test_sample_kinematics_refusals_leave_the_outputs(model, scenario):
+    _, q, qd, qdd = scenario
+    sk = SampleKinematics(model, np.arange(len(model.joints)))
+    sk(q[0], qd[0], qdd[0])
+    joints, cloud = sk.joints.copy(), sk.cloud.copy()
+    bad = q[0].copy()
+    bad[9] = 1.0  # finger 2's rod a metre out: its slider-crank cannot close
+    with pytest.raises(AssemblyError, match="finger slider-crank"):
+        sk(bad, qd[0], qdd[0])
+    nan = qdd[0].copy()
+    nan[4] = math.nan
+    with pytest.raises(ValueError, match="non-finite"):
+        sk(q[0], qd[0], nan)
+    with pytest.raises(ValueError, match="not finite"):  # finite input, overflowing accelerations
+        sk(q[0], np.full(13, 1e200), qdd[0])
+    with pytest.raises(ValueError, match=r"shape \(13,\)"):
+        sk(q[0][:12], qd[0][:12], qdd[0][:12])
+    np.testing.assert_array_equal(sk.joints, joints)
+    np.testing.assert_array_equal(sk.cloud, cloud)
 
 
 def test_actuator_load_is_the_sizing_rule_per_sample(model, scenario):

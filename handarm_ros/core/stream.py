@@ -8,6 +8,9 @@
   :func:`.kinematics.kinematics` for the same input; what it saves is their per-call work (allocating
   the outputs, checking the loads, a second kinematics for the positions): the loads are checked by
   :func:`.dynamics.check_loads` once, when they change, not per sample.
+* :class:`SampleKinematics`: the kinematics of chapters 4 and 5 of one sample in one compiled call
+  into arrays allocated once: the values and rates of the URDF tree's joints and the position,
+  velocity and acceleration of every point (what the kinematics node publishes).
 * :class:`ActuatorLoad`: each actuator's effort against its rating at the current speed, per sample,
   by the rule of :mod:`handarm_ros.sizing` (the torque-speed line from the servo models of
   :mod:`.actuators`).
@@ -158,6 +161,85 @@ class SampleDynamics:
             efforts(self.model, q, qd, qdd, self.loads)
             raise AssertionError("a sample refused by the kernel was accepted by dynamics.efforts")
         return self.efforts
+
+
+def _make_kin_kernel(salt: str):
+    @njit(cache=True)
+    def one(fb, ib, cb, q, qd, qdd, tree, R, w, pts, jw, st, sd, js, cloud):
+        if len(salt) == 0:  # never true: it only makes the salt part of the compiled closure
+            return -1
+        for x in (q, qd, qdd):
+            for i in range(x.shape[0]):
+                if not math.isfinite(x[i]):
+                    return NONFINITE
+        fm = unpack(fb, ib, cb)
+        o, vo, ao, om, ep = w[0], w[1], w[2], w[3], w[4]
+        p, v, a = pts[0], pts[1], pts[2]
+        jq, jqd, jqdd = jw[0], jw[1], jw[2]
+        if kinematics_one(fm, q, qd, qdd, True, R, o, vo, ao, om, ep, jq, jqd, jqdd, p, v, a, st, sd):
+            return 1
+        for k in range(tree.shape[0]):
+            if not (math.isfinite(jq[tree[k]]) and math.isfinite(jqd[tree[k]])):
+                return NOT_FINITE
+        for k in range(p.shape[0]):
+            for c in range(3):
+                if not (math.isfinite(p[k, c]) and math.isfinite(v[k, c]) and math.isfinite(a[k, c])):
+                    return NOT_FINITE
+        for k in range(tree.shape[0]):
+            js[0, k] = jq[tree[k]]
+            js[1, k] = jqd[tree[k]]
+        for k in range(p.shape[0]):
+            for c in range(3):
+                cloud[k, c] = p[k, c]
+                cloud[k, 3 + c] = v[k, c]
+                cloud[k, 6 + c] = a[k, c]
+        return 0
+
+    return one
+
+
+_kin_kernel = _make_kin_kernel(_SALT)
+
+
+class SampleKinematics:
+    """The kinematics of one sample at a time (chapters 4 and 5), in one compiled call into arrays
+    allocated once: what the kinematics node publishes.
+
+    ``sk(q, qd, qdd)`` (each (13,), CONTROL_NAMES order) fills :attr:`joints` (2, len(tree)): the value
+    and rate of each joint of ``tree`` (indices into ``model.joint_names``), and :attr:`cloud` (points, 9):
+    per point of ``model.point_names`` its position, velocity and acceleration (global frame), the rows of
+    :func:`handarm_ros.layouts.point_state_rows`. The numbers are :func:`.kinematics.kinematics`'s (the
+    same compiled kernel). A refused sample (ValueError: non-finite input or result, wrong shape;
+    AssemblyError: a loop cannot close) leaves the arrays as they were, so they never hold a non-finite
+    number.
+    """
+
+    def __init__(self, model: Model, tree):
+        self.model = model
+        self._blobs = model.packed.blobs
+        self._tree = np.ascontiguousarray(tree, dtype=np.int64)
+        nb, npt, nj = len(model.body_names), len(model.point_names), len(model.joints)
+        self._R = np.empty((nb, 3, 3))
+        self._w = np.empty((5, nb, 3))
+        self._pts = np.empty((3, npt, 3))
+        self._jw = np.empty((3, nj))
+        self._st = np.empty(6, dtype=np.int64)
+        self._sd = np.empty((6, 3))
+        self.joints = np.zeros((2, len(self._tree)))
+        self.cloud = np.zeros((npt, 9))
+
+    def __call__(self, q, qd, qdd) -> np.ndarray:
+        q, qd, qdd = _vector(q, "q"), _vector(qd, "qd"), _vector(qdd, "qdd")
+        status = _kin_kernel(*self._blobs, q, qd, qdd, self._tree, self._R, self._w, self._pts, self._jw,
+                             self._st, self._sd, self.joints, self.cloud)
+        if status == NOT_FINITE:
+            raise ValueError("the kinematics of this state is not finite (values too large)")
+        if status:
+            # Rare: the batch path raises its own error for this input (AssemblyError naming the loop, or
+            # the non-finite input).
+            fast.kinematics_batch(self.model, q, qd, qdd)
+            raise AssertionError("a sample refused by the kernel was accepted by kinematics")
+        return self.cloud
 
 
 class ActuatorLoad:

@@ -26,7 +26,7 @@ def warm(out=sys.stderr) -> float:
     from .dynamics import Loads, efforts, inverse_dynamics
     from .kinematics import kinematics
     from .plant import Plant
-    from .stream import SampleDynamics
+    from .stream import SampleDynamics, SampleKinematics
 
     def eom(model, q, z):
         A, D = mass_matrix_and_bias(model, q, z)
@@ -42,6 +42,7 @@ def warm(out=sys.stderr) -> float:
         ("kinematics, threaded batch", lambda: kinematics(model, np.tile(q, (64, 1)), parallel=True)),
         ("efforts, threaded batch", lambda: efforts(model, np.tile(q, (64, 1)), parallel=True)),
         ("one-sample dynamics (nodes)", lambda: SampleDynamics(model, Loads())(q, z, z)),
+        ("one-sample kinematics (nodes)", lambda: SampleKinematics(model, np.arange(len(model.joints)))(q, z, z)),
         ("equations of motion (simulate)", lambda: eom(model, q, z)),
         ("equations of motion, the thesis' check", lambda: mass_matrix_and_bias(model, q, z, method=THESIS)),
         ("drive law, envelope, status rule", lambda: (
