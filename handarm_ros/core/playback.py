@@ -24,10 +24,11 @@ import math
 from typing import Sequence
 
 import numpy as np
+from numba import njit
 
 from .errors import MotionError
 from .model import CONTROL_NAMES, N_CONTROL
-from .motion import LINEAR, SMOOTH, Motion, ParameterLaw, linear_law, smooth_law
+from .motion import LINEAR, SMOOTH, Motion, ParameterLaw
 
 NONE, FORTH_BACK, REPEAT = "none", "forth_back", "repeat"
 LOOPS = (NONE, FORTH_BACK, REPEAT)
@@ -63,8 +64,6 @@ class MotionSampler:
     def __init__(self, motion: Motion):
         self.motion = motion
         laws = motion.laws
-        self._smooth = np.array([i for i, law in enumerate(laws) if law.law == SMOOTH], dtype=np.intp)
-        self._linear = np.array([i for i, law in enumerate(laws) if law.law == LINEAR], dtype=np.intp)
         b = np.unique(np.concatenate([np.asarray(law.times, float) for law in laws]))
         self._b = b.tolist()  # bisect on a list is the cheapest scalar lookup
         self._at = motion.evaluate(b)  # samples at the breakpoints, (nb, 13) each
@@ -88,10 +87,14 @@ class MotionSampler:
                     t1[j, i], t2[j, i], f1[j, i], f2[j, i] = tk[k], tk[k + 1], fk[k], fk[k + 1]
                 else:
                     f1[j, i] = f2[j, i] = hold[j]
-        s, ln = self._smooth, self._linear
-        self._s = (t1[:, s], t2[:, s], f1[:, s], f2[:, s])
-        # (4.2) takes the speed; computed as Motion.evaluate does, (f2 - f1) / (t2 - t1).
-        self._l = (t1[:, ln], f1[:, ln], (f2[:, ln] - f1[:, ln]) / (t2[:, ln] - t1[:, ln]))
+        # per interval and parameter: t1, t2, f1, f2 and (4.2)'s speed, computed as Motion.evaluate does,
+        # (f2 - f1) / (t2 - t1) (used for the linear ones only)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            speed = (f2 - f1) / (t2 - t1)
+        self._tab = np.ascontiguousarray(np.stack([t1, t2, f1, f2, speed], axis=1))  # (intervals, 5, 13)
+        self._is_linear = np.array([law.law == LINEAR for law in laws])
+        if nb >= 2:  # the compiled sampler loads (or compiles) at construction, not at the first sample
+            _sample_interval(float(b[0]), self._tab[0], self._is_linear, np.empty((3, N_CONTROL)))
 
     @property
     def t_start(self) -> float:
@@ -111,14 +114,31 @@ class MotionSampler:
         j = bisect.bisect_right(b, t) - 1
         if b[j] == t:
             return tuple(x[j].copy() for x in self._at)
-        q, qd, qdd = np.empty(N_CONTROL), np.empty(N_CONTROL), np.empty(N_CONTROL)
-        if self._smooth.size:
-            t1, t2, f1, f2 = (x[j] for x in self._s)
-            q[self._smooth], qd[self._smooth], qdd[self._smooth] = smooth_law(t, t1, t2, f1, f2)
-        if self._linear.size:
-            t1, x0, v = (x[j] for x in self._l)
-            q[self._linear], qd[self._linear], qdd[self._linear] = linear_law(np.full(t1.shape, t), t1, x0, v)
-        return q, qd, qdd
+        out = np.empty((3, N_CONTROL))
+        _sample_interval(float(t), self._tab[j], self._is_linear, out)
+        return out[0], out[1], out[2]
+
+
+@njit(cache=True)
+def _sample_interval(t, tab, linear, out):
+    """q, qd, qdd (out (3, 13)) at t inside one interval of the table (tab (5, 13): t1, t2, f1, f2, speed):
+    motion.smooth_law (4.1) and motion.linear_law (4.2) for one scalar t, one parameter at a time (13
+    numpy calls on 13 numbers cost ten times this loop)."""
+    two_pi = 2.0 * math.pi
+    for i in range(out.shape[1]):
+        t1, t2, f1, f2 = tab[0, i], tab[1, i], tab[2, i], tab[3, i]
+        if linear[i]:
+            v = tab[4, i]
+            out[0, i] = v * (t - t1) + f1
+            out[1, i] = v
+            out[2, i] = 0.0
+        else:
+            T = t2 - t1
+            tau = (t - t1) / T
+            df = f2 - f1
+            out[0, i] = f1 + df * (tau - math.sin(two_pi * tau) / two_pi)
+            out[1, i] = df / T * (1.0 - math.cos(two_pi * tau))
+            out[2, i] = df / (T * T) * two_pi * math.sin(two_pi * tau)
 
 
 # --------------------------------------------------------------------------- motions
