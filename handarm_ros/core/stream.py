@@ -27,13 +27,13 @@ import numpy as np
 from numba import njit
 
 from ..sizing import RATIO_TOL
-from . import fast, packed, planar
+from . import drive, fast, packed, planar
 from .actuators import ServoModel, actuator_models
-from .drive import envelope_ratio_v
+from .drive import envelope_ratio
 from .data import Loads, check_loads
 from .dynamics import efforts
 from .fast import dynamics_one, kinematics_one, unpack
-from .packed import NONFINITE
+from .packed import N_JOINTS, NONFINITE
 from .model import CONTROL_NAMES, N_CONTROL, N_FINGERS, Model
 
 # Columns of SampleDynamics.cloud: the joint's point, then R, then M (global frame).
@@ -50,7 +50,9 @@ NOT_FINITE = 2  # kernel status: the inputs were finite, a result is not (values
 
 def _make_kernel(salt: str):
     @njit(cache=True)
-    def one(fb, ib, cb, q, qd, qdd, g, tf, tm, jpoint, tpoint, R, w, pts, jq, rm, es, eff, cloud, tips, st, sd):
+    def one(fb, ib, cb, q, qd, qdd, lb, jt, eff, cloud, tips):
+        # Few arguments: numba's dispatcher checks each one, ~0.3 us an array. lb (33,): gravity, the tip
+        # forces (5, 3) and moments (5, 3); jt: the joints' points, then the fingertips' (indices of points).
         if len(salt) == 0:  # never true: it only makes the salt part of the compiled closure
             return -1
         for x in (q, qd, qdd):
@@ -58,6 +60,17 @@ def _make_kernel(salt: str):
                 if not math.isfinite(x[i]):
                     return NONFINITE
         fm = unpack(fb, ib, cb)
+        nb, npt, nj = fm.mass.shape[0], fm.point_body.shape[0], cloud.shape[0]
+        g, tf, tm = lb[0:3], lb[3:18].reshape((5, 3)), lb[18:33].reshape((5, 3))
+        jpoint, tpoint = jt[:nj], jt[nj:]
+        R = np.empty((nb, 3, 3))
+        w = np.empty((7, nb, 3))
+        pts = np.empty((3, npt, 3))
+        jq = np.empty(nj)
+        rm = np.empty((2, nj, 3))
+        es = np.empty(eff.shape[0])
+        st = np.empty(6, np.int64)
+        sd = np.empty((6, 3))
         o, vo, ao, om, ep, rf, rt = w[0], w[1], w[2], w[3], w[4], w[5], w[6]
         p, v, a = pts[0], pts[1], pts[2]
         # full=False: the dynamics does not need vo, v, the joint values or the other points' a
@@ -115,24 +128,18 @@ class SampleDynamics:
     def __init__(self, model: Model, loads: Loads | None = None):
         self.model = model
         self._blobs = model.packed.blobs
-        self._jpoint = np.array([model.point_index(j.point) for j in model.joints], dtype=np.int64)
-        self._tpoint = np.array([model.point_index(f"finger_{d}_E") for d in range(1, N_FINGERS + 1)],
-                                dtype=np.int64)
-        nb, npt, nj = len(model.body_names), len(model.point_names), len(model.joints)
-        self._R = np.empty((nb, 3, 3))
-        self._w = np.empty((7, nb, 3))
-        self._pts = np.empty((3, npt, 3))
-        self._jq = np.empty(nj)
-        self._rm = np.empty((2, nj, 3))
-        self._es = np.empty(N_CONTROL)
-        self._st = np.empty(6, dtype=np.int64)
-        self._sd = np.empty((6, 3))
+        # the joints' points, then the fingertips E of fingers 1-5
+        self._jt = np.array([model.point_index(j.point) for j in model.joints]
+                            + [model.point_index(f"finger_{d}_E") for d in range(1, N_FINGERS + 1)], dtype=np.int64)
+        nj = len(model.joints)
         self.efforts = np.zeros(N_CONTROL)
         self.cloud = np.zeros((nj, len(CLOUD_COLUMNS)))
         self.tips = np.zeros((N_FINGERS, 3))
-        self.gravity = np.array(model.gravity, dtype=np.float64)
-        self.tip_force = np.zeros((N_FINGERS, 3))
-        self.tip_moment = np.zeros((N_FINGERS, 3))
+        self._lb = np.zeros(3 + 6 * N_FINGERS)  # the loads packed for the kernel: gravity, tip forces, moments
+        self.gravity = self._lb[0:3]
+        self.tip_force = self._lb[3:18].reshape(N_FINGERS, 3)
+        self.tip_moment = self._lb[18:33].reshape(N_FINGERS, 3)
+        self.gravity[:] = model.gravity
         self.loads = Loads()
         self.set_loads(loads)
 
@@ -150,9 +157,7 @@ class SampleDynamics:
 
     def __call__(self, q, qd, qdd) -> np.ndarray:
         q, qd, qdd = _vector(q, "q"), _vector(qd, "qd"), _vector(qdd, "qdd")
-        status = _kernel(*self._blobs, q, qd, qdd, self.gravity, self.tip_force, self.tip_moment, self._jpoint,
-                         self._tpoint, self._R, self._w, self._pts, self._jq, self._rm, self._es, self.efforts,
-                         self.cloud, self.tips, self._st, self._sd)
+        status = _kernel(*self._blobs, q, qd, qdd, self._lb, self._jt, self.efforts, self.cloud, self.tips)
         if status == NOT_FINITE:
             raise ValueError("the inverse dynamics of this sample is not finite (values too large)")
         if status:
@@ -165,7 +170,7 @@ class SampleDynamics:
 
 def _make_kin_kernel(salt: str):
     @njit(cache=True)
-    def one(fb, ib, cb, q, qd, qdd, tree, R, w, pts, jw, st, sd, js, cloud):
+    def one(fb, ib, cb, q, qd, qdd, tree, js, cloud):
         if len(salt) == 0:  # never true: it only makes the salt part of the compiled closure
             return -1
         for x in (q, qd, qdd):
@@ -173,6 +178,13 @@ def _make_kin_kernel(salt: str):
                 if not math.isfinite(x[i]):
                     return NONFINITE
         fm = unpack(fb, ib, cb)
+        nb, npt = fm.mass.shape[0], fm.point_body.shape[0]
+        R = np.empty((nb, 3, 3))
+        w = np.empty((5, nb, 3))
+        pts = np.empty((3, npt, 3))
+        jw = np.empty((3, N_JOINTS))
+        st = np.empty(6, np.int64)
+        sd = np.empty((6, 3))
         o, vo, ao, om, ep = w[0], w[1], w[2], w[3], w[4]
         p, v, a = pts[0], pts[1], pts[2]
         jq, jqd, jqdd = jw[0], jw[1], jw[2]
@@ -218,20 +230,15 @@ class SampleKinematics:
         self.model = model
         self._blobs = model.packed.blobs
         self._tree = np.ascontiguousarray(tree, dtype=np.int64)
-        nb, npt, nj = len(model.body_names), len(model.point_names), len(model.joints)
-        self._R = np.empty((nb, 3, 3))
-        self._w = np.empty((5, nb, 3))
-        self._pts = np.empty((3, npt, 3))
-        self._jw = np.empty((3, nj))
-        self._st = np.empty(6, dtype=np.int64)
-        self._sd = np.empty((6, 3))
+        if self._tree.ndim != 1 or not np.all((self._tree >= 0) & (self._tree < len(model.joints))):
+            raise ValueError(f"tree must be indices into the model's {len(model.joints)} joints")
+        npt = len(model.point_names)
         self.joints = np.zeros((2, len(self._tree)))
         self.cloud = np.zeros((npt, 9))
 
     def __call__(self, q, qd, qdd) -> np.ndarray:
         q, qd, qdd = _vector(q, "q"), _vector(qd, "qd"), _vector(qdd, "qdd")
-        status = _kin_kernel(*self._blobs, q, qd, qdd, self._tree, self._R, self._w, self._pts, self._jw,
-                             self._st, self._sd, self.joints, self.cloud)
+        status = _kin_kernel(*self._blobs, q, qd, qdd, self._tree, self.joints, self.cloud)
         if status == NOT_FINITE:
             raise ValueError("the kinematics of this state is not finite (values too large)")
         if status:
@@ -240,6 +247,29 @@ class SampleKinematics:
             fast.kinematics_batch(self.model, q, qd, qdd)
             raise AssertionError("a sample refused by the kernel was accepted by kinematics")
         return self.cloud
+
+
+def _make_load_kernel(salt: str):
+    @njit(cache=True)
+    def update(effort, rate, servo, rating, speed_rating, limit, load, speed, envelope, worst, exceeds):
+        if len(salt) == 0:  # never true: it only makes the salt part of the compiled closure
+            return
+        for i in range(effort.shape[0]):
+            w = abs(rate[i])
+            load[i] = abs(effort[i]) / rating[i]
+            speed[i] = w / speed_rating[i]
+            m = max(load[i], speed[i])
+            if servo[i]:  # the servos' torque-speed ratio by the rule sizing applies (core.drive)
+                envelope[i] = envelope_ratio(rating[i], speed_rating[i], effort[i], w)
+                m = max(m, envelope[i])
+            worst[i] = m
+            exceeds[i] = m > limit
+
+    return update
+
+
+# drive.py's envelope_ratio is inlined: its source is part of the cache key (see _SALT)
+_load_kernel = _make_load_kernel(hashlib.sha256(Path(str(drive.__file__)).read_bytes()).hexdigest())
 
 
 class ActuatorLoad:
@@ -268,7 +298,6 @@ class ActuatorLoad:
         self.load = np.zeros(N_CONTROL)
         self.speed = np.zeros(N_CONTROL)
         self.envelope = np.where(self.servo, 0.0, np.nan)
-        self._ratio = np.zeros(N_CONTROL)
         self.worst = np.zeros(N_CONTROL)
         self.exceeds = np.zeros(N_CONTROL, dtype=bool)
 
@@ -277,16 +306,8 @@ class ActuatorLoad:
         :attr:`exceeds` (13,) bool."""
         self.effort[:] = efforts
         self.rate[:] = rates
-        need = np.abs(self.effort)
-        w = np.abs(self.rate)
-        np.divide(need, self.rating, out=self.load)
-        np.divide(w, self.speed_rating, out=self.speed)
-        # the servos' torque-speed ratio by the rule sizing applies (core.drive.envelope_ratio)
-        envelope_ratio_v(self.rating, self.speed_rating, self.effort, w, out=self._ratio)
-        np.copyto(self.envelope, self._ratio, where=self.servo)
-        np.fmax(self.load, self.speed, out=self.worst)
-        np.fmax(self.worst, self.envelope, out=self.worst)
-        np.greater(self.worst, 1.0 + RATIO_TOL, out=self.exceeds)
+        _load_kernel(self.effort, self.rate, self.servo, self.rating, self.speed_rating, 1.0 + RATIO_TOL, self.load,
+                     self.speed, self.envelope, self.worst, self.exceeds)
         return self.exceeds
 
     def limited_by(self, i: int) -> str:
