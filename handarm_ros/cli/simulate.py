@@ -101,13 +101,15 @@ def register(sub):
 
 
 def _prepare_kernels(model, loads, quiet) -> float:
-    """Run the efforts once on the shapes the integrator uses, so that a
+    """Run the efforts and the equations of motion once on the shapes the integrator uses, so that a
     first-use compilation of the kernels (numba: ~20-30 s, cached on disk
     for later runs) is announced and not counted as integration time.
     Returns its wall time."""
     import numpy as np
 
+    from ..core.direct import mass_matrix_and_bias, solve_accelerations
     from ..core.dynamics import efforts
+    from ..core.fast import efforts_one
 
     try:
         from ..core import fast
@@ -122,6 +124,10 @@ def _prepare_kernels(model, loads, quiet) -> float:
     q = np.tile(np.mean(model.admissible_ranges, axis=1), (14, 1))
     w0 = time.perf_counter()
     efforts(model, q, z, z, loads)
+    efforts_one(model, loads)(q[0], z[0], z[0])  # one sample at a time: the round trip's input
+    # the equations of motion and their solve, each a kernel of its own
+    A, D = mass_matrix_and_bias(model, q[0], z[0], loads)
+    solve_accelerations(A, D, z[0])
     spent = time.perf_counter() - w0
     if spent > 2.0 and not quiet:
         print(f"{PROG}: kernels {'compiled' if not cached else 'loaded'} in {spent:.1f} s (not counted as "

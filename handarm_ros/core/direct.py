@@ -214,6 +214,33 @@ def _compiled_eom(model: Model, q, qd, loads: Loads | None, thesis: bool):
     return A, D
 
 
+class _OneStateEom:
+    """mass_matrix_and_bias(model, q, qd, loads) at one state, the loads checked once: what the integrator
+    asks for at every right-hand side (_compiled_eom checks the loads and builds its arrays per call, more
+    than the kernel's own cost)."""
+
+    def __init__(self, model: Model, loads: Loads | None):
+        from . import eom_kernel, fast
+
+        self.model, self.loads = model, loads
+        self._kernel = eom_kernel.eom_batch
+        self._blobs = model.packed.blobs
+        self._g, self._tf, self._tm = fast._load_arrays(model, loads, 1)
+        self._st = np.zeros((1, 6), dtype=np.int64)
+        self._sd = np.empty((1, 6, 3))
+
+    def __call__(self, q, qd):
+        # writeable C arrays, the kernel's one specialisation (a read-only view of the integrator's state
+        # would load another from the cache, inside the integration)
+        q1 = np.array(q, dtype=np.float64).reshape(1, N_CONTROL)
+        qd1 = np.array(qd, dtype=np.float64).reshape(1, N_CONTROL)
+        A = np.empty((1, N_CONTROL, N_CONTROL))
+        D = np.empty((1, N_CONTROL))
+        if self._kernel(*self._blobs, q1, qd1, self._g, self._tf, self._tm, A, D, self._st, self._sd) < 1:
+            return _compiled_eom(self.model, q1, qd1, self.loads, False)  # raises, naming the cause
+        return A[0], D[0]
+
+
 def mass_matrix_and_bias(model: Model, q, qd, loads: Loads | None = None,
                          efforts_fn: EffortFn | None = None, method: str = JACOBIANS):
     """A (13 x 13) and D (13,) of (7.12) at one state: D by one inverse dynamics at qdd = 0 (7.22), A from
@@ -453,6 +480,7 @@ class DirectRun:
         self.efforts = efforts
         self.loads = loads
         self.efforts_fn = efforts_fn or dynamics.efforts
+        self._eom: _OneStateEom | None = None  # made at the first right-hand side
         self.q0 = _vector13(q0, "q0")
         qd0 = _vector13(qd0, "qd0")
         free = np.ones(N_CONTROL, bool) if free is None else np.asarray(free, bool)
@@ -489,7 +517,12 @@ class DirectRun:
         assert self.stops is not None  # stop events happen only with end stops
         return float(self.stops[k, 0 if side < 0 else 1])
     def _accel(self, t, q, qd, free_eff):
-        A, D = mass_matrix_and_bias(self.model, q, qd, self.loads, self.efforts_fn)
+        if self.efforts_fn is dynamics.efforts:
+            if self._eom is None:
+                self._eom = _OneStateEom(self.model, self.loads)
+            A, D = self._eom(q, qd)
+        else:
+            A, D = mass_matrix_and_bias(self.model, q, qd, self.loads, self.efforts_fn)
         self.nfev += 1
         Q = self.efforts(t, q, qd)
         return A, D, Q, solve_accelerations(A, D, Q, None if free_eff.all() else free_eff)
@@ -527,11 +560,16 @@ class DirectRun:
         cursor = _Cursor(self.grid)
 
         def emit(t_hi, interp, x_hi):
-            """The outputs in (last, t_hi], from the step's interpolant."""
+            """The outputs in (last, t_hi], from the step's interpolant: one call for all of them (scipy's
+            dense outputs take an array of times; a call per output cost more than the step)."""
+            times = []
             while cursor.next is not None and cursor.next <= t_hi:
-                te = cursor.next
-                buf.add(te, x_hi if te == t_hi or interp is None else interp(te), held)
+                times.append(cursor.next)
                 cursor.advance()
+            inner = [te for te in times if te != t_hi] if interp is not None else []
+            xs = iter(np.asarray(interp(np.array(inner))).T if inner else ())
+            for te in times:
+                buf.add(te, x_hi if te == t_hi or interp is None else next(xs), held)
 
         def latch():
             buf.settle()  # the outputs so far had the previous period's drive
@@ -1003,9 +1041,17 @@ def round_trip_efforts(model: Model, motion, loads: Loads | None = None,
 
     at = motion_at(motion)
 
-    def fn(t):
-        q, qd, qdd = at(t)
-        return efforts_fn(model, q[None], qd[None], qdd[None], loads)[0]
+    if efforts_fn is dynamics.efforts:
+        from .fast import efforts_one
+
+        one = efforts_one(model, loads)
+
+        def fn(t):
+            return one(*at(t))
+    else:
+        def fn(t):
+            q, qd, qdd = at(t)
+            return efforts_fn(model, q[None], qd[None], qdd[None], loads)[0]
 
     def batch(t, q=None, qd=None):
         qs, qds, qdds = motion.evaluate(np.asarray(t, dtype=float))

@@ -893,6 +893,26 @@ def efforts_batch(model: Model, q, qd=None, qdd=None, loads=None, parallel: bool
     return _dynamics(model, q, qd, qdd, loads, False, parallel)[2]
 
 
+def efforts_one(model: Model, loads=None):
+    """A function (q, qd, qdd) -> the 13 efforts (13,) of one sample at these loads, checked once (a
+    ValueError here): one compiled call of few arguments (_dyn_one) per sample, for a caller asking one
+    sample at a time (the round trip's integrator). A sample the kernel refuses raises efforts_batch's
+    error."""
+    g, tf, tm = _load_arrays(model, loads, 1)
+    lb = np.concatenate([np.ravel(g), np.ravel(tf), np.ravel(tm)])
+    blobs = model.packed.blobs
+
+    def one(q, qd, qdd):
+        x = np.empty((3, N_CONTROL))
+        x[0], x[1], x[2] = q, qd, qdd
+        out = np.empty(N_CONTROL)
+        if _dyn_one(*blobs, x, lb, out) == 0:
+            return out
+        return efforts_batch(model, x[0:1], x[1:2], x[2:3], loads)[0]  # raises, naming the cause
+
+    return one
+
+
 def _one_sample(q, qd, qdd) -> bool:
     """q, qd, qdd (or None) each one sample of 13 numbers as numpy arrays."""
     return (type(q) is np.ndarray and q.shape == (N_CONTROL,)
