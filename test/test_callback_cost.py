@@ -60,6 +60,9 @@ def test_messages_built_once_are_the_layouts():
         back = deserialize_message(cl.fill(stamp, data, "base_link"), PointCloud2)
         assert back == messages.cloud_msg(stamp, "base_link", fields, data)
         assert np.array_equal(messages.read_cloud(back)[1], data)
+    empty = messages.JointStateOut([], ("position",))  # no names: an empty message, still the layout's
+    assert deserialize_message(empty.fill(stamp, np.zeros(0)), JointState) == \
+        messages.joint_state_msg(stamp, [], np.zeros(0))
     with pytest.raises(ValueError, match="shape"):
         cl.fill(stamp, np.zeros((114, 9)))
     with pytest.raises(ValueError):

@@ -118,6 +118,9 @@ class Serialized:
         self._nsec = self.buf[t + 4:t + 8].view("<u4")
         self.views = []
         for mark in marks:
+            if not len(mark):  # an empty array: nothing to fill
+                self.views.append(np.zeros(0))
+                continue
             o = self._find(blob, mark.astype("<f8").tobytes())
             self.views.append(self.buf[o:o + 8 * len(mark)].view("<f8"))
         for v in self.views:
