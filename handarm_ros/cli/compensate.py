@@ -6,7 +6,6 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from ..outputs import replacing
 from ._common import CliError, add_config, add_quiet, motion_in_range, output_file
 
 DESIGN_DT = 0.005  # s: the scenario's sampling during the search (the final table uses --dt)
@@ -209,6 +208,8 @@ def run(args) -> int:
                              default_flow_style=None, width=110)
     header = (f"\n# gravity compensation designed by `handarm compensate --joints {','.join(joints)} "
               f"--kind {args.kind}`\n")
+    from ..outputs import replacing
+
     with replacing(out) as tmp:
         tmp.write_text(text.rstrip("\n") + "\n" + header + section)
         load_model(tmp)  # the file reads back as the model designed

@@ -8,6 +8,9 @@
   :func:`.kinematics.kinematics` for the same input; what it saves is their per-call work (allocating
   the outputs, checking the loads, a second kinematics for the positions): the loads are checked by
   :func:`.dynamics.check_loads` once, when they change, not per sample.
+* :class:`SampleKinematics`: the kinematics of chapters 4 and 5 of one sample in one compiled call
+  into arrays allocated once: the values and rates of the URDF tree's joints and the position,
+  velocity and acceleration of every point (what the kinematics node publishes).
 * :class:`ActuatorLoad`: each actuator's effort against its rating at the current speed, per sample,
   by the rule of :mod:`handarm_ros.sizing` (the torque-speed line from the servo models of
   :mod:`.actuators`).
@@ -24,13 +27,13 @@ import numpy as np
 from numba import njit
 
 from ..sizing import RATIO_TOL
-from . import fast, packed, planar, springs
+from . import drive, fast, packed, planar, springs
 from .actuators import ServoModel, actuator_models
-from .drive import envelope_ratio_v
+from .drive import envelope_ratio
 from .data import Loads, check_loads
 from .dynamics import efforts
 from .fast import dynamics_one, kinematics_one, unpack
-from .packed import NONFINITE
+from .packed import N_JOINTS, NONFINITE
 from .model import CONTROL_NAMES, N_CONTROL, N_FINGERS, Model
 
 # Columns of SampleDynamics.cloud: the joint's point, then R, then M (global frame).
@@ -40,7 +43,7 @@ CLOUD_COLUMNS = ("x", "y", "z", "fx", "fy", "fz", "mx", "my", "mz")
 # inlines from fast.py (and the constants it takes from packed.py and planar.py) would not invalidate it. The kernel is
 # a closure over a hash of those sources, and a closure's contents are part of numba's cache key.
 _SALT = hashlib.sha256(b"".join(Path(str(m.__file__)).read_bytes()
-                                 for m in (fast, packed, planar, springs))).hexdigest()
+                                 for m in (fast, packed, planar, springs, drive))).hexdigest()
 
 
 NOT_FINITE = 2  # kernel status: the inputs were finite, a result is not (values too large)
@@ -48,7 +51,9 @@ NOT_FINITE = 2  # kernel status: the inputs were finite, a result is not (values
 
 def _make_kernel(salt: str):
     @njit(cache=True)
-    def one(fb, ib, cb, q, qd, qdd, g, tf, tm, jpoint, tpoint, R, w, pts, jq, rm, es, eff, cloud, tips, st, sd):
+    def one(fb, ib, cb, q, qd, qdd, lb, jt, eff, cloud, tips):
+        # Few arguments: numba's dispatcher checks each one, ~0.3 us an array. lb (33,): gravity, the tip
+        # forces (5, 3) and moments (5, 3); jt: the joints' points, then the fingertips' (indices of points).
         if len(salt) == 0:  # never true: it only makes the salt part of the compiled closure
             return -1
         for x in (q, qd, qdd):
@@ -56,6 +61,17 @@ def _make_kernel(salt: str):
                 if not math.isfinite(x[i]):
                     return NONFINITE
         fm = unpack(fb, ib, cb)
+        nb, npt, nj = fm.mass.shape[0], fm.point_body.shape[0], cloud.shape[0]
+        g, tf, tm = lb[0:3], lb[3:18].reshape((5, 3)), lb[18:33].reshape((5, 3))
+        jpoint, tpoint = jt[:nj], jt[nj:]
+        R = np.empty((nb, 3, 3))
+        w = np.empty((7, nb, 3))
+        pts = np.empty((3, npt, 3))
+        jq = np.empty(nj)
+        rm = np.empty((2, nj, 3))
+        es = np.empty(eff.shape[0])
+        st = np.empty(6, np.int64)
+        sd = np.empty((6, 3))
         o, vo, ao, om, ep, rf, rt = w[0], w[1], w[2], w[3], w[4], w[5], w[6]
         p, v, a = pts[0], pts[1], pts[2]
         # full=False: the dynamics does not need vo, v, the joint values or the other points' a
@@ -113,24 +129,18 @@ class SampleDynamics:
     def __init__(self, model: Model, loads: Loads | None = None):
         self.model = model
         self._blobs = model.packed.blobs
-        self._jpoint = np.array([model.point_index(j.point) for j in model.joints], dtype=np.int64)
-        self._tpoint = np.array([model.point_index(f"finger_{d}_E") for d in range(1, N_FINGERS + 1)],
-                                dtype=np.int64)
-        nb, npt, nj = len(model.body_names), len(model.point_names), len(model.joints)
-        self._R = np.empty((nb, 3, 3))
-        self._w = np.empty((7, nb, 3))
-        self._pts = np.empty((3, npt, 3))
-        self._jq = np.empty(nj)
-        self._rm = np.empty((2, nj, 3))
-        self._es = np.empty(N_CONTROL)
-        self._st = np.empty(6, dtype=np.int64)
-        self._sd = np.empty((6, 3))
+        # the joints' points, then the fingertips E of fingers 1-5
+        self._jt = np.array([model.point_index(j.point) for j in model.joints]
+                            + [model.point_index(f"finger_{d}_E") for d in range(1, N_FINGERS + 1)], dtype=np.int64)
+        nj = len(model.joints)
         self.efforts = np.zeros(N_CONTROL)
         self.cloud = np.zeros((nj, len(CLOUD_COLUMNS)))
         self.tips = np.zeros((N_FINGERS, 3))
-        self.gravity = np.array(model.gravity, dtype=np.float64)
-        self.tip_force = np.zeros((N_FINGERS, 3))
-        self.tip_moment = np.zeros((N_FINGERS, 3))
+        self._lb = np.zeros(3 + 6 * N_FINGERS)  # the loads packed for the kernel: gravity, tip forces, moments
+        self.gravity = self._lb[0:3]
+        self.tip_force = self._lb[3:18].reshape(N_FINGERS, 3)
+        self.tip_moment = self._lb[18:33].reshape(N_FINGERS, 3)
+        self.gravity[:] = model.gravity
         self.loads = Loads()
         self.set_loads(loads)
 
@@ -148,9 +158,7 @@ class SampleDynamics:
 
     def __call__(self, q, qd, qdd) -> np.ndarray:
         q, qd, qdd = _vector(q, "q"), _vector(qd, "qd"), _vector(qdd, "qdd")
-        status = _kernel(*self._blobs, q, qd, qdd, self.gravity, self.tip_force, self.tip_moment, self._jpoint,
-                         self._tpoint, self._R, self._w, self._pts, self._jq, self._rm, self._es, self.efforts,
-                         self.cloud, self.tips, self._st, self._sd)
+        status = _kernel(*self._blobs, q, qd, qdd, self._lb, self._jt, self.efforts, self.cloud, self.tips)
         if status == NOT_FINITE:
             raise ValueError("the inverse dynamics of this sample is not finite (values too large)")
         if status:
@@ -159,6 +167,110 @@ class SampleDynamics:
             efforts(self.model, q, qd, qdd, self.loads)
             raise AssertionError("a sample refused by the kernel was accepted by dynamics.efforts")
         return self.efforts
+
+
+def _make_kin_kernel(salt: str):
+    @njit(cache=True)
+    def one(fb, ib, cb, q, qd, qdd, tree, js, cloud):
+        if len(salt) == 0:  # never true: it only makes the salt part of the compiled closure
+            return -1
+        for x in (q, qd, qdd):
+            for i in range(x.shape[0]):
+                if not math.isfinite(x[i]):
+                    return NONFINITE
+        fm = unpack(fb, ib, cb)
+        nb, npt = fm.mass.shape[0], fm.point_body.shape[0]
+        R = np.empty((nb, 3, 3))
+        w = np.empty((5, nb, 3))
+        pts = np.empty((3, npt, 3))
+        jw = np.empty((3, N_JOINTS))
+        st = np.empty(6, np.int64)
+        sd = np.empty((6, 3))
+        o, vo, ao, om, ep = w[0], w[1], w[2], w[3], w[4]
+        p, v, a = pts[0], pts[1], pts[2]
+        jq, jqd, jqdd = jw[0], jw[1], jw[2]
+        if kinematics_one(fm, q, qd, qdd, True, R, o, vo, ao, om, ep, jq, jqd, jqdd, p, v, a, st, sd):
+            return 1
+        for k in range(tree.shape[0]):
+            if not (math.isfinite(jq[tree[k]]) and math.isfinite(jqd[tree[k]])):
+                return NOT_FINITE
+        for k in range(p.shape[0]):
+            for c in range(3):
+                if not (math.isfinite(p[k, c]) and math.isfinite(v[k, c]) and math.isfinite(a[k, c])):
+                    return NOT_FINITE
+        for k in range(tree.shape[0]):
+            js[0, k] = jq[tree[k]]
+            js[1, k] = jqd[tree[k]]
+        for k in range(p.shape[0]):
+            for c in range(3):
+                cloud[k, c] = p[k, c]
+                cloud[k, 3 + c] = v[k, c]
+                cloud[k, 6 + c] = a[k, c]
+        return 0
+
+    return one
+
+
+_kin_kernel = _make_kin_kernel(_SALT)
+
+
+class SampleKinematics:
+    """The kinematics of one sample at a time (chapters 4 and 5), in one compiled call into arrays
+    allocated once: what the kinematics node publishes.
+
+    ``sk(q, qd, qdd)`` (each (13,), CONTROL_NAMES order) fills :attr:`joints` (2, len(tree)): the value
+    and rate of each joint of ``tree`` (indices into ``model.joint_names``), and :attr:`cloud` (points, 9):
+    per point of ``model.point_names`` its position, velocity and acceleration (global frame), the rows of
+    :func:`handarm_ros.layouts.point_state_rows`. The numbers are :func:`.kinematics.kinematics`'s (the
+    same compiled kernel). A refused sample (ValueError: non-finite input or result, wrong shape;
+    AssemblyError: a loop cannot close) leaves the arrays as they were, so they never hold a non-finite
+    number.
+    """
+
+    def __init__(self, model: Model, tree):
+        self.model = model
+        self._blobs = model.packed.blobs
+        self._tree = np.ascontiguousarray(tree, dtype=np.int64)
+        if self._tree.ndim != 1 or not np.all((self._tree >= 0) & (self._tree < len(model.joints))):
+            raise ValueError(f"tree must be indices into the model's {len(model.joints)} joints")
+        npt = len(model.point_names)
+        self.joints = np.zeros((2, len(self._tree)))
+        self.cloud = np.zeros((npt, 9))
+
+    def __call__(self, q, qd, qdd) -> np.ndarray:
+        q, qd, qdd = _vector(q, "q"), _vector(qd, "qd"), _vector(qdd, "qdd")
+        status = _kin_kernel(*self._blobs, q, qd, qdd, self._tree, self.joints, self.cloud)
+        if status == NOT_FINITE:
+            raise ValueError("the kinematics of this state is not finite (values too large)")
+        if status:
+            # Rare: the batch path raises its own error for this input (AssemblyError naming the loop, or
+            # the non-finite input).
+            fast.kinematics_batch(self.model, q, qd, qdd)
+            raise AssertionError("a sample refused by the kernel was accepted by kinematics")
+        return self.cloud
+
+
+def _make_load_kernel(salt: str):
+    @njit(cache=True)
+    def update(effort, rate, servo, rating, speed_rating, limit, load, speed, envelope, worst, exceeds):
+        if len(salt) == 0:  # never true: it only makes the salt part of the compiled closure
+            return
+        for i in range(effort.shape[0]):
+            w = abs(rate[i])
+            load[i] = abs(effort[i]) / rating[i]
+            speed[i] = w / speed_rating[i]
+            m = max(load[i], speed[i])
+            if servo[i]:  # the servos' torque-speed ratio by the rule sizing applies (core.drive)
+                envelope[i] = envelope_ratio(rating[i], speed_rating[i], effort[i], w)
+                m = max(m, envelope[i])
+            worst[i] = m
+            exceeds[i] = m > limit
+
+    return update
+
+
+# drive.py's envelope_ratio is inlined: its source is part of the cache key (see _SALT)
+_load_kernel = _make_load_kernel(hashlib.sha256(Path(str(drive.__file__)).read_bytes()).hexdigest())
 
 
 class ActuatorLoad:
@@ -187,7 +299,6 @@ class ActuatorLoad:
         self.load = np.zeros(N_CONTROL)
         self.speed = np.zeros(N_CONTROL)
         self.envelope = np.where(self.servo, 0.0, np.nan)
-        self._ratio = np.zeros(N_CONTROL)
         self.worst = np.zeros(N_CONTROL)
         self.exceeds = np.zeros(N_CONTROL, dtype=bool)
 
@@ -196,16 +307,8 @@ class ActuatorLoad:
         :attr:`exceeds` (13,) bool."""
         self.effort[:] = efforts
         self.rate[:] = rates
-        need = np.abs(self.effort)
-        w = np.abs(self.rate)
-        np.divide(need, self.rating, out=self.load)
-        np.divide(w, self.speed_rating, out=self.speed)
-        # the servos' torque-speed ratio by the rule sizing applies (core.drive.envelope_ratio)
-        envelope_ratio_v(self.rating, self.speed_rating, self.effort, w, out=self._ratio)
-        np.copyto(self.envelope, self._ratio, where=self.servo)
-        np.fmax(self.load, self.speed, out=self.worst)
-        np.fmax(self.worst, self.envelope, out=self.worst)
-        np.greater(self.worst, 1.0 + RATIO_TOL, out=self.exceeds)
+        _load_kernel(self.effort, self.rate, self.servo, self.rating, self.speed_rating, 1.0 + RATIO_TOL, self.load,
+                     self.speed, self.envelope, self.worst, self.exceeds)
         return self.exceeds
 
     def limited_by(self, i: int) -> str:
