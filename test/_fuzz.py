@@ -298,3 +298,149 @@ class Suite:
         assert fut.result().message  # answered (success depends on the state the fuzzing left it in)
         self.check_outputs()
         self.triggers["stop"].call_async(Trigger.Request())
+
+
+# --------------------------------------------------------------------------- the bag nodes under fuzz
+
+BAG_TOPICS = {"/fz/states": JointState, "/fz/setpoint": JointTrajectory, "/fz/wrench": WrenchStamped}
+PLAYED = "/fz/played"  # where the player plays the bag's one topic
+BAG_LEN = 50
+
+
+def numbered(i: int) -> JointState:
+    """The i-th message of the bag the player plays: finite, told apart by position[0]."""
+    return messages.joint_state_msg(messages.ns_to_stamp(10**9 + i), ["a", "b"], position=[float(i), -1.0])
+
+
+def write_bag(path) -> None:
+    from rclpy.serialization import serialize_message
+
+    from handarm_ros.bags import BagWriter
+
+    with BagWriter(path) as w:
+        tid = w.add_topic("/fz/bag_states", "sensor_msgs/msg/JointState")
+        for i in range(BAG_LEN):
+            w.write(tid, 10**9 + i * 10_000_000, serialize_message(numbered(i)))
+
+
+@st.composite
+def seek_time(draw, now_ns):
+    """Times to seek to: in the bag, before it, after it, absurd."""
+    inside = st.integers(0, BAG_LEN * 10_000_000).map(lambda d: _time(10**9 + d))
+    return draw(st.one_of(inside, stamps(now_ns), st.just(Time(sec=-(2**31))), st.just(Time(sec=2**31 - 1,
+                                                                                              nanosec=2**32 - 1))))
+
+
+BAG_PARAM_NAMES = ["rate", "discovery_period", "flush_period", "max_bag_size", "topics", "bag", "loop", "port",
+                   "no_such", ""]
+
+
+@st.composite
+def bag_parameter(draw):
+    p = draw(parameter())
+    if draw(st.booleans()):
+        p.name = draw(st.sampled_from(BAG_PARAM_NAMES))
+    return p
+
+
+class BagSuite:
+    """recorder (recording the suite's types on /fz/...), player (a small bag, looping, played on
+    /fz/played) and live_view (every topic) on ``ros``, the fuzzers' publishers and clients, and the
+    player's output."""
+
+    def __init__(self, ros, tmp):
+        from rosgraph_msgs.msg import Clock
+
+        from handarm_ros.nodes.live_view import LiveView
+        from handarm_ros.nodes.player import Player
+        from handarm_ros.nodes.recorder import Recorder
+
+        self.ros = ros
+        ctx = ros.context
+        P = Parameter
+        write_bag(tmp / "bag")
+        self.rec = ros.add(Recorder(context=ctx, parameter_overrides=[
+            P("output", value=str(tmp / "rec")), P("discovery_period", value=0.05),
+            P("topics", value=sorted(BAG_TOPICS))]))
+        self.player = ros.add(Player(context=ctx, parameter_overrides=[
+            P("bag", value=str(tmp / "bag")), P("loop", value=True), P("start_paused", value=True),
+            P("remap", value=[f"/fz/bag_states:={PLAYED}"])]))
+        self.live = ros.add(LiveView(context=ctx, parameter_overrides=[P("port", value=0),
+                                                                        P("discovery_period", value=0.05)]))
+        self.nodes = [self.rec, self.player, self.live]
+        self.saved = {n.get_fully_qualified_name(): {name: n.get_parameter(name) for name in n._parameters}
+                      for n in self.nodes}
+        h = ros.helper
+        self.pubs = {t: h.create_publisher(cls, t, common.STREAM) for t, cls in BAG_TOPICS.items()}
+        self.pubs["/clock"] = h.create_publisher(Clock, "/clock", common.STREAM)
+        self.pubs["seek"] = h.create_publisher(Time, "/player/seek", 10)
+        self.params = {n.get_fully_qualified_name(): h.create_client(
+            SetParameters, f"{n.get_fully_qualified_name()}/set_parameters") for n in self.nodes}
+        self.services = {f"{node}/{s}": h.create_client(Trigger, f"/{node}/{s}") for node, names in (
+            ("recorder", ("pause", "resume", "is_paused", "split_bagfile")),
+            ("player", ("pause", "resume", "toggle_paused", "is_paused", "get_rate", "play_next"))) for s in names}
+        self.played = ros.collect(JointState, PLAYED, 100)
+        ros.spin_until(lambda: len(self.rec.subs) == len(BAG_TOPICS)
+                       and all(t in self.live.channels for t in BAG_TOPICS)
+                       and all(p.get_subscription_count() > 0 for p in self.pubs.values())
+                       and self.player.pubs["/fz/bag_states"].get_subscription_count() > 0
+                       and all(c.service_is_ready() for c in (*self.params.values(), *self.services.values())),
+                       20, "discovery")
+        self.tried: dict[str, int] = {}
+
+    def now(self) -> int:
+        return self.rec.get_clock().now().nanoseconds
+
+    def send(self, kind: str, msg) -> None:
+        self.tried[kind] = self.tried.get(kind, 0) + 1
+        self.pubs[kind].publish(msg)
+
+    request = Suite.request
+    drain = Suite.drain
+
+    def restore(self) -> None:
+        for n in self.nodes:
+            saved = self.saved[n.get_fully_qualified_name()]
+            for name, p in saved.items():
+                if n.get_parameter(name).value != p.value and not n.describe_parameter(name).read_only:
+                    n.set_parameters([p])
+
+    def check_outputs(self) -> None:
+        """The player published only what the bag holds (finite, as the bag is)."""
+        for m in self.played:
+            i = m.position[0] if m.position else math.nan
+            assert math.isfinite(i) and 0 <= i < BAG_LEN and m == numbered(int(i)), m
+        self.played.clear()
+        assert self.player.error is None and not self.player.done, self.player.error
+
+    def alive(self) -> dict[str, float]:
+        """Normal input gives normal output again within 1 s: a message on a recorded topic is
+        recorded (and forwarded by live_view); the player pauses, plays on resume and pauses again on
+        request; live_view's WebSocket server still accepts a client. Returns each reaction's time (s),
+        measured by the node's own clock from the request to its output."""
+        self.restore()
+        self.check_outputs()
+        took = {}
+        ros = self.ros
+        for c in ("recorder/resume", "player/pause"):
+            ros.call(self.services[c], Trigger.Request())
+        count, forwarded = self.rec.count, self.live.forwarded
+        t0 = self.now()
+        self.pubs["/fz/states"].publish(numbered(7))
+        ros.spin_until(lambda: self.rec.count > count and self.live.forwarded > forwarded, 10,
+                       "a normal message recorded and forwarded")
+        took["recorder"] = (self.now() - t0) * 1e-9
+        assert ros.call(self.services["player/is_paused"], Trigger.Request()).success
+        self.played.clear()
+        t0 = self.now()
+        ros.call(self.services["player/resume"], Trigger.Request())
+        ros.spin_until(lambda: bool(self.played), 10, "the player to play on resume")
+        took["player"] = (self.now() - t0) * 1e-9
+        ros.call(self.services["player/pause"], Trigger.Request())
+        assert ros.call(self.services["player/is_paused"], Trigger.Request()).success
+        self.check_outputs()
+        from websockets.sync.client import connect
+
+        with connect(f"ws://127.0.0.1:{self.live.port}", subprotocols=["foxglove.sdk.v1"], open_timeout=10) as ws:
+            assert '"serverInfo"' in ws.recv(timeout=10)
+        return took

@@ -170,3 +170,83 @@ def test_the_corpus_cases_are_refused_with_their_reasons(suite):
     assert suite.tg.refusals.count.get("goal", 0) == 1 and "no-load speed" in suite.tg.refusals.last["goal"]
     assert "max_tip_force" in " ".join(v for k, v in suite.idyn.refusals.last.items() if k.startswith("tip_wrench"))
     assert math.isfinite(suite.now())
+
+
+@pytest.fixture
+def bag_suite(ros, tmp_path):
+    return _fuzz.BagSuite(ros, tmp_path)
+
+
+BAG_SERVICES = ["recorder/pause", "recorder/resume", "recorder/is_paused", "recorder/split_bagfile",
+                "player/pause", "player/resume", "player/toggle_paused", "player/is_paused", "player/get_rate",
+                "player/play_next"]
+
+
+@st.composite
+def bag_action(draw, now_ns):
+    """One input to the bag nodes: a message on a recorded topic, /clock, a seek, a service, a parameter set."""
+    kind = draw(st.sampled_from([*_fuzz.BAG_TOPICS, "/clock", "seek", "service", "parameters"]))
+    if kind == "/fz/states":
+        return kind, draw(_fuzz.joint_state(now_ns))
+    if kind == "/fz/setpoint":
+        return kind, draw(_fuzz.setpoint(now_ns))
+    if kind == "/fz/wrench":
+        return kind, draw(_fuzz.wrench(now_ns))
+    if kind == "/clock":
+        from rosgraph_msgs.msg import Clock
+
+        return kind, Clock(clock=draw(_fuzz.seek_time(now_ns)))
+    if kind == "seek":
+        return kind, draw(_fuzz.seek_time(now_ns))
+    if kind == "service":
+        return kind, draw(st.sampled_from(BAG_SERVICES))
+    return kind, (draw(st.sampled_from(["/recorder", "/player", "/live_view"])),
+                  draw(st.lists(_fuzz.bag_parameter(), max_size=3)))
+
+
+def test_bag_nodes_fuzzed_recorder_player_live_view_go_on(bag_suite, capfd):
+    suite = bag_suite
+    now = suite.now()
+
+    @SETTINGS
+    @given(st.lists(bag_action(now), min_size=1, max_size=8))
+    @example([("seek", Time(sec=-(2**31))), ("seek", Time(sec=2**31 - 1, nanosec=2**32 - 1)),
+              ("/clock", _clock(Time(sec=-1))), ("/clock", _clock(Time(sec=2**31 - 1, nanosec=2**32 - 1))),
+              ("parameters", ("/player", [_int_param("rate", 2)])),
+              ("parameters", ("/player", [_double_param("rate", math.inf)])),
+              ("parameters", ("/player", [_double_param("rate", 5e-324)])),
+              *(("service", s) for s in BAG_SERVICES), ("service", "player/resume"), ("service", "player/play_next"),
+              ("service", "recorder/pause"), ("/fz/states", messages.joint_state_msg(Time(), ["a"], [math.nan]))])
+    def run(actions):
+        for kind, arg in actions:
+            if kind == "service":
+                suite.request(kind + " " + arg, suite.services[arg], Trigger.Request())
+            elif kind == "parameters":
+                suite.request("set_parameters", suite.params[arg[0]], SetParameters.Request(parameters=arg[1]))
+            else:
+                suite.send(kind, arg)
+        suite.drain(20 + 2 * len(actions))
+        suite.check_outputs()
+
+    run()
+    suite.drain(50)
+    took = suite.alive()
+    err = capfd.readouterr().err
+    assert "Traceback" not in err and "internal error" not in err, err[-3000:]
+    assert set(suite.tried) >= {*_fuzz.BAG_TOPICS, "/clock", "seek", "set_parameters"}, suite.tried
+    assert sum(1 for k in suite.tried if k.startswith("service ")) == len(BAG_SERVICES), suite.tried
+    assert suite.rec.count + suite.rec.dropped > 0 and suite.live.forwarded > 0
+    assert all(t <= 1.0 for t in took.values()), took
+
+
+def _clock(t):
+    from rosgraph_msgs.msg import Clock
+
+    return Clock(clock=t)
+
+
+def _double_param(name, value):
+    from rcl_interfaces.msg import Parameter as ParameterMsg
+    from rcl_interfaces.msg import ParameterType, ParameterValue
+
+    return ParameterMsg(name=name, value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value))

@@ -58,3 +58,20 @@ def test_live_view_serves_topics_to_a_foxglove_websocket_client(ros):
     assert seqs == sorted(seqs) and len(set(seqs)) == len(seqs)
     for m in got:  # the payload decodes to exactly the message published with that number
         assert m == numbered(int(m.position[0]))
+
+
+def test_a_clock_before_1970_is_ignored_with_a_warning_and_live_view_goes_on(ros, capfd):
+    from builtin_interfaces.msg import Time
+    from rosgraph_msgs.msg import Clock
+
+    live = ros.add(LiveView(context=ros.context, parameter_overrides=params(port=0, discovery_period=0.05)))
+    pub = ros.helper.create_publisher(Clock, "/clock", 10)
+    ros.spin_until(lambda: pub.get_subscription_count() > 0, 20, "live_view on /clock")
+    pub.publish(Clock(clock=Time(sec=-1)))  # Foxglove's time is unsigned: this raised OverflowError in the callback
+    ros.spin_until(lambda: "ignoring /clock at -1.000000000 s: before 1970" in capfd.readouterr().err, 10,
+                   "the warning")
+    assert live.last_clock is None
+    pub.publish(Clock(clock=Time(sec=5)))
+    ros.spin_until(lambda: live.last_clock is not None, 10, "a valid /clock taken")
+    with connect(f"ws://127.0.0.1:{live.port}", subprotocols=[SUBPROTOCOL], open_timeout=10) as ws:
+        assert json.loads(ws.recv(timeout=10))["op"] == "serverInfo"

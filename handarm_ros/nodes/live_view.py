@@ -88,8 +88,13 @@ class LiveView(Node):
     def _on_clock(self, msg: Clock) -> None:
         import time
 
+        t_ns = stamp_to_ns(msg.clock)
+        if t_ns < 0:  # Foxglove's time is unsigned: such a clock cannot be shown, and the node's own time goes on
+            self.get_logger().warning(f"ignoring /clock at {t_ns * 1e-9:.9f} s: before 1970, not a time Foxglove "
+                                      "can show", throttle_duration_sec=5.0)
+            return
         self.last_clock = time.monotonic()
-        self.server.broadcast_time(stamp_to_ns(msg.clock))
+        self.server.broadcast_time(t_ns)
 
     def _broadcast_node_time(self) -> None:
         import time
