@@ -142,3 +142,22 @@ def test_peak_interpolation_stays_within_half_a_bin_and_the_grid_is_bounded():
     t = np.concatenate([np.arange(20) * 1e-9, [2.0]])  # 1 ns apart and one 2 s later
     with pytest.raises(SignalError, match="too irregular"):
         resample_uniform(t, np.zeros(t.size), max_points=4 * t.size + 16)
+
+
+def test_a_broad_peak_at_the_band_edge_is_not_fitted_outside_its_bins():
+    """A broad peak at bin 1 whose log parabola tops 2 bins to its left (below bin 0): the fit over
+    the bins 1..7 has no top inside them, so the three-bin parabola is kept. The vertex was accepted
+    when within half the fitted span of k, not of the fitted bins, and gave a negative frequency
+    (-1 bin; vibration_monitor published -1.55 Hz under the fuzz bench)."""
+    from handarm_ros.core.vibration import WIDE_PEAK_BINS, interpolate_peak
+
+    i = np.arange(64, dtype=float)
+    mag = np.exp(-(((i + 1) / 30.0) ** 2))
+    mag[0] = 0.99 * mag[1]
+    half = mag[1] / np.sqrt(2.0)
+    assert np.flatnonzero(mag >= half)[-1] - 1 >= WIDE_PEAK_BINS  # the broad-peak branch is taken
+    kf, m = interpolate_peak(mag, 1)
+    a, b, c = np.log(mag[:3])  # the three-bin parabola, by hand
+    p = 0.5 * (a - c) / (a - 2 * b + c)
+    assert kf == pytest.approx(1 + p, abs=1e-12) and 1.0 < kf < 1.5
+    assert m == pytest.approx(np.exp(b - 0.25 * (a - c) * p), rel=1e-12)

@@ -226,7 +226,7 @@ def interpolate_peak(mag: np.ndarray, k: int) -> tuple[float, float]:
     idx = np.arange(k - (k - lo) // 2, k + (hi - k) // 2 + 1)
     coef = np.polyfit(idx - k, np.log(np.maximum(mag[idx], 1e-300)), 2)
     vertex = -coef[1] / (2.0 * coef[0]) if coef[0] < 0 else np.inf
-    if not abs(vertex) <= 0.5 * (idx[-1] - idx[0]):  # no top inside the fitted bins: keep three bins'
+    if not idx[0] - k <= vertex <= idx[-1] - k:  # no top inside the fitted bins: keep three bins'
         return out
     return k + float(vertex), float(np.exp(np.polyval(coef, vertex)))
 
