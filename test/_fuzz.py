@@ -11,6 +11,7 @@ and are undone after a run, so that "normal input gives normal output again" is 
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 from hypothesis import strategies as st
@@ -279,25 +280,46 @@ class Suite:
         for v in self.out.values():
             v.clear()
 
-    def alive(self) -> None:
+    def alive(self) -> dict[str, float]:
         """Normal input gives normal output again within 1 s: a set-point stamped now reaches
         kinematics and hardware_sim; hardware_sim's states reach inverse_dynamics; the generator
-        answers ~/start and publishes."""
+        answers ~/start and publishes; the /alt pair takes its set-point and state.
+
+        Measured fairly on a loaded machine: the outputs must come from the very first normal
+        inputs (their stamps are the inputs' stamps, and nothing normal was refused), and the
+        outputs the nodes stamp with their own clocks (the generator's set-points, hardware_sim's
+        states and the efforts computed from them) carry a stamp at most 1 s after the inputs were
+        sent. Transport to this test's collectors may take longer (a deadline of 10 s): the claim is
+        the nodes' reaction, not the test executor's. Returns each reaction (s)."""
         self.restore()
         for v in self.out.values():
             v.clear()
         q = RANGES.mean(axis=1)
         z = np.zeros(13)
-        self.pubs["setpoint"].publish(messages.setpoint_msg(_time(self.now()), q, z, z))
-        self.pubs["alt_setpoint"].publish(messages.setpoint_msg(_time(self.now()), q, z, z))
-        self.pubs["alt_states"].publish(messages.joint_state_msg(_time(self.now()), CONTROL_NAMES, q, z, z))
+        refused = {n: n.refusals.total() for n in (self.kin, self.kin2, self.idyn2)}
+        t0 = self.now()
+        stamp = _time(t0)
+        self.pubs["setpoint"].publish(messages.setpoint_msg(stamp, q, z, z))
+        self.pubs["alt_setpoint"].publish(messages.setpoint_msg(stamp, q, z, z))
+        self.pubs["alt_states"].publish(messages.joint_state_msg(stamp, CONTROL_NAMES, q, z, z))
         fut = self.triggers["start"].call_async(Trigger.Request())
-        self.ros.spin_until(lambda: bool(self.out["joints"] and self.out["efforts"] and self.out["setpoints"]
-                                         and self.out["joints2"] and self.out["efforts2"] and fut.done()), 1.0,
-                            "normal output within 1 s of the fuzzing")
+        ns = messages.stamp_to_ns
+
+        def after(key):
+            return [ns(m.header.stamp) for m in self.out[key] if ns(m.header.stamp) >= t0]
+
+        self.ros.spin_until(lambda: bool(after("joints") and after("efforts") and after("setpoints")
+                                         and after("joints2") and after("efforts2") and fut.done()), 10.0,
+                            "normal output after the fuzzing")
         assert fut.result().message  # answered (success depends on the state the fuzzing left it in)
+        for key in ("joints", "joints2", "efforts2"):  # computed from the first normal input: its stamp
+            assert after(key)[0] == t0, (key, after(key)[0] - t0)
+        assert {n: n.refusals.total() for n in refused} == refused, "a normal input was refused"
+        took = {k: (min(after(k)) - t0) * 1e-9 for k in ("setpoints", "efforts")}
+        assert all(t <= 1.0 for t in took.values()), took
         self.check_outputs()
         self.triggers["stop"].call_async(Trigger.Request())
+        return took
 
 
 # --------------------------------------------------------------------------- the bag nodes under fuzz
@@ -416,26 +438,31 @@ class BagSuite:
     def alive(self) -> dict[str, float]:
         """Normal input gives normal output again within 1 s: a message on a recorded topic is
         recorded (and forwarded by live_view); the player pauses, plays on resume and pauses again on
-        request; live_view's WebSocket server still accepts a client. Returns each reaction's time (s),
-        measured by the node's own clock from the request to its output."""
+        request; live_view's WebSocket server still accepts a client. Returns each reaction (s),
+        from the request to the node's own action (the recorder's write, the player's publish), not
+        to this test's collector, which a loaded machine may delay."""
         self.restore()
         self.check_outputs()
         took = {}
         ros = self.ros
         for c in ("recorder/resume", "player/pause"):
             ros.call(self.services[c], Trigger.Request())
-        count, forwarded = self.rec.count, self.live.forwarded
-        t0 = self.now()
-        self.pubs["/fz/states"].publish(numbered(7))
-        ros.spin_until(lambda: self.rec.count > count and self.live.forwarded > forwarded, 10,
-                       "a normal message recorded and forwarded")
-        took["recorder"] = (self.now() - t0) * 1e-9
-        assert ros.call(self.services["player/is_paused"], Trigger.Request()).success
-        self.played.clear()
-        t0 = self.now()
-        ros.call(self.services["player/resume"], Trigger.Request())
-        ros.spin_until(lambda: bool(self.played), 10, "the player to play on resume")
-        took["player"] = (self.now() - t0) * 1e-9
+        acted = _ActionTimes(self.rec.writer, "write", self.player.pubs["/fz/bag_states"], "publish")
+        try:
+            count, forwarded = self.rec.count, self.live.forwarded
+            t0 = time.monotonic()
+            self.pubs["/fz/states"].publish(numbered(7))
+            ros.spin_until(lambda: self.rec.count > count and self.live.forwarded > forwarded, 10,
+                           "a normal message recorded and forwarded")
+            took["recorder"] = acted.first(0) - t0
+            assert ros.call(self.services["player/is_paused"], Trigger.Request()).success
+            self.played.clear()
+            fut = self.services["player/resume"].call_async(Trigger.Request())
+            t0 = time.monotonic()
+            ros.spin_until(lambda: fut.done() and bool(self.played), 10, "the player to play on resume")
+            took["player"] = acted.first(1) - t0
+        finally:
+            acted.undo()
         ros.call(self.services["player/pause"], Trigger.Request())
         assert ros.call(self.services["player/is_paused"], Trigger.Request()).success
         self.check_outputs()
@@ -444,3 +471,28 @@ class BagSuite:
         with connect(f"ws://127.0.0.1:{self.live.port}", subprotocols=["foxglove.sdk.v1"], open_timeout=10) as ws:
             assert '"serverInfo"' in ws.recv(timeout=10)
         return took
+
+
+class _ActionTimes:
+    """The monotonic times of calls of ``obj.method`` for each (obj, method) pair given, until undo()."""
+
+    def __init__(self, *pairs):
+        self.pairs = list(zip(pairs[::2], pairs[1::2]))
+        self.times: list[list[float]] = [[] for _ in self.pairs]
+        for (obj, name), times in zip(self.pairs, self.times):
+            inner = getattr(obj, name)
+
+            def wrapped(*a, _inner=inner, _times=times, **kw):
+                _times.append(time.monotonic())
+                return _inner(*a, **kw)
+
+            setattr(obj, name, wrapped)
+
+    def first(self, i: int) -> float:
+        assert self.times[i], "no action"
+        return self.times[i][0]
+
+    def undo(self) -> None:
+        for obj, name in self.pairs:
+            if name in vars(obj):
+                delattr(obj, name)
