@@ -274,10 +274,9 @@ def main() -> int:
                       f"{min(per_node[n] for n in nodes)} of {a.messages}", file=sys.stderr, flush=True)
         suite.drain(200)
         suite.check_outputs()
-        suite.alive()
-        took = bags.alive()
+        took = {**suite.alive(), **bags.alive()}
         outcome = ("ok: no node died, nothing non-finite or out of range published, the player only its bag, "
-                   f"normal output after (recorder {took['recorder']:.3f} s, player {took['player']:.3f} s)")
+                   "normal output after (s: " + ", ".join(f"{k} {v:.3f}" for k, v in took.items()) + ")")
     finally:
         elapsed = time.monotonic() - t1
         total = sum(tried.values())

@@ -281,41 +281,51 @@ class Suite:
             v.clear()
 
     def alive(self) -> dict[str, float]:
-        """Normal input gives normal output again within 1 s: a set-point stamped now reaches
-        kinematics and hardware_sim; hardware_sim's states reach inverse_dynamics; the generator
-        answers ~/start and publishes; the /alt pair takes its set-point and state.
+        """Normal input gives normal output again within 1 s: set-points and states stamped now, sent
+        at 20 Hz as a publisher would, reach kinematics, hardware_sim and the /alt pair;
+        hardware_sim's states reach inverse_dynamics; the generator answers ~/start and publishes.
 
-        Measured fairly on a loaded machine: the outputs must come from the very first normal
-        inputs (their stamps are the inputs' stamps, and nothing normal was refused), and the
-        outputs the nodes stamp with their own clocks (the generator's set-points, hardware_sim's
-        states and the efforts computed from them) carry a stamp at most 1 s after the inputs were
-        sent. Transport to this test's collectors may take longer (a deadline of 10 s): the claim is
-        the nodes' reaction, not the test executor's. Returns each reaction (s)."""
+        Measured by the nodes' own stamps, fairly on a loaded machine: the outputs of kinematics
+        and the /alt pair carry the stamp of the input they were computed from, which is taken by
+        the stamp rule at the latest on the third normal input (the previous accepted stamp may be up
+        to ``max_lead`` ahead: the third in-order earlier stamp re-anchors); the generator's
+        set-points, hardware_sim's states and the efforts computed from them carry the nodes' own
+        clock. Each of those stamps is at most 1 s after the fuzzing stopped. Delivery to this test's
+        collectors has a deadline of 10 s: the claim is the nodes' reaction, not the test
+        executor's. Returns each reaction (s)."""
         self.restore()
         for v in self.out.values():
             v.clear()
         q = RANGES.mean(axis=1)
         z = np.zeros(13)
-        refused = {n: n.refusals.total() for n in (self.kin, self.kin2, self.idyn2)}
-        t0 = self.now()
-        stamp = _time(t0)
-        self.pubs["setpoint"].publish(messages.setpoint_msg(stamp, q, z, z))
-        self.pubs["alt_setpoint"].publish(messages.setpoint_msg(stamp, q, z, z))
-        self.pubs["alt_states"].publish(messages.joint_state_msg(stamp, CONTROL_NAMES, q, z, z))
-        fut = self.triggers["start"].call_async(Trigger.Request())
+        t_stop = self.now()
+        sent: list[int] = []
         ns = messages.stamp_to_ns
+        fut = self.triggers["start"].call_async(Trigger.Request())
 
         def after(key):
-            return [ns(m.header.stamp) for m in self.out[key] if ns(m.header.stamp) >= t0]
+            return [ns(m.header.stamp) for m in self.out[key] if ns(m.header.stamp) >= t_stop]
 
-        self.ros.spin_until(lambda: bool(after("joints") and after("efforts") and after("setpoints")
-                                         and after("joints2") and after("efforts2") and fut.done()), 10.0,
-                            "normal output after the fuzzing")
+        keys = ("joints", "joints2", "efforts2", "setpoints", "efforts")
+
+        def done():
+            if all(after(k) for k in keys) and fut.done():
+                return True
+            now = self.now()
+            if not sent or now - sent[-1] >= S // 20:
+                stamp = _time(now)
+                sent.append(ns(stamp))
+                self.pubs["setpoint"].publish(messages.setpoint_msg(stamp, q, z, z))
+                self.pubs["alt_setpoint"].publish(messages.setpoint_msg(stamp, q, z, z))
+                self.pubs["alt_states"].publish(messages.joint_state_msg(stamp, CONTROL_NAMES, q, z, z))
+            return False
+
+        self.ros.spin_until(done, 10.0, "normal output after the fuzzing")
         assert fut.result().message  # answered (success depends on the state the fuzzing left it in)
-        for key in ("joints", "joints2", "efforts2"):  # computed from the first normal input: its stamp
-            assert after(key)[0] == t0, (key, after(key)[0] - t0)
-        assert {n: n.refusals.total() for n in refused} == refused, "a normal input was refused"
-        took = {k: (min(after(k)) - t0) * 1e-9 for k in ("setpoints", "efforts")}
+        for key in ("joints", "joints2", "efforts2"):  # computed from one of the first three normal inputs
+            assert min(after(key)) in sent[:3], (key, [(t - t_stop) * 1e-9 for t in sent[:4]],
+                                                 (min(after(key)) - t_stop) * 1e-9)
+        took = {k: (min(after(k)) - t_stop) * 1e-9 for k in keys}
         assert all(t <= 1.0 for t in took.values()), took
         self.check_outputs()
         self.triggers["stop"].call_async(Trigger.Request())
