@@ -11,6 +11,7 @@ and are undone after a run, so that "normal input gives normal output again" is 
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 from hypothesis import strategies as st
@@ -279,22 +280,229 @@ class Suite:
         for v in self.out.values():
             v.clear()
 
-    def alive(self) -> None:
-        """Normal input gives normal output again within 1 s: a set-point stamped now reaches
-        kinematics and hardware_sim; hardware_sim's states reach inverse_dynamics; the generator
-        answers ~/start and publishes."""
+    def alive(self) -> dict[str, float]:
+        """Normal input gives normal output again within 1 s: set-points and states stamped now, sent
+        at 20 Hz as a publisher would, reach kinematics, hardware_sim and the /alt pair;
+        hardware_sim's states reach inverse_dynamics; the generator answers ~/start and publishes.
+
+        Measured by the nodes' own stamps, fairly on a loaded machine: the outputs of kinematics
+        and the /alt pair carry the stamp of the input they were computed from, which is taken by
+        the stamp rule at the latest on the third normal input (the previous accepted stamp may be up
+        to ``max_lead`` ahead: the third in-order earlier stamp re-anchors); the generator's
+        set-points, hardware_sim's states and the efforts computed from them carry the nodes' own
+        clock. Each of those stamps is at most 1 s after the fuzzing stopped. Delivery to this test's
+        collectors has a deadline of 10 s: the claim is the nodes' reaction, not the test
+        executor's. Returns each reaction (s)."""
         self.restore()
         for v in self.out.values():
             v.clear()
         q = RANGES.mean(axis=1)
         z = np.zeros(13)
-        self.pubs["setpoint"].publish(messages.setpoint_msg(_time(self.now()), q, z, z))
-        self.pubs["alt_setpoint"].publish(messages.setpoint_msg(_time(self.now()), q, z, z))
-        self.pubs["alt_states"].publish(messages.joint_state_msg(_time(self.now()), CONTROL_NAMES, q, z, z))
+        t_stop = self.now()
+        sent: list[int] = []
+        ns = messages.stamp_to_ns
         fut = self.triggers["start"].call_async(Trigger.Request())
-        self.ros.spin_until(lambda: bool(self.out["joints"] and self.out["efforts"] and self.out["setpoints"]
-                                         and self.out["joints2"] and self.out["efforts2"] and fut.done()), 1.0,
-                            "normal output within 1 s of the fuzzing")
+
+        def after(key):
+            return [ns(m.header.stamp) for m in self.out[key] if ns(m.header.stamp) >= t_stop]
+
+        keys = ("joints", "joints2", "efforts2", "setpoints", "efforts")
+
+        def done():
+            if all(after(k) for k in keys) and fut.done():
+                return True
+            now = self.now()
+            if not sent or now - sent[-1] >= S // 20:
+                stamp = _time(now)
+                sent.append(ns(stamp))
+                self.pubs["setpoint"].publish(messages.setpoint_msg(stamp, q, z, z))
+                self.pubs["alt_setpoint"].publish(messages.setpoint_msg(stamp, q, z, z))
+                self.pubs["alt_states"].publish(messages.joint_state_msg(stamp, CONTROL_NAMES, q, z, z))
+            return False
+
+        self.ros.spin_until(done, 10.0, "normal output after the fuzzing")
         assert fut.result().message  # answered (success depends on the state the fuzzing left it in)
+        for key in ("joints", "joints2", "efforts2"):  # computed from one of the first three normal inputs
+            assert min(after(key)) in sent[:3], (key, [(t - t_stop) * 1e-9 for t in sent[:4]],
+                                                 (min(after(key)) - t_stop) * 1e-9)
+        took = {k: (min(after(k)) - t_stop) * 1e-9 for k in keys}
+        assert all(t <= 1.0 for t in took.values()), took
         self.check_outputs()
         self.triggers["stop"].call_async(Trigger.Request())
+        return took
+
+
+# --------------------------------------------------------------------------- the bag nodes under fuzz
+
+BAG_TOPICS = {"/fz/states": JointState, "/fz/setpoint": JointTrajectory, "/fz/wrench": WrenchStamped}
+PLAYED = "/fz/played"  # where the player plays the bag's one topic
+BAG_LEN = 50
+
+
+def numbered(i: int) -> JointState:
+    """The i-th message of the bag the player plays: finite, told apart by position[0]."""
+    return messages.joint_state_msg(messages.ns_to_stamp(10**9 + i), ["a", "b"], position=[float(i), -1.0])
+
+
+def write_bag(path) -> None:
+    from rclpy.serialization import serialize_message
+
+    from handarm_ros.bags import BagWriter
+
+    with BagWriter(path) as w:
+        tid = w.add_topic("/fz/bag_states", "sensor_msgs/msg/JointState")
+        for i in range(BAG_LEN):
+            w.write(tid, 10**9 + i * 10_000_000, serialize_message(numbered(i)))
+
+
+@st.composite
+def seek_time(draw, now_ns):
+    """Times to seek to: in the bag, before it, after it, absurd."""
+    inside = st.integers(0, BAG_LEN * 10_000_000).map(lambda d: _time(10**9 + d))
+    return draw(st.one_of(inside, stamps(now_ns), st.just(Time(sec=-(2**31))), st.just(Time(sec=2**31 - 1,
+                                                                                              nanosec=2**32 - 1))))
+
+
+BAG_PARAM_NAMES = ["rate", "discovery_period", "flush_period", "max_bag_size", "topics", "bag", "loop", "port",
+                   "no_such", ""]
+
+
+@st.composite
+def bag_parameter(draw):
+    p = draw(parameter())
+    if draw(st.booleans()):
+        p.name = draw(st.sampled_from(BAG_PARAM_NAMES))
+    return p
+
+
+class BagSuite:
+    """recorder (recording the suite's types on /fz/...), player (a small bag, looping, played on
+    /fz/played) and live_view (every topic) on ``ros``, the fuzzers' publishers and clients, and the
+    player's output."""
+
+    def __init__(self, ros, tmp):
+        from rosgraph_msgs.msg import Clock
+
+        from handarm_ros.nodes.live_view import LiveView
+        from handarm_ros.nodes.player import Player
+        from handarm_ros.nodes.recorder import Recorder
+
+        self.ros = ros
+        ctx = ros.context
+        P = Parameter
+        write_bag(tmp / "bag")
+        self.rec = ros.add(Recorder(context=ctx, parameter_overrides=[
+            P("output", value=str(tmp / "rec")), P("discovery_period", value=0.05),
+            P("topics", value=sorted(BAG_TOPICS))]))
+        self.player = ros.add(Player(context=ctx, parameter_overrides=[
+            P("bag", value=str(tmp / "bag")), P("loop", value=True), P("start_paused", value=True),
+            P("remap", value=[f"/fz/bag_states:={PLAYED}"])]))
+        self.live = ros.add(LiveView(context=ctx, parameter_overrides=[P("port", value=0),
+                                                                        P("discovery_period", value=0.05)]))
+        self.nodes = [self.rec, self.player, self.live]
+        self.saved = {n.get_fully_qualified_name(): {name: n.get_parameter(name) for name in n._parameters}
+                      for n in self.nodes}
+        h = ros.helper
+        self.pubs = {t: h.create_publisher(cls, t, common.STREAM) for t, cls in BAG_TOPICS.items()}
+        self.pubs["/clock"] = h.create_publisher(Clock, "/clock", common.STREAM)
+        self.pubs["seek"] = h.create_publisher(Time, "/player/seek", 10)
+        self.params = {n.get_fully_qualified_name(): h.create_client(
+            SetParameters, f"{n.get_fully_qualified_name()}/set_parameters") for n in self.nodes}
+        self.services = {f"{node}/{s}": h.create_client(Trigger, f"/{node}/{s}") for node, names in (
+            ("recorder", ("pause", "resume", "is_paused", "split_bagfile")),
+            ("player", ("pause", "resume", "toggle_paused", "is_paused", "get_rate", "play_next"))) for s in names}
+        self.played = ros.collect(JointState, PLAYED, 100)
+        ros.spin_until(lambda: len(self.rec.subs) == len(BAG_TOPICS)
+                       and all(t in self.live.channels for t in BAG_TOPICS)
+                       and all(p.get_subscription_count() > 0 for p in self.pubs.values())
+                       and self.player.pubs["/fz/bag_states"].get_subscription_count() > 0
+                       and all(c.service_is_ready() for c in (*self.params.values(), *self.services.values())),
+                       20, "discovery")
+        self.tried: dict[str, int] = {}
+
+    def now(self) -> int:
+        return self.rec.get_clock().now().nanoseconds
+
+    def send(self, kind: str, msg) -> None:
+        self.tried[kind] = self.tried.get(kind, 0) + 1
+        self.pubs[kind].publish(msg)
+
+    request = Suite.request
+    drain = Suite.drain
+
+    def restore(self) -> None:
+        for n in self.nodes:
+            saved = self.saved[n.get_fully_qualified_name()]
+            for name, p in saved.items():
+                if n.get_parameter(name).value != p.value and not n.describe_parameter(name).read_only:
+                    n.set_parameters([p])
+
+    def check_outputs(self) -> None:
+        """The player published only what the bag holds (finite, as the bag is)."""
+        for m in self.played:
+            i = m.position[0] if m.position else math.nan
+            assert math.isfinite(i) and 0 <= i < BAG_LEN and m == numbered(int(i)), m
+        self.played.clear()
+        assert self.player.error is None and not self.player.done, self.player.error
+
+    def alive(self) -> dict[str, float]:
+        """Normal input gives normal output again within 1 s: a message on a recorded topic is
+        recorded (and forwarded by live_view); the player pauses, plays on resume and pauses again on
+        request; live_view's WebSocket server still accepts a client. Returns each reaction (s),
+        from the request to the node's own action (the recorder's write, the player's publish), not
+        to this test's collector, which a loaded machine may delay."""
+        self.restore()
+        self.check_outputs()
+        took = {}
+        ros = self.ros
+        for c in ("recorder/resume", "player/pause"):
+            ros.call(self.services[c], Trigger.Request())
+        acted = _ActionTimes(self.rec.writer, "write", self.player.pubs["/fz/bag_states"], "publish")
+        try:
+            count, forwarded = self.rec.count, self.live.forwarded
+            t0 = time.monotonic()
+            self.pubs["/fz/states"].publish(numbered(7))
+            ros.spin_until(lambda: self.rec.count > count and self.live.forwarded > forwarded, 10,
+                           "a normal message recorded and forwarded")
+            took["recorder"] = acted.first(0) - t0
+            assert ros.call(self.services["player/is_paused"], Trigger.Request()).success
+            self.played.clear()
+            fut = self.services["player/resume"].call_async(Trigger.Request())
+            t0 = time.monotonic()
+            ros.spin_until(lambda: fut.done() and bool(self.played), 10, "the player to play on resume")
+            took["player"] = acted.first(1) - t0
+        finally:
+            acted.undo()
+        ros.call(self.services["player/pause"], Trigger.Request())
+        assert ros.call(self.services["player/is_paused"], Trigger.Request()).success
+        self.check_outputs()
+        from websockets.sync.client import connect
+
+        with connect(f"ws://127.0.0.1:{self.live.port}", subprotocols=["foxglove.sdk.v1"], open_timeout=10) as ws:
+            assert '"serverInfo"' in ws.recv(timeout=10)
+        return took
+
+
+class _ActionTimes:
+    """The monotonic times of calls of ``obj.method`` for each (obj, method) pair given, until undo()."""
+
+    def __init__(self, *pairs):
+        self.pairs = list(zip(pairs[::2], pairs[1::2]))
+        self.times: list[list[float]] = [[] for _ in self.pairs]
+        for (obj, name), times in zip(self.pairs, self.times):
+            inner = getattr(obj, name)
+
+            def wrapped(*a, _inner=inner, _times=times, **kw):
+                _times.append(time.monotonic())
+                return _inner(*a, **kw)
+
+            setattr(obj, name, wrapped)
+
+    def first(self, i: int) -> float:
+        assert self.times[i], "no action"
+        return self.times[i][0]
+
+    def undo(self) -> None:
+        for obj, name in self.pairs:
+            if name in vars(obj):
+                delattr(obj, name)
