@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from handarm_ros.core.admission import StampGate, out_of_range, wrench_too_large
+from handarm_ros.core.admission import StampGate, out_of_range, rates_too_large, wrench_too_large
 from handarm_ros.core.playback import check_speed, goal_motion, no_load_speeds
 
 S = 1_000_000_000
@@ -124,3 +124,16 @@ def test_goal_faster_than_no_load_speed_is_refused(model):
     check_speed(goal_motion(q0, [8], [0.002 / 0.015], [[q0[8] + 0.002]], "linear"), speeds)
     # the speed is ~ the bus voltage
     assert no_load_speeds(model, 4.8, 6.0)[0] == pytest.approx(speeds[0] * 4.8 / 6.0, rel=1e-12)
+
+
+def test_rates_against_the_no_load_speeds(model):
+    v0 = no_load_speeds(model)
+    assert rates_too_large(9.99 * v0, np.full(13, 9999.0), v0) is None
+    over = 9.99 * v0
+    over[12] = -10.01 * v0[12]
+    assert rates_too_large(over, np.zeros(13), v0).startswith("finger_5_actuator velocity -")
+    assert "over max_acceleration 10000" in rates_too_large(np.zeros(13), np.full(13, 1e4 + 1), v0)
+    nan = np.zeros(13)
+    nan[0] = np.nan
+    assert rates_too_large(nan, np.zeros(13), v0).startswith("arm_joint_1 velocity nan")
+    assert rates_too_large(np.zeros(13), nan, v0).startswith("arm_joint_1 acceleration nan")

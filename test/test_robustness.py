@@ -247,6 +247,27 @@ def test_4_positions_outside_the_ranges_are_refused(ros, cls, output, source):
     f.send(msg(t + 3_000_000), accepted=True)
 
 
+
+@pytest.mark.parametrize("cls, output", NODES)
+@pytest.mark.parametrize("source", ["setpoint", "measured"])
+def test_4_absurd_finite_rates_are_refused_not_turned_into_absurd_efforts(ros, cls, output, source):
+    """Velocities of 1e300 are finite, and so were the efforts of 1e306 they gave: refused by
+    max_speed_factor (x the no-load speed) and max_acceleration, and the stream goes on."""
+    f = Feed(ros, cls, output, source)
+    msg = sp if source == "setpoint" else state
+    t = now_ns(f.node)
+    f.send(msg(t), accepted=True)
+    fast = QD.copy()
+    fast[1] = 1e300
+    why = f.send(msg(t + 1_000_000, qd=fast), accepted=False)
+    assert "arm_joint_2 velocity 1e+300 is over max_speed_factor 10 x its no-load speed" in why, why
+    if source == "setpoint":
+        jerk = QDD.copy()
+        jerk[9] = -1e12
+        why = f.send(msg(t + 2_000_000, qdd=jerk), accepted=False)
+        assert "finger_2_actuator acceleration -1e+12 is over max_acceleration 10000" in why, why
+    f.send(msg(t + 3_000_000), accepted=True)
+
 def test_4_a_set_point_without_velocities_is_taken_as_zeros(ros):
     f = Feed(ros, InverseDynamicsNode, common.ACTUATOR_EFFORTS)
     t = now_ns(f.node)

@@ -139,6 +139,33 @@ def out_of_range(q, ranges, tolerance: float = RANGE_TOLERANCE, names=None) -> s
             f"(tolerance {tolerance:g} of the span)" + (f"; and {more} more" if more else ""))
 
 
+SPEED_FACTOR = 10.0  # x each actuator's no-load speed: the default of the nodes' parameter max_speed_factor
+MAX_ACCELERATION = 1.0e4  # rad/s^2 or m/s^2: the default of the nodes' parameter max_acceleration
+
+
+def rates_too_large(qd, qdd, no_load, speed_factor: float = SPEED_FACTOR,
+                    max_acceleration: float = MAX_ACCELERATION, names=None) -> str | None:
+    """Why velocities ``qd`` (n,) or accelerations ``qdd`` (n,) are not plausible, or None. No
+    actuator of the model moves faster than its no-load speed ``no_load`` (n,) (actuators.py), so a
+    velocity over ``speed_factor`` times it is a broken peer's, not a motion; likewise an acceleration
+    over ``max_acceleration`` (the thesis scenario's peak is under 100). Finite but absurd rates
+    would otherwise give efforts of 1e300 that pass every finiteness check."""
+    qd = np.asarray(qd, dtype=float)
+    qdd = np.asarray(qdd, dtype=float)
+    names = names or CONTROL_NAMES
+    limit = speed_factor * np.asarray(no_load, dtype=float)
+    bad = ~(np.abs(qd) <= limit)
+    if bad.any():
+        k = int(np.flatnonzero(bad)[0])
+        return (f"{names[k]} velocity {qd[k]:.6g} is over max_speed_factor {speed_factor:g} x its no-load "
+                f"speed {no_load[k]:.6g}")
+    bad = ~(np.abs(qdd) <= max_acceleration)
+    if bad.any():
+        k = int(np.flatnonzero(bad)[0])
+        return f"{names[k]} acceleration {qdd[k]:.6g} is over max_acceleration {max_acceleration:g}"
+    return None
+
+
 def wrench_too_large(force, moment, max_force: float, max_moment: float) -> str | None:
     """Why a tip wrench is not plausible, or None: |force| over ``max_force`` N or |moment| over
     ``max_moment`` N m (the nodes' parameters max_tip_force, max_tip_moment)."""

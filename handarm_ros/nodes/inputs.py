@@ -12,7 +12,9 @@ Stamps follow :class:`handarm_ros.core.admission.StampGate`: more than ``max_lea
 node's clock is refused; earlier than the previous accepted one is refused until 3 consecutive
 in-order stamps re-anchor the stream (a restarted publisher), with a log line and a diagnostics note.
 Positions outside the model's admissible ranges, widened by ``range_tolerance`` of each span, are
-refused (hardware_sim clamps its commands to the same ranges).
+refused (hardware_sim clamps its commands to the same ranges), and so are velocities over
+``max_speed_factor`` x an actuator's no-load speed and accelerations (set, or estimated from the
+measured velocities) over ``max_acceleration``.
 
 A change of source, and a backward jump of the ROS clock (a simulator restarted /clock), start a new
 time line: no order to keep with the old stamps, no velocity to difference. The estimator advances
@@ -29,9 +31,11 @@ from rclpy.duration import Duration
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
-from ..core.admission import RANGE_TOLERANCE, StampGate, out_of_range
+from ..core.admission import (MAX_ACCELERATION, RANGE_TOLERANCE, SPEED_FACTOR, StampGate, out_of_range,
+                              rates_too_large)
 from ..core.estimation import AccelerationEstimator
 from ..core.model import CONTROL_NAMES, N_CONTROL
+from ..core.playback import no_load_speeds
 from . import common, messages
 from .common import Param
 from .cost import CallbackCost
@@ -50,6 +54,10 @@ PARAMS = (
           range=(0.0, 3600.0)),
     Param("range_tolerance", RANGE_TOLERANCE, "positions outside the admissible ranges widened by this "
           "fraction of each span are refused", range=(0.0, 1.0)),
+    Param("max_speed_factor", SPEED_FACTOR, "velocities over this many times each actuator's no-load speed "
+          "(at its nominal voltage) are refused", range=(1.0, 1.0e6)),
+    Param("max_acceleration", MAX_ACCELERATION, "accelerations (set or estimated) over this are refused "
+          "(rad/s^2, m/s^2)", range=(1.0, 1.0e12)),
 )
 
 # compute(stamp, q, qd, qdd) publishes the node's outputs and returns None, or returns the reason it refuses
@@ -82,11 +90,17 @@ class MotionInput:
         self._sub = None
         self._ranges = node.model.admissible_ranges
         self._tolerance = RANGE_TOLERANCE
+        self._no_load = no_load_speeds(node.model)
+        self._speed_factor = SPEED_FACTOR
+        self._max_acceleration = MAX_ACCELERATION
         self.gate = StampGate("set-point")
         if node.has_parameter("max_lead"):
             self.gate.max_lead = float(node.get_parameter("max_lead").value)
         if node.has_parameter("range_tolerance"):
             self._tolerance = float(node.get_parameter("range_tolerance").value)
+        if node.has_parameter("max_speed_factor"):
+            self._speed_factor = float(node.get_parameter("max_speed_factor").value)
+            self._max_acceleration = float(node.get_parameter("max_acceleration").value)
         node.add_post_set_parameters_callback(self._on_params)
         self.subscribe(source)
         self._jump = node.get_clock().create_jump_callback(
@@ -99,6 +113,10 @@ class MotionInput:
                 self.gate.max_lead = float(c.value)
             elif c.name == "range_tolerance":
                 self._tolerance = float(c.value)
+            elif c.name == "max_speed_factor":
+                self._speed_factor = float(c.value)
+            elif c.name == "max_acceleration":
+                self._max_acceleration = float(c.value)
 
     def subscribe(self, source: str) -> None:
         if self._sub is not None:
@@ -139,7 +157,7 @@ class MotionInput:
             ns, q, qd, qdd = messages.read_setpoint(msg)
         except messages.BadMessage as exc:
             return self.refuse("setpoint", str(exc))
-        why = self._admit(ns, q)
+        why = self._admit(ns, q) or self._rates(qd, qdd)
         if why:
             return self.refuse("setpoint", why)
         self._accept(msg.header.stamp, ns, q, qd, qdd, None, t0)
@@ -150,6 +168,9 @@ class MotionInput:
         if why is None:
             why = out_of_range(q, self._ranges, self._tolerance)
         return why
+
+    def _rates(self, qd, qdd) -> str | None:
+        return rates_too_large(qd, qdd, self._no_load, self._speed_factor, self._max_acceleration)
 
     def _on_state(self, msg: JointState) -> None:
         t0 = time.perf_counter_ns()
@@ -170,6 +191,9 @@ class MotionInput:
             qdd = trial.update((ns - self._origin_ns) * 1e-9, f["velocity"])
         except ValueError as exc:  # two stamps closer than the float seconds resolve
             return self.refuse("measured", str(exc))
+        why = self._rates(f["velocity"], qdd)
+        if why:  # the estimator keeps its state: a refused sample never enters it
+            return self.refuse("measured", why)
         self._accept(msg.header.stamp, ns, f["position"], f["velocity"], qdd, trial, t0)
 
     def _accept(self, stamp, ns: int, q, qd, qdd, estimator, t0: int) -> None:
