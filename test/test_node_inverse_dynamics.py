@@ -383,7 +383,7 @@ def test_every_bad_setpoint_is_refused_and_the_node_answers_after(ros):
         (two, "exactly one trajectory point"),
         (none, "exactly one trajectory point"),
         (sp(stamp(29), q=with_(q, 9, 1.0)), "outside its admissible range"),  # finger 2's rod a metre out
-        (sp(stamp(30), qd=np.full(13, 1e200)), "not finite"),  # finite, but the dynamics overflows
+        (sp(stamp(30), qd=np.full(13, 1e200)), "over max_speed_factor"),  # finite, but absurd
         (sp(stamp(5)), "earlier than the previous"),
     ]
     bad_stamps = []

@@ -216,7 +216,7 @@ def _bad_setpoints(q, qd, qdd):
     with pytest.raises(AssemblyError):
         kinematics(MODEL, far, qd, qdd)
     huge = qd.copy()
-    huge[0] = 1e200  # finite input whose accelerations overflow
+    huge[0] = 1e200  # finite, but absurd: refused before it could overflow the dynamics
     assert not np.isfinite(kinematics(MODEL, q, huge, qdd).a).all()
     names = list(CONTROL_NAMES)
     two = sp(20)
@@ -232,7 +232,7 @@ def _bad_setpoints(q, qd, qdd):
         ("duplicated name", sp(27, names=names[:12] + [names[0]]), "appears twice"),
         ("two points", two, "exactly one trajectory point"),
         ("out of range", sp(28, positions=list(far)), "outside its admissible range"),
-        ("overflow", sp(29, velocities=list(huge)), "not finite"),
+        ("overflow", sp(29, velocities=list(huge)), "over max_speed_factor"),
         ("stamp backwards", messages.setpoint_msg(stamp(1), q, qd, qdd), "earlier than the previous"),
     ]
 
