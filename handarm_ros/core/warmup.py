@@ -64,7 +64,10 @@ def warm(out=sys.stderr) -> float:
     from .actuators import actuator_models
     from .direct import THESIS, mass_matrix_and_bias, solve_accelerations
     from .dynamics import Loads, efforts, inverse_dynamics
+    from .fast import efforts_one
     from .kinematics import kinematics
+    from .motion import load_motion
+    from .playback import MotionSampler
     from .plant import Plant
     from .stream import SampleDynamics, SampleKinematics
 
@@ -83,6 +86,8 @@ def warm(out=sys.stderr) -> float:
         ("efforts, threaded batch", lambda: efforts(model, np.tile(q, (64, 1)), parallel=True)),
         ("one-sample dynamics (nodes)", lambda: SampleDynamics(model, Loads())(q, z, z)),
         ("one-sample kinematics (nodes)", lambda: SampleKinematics(model, np.arange(len(model.joints)))(q, z, z)),
+        ("one-sample efforts (simulate's round trip)", lambda: efforts_one(model, Loads())(q, z, z)),
+        ("motion sampler (trajectory_generator)", lambda: MotionSampler(load_motion()).sample(0.123)),
         ("equations of motion (simulate)", lambda: eom(model, q, z)),
         ("equations of motion, the thesis' check", lambda: mass_matrix_and_bias(model, q, z, method=THESIS)),
         ("drive law, envelope, status rule", lambda: (
