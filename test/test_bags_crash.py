@@ -35,11 +35,7 @@ def mcap_js():
     if shutil.which("node") is None or shutil.which("npm") is None:
         pytest.skip("node and npm are needed for Foxglove's TypeScript MCAP reader")
     if not (NODE_DIR / "node_modules" / "@mcap" / "core").is_dir():
-        NODE_DIR.mkdir(exist_ok=True)
-        p = subprocess.run(["npm", "install", "--no-audit", "--no-fund", "--prefix", str(NODE_DIR), "@mcap/core"],
-                           capture_output=True, text=True, timeout=300, check=False)
-        if p.returncode != 0:
-            pytest.skip(f"npm could not install @mcap/core: {p.stderr.strip().splitlines()[-1:]}")
+        pytest.skip("@mcap/core is not installed in .node/: tools/setup installs it (the tests have no network)")
 
     def run(mcap_file):
         p = subprocess.run(["node", str(ROOT / "test" / "mcap_read.js"), str(mcap_file)], capture_output=True,
