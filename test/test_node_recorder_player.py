@@ -228,7 +228,7 @@ def test_player_offset_selection_remap_clock(ros, tmp_path):
         for i in range(100):
             w.write(tid, 10**9 + i * 10_000_000, serialize_message(numbered(i)))
             w.write(other, 10**9 + i * 10_000_000, serialize_message(String(data=str(i))))
-    got = ros.collect(JointState, "/renamed")
+    got = ros.collect(JointState, "/renamed", qos=1000)  # all 50 kept while the executor also runs the player
     clock = ros.collect(Clock, "/clock")
     others = ros.collect(String, "/other")
     player = ros.add(Player(context=ros.context, parameter_overrides=params(
