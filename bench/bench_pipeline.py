@@ -88,7 +88,7 @@ def _measurer(context=None):
             if not self.on:
                 return
             for s in m.status:
-                node = s.name.split(":")[0]
+                node = s.name.split(":")[0].rsplit("/", 1)[-1]  # the fully qualified name: /ns/node
                 if node not in NODES:
                     continue
                 for kv in s.values:
