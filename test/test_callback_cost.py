@@ -60,6 +60,19 @@ def test_messages_built_once_are_the_layouts():
         back = deserialize_message(cl.fill(stamp, data, "base_link"), PointCloud2)
         assert back == messages.cloud_msg(stamp, "base_link", fields, data)
         assert np.array_equal(messages.read_cloud(back)[1], data)
+    # A strict reader of the bytes (rosbags: no byte after the message but its padding), as a recorder
+    # keeps them: the length is the message's, not rmw's estimate of it. The layouts bound to rosbags'
+    # classes serialize the same message to the same bytes.
+    from handarm_ros import layouts
+    from handarm_ros.bags.layouts import ROSBAGS
+    from handarm_ros.bags.types import deserialize, serialize
+
+    raw_sp, raw_js, raw_cl = sp.fill(stamp, q, qd, qdd), js.fill(stamp, q, qd, qdd), cl.fill(stamp, data, "world")
+    bag_stamp = ROSBAGS.Time(sec=stamp.sec, nanosec=stamp.nanosec)
+    assert len(raw_sp) == len(serialize(layouts.setpoint_msg(ROSBAGS, bag_stamp, q, qd, qdd)))
+    assert np.array_equal(deserialize(raw_sp, "trajectory_msgs/msg/JointTrajectory").points[0].positions, q)
+    assert np.array_equal(deserialize(raw_js, "sensor_msgs/msg/JointState").effort, qdd)
+    assert deserialize(raw_cl, "sensor_msgs/msg/PointCloud2").width == 115
     empty = messages.JointStateOut([], ("position",))  # no names: an empty message, still the layout's
     assert deserialize_message(empty.fill(stamp, np.zeros(0)), JointState) == \
         messages.joint_state_msg(stamp, [], np.zeros(0))

@@ -82,6 +82,20 @@ _SEC_MARK = 0x2B3C4D5E  # a stamp no real message of the construction has (about
 _NSEC_MARK = 0x1A2B3C4D  # < 1e9
 
 
+def _cdr_length(blob: bytes, msg) -> int:
+    """The length of the CDR message at the start of ``blob``. rmw_fastrtps' serialize returns a
+    buffer of its estimated (upper-bound) size, with unwritten bytes after the message, which rmw's
+    own publish never sends: published as they are, they reach a recorder and make strict readers
+    (rosbags: "CDR message size mismatch") refuse the bag. The end is where a decoder of the type's
+    definition stops."""
+    from ..bags.types import typestore
+
+    ts = typestore()
+    md = ts.get_msgdef(f"{type(msg).__module__.split('.')[0]}/msg/{type(msg).__name__}")
+    _, pos = md.deserialize_cdr_le(blob[4:], 0, md.cls, ts)
+    return 4 + pos
+
+
 class Serialized:
     """A message of fixed layout kept as its CDR bytes, with writable views on its stamp and float arrays.
 
@@ -106,7 +120,8 @@ class Serialized:
         blob = serialize_message(msg)
         if blob[1] != 1:  # CDR encapsulation: 0x0001 is little-endian, the only one rmw writes here
             raise RuntimeError("this rmw serializes big-endian CDR")
-        length = len(blob)
+        length = _cdr_length(blob, msg)
+        blob = blob[:length]
         # the buffer placed so that the CDR body (after the 4-byte encapsulation) is 8-byte aligned in
         # memory: CDR aligns float64[] relative to it, so their views are aligned arrays
         self._raw = np.zeros(length + 8, dtype=np.uint8)
