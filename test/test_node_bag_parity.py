@@ -189,12 +189,15 @@ def test_a_recorder_killed_at_random_moments_loses_at_most_its_last_flush_period
         times, killed_at, first_seen = _publish_and_kill(ros, out, topic, storage, flush_period, rng)
         reindex(out)
         got = seqs(out, topic)
-        # From the first message recorded on (one published before the bag was seen to hold one), the bag
-        # is an unbroken run of what was published, nothing reordered or invented, and it reaches every
-        # message published before the last flush period (and the delivery) before the kill.
+        # Nothing reordered, repeated or invented; while the reader was still matching (before the bag was
+        # seen to hold a message) DDS may have delivered some messages and not others, which is not the
+        # recorder's to lose. From then on the bag is an unbroken run of what was published, and it reaches
+        # every message published before the last flush period (and the delivery) before the kill.
         must = sum(1 for t in times if t < killed_at - flush_period - latency)
-        assert got and got == list(range(got[0], got[0] + len(got)))
-        assert got[0] < first_seen and got[-1] + 1 >= must, (storage, got[0], got[-1], must, first_seen, len(times))
+        assert got and got == sorted(set(got)) and got[-1] < len(times), (storage, got[:5], got[-5:])
+        after = [i for i in got if i >= first_seen]
+        assert got[0] < first_seen and after == list(range(first_seen, first_seen + len(after)))
+        assert got[-1] + 1 >= must, (storage, got[0], got[-1], must, first_seen, len(times))
         from rosbags.rosbag2 import Reader
 
         with Reader(out) as r:
