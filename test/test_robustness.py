@@ -176,7 +176,15 @@ def test_2_after_shutdown_the_process_exits_0(ros):
                          stderr=subprocess.PIPE, text=True)
     try:
         cli = ros.helper.create_client(ChangeState, "/hardware_sim/change_state")
-        assert ros.call(cli, ChangeState.Request(transition=Transition(id=3)), timeout=60).success is False
+        # a request sent the moment the service is discovered can lose its reply (the reply's writer not yet
+        # matched: DDS); the invalid request changes nothing, so it is simply asked again
+        for attempt in range(6):
+            try:
+                r = ros.call(cli, ChangeState.Request(transition=Transition(id=3)), timeout=10)
+                break
+            except AssertionError:
+                assert attempt < 5 and p.poll() is None, "no reply to change_state in 60 s"
+        assert r.success is False
         assert p.poll() is None  # still running after the invalid request
         r = ros.call(cli, ChangeState.Request(transition=Transition(label="shutdown")))
         assert r.success
