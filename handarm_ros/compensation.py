@@ -21,7 +21,8 @@ chooses their parameters.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any
+from collections.abc import Callable
 
 import numpy as np
 
@@ -55,7 +56,7 @@ class Bounds:
     anchor: tuple[tuple[float, float], ...] = ((-0.1, 0.1), (-0.1, 0.1), (-0.1, 0.1))
     attach: tuple[tuple[float, float], ...] = ((0.01, 0.15), (0.0, 0.0), (-0.15, 0.15))
 
-    def within(self, reach: float) -> "Bounds":
+    def within(self, reach: float) -> Bounds:
         """These bounds with every free position coordinate clipped to [-reach, reach] (a held one kept)."""
         def clip(triple):
             out = []

@@ -17,7 +17,7 @@ vectors are in the global frame 0.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -138,7 +138,7 @@ class TableWriter:
     def _remove(self):
         remove_temporary(self._tmp)
 
-    def __enter__(self) -> "TableWriter":
+    def __enter__(self) -> TableWriter:
         return self
 
     def __exit__(self, exc_type, exc, tb) -> None:

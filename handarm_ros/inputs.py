@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 import warnings
 from pathlib import Path
-from typing import Callable, Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 
 import numpy as np
 

@@ -88,10 +88,9 @@ def test_table_writer_streams_what_write_table_writes(tmp_path):
 
 
 def test_table_writer_leaves_nothing_on_failure(tmp_path):
-    with pytest.raises(RuntimeError):
-        with TableWriter(tmp_path / "x.csv", ["a"]) as w:
-            w.append([0.0], [[1.0]])
-            raise RuntimeError("interrupted")
+    with pytest.raises(RuntimeError), TableWriter(tmp_path / "x.csv", ["a"]) as w:
+        w.append([0.0], [[1.0]])
+        raise RuntimeError("interrupted")
     assert list(tmp_path.iterdir()) == []
     w = TableWriter(tmp_path / "y.csv", ["a"])
     w.append([0.0], [[1.0]])

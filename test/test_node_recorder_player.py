@@ -241,7 +241,7 @@ def test_player_offset_selection_remap_clock(ros, tmp_path):
     assert others == []
     ros.spin_until(lambda: len(clock) > 0, 10, "/clock")
     ts = [messages.stamp_to_ns(c.clock) for c in clock]
-    assert ts == sorted(ts) and 10**9 + 500_000_000 <= ts[0] and ts[-1] <= 10**9 + 990_000_000
+    assert ts == sorted(ts) and ts[0] >= 10**9 + 500_000_000 and ts[-1] <= 10**9 + 990_000_000
 
 
 def test_player_refuses_a_bad_bag_and_bad_parameters(ros, tmp_path):

@@ -1,5 +1,5 @@
 """Static checks run with the suite: ruff over the whole tree (rules in ruff.toml) and mypy over the
-ROS-free core (mypy.ini), both clean. A finding fails the test with the tool's own report."""
+whole package with every definition typed (mypy.ini), both clean. A finding fails the test with the tool's own report."""
 import shutil
 import subprocess
 import sys
@@ -22,7 +22,7 @@ def test_ruff_is_clean():
     assert proc.returncode == 0, proc.stdout + proc.stderr
 
 
-def test_mypy_is_clean_over_the_core():
+def test_mypy_is_clean_over_the_package():
     proc = subprocess.run([_tool("mypy"), "--no-incremental", "--cache-dir", "/dev/null"], cwd=ROOT,
                           capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0 and "Success: no issues found" in proc.stdout, proc.stdout + proc.stderr

@@ -47,8 +47,8 @@ class TypeInfo:
 
 
 SEPARATOR = "=" * 80
-PRIMITIVES = frozenset("bool byte char float32 float64 int8 uint8 int16 uint16 int32 uint32 int64 uint64 "
-                       "string wstring".split())
+PRIMITIVES = frozenset(["bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16",
+                        "int32", "uint32", "int64", "uint64", "string", "wstring"])
 
 
 def _prefixes() -> list[Path]:

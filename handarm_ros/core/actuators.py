@@ -76,7 +76,7 @@ class ServoModel:
     gain: float = 30.0  # 1/s: speed asked per rad of error (loop_gain in the model file)
 
     @classmethod
-    def from_spec(cls, spec: ActuatorSpec, **kw) -> "ServoModel":
+    def from_spec(cls, spec: ActuatorSpec, **kw) -> ServoModel:
         if spec.kind != "servo":
             raise ValueError(f"{spec.name} is a {spec.kind} actuator, not a servo")
         p = spec.params
@@ -165,7 +165,7 @@ class LinearActuatorModel:
     gain: float = 50.0  # 1/s: speed asked per m of error (loop_gain in the model file)
 
     @classmethod
-    def from_spec(cls, spec: ActuatorSpec, **kw) -> "LinearActuatorModel":
+    def from_spec(cls, spec: ActuatorSpec, **kw) -> LinearActuatorModel:
         if spec.kind != "linear":
             raise ValueError(f"{spec.name} is a {spec.kind} actuator, not a linear actuator")
         p = spec.params

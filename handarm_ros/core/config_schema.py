@@ -15,7 +15,8 @@ import operator
 import os
 import stat
 from pathlib import Path
-from typing import Any, Callable, Iterable
+from typing import Any
+from collections.abc import Callable, Iterable
 
 import numpy as np
 import yaml

@@ -19,7 +19,7 @@ from __future__ import annotations
 import collections
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 import scipy.integrate
@@ -57,7 +57,7 @@ class TimeGrid:
     t_last: float | None = None  # the end, when it is not on the regular grid
 
     @classmethod
-    def spanning(cls, t0: float, t1: float, dt: float) -> "TimeGrid":
+    def spanning(cls, t0: float, t1: float, dt: float) -> TimeGrid:
         if not (np.isfinite(dt) and dt > 0.0):
             raise ValueError(f"dt must be a positive number of seconds, got {dt!r}")
         if not (np.isfinite(t0) and np.isfinite(t1) and t1 >= t0):
@@ -130,19 +130,19 @@ class EffortInput:
         return np.array([self.fn(x, a, b) for x, a, b in zip(t, q, qd)]).reshape(t.size, N_CONTROL)
 
     @classmethod
-    def constant(cls, values) -> "EffortInput":
+    def constant(cls, values) -> EffortInput:
         v = _vector13(values, "constant efforts")
         return cls(lambda t: v, "constant")
 
     @classmethod
-    def from_callable(cls, fn: Callable[[float], np.ndarray]) -> "EffortInput":
+    def from_callable(cls, fn: Callable[[float], np.ndarray]) -> EffortInput:
         def checked(t):
             return _vector13(fn(t), f"efforts at t = {t}")
 
         return cls(checked, "callable")
 
     @classmethod
-    def from_table(cls, t, values, kind: str = "cubic") -> "EffortInput":
+    def from_table(cls, t, values, kind: str = "cubic") -> EffortInput:
         """Sampled efforts (e.g. read from a recording) at increasing times t.
 
         kind 'cubic': a C2 cubic spline through the samples (not-a-knot ends),
@@ -1081,7 +1081,7 @@ class ActuatorBank:
     linear: np.ndarray  # (13,) bool
 
     @classmethod
-    def of(cls, model: Model, voltages=None) -> "ActuatorBank":
+    def of(cls, model: Model, voltages=None) -> ActuatorBank:
         from .actuators import actuator_models
 
         acts = actuator_models(model)

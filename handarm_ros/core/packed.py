@@ -171,7 +171,7 @@ class Packed(NamedTuple):
     zero_tips: np.ndarray
 
 
-def pack(model: "Model", subs: "tuple[Subsystem, ...]") -> Packed:
+def pack(model: Model, subs: tuple[Subsystem, ...]) -> Packed:
     """The model (with its subsystems) as the kernels' arrays, all read-only."""
 
     # The kernels hard-code the topology the reference kinematics hard-codes; refuse anything else.

@@ -81,7 +81,7 @@ stops inelastically at its admissible range.
 from __future__ import annotations
 
 from collections import deque
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 

@@ -22,7 +22,8 @@ import time
 import traceback
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any
+from collections.abc import Callable, Sequence
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -383,7 +384,7 @@ def default_executor():
 
 
 def run(make_node: Callable[..., Any], args=None, executor_cls=None, *,
-        serve: Callable[[Any, Any, "StopSignal"], int | None] | None = None,
+        serve: Callable[[Any, Any, StopSignal], int | None] | None = None,
         finish: Callable[[Any], int | None] | None = None, compiles: bool = False) -> int:
     """The body of a node's main(): init, build, spin until Ctrl-C, SIGTERM or shutdown,
     tear down. A HandarmError or ValueError while building the node (a model

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import copy
 import time
-from typing import Callable
+from collections.abc import Callable
 
 from rclpy.clock import JumpThreshold
 from rclpy.duration import Duration

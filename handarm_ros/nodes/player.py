@@ -372,7 +372,7 @@ class Player(Node):
         return super().destroy_node()
 
 
-def _serve(executor, node: "Player", stop) -> int:
+def _serve(executor, node: Player, stop) -> int:
     """Spin until the bag has been played (or a signal); exit 1 if it could not be."""
     import rclpy
 

@@ -291,12 +291,12 @@ def drain(executor, node: Recorder, idle: float = 0.1, most: float = 10.0) -> No
             seen, quiet_since = node.count, time.monotonic()
 
 
-def _serve(executor, node: "Recorder", stop) -> None:
+def _serve(executor, node: Recorder, stop) -> None:
     common.spin(executor, stop)
     drain(executor, node)
 
 
-def _finish(node: "Recorder") -> None:
+def _finish(node: Recorder) -> None:
     path = node.close()
     print(f"recorder: closed {path}: {node.count} messages", flush=True)
 
