@@ -19,3 +19,10 @@ class CorruptBag(BagError):
 
 class BagExists(BagError):
     """A recording would overwrite an existing path."""
+
+
+def first_line(exc: BaseException) -> str:
+    """The first line of an exception's text (its type's name if it has none), at most 200 characters:
+    what a one-line error quotes of a library's exception."""
+    text = str(exc).strip().splitlines()
+    return (text[0] if text else type(exc).__name__)[:200]

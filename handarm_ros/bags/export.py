@@ -19,19 +19,21 @@ same float64 and the tables equal the scenario's own, byte for byte.
 """
 from __future__ import annotations
 
-import json
+from collections.abc import Callable
 from pathlib import Path
 from types import SimpleNamespace
-
 import numpy as np
+import numpy.typing as npt
 
 from .. import export
 from .. import layouts as L
-from ..core.model import CONTROL_NAMES
+from ..core.model import CONTROL_NAMES, Model
 from .errors import BagError
 from .reader import open_bag
-from .scenario import EFFORTS_VP
+from .scenario import EFFORTS_VP, stamp_times
 from .types import deserialize
+
+Rows = npt.NDArray[np.float64]  # (K, columns) rows of one table
 
 CHUNK = 200
 SETPOINT, POINTS, EFFORTS, REACTIONS, STATES = ("/handarm/setpoint", "/handarm/point_states",
@@ -44,52 +46,30 @@ def actuator_state_columns() -> list[str]:
     return [f"{a}.{s}" for a in CONTROL_NAMES for s in STATE_SUFFIXES]
 
 
-def _times(meta):
-    """ns -> t: the scenario's grid times where the bag records its grid, else ns * 1e-9."""
-    try:
-        g = json.loads((meta.custom_data or {}).get("handarm.time_grid", ""))
-        from ..core.direct import TimeGrid
-
-        grid = TimeGrid(float(g["t0"]), float(g["dt"]), int(g["n_regular"]),
-                        None if g["t_last"] is None else float(g["t_last"]))
-    except (ValueError, TypeError, KeyError):
-        grid = None
-
-    def t_of(ns: int) -> float:
-        if grid is not None:
-            k = round((ns * 1e-9 - grid.t0) / grid.dt)
-            for kk in (k, grid.size - 1):
-                if 0 <= kk < grid.size:
-                    t = float(grid.times(kk, kk + 1)[0])
-                    if round(t * 1e9) == ns:
-                        return t
-        return ns / 1e9
-
-    return t_of
-
-
 class _Table:
     """Rows gathered per table and appended CHUNK at a time."""
 
-    def __init__(self, tables, name, convert):
+    def __init__(self, tables: export.Tables, name: str, convert: Callable[[Rows], Rows]) -> None:
         self.tables, self.name, self.convert = tables, name, convert
-        self.t, self.rows = [], []
+        self.t: list[float] = []
+        self.rows: list[np.ndarray] = []
         self.n = 0
 
-    def add(self, t, row):
+    def add(self, t: float, row: np.ndarray) -> None:
         self.n += 1
         self.t.append(t)
         self.rows.append(row)
         if len(self.t) >= CHUNK:
             self.flush()
 
-    def flush(self):
+    def flush(self) -> None:
         if self.t:
             self.tables.append(self.name, np.array(self.t), self.convert(np.array(self.rows)))
             self.t, self.rows = [], []
 
 
-def export_csv(bag_path, out, model, progress=None) -> tuple[list[Path], list[str], bool]:
+def export_csv(bag_path: str | Path, out: str | Path, model: Model,
+               progress: Callable[[int], None] | None = None) -> tuple[list[Path], list[str], bool]:
     """Write the tables the bag has data for into ``out``; returns (paths, notes,
     whether messages were lost to damage). Each table is a temporary file until
     all are complete: a bag with no readable message raises BagError and leaves
@@ -104,7 +84,7 @@ def export_csv(bag_path, out, model, progress=None) -> tuple[list[Path], list[st
     if EFFORTS in types and not vp_present:
         notes.append("efforts.csv: the bag has no virtual-power efforts (a live recording computes one "
                      "method): effort_vp is NaN")
-    columns = {}
+    columns: dict[str, list[str]] = {}
     if SETPOINT in types:
         columns["joints"] = export.joint_columns(model)
     if POINTS in types:
@@ -117,24 +97,24 @@ def export_csv(bag_path, out, model, progress=None) -> tuple[list[Path], list[st
         columns["actuator_states"] = actuator_state_columns()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    t_of = _times(bag.meta)
+    t_of = stamp_times(bag.meta)
     n_points, n_joints = len(model.point_names), len(model.joint_names)
 
-    def joints(rows):  # rows of q | qd | qdd (13 each)
+    def joints(rows: Rows) -> Rows:  # rows of q | qd | qdd (13 each)
         from ..core import kinematics
 
         kin = kinematics(model, rows[:, 0:13], rows[:, 13:26], rows[:, 26:39])
         return export.joints_table(model, kin)[1]
 
-    def points(rows):
+    def points(rows: Rows) -> Rows:
         c = rows.reshape(len(rows), n_points, 9)
         return export.points_table(model, SimpleNamespace(p=c[..., 0:3], v=c[..., 3:6], a=c[..., 6:9]))[1]
 
-    def reactions(rows):
+    def reactions(rows: Rows) -> Rows:
         c = rows.reshape(len(rows), n_joints, 9)
         return export.reactions_table(model, SimpleNamespace(R=c[..., 3:6], M=c[..., 6:9]))[1]
 
-    def efforts(rows):
+    def efforts(rows: Rows) -> Rows:
         return export.efforts_table(rows[:, 0:13], rows[:, 13:26])[1]
 
     tables = export.Tables(out, columns)
@@ -179,8 +159,8 @@ def export_csv(bag_path, out, model, progress=None) -> tuple[list[Path], list[st
                 progress(rec.t_ns)
         if ne_waiting:
             notes.append(f"efforts.csv: {len(ne_waiting)} efforts without their virtual-power twin left out")
-        for s in sinks.values():
-            s.flush()
+        for sink in sinks.values():
+            sink.flush()
         empty = [name for name in columns if sinks[name].n == 0]
         if len(empty) == len(columns):
             lost = "; ".join(bag.problems) or "its topics hold no message"

@@ -5,7 +5,7 @@ metadata.yaml alone: a bag whose recorder was killed has a metadata.yaml that
 predates its last messages."""
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from .reader import Bag, open_bag
@@ -34,19 +34,21 @@ class BagInfo:
     topics: list[TopicInfo]
     cut_short: bool
     problems: list[str]
-    warnings: list[str] = ()  # type: ignore[assignment]
+    warnings: list[str] = field(default_factory=list)
 
     @property
     def duration_s(self) -> float:
-        return 0.0 if self.start_ns is None else (self.end_ns - self.start_ns) * 1e-9
+        if self.start_ns is None or self.end_ns is None:  # a bag without messages
+            return 0.0
+        return (self.end_ns - self.start_ns) * 1e-9
 
 
-def bag_info(path_or_bag) -> BagInfo:
+def bag_info(path_or_bag: Bag | str | Path) -> BagInfo:
     bag = path_or_bag if isinstance(path_or_bag, Bag) else open_bag(path_or_bag)
     stats = bag.scan()
     topics = []
     for name, s in stats.items():
-        span = 0 if s.first_ns is None else s.last_ns - s.first_ns
+        span = 0 if s.first_ns is None or s.last_ns is None else s.last_ns - s.first_ns
         rate = (s.count - 1) / (span * 1e-9) if s.count > 1 and span > 0 else 0.0
         topics.append(TopicInfo(name, s.meta.type, s.count, rate, s.first_ns, s.last_ns))
     firsts = [t.first_ns for t in topics if t.first_ns is not None]
@@ -62,7 +64,7 @@ def bag_info(path_or_bag) -> BagInfo:
 
 
 def format_info(info: BagInfo) -> str:
-    def stamp(ns):
+    def stamp(ns: int | None) -> str:
         return "-" if ns is None else f"{ns * 1e-9:.9f} s"
 
     lines = [

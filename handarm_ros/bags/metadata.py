@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import yaml
 
@@ -28,7 +29,7 @@ class TopicMeta:
     name: str
     type: str
     serialization_format: str = "cdr"
-    qos: list = field(default_factory=list)
+    qos: list[dict[str, Any]] = field(default_factory=list)
     type_hash: str = ""
     count: int = 0
 
@@ -48,7 +49,7 @@ class BagMeta:
     files: list[FileMeta]
     compression_format: str = ""
     compression_mode: str = ""
-    custom_data: dict | None = None
+    custom_data: dict[str, str] | None = None
     ros_distro: str = ROS_DISTRO
     version: int = VERSION
 
@@ -67,7 +68,7 @@ class BagMeta:
         return max(ends) if ends else 0
 
 
-def metadata_dict(meta: BagMeta) -> dict:
+def metadata_dict(meta: BagMeta) -> dict[str, Any]:
     """The YAML document, key for key as rosbag2 Jazzy's metadata_io writes it."""
     return {"rosbag2_bagfile_information": {
         "version": meta.version,
@@ -93,7 +94,7 @@ def metadata_dict(meta: BagMeta) -> dict:
 class _NoAliases(yaml.SafeDumper):
     """rosbag2's yaml-cpp emitter writes each repeated value out in full: no anchors, no aliases."""
 
-    def ignore_aliases(self, data):
+    def ignore_aliases(self, data: Any) -> bool:
         return True
 
 
@@ -108,7 +109,7 @@ def write_metadata(folder: Path, meta: BagMeta) -> None:
         tmp.write_text(metadata_text(meta), encoding="utf-8")
 
 
-def _get(d, *keys, default=None):
+def _get(d: Any, *keys: str, default: Any = None) -> Any:
     for k in keys:
         if not isinstance(d, dict) or k not in d:
             return default

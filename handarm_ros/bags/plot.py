@@ -15,34 +15,54 @@ table are drawn (two passes over the data; memory does not grow with it).
 from __future__ import annotations
 
 import csv
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 from types import SimpleNamespace
+from typing import TypeVar
 
 import numpy as np
+import numpy.typing as npt
 
 from .. import layouts as L
-from ..core.model import CONTROL_NAMES
+from ..core.model import CONTROL_NAMES, Model
 from .errors import BagError
-from .export import EFFORTS, REACTIONS, SETPOINT, STATES, _times
-from .scenario import EFFORTS_VP
+from .export import EFFORTS, REACTIONS, SETPOINT, STATES
+from .scenario import EFFORTS_VP, stamp_times
 from .types import deserialize
 
+Array = npt.NDArray[np.float64]
+T = TypeVar("T")
 
-def _decimated(stream, n):
+
+@dataclass
+class _Series:
+    """What a bag or a CSV folder holds to draw, decimated. ``setpoint``: (t, q, qd, qdd) of the
+    commanded motion, ``stamps`` its stamps (ns); ``efforts``, ``vp`` (13,) and ``reactions``
+    (joints, 9) by those stamps; ``states``: (t, q, qd) measured."""
+
+    setpoint: tuple[Array, Array, Array, Array] | None = None
+    stamps: list[int] = field(default_factory=list)
+    efforts: dict[int, Array] = field(default_factory=dict)
+    vp: dict[int, Array] = field(default_factory=dict)
+    reactions: dict[int, Array] = field(default_factory=dict)
+    states: tuple[Array, Array, Array] | None = None
+
+
+def _decimated(stream: Iterable[T], n: int) -> list[T]:
     from ..plots import plot_indices
 
     keep = set(plot_indices(n).tolist())
     return [x for i, x in enumerate(stream) if i in keep]
 
 
-def _bag_series(path, notes=None):
-    """{'setpoint': (t, q, qd, qdd), 'efforts': {ns: ne}, 'vp': {...}, 'reactions': {ns: (61, 9)},
-    'states': (t, q, qd)} from a bag, decimated; what the bag lost goes into ``notes``."""
+def _bag_series(path: Path, notes: list[str] | None = None) -> _Series:
+    """The series of a bag; what the bag lost goes into ``notes``."""
     from .reader import open_bag
 
     bag = open_bag(path)
     stats = bag.scan()
-    t_of = _times(bag.meta)
+    t_of = stamp_times(bag.meta)
     if SETPOINT not in stats and STATES not in stats:
         raise BagError(f"{path} has neither {SETPOINT} nor {STATES}: nothing to plot")
     stats = {k: s for k, s in stats.items() if s.count}
@@ -51,36 +71,43 @@ def _bag_series(path, notes=None):
         raise BagError(f"{path} has no readable message of {SETPOINT} or {STATES} ({lost}): nothing drawn")
     if notes is not None:
         notes += bag.problems
-    out = {}
+    out = _Series()
     if SETPOINT in stats:
-        rows = []
+        stamps: list[int] = []
+        q: list[Array] = []
+        qd: list[Array] = []
+        qdd: list[Array] = []
         for rec in _decimated(bag.messages(topics=[SETPOINT]), stats[SETPOINT].count):
-            ns, q, qd, qdd = L.read_setpoint(deserialize(rec.data, rec.type))
-            rows.append((ns, q, qd, qdd))
-        ns = [r[0] for r in rows]
-        out["setpoint"] = (np.array([t_of(x) for x in ns]), *(np.array([r[i] for r in rows]) for i in (1, 2, 3)))
-        wanted = set(ns)
-        for topic, key in ((EFFORTS, "efforts"), (EFFORTS_VP, "vp"), (REACTIONS, "reactions")):
-            got = {}
+            ns, qi, qdi, qddi = L.read_setpoint(deserialize(rec.data, rec.type))
+            stamps.append(ns)
+            q.append(qi)
+            qd.append(qdi)
+            qdd.append(qddi)
+        out.setpoint = (np.array([t_of(x) for x in stamps]), np.array(q), np.array(qd), np.array(qdd))
+        out.stamps = stamps
+        wanted = set(stamps)
+        for topic, got in ((EFFORTS, out.efforts), (EFFORTS_VP, out.vp), (REACTIONS, out.reactions)):
             if topic in stats:
                 for rec in bag.messages(topics=[topic]):
                     msg = deserialize(rec.data, rec.type)
                     s = L.stamp_to_ns(msg.header.stamp)
                     if s in wanted:
-                        got[s] = (L.read_cloud(msg)[1] if key == "reactions"
+                        got[s] = (L.read_cloud(msg)[1] if topic == REACTIONS
                                   else L.read_joint_state(msg, fields=("effort",))[2]["effort"])
-            out[key] = got
-        out["stamps"] = ns
     if STATES in stats:
-        rows = []
+        t: list[float] = []
+        qm: list[Array] = []
+        qdm: list[Array] = []
         for rec in _decimated(bag.messages(topics=[STATES]), stats[STATES].count):
             ns, _, f = L.read_joint_state(deserialize(rec.data, rec.type), fields=("position", "velocity"))
-            rows.append((t_of(ns), f["position"], f["velocity"]))
-        out["states"] = tuple(np.array([r[i] for r in rows]) for i in range(3))
+            t.append(t_of(ns))
+            qm.append(f["position"])
+            qdm.append(f["velocity"])
+        out.states = (np.array(t), np.array(qm), np.array(qdm))
     return out
 
 
-def _read_decimated_csv(path: Path, columns):
+def _read_decimated_csv(path: Path, columns: Sequence[str]) -> tuple[Array, Array]:
     """(t, (N, len(columns))) of at most PLOT_SAMPLES evenly spaced rows of a table."""
     with open(path, encoding="ascii") as fh:
         n = sum(1 for _ in fh) - 1
@@ -101,34 +128,34 @@ def _read_decimated_csv(path: Path, columns):
     return rows[:, 0], rows[:, 1:]
 
 
-def _dir_series(folder: Path, model):
-    out = {}
+def _dir_series(folder: Path, model: Model) -> _Series:
+    out = _Series()
     if (folder / "joints.csv").is_file():
         cols = [f"{n}.{s}" for s in ("q", "qd", "qdd") for n in CONTROL_NAMES]
         t, d = _read_decimated_csv(folder / "joints.csv", cols)
-        out["setpoint"] = (t, d[:, 0:13], d[:, 13:26], d[:, 26:39])
+        out.setpoint = (t, d[:, 0:13], d[:, 13:26], d[:, 26:39])
         ns = [round(x * 1e9) for x in t]
-        out["stamps"] = ns
+        out.stamps = ns
         if (folder / "efforts.csv").is_file() and (folder / "reactions.csv").is_file():
             from .. import export
 
             te, e = _read_decimated_csv(folder / "efforts.csv", export.effort_columns())
             tr, r = _read_decimated_csv(folder / "reactions.csv", export.reaction_columns(model))
             if np.array_equal(te, t) and np.array_equal(tr, t):
-                out["efforts"] = dict(zip(ns, e[:, 0::2]))
-                out["vp"] = dict(zip(ns, e[:, 1::2]))
+                out.efforts = dict(zip(ns, e[:, 0::2], strict=True))
+                out.vp = dict(zip(ns, e[:, 1::2], strict=True))
                 c = r.reshape(len(t), -1, 6)
-                out["reactions"] = {s: np.concatenate([np.zeros((c.shape[1], 3)), c[k]], -1) for k, s in enumerate(ns)}
+                out.reactions = {s: np.concatenate([np.zeros((c.shape[1], 3)), c[k]], -1) for k, s in enumerate(ns)}
     if (folder / "actuator_states.csv").is_file():
         cols = [f"{n}.{s}" for s in ("q", "qd") for n in CONTROL_NAMES]
         t, d = _read_decimated_csv(folder / "actuator_states.csv", cols)
-        out["states"] = (t, d[:, 0:13], d[:, 13:26])
-    if not out:
+        out.states = (t, d[:, 0:13], d[:, 13:26])
+    if out.setpoint is None and out.states is None:
         raise BagError(f"{folder} has neither a bag nor joints.csv / actuator_states.csv: nothing to plot")
     return out
 
 
-def plot(source, out, model, notes: list | None = None) -> list[Path]:
+def plot(source: str | Path, out: str | Path, model: Model, notes: list[str] | None = None) -> list[Path]:
     """Draw the figures of a bag (folder or .mcap) or of a CSV folder into ``out``; returns the paths.
     Nothing is drawn from a bag with no readable message (BagError); what a
     damaged bag lost is appended to ``notes``."""
@@ -143,26 +170,28 @@ def plot(source, out, model, notes: list | None = None) -> list[Path]:
     out.mkdir(parents=True, exist_ok=True)
     # Times from the first sample on: a live recording's stamps are wall-clock seconds since 1970
     # (a scenario's start at 0, so its figures are unchanged).
-    t0 = min(series[k][0][0] for k in ("setpoint", "states") if k in series)
-    for k in ("setpoint", "states"):
-        if k in series:
-            series[k] = (series[k][0] - t0, *series[k][1:])
-    written = []
-    if "setpoint" in series:
-        t, q, qd, qdd = series["setpoint"]
+    t0 = min(x[0][0] for x in (series.setpoint, series.states) if x is not None)
+    if series.setpoint is not None:
+        t, q, qd, qdd = series.setpoint
+        series.setpoint = (t - t0, q, qd, qdd)
+    if series.states is not None:
+        ts, qm, qdm = series.states
+        series.states = (ts - t0, qm, qdm)
+    written: list[Path] = []
+    if series.setpoint is not None:
+        t, q, qd, qdd = series.setpoint
         written += save_scenario_plots(out, t, model, kinematics(model, q, qd, qdd))
-        ns = series["stamps"]
-        both = [k for k, s in enumerate(ns) if s in series.get("efforts", {}) and s in series.get("reactions", {})]
+        ns = series.stamps
+        both = [k for k, s in enumerate(ns) if s in series.efforts and s in series.reactions]
         if both:
-            ne = np.array([series["efforts"][ns[k]] for k in both])
-            cloud = np.array([series["reactions"][ns[k]] for k in both])
-            vp = series.get("vp", {})
-            vp = np.array([vp[ns[k]] for k in both]) if all(ns[k] in vp for k in both) else None
+            ne = np.array([series.efforts[ns[k]] for k in both])
+            cloud = np.array([series.reactions[ns[k]] for k in both])
+            vp = np.array([series.vp[ns[k]] for k in both]) if all(ns[k] in series.vp for k in both) else None
             dyn = SimpleNamespace(R=cloud[..., 3:6], M=cloud[..., 6:9], efforts=ne)
             written += save_dynamics_plots(out, t[both], model, dyn, vp, qd[both])
-    if "states" in series and "setpoint" in series:
-        ts, qm, qdm = series["states"]
-        t, q, qd, qdd = series["setpoint"]
+    if series.states is not None and series.setpoint is not None:
+        ts, qm, qdm = series.states
+        t, q, qd, qdd = series.setpoint
         inside = (ts >= t[0]) & (ts <= t[-1])
         if inside.sum() >= 2:
             ts, qm, qdm = ts[inside], qm[inside], qdm[inside]

@@ -14,13 +14,18 @@ from __future__ import annotations
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import IO, TYPE_CHECKING
 
-from .errors import BagError, CorruptBag, NotABag
+from .errors import BagError, CorruptBag, NotABag, first_line
 from .metadata import METADATA, BagMeta, FileMeta, TopicMeta, read_metadata
 from .types import register_definition
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 SQLITE_MAGIC = b"SQLite format 3\x00"
+
+if TYPE_CHECKING:
+    from mcap.records import Channel, ChunkIndex, Schema
+    from mcap.summary import Summary
 
 
 @dataclass(frozen=True)
@@ -54,9 +59,10 @@ class Bag:
     has_metadata: bool = True
     problems: list[str] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
-    compressions: set = field(default_factory=set)  # the MCAP chunk compressions seen
-    _definitions: dict = field(default_factory=dict)
-    _scanned: dict | None = None
+    compressions: set[str] = field(default_factory=set)  # the MCAP chunk compressions seen
+    _definitions: dict[str, str] = field(default_factory=dict)
+    _scanned: dict[str, TopicStats] | None = None
+    _no_summary: set[Path] = field(default_factory=set)  # files found without a readable summary at open
 
     @property
     def storage(self) -> str:
@@ -106,7 +112,7 @@ class Bag:
 
     # ----------------------------------------------------------------- mcap
 
-    def _mcap_messages(self, path: Path, want) -> Iterator[Record]:
+    def _mcap_messages(self, path: Path, want: set[str] | None) -> Iterator[Record]:
         from mcap.reader import SeekingReader
 
         try:
@@ -120,13 +126,14 @@ class Bag:
             except Exception:  # noqa: BLE001 -- no footer or a damaged summary: read it as a stream
                 summary = None
             if summary is not None and summary.chunk_indexes and path not in self._no_summary:
-                self._learn(summary.schemas.values(), summary.channels.values())
+                self._learn(summary.schemas.values())
                 yield from self._indexed_messages(fh, path, summary, want)
                 return
             fh.seek(0)
             yield from self._stream_messages(fh, path, want)
 
-    def _indexed_messages(self, fh, path: Path, summary, want) -> Iterator[Record]:
+    def _indexed_messages(self, fh: IO[bytes], path: Path, summary: Summary,
+                          want: set[str] | None) -> Iterator[Record]:
         """The messages of a file with a summary, chunk by chunk through its chunk
         index, in log-time order (chunks that overlap in time are merged). A chunk
         that does not read (a bad CRC, a bad record) is skipped and its time range
@@ -140,7 +147,7 @@ class Bag:
         channels, schemas = summary.channels, summary.schemas
         ids = None if want is None else {i for i, c in channels.items() if c.topic in want}
         chunks = sorted(summary.chunk_indexes, key=lambda c: (c.message_start_time, c.chunk_start_offset))
-        pending: list = []  # (log_time, chunk offset, index in chunk, Record)
+        pending: list[tuple[int, int, int, Record]] = []  # (log_time, chunk offset, index in chunk, Record)
         lost: list[str] = []
         n_lost = 0
         for ci in chunks:
@@ -155,7 +162,7 @@ class Bag:
                 n = _chunk_count(fh, ci)
                 n_lost += n
                 lost.append(f"{ci.message_start_time * 1e-9:.9f}-{ci.message_end_time * 1e-9:.9f} s"
-                            f"{f' ({n} messages)' if n else ''}: {_line(exc)}")
+                            f"{f' ({n} messages)' if n else ''}: {first_line(exc)}")
                 continue
             for k, r in enumerate(records):
                 if isinstance(r, Message) and (ids is None or r.channel_id in ids):
@@ -172,17 +179,18 @@ class Bag:
                                  f"skipped: {n_lost or 'their'} messages lost, at " + "; ".join(lost[:5])
                                  + (f"; and {len(lost) - 5} more" if len(lost) > 5 else ""))
 
-    def _stream_messages(self, fh, path: Path, want) -> Iterator[Record]:
+    def _stream_messages(self, fh: IO[bytes], path: Path, want: set[str] | None) -> Iterator[Record]:
         from mcap.records import Channel, Footer, Message, Schema
         from mcap.stream_reader import StreamReader
 
-        schemas, channels = {}, {}
+        schemas: dict[int, Schema] = {}
+        channels: dict[int, Channel] = {}
         complete = False
         try:
             for r in StreamReader(fh, validate_crcs=True).records:
                 if isinstance(r, Schema):
                     schemas[r.id] = r
-                    self._learn([r], [])
+                    self._learn([r])
                 elif isinstance(r, Channel):
                     channels[r.id] = r
                 elif isinstance(r, Message):
@@ -195,14 +203,13 @@ class Bag:
                 elif isinstance(r, Footer):
                     complete = True
         except Exception as exc:  # noqa: BLE001 -- EndOfFile, a CRC mismatch, a bad record: the file stops here
-            self._note_cut(path, f"{path.name} is cut short ({_line(exc)}): read up to its last complete chunk")
+            self._note_cut(path, f"{path.name} is cut short ({first_line(exc)}): read up to its last complete chunk")
             return
         if not complete:
             self._note_cut(path, f"{path.name} has no footer: read up to its last complete chunk")
 
     def _note_cut(self, path: Path, text: str) -> None:
         """One line per damaged file: a later, more precise reason replaces the first."""
-        self._cut.add(path)
         prefix = f"{path.name} "
         for i, p in enumerate(self.problems):
             if p.startswith(prefix):
@@ -210,20 +217,7 @@ class Bag:
                 return
         self.problems.append(text)
 
-    @property
-    def _no_summary(self) -> set:
-        """Files whose summary was found missing or unreadable when the bag was opened."""
-        if not hasattr(self, "_no_summary_set"):
-            self._no_summary_set = set()
-        return self._no_summary_set
-
-    @property
-    def _cut(self) -> set:
-        if not hasattr(self, "_cut_set"):
-            self._cut_set = set()
-        return self._cut_set
-
-    def _learn(self, schemas, channels) -> None:
+    def _learn(self, schemas: Iterable[Schema]) -> None:
         for s in schemas:
             if s.name and s.name not in self._definitions:
                 text = s.data.decode("utf-8", "replace")
@@ -236,7 +230,7 @@ class Bag:
 
     # ----------------------------------------------------------------- rosbags
 
-    def _rosbags_messages(self, want, start_ns) -> Iterator[Record]:
+    def _rosbags_messages(self, want: set[str] | None, start_ns: int | None) -> Iterator[Record]:
         from rosbags.rosbag2 import Reader
 
         try:
@@ -250,10 +244,10 @@ class Bag:
         except BagError:
             raise
         except Exception as exc:  # noqa: BLE001 -- rosbags' ReaderError, sqlite3.DatabaseError, ...
-            raise CorruptBag(f"{self.path}: {_line(exc)}") from None
+            raise CorruptBag(f"{self.path}: {first_line(exc)}") from None
 
 
-def _chunk_count(fh, ci) -> int:
+def _chunk_count(fh: IO[bytes], ci: ChunkIndex) -> int:
     """How many messages a chunk held, from its message indexes (0 if they do not read)."""
     try:
         fh.seek(ci.chunk_start_offset + ci.chunk_length)
@@ -269,11 +263,6 @@ def _chunk_count(fh, ci) -> int:
         return 0
 
 
-def _line(exc) -> str:
-    text = str(exc).strip().splitlines()
-    return (text[0] if text else type(exc).__name__)[:200]
-
-
 def _magic(path: Path) -> bytes:
     try:
         with open(path, "rb") as fh:
@@ -282,7 +271,7 @@ def _magic(path: Path) -> bytes:
         return b""
 
 
-def open_bag(path) -> Bag:
+def open_bag(path: str | Path) -> Bag:
     """Open a bag folder or a single .mcap / .db3 file (NotABag, CorruptBag: one line)."""
     path = Path(path)
     if not path.exists():
@@ -318,7 +307,7 @@ def open_bag(path) -> Bag:
         if meta.storage == "mcap" and meta.compression_mode == "":
             _topics_from_mcap(bag)
         return bag
-    mcaps = sorted(path.glob("*.mcap"), key=_split_index)
+    mcaps = sorted(path.glob("*.mcap"), key=split_order)
     if mcaps:  # a folder whose metadata.yaml was lost: the MCAP files carry everything
         bag = Bag(path, BagMeta("mcap", [], [FileMeta(p.name) for p in mcaps]), mcaps, has_metadata=False)
         bag.problems.append(f"no {METADATA}: topics and counts read from the files")
@@ -329,7 +318,8 @@ def open_bag(path) -> Bag:
     raise NotABag(f"{path} is not a bag: no {METADATA} and no .mcap or .db3 file")
 
 
-def _split_index(p: Path):
+def split_order(p: Path) -> tuple[int, str]:
+    """Sort key of a bag's split files: ``<bag>_<index>.mcap`` by index (a name without one first)."""
     stem = p.stem.rsplit("_", 1)
     return (int(stem[1]) if len(stem) == 2 and stem[1].isdigit() else -1, p.name)
 
@@ -344,7 +334,8 @@ def _topics_from_mcap(bag: Bag) -> None:
 
     known = {t.name: t for t in bag.meta.topics}
     for path in bag.files:
-        schemas, channels = {}, []
+        schemas: dict[int, Schema] = {}
+        channels: list[Channel] = []
         try:
             with open(path, "rb") as fh:
                 head = fh.read(8)
@@ -374,14 +365,14 @@ def _topics_from_mcap(bag: Bag) -> None:
                                         f"read up to its last complete chunk")
         except OSError as exc:
             raise CorruptBag(f"cannot read {path}: {exc.strerror or exc}") from None
-        bag._learn(schemas.values(), [])
+        bag._learn(schemas.values())
         for ch in channels:
             if ch.topic in known:
                 continue
             sc = schemas.get(ch.schema_id)
-            qos = ch.metadata.get("offered_qos_profiles", "")
+            qos_text = ch.metadata.get("offered_qos_profiles", "")
             try:
-                qos = yaml.safe_load(qos) or [] if qos else []
+                qos = yaml.safe_load(qos_text) or [] if qos_text else []
             except yaml.YAMLError:
                 qos = []
             t = TopicMeta(ch.topic, sc.name if sc else "", ch.message_encoding, qos if isinstance(qos, list) else [],

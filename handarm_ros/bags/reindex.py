@@ -20,15 +20,22 @@ import sqlite3
 import struct
 from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import yaml
 
-from .errors import CorruptBag, NotABag
+from .errors import CorruptBag, NotABag, first_line
 from .metadata import METADATA, BagMeta, FileMeta, TopicMeta, metadata_text, read_metadata, write_metadata
-from .reader import MCAP_MAGIC, _line, _split_index
+from .reader import MCAP_MAGIC, split_order
+
+if TYPE_CHECKING:
+    from mcap.records import McapRecord
+    from mcap.writer import Writer
+
+Progress = Callable[[str], None]
 
 
-def reindex(path, progress: Callable[[str], None] | None = None) -> tuple[BagMeta, list[str]]:
+def reindex(path: str | Path, progress: Progress | None = None) -> tuple[BagMeta, list[str]]:
     """Repair the bag folder ``path`` in place; returns its new metadata and one
     line per file that was rebuilt or lost data (NotABag, CorruptBag: one line)."""
     path = Path(path)
@@ -40,7 +47,7 @@ def reindex(path, progress: Callable[[str], None] | None = None) -> tuple[BagMet
             old = read_metadata(path)
         except CorruptBag:
             old = None  # rewritten from the files below
-    mcaps = sorted(path.glob("*.mcap"), key=_split_index)
+    mcaps = sorted(path.glob("*.mcap"), key=split_order)
     db3s = sorted(path.glob("*.db3"))
     storage = old.storage if old is not None else ("mcap" if mcaps else "sqlite3" if db3s else "")
     if storage == "mcap" and mcaps:
@@ -63,7 +70,8 @@ def _summary_ok(f: Path) -> bool:
         return False
 
 
-def _reindex_mcap(folder: Path, files: list[Path], old: BagMeta | None, progress) -> tuple[BagMeta, list[str]]:
+def _reindex_mcap(folder: Path, files: list[Path], old: BagMeta | None,
+                  progress: Progress | None) -> tuple[BagMeta, list[str]]:
     from mcap.reader import SeekingReader
 
     notes: list[str] = []
@@ -83,6 +91,8 @@ def _reindex_mcap(folder: Path, files: list[Path], old: BagMeta | None, progress
         with open(f, "rb") as fh:
             reader = SeekingReader(fh, validate_crcs=True)
             summary = reader.get_summary()
+            # _summary_ok held or the file was just rebuilt with its summary and statistics
+            assert summary is not None and summary.statistics is not None
             for ch in summary.channels.values():
                 if ch.topic not in topics:
                     sc = summary.schemas.get(ch.schema_id)
@@ -104,7 +114,7 @@ def _reindex_mcap(folder: Path, files: list[Path], old: BagMeta | None, progress
     return meta, notes
 
 
-def _qos(text) -> list:
+def _qos(text: str | None) -> list[dict[str, Any]]:
     try:
         q = yaml.safe_load(text) if text else []
     except yaml.YAMLError:
@@ -129,13 +139,13 @@ def _rebuild_mcap(f: Path) -> str:
             pending_channels: dict[int, Channel] = {}
             metadata: list[Metadata] = []
 
-            def start(compression: str):
+            def start(compression: str) -> Writer:
                 w = Writer(dst, compression={"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4}.get(
                     compression, CompressionType.NONE))
                 w.start(profile="ros2", library="handarm_ros bags (mcap, rosbag2 layout; reindexed)")
                 return w
 
-            def handle(r, w):
+            def handle(r: McapRecord, w: Writer) -> None:
                 if isinstance(r, Schema):
                     if r.id not in schema_ids:
                         schema_ids[r.id] = w.register_schema(r.name, r.encoding, r.data)
@@ -152,7 +162,7 @@ def _rebuild_mcap(f: Path) -> str:
                         w.add_message(cid, r.log_time, r.data, r.publish_time, r.sequence)
 
             records = StreamReader(src, emit_chunks=True).records  # each chunk's CRC: breakup_chunk
-            pending: list = []  # records before the first chunk tells the compression
+            pending: list[McapRecord] = []  # records before the first chunk tells the compression
             try:
                 for r in records:
                     if isinstance(r, Chunk):
@@ -177,7 +187,7 @@ def _rebuild_mcap(f: Path) -> str:
             except (EndOfFile, struct.error):
                 pass  # the file ends inside a record: where the killed writer stopped
             except Exception as exc:  # noqa: BLE001 -- a record that does not read: nothing after it is reachable
-                stopped = _line(exc)
+                stopped = first_line(exc)
             if writer is None:
                 writer = start("")
                 for p in pending:
@@ -201,10 +211,11 @@ def _rebuild_mcap(f: Path) -> str:
 
 # --------------------------------------------------------------------- sqlite3
 
-def _reindex_sqlite(folder: Path, db: Path, old: BagMeta | None, progress) -> tuple[BagMeta, list[str]]:
+def _reindex_sqlite(folder: Path, db: Path, old: BagMeta | None,
+                    progress: Progress | None) -> tuple[BagMeta, list[str]]:
     if progress is not None:
         progress(db.name)
-    notes = []
+    notes: list[str] = []
     hot = [p.name for p in (db.with_name(db.name + "-wal"), db.with_name(db.name + "-journal")) if p.exists()]
     try:
         conn = sqlite3.connect(str(db))
@@ -221,11 +232,13 @@ def _reindex_sqlite(folder: Path, db: Path, old: BagMeta | None, progress) -> tu
         finally:
             conn.close()
     except sqlite3.DatabaseError as exc:
-        raise CorruptBag(f"{db}: {_line(exc)}: the database cannot be repaired") from None
+        raise CorruptBag(f"{db}: {first_line(exc)}: the database cannot be repaired") from None
     if hot:
         notes.append(f"{db.name}: {' and '.join(hot)} of the killed writer taken into the database")
-    topics = []
-    starts, ends, total = [], [], 0
+    topics: list[TopicMeta] = []
+    starts: list[int] = []
+    ends: list[int] = []
+    total = 0
     for tid, name, msgtype, fmt, qos, type_hash in rows:
         n, lo, hi = counts.get(tid, (0, None, None))
         topics.append(TopicMeta(name, msgtype, fmt or "cdr", _qos(qos), type_hash or "", n))

@@ -19,41 +19,74 @@ that an export gives back the very same float times.
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from .. import layouts as L
 from ..core.model import CONTROL_NAMES
 from .layouts import ROSBAGS as C
+from .metadata import BagMeta
 from .writer import BagWriter
+
+if TYPE_CHECKING:
+    from ..core.direct import TimeGrid
+    from ..runs import ScenarioChunk, ScenarioSetup
 
 STREAM_QOS = {"history": "keep_last", "depth": 10, "reliability": "reliable", "durability": "volatile"}
 LATCHED_QOS = {"history": "keep_last", "depth": 1, "reliability": "reliable", "durability": "transient_local"}
 EFFORTS_VP = "/handarm/actuator_efforts_vp"
+TIME_GRID_KEY = "handarm.time_grid"  # the custom_data entry of the grid record
 
 
-def _qos(base):
+def _qos(base: dict[str, Any]) -> list[dict[str, Any]]:
     from .types import qos_record
 
     return [qos_record(deadline_ns=0, lifespan_ns=0, liveliness="automatic", lease_ns=0, **base)]
 
 
-def grid_record(grid) -> str:
+def grid_record(grid: TimeGrid) -> str:
     return json.dumps({"t0": grid.t0, "dt": grid.dt, "n_regular": grid.n_regular, "t_last": grid.t_last})
+
+
+def stamp_times(meta: BagMeta) -> Callable[[int], float]:
+    """ns -> t: the scenario's grid times where the bag records its grid, else ns * 1e-9."""
+    try:
+        g = json.loads((meta.custom_data or {}).get(TIME_GRID_KEY, ""))
+        from ..core.direct import TimeGrid
+
+        grid: TimeGrid | None = TimeGrid(float(g["t0"]), float(g["dt"]), int(g["n_regular"]),
+                                         None if g["t_last"] is None else float(g["t_last"]))
+    except (ValueError, TypeError, KeyError):
+        grid = None
+
+    def t_of(ns: int) -> float:
+        if grid is not None:
+            k = round((ns * 1e-9 - grid.t0) / grid.dt)
+            for kk in (k, grid.size - 1):
+                if 0 <= kk < grid.size:
+                    t = float(grid.times(kk, kk + 1)[0])
+                    if round(t * 1e9) == ns:
+                        return t
+        return ns / 1e9
+
+    return t_of
 
 
 class ScenarioBag:
     """The sink: ``ScenarioBag(path, storage='mcap')`` in ``run_scenario(..., sinks=[...])``."""
 
-    def __init__(self, path, storage: str = "mcap", compression: str = "none", frame_id: str = "world"):
+    def __init__(self, path: str | Path, storage: str = "mcap", compression: str = "none",
+                 frame_id: str = "world") -> None:
         self.path, self.storage, self.compression, self.frame_id = Path(path), storage, compression, frame_id
         self.writer: BagWriter | None = None
 
-    def open(self, setup) -> None:
+    def open(self, setup: ScenarioSetup) -> None:
         from ..core.urdf import urdf_xml
 
         m = setup.model
         self.writer = w = BagWriter(self.path, storage=self.storage, compression=self.compression,
-                                    custom_data={"handarm.time_grid": grid_record(setup.grid),
+                                    custom_data={TIME_GRID_KEY: grid_record(setup.grid),
                                                  "handarm.source": "handarm scenario"})
         self.dynamics = setup.dynamics
         self.tree = [m.joint_index(j.name) for j in m.tree_joints]
@@ -77,8 +110,9 @@ class ScenarioBag:
         if self.dynamics:
             w.write_message(self.ids["/handarm/joint_reactions/names"], t0, L.names_msg(C, m.joint_names))
 
-    def chunk(self, c) -> None:
+    def chunk(self, c: ScenarioChunk) -> None:
         w, ids, k = self.writer, self.ids, c.kin
+        assert w is not None, "run_scenario opens a sink before its first chunk"
         for i, t in enumerate(c.t.tolist()):
             ns = round(t * 1e9)
             st = L.ns_to_stamp(C, ns)
@@ -88,6 +122,7 @@ class ScenarioBag:
             w.write_message(ids["/handarm/point_states"], ns, L.cloud_msg(
                 C, st, self.frame_id, self.point_fields, L.point_state_rows(k.p[i], k.v[i], k.a[i])))
             if self.dynamics:
+                assert c.dyn is not None and c.vp is not None  # a run with dynamics has both
                 w.write_message(ids["/handarm/actuator_efforts"], ns, L.joint_state_msg(
                     C, st, CONTROL_NAMES, c.q[i], c.qd[i], c.dyn.efforts[i]))
                 w.write_message(ids["/handarm/joint_reactions"], ns, L.cloud_msg(

@@ -13,23 +13,29 @@ bytes only.
 """
 from __future__ import annotations
 
+import contextlib
 import functools
 import json
 import os
 import re
 import sys
+from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from rosbags.interfaces import Qos
 from rosbags.rosbag2.metadata import dump_qos_v9
 from rosbags.typesys import Stores, get_typestore
 
+if TYPE_CHECKING:
+    from rosbags.typesys.store import Typestore
+
 from .errors import BagError
 
 
 @functools.lru_cache(maxsize=1)
-def typestore():
+def typestore() -> Typestore:
     """rosbags' typestore of the ROS 2 Jazzy messages (built once)."""
     return get_typestore(Stores.ROS2_JAZZY)
 
@@ -52,7 +58,8 @@ PRIMITIVES = frozenset(["bool", "byte", "char", "float32", "float64", "int8", "u
 
 
 def _prefixes() -> list[Path]:
-    seen, out = set(), []
+    seen: set[str] = set()
+    out: list[Path] = []
     for p in [*os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep), sys.prefix]:
         if p and p not in seen:
             seen.add(p)
@@ -74,9 +81,9 @@ def _interface_file(msgtype: str, ext: str) -> Path | None:
 
 def _msg_dependencies(pkg: str, text: str) -> list[str]:
     """The message types a .msg text uses, as pkg/msg/Name, in order of appearance."""
-    deps = []
-    for line in text.splitlines():
-        line = line.split("#", 1)[0].strip()
+    deps: list[str] = []
+    for raw in text.splitlines():
+        line = raw.split("#", 1)[0].strip()
         if not line:
             continue
         base = re.sub(r"\[.*\]$", "", line.split()[0]).split("<=", 1)[0]
@@ -94,41 +101,45 @@ def _msg_dependencies(pkg: str, text: str) -> list[str]:
     return deps
 
 
-def _installed_msgdef(msgtype: str) -> tuple[str, str] | None:
-    """(definition, encoding) from the installed files, or None where a file is missing."""
-    root = _interface_file(msgtype, "msg")
-    if root is not None:
-        parts, done, todo = [], set(), [msgtype]
-        while todo:
-            t = todo.pop(0)
-            if t in done:
-                continue
-            done.add(t)
-            f = _interface_file(t, "msg")
-            if f is None:
-                return None
-            text = f.read_text(encoding="utf-8")
-            parts.append(text if t == msgtype else f"{SEPARATOR}\nMSG: {t.replace('/msg/', '/')}\n{text}")
-            todo += [d for d in _msg_dependencies(t.split("/")[0], text) if d not in done]
-        return "\n".join(p.rstrip("\n") for p in parts) + "\n", "ros2msg"
-    root = _interface_file(msgtype, "idl")
-    if root is None:
-        return None
-    parts, done, todo = [], set(), [msgtype]
+def _idl_includes(text: str) -> list[str]:
+    """The message types an .idl text #includes, as pkg/msg/Name."""
+    return [inc for inc in re.findall(r'#include\s+"([\w/]+)\.idl"', text)
+            if inc.count("/") == 2 and inc.split("/")[1] == "msg"]
+
+
+def _concatenated(msgtype: str, ext: str) -> str | None:
+    """The .msg or .idl text of ``msgtype`` and of every type it uses, each
+    dependency after a line of '=' and its ``MSG:`` / ``IDL:`` name, as rosbag2
+    concatenates them; None where a file is missing."""
+    parts: list[str] = []
+    done: set[str] = set()
+    todo = [msgtype]
     while todo:
         t = todo.pop(0)
         if t in done:
             continue
         done.add(t)
-        f = _interface_file(t, "idl")
+        f = _interface_file(t, ext)
         if f is None:
             return None
         text = f.read_text(encoding="utf-8")
-        parts.append(f"{SEPARATOR}\nIDL: {t}\n{text}")
-        for inc in re.findall(r'#include\s+"([\w/]+)\.idl"', text):
-            if inc.count("/") == 2 and inc.split("/")[1] == "msg" and inc not in done:
-                todo.append(inc)
-    return "\n".join(p.rstrip("\n") for p in parts) + "\n", "ros2idl"
+        if ext == "idl":
+            parts.append(f"{SEPARATOR}\nIDL: {t}\n{text}")
+            deps = _idl_includes(text)
+        else:
+            parts.append(text if t == msgtype else f"{SEPARATOR}\nMSG: {t.replace('/msg/', '/')}\n{text}")
+            deps = _msg_dependencies(t.split("/")[0], text)
+        todo += [d for d in deps if d not in done]
+    return "\n".join(p.rstrip("\n") for p in parts) + "\n"
+
+
+def _installed_msgdef(msgtype: str) -> tuple[str, str] | None:
+    """(definition, encoding) from the installed files (.msg first, else .idl), or None where a file is missing."""
+    for ext, encoding in (("msg", "ros2msg"), ("idl", "ros2idl")):
+        if _interface_file(msgtype, ext) is not None:
+            text = _concatenated(msgtype, ext)
+            return None if text is None else (text, encoding)
+    return None
 
 
 def _installed_hash(msgtype: str) -> str:
@@ -162,10 +173,8 @@ def type_info(msgtype: str) -> TypeInfo:
         text, encoding = found
         type_hash = _installed_hash(msgtype)
         if msgtype not in ts.types:
-            try:
+            with contextlib.suppress(Exception):  # recorded all the same; only decoding it here fails
                 _register(text, msgtype, encoding)
-            except Exception:  # noqa: BLE001, S110 -- recorded all the same; only decoding it here fails
-                pass
         if not type_hash and msgtype in ts.types:
             type_hash = ts.hash_rihs01(msgtype)
         return TypeInfo(msgtype, text, type_hash, encoding)
@@ -180,7 +189,7 @@ def _register(definition: str, msgtype: str, encoding: str = "ros2msg") -> None:
 
     ts = typestore()
     if encoding == "ros2idl":
-        types: dict = {}
+        types: dict[str, Any] = {}
         for part in definition.split(SEPARATOR + "\nIDL: ")[1:]:
             types.update(get_types_from_idl(part.split("\n", 1)[1]))
         ts.register(types)
@@ -201,7 +210,7 @@ def register_definition(msgtype: str, definition: str, encoding: str = "ros2msg"
     type_info.cache_clear()
 
 
-def deserialize(data, msgtype: str):
+def deserialize(data: bytes | bytearray | memoryview, msgtype: str) -> Any:
     """A rosbags message object (dataclass) of the CDR bytes ``data``."""
     try:
         return typestore().deserialize_cdr(bytes(data), msgtype)
@@ -211,40 +220,40 @@ def deserialize(data, msgtype: str):
         raise BagError(f"a {msgtype} message does not decode: {exc}") from None
 
 
-def serialize(msg, msgtype: str | None = None) -> bytes:
+def serialize(msg: Any, msgtype: str | None = None) -> bytes:
     """CDR bytes of a rosbags message object."""
     return bytes(typestore().serialize_cdr(msg, msgtype or msg.__msgtype__))
 
 
-def qos_records(profiles) -> list[dict]:
+def qos_records(profiles: Iterable[Qos | dict[str, Any]] | None) -> list[dict[str, Any]]:
     """Offered QoS profiles as rosbag2 Jazzy (metadata version 9) writes them:
     a list of dicts (history, depth, reliability, durability, deadline, lifespan,
     liveliness, liveliness_lease_duration, avoid_ros_namespace_conventions).
 
     ``profiles``: rosbags ``Qos`` objects or such dicts already."""
-    out = []
+    out: list[dict[str, Any]] = []
     for p in profiles or ():
-        out.append(dict(p) if isinstance(p, dict) else dump_qos_v9([p])[0])
+        out.append(dict(p) if isinstance(p, dict) else dict(dump_qos_v9([p])[0]))
     return out
 
 
-def qos_objects(records) -> list[Qos]:
+def qos_objects(records: list[dict[str, Any]] | str | None) -> list[Qos]:
     """rosbags ``Qos`` objects of metadata records (version 8 YAML text or version 9 list)."""
     from rosbags.rosbag2.metadata import parse_qos
 
     if not records:
         return []
     try:
-        return parse_qos(records)
+        return parse_qos(records)  # type: ignore[arg-type]  # the records are QosDicts, as qos_records makes them
     except Exception as exc:  # noqa: BLE001
         raise BagError(f"offered_qos_profiles do not parse: {exc}") from None
 
 
 def qos_record(*, history: str, depth: int, reliability: str, durability: str, deadline_ns: int,
                lifespan_ns: int, liveliness: str, lease_ns: int,
-               avoid_ros_namespace_conventions: bool = False) -> dict:
+               avoid_ros_namespace_conventions: bool = False) -> dict[str, Any]:
     """One offered QoS profile as metadata version 9 writes it (times as sec/nsec)."""
-    def t(ns):
+    def t(ns: int) -> dict[str, int]:
         s, n = divmod(int(ns), 1_000_000_000)
         return {"sec": s, "nsec": n}
 

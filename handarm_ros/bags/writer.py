@@ -21,6 +21,8 @@ from __future__ import annotations
 import shutil
 from dataclasses import dataclass
 from pathlib import Path
+from types import TracebackType
+from typing import IO, TYPE_CHECKING, Any
 
 import yaml
 
@@ -32,13 +34,22 @@ STORAGES = ("mcap", "sqlite3")
 COMPRESSIONS = ("none", "zstd", "lz4")
 CHUNK_SIZE = 1 << 20  # rosbag2_storage_mcap's default chunk size
 
+if TYPE_CHECKING:
+    import sqlite3
+    from collections.abc import Iterable
+
+    import mcap.writer
+    import rosbags.rosbag2
+    from rosbags.interfaces import Connection, Qos
+
 
 @dataclass
 class _Topic:
     meta: TopicMeta
     definition: str
     encoding: str
-    channel: object = None  # per open file: mcap channel id or rosbags Connection
+    channel: int = -1  # mcap channel id on the file being written
+    connection: Connection | None = None  # rosbags Connection (sqlite3)
 
 
 class BagWriter:
@@ -48,8 +59,9 @@ class BagWriter:
     finishes the files and metadata.yaml (a context manager closes on success
     and :meth:`abort` deletes the bag on an exception)."""
 
-    def __init__(self, path, *, storage: str = "mcap", compression: str = "none", split_size: int = 0,
-                 split_duration_ns: int = 0, chunk_size: int = CHUNK_SIZE, custom_data: dict | None = None):
+    def __init__(self, path: str | Path, *, storage: str = "mcap", compression: str = "none", split_size: int = 0,
+                 split_duration_ns: int = 0, chunk_size: int = CHUNK_SIZE,
+                 custom_data: dict[str, str] | None = None) -> None:
         self.path = Path(path)
         if storage not in STORAGES:
             raise BagError(f"storage {storage!r} is not one of {', '.join(STORAGES)}")
@@ -69,11 +81,12 @@ class BagWriter:
         mode = "" if storage == "mcap" or compression == "none" else "MESSAGE"  # Jazzy's spelling
         self.meta = BagMeta(storage, [], [], compression_format="" if mode == "" else compression,
                             compression_mode=mode, custom_data=dict(custom_data or {}) or None)
-        self._file = None  # FileMeta of the file being written
-        self._mcap = None
-        self._stream = None
+        self._file: FileMeta  # of the file being written: set by _open_mcap / _open_sqlite
+        self._mcap: mcap.writer.Writer | None = None  # from open to close of an mcap file
+        self._stream: IO[bytes] | None = None  # that file
+        self._schemas: dict[str, int] = {}  # its schema ids by type
         self._bytes = 0  # bytes handed to the current file
-        self._rb = None  # rosbags writer (sqlite3)
+        self._rb: rosbags.rosbag2.Writer | None = None  # rosbags writer (sqlite3)
         self.closed = False
         try:
             if storage == "mcap":
@@ -86,8 +99,8 @@ class BagWriter:
 
     # ----------------------------------------------------------------- topics
 
-    def add_topic(self, name: str, msgtype: str, qos=(), definition: str | None = None,
-                  type_hash: str | None = None, encoding: str = "ros2msg") -> int:
+    def add_topic(self, name: str, msgtype: str, qos: Iterable[Qos | dict[str, Any]] = (),
+                  definition: str | None = None, type_hash: str | None = None, encoding: str = "ros2msg") -> int:
         """Register a topic; returns its id for :meth:`write`. ``qos``: offered
         profiles (dict records or rosbags Qos); ``definition`` defaults to the
         Jazzy typestore's."""
@@ -114,7 +127,8 @@ class BagWriter:
 
     # ----------------------------------------------------------------- messages
 
-    def write(self, topic_id: int, t_ns: int, data, publish_ns: int | None = None) -> None:
+    def write(self, topic_id: int, t_ns: int, data: bytes | bytearray | memoryview,
+              publish_ns: int | None = None) -> None:
         """One message: raw CDR ``data`` (bytes-like) received at ``t_ns``."""
         if self.closed:
             raise BagError(f"the bag {self.path} is closed")
@@ -127,7 +141,8 @@ class BagWriter:
         if self._mcap is not None:
             self._mcap.add_message(t.channel, int(t_ns), bytes(data), int(t_ns if publish_ns is None else publish_ns))
         else:
-            self._rb.write(t.channel, int(t_ns), bytes(data))
+            assert t.connection is not None  # added by _register
+            self._sqlite_writer().write(t.connection, int(t_ns), bytes(data))
         if self._stream is not None:
             # on file bytes, as rosbag2's get_bagfile_size: what the finished chunks occupy on disk
             self._bytes = self._stream.tell()
@@ -140,7 +155,7 @@ class BagWriter:
         f.count += 1
         t.meta.count += 1
 
-    def write_message(self, topic_id: int, t_ns: int, msg) -> None:
+    def write_message(self, topic_id: int, t_ns: int, msg: Any) -> None:
         """A rosbags message object, serialized here (the file-side tools)."""
         self.write(topic_id, t_ns, serialize(msg, self.topics[topic_id].meta.type))
 
@@ -148,9 +163,10 @@ class BagWriter:
         """Write out the chunk in progress (a later crash loses nothing before this)."""
         if self._mcap is not None:
             self._mcap.flush()
+            assert self._stream is not None  # open with _mcap
             self._stream.flush()
         elif self._rb is not None and self._rb.storage is not None:
-            conn = self._rb.storage.conn
+            conn = self._sqlite_conn()
             conn.commit()
             conn.execute("PRAGMA wal_checkpoint(PASSIVE)")
 
@@ -174,10 +190,10 @@ class BagWriter:
             if self._mcap is not None:
                 self._finish_mcap()
             else:
-                conn = self._rb.storage.conn
+                conn = self._sqlite_conn()
                 conn.commit()
                 conn.execute("PRAGMA journal_mode=DELETE")  # a finished file is one file, as rosbag2 leaves it
-                self._rb.close()
+                self._sqlite_writer().close()
             write_metadata(self.path, self.meta)
         except OSError as exc:
             raise BagError(f"cannot finish the bag {self.path}: {exc.strerror or exc}") from None
@@ -194,15 +210,15 @@ class BagWriter:
                 pass
         shutil.rmtree(self.path, ignore_errors=True)
 
-    def __enter__(self):
+    def __enter__(self) -> BagWriter:
         return self
 
-    def __exit__(self, exc_type, exc, tb):
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
         if exc_type is None:
             self.close()
         else:
             self.abort()
-        return False
 
     # ----------------------------------------------------------------- storage
 
@@ -219,7 +235,7 @@ class BagWriter:
                             compression={"none": CompressionType.NONE, "zstd": CompressionType.ZSTD,
                                          "lz4": CompressionType.LZ4}[self.compression])
         self._mcap.start(profile="ros2", library="handarm_ros bags (mcap, rosbag2 layout)")
-        self._schemas: dict[str, int] = {}
+        self._schemas = {}
         self._bytes = 0
         for t in self.topics:
             self._register(t)
@@ -235,11 +251,12 @@ class BagWriter:
             t.channel = self._mcap.register_channel(t.meta.name, "cdr", sid, {
                 "offered_qos_profiles": qos_text, "topic_type_hash": t.meta.type_hash})
         else:
-            t.channel = self._rb.add_connection(t.meta.name, t.meta.type, msgdef=t.definition,
+            t.connection = self._sqlite_writer().add_connection(t.meta.name, t.meta.type, msgdef=t.definition,
                                                 rihs01=t.meta.type_hash or "RIHS01_" + "0" * 64,
                                                 offered_qos_profiles=qos_objects(t.meta.qos))
 
     def _finish_mcap(self) -> None:
+        assert self._mcap is not None and self._stream is not None  # called on an open mcap file only
         self._mcap.add_metadata("rosbag2", {"serialized_metadata": metadata_text(self.meta)})
         self._mcap.finish()
         self._stream.close()
@@ -257,13 +274,25 @@ class BagWriter:
             StoragePlugin,
         )
 
-        self._rb = Writer(self.path, version=9, storage_plugin=StoragePlugin.SQLITE3)
+        self._rb = rb = Writer(self.path, version=9, storage_plugin=StoragePlugin.SQLITE3)
         if self.compression == "zstd":
-            self._rb.set_compression(CompressionMode.MESSAGE, CompressionFormat.ZSTD)
-        self._rb.open()
-        conn = self._rb.storage.conn
+            rb.set_compression(CompressionMode.MESSAGE, CompressionFormat.ZSTD)
+        rb.open()
+        conn = self._sqlite_conn()
         conn.commit()
         conn.execute("PRAGMA journal_mode=WAL")
         self._file = FileMeta(f"{self.path.name}.db3")
         self.meta.files.append(self._file)
         write_metadata(self.path, self.meta)
+
+    def _sqlite_writer(self) -> rosbags.rosbag2.Writer:
+        assert self._rb is not None, "a sqlite3 bag has its rosbags writer from open to close"
+        return self._rb
+
+    def _sqlite_conn(self) -> sqlite3.Connection:
+        """The database connection of rosbags' sqlite3 storage (committed and checkpointed here)."""
+        from rosbags.rosbag2.storage_sqlite3 import Sqlite3Writer
+
+        storage = self._sqlite_writer().storage
+        assert isinstance(storage, Sqlite3Writer), "the sqlite3 storage is open from open to close"
+        return storage.conn
