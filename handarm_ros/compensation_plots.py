@@ -3,22 +3,29 @@ and after, in the torque-speed plane against its line stall M (1 - |w| / no-load
 handarm_ros.plots."""
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
+import numpy.typing as npt
 
 from .outputs import replacing
-from .plots import DPI, _figure
+from .plots import DPI, new_figure
+
+if TYPE_CHECKING:
+    from .core.model import Model
 
 
-def torque_speed(path, model, names, qd, before, after) -> Path:
+def torque_speed(path: str | Path, model: Model, names: Sequence[str], qd: npt.NDArray[np.float64],
+                 before: npt.NDArray[np.float64], after: npt.NDArray[np.float64]) -> Path:
     """One panel per servo in ``names``: |w| against |M| of the efforts before and after (N, 13), the line."""
     from .core.model import CONTROL_NAMES
 
     n = len(names)
-    fig = _figure((4.2 * n, 3.8))
+    fig = new_figure((4.2 * n, 3.8))
     axes = np.atleast_1d(fig.subplots(1, n))
-    for ax, name in zip(axes, names):
+    for ax, name in zip(axes, names, strict=True):
         i = CONTROL_NAMES.index(name)
         p = model.actuators[i].params
         stall, w0 = float(p["stall_torque"]), float(p["no_load_speed"])

@@ -16,14 +16,25 @@ vectors are in the global frame 0.
 """
 from __future__ import annotations
 
+import contextlib
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
-from collections.abc import Sequence
+from types import TracebackType
+from typing import IO, TYPE_CHECKING, Protocol
 
 import numpy as np
+import numpy.typing as npt
 
 from .core.errors import HandarmError
-from .outputs import remove_temporary, renamed, replacing, temporary_beside
 from .core.model import CONTROL_NAMES
+from .outputs import remove_temporary, renamed, replacing, temporary_beside
+
+if TYPE_CHECKING:
+    from .core.data import Kinematics
+    from .core.model import Model
+
+Array = npt.NDArray[np.float64]
+PathLike = str | Path
 
 FLOAT_FORMAT = "%.17g"  # 17 significant digits: float64 round-trips exactly
 DELIMITER = ","
@@ -33,7 +44,47 @@ EFFORT_SUFFIXES = ("effort_ne", "effort_vp")
 REACTION_SUFFIXES = ("fx", "fy", "fz", "mx", "my", "mz")
 
 
-def write_table(path, t, columns: Sequence[str], data, time_column: str = "t") -> Path:
+class PointMotion(Protocol):
+    """What :func:`points_table` reads: (N, points, 3) positions, velocities, accelerations
+    (a :class:`~handarm_ros.core.data.Kinematics`, or the clouds of a bag)."""
+
+    @property
+    def p(self) -> Array: ...
+    @property
+    def v(self) -> Array: ...
+    @property
+    def a(self) -> Array: ...
+
+
+class JointReactions(Protocol):
+    """What :func:`reactions_table` reads: (N, joints, 3) forces and moments
+    (an :class:`~handarm_ros.core.data.InverseDynamics`, or the clouds of a bag)."""
+
+    @property
+    def R(self) -> Array: ...
+    @property
+    def M(self) -> Array: ...
+
+
+class Event(Protocol):
+    """One row of events.csv (a direct run's end-stop event)."""
+
+    @property
+    def t(self) -> float: ...
+    @property
+    def name(self) -> str: ...
+    @property
+    def kind(self) -> str: ...
+    @property
+    def end(self) -> str: ...
+    @property
+    def position(self) -> float: ...
+    @property
+    def speed(self) -> float: ...
+
+
+def write_table(path: PathLike, t: npt.ArrayLike, columns: Sequence[str], data: npt.ArrayLike,
+                time_column: str = "t") -> Path:
     """Write ``t`` (N,) and ``data`` (N, C) under the header ``t, *columns``.
 
     The file is written next to its destination and then renamed over it, so
@@ -44,7 +95,8 @@ def write_table(path, t, columns: Sequence[str], data, time_column: str = "t") -
     return table.path
 
 
-def write_labels_table(path, t, columns: Sequence[str], labels, time_column: str = "t") -> Path:
+def write_labels_table(path: PathLike, t: npt.ArrayLike, columns: Sequence[str], labels: npt.ArrayLike,
+                       time_column: str = "t") -> Path:
     """Like :func:`write_table`, but the cells are text (e.g. ``"torque-limited"``):
     ``labels`` is (N, C) of strings without ',', quotes or newlines. The time
     column is still written with '%.17g'. Read it back with the csv module."""
@@ -61,52 +113,56 @@ class TableWriter:
     truncated table behind). As a context manager it closes on success and
     aborts on an exception. ``rows`` and ``bytes`` count what is written."""
 
-    def __init__(self, path, columns: Sequence[str], time_column: str = "t"):
+    def __init__(self, path: PathLike, columns: Sequence[str], time_column: str = "t") -> None:
         self.path = Path(path)
-        columns = [str(c) for c in columns]
-        self.header = _checked_header(time_column, columns)
-        self.n_columns = len(columns)
+        names = [str(c) for c in columns]
+        self.header = _checked_header(time_column, names)
+        self.n_columns = len(names)
         self._row = DELIMITER.join([FLOAT_FORMAT] * (1 + self.n_columns)) + "\n"
         self._tmp = temporary_beside(self.path)
-        self._fh = open(self._tmp, "w", encoding="ascii", newline="\n")
+        # open until close() or abort(), which set it to None; the table outlives any with-block here
+        self._fh: IO[str] | None = open(self._tmp, "w", encoding="ascii", newline="\n")  # noqa: SIM115
         self.rows = 0
         self.bytes = 0
         self._write(DELIMITER.join(self.header) + "\n")
 
     def _write(self, text: str) -> None:
+        if self._fh is None:
+            raise ValueError(f"the table {self.path} is closed")
         try:
             self._fh.write(text)
         except OSError as exc:  # a full disk says "No space left on device": say where
             raise _named(exc, self.path) from None
         self.bytes += len(text)  # ASCII: one byte a character
 
-    def append(self, t, data) -> None:
+    def append(self, t: npt.ArrayLike, data: npt.ArrayLike) -> None:
         """Rows t (K,) and data (K, C), floats written with '%.17g'."""
-        t = np.asarray(t, dtype=float).reshape(-1)
-        data = np.asarray(data, dtype=float)
-        if data.ndim == 1:
-            data = data[:, None]
-        if data.ndim != 2 or data.shape[0] != t.shape[0] or data.shape[1] != self.n_columns:
-            raise ValueError(f"data of shape {data.shape} does not fit {t.shape[0]} samples "
+        times = np.asarray(t, dtype=float).reshape(-1)
+        values = np.asarray(data, dtype=float)
+        if values.ndim == 1:
+            values = values[:, None]
+        if values.ndim != 2 or values.shape[0] != times.shape[0] or values.shape[1] != self.n_columns:
+            raise ValueError(f"data of shape {values.shape} does not fit {times.shape[0]} samples "
                              f"x {self.n_columns} columns")
         row = self._row
         # Python floats: formatting them is faster than numpy scalars, same text
-        self._write("".join([row % tuple(r) for r in np.column_stack([t, data]).tolist()]))
-        self.rows += t.shape[0]
+        self._write("".join([row % tuple(r) for r in np.column_stack([times, values]).tolist()]))
+        self.rows += times.shape[0]
 
-    def append_labels(self, t, labels) -> None:
+    def append_labels(self, t: npt.ArrayLike, labels: npt.ArrayLike) -> None:
         """Rows of text cells (K, C), the time still written with '%.17g'."""
-        t = np.asarray(t, dtype=float).reshape(-1)
-        labels = np.asarray(labels, dtype=object)
-        if labels.ndim != 2 or labels.shape[0] != t.shape[0] or labels.shape[1] != self.n_columns:
-            raise ValueError(f"labels of shape {labels.shape} do not fit {t.shape[0]} samples "
+        times = np.asarray(t, dtype=float).reshape(-1)
+        cells = np.asarray(labels, dtype=object)
+        if cells.ndim != 2 or cells.shape[0] != times.shape[0] or cells.shape[1] != self.n_columns:
+            raise ValueError(f"labels of shape {cells.shape} do not fit {times.shape[0]} samples "
                              f"x {self.n_columns} columns")
-        rows = [[str(c) for c in row] for row in labels]
+        rows = [[str(c) for c in row] for row in cells]
         bad = sorted({c for row in rows for c in row if _bad_cell(c)})
         if bad:
             raise ValueError(f"cells must be non-empty, without ',', quotes or newlines: {bad[:5]}")
-        self._write("".join(DELIMITER.join([FLOAT_FORMAT % tk, *row]) + "\n" for tk, row in zip(t.tolist(), rows)))
-        self.rows += t.shape[0]
+        self._write("".join(DELIMITER.join([FLOAT_FORMAT % tk, *row]) + "\n"
+                            for tk, row in zip(times.tolist(), rows, strict=True)))
+        self.rows += times.shape[0]
 
     def close(self) -> Path:
         """Finish the table: rename it over ``path``. Returns the path."""
@@ -128,20 +184,19 @@ class TableWriter:
     def abort(self) -> None:
         """Drop the table: the temporary file is removed, ``path`` untouched."""
         if self._fh is not None:
-            try:
+            with contextlib.suppress(OSError):
                 self._fh.close()
-            except OSError:
-                pass
             self._fh = None
             self._remove()
 
-    def _remove(self):
+    def _remove(self) -> None:
         remove_temporary(self._tmp)
 
     def __enter__(self) -> TableWriter:
         return self
 
-    def __exit__(self, exc_type, exc, tb) -> None:
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
         if exc_type is None:
             self.close()
         else:
@@ -156,28 +211,28 @@ def _named(exc: OSError, path: Path) -> OSError:
     return OSError(exc.errno, exc.strerror or str(exc), str(path))
 
 
-def write_rows(path, header: Sequence[str], rows) -> Path:
+def write_rows(path: PathLike, header: Sequence[str], rows: Iterable[Sequence[object]]) -> Path:
     """A small table of text cells (each row a sequence of str), written
     atomically like the others: e.g. the end-stop events of a simulation."""
     path = Path(path)
-    header = [str(c) for c in header]
-    rows = [[str(c) for c in row] for row in rows]
-    bad = sorted({c for row in [header, *rows] for c in row if _bad_cell(c)})
-    if bad or any(len(r) != len(header) for r in rows):
-        raise ValueError(f"rows must have {len(header)} non-empty cells without ',', quotes or newlines")
+    head = [str(c) for c in header]
+    cells = [[str(c) for c in row] for row in rows]
+    bad = sorted({c for row in [head, *cells] for c in row if _bad_cell(c)})
+    if bad or any(len(r) != len(head) for r in cells):
+        raise ValueError(f"rows must have {len(head)} non-empty cells without ',', quotes or newlines")
     try:
         with replacing(path) as tmp, open(tmp, "w", encoding="ascii", newline="\n") as fh:
-            fh.writelines(DELIMITER.join(r) + "\n" for r in [header, *rows])
+            fh.writelines(DELIMITER.join(r) + "\n" for r in [head, *cells])
     except OSError as exc:
         raise _named(exc, path) from None
     return path
 
 
-def _bad_cell(c) -> bool:
+def _bad_cell(c: str) -> bool:
     return not c or DELIMITER in c or "\n" in c or "\r" in c or '"' in c
 
 
-def _checked_header(time_column, columns) -> list[str]:
+def _checked_header(time_column: str, columns: Sequence[str]) -> list[str]:
     header = [time_column, *columns]
     bad = [c for c in header if _bad_cell(c)]
     if bad:
@@ -192,7 +247,7 @@ MAX_HEADER_CHARS = 2**20  # a header of 1 MiB is ~40,000 columns: anything longe
 MAX_EFFORT_ROWS = 1_000_000  # an effort table of ~17 min at 1 kHz; its spline takes ~0.5 GB
 
 
-def read_csv(path, max_rows: int | None = None) -> tuple[list[str], np.ndarray]:
+def read_csv(path: PathLike, max_rows: int | None = None) -> tuple[list[str], Array]:
     """Read a table written by :func:`write_table`: (column names, (N, C) array).
     With ``max_rows``, a table of more data rows is refused (ValueError)."""
     path = Path(path)
@@ -231,7 +286,7 @@ MAX_TABLE_EFFORT = 1e6  # N m or N
 MAX_TABLE_TIME = 1e9  # s
 
 
-def read_efforts_csv(path, notes: list | None = None) -> tuple[np.ndarray, np.ndarray, list[str]]:
+def read_efforts_csv(path: PathLike, notes: list[str] | None = None) -> tuple[Array, Array, list[str]]:
     """An effort table to drive a simulation: (t (K,), efforts (K, 13) in
     CONTROL_NAMES order, the column used for each actuator).
 
@@ -250,7 +305,7 @@ def read_efforts_csv(path, notes: list | None = None) -> tuple[np.ndarray, np.nd
     role = "efforts table"
     chosen: list[str] = []
 
-    def pick(columns):
+    def pick(columns: Sequence[str]) -> list[str]:
         if "t" not in columns:
             raise TableError(f"{role} {path}: missing column 't' (time in s); the header is "
                              f"{','.join(columns)[:120]!r}")
@@ -291,15 +346,15 @@ def read_efforts_csv(path, notes: list | None = None) -> tuple[np.ndarray, np.nd
 # --------------------------------------------------------------------------- kinematics tables
 
 
-def joint_columns(model) -> list[str]:
+def joint_columns(model: Model) -> list[str]:
     return [f"{j}.{s}" for j in model.joint_names for s in JOINT_SUFFIXES]
 
 
-def point_columns(model) -> list[str]:
+def point_columns(model: Model) -> list[str]:
     return [f"{p}.{s}" for p in model.point_names for s in POINT_SUFFIXES]
 
 
-def joints_table(model, kin) -> tuple[list[str], np.ndarray]:
+def joints_table(model: Model, kin: Kinematics) -> tuple[list[str], Array]:
     """Columns ``<joint>.q .qd .qdd`` for every joint (actuated and passive)."""
     n, nj = kin.jq.shape
     if nj != len(model.joint_names):
@@ -308,7 +363,7 @@ def joints_table(model, kin) -> tuple[list[str], np.ndarray]:
     return joint_columns(model), data
 
 
-def points_table(model, kin) -> tuple[list[str], np.ndarray]:
+def points_table(model: Model, kin: PointMotion) -> tuple[list[str], Array]:
     """Columns ``<point>.x .y .z .vx .vy .vz .ax .ay .az`` for every point."""
     n, npnt, _ = kin.p.shape
     if npnt != len(model.point_names):
@@ -317,23 +372,21 @@ def points_table(model, kin) -> tuple[list[str], np.ndarray]:
     return point_columns(model), data
 
 
-def _check_samples(t, kin):
-    t = np.asarray(t, dtype=float).reshape(-1)
-    if t.shape[0] != kin.n:
-        raise ValueError(f"{t.shape[0]} times for {kin.n} kinematic samples")
-    return t
+def _check_samples(t: npt.ArrayLike, kin: Kinematics) -> Array:
+    times = np.asarray(t, dtype=float).reshape(-1)
+    if times.shape[0] != kin.n:
+        raise ValueError(f"{times.shape[0]} times for {kin.n} kinematic samples")
+    return times
 
 
-def write_joints_csv(path, t, model, kin) -> Path:
+def write_joints_csv(path: PathLike, t: npt.ArrayLike, model: Model, kin: Kinematics) -> Path:
     """``t``, then ``<joint>.q``, ``.qd``, ``.qdd`` of all model.joint_names (rad or m)."""
-    t = _check_samples(t, kin)
-    return write_table(path, t, *joints_table(model, kin))
+    return write_table(path, _check_samples(t, kin), *joints_table(model, kin))
 
 
-def write_points_csv(path, t, model, kin) -> Path:
+def write_points_csv(path: PathLike, t: npt.ArrayLike, model: Model, kin: Kinematics) -> Path:
     """``t``, then position, velocity, acceleration of all model.point_names (global frame)."""
-    t = _check_samples(t, kin)
-    return write_table(path, t, *points_table(model, kin))
+    return write_table(path, _check_samples(t, kin), *points_table(model, kin))
 
 
 # --------------------------------------------------------------------------- dynamics tables
@@ -343,11 +396,11 @@ def effort_columns() -> list[str]:
     return [f"{a}.{s}" for a in CONTROL_NAMES for s in EFFORT_SUFFIXES]
 
 
-def reaction_columns(model) -> list[str]:
+def reaction_columns(model: Model) -> list[str]:
     return [f"{j}.{s}" for j in model.joint_names for s in REACTION_SUFFIXES]
 
 
-def efforts_table(efforts_ne, efforts_vp) -> tuple[list[str], np.ndarray]:
+def efforts_table(efforts_ne: npt.ArrayLike, efforts_vp: npt.ArrayLike) -> tuple[list[str], Array]:
     """Columns ``<actuator>.effort_ne .effort_vp`` for the 13 actuators in
     CONTROL_NAMES order: Newton-Euler (section 6.1) and virtual powers (6.2)."""
     ne = np.asarray(efforts_ne, dtype=float)
@@ -358,7 +411,7 @@ def efforts_table(efforts_ne, efforts_vp) -> tuple[list[str], np.ndarray]:
     return columns, np.stack([ne, vp], -1).reshape(ne.shape[0], -1)
 
 
-def reactions_table(model, dyn) -> tuple[list[str], np.ndarray]:
+def reactions_table(model: Model, dyn: JointReactions) -> tuple[list[str], Array]:
     """Columns ``<joint>.fx .fy .fz .mx .my .mz`` for every joint: the force
     and moment the joint applies to its child body, global frame."""
     n, nj, _ = dyn.R.shape
@@ -367,19 +420,19 @@ def reactions_table(model, dyn) -> tuple[list[str], np.ndarray]:
     return reaction_columns(model), np.concatenate([dyn.R, dyn.M], -1).reshape(n, nj * 6)
 
 
-def write_efforts_csv(path, t, efforts_ne, efforts_vp) -> Path:
+def write_efforts_csv(path: PathLike, t: npt.ArrayLike, efforts_ne: npt.ArrayLike, efforts_vp: npt.ArrayLike) -> Path:
     """``t``, then ``<actuator>.effort_ne``, ``.effort_vp`` (N m for servos, N
     for linear actuators)."""
     return write_table(path, t, *efforts_table(efforts_ne, efforts_vp))
 
 
-def write_reactions_csv(path, t, model, dyn) -> Path:
+def write_reactions_csv(path: PathLike, t: npt.ArrayLike, model: Model, dyn: JointReactions) -> Path:
     """``t``, then ``<joint>.fx .fy .fz`` (N) and ``.mx .my .mz`` (N m) of all
     model.joint_names, global frame, acting on the joint's child body."""
     return write_table(path, t, *reactions_table(model, dyn))
 
 
-def write_events(path, events) -> Path:
+def write_events(path: PathLike, events: Iterable[Event]) -> Path:
     """events.csv of a simulation: one row per end-stop event (t, parameter, event, end, position, speed)."""
     return write_rows(path, ("t", "parameter", "event", "end", "position", "speed"),
                       [(FLOAT_FORMAT % ev.t, ev.name, ev.kind, ev.end, FLOAT_FORMAT % ev.position,
@@ -404,7 +457,7 @@ class Tables:
 
     ANNOUNCE_BYTES = 200e6
 
-    def __init__(self, out: Path, columns: dict):
+    def __init__(self, out: PathLike, columns: Mapping[str, Sequence[str]]) -> None:
         self.out = Path(out)
         self.writers: dict[str, TableWriter] = {}
         try:
@@ -414,13 +467,13 @@ class Tables:
             self.abort()
             raise
 
-    def append(self, name, t, data) -> None:
+    def append(self, name: str, t: npt.ArrayLike, data: npt.ArrayLike) -> None:
         self.writers[name].append(t, data)
 
-    def append_labels(self, name, t, labels) -> None:
+    def append_labels(self, name: str, t: npt.ArrayLike, labels: npt.ArrayLike) -> None:
         self.writers[name].append_labels(t, labels)
 
-    def drop(self, name) -> None:
+    def drop(self, name: str) -> None:
         """Abandon one table (its temporary file is removed), keep the others."""
         self.writers.pop(name).abort()
 
@@ -433,7 +486,7 @@ class Tables:
                 out += header + (w.bytes - header) / w.rows * total_rows
         return out
 
-    def check_size(self, total_rows: int, announce=None) -> None:
+    def check_size(self, total_rows: int, announce: Callable[[str], None] | None = None) -> None:
         """Refuse a run whose tables cannot fit on the disk; ``announce(text)``
         a large one."""
         import shutil
@@ -465,9 +518,10 @@ class Tables:
         for w in self.writers.values():
             w.abort()
 
-    def __enter__(self):
+    def __enter__(self) -> Tables:
         return self
 
-    def __exit__(self, exc_type, exc, tb):
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
         if exc_type is not None:
             self.abort()

@@ -31,13 +31,18 @@ import functools
 import math
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Literal, overload
 
 import numpy as np
+import numpy.typing as npt
 
 from .core.model import CONTROL_NAMES
 
 FLOAT64 = 8  # sensor_msgs/PointField.FLOAT64
+
+# Messages are rclpy's or rosbags' classes, told apart by nothing but their attributes: Any.
+Message = Any
+Array = npt.NDArray[np.float64]
 
 
 @dataclass(frozen=True)
@@ -65,23 +70,23 @@ class BadMessage(ValueError):
 # --------------------------------------------------------------------------- time
 
 
-def stamp_to_ns(stamp) -> int:
+def stamp_to_ns(stamp: Message) -> int:
     return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
 
 
-def ns_to_stamp(C: MessageClasses, ns: int):
+def ns_to_stamp(C: MessageClasses, ns: int) -> Message:
     sec, nsec = divmod(int(ns), 1_000_000_000)
     return C.Time(sec=sec, nanosec=nsec)
 
 
-def duration_to_s(d) -> float:
+def duration_to_s(d: Message) -> float:
     return float(d.sec) + float(d.nanosec) * 1e-9
 
 
 # --------------------------------------------------------------------------- arrays
 
 
-def darray(x) -> array.array:
+def darray(x: npt.ArrayLike) -> array.array[float]:
     """float64 array.array from anything array-like: the fast way into a
     message's float64[] field (rosidl checks a numpy array element by element)."""
     out = array.array("d")
@@ -97,7 +102,7 @@ def _finite(values: np.ndarray, what: str, names: Sequence[str]) -> None:
 
 
 def name_order(names: Sequence[str], expected: Sequence[str] = CONTROL_NAMES, *,
-               complete: bool = True) -> np.ndarray:
+               complete: bool = True) -> npt.NDArray[np.intp]:
     """Index into ``names`` of each ``expected`` name (-1 where absent if not ``complete``).
 
     Refuses unknown and duplicated names, and missing ones when ``complete``.
@@ -107,7 +112,7 @@ def name_order(names: Sequence[str], expected: Sequence[str] = CONTROL_NAMES, *,
 
 
 @functools.lru_cache(maxsize=64)
-def _name_order(names: tuple, expected: tuple, complete: bool) -> np.ndarray:
+def _name_order(names: tuple[str, ...], expected: tuple[str, ...], complete: bool) -> npt.NDArray[np.intp]:
     index = {n: i for i, n in enumerate(expected)}
     order = np.full(len(expected), -1, dtype=np.intp)
     for k, n in enumerate(names):
@@ -124,7 +129,17 @@ def _name_order(names: tuple, expected: tuple, complete: bool) -> np.ndarray:
     return order
 
 
-def _field(values, n: int, what: str, names: Sequence[str], *, required: bool) -> np.ndarray | None:
+@overload
+def _field(values: Sequence[float], n: int, what: str, names: Sequence[str], *,
+           required: Literal[True]) -> Array: ...
+
+
+@overload
+def _field(values: Sequence[float], n: int, what: str, names: Sequence[str], *,
+           required: bool) -> Array | None: ...
+
+
+def _field(values: Sequence[float], n: int, what: str, names: Sequence[str], *, required: bool) -> Array | None:
     """A float64[] field as an array of n, or None when empty and optional."""
     if len(values) == 0:
         if required:
@@ -141,8 +156,8 @@ def _field(values, n: int, what: str, names: Sequence[str], *, required: bool) -
 # --------------------------------------------------------------------------- set-points
 
 
-def setpoint_msg(C: MessageClasses, stamp, q, qd, qdd, names: Sequence[str] = CONTROL_NAMES,
-                 frame_id: str = ""):
+def setpoint_msg(C: MessageClasses, stamp: Message, q: npt.ArrayLike, qd: npt.ArrayLike, qdd: npt.ArrayLike,
+                 names: Sequence[str] = CONTROL_NAMES, frame_id: str = "") -> Message:
     """The one-point JointTrajectory of ``handarm/setpoint``."""
     pt = C.JointTrajectoryPoint(positions=C.floats(q), velocities=C.floats(qd), accelerations=C.floats(qdd),
                                 effort=C.floats(()), time_from_start=C.Duration(sec=0, nanosec=0))
@@ -150,7 +165,7 @@ def setpoint_msg(C: MessageClasses, stamp, q, qd, qdd, names: Sequence[str] = CO
                              points=[pt])
 
 
-def read_setpoint(msg, expected: Sequence[str] = CONTROL_NAMES):
+def read_setpoint(msg: Message, expected: Sequence[str] = CONTROL_NAMES) -> tuple[int, Array, Array, Array]:
     """(stamp_ns, q, qd, qdd), each (13,) in ``expected`` order, from a set-point.
 
     Velocities and accelerations may be empty (zero); positions may not.
@@ -169,7 +184,8 @@ def read_setpoint(msg, expected: Sequence[str] = CONTROL_NAMES):
             zeros if qdd is None else qdd[order])
 
 
-def read_goal(msg, expected: Sequence[str] = CONTROL_NAMES):
+def read_goal(msg: Message, expected: Sequence[str] = CONTROL_NAMES,
+              ) -> tuple[npt.NDArray[np.intp], Array, Array]:
     """(joints, times, positions) of a goal: a JointTrajectory of n points over
     any k of the ``expected`` names.
 
@@ -204,18 +220,20 @@ def read_goal(msg, expected: Sequence[str] = CONTROL_NAMES):
 # --------------------------------------------------------------------------- joint states
 
 
-def joint_state_msg(C: MessageClasses, stamp, names: Sequence[str], position=None, velocity=None, effort=None,
-                    frame_id: str = ""):
+def joint_state_msg(C: MessageClasses, stamp: Message, names: Sequence[str], position: npt.ArrayLike | None = None,
+                    velocity: npt.ArrayLike | None = None, effort: npt.ArrayLike | None = None,
+                    frame_id: str = "") -> Message:
     """A JointState; a field given as None is left empty."""
-    def f(x):
+    def f(x: npt.ArrayLike | None) -> Any:
         return C.floats(() if x is None else x)
 
     return C.JointState(header=C.Header(stamp=stamp, frame_id=frame_id), name=list(names), position=f(position),
                         velocity=f(velocity), effort=f(effort))
 
 
-def read_joint_state(msg, expected: Sequence[str] = CONTROL_NAMES,
-                     fields: Iterable[str] = ("position",), *, complete: bool = True):
+def read_joint_state(msg: Message, expected: Sequence[str] = CONTROL_NAMES,
+                     fields: Iterable[str] = ("position",), *, complete: bool = True,
+                     ) -> tuple[int, npt.NDArray[np.intp], dict[str, Array]]:
     """(stamp_ns, order, {field: (len(expected),) array}) from a JointState.
 
     ``fields`` must be present (one value per name). With ``complete=False``
@@ -225,7 +243,7 @@ def read_joint_state(msg, expected: Sequence[str] = CONTROL_NAMES,
     names = list(msg.name)
     order = name_order(names, expected, complete=complete)
     present = order >= 0
-    out = {}
+    out: dict[str, Array] = {}
     for f in fields:
         values = _field(getattr(msg, f), len(names), f, names, required=True)
         full = np.full(len(expected), np.nan)
@@ -237,7 +255,7 @@ def read_joint_state(msg, expected: Sequence[str] = CONTROL_NAMES,
 # --------------------------------------------------------------------------- wrenches
 
 
-def read_wrench(msg, frames: Sequence[str]):
+def read_wrench(msg: Message, frames: Sequence[str]) -> tuple[Array, Array]:
     """(force (3,), torque (3,)) of a WrenchStamped, refused unless finite and given in one of ``frames``."""
     if msg.header.frame_id not in frames:
         raise BadMessage(f"frame_id {msg.header.frame_id!r} is not the global frame "
@@ -254,11 +272,12 @@ def read_wrench(msg, frames: Sequence[str]):
 # --------------------------------------------------------------------------- point clouds
 
 
-def cloud_fields(C: MessageClasses, names: Sequence[str]) -> list:
+def cloud_fields(C: MessageClasses, names: Sequence[str]) -> list[Message]:
     return [C.PointField(name=n, offset=8 * i, datatype=FLOAT64, count=1) for i, n in enumerate(names)]
 
 
-def cloud_msg(C: MessageClasses, stamp, frame_id: str, fields: Sequence, data):
+def cloud_msg(C: MessageClasses, stamp: Message, frame_id: str, fields: Sequence[Message],
+              data: npt.ArrayLike) -> Message:
     """PointCloud2 of (items, len(fields)) float64 values; ``fields`` from cloud_fields (built once)."""
     data = np.ascontiguousarray(data, dtype="<f8")
     n, k = data.shape
@@ -269,25 +288,25 @@ def cloud_msg(C: MessageClasses, stamp, frame_id: str, fields: Sequence, data):
                          is_dense=True)
 
 
-def names_msg(C: MessageClasses, names: Sequence[str]):
+def names_msg(C: MessageClasses, names: Sequence[str]) -> Message:
     """The std_msgs/String of a cloud's ``<topic>/names``: one item name per line, cloud order."""
     return C.String(data="\n".join(names))
 
 
-def point_state_rows(p, v, a, out=None) -> np.ndarray:
+def point_state_rows(p: Array, v: Array, a: Array, out: Array | None = None) -> Array:
     """The (points, 9) rows of ``handarm/point_states``: x y z, vx vy vz, ax ay az (POINT_FIELDS)."""
     out = np.empty(p.shape[:-1] + (9,)) if out is None else out
     out[..., 0:3], out[..., 3:6], out[..., 6:9] = p, v, a
     return out
 
 
-def reaction_rows(points, force, moment, out=None) -> np.ndarray:
+def reaction_rows(points: Array, force: Array, moment: Array, out: Array | None = None) -> Array:
     """The (joints, 9) rows of ``handarm/joint_reactions``: the joint's point, the force and the
     moment on its child body (REACTION_FIELDS), as core.stream.SampleDynamics fills its cloud."""
     return point_state_rows(points, force, moment, out)
 
 
-def read_cloud(msg) -> tuple[list[str], np.ndarray]:
+def read_cloud(msg: Message) -> tuple[list[str], Array]:
     """(field names, (width, fields) float64 array) of a cloud written by cloud_msg."""
     names = [f.name for f in msg.fields]
     if any(f.datatype != FLOAT64 or f.offset != 8 * i for i, f in enumerate(msg.fields)):

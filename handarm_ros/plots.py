@@ -24,9 +24,36 @@ memory and time; the CSV tables keep every sample.
 """
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING, Any, Protocol, TypeVar
 
 import numpy as np
+import numpy.typing as npt
+
+if TYPE_CHECKING:
+    from _typeshed import DataclassInstance
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+
+    from .core.data import Kinematics
+    from .core.model import Model
+
+Array = npt.NDArray[np.float64]
+Result = TypeVar("Result", bound="DataclassInstance")  # a dataclass of per-sample arrays
+
+
+class Dynamics(Protocol):
+    """What the dynamics figures read: (N, joints, 3) forces ``R`` and moments ``M``, (N, 13) ``efforts``
+    (an :class:`~handarm_ros.core.data.InverseDynamics`, or what a bag recorded)."""
+
+    @property
+    def R(self) -> Array: ...
+    @property
+    def M(self) -> Array: ...
+    @property
+    def efforts(self) -> Array: ...
+
 
 DPI = 110
 # A long run is plotted from at most this many samples, evenly spaced (first and
@@ -45,7 +72,7 @@ def plot_indices(n: int, most: int | None = None) -> np.ndarray:
     return np.unique(np.round(np.linspace(0, n - 1, most)).astype(int))
 
 
-def take_rows(result, idx):
+def take_rows(result: Result, idx: npt.ArrayLike) -> Result:
     """The same dataclass of per-sample arrays (Kinematics, InverseDynamics)
     with only the samples idx (copies: the chunk it came from can be freed)."""
     from dataclasses import fields
@@ -53,7 +80,7 @@ def take_rows(result, idx):
     return type(result)(**{f.name: np.array(getattr(result, f.name)[idx]) for f in fields(result)})
 
 
-def concat_rows(parts):
+def concat_rows(parts: Sequence[Result]) -> Result:
     """Concatenate along the samples a list of such dataclasses of arrays."""
     from dataclasses import fields
 
@@ -70,7 +97,8 @@ COMPONENTS = ("x", "y", "z")
 COMPONENT_COLOURS = ("tab:blue", "tab:orange", "tab:green")
 
 
-def _figure(figsize):
+def new_figure(figsize: tuple[float, float]) -> Figure:
+    """A Figure of ``figsize`` inches on its own Agg canvas (no pyplot, no GUI), constrained layout."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -79,7 +107,8 @@ def _figure(figsize):
     return fig
 
 
-def _style(ax, ylabel, xlabel="t [s]"):
+def style_axes(ax: Axes, ylabel: str, xlabel: str | None = "t [s]") -> None:
+    """The grid, labels and margins every figure of the package uses."""
     ax.grid(True, linewidth=0.5, alpha=0.6)
     ax.set_ylabel(ylabel)
     if xlabel:
@@ -87,27 +116,27 @@ def _style(ax, ylabel, xlabel="t [s]"):
     ax.margins(x=0)
 
 
-def _joint(model, kin, name, level=0):
+def _joint(model: Model, kin: Kinematics, name: str, level: int = 0) -> Array:
     return (kin.jq, kin.jqd, kin.jqdd)[level][:, model.joint_index(name)]
 
 
-def _finger_point(name):
+def _finger_point(name: str) -> str:
     # O1..O7 are named plainly; finger 1's points carry the finger prefix.
     return name if name in ARM_POINTS or name == "O1" else f"finger_1_{name}"
 
 
-def _merge_identical(series, labels, rtol=1e-12):
+def _merge_identical(series: npt.ArrayLike, labels: Sequence[str], rtol: float = 1e-12) -> list[tuple[int, str]]:
     """Group curves that coincide (e.g. s2..s5, or two angles with the same
     law) so each is drawn once under a joint label instead of hiding another.
 
     series: (N, items). Returns [(column index, label), ...].
     """
-    series = np.asarray(series, dtype=float)
-    scale = max(float(np.max(np.abs(series))) if series.size else 0.0, 1e-300)
+    values = np.asarray(series, dtype=float)
+    scale = max(float(np.max(np.abs(values))) if values.size else 0.0, 1e-300)
     groups: list[list[int]] = []
-    for i in range(series.shape[1]):
+    for i in range(values.shape[1]):
         for g in groups:
-            if np.allclose(series[:, i], series[:, g[0]], rtol=0.0, atol=rtol * scale):
+            if np.allclose(values[:, i], values[:, g[0]], rtol=0.0, atol=rtol * scale):
                 g.append(i)
                 break
         else:
@@ -115,17 +144,18 @@ def _merge_identical(series, labels, rtol=1e-12):
     return [(g[0], " = ".join(labels[i] for i in g)) for g in groups]
 
 
-def _component_rows(t, series, labels, title, ylabel_fmt, scale=1.0, figsize=(8.5, 9.0)):
+def _component_rows(t: Array, series: Array, labels: Sequence[str], title: str, ylabel_fmt: str, scale: float = 1.0,
+                    figsize: tuple[float, float] = (8.5, 9.0)) -> Figure:
     """Three stacked axes (x, y, z components), one line per item.
 
     series: (N, items, 3) array.
     """
-    fig = _figure(figsize)
+    fig = new_figure(figsize)
     axes = fig.subplots(3, 1, sharex=True)
     for c, ax in enumerate(axes):
         for i, lab in enumerate(labels):
             ax.plot(t, scale * series[:, i, c], label=lab, linewidth=1.3)
-        _style(ax, ylabel_fmt.format(c=COMPONENTS[c]), xlabel="t [s]" if c == 2 else None)
+        style_axes(ax, ylabel_fmt.format(c=COMPONENTS[c]), xlabel="t [s]" if c == 2 else None)
     axes[0].legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small", title=None)
     fig.suptitle(title)
     return fig
@@ -134,34 +164,34 @@ def _component_rows(t, series, labels, title, ylabel_fmt, scale=1.0, figsize=(8.
 # --------------------------------------------------------------------------- chapter 4
 
 
-def fig_4_7(t, model, kin):
+def fig_4_7(t: Array, model: Model, kin: Kinematics) -> Figure:
     """Fig. 4.7: rotation angles of the 8 driving joints (relative frames 1-8)."""
-    fig = _figure((8.5, 5.0))
+    fig = new_figure((8.5, 5.0))
     ax = fig.subplots()
     names = model.joint_names[:7] + ("thumb_rotation_joint",)
     angles = np.degrees(np.stack([_joint(model, kin, n) for n in names], -1))
     for i, label in _merge_identical(angles, DRIVING_SYMBOLS):
         ax.plot(t, angles[:, i], label=label, linewidth=1.4)
-    _style(ax, "angle [deg]")
+    style_axes(ax, "angle [deg]")
     ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small")
     ax.set_title("Fig. 4.7 - Rotation angles in the driving joints")
     return fig
 
 
-def fig_4_8(t, model, kin):
+def fig_4_8(t: Array, model: Model, kin: Kinematics) -> Figure:
     """Fig. 4.8: displacements s1..s5 of the prismatic couplings O10 O11."""
-    fig = _figure((8.5, 4.5))
+    fig = new_figure((8.5, 4.5))
     ax = fig.subplots()
     strokes = 1e3 * np.stack([_joint(model, kin, f"finger_{d}_actuator") for d in range(1, 6)], -1)
     for i, label in _merge_identical(strokes, [f"$s_{d}$" for d in range(1, 6)]):
         ax.plot(t, strokes[:, i], linewidth=1.6, label=label)
-    _style(ax, "stroke s [mm]")
+    style_axes(ax, "stroke s [mm]")
     ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small")
     ax.set_title("Fig. 4.8 - Displacements of the prismatic couplings $O_{10}O_{11}$")
     return fig
 
 
-def fig_4_10(t, model, kin):
+def fig_4_10(t: Array, model: Model, kin: Kinematics) -> Figure:
     """Fig. 4.10: coordinates of the arm joints O2..O7 in the global frame."""
     idx = [model.point_index(p) for p in ARM_POINTS]
     labels = [f"$O_{{{p[1:]}}}$" for p in ARM_POINTS]
@@ -170,13 +200,13 @@ def fig_4_10(t, model, kin):
                            "{c}$_0$ [mm]", scale=1e3)
 
 
-def fig_4_12(t, model, kin):
+def fig_4_12(t: Array, model: Model, kin: Kinematics) -> Figure:
     """Fig. 4.12: coordinates of finger 1's joints O8..O17, A, B, D, E, F; one
     panel per point, the three coordinates in each."""
     names = FINGER1_POINTS
     ncols = 3
     nrows = int(np.ceil(len(names) / ncols))
-    fig = _figure((13.0, 2.3 * nrows + 0.8))
+    fig = new_figure((13.0, 2.3 * nrows + 0.8))
     axes = fig.subplots(nrows, ncols, sharex=True, squeeze=False)
     for k, name in enumerate(names):
         ax = axes.flat[k]
@@ -186,7 +216,7 @@ def fig_4_12(t, model, kin):
                     label=f"{COMPONENTS[c]}$_0$")
         sub = name[1:] if name.startswith("O") else ""
         ax.set_title(f"$O_{{{sub}}}$" if sub else f"${name}$", fontsize="medium")
-        _style(ax, "[mm]", xlabel="t [s]" if k >= len(names) - ncols else None)
+        style_axes(ax, "[mm]", xlabel="t [s]" if k >= len(names) - ncols else None)
     for ax in axes.flat[len(names):]:
         ax.set_visible(False)
     handles, labels = axes.flat[0].get_legend_handles_labels()
@@ -198,7 +228,7 @@ def fig_4_12(t, model, kin):
 # --------------------------------------------------------------------------- chapter 5
 
 
-def fig_5_2(t, model, kin):
+def fig_5_2(t: Array, model: Model, kin: Kinematics) -> Figure:
     """Fig. 5.2: angular velocity components of arm bodies 1-7, global frame."""
     labels = [fr"$\omega_{{{i}}}$" for i in range(1, 8)]
     return _component_rows(t, kin.omega[:, :7], labels,
@@ -206,7 +236,7 @@ def fig_5_2(t, model, kin):
                            r"$\omega_{{{c}}}$ [rad/s]")
 
 
-def fig_5_9(t, model, kin):
+def fig_5_9(t: Array, model: Model, kin: Kinematics) -> Figure:
     """Fig. 5.9: velocity components of O2..O7, global frame."""
     idx = [model.point_index(p) for p in ARM_POINTS]
     labels = [f"$O_{{{p[1:]}}}$" for p in ARM_POINTS]
@@ -215,7 +245,7 @@ def fig_5_9(t, model, kin):
                            "$v_{{{c}}}$ [m/s]")
 
 
-def fig_5_28(t, model, kin):
+def fig_5_28(t: Array, model: Model, kin: Kinematics) -> Figure:
     """Fig. 5.28: acceleration components of O2..O7, global frame."""
     idx = [model.point_index(p) for p in ARM_POINTS]
     labels = [f"$O_{{{p[1:]}}}$" for p in ARM_POINTS]
@@ -224,18 +254,18 @@ def fig_5_28(t, model, kin):
                            "$a_{{{c}}}$ [m/s$^2$]")
 
 
-def fig_finger_flexion(t, model, kin):
+def fig_finger_flexion(t: Array, model: Model, kin: Kinematics) -> Figure:
     """Flexion angles theta13 (proximal, rel. frame 10), theta14 (middle, rel.
     proximal) and theta16 (distal, rel. middle) of all five fingers."""
-    fig = _figure((8.5, 8.0))
+    fig = new_figure((8.5, 8.0))
     axes = fig.subplots(3, 1, sharex=True)
     rows = (("O13", r"$\theta_{13}$ proximal [deg]"), ("O14", r"$\theta_{14}$ middle [deg]"),
             ("O16", r"$\theta_{16}$ distal [deg]"))
-    for r, (ax, (joint, ylabel)) in enumerate(zip(axes, rows)):
+    for r, (ax, (joint, ylabel)) in enumerate(zip(axes, rows, strict=True)):
         ang = np.degrees(np.stack([_joint(model, kin, f"finger_{d}_joint_{joint}") for d in range(1, 6)], -1))
         for i, label in _merge_identical(ang, [str(d) for d in range(1, 6)]):
             ax.plot(t, ang[:, i], label=f"finger {label}", linewidth=1.5)
-        _style(ax, ylabel, xlabel="t [s]" if r == 2 else None)
+        style_axes(ax, ylabel, xlabel="t [s]" if r == 2 else None)
         ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small")
     fig.suptitle("Finger flexion angles (joints $O_{13}$, $O_{14}$, $O_{16}$; positive flexes)")
     return fig
@@ -253,13 +283,14 @@ FIGURES = (
 )
 
 
-def save_scenario_plots(out_dir, t, model, kin, dpi: int = DPI) -> list[Path]:
+def save_scenario_plots(out_dir: str | Path, t: npt.ArrayLike, model: Model, kin: Kinematics,
+                        dpi: int = DPI) -> list[Path]:
     """Write every figure of :data:`FIGURES` into out_dir; return the paths."""
     out_dir = Path(out_dir)
-    t = np.asarray(t, dtype=float)
+    times = np.asarray(t, dtype=float)
     written = []
     for filename, make in FIGURES:
-        fig = make(t, model, kin)
+        fig = make(times, model, kin)
         path = out_dir / filename
         fig.savefig(path, dpi=dpi)
         written.append(path)
@@ -278,17 +309,17 @@ FINGER1_FORCE_JOINTS = (
 )
 # M_A, M_B, M_D, M_F are zero (spherical joints), so fig. 6.16 stops at O17.
 FINGER1_MOMENT_JOINTS = FINGER1_FORCE_JOINTS[:10]
-NE_STYLE = dict(color="tab:blue", linewidth=2.4, label="Newton-Euler (6.1)")
-VP_STYLE = dict(color="tab:orange", linewidth=1.3, linestyle="--", label="virtual powers (6.2)")
+NE_STYLE: dict[str, Any] = dict(color="tab:blue", linewidth=2.4, label="Newton-Euler (6.1)")
+VP_STYLE: dict[str, Any] = dict(color="tab:orange", linewidth=1.3, linestyle="--", label="virtual powers (6.2)")
 
 
-def _arm_joints(model):
+def _arm_joints(model: Model) -> list[int]:
     return [model.joint_index(f"arm_joint_{i}") for i in range(1, 8)]
 
 
-def _panel_grid(n, ncols, panel_height=2.3, width=13.0):
+def _panel_grid(n: int, ncols: int, panel_height: float = 2.3, width: float = 13.0) -> tuple[Figure, Any]:
     nrows = int(np.ceil(n / ncols))
-    fig = _figure((width, panel_height * nrows + 0.9))
+    fig = new_figure((width, panel_height * nrows + 0.9))
     axes = fig.subplots(nrows, ncols, sharex=True, squeeze=False)
     for k, ax in enumerate(axes.flat):
         if k >= n:
@@ -298,7 +329,8 @@ def _panel_grid(n, ncols, panel_height=2.3, width=13.0):
     return fig, axes
 
 
-def _components_per_panel(t, model, vec, joints, letter, ylabel, title, scale=1.0):
+def _components_per_panel(t: Array, model: Model, vec: Array, joints: Sequence[tuple[str, str]], letter: str,
+                          ylabel: str, title: str, scale: float = 1.0) -> Figure:
     """One panel per joint, its three global components in each."""
     fig, axes = _panel_grid(len(joints), 3)
     ncols = axes.shape[1]
@@ -308,14 +340,15 @@ def _components_per_panel(t, model, vec, joints, letter, ylabel, title, scale=1.
         for c in range(3):
             ax.plot(t, v[:, c], color=COMPONENT_COLOURS[c], linewidth=1.3, label=f"{COMPONENTS[c]}$_0$")
         ax.set_title(f"${letter}_{{{sym}}}$   {name}", fontsize="medium")
-        _style(ax, ylabel, xlabel="t [s]" if k >= len(joints) - ncols else None)
+        style_axes(ax, ylabel, xlabel="t [s]" if k >= len(joints) - ncols else None)
     handles, labels = axes.flat[0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="outside lower center", ncols=3)
     fig.suptitle(title)
     return fig
 
 
-def fig_6_13(t, model, dyn, efforts_vp=None, rates=None):
+def fig_6_13(t: Array, model: Model, dyn: Dynamics, efforts_vp: npt.ArrayLike | None = None,
+             rates: npt.ArrayLike | None = None) -> Figure:
     """Fig. 6.13: forces R1..R7 in the arm joints, global frame."""
     labels = [f"$R_{{{i}}}$" for i in range(1, 8)]
     return _component_rows(t, dyn.R[:, _arm_joints(model)], labels,
@@ -323,7 +356,8 @@ def fig_6_13(t, model, dyn, efforts_vp=None, rates=None):
                            "$R_{{{c}}}$ [N]")
 
 
-def fig_6_14(t, model, dyn, efforts_vp=None, rates=None):
+def fig_6_14(t: Array, model: Model, dyn: Dynamics, efforts_vp: npt.ArrayLike | None = None,
+             rates: npt.ArrayLike | None = None) -> Figure:
     """Fig. 6.14: moments M1..M7 in the arm joints, global frame."""
     labels = [f"$M_{{{i}}}$" for i in range(1, 8)]
     return _component_rows(t, dyn.M[:, _arm_joints(model)], labels,
@@ -331,14 +365,16 @@ def fig_6_14(t, model, dyn, efforts_vp=None, rates=None):
                            "$M_{{{c}}}$ [N m]")
 
 
-def fig_6_15(t, model, dyn, efforts_vp=None, rates=None):
+def fig_6_15(t: Array, model: Model, dyn: Dynamics, efforts_vp: npt.ArrayLike | None = None,
+             rates: npt.ArrayLike | None = None) -> Figure:
     """Fig. 6.15: forces R8..R17, RA, RB, RD, RF in finger 1's joints, global frame."""
     return _components_per_panel(
         t, model, dyn.R, FINGER1_FORCE_JOINTS, "R", "[N]",
         "Fig. 6.15 - Forces in the joints of finger 1 $R_8 \\ldots R_{17}, R_A, R_B, R_D, R_F$ (global frame 0)")
 
 
-def fig_6_16(t, model, dyn, efforts_vp=None, rates=None):
+def fig_6_16(t: Array, model: Model, dyn: Dynamics, efforts_vp: npt.ArrayLike | None = None,
+             rates: npt.ArrayLike | None = None) -> Figure:
     """Fig. 6.16: moments M8..M17 in finger 1's joints, global frame, in N mm."""
     return _components_per_panel(
         t, model, dyn.M, FINGER1_MOMENT_JOINTS, "M", "[N mm]",
@@ -346,25 +382,27 @@ def fig_6_16(t, model, dyn, efforts_vp=None, rates=None):
         "$M_A = M_B = M_D = M_F = 0$)", scale=1e3)
 
 
-def _ne_vp_panels(t, model, dyn, efforts_vp, names, symbols, ylabel, title, ncols=2, scale=1.0):
+def _ne_vp_panels(t: Array, model: Model, dyn: Dynamics, efforts_vp: npt.ArrayLike | None, names: Sequence[str],
+                  symbols: Sequence[str], ylabel: str, title: str, ncols: int = 2, scale: float = 1.0) -> Figure:
     from .core.model import CONTROL_NAMES
 
     fig, axes = _panel_grid(len(names), ncols, panel_height=2.2, width=11.0)
-    for k, (name, sym) in enumerate(zip(names, symbols)):
+    for k, (name, sym) in enumerate(zip(names, symbols, strict=True)):
         ax = axes.flat[k]
         i = CONTROL_NAMES.index(name)
         ax.plot(t, scale * dyn.efforts[:, i], **NE_STYLE)
         if efforts_vp is not None:
             ax.plot(t, scale * np.asarray(efforts_vp)[:, i], **VP_STYLE)
         ax.set_title(f"{sym}   {name}", fontsize="medium")
-        _style(ax, ylabel, xlabel="t [s]" if k >= len(names) - ncols else None)
+        style_axes(ax, ylabel, xlabel="t [s]" if k >= len(names) - ncols else None)
     handles, labels = axes.flat[0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="outside lower center", ncols=2)
     fig.suptitle(title)
     return fig
 
 
-def fig_6_17(t, model, dyn, efforts_vp=None, rates=None):
+def fig_6_17(t: Array, model: Model, dyn: Dynamics, efforts_vp: npt.ArrayLike | None = None,
+             rates: npt.ArrayLike | None = None) -> Figure:
     """Fig. 6.17: motor forces F11dx of the five linear actuators, NE and VP."""
     names = [f"finger_{d}_actuator" for d in range(1, 6)]
     symbols = [f"$F_{{11,{d}x}}$" for d in range(1, 6)]
@@ -372,7 +410,8 @@ def fig_6_17(t, model, dyn, efforts_vp=None, rates=None):
                          "Fig. 6.17 - Motor forces in the prismatic couplings 11 (along $x_{11}$)")
 
 
-def fig_6_18(t, model, dyn, efforts_vp=None, rates=None):
+def fig_6_18(t: Array, model: Model, dyn: Dynamics, efforts_vp: npt.ArrayLike | None = None,
+             rates: npt.ArrayLike | None = None) -> Figure:
     """Fig. 6.18: motor moments of servos 1..8, NE and VP."""
     names = [f"arm_joint_{i}" for i in range(1, 8)] + ["thumb_rotation_joint"]
     symbols = ["$M_{1x}$", "$M_{2y}$", "$M_{3x}$", "$M_{4y}$", "$M_{5x}$", "$M_{6z}$", "$M_{7y}$", "$M_{8z}$"]
@@ -380,12 +419,13 @@ def fig_6_18(t, model, dyn, efforts_vp=None, rates=None):
                          "Fig. 6.18 - Motor moments in the joints 1 ... 8")
 
 
-def fig_sizing(t, model, dyn, efforts_vp=None, rates=None):
+def fig_sizing(t: Array, model: Model, dyn: Dynamics, efforts_vp: npt.ArrayLike | None = None,
+             rates: npt.ArrayLike | None = None) -> Figure:
     """|effort| / rating of every actuator over time (log scale, 100 % marked);
     for the servos, with rates, also |M| / the torque available at that speed."""
     from .core.model import CONTROL_NAMES
 
-    fig = _figure((10.0, 7.5))
+    fig = new_figure((10.0, 7.5))
     axes = fig.subplots(2, 1, sharex=True)
     specs = {a.name: a for a in model.actuators}
     eff = np.abs(dyn.efforts)
@@ -409,8 +449,8 @@ def fig_sizing(t, model, dyn, efforts_vp=None, rates=None):
         ax.set_yscale("log")
         positive = [p for p in peaks if p > 0.0]
         if positive:
-            ax.set_ylim(bottom=min(positive) / 10.0, top=max(max(positive), 100.0) * 2.0)
-        _style(ax, "load [%]", xlabel="t [s]" if kind == "linear" else None)
+            ax.set_ylim(bottom=min(positive) / 10.0, top=max(*positive, 100.0) * 2.0)
+        style_axes(ax, "load [%]", xlabel="t [s]" if kind == "linear" else None)
         ax.set_title(what + (" (dotted: / torque available at the speed)" if kind == "servo" and rates is not None
                              else ""), fontsize="medium")
         ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small")
@@ -429,13 +469,15 @@ DYNAMICS_FIGURES = (
 )
 
 
-def save_dynamics_plots(out_dir, t, model, dyn, efforts_vp=None, rates=None, dpi: int = DPI) -> list[Path]:
+def save_dynamics_plots(out_dir: str | Path, t: npt.ArrayLike, model: Model, dyn: Dynamics,
+                        efforts_vp: npt.ArrayLike | None = None, rates: npt.ArrayLike | None = None,
+                        dpi: int = DPI) -> list[Path]:
     """Write every figure of :data:`DYNAMICS_FIGURES` into out_dir; return the paths."""
     out_dir = Path(out_dir)
-    t = np.asarray(t, dtype=float)
+    times = np.asarray(t, dtype=float)
     written = []
     for filename, make in DYNAMICS_FIGURES:
-        fig = make(t, model, dyn, efforts_vp, rates)
+        fig = make(times, model, dyn, efforts_vp, rates)
         path = out_dir / filename
         fig.savefig(path, dpi=dpi)
         written.append(path)
@@ -448,26 +490,26 @@ def save_dynamics_plots(out_dir, t, model, dyn, efforts_vp=None, rates=None, dpi
 CONTROL_SYMBOLS = (r"$\varphi_{0-1}$", r"$\theta_{1-2}$", r"$\varphi_{2-3}$", r"$\theta_{3-4}$",
                    r"$\varphi_{4-5}$", r"$\psi_{5-6}$", r"$\theta_{6-7}$", r"$\psi_{7-8}$",
                    "$s_1$", "$s_2$", "$s_3$", "$s_4$", "$s_5$")
-IMPOSED_STYLE = dict(color="tab:blue", linewidth=2.4)
-SIMULATED_STYLE = dict(color="tab:orange", linewidth=1.4, linestyle="--")
+IMPOSED_STYLE: dict[str, Any] = dict(color="tab:blue", linewidth=2.4)
+SIMULATED_STYLE: dict[str, Any] = dict(color="tab:orange", linewidth=1.4, linestyle="--")
 DEVIATION_FIGURE = "fig_7_deviation.png"
 
 
-def simulation_figure_names(model) -> list[str]:
+def simulation_figure_names(model: Model) -> list[str]:
     """fig_7_01_arm_joint_1.png ... fig_7_13_finger_5_actuator.png, then the deviation figure."""
     from .core.model import CONTROL_NAMES
 
     return [f"fig_7_{k + 1:02d}_{name}.png" for k, name in enumerate(CONTROL_NAMES)] + [DEVIATION_FIGURE]
 
 
-def _actuator_units(kind):
+def _actuator_units(kind: str) -> tuple[float, tuple[str, str, str]]:
     """(scale from SI, unit of q, qd, qdd) for plotting a servo or a linear actuator."""
     if kind == "servo":
         return 180.0 / np.pi, ("deg", "deg/s", "deg/s$^2$")
     return 1e3, ("mm", "mm/s", "mm/s$^2$")
 
 
-def _min_span(ax, values, rel=1e-3, floor=1e-3):
+def _min_span(ax: Axes, values: Array, rel: float = 1e-3, floor: float = 1e-3) -> None:
     """Keep the y range at least rel * the magnitude of the values (and at
     least ``floor`` display units): a constant curve (a linear actuator's speed,
     its zero acceleration) with round-off on top is drawn flat instead of
@@ -483,7 +525,8 @@ def _min_span(ax, values, rel=1e-3, floor=1e-3):
         ax.set_ylim(mid - 0.55 * need, mid + 0.55 * need)
 
 
-def fig_7_actuator(t, model, k, imposed, simulated, imposed_label="imposed"):
+def fig_7_actuator(t: Array, model: Model, k: int, imposed: Sequence[npt.ArrayLike],
+                   simulated: Sequence[npt.ArrayLike], imposed_label: str = "imposed") -> Figure:
     """Figs. 7.1-7.13: q, qd, qdd of control parameter k, imposed (solid) and
     simulated (dashed). imposed and simulated are (q, qd, qdd), each (N, 13)."""
     from .core.model import CONTROL_NAMES
@@ -492,7 +535,7 @@ def fig_7_actuator(t, model, k, imposed, simulated, imposed_label="imposed"):
     kind = model.actuators[k].kind
     scale, units = _actuator_units(kind)
     sym = CONTROL_SYMBOLS[k]
-    fig = _figure((8.5, 7.5))
+    fig = new_figure((8.5, 7.5))
     axes = fig.subplots(3, 1, sharex=True)
     dots = ("", r"\dot", r"\ddot")
     for level, ax in enumerate(axes):
@@ -504,7 +547,7 @@ def fig_7_actuator(t, model, k, imposed, simulated, imposed_label="imposed"):
         b = scale * np.asarray(simulated[level])[:, k]
         ax.plot(t, a, label=imposed_label, **IMPOSED_STYLE)
         ax.plot(t, b, label="simulated", **SIMULATED_STYLE)
-        _style(ax, f"{label} [{units[level]}]", xlabel="t [s]" if level == 2 else None)
+        style_axes(ax, f"{label} [{units[level]}]", xlabel="t [s]" if level == 2 else None)
         _min_span(ax, np.concatenate([a, b]))
         ax.ticklabel_format(axis="y", useOffset=False)
     axes[0].legend(loc="best", fontsize="small")
@@ -516,13 +559,14 @@ def fig_7_actuator(t, model, k, imposed, simulated, imposed_label="imposed"):
     return fig
 
 
-def fig_7_deviation(t, model, q_imposed, q_simulated, imposed_label="imposed"):
+def fig_7_deviation(t: Array, model: Model, q_imposed: npt.ArrayLike, q_simulated: npt.ArrayLike,
+                    imposed_label: str = "imposed") -> Figure:
     """|q_sim - q_imposed| of every control parameter over time, log scale;
     servos (rad) and linear actuators (m) in separate panels."""
     from .core.model import CONTROL_NAMES
 
     dev = np.abs(np.asarray(q_simulated) - np.asarray(q_imposed))
-    fig = _figure((10.0, 7.5))
+    fig = new_figure((10.0, 7.5))
     axes = fig.subplots(2, 1, sharex=True)
     for ax, kind, unit, what in ((axes[0], "servo", "rad", "servos"),
                                  (axes[1], "linear", "m", "linear actuators")):
@@ -535,7 +579,7 @@ def fig_7_deviation(t, model, q_imposed, q_simulated, imposed_label="imposed"):
         if positive.size:
             lo, hi = float(positive.min()), float(positive.max())
             ax.set_ylim(max(lo, hi * 1e-12) / 3.0, hi * 3.0)
-        _style(ax, f"|deviation| [{unit}]", xlabel="t [s]" if kind == "linear" else None)
+        style_axes(ax, f"|deviation| [{unit}]", xlabel="t [s]" if kind == "linear" else None)
         if t.size > 1:
             ax.set_xlim(t[0], t[-1])  # the exact zero at t0 is not drawn, but the time axis starts there
         ax.set_title(f"{what}", fontsize="medium")
@@ -544,19 +588,20 @@ def fig_7_deviation(t, model, q_imposed, q_simulated, imposed_label="imposed"):
     return fig
 
 
-def save_simulation_plots(out_dir, t, model, imposed, simulated, imposed_label="imposed",
+def save_simulation_plots(out_dir: str | Path, t: npt.ArrayLike, model: Model, imposed: Sequence[npt.ArrayLike],
+                          simulated: Sequence[npt.ArrayLike], imposed_label: str = "imposed",
                           dpi: int = DPI) -> list[Path]:
     """Write figs. 7.1-7.13 and the deviation figure into out_dir; return the paths.
     imposed and simulated are (q, qd, qdd) at the times t, each (N, 13)."""
     out_dir = Path(out_dir)
-    t = np.asarray(t, dtype=float)
+    times = np.asarray(t, dtype=float)
     names = simulation_figure_names(model)
     written = []
     for k, filename in enumerate(names[:-1]):
-        fig = fig_7_actuator(t, model, k, imposed, simulated, imposed_label)
+        fig = fig_7_actuator(times, model, k, imposed, simulated, imposed_label)
         fig.savefig(out_dir / filename, dpi=dpi)
         written.append(out_dir / filename)
-    fig = fig_7_deviation(t, model, imposed[0], simulated[0], imposed_label)
+    fig = fig_7_deviation(times, model, imposed[0], simulated[0], imposed_label)
     fig.savefig(out_dir / names[-1], dpi=dpi)
     written.append(out_dir / names[-1])
     return written
