@@ -318,6 +318,8 @@ def _arm_joints(model: Model) -> list[int]:
 
 
 def _panel_grid(n: int, ncols: int, panel_height: float = 2.3, width: float = 13.0) -> tuple[Figure, Any]:
+    """A figure of n panels in ``ncols`` columns, and its (rows, ncols) array of Axes (Any: numpy
+    types no element of an object array)."""
     nrows = int(np.ceil(n / ncols))
     fig = new_figure((width, panel_height * nrows + 0.9))
     axes = fig.subplots(nrows, ncols, sharex=True, squeeze=False)
