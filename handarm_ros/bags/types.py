@@ -244,7 +244,8 @@ def qos_objects(records: list[dict[str, Any]] | str | None) -> list[Qos]:
     if not records:
         return []
     try:
-        return parse_qos(records)  # type: ignore[arg-type]  # the records are QosDicts, as qos_records makes them
+        # the records have QosDict's keys (qos_records makes them so); a malformed one raises, refused below
+        return parse_qos(records)  # type: ignore[arg-type]
     except Exception as exc:  # noqa: BLE001
         raise BagError(f"offered_qos_profiles do not parse: {exc}") from None
 
