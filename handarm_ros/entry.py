@@ -7,8 +7,16 @@ ignored (Python then installs no handler of its own). So this module imports onl
 ``sys``, installs its handlers for both signals whatever they were, and only then imports the node.
 :class:`handarm_ros.nodes.common.StopSignal` takes over from it once rclpy is up.
 """
+from __future__ import annotations
+
 import signal
 import sys
+
+TYPE_CHECKING = False  # typing itself is not imported: the names below are for the type checker only
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+    from types import FrameType
+    from typing import NoReturn
 
 
 class Interrupted(BaseException):
@@ -19,8 +27,8 @@ class Interrupted(BaseException):
 signalled = False  # a SIGINT or SIGTERM came: whatever error the unwinding causes is that stop, not a fault
 
 
-def _interrupt(signum, frame):
-    global signalled
+def _interrupt(signum: int, frame: FrameType | None) -> NoReturn:
+    global signalled  # noqa: PLW0603 -- a module flag, also set by nodes.common.StopSignal
     signalled = True
     raise Interrupted(signum)
 
@@ -30,7 +38,7 @@ def install() -> None:
         signal.signal(sig, _interrupt)
 
 
-def _run(module: str, argv=None) -> int:
+def _run(module: str, argv: Sequence[str] | None = None) -> int:
     install()
     try:
         import importlib
@@ -45,39 +53,39 @@ def _run(module: str, argv=None) -> int:
         raise
 
 
-def trajectory_generator(argv=None) -> int:
+def trajectory_generator(argv: Sequence[str] | None = None) -> int:
     return _run("handarm_ros.nodes.trajectory_generator", argv)
 
 
-def hardware_sim(argv=None) -> int:
+def hardware_sim(argv: Sequence[str] | None = None) -> int:
     return _run("handarm_ros.nodes.hardware_sim", argv)
 
 
-def kinematics(argv=None) -> int:
+def kinematics(argv: Sequence[str] | None = None) -> int:
     return _run("handarm_ros.nodes.kinematics", argv)
 
 
-def inverse_dynamics(argv=None) -> int:
+def inverse_dynamics(argv: Sequence[str] | None = None) -> int:
     return _run("handarm_ros.nodes.inverse_dynamics", argv)
 
 
-def bringup(argv=None) -> int:
+def bringup(argv: Sequence[str] | None = None) -> int:
     return _run("handarm_ros.nodes.bringup", argv)
 
 
-def vibration_monitor(argv=None) -> int:
+def vibration_monitor(argv: Sequence[str] | None = None) -> int:
     return _run("handarm_ros.nodes.vibration_monitor", argv)
 
 
-def recorder(argv=None) -> int:
+def recorder(argv: Sequence[str] | None = None) -> int:
     return _run("handarm_ros.nodes.recorder", argv)
 
 
-def player(argv=None) -> int:
+def player(argv: Sequence[str] | None = None) -> int:
     return _run("handarm_ros.nodes.player", argv)
 
 
-def live_view(argv=None) -> int:
+def live_view(argv: Sequence[str] | None = None) -> int:
     return _run("handarm_ros.nodes.live_view", argv)
 
 

@@ -17,12 +17,12 @@ from __future__ import annotations
 import math
 import warnings
 from pathlib import Path
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 
 import numpy as np
 
 from .core.errors import HandarmError
-from .outputs import PathError, input_file
+from .outputs import PathArg, PathError, input_file
 
 DELIMITER = ","
 MAX_HEADER_BYTES = 2**20  # a header of 1 MiB is ~40,000 columns: anything longer is not a table
@@ -32,7 +32,7 @@ class TableError(HandarmError, ValueError):
     """A table refused, in one line naming the file, its role and the place."""
 
 
-def _text(raw: bytes, where: str, role: str, path) -> str:
+def _text(raw: bytes, where: str, role: str, path: PathArg) -> str:
     if b"\0" in raw:
         raise TableError(f"{role} {path} is a binary file, not a CSV table")
     try:
@@ -42,7 +42,7 @@ def _text(raw: bytes, where: str, role: str, path) -> str:
                          f"(a binary file?)") from None
 
 
-def read_table(path, role: str, pick: Callable[[list[str]], Sequence[str]], *, max_rows: int,
+def read_table(path: PathArg, role: str, pick: Callable[[list[str]], Sequence[str]], *, max_rows: int,
                limits: Mapping[str, float] | None = None) -> tuple[list[str], list[str], np.ndarray]:
     """(every column name, the names picked, data (N, len(picked)) as float64).
 
@@ -124,7 +124,7 @@ def _counts_add_up(path: Path, start: int, n_columns: int, rows: int) -> bool:
     return delimiters == rows * (n_columns - 1)
 
 
-def _scan(fh, path, role, names, idx, max_rows) -> None:
+def _scan(fh: Iterable[bytes], path: PathArg, role: str, names: list[str], idx: list[int], max_rows: int) -> None:
     """Raise the TableError of the first data row that is not as the header says."""
     r = 0
     for r, raw in enumerate(fh, 1):

@@ -12,11 +12,14 @@ from __future__ import annotations
 
 import os
 import stat
-from contextlib import contextmanager
+from contextlib import contextmanager, suppress
 from pathlib import Path
 from collections.abc import Iterator
 
 from .core.errors import HandarmError
+
+# A path as the user gives it (an argparse string, a Path); None where the option was left out.
+PathArg = str | os.PathLike[str]
 
 
 class PathError(HandarmError):
@@ -32,13 +35,13 @@ def _kind(mode: int) -> str:
     return "not a regular file"
 
 
-def _given(path, what: str) -> Path:
+def _given(path: PathArg | None, what: str) -> Path:
     if path is None or not str(path).strip():
         raise PathError(f"{what}: an empty path names no file")
     return Path(path)
 
 
-def input_file(path, role: str) -> Path:
+def input_file(path: PathArg | None, role: str) -> Path:
     """``path`` as a readable regular file of the given role ("model file",
     "scenario file", "efforts table", "signal"), or a PathError naming it."""
     p = _given(path, role)
@@ -55,7 +58,7 @@ def input_file(path, role: str) -> Path:
     return p
 
 
-def input_file_or_dir(path, role: str) -> Path:
+def input_file_or_dir(path: PathArg | None, role: str) -> Path:
     """Like :func:`input_file`, but a directory is accepted too (a rosbag2 bag)."""
     p = _given(path, role)
     try:
@@ -69,7 +72,7 @@ def input_file_or_dir(path, role: str) -> Path:
     return p
 
 
-def output_file(path, option: str) -> Path:
+def output_file(path: PathArg | None, option: str) -> Path:
     """``path`` as a file to be written (replaced if it is a regular file), or
     a PathError: empty, a directory, a device, a FIFO, a socket, or in a
     directory that does not exist or the user cannot write."""
@@ -90,7 +93,7 @@ def output_file(path, option: str) -> Path:
     return p
 
 
-def output_dir(path, option: str) -> Path:
+def output_dir(path: PathArg | None, option: str) -> Path:
     """``path`` as an output directory (checked, not created: the command
     creates it once its inputs are accepted), or a PathError: empty, an
     existing non-directory (a file, a device, a FIFO), or not writable (nor
@@ -145,10 +148,8 @@ def renamed(tmp: Path, path: Path) -> None:
 
 def remove_temporary(tmp: Path) -> None:
     """``tmp`` removed if it exists."""
-    try:
+    with suppress(OSError):
         tmp.unlink()
-    except OSError:
-        pass
     _LIVE.discard(tmp)
 
 

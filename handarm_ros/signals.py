@@ -8,11 +8,14 @@ from __future__ import annotations
 
 import math
 import re
+from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from .core.vibration import SignalError
+from .outputs import PathArg
 
 MAX_SAMPLES = 5_000_000  # 40 MB of float64 per column: far above a 10 s record at 1 kHz
 _STEP = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)((?:\[-?\d+\])*)$")
@@ -31,7 +34,7 @@ def parse_field_path(path: str) -> tuple[tuple[str, tuple[int, ...]], ...]:
     return tuple(steps)
 
 
-def field_value(msg, steps) -> float:
+def field_value(msg: Any, steps: Sequence[tuple[str, tuple[int, ...]]]) -> float:
     """The number at a parsed field path of a message; SignalError if missing or not a finite number."""
     obj = msg
     for name, idx in steps:
@@ -54,7 +57,7 @@ def field_value(msg, steps) -> float:
     return x
 
 
-def read_csv_signal(path, column: str | None = None) -> tuple[np.ndarray, np.ndarray, str]:
+def read_csv_signal(path: PathArg, column: str | None = None) -> tuple[np.ndarray, np.ndarray, str]:
     """(t, x, column) from a CSV with a time column ``t`` (the project's tables); column default: the
     first other one. Other columns (text included) are not read. A SignalError names the file, the data
     row (1-based) and the column."""
@@ -63,7 +66,7 @@ def read_csv_signal(path, column: str | None = None) -> tuple[np.ndarray, np.nda
     role = "signal"
     chosen: list[str] = []
 
-    def pick(names):
+    def pick(names: list[str]) -> list[str]:
         if "t" not in names:
             raise TableError(f"{role} {path}: no time column 't' (columns: {', '.join(names[:8])})")
         others = [n for n in names if n != "t"]
@@ -87,7 +90,7 @@ def read_csv_signal(path, column: str | None = None) -> tuple[np.ndarray, np.nda
     return data[:, 0], data[:, 1], chosen[0]
 
 
-def _stamp(msg) -> float | None:
+def _stamp(msg: Any) -> float | None:
     h = getattr(msg, "header", None)
     st = getattr(h, "stamp", None)
     if st is None:
@@ -95,7 +98,7 @@ def _stamp(msg) -> float | None:
     return float(st.sec) + 1e-9 * float(st.nanosec)
 
 
-def read_bag_signal(path, topic: str, field: str) -> tuple[np.ndarray, np.ndarray]:
+def read_bag_signal(path: PathArg, topic: str, field: str) -> tuple[np.ndarray, np.ndarray]:
     """(t, x) of a field of every message of a topic in a bag (rosbag2 sqlite3 or mcap, or ROS 1), time the
     header stamps when the messages have them (else the bag's receive times), in seconds."""
     from rosbags.highlevel import AnyReader

@@ -79,6 +79,9 @@ import re
 import signal
 import sys
 import warnings
+from collections.abc import Sequence
+from types import FrameType
+from typing import Any, NoReturn, TextIO
 
 from .. import __version__
 from ._common import EXIT_INTERRUPTED, EXIT_TERMINATED, EXIT_USAGE, MAX_SAMPLES, PROG, CliError, Progress, \
@@ -97,7 +100,7 @@ class _Parser(argparse.ArgumentParser):
     argparse's own test for a negative number misses the exponent form and
     takes them for options ("expected 3 arguments")."""
 
-    def __init__(self, *args, **kwargs):
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
         self._negative_number_matcher = NEGATIVE_NUMBER
 
@@ -125,12 +128,12 @@ class _PipeSafe(io.TextIOBase):
     the exit status is the command's. Each write is flushed, so the broken
     pipe shows here and not at interpreter exit."""
 
-    def __init__(self, stream):
+    def __init__(self, stream: TextIO) -> None:
         super().__init__()
         self._stream = stream
         self.broken = False
 
-    def write(self, text):
+    def write(self, text: str) -> int:
         if not self.broken:
             try:
                 self._stream.write(text)
@@ -139,14 +142,14 @@ class _PipeSafe(io.TextIOBase):
                 self._silence()
         return len(text)
 
-    def flush(self):
+    def flush(self) -> None:
         if not self.broken:
             try:
                 self._stream.flush()
             except BrokenPipeError:
                 self._silence()
 
-    def _silence(self):
+    def _silence(self) -> None:
         self.broken = True
         try:  # later flushes of the real stdout (at exit) go nowhere, quietly
             devnull = os.open(os.devnull, os.O_WRONLY)
@@ -155,25 +158,26 @@ class _PipeSafe(io.TextIOBase):
         except (OSError, ValueError, io.UnsupportedOperation):
             pass
 
-    def isatty(self):
+    def isatty(self) -> bool:
         return False if self.broken else self._stream.isatty()
 
-    def writable(self):
+    def writable(self) -> bool:
         return True
 
 
-def _show_warning(message, category, filename, lineno, file=None, line=None):
+def _show_warning(message: Warning | str, category: type[Warning], filename: str, lineno: int,
+                  file: TextIO | None = None, line: str | None = None) -> None:
     print(f"{PROG}: warning: {message}", file=sys.stderr)
 
 
-def _on_sigterm(signum, frame):
+def _on_sigterm(signum: int, frame: FrameType | None) -> NoReturn:
     # SIGTERM unwinds like Ctrl-C: every temporary file is removed on the way out and a
     # simulation keeps what it computed. A second SIGTERM kills at once.
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     raise Terminated()
 
 
-def main(argv=None) -> int:
+def main(argv: Sequence[str] | None = None) -> int:
     Terminated.received = False
     try:  # before any heavy import: a SIGTERM while numpy loads leaves nothing behind either
         previous = signal.signal(signal.SIGTERM, _on_sigterm)
@@ -190,7 +194,7 @@ def main(argv=None) -> int:
             signal.signal(signal.SIGTERM, previous)
 
 
-def _main(argv) -> int:
+def _main(argv: Sequence[str] | None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)  # usage errors: argparse exits 2 itself
     if args.command is None:

@@ -3,9 +3,29 @@ the load options (tips, gravity, payload) with their checks, the time grid,
 the progress line and the summary of the files written."""
 from __future__ import annotations
 
+import argparse
 import math
 import sys
 import time
+from collections.abc import Iterable, Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, TextIO, TypeAlias
+
+if TYPE_CHECKING:  # the heavy modules stay out of `handarm --help`
+    from ..core.direct import TimeGrid
+    from ..core.dynamics import Loads
+    from ..core.model import Model
+    from ..core.motion import Motion
+    from ..outputs import PathArg
+
+# What every subcommand's register(sub) adds its parser to (argparse's own name for it is private).
+Subparsers: TypeAlias = "argparse._SubParsersAction[argparse.ArgumentParser]"
+# What the options are added to: a parser or one of its groups.
+Options: TypeAlias = "argparse.ArgumentParser | argparse._ArgumentGroup"
+
+# What parse_loads gives: tip forces and moments (5 fingers x 3) or None, the gravity (3) or None,
+# and the payload (mass, centre of mass (3)) or None.
+TipLoads = list[list[float]] | None
 
 PROG = "handarm"
 EXIT_USAGE = 2
@@ -27,7 +47,7 @@ class Terminated(KeyboardInterrupt):
 
     received = False
 
-    def __init__(self, *args):
+    def __init__(self, *args: object) -> None:
         super().__init__(*args)
         Terminated.received = True
 
@@ -42,7 +62,7 @@ def os_message(exc: OSError) -> str:
     return f"{exc.filename}: {what}" if exc.filename else what
 
 
-def output_dir(path, option="--out"):
+def output_dir(path: PathArg | None, option: str = "--out") -> Path:
     """An output directory checked before any work (outputs.output_dir), as a CliError."""
     from ..outputs import PathError, output_dir as checked
 
@@ -52,7 +72,7 @@ def output_dir(path, option="--out"):
         raise CliError(str(exc)) from None
 
 
-def output_file(path, option="--out"):
+def output_file(path: PathArg | None, option: str = "--out") -> Path:
     from ..outputs import PathError, output_file as checked
 
     try:
@@ -61,7 +81,7 @@ def output_file(path, option="--out"):
         raise CliError(str(exc)) from None
 
 
-def input_file(path, role, option=None):
+def input_file(path: PathArg | None, role: str, option: str | None = None) -> Path:
     """A regular file to read (outputs.input_file), as a CliError naming it and its role."""
     from ..outputs import PathError, input_file as checked
 
@@ -71,16 +91,16 @@ def input_file(path, role, option=None):
         raise CliError(f"{option}: {exc}" if option else str(exc)) from None
 
 
-def add_config(p):
+def add_config(p: Options) -> None:
     p.add_argument("--config", metavar="FILE", help="model YAML (default: config/handarm.yaml)")
 
 
-def add_quiet(p):
+def add_quiet(p: Options) -> None:
     p.add_argument("--quiet", "-q", action="store_true",
                    help="no progress line and no output-size notice on stderr (warnings and errors stay)")
 
 
-def add_load_options(d):
+def add_load_options(d: Options) -> None:
     d.add_argument("--tip-force", nargs=4, action="append", default=[], metavar=("FINGER", "FX", "FY", "FZ"),
                    help="constant force in N, global frame 0, applied at fingertip E of finger FINGER "
                         "(1 = thumb ... 5); repeatable, forces on the same finger add up")
@@ -94,7 +114,7 @@ def add_load_options(d):
                         "frame 7; it also moves the plate's centre of mass in points.csv")
 
 
-def numbers(values, option, what):
+def numbers(values: Sequence[str], option: str, what: str) -> list[float]:
     """Finite floats from the strings of an option, or a one-line CliError."""
     try:
         out = [float(v) for v in values]
@@ -117,21 +137,22 @@ PLAUSIBLE_REACH = 2.0  # m from the plate's origin
 PLAUSIBLE_TIP_FORCE = 1000.0  # N (the linear actuators stall at ~100 N)
 
 
-def warn(message):
+def warn(message: str) -> None:
     print(f"{PROG}: warning: {message}", file=sys.stderr)
 
 
-def parse_loads(args):
+def parse_loads(args: argparse.Namespace) -> tuple[TipLoads, TipLoads, list[float] | None,
+                                                 tuple[float, list[float]] | None]:
     """(tip_force (5, 3) or None, tip_moment (5, 3) or None, gravity (3,) or None,
     payload (mass, com) or None) from the options, checked before any work is done."""
     dynamic = [o for o, v in (("--tip-force", args.tip_force), ("--tip-moment", args.tip_moment),
                               ("--gravity", args.gravity), ("--payload", args.payload)) if v]
     if getattr(args, "no_dynamics", False) and dynamic:
         raise CliError(f"{', '.join(dynamic)} need the dynamics: drop --no-dynamics")
-    tips = []
+    tips: list[TipLoads] = []
     for option, entries, what in (("--tip-force", args.tip_force, "force FX FY FZ"),
                                   ("--tip-moment", args.tip_moment, "moment MX MY MZ")):
-        tip = None
+        tip: TipLoads = None
         for finger, *vec in entries:
             if finger.strip() not in {"1", "2", "3", "4", "5"}:
                 raise CliError(f"{option}: FINGER must be 1, 2, 3, 4 or 5 (1 is the thumb), got {finger!r}")
@@ -142,7 +163,7 @@ def parse_loads(args):
                      f"over {PLAUSIBLE_TIP_FORCE:g} (N or N m)")
             tip = [[0.0] * 3 for _ in range(5)] if tip is None else tip
             d = int(finger) - 1
-            tip[d] = [a + b for a, b in zip(tip[d], f)]
+            tip[d] = [a + b for a, b in zip(tip[d], f, strict=True)]
         tips.append(tip)
     gravity = None if args.gravity is None else numbers(args.gravity, "--gravity", "GX GY GZ")
     if gravity is not None and math.hypot(*gravity) > PLAUSIBLE_GRAVITY:
@@ -162,7 +183,7 @@ def parse_loads(args):
     return tips[0], tips[1], gravity, payload
 
 
-def model_and_loads(args):
+def model_and_loads(args: argparse.Namespace) -> tuple[Model, Loads, list[str]]:
     """The model (with the payload, if any), the Loads, and their description."""
     import numpy as np
 
@@ -186,7 +207,7 @@ def model_and_loads(args):
     return model, loads, text
 
 
-def motion_in_range(motion, model, scenario_path):
+def motion_in_range(motion: Motion, model: Model, scenario_path: PathArg | None) -> None:
     """The scenario checked against the model's ranges (exactly, at its waypoints), a refusal
     naming the scenario file and the model's."""
     from ..core.errors import ConfigError
@@ -199,7 +220,7 @@ def motion_in_range(motion, model, scenario_path):
         raise CliError(f"scenario file {path}: {exc} (the ranges of model file {model.source})") from None
 
 
-def time_grid(t0, t1, dt, end_option=None):
+def time_grid(t0: float, t1: float, dt: float, end_option: str | None = None) -> TimeGrid:
     """The output times t0, t0 + dt, ... ending on t1 (TimeGrid), or a CliError
     for a dt that is not a positive number or gives more than MAX_SAMPLES."""
     from ..core.direct import TimeGrid
@@ -213,18 +234,20 @@ def time_grid(t0, t1, dt, end_option=None):
     return TimeGrid.spanning(t0, t1, dt)
 
 
-def last_step_note(grid):
+def last_step_note(grid: TimeGrid) -> str:
+    """The note of a grid whose end is off the regular grid (grid.t_last is set)."""
+    assert grid.t_last is not None
     short = grid.t_last - (grid.t0 + grid.dt * (grid.n_regular - 1))
     return (f"note:     dt = {grid.dt:g} s does not divide the interval: the last step is {short:.6g} s, "
             f"so the last sample is the end, t = {grid.t_last:g} s")
 
 
 
-def vector_text(v, unit):
+def vector_text(v: Iterable[float], unit: str) -> str:
     return "(" + ", ".join(f"{x:g}" for x in v) + f") {unit}"
 
 
-def print_written(out, written):
+def print_written(out: PathArg, written: Sequence[Path]) -> None:
     from ..export import size_text
 
     print(f"files written ({len(written)}) in {out}:")
@@ -253,7 +276,7 @@ class Progress:
     PLAIN_INTERVAL = 15.0
     WIDTH = 24
 
-    def __init__(self, what, t0, t1, quiet=False, stream=None):
+    def __init__(self, what: str, t0: float, t1: float, quiet: bool = False, stream: TextIO | None = None) -> None:
         self.what, self.t0, self.t1 = what, float(t0), float(t1)
         self.stream = stream or sys.stderr
         self.quiet = quiet
@@ -264,11 +287,11 @@ class Progress:
         self.start()
         self.shown = False
 
-    def start(self):
+    def start(self) -> None:
         self.wall0 = time.perf_counter()
         self.next = self.wall0 + (self.TTY_INTERVAL if self.tty else self.PLAIN_INTERVAL)
 
-    def line(self, t, now=None):
+    def line(self, t: float, now: float | None = None) -> str:
         now = time.perf_counter() if now is None else now
         span = max(self.t1 - self.t0, 1e-300)
         done = min(max((t - self.t0) / span, 0.0), 1.0)
@@ -282,7 +305,7 @@ class Progress:
             return f"{self.what} [{bar:<{self.WIDTH}}] {text}"
         return f"{PROG}: {self.what}: {text}"
 
-    def update(self, t):
+    def update(self, t: float) -> None:
         if self.quiet:
             return
         now = time.perf_counter()
@@ -299,7 +322,7 @@ class Progress:
         except (OSError, ValueError):
             self.quiet = True
 
-    def close(self):
+    def close(self) -> None:
         if self.shown and self.tty and not self.quiet:
             try:
                 self.stream.write("\r\033[K")
@@ -309,7 +332,7 @@ class Progress:
         self.shown = False
 
 
-def clock(seconds):
+def clock(seconds: float) -> str:
     if not math.isfinite(seconds):
         return "?"
     seconds = int(round(seconds))

@@ -3,15 +3,27 @@ ratings over a scenario, print the sizing before and after side by side, and wri
 file. The design itself is :func:`handarm_ros.compensation.optimise`."""
 from __future__ import annotations
 
+import argparse
 import sys
+from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from ._common import CliError, add_config, add_quiet, motion_in_range, output_file
+from ._common import CliError, Subparsers, add_config, add_quiet, motion_in_range, output_file
+
+if TYPE_CHECKING:  # numpy and the model stay out of `handarm --help`
+    import numpy as np
+    import numpy.typing as npt
+
+    from ..compensation import Bounds
+    from ..core.elements import Compensation
+    from ..core.model import Model
+    from ..sizing import ActuatorReport
 
 DESIGN_DT = 0.005  # s: the scenario's sampling during the search (the final table uses --dt)
 
 
-def register(sub):
+def register(sub: Subparsers) -> None:
     p = sub.add_parser("compensate", help="design counterweights or springs for chosen servos and write the model",
                        description="Design gravity compensation (section 6.4's conclusion) for chosen servos: "
                                    "minimise their worst torque-speed load over the scenario, their holding "
@@ -56,18 +68,17 @@ def _target(path: str, option: str, force: bool) -> Path:
     return out
 
 
-def _positive_int(value, option):
+def _positive_int(value: int, option: str) -> int:
     if value < 1:
         raise CliError(f"{option} must be at least 1, got {value}")
     return value
 
 
-def _bounds(args):
+def _bounds(args: argparse.Namespace) -> Bounds:
     import math
 
     from ..compensation import Bounds, bounds_from_yaml
     from ..core import config_schema as cs
-
     from ..core.errors import ConfigError
 
     try:
@@ -92,14 +103,15 @@ def _bounds(args):
     return bounds
 
 
-def _side_by_side(before, after, chosen, hold_before, hold_after) -> str:
+def _side_by_side(before: Sequence[ActuatorReport], after: Sequence[ActuatorReport], chosen: list[str],
+                  hold_before: npt.NDArray[np.float64], hold_after: npt.NDArray[np.float64]) -> str:
     from ..sizing import _num, _pct, _table
 
     header = ("servo", "peak |M| before", "after", "load before", "after", "torque-speed before", "after",
               "holding before", "after", "status before", "after")
     units = ("", "N m", "N m", "", "", "", "", "", "", "", "")
     rows = []
-    for b, a in zip(before, after):
+    for b, a in zip(before, after, strict=True):
         if b.kind != "servo":
             continue
         hb = ha = "-"
@@ -111,7 +123,14 @@ def _side_by_side(before, after, chosen, hold_before, hold_after) -> str:
     return "\n".join(_table(header, units, rows))
 
 
-def _describe(model, comp) -> list[str]:
+def _envelope(report: ActuatorReport) -> float:
+    """The torque-speed load of a servo sized with its speeds: the only reports this command reads it of."""
+    if report.envelope_ratio is None:
+        raise ValueError(f"{report.name}: no torque-speed load (not a servo sized with its speeds)")
+    return report.envelope_ratio
+
+
+def _describe(model: Model, comp: Compensation) -> list[str]:
     out = []
     for c in comp.counterweights:
         p = ", ".join(f"{x:.4g}" for x in c.position)
@@ -125,7 +144,7 @@ def _describe(model, comp) -> list[str]:
     return out or ["  no element: every counterweight's best mass is zero"]
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     import numpy as np
     import yaml
 
@@ -164,7 +183,7 @@ def run(args) -> int:
         print(f"compensate: {len(free)} variables over {len(joints)} joint(s), {args.starts} start(s), "
               f"scenario sampled every {args.design_dt:g} s", file=sys.stderr)
 
-    def progress(text):
+    def progress(text: str) -> None:
         if not args.quiet:
             print(f"compensate: {text}", file=sys.stderr, flush=True)
 
@@ -184,7 +203,7 @@ def run(args) -> int:
     print(_side_by_side(before, after, joints, hold_before, hold_after))
     print()
     idx = [CONTROL_NAMES.index(j) for j in joints]
-    worst = max(after[i].envelope_ratio for i in idx)
+    worst = max(_envelope(after[i]) for i in idx)
     # what no gravity compensation can remove: the same motion without gravity
     e_free = efforts(model, q, qd, qdd, Loads(gravity=np.zeros(3)))
     floor = size_actuators(model, tf, e_free, qd)
@@ -201,7 +220,7 @@ def run(args) -> int:
         else:
             print("no bound is active: the best design trades the scenario's load against the holding limit")
     print("without gravity at all the same motion loads " + ", ".join(
-        f"{CONTROL_NAMES[i]} {100 * floor[i].envelope_ratio:.0f} %" for i in idx)
+        f"{CONTROL_NAMES[i]} {100 * _envelope(floor[i]):.0f} %" for i in idx)
         + " (torque-speed): what compensating gravity cannot remove")
     text = source.read_text()
     section = yaml.safe_dump({"compensation": to_yaml(model, result.compensation)}, sort_keys=False,

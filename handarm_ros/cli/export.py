@@ -1,12 +1,13 @@
 """``handarm export BAG --csv DIR``: the CSV tables of ``handarm scenario`` from a bag of the suite."""
 from __future__ import annotations
 
+import argparse
 import sys
 
-from ._common import EXIT_FAILED, add_config, output_dir, print_written
+from ._common import EXIT_FAILED, Subparsers, add_config, output_dir, print_written
 
 
-def register(sub):
+def register(sub: Subparsers) -> None:
     p = sub.add_parser("export", help="the CSV tables of a bag of the suite (joints, points, efforts, ...)",
                        description="Write joints.csv (the kinematics of the recorded set-points), points.csv, "
                                    "efforts.csv, reactions.csv (the recorded clouds and efforts) and "
@@ -21,7 +22,7 @@ def register(sub):
     p.set_defaults(func=run)
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     from ..bags.export import export_csv
     from ..core import load_model
 

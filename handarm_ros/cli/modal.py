@@ -1,17 +1,22 @@
 """``handarm modal``: natural frequencies and mode shapes of a finger (or the hand, the arm) from the model."""
 from __future__ import annotations
 
+import argparse
 import math
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
-from ._common import CliError, add_config, output_dir
+from ._common import CliError, Subparsers, add_config, output_dir
+
+if TYPE_CHECKING:
+    from ..core.modal import Stiffness
 
 # The factor on the joint stiffnesses: a million either way moves the frequencies a thousandfold, far
 # past any fit to a measurement; beyond it the eigenproblem overflows.
 SCALE_RANGE = (1e-6, 1e6)
 
 
-def add_stiffness_options(p):
+def add_stiffness_options(p: argparse.ArgumentParser) -> None:
     add_config(p)
     p.add_argument("--scale", type=float, default=1.0, metavar="S",
                    help="factor on every joint stiffness (what modal-fit finds; default 1: docs/vibrations.md)")
@@ -20,14 +25,14 @@ def add_stiffness_options(p):
                    help="the phalanges as elastic beams (PyNite frame elements; gravity's part left out)")
 
 
-def model_options(args) -> dict:
+def model_options(args: argparse.Namespace) -> dict[str, Any]:
     """The keyword arguments of core.modal's analyses from the shared options."""
     from ..core.modal import ElasticPhalanges
 
     return {"gravity": not args.no_gravity, "elastic": ElasticPhalanges() if args.elastic else None}
 
 
-def stiffness_from(args):
+def stiffness_from(args: argparse.Namespace) -> Stiffness:
     from ..core.modal import Stiffness
 
     if not (math.isfinite(args.scale) and args.scale > 0):
@@ -38,7 +43,7 @@ def stiffness_from(args):
     return Stiffness(scale=args.scale)
 
 
-def register(sub):
+def register(sub: Subparsers) -> None:
     p = sub.add_parser("modal", help="natural frequencies and mode shapes of a finger, the hand or the arm",
                        description="Linear model about one pose: rigid bodies on elastic joints (section 8.1 with "
                                    "the joints' flexibility, docs/vibrations.md). Prints the first frequencies with "
@@ -59,7 +64,7 @@ def register(sub):
     p.set_defaults(func=run)
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     from ..core import load_model, modal
 
     if not 1 <= args.count <= 200:

@@ -2,12 +2,13 @@
 frequency (section 8.2's set-up), and what it predicts for the other fingers and the hand."""
 from __future__ import annotations
 
+import argparse
 import math
 
-from ._common import CliError, add_config
+from ._common import CliError, Subparsers, add_config
 
 
-def register(sub):
+def register(sub: Subparsers) -> None:
     p = sub.add_parser("modal-fit", help="fit the joint stiffness to a measured first frequency of finger 1",
                        description="Find the factor on every joint stiffness (docs/vibrations.md) that makes the "
                                    "first natural frequency of finger 1 on its fixed support, extended (the test "
@@ -23,7 +24,7 @@ def register(sub):
     p.set_defaults(func=run)
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     from ..core import load_model, modal
 
     if not (math.isfinite(args.target) and args.target > 0):

@@ -1,13 +1,14 @@
 """``handarm modal-signal``: the first natural frequency of a measured signal (section 8.2)."""
 from __future__ import annotations
 
+import argparse
 import math
 from pathlib import Path
 
-from ._common import CliError, output_dir
+from ._common import CliError, Subparsers, output_dir
 
 
-def register(sub):
+def register(sub: Subparsers) -> None:
     p = sub.add_parser(
         "modal-signal", help="first natural frequency, damping and next peaks of a vibration record (CSV or bag)",
         description="Read one signal from a CSV (time in column t) or from a bag topic (a field path such as "
@@ -25,11 +26,10 @@ def register(sub):
     p.set_defaults(func=run)
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     from ..core.vibration import LOW_CONFIDENCE, SignalError, analyse, uniform_record
-    from ..signals import read_bag_signal, read_csv_signal
-
     from ..outputs import PathError, input_file_or_dir
+    from ..signals import read_bag_signal, read_csv_signal
 
     for name in ("fmin", "fmax"):
         v = getattr(args, name)

@@ -1,12 +1,13 @@
 """``handarm plot BAG_OR_DIR --out DIR``: the thesis-style figure set of a bag or of a scenario's CSV folder."""
 from __future__ import annotations
 
+import argparse
 import sys
 
-from ._common import EXIT_FAILED, add_config, output_dir, print_written
+from ._common import EXIT_FAILED, Subparsers, add_config, output_dir, print_written
 
 
-def register(sub):
+def register(sub: Subparsers) -> None:
     p = sub.add_parser("plot", help="the figure set (PNG) of a bag of the suite or a CSV folder",
                        description="Draw the figures of `handarm scenario` (arm and finger angles, point "
                                    "paths, velocities, accelerations, efforts, reactions, loads) from a "
@@ -21,7 +22,7 @@ def register(sub):
     p.set_defaults(func=run)
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     from ..bags.plot import plot
     from ..core import load_model
 

@@ -1,12 +1,13 @@
 """``handarm reindex BAG``: rebuild what a killed recorder did not write (MCAP summary, sqlite3 log, metadata.yaml)."""
 from __future__ import annotations
 
+import argparse
 import sys
 
-from ._common import EXIT_FAILED
+from ._common import EXIT_FAILED, Subparsers
 
 
-def register(sub):
+def register(sub: Subparsers) -> None:
     p = sub.add_parser("reindex", help="repair a bag whose recorder was killed, as `ros2 bag reindex` does",
                        description="Rebuild the summary and footer of each MCAP file that lacks them (every "
                                    "message of every chunk that reads is kept), take a killed sqlite3 "
@@ -18,7 +19,7 @@ def register(sub):
     p.set_defaults(func=run)
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     from ..bags.reindex import reindex
 
     meta, notes = reindex(args.bag)

@@ -8,14 +8,18 @@ import argparse
 import sys
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from ._common import PROG, CliError, Progress, add_config, add_load_options, add_quiet, last_step_note, \
-    model_and_loads, motion_in_range, output_dir, print_written, time_grid
+from ._common import PROG, CliError, Progress, Subparsers, add_config, add_load_options, add_quiet, \
+    last_step_note, model_and_loads, motion_in_range, output_dir, print_written, time_grid
+
+if TYPE_CHECKING:  # numpy stays out of `handarm --help`
+    from ..runs import Sink
 
 SCENARIO_TABLES = ("joints", "points", "efforts", "reactions")  # = runs.SCENARIO_TABLES (no numpy for --help)
 
 
-def register(sub):
+def register(sub: Subparsers) -> None:
     p = sub.add_parser(
         "scenario",
         help="run a motion scenario: kinematics and dynamics CSVs, actuator sizing, thesis-style plots",
@@ -50,7 +54,7 @@ def register(sub):
 
 
 
-def _table_list(text):
+def _table_list(text: str) -> tuple[str, ...]:
     names = [x.strip().removesuffix(".csv") for x in text.split(",") if x.strip()]
     bad = [x for x in names if x not in SCENARIO_TABLES]
     if bad or not names:
@@ -59,7 +63,7 @@ def _table_list(text):
     return tuple(dict.fromkeys(names))
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     import numpy as np
 
     from ..core.motion import load_motion
@@ -79,7 +83,7 @@ def run(args) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     announce = None if args.quiet else (lambda text: print(f"{PROG}: {text}", file=sys.stderr))
-    sinks = [CsvTables(out, tables, announce)]
+    sinks: list[Sink] = [CsvTables(out, tables, announce)]
     plots = None if args.no_plots else PlotSamples()
     if plots is not None:
         sinks.append(plots)
@@ -108,6 +112,7 @@ def run(args) -> int:
         from ..sizing import format_report
 
         gap = result.ne_vp_gap
+        assert gap is not None  # a run with the dynamics compares the two methods
         print(f"loads:    {'; '.join(loads_text)}")
         servo = np.array([a.kind == "servo" for a in model.actuators])
         print(f"max |NE - VP| (Newton-Euler 6.1 vs virtual powers 6.2): "
@@ -127,7 +132,7 @@ def run(args) -> int:
     return 0
 
 
-def extra_sinks(args) -> list:
+def extra_sinks(args: argparse.Namespace) -> list[Sink]:
     """More sinks chosen by options: the bag of ``--bag``."""
     if not getattr(args, "bag", None):
         return []

@@ -1,12 +1,14 @@
 """``handarm urdf``: the URDF of the model, printed or written."""
 from __future__ import annotations
 
+import argparse
 import sys
 from pathlib import Path
 
-from ._common import CliError, add_config, output_file
+from ._common import CliError, Subparsers, add_config, output_file
 
-def register(sub):
+
+def register(sub: Subparsers) -> None:
     p = sub.add_parser("urdf", help="print or write the URDF of the model",
                        description="Generate the URDF of the model (the kinematic tree; loop-closing "
                                    "joints are not part of URDF).")
@@ -15,7 +17,7 @@ def register(sub):
     p.set_defaults(func=run)
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     from ..core.loader import load_model
 
     if args.out is not None:
