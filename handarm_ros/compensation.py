@@ -21,10 +21,11 @@ chooses their parameters.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from collections.abc import Callable, Sequence
 from typing import Any
-from collections.abc import Callable
 
 import numpy as np
+import numpy.typing as npt
 
 from .core import config_schema as cs
 from .core.compensation import with_compensation
@@ -58,20 +59,21 @@ class Bounds:
 
     def within(self, reach: float) -> Bounds:
         """These bounds with every free position coordinate clipped to [-reach, reach] (a held one kept)."""
-        def clip(triple):
+        def clip(triple: tuple[tuple[float, float], ...]) -> tuple[tuple[float, float], ...]:
             out = []
             for lo, hi in triple:
+                a, b = lo, hi
                 if hi > lo:
-                    lo, hi = max(lo, -reach), min(hi, reach)
-                    if lo > hi:
-                        raise ValueError(f"--reach {reach:g} m leaves nothing of the bounds [{lo:g}, {hi:g}] m")
-                out.append((lo, hi))
+                    a, b = max(lo, -reach), min(hi, reach)
+                    if a > b:
+                        raise ValueError(f"--reach {reach:g} m leaves nothing of the bounds [{a:g}, {b:g}] m")
+                out.append((a, b))
             return tuple(out)
 
         return Bounds(self.mass, clip(self.position), self.stiffness, clip(self.anchor), clip(self.attach))
 
 
-def _pair(value, key, lower_positive=False, lower_nonneg=False):
+def _pair(value: Any, key: str, lower_positive: bool = False, lower_nonneg: bool = False) -> tuple[float, float]:
     lo, hi = cs.vector(value, key, 2)
     if lo > hi:
         raise ConfigError(key, f"lower bound {lo:g} is above upper bound {hi:g}")
@@ -82,7 +84,7 @@ def _pair(value, key, lower_positive=False, lower_nonneg=False):
     return float(lo), float(hi)
 
 
-def _triple(value, key):
+def _triple(value: Any, key: str) -> tuple[tuple[float, float], ...]:
     if not isinstance(value, list) or len(value) != 3:
         raise ConfigError(key, f"expected 3 [lower, upper] pairs (x, y, z), got {cs.shown(value)}")
     return tuple(_pair(v, f"{key}[{i}]") for i, v in enumerate(value))
@@ -93,7 +95,7 @@ def bounds_from_yaml(data: Any, key: str = "") -> Bounds:
     optional (the default of :class:`Bounds` where absent)."""
     top = cs.mapping({} if data is None else data, key, (), ("counterweight", "spring"))
     b = Bounds()
-    out: dict = {}
+    out: dict[str, Any] = {}
     pre = f"{key}." if key else ""
     if "counterweight" in top:
         cw = cs.mapping(top["counterweight"], f"{pre}counterweight", (), ("mass", "position"))
@@ -135,8 +137,9 @@ class Problem:
     """The design problem: the model (without compensation), the chosen servo joints, the element kind, the
     bounds and the scenario samples (t, q, qd, qdd)."""
 
-    def __init__(self, model: Model, joints, kind: str, bounds: Bounds, t, q, qd, qdd,
-                 hold_samples: int = HOLD_SAMPLES, hold_limit: float = 1.0):
+    def __init__(self, model: Model, joints: Sequence[str], kind: str, bounds: Bounds, t: npt.ArrayLike,
+                 q: npt.ArrayLike, qd: npt.ArrayLike, qdd: npt.ArrayLike,
+                 hold_samples: int = HOLD_SAMPLES, hold_limit: float = 1.0) -> None:
         if model.compensation:
             raise ValueError("the model already carries compensation elements: design from one without")
         if kind not in KINDS:
@@ -188,29 +191,29 @@ class Problem:
         self.stall = np.array([model.actuators[i].params["stall_torque"] for i in self.index])
         self.evaluations = 0
 
-    def _add(self, element, fld, coord, bound, label, unit):
+    def _add(self, element: int, fld: str, coord: int, bound: tuple[float, float], label: str, unit: str) -> None:
         self.variables.append(Variable(element, fld, coord, float(bound[0]), float(bound[1]), label, unit))
 
     @property
     def free(self) -> list[int]:
         return [i for i, v in enumerate(self.variables) if v.hi > v.lo]
 
-    def full(self, x_free) -> np.ndarray:
+    def full(self, x_free: npt.ArrayLike) -> np.ndarray:
         x = np.array([v.lo for v in self.variables])
         x[self.free] = x_free
         return x
 
-    def design(self, x) -> Compensation:
+    def design(self, x: np.ndarray) -> Compensation:
         """The elements for the full variable vector x."""
-        vals: list[dict] = [{"position": np.zeros(3), "anchor": np.zeros(3), "attach": np.zeros(3)}
+        vals: list[dict[str, Any]] = [{"position": np.zeros(3), "anchor": np.zeros(3), "attach": np.zeros(3)}
                             for _ in self.slots]
-        for v, xi in zip(self.variables, x):
+        for v, xi in zip(self.variables, x, strict=True):
             if v.coord < 0:
                 vals[v.element][v.field] = float(xi)
             else:
                 vals[v.element][v.field][v.coord] = float(xi)
         cws, springs = [], []
-        for s, d in zip(self.slots, vals):
+        for s, d in zip(self.slots, vals, strict=True):
             body = self.model.body_names[s.body]
             if s.kind == "counterweight":
                 if d["mass"] > 1e-9:  # kg: a zero-mass (lower bound) counterweight is no counterweight
@@ -222,7 +225,7 @@ class Problem:
                                             s.body, d["attach"], d["stiffness"], 0.0, 0.0, ZERO_FREE_LENGTH))
         return Compensation(tuple(cws), (), tuple(springs))
 
-    def compensated(self, x) -> Model:
+    def compensated(self, x: np.ndarray) -> Model:
         return with_compensation(self.model, self.design(x))
 
     def loads(self, model: Model) -> tuple[np.ndarray, np.ndarray]:
@@ -236,12 +239,12 @@ class Problem:
         held = np.array([hold[k * n:(k + 1) * n, k].max() for k in range(len(self.index))]) / self.stall
         return scen, held
 
-    def objective(self, x_free) -> float:
+    def objective(self, x_free: np.ndarray) -> float:
         scen, held = self.loads(self.compensated(self.full(x_free)))
         return score(scen, held, self.hold_limit)
 
 
-def score(scen, held, hold_limit: float = 1.0) -> float:
+def score(scen: np.ndarray, held: np.ndarray, hold_limit: float = 1.0) -> float:
     """The worst scenario load, plus HOLD_PENALTY per unit of holding load above the rating: the holding
     load is a constraint (at or under the rating: the arm stays where it stops), the scenario load the
     objective. Where the constraint cannot be met the penalty dominates and the holding load is minimised."""
@@ -277,7 +280,8 @@ def optimise(problem: Problem, starts: int = 4, seed: int = 0, maxfev: int = 150
     hi = np.array([problem.variables[i].hi for i in free])
     rng = np.random.default_rng(seed)
     before = problem.loads(problem.model)
-    best_x, best_f = None, np.inf
+    best_x: np.ndarray | None = None
+    best_f = np.inf
     per_start = []
     for s in range(max(1, starts)):
         if s == 0:
@@ -293,7 +297,7 @@ def optimise(problem: Problem, starts: int = 4, seed: int = 0, maxfev: int = 150
         else:
             seen = {"n": 0, "best": np.inf}
 
-            def objective(x, s=s, seen=seen):
+            def objective(x: np.ndarray, s: int = s, seen: dict[str, float] = seen) -> float:
                 f = problem.objective(x)
                 seen["n"] += 1
                 seen["best"] = min(seen["best"], f)
@@ -301,15 +305,16 @@ def optimise(problem: Problem, starts: int = 4, seed: int = 0, maxfev: int = 150
                     progress(f"start {s + 1} of {starts}: {seen['n']} evaluations, score {100 * seen['best']:.1f} %")
                 return f
 
-            res = minimize(objective, x0, method="Powell", bounds=list(zip(lo, hi)),
+            res = minimize(objective, x0, method="Powell", bounds=list(zip(lo, hi, strict=True)),
                            options={"maxfev": maxfev, "xtol": 1e-6, "ftol": 1e-9})
             f, xs = float(res.fun), np.clip(res.x, lo, hi)
         per_start.append(f)
-        if f < best_f:
+        if best_x is None or f < best_f:  # the first start is kept even if its score is inf or nan
             best_f, best_x = f, xs
         if progress is not None:
             progress(f"start {s + 1} of {starts}: score {100 * f:.1f} % (best {100 * best_f:.1f} %), "
                      f"{problem.evaluations} evaluations")
+    assert best_x is not None  # at least one start ran
     x = problem.full(best_x)
     model = problem.compensated(x)
     after = problem.loads(model)
