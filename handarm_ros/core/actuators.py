@@ -22,11 +22,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from enum import Enum
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from . import drive
-from .model import ActuatorSpec
+from .model import ActuatorSpec, Model
 
 
 class Status(str, Enum):
@@ -51,7 +53,7 @@ class Step:
     status: Status
 
 
-def _voltage(v, lo, hi, name):
+def _voltage(v: float, lo: float, hi: float, name: str) -> float:
     v = float(v)
     if not np.isfinite(v):
         raise ValueError(f"{name}: supply voltage must be a number, got {v!r}")
@@ -76,7 +78,7 @@ class ServoModel:
     gain: float = 30.0  # 1/s: speed asked per rad of error (loop_gain in the model file)
 
     @classmethod
-    def from_spec(cls, spec: ActuatorSpec, **kw) -> ServoModel:
+    def from_spec(cls, spec: ActuatorSpec, **kw: Any) -> ServoModel:
         if spec.kind != "servo":
             raise ValueError(f"{spec.name} is a {spec.kind} actuator, not a servo")
         p = spec.params
@@ -90,7 +92,8 @@ class ServoModel:
         r = v / self.nominal_voltage
         return self.stall_torque * r, self.no_load_speed * r
 
-    def envelope(self, speed, voltage: float | None = None):
+    def envelope(self, speed: npt.ArrayLike,
+                 voltage: float | None = None) -> tuple[np.ndarray | float, np.ndarray | float]:
         """Lowest and highest torque the motor can exert at ``speed``: the drive law at u = -1 and +1
         (core.drive)."""
         ts, w0 = self.limits(voltage)
@@ -101,7 +104,8 @@ class ServoModel:
             raise ValueError(f"{self.name}: command must be finite, got {command!r}")
         return float(np.clip(command, self.lower, self.upper))
 
-    def effort(self, command, position, speed, voltage: float | None = None):
+    def effort(self, command: npt.ArrayLike, position: npt.ArrayLike, speed: npt.ArrayLike,
+               voltage: float | None = None) -> np.ndarray | float:
         """Torque delivered when driven towards ``command``: the position loop
         asks for a voltage in proportion to the error (saturating at the
         supply), and the motor gives the DC-motor torque at that voltage and
@@ -112,7 +116,7 @@ class ServoModel:
         u = drive.duty_v(self.gain, w0, self.deadband, self.lower, self.upper, command, position)
         return drive.effort_v(ts, w0, u, speed)
 
-    def status_at(self, command, position, speed, voltage: float | None = None) -> Status:
+    def status_at(self, command: float, position: float, speed: float, voltage: float | None = None) -> Status:
         """Status of the drive of ``effort`` at this command and motion (core.drive.status): saturated, or
         braking harder than stall while the load back-drives it, is limited."""
         ts, w0 = self.limits(voltage)
@@ -165,7 +169,7 @@ class LinearActuatorModel:
     gain: float = 50.0  # 1/s: speed asked per m of error (loop_gain in the model file)
 
     @classmethod
-    def from_spec(cls, spec: ActuatorSpec, **kw) -> LinearActuatorModel:
+    def from_spec(cls, spec: ActuatorSpec, **kw: Any) -> LinearActuatorModel:
         if spec.kind != "linear":
             raise ValueError(f"{spec.name} is a {spec.kind} actuator, not a linear actuator")
         p = spec.params
@@ -180,7 +184,8 @@ class LinearActuatorModel:
         r = v / self.nominal_voltage
         return self.stall_force * r, self.nominal_speed * r
 
-    def effort(self, command, position, speed, voltage: float | None = None):
+    def effort(self, command: npt.ArrayLike, position: npt.ArrayLike, speed: npt.ArrayLike,
+               voltage: float | None = None) -> np.ndarray | float:
         """Force delivered when driven towards ``command`` (clipped to the
         stroke): the controller sets the polarity and duty in proportion to the
         error (saturating), and the motor gives the DC-motor force at that
@@ -193,7 +198,7 @@ class LinearActuatorModel:
         u = drive.duty_v(self.gain, v0, self.deadband, 0.0, self.stroke, command, position)
         return drive.effort_v(fs, v0, u, speed)
 
-    def status_at(self, command, position, speed, voltage: float | None = None) -> Status:
+    def status_at(self, command: float, position: float, speed: float, voltage: float | None = None) -> Status:
         """Status of the drive of ``effort`` at this command and motion (core.drive.status)."""
         fs, v0 = self.limits(voltage)
         return STATUSES[drive.status(True, fs, v0, self.gain, self.deadband, 0.0, self.stroke, float(command),
@@ -257,7 +262,7 @@ class LinearActuatorModel:
         return s
 
 
-def actuator_models(model) -> tuple:
+def actuator_models(model: Model) -> tuple[ServoModel | LinearActuatorModel, ...]:
     """One model per control parameter, in CONTROL_NAMES order."""
     return tuple(ServoModel.from_spec(a) if a.kind == "servo" else LinearActuatorModel.from_spec(a)
                  for a in model.actuators)

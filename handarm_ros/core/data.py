@@ -15,32 +15,34 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
 from .model import N_CONTROL, N_FINGERS
 
 
-def as_batch(x, name: str) -> np.ndarray:
+def as_batch(x: npt.ArrayLike, name: str) -> np.ndarray:
     """``x`` as an (N, 13) float array: (13,) becomes (1, 13); anything else,
     or a non-finite value, is refused with a ValueError naming ``name``."""
-    x = np.asarray(x, dtype=float)
-    if x.shape != (N_CONTROL,) and (x.ndim != 2 or x.shape[1] != N_CONTROL):
-        raise ValueError(f"{name} must have shape (13,) or (N, 13), got {x.shape}")
-    if x.ndim == 1:
-        x = x[None, :]
-    if not np.all(np.isfinite(x)):
+    a = np.asarray(x, dtype=float)
+    if a.shape != (N_CONTROL,) and (a.ndim != 2 or a.shape[1] != N_CONTROL):
+        raise ValueError(f"{name} must have shape (13,) or (N, 13), got {a.shape}")
+    if a.ndim == 1:
+        a = a[None, :]
+    if not np.all(np.isfinite(a)):
         raise ValueError(f"{name} contains non-finite values")
-    return x
+    return a
 
 
-def check_inputs(q, qd=None, qdd=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def check_inputs(q: npt.ArrayLike, qd: npt.ArrayLike | None = None,
+                 qdd: npt.ArrayLike | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """q, qd, qdd as (N, 13) arrays (qd, qdd default to zero), each checked by
     :func:`as_batch`, then their shapes against each other."""
-    q = as_batch(q, "q")
-    qd = np.zeros_like(q) if qd is None else as_batch(qd, "qd")
-    qdd = np.zeros_like(q) if qdd is None else as_batch(qdd, "qdd")
-    if qd.shape != q.shape or qdd.shape != q.shape:
-        raise ValueError(f"q, qd, qdd must have the same shape, got {q.shape}, {qd.shape}, {qdd.shape}")
-    return q, qd, qdd
+    q_ = as_batch(q, "q")
+    qd_ = np.zeros_like(q_) if qd is None else as_batch(qd, "qd")
+    qdd_ = np.zeros_like(q_) if qdd is None else as_batch(qdd, "qdd")
+    if qd_.shape != q_.shape or qdd_.shape != q_.shape:
+        raise ValueError(f"q, qd, qdd must have the same shape, got {q_.shape}, {qd_.shape}, {qdd_.shape}")
+    return q_, qd_, qdd_
 
 
 @dataclass(frozen=True)
@@ -56,7 +58,8 @@ class Loads:
     tip_moment: np.ndarray | None = None
 
 
-def check_loads(default_gravity, loads: Loads | None, n: int):
+def check_loads(default_gravity: npt.ArrayLike, loads: Loads | None,
+                n: int) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
     """Gravity (3,) and the tip force and moment as given (arrays, or None),
     refused with a message naming the culprit unless finite and broadcastable
     to (N, 5, 3)."""
@@ -64,10 +67,10 @@ def check_loads(default_gravity, loads: Loads | None, n: int):
     g = np.asarray(default_gravity if loads.gravity is None else loads.gravity, dtype=float)
     if g.shape != (3,) or not np.all(np.isfinite(g)):
         raise ValueError(f"gravity must be 3 finite numbers, got {loads.gravity!r}")
-    out = []
-    for name, x in (("tip_force", loads.tip_force), ("tip_moment", loads.tip_moment)):
+    out: list[np.ndarray | None] = []
+    for name, given in (("tip_force", loads.tip_force), ("tip_moment", loads.tip_moment)):
+        x = None if given is None else np.asarray(given, dtype=float)
         if x is not None:
-            x = np.asarray(x, dtype=float)
             try:
                 np.broadcast_to(x, (n, N_FINGERS, 3))
             except ValueError:

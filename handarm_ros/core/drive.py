@@ -31,7 +31,7 @@ SATURATED = 1.0 - 1e-9  # a speed or effort this close to its limit is at it
 
 
 @njit(cache=True)
-def duty(gain, w0, deadband, lo, hi, command, position):
+def duty(gain: float, w0: float, deadband: float, lo: float, hi: float, command: float, position: float) -> float:
     """u of the position loop towards ``command`` clipped to [lo, hi] (servo range, rod stroke): proportional,
     saturated at the supply, off within the deadband (and without a motor, w0 <= 0)."""
     c = lo if command < lo else (hi if command > hi else command)  # (a NaN stays NaN)
@@ -43,7 +43,7 @@ def duty(gain, w0, deadband, lo, hi, command, position):
 
 
 @njit(cache=True)
-def effort(ts, w0, u, speed):
+def effort(ts: float, w0: float, u: float, speed: float) -> float:
     """T_s (u - w / w_0): the DC motor's effort at duty u and speed w (u = 0: the shorted motor brakes)."""
     if w0 <= 0.0:
         return 0.0
@@ -51,7 +51,8 @@ def effort(ts, w0, u, speed):
 
 
 @njit(cache=True)
-def status(linear, ts, w0, gain, deadband, lo, hi, command, position, speed):
+def status(linear: bool, ts: float, w0: float, gain: float, deadband: float, lo: float, hi: float, command: float,
+           position: float, speed: float) -> int:
     """The status code of the drive of :func:`duty` at this command and motion. A command beyond [lo, hi] that
     the drive has reached is "at stroke end"; a saturated loop is speed-limited at the no-load speed, stalled
     at rest (a servo: at its stall torque), torque-limited otherwise."""
@@ -77,7 +78,7 @@ def status(linear, ts, w0, gain, deadband, lo, hi, command, position, speed):
 
 
 @njit(cache=True)
-def clip_to_envelope(ts, w0, speed, e):
+def clip_to_envelope(ts: float, w0: float, speed: float, e: float) -> float:
     """An effort command e as the motor applies it: clipped to the envelope at this speed."""
     lo = effort(ts, w0, -1.0, speed)
     hi = effort(ts, w0, 1.0, speed)
@@ -86,7 +87,8 @@ def clip_to_envelope(ts, w0, speed, e):
 
 
 @njit(cache=True)
-def effort_status(linear, ts, w0, lo, hi, e, position, speed):
+def effort_status(linear: bool, ts: float, w0: float, lo: float, hi: float, e: float, position: float,
+                  speed: float) -> int:
     """Status of an effort command e: at stroke end for a rod pushed into its limit switch, limited where e is
     outside the envelope (speed-limited at the no-load speed), ok within it."""
     if linear and ((position >= hi and e > 0.0) or (position <= lo and e < 0.0)):
@@ -98,7 +100,7 @@ def effort_status(linear, ts, w0, lo, hi, e, position, speed):
 
 
 @njit(cache=True)
-def envelope_ratio(ts, w0, e, speed):
+def envelope_ratio(ts: float, w0: float, e: float, speed: float) -> float:
     """|e| over the effort the motor has left at |speed| on the envelope's upper line, T_s (1 - |w| / w_0):
     sizing's torque-speed ratio. At or beyond the no-load speed nothing is left (inf), except exactly at it
     with no load, the envelope's corner (1)."""
@@ -113,26 +115,28 @@ def envelope_ratio(ts, w0, e, speed):
 
 
 @vectorize(["float64(float64, float64, float64, float64, float64, float64, float64)"], cache=True)
-def duty_v(gain, w0, deadband, lo, hi, command, position):
+def duty_v(gain: float, w0: float, deadband: float, lo: float, hi: float, command: float, position: float) -> float:
     return duty(gain, w0, deadband, lo, hi, command, position)
 
 
 @vectorize(["float64(float64, float64, float64, float64)"], cache=True)
-def effort_v(ts, w0, u, speed):
+def effort_v(ts: float, w0: float, u: float, speed: float) -> float:
     return effort(ts, w0, u, speed)
 
 
 @vectorize(["int64(boolean, float64, float64, float64, float64, float64, float64, float64, float64, float64)"],
            cache=True)
-def status_v(linear, ts, w0, gain, deadband, lo, hi, command, position, speed):
+def status_v(linear: bool, ts: float, w0: float, gain: float, deadband: float, lo: float, hi: float, command: float,
+             position: float, speed: float) -> int:
     return status(linear, ts, w0, gain, deadband, lo, hi, command, position, speed)
 
 
 @vectorize(["int64(boolean, float64, float64, float64, float64, float64, float64, float64)"], cache=True)
-def effort_status_v(linear, ts, w0, lo, hi, e, position, speed):
+def effort_status_v(linear: bool, ts: float, w0: float, lo: float, hi: float, e: float, position: float,
+                    speed: float) -> int:
     return effort_status(linear, ts, w0, lo, hi, e, position, speed)
 
 
 @vectorize(["float64(float64, float64, float64, float64)"], cache=True)
-def envelope_ratio_v(ts, w0, e, speed):
+def envelope_ratio_v(ts: float, w0: float, e: float, speed: float) -> float:
     return envelope_ratio(ts, w0, e, speed)

@@ -25,6 +25,7 @@ from __future__ import annotations
 from dataclasses import replace
 
 import numpy as np
+import numpy.typing as npt
 
 from . import fast
 from .compensation import spring_energy, spring_forces, spring_virtual_power
@@ -40,13 +41,13 @@ __all__ = ["Loads", "InverseDynamics", "check_loads", "inverse_dynamics", "effor
 # --------------------------------------------------------------------------- per-body terms
 
 
-def _loads(model: Model, loads: Loads | None, n: int):
+def _loads(model: Model, loads: Loads | None, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     g, tf, tm = check_loads(model.gravity, loads, n)
     full = [np.zeros((n, N_FINGERS, 3)) if x is None else np.broadcast_to(x, (n, N_FINGERS, 3)) for x in (tf, tm)]
     return g, full[0], full[1]
 
 
-def body_terms(model: Model, kin: Kinematics, gravity):
+def body_terms(model: Model, kin: Kinematics, gravity: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
     """Left-hand sides of (6.1)-(6.2) less gravity, for every body, global frame.
 
     f = m (a_C - g); tau = J eps + omega x J omega is formed in the body's own
@@ -63,7 +64,7 @@ def body_terms(model: Model, kin: Kinematics, gravity):
     return f, np.einsum("nbij,nbj->nbi", kin.R, tau_b)
 
 
-def _moment_basis(model: Model, kin: Kinematics, joint_idx: np.ndarray):
+def _moment_basis(model: Model, kin: Kinematics, joint_idx: np.ndarray) -> np.ndarray:
     """Global directions (N, F, 3, k) of the moment unknowns of joints joint_idx
     (F joints of one type)."""
     j = model.joints[int(joint_idx[0])]
@@ -82,7 +83,7 @@ def _moment_basis(model: Model, kin: Kinematics, joint_idx: np.ndarray):
     return rc[..., :, others]
 
 
-def _skew(v):
+def _skew(v: np.ndarray) -> np.ndarray:
     out = np.zeros(v.shape + (3,))
     out[..., 0, 1] = -v[..., 2]
     out[..., 0, 2] = v[..., 1]
@@ -93,7 +94,8 @@ def _skew(v):
     return out
 
 
-def _external(model: Model, kin: Kinematics, tip_force, tip_moment):
+def _external(model: Model, kin: Kinematics, tip_force: np.ndarray,
+              tip_moment: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Applied force and moment about each centre of mass from the tip loads."""
     nb = len(model.body_names)
     n = kin.R.shape[0]
@@ -108,7 +110,7 @@ def _external(model: Model, kin: Kinematics, tip_force, tip_moment):
     return fe, me
 
 
-def _to_balance(model: Model, kin: Kinematics, loads: Loads | None):
+def _to_balance(model: Model, kin: Kinematics, loads: Loads | None) -> tuple[np.ndarray, np.ndarray]:
     """What the joints of each body must balance, force and moment about its
     centre of mass: the left-hand sides of (6.1)-(6.2) less gravity, less
     the applied tip loads and springs."""
@@ -127,7 +129,8 @@ def _to_balance(model: Model, kin: Kinematics, loads: Loads | None):
     return f - fe, tau - me
 
 
-def inverse_dynamics(model: Model, q, qd=None, qdd=None, loads: Loads | None = None,
+def inverse_dynamics(model: Model, q: npt.ArrayLike, qd: npt.ArrayLike | None = None,
+                     qdd: npt.ArrayLike | None = None, loads: Loads | None = None,
                      parallel: bool = False) -> InverseDynamics:
     """Reactions of the 61 joints and the 13 motor efforts for q, qd, qdd of
     shape (13,) or (N, 13) (qd, qdd default to zero) under ``loads``:
@@ -141,14 +144,15 @@ def inverse_dynamics(model: Model, q, qd=None, qdd=None, loads: Loads | None = N
     return fast.inverse_dynamics_batch(model, q, qd, qdd, loads, parallel)
 
 
-def efforts(model: Model, q, qd=None, qdd=None, loads: Loads | None = None, parallel: bool = False) -> np.ndarray:
+def efforts(model: Model, q: npt.ArrayLike, qd: npt.ArrayLike | None = None, qdd: npt.ArrayLike | None = None,
+            loads: Loads | None = None, parallel: bool = False) -> np.ndarray:
     """The 13 motor efforts (N, 13) of :func:`inverse_dynamics` for q, qd, qdd of shape (13,) or (N, 13):
     kinematics and Newton-Euler fused per sample, without the velocities, joint values and reactions the
     efforts do not need (the right-hand side of the direct dynamics). parallel: as for kinematics()."""
     return fast.efforts_batch(model, q, qd, qdd, loads, parallel)
 
 
-def _efforts_from_reactions(model: Model, kin: Kinematics, R, M):
+def _efforts_from_reactions(model: Model, kin: Kinematics, R: np.ndarray, M: np.ndarray) -> np.ndarray:
     """The drive components (section 6.1.12): M1x ... M7y and M8z about each
     servo's axis, F11dx along each rod's x11, plus what the actuator spends
     on its own rotor, armature x acceleration (zero in the thesis' model)."""
@@ -211,7 +215,7 @@ def inverse_dynamics_dense(model: Model, kin: Kinematics, loads: Loads | None = 
 # --------------------------------------------------------------------------- virtual powers
 
 
-def jacobians(model: Model, q) -> tuple[np.ndarray, np.ndarray]:
+def jacobians(model: Model, q: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
     """Virtual velocities (section 6.2.4): for each control parameter k, the
     velocity of every point and the angular velocity of every body when q_k
     moves at unit rate and the others are held. Shapes (N, 13, P, 3) and
@@ -225,8 +229,8 @@ def jacobians(model: Model, q) -> tuple[np.ndarray, np.ndarray]:
     return (k.v.reshape(n, N_CONTROL, *k.v.shape[1:]), k.omega.reshape(n, N_CONTROL, *k.omega.shape[1:]))
 
 
-def efforts_virtual_power(model: Model, q, qd, qdd, loads: Loads | None = None,
-                          kin: Kinematics | None = None) -> np.ndarray:
+def efforts_virtual_power(model: Model, q: npt.ArrayLike, qd: npt.ArrayLike | None, qdd: npt.ArrayLike | None,
+                          loads: Loads | None = None, kin: Kinematics | None = None) -> np.ndarray:
     """The 13 motor efforts by D'Alembert and virtual powers, (6.25)-(6.28).
 
     For the virtual motion of parameter k the virtual power of the inertia
@@ -254,7 +258,7 @@ def efforts_virtual_power(model: Model, q, qd, qdd, loads: Loads | None = None,
 # --------------------------------------------------------------------------- energy (for checks and users)
 
 
-def energies(model: Model, kin: Kinematics, gravity=None) -> tuple[np.ndarray, np.ndarray]:
+def energies(model: Model, kin: Kinematics, gravity: npt.ArrayLike | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Kinetic and potential energy of the whole system per sample, (N,) each
     (J); the kinetic energy includes the actuators' rotors (armature)."""
     g = model.gravity if gravity is None else np.asarray(gravity, dtype=float)
@@ -271,7 +275,7 @@ def energies(model: Model, kin: Kinematics, gravity=None) -> tuple[np.ndarray, n
     return kinetic, potential
 
 
-def with_payload(model: Model, mass: float, com, inertia=None) -> Model:
+def with_payload(model: Model, mass: float, com: npt.ArrayLike, inertia: npt.ArrayLike | None = None) -> Model:
     """A model whose hand plate carries a rigid payload: mass (kg) at com
     (frame 7, m), with inertia (3x3 about its own centre, frame 7; default a
     point mass). Combined with the plate by the parallel-axis theorem."""
@@ -293,7 +297,7 @@ def with_payload(model: Model, mass: float, com, inertia=None) -> Model:
     m = m0 + mass
     c = (m0 * c0 + mass * com) / m
 
-    def shift(mi, ci, ji):
+    def shift(mi: float, ci: np.ndarray, ji: np.ndarray) -> np.ndarray:
         d = ci - c
         return ji + mi * (d @ d * np.eye(3) - np.outer(d, d))
 

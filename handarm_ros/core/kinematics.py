@@ -8,8 +8,7 @@ and the position, velocity and acceleration of every significant point, all
 in the global frame 0 (:class:`~handarm_ros.core.data.Kinematics`).
 Everything is analytic: relations (4.9)-(4.11) for positions, (5.1)-(5.10) for
 rates; no finite differences. The computation is the compiled kernel of
-:mod:`.fast`, one sample at a time (about 5 us a sample batched, 13 us for a
-single call).
+:mod:`.fast`, one sample at a time.
 
 :func:`loop_residuals` measures how well the loops close on a result, from
 its own outputs: an independent check, as are the finite-difference, Poisson
@@ -18,6 +17,7 @@ and URDF checks of the test suite.
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 
 from . import fast
 from .data import Kinematics, as_batch
@@ -32,7 +32,7 @@ _I2 = np.array([2, 0, 1])
 _SMALL = 512
 
 
-def cross(a, b):
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     if a.size <= _SMALL and b.size <= _SMALL:
         return a.take(_I1, -1) * b.take(_I2, -1) - a.take(_I2, -1) * b.take(_I1, -1)
     a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
@@ -44,7 +44,7 @@ def cross(a, b):
     return out
 
 
-def mv(r, v):
+def mv(r: np.ndarray, v: np.ndarray) -> np.ndarray:
     """Matrix times vector over leading dimensions."""
     if r.size <= _SMALL:
         return (r @ v[..., None])[..., 0]
@@ -52,7 +52,8 @@ def mv(r, v):
 
 
 
-def kinematics(model: Model, q, qd=None, qdd=None, parallel: bool = False) -> Kinematics:
+def kinematics(model: Model, q: npt.ArrayLike, qd: npt.ArrayLike | None = None, qdd: npt.ArrayLike | None = None,
+               parallel: bool = False) -> Kinematics:
     """Positions, velocities and accelerations of every body, joint and point.
 
     q, qd, qdd: (13,) or (N, 13) control parameters in CONTROL_NAMES order (rad, m and their rates; qd, qdd
