@@ -16,17 +16,19 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from . import config_schema as cs
 from .errors import ConfigError, MotionError
-from .model import CONTROL_NAMES, default_config_dir
+from .model import CONTROL_NAMES, Model, default_config_dir
 
 SMOOTH = "smooth"
 LINEAR = "linear"
 TWO_PI = 2.0 * np.pi
 
 
-def smooth_law(t, t1, t2, f1, f2):
+def smooth_law(t: npt.ArrayLike, t1: np.ndarray | float, t2: np.ndarray | float, f1: np.ndarray | float,
+               f2: np.ndarray | float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(4.1) and its analytic first and second derivatives."""
     t = np.asarray(t, dtype=float)
     T = t2 - t1
@@ -38,7 +40,8 @@ def smooth_law(t, t1, t2, f1, f2):
     return f, fd, fdd
 
 
-def linear_law(t, t1, x0, v):
+def linear_law(t: npt.ArrayLike, t1: np.ndarray | float, x0: np.ndarray | float,
+               v: np.ndarray | float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(4.2): s = v_ml (t - t1) + x0, at constant speed."""
     t = np.asarray(t, dtype=float)
     return v * (t - t1) + x0, np.full_like(t, v), np.zeros_like(t)
@@ -53,7 +56,7 @@ class ParameterLaw:
     times: np.ndarray
     values: np.ndarray
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if self.law not in (SMOOTH, LINEAR):
             raise MotionError(f"{self.name}: law must be '{SMOOTH}' or '{LINEAR}', got {self.law!r}")
         t = np.asarray(self.times, dtype=float)
@@ -64,7 +67,7 @@ class ParameterLaw:
         if np.any(np.diff(t) <= 0.0):
             raise MotionError(f"{self.name}: waypoint times must increase strictly, got {t.tolist()}")
 
-    def evaluate(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def evaluate(self, t: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Value, rate and acceleration of the law (4.1) or (4.2) at times t, each of t's shape."""
         t = np.asarray(t, dtype=float)
         tk, fk = np.asarray(self.times, float), np.asarray(self.values, float)
@@ -89,7 +92,7 @@ class Motion:
     laws: tuple[ParameterLaw, ...]
     name: str = ""
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         names = tuple(law.name for law in self.laws)
         if names != CONTROL_NAMES:
             raise MotionError(f"a motion needs laws for {', '.join(CONTROL_NAMES)} in that order, got {names}")
@@ -102,7 +105,7 @@ class Motion:
     def t_end(self) -> float:
         return float(max(law.times[-1] for law in self.laws))
 
-    def evaluate(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def evaluate(self, t: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """q, qd, qdd of shape t.shape + (13,)."""
         t = np.asarray(t, dtype=float)
         cols = [law.evaluate(t) for law in self.laws]
@@ -144,7 +147,7 @@ def load_motion(path: str | os.PathLike | None = None) -> Motion:
     return cs.load_file(path, "scenario file", build_motion)
 
 
-def check_motion_in_range(motion: Motion, model) -> None:
+def check_motion_in_range(motion: Motion, model: Model) -> None:
     """Refuse a motion that leaves an actuator's range or a linkage's usable stroke.
 
     Exact and free of any sampling: between two waypoints both laws are
@@ -154,8 +157,8 @@ def check_motion_in_range(motion: Motion, model) -> None:
     is named, with the waypoint that lies outside and the time it crosses the
     limit (bisection on the monotone segment)."""
     ranges = model.admissible_ranges
-    worst = None
-    for i, (act, law) in enumerate(zip(model.actuators, motion.laws)):
+    worst: tuple[float, str, int, float, float, float, float] | None = None
+    for i, (act, law) in enumerate(zip(model.actuators, motion.laws, strict=True)):
         lo, hi = float(ranges[i][0]), float(ranges[i][1])
         values = np.asarray(law.values, dtype=float)
         bad = np.flatnonzero((values < lo - 1e-12) | (values > hi + 1e-12))
@@ -164,7 +167,7 @@ def check_motion_in_range(motion: Motion, model) -> None:
         k = int(bad[0])
         crossing = float(law.times[k]) if k == 0 else _crossing(law, k, lo, hi)
         if worst is None or crossing < worst[0]:
-            worst = (crossing, act.name, k, values[k], float(law.times[k]), lo, hi)
+            worst = (crossing, act.name, k, float(values[k]), float(law.times[k]), lo, hi)
     if worst is not None:
         crossing, name, k, value, tk, lo, hi = worst
         leaves = "" if k == 0 else f", leaving it at t = {crossing:.6g} s"
@@ -178,7 +181,7 @@ def _crossing(law: ParameterLaw, k: int, lo: float, hi: float) -> float:
     a, b = float(law.times[k - 1]), float(law.times[k])
     outside = law.values[k] > hi + 1e-12
 
-    def out(t):
+    def out(t: float) -> bool:
         q = float(law.evaluate(np.array([t]))[0][0])
         return q > hi + 1e-12 if outside else q < lo - 1e-12
 

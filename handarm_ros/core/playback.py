@@ -5,7 +5,7 @@ and (4.2) are never written again here, only called):
 
 * :class:`MotionSampler`: one sample of a :class:`~.motion.Motion` at a
   time, equal to ``Motion.evaluate`` (the same law functions on the same
-  numbers, measured bitwise equal) but about ten times cheaper, because the
+  numbers, bitwise equal) but cheaper, because the
   segment of every parameter for each interval between waypoints is looked up
   once, in advance, and the 13 parameters are evaluated as two vectors (the
   (4.1) ones and the (4.2) ones) instead of thirteen scalars.
@@ -24,11 +24,12 @@ import math
 from collections.abc import Sequence
 
 import numpy as np
+import numpy.typing as npt
 from numba import njit
 
 from .actuators import ServoModel, actuator_models
 from .errors import MotionError
-from .model import CONTROL_NAMES, N_CONTROL
+from .model import CONTROL_NAMES, N_CONTROL, Model
 from .motion import LINEAR, SMOOTH, Motion, ParameterLaw
 
 NONE, FORTH_BACK, REPEAT = "none", "forth_back", "repeat"
@@ -62,7 +63,7 @@ class MotionSampler:
     still v there), the sample is ``evaluate``'s own, precomputed.
     """
 
-    def __init__(self, motion: Motion):
+    def __init__(self, motion: Motion) -> None:
         self.motion = motion
         laws = motion.laws
         b = np.unique(np.concatenate([np.asarray(law.times, float) for law in laws]))
@@ -121,10 +122,10 @@ class MotionSampler:
 
 
 @njit(cache=True)
-def _sample_interval(t, tab, linear, out):
+def _sample_interval(t: float, tab: np.ndarray, linear: np.ndarray, out: np.ndarray) -> None:
     """q, qd, qdd (out (3, 13)) at t inside one interval of the table (tab (5, 13): t1, t2, f1, f2, speed):
     motion.smooth_law (4.1) and motion.linear_law (4.2) for one scalar t, one parameter at a time (13
-    numpy calls on 13 numbers cost ten times this loop)."""
+    numpy calls on 13 numbers cost more than this loop)."""
     two_pi = 2.0 * math.pi
     for i in range(out.shape[1]):
         t1, t2, f1, f2 = tab[0, i], tab[1, i], tab[2, i], tab[3, i]
@@ -159,7 +160,8 @@ def reversed_motion(motion: Motion) -> Motion:
     return Motion(laws, name=f"{motion.name} (reversed)")
 
 
-def goal_motion(q0: np.ndarray, joints: Sequence[int], times, values, law: str, name: str = "goal") -> Motion:
+def goal_motion(q0: npt.ArrayLike, joints: Sequence[int], times: npt.ArrayLike, values: npt.ArrayLike, law: str,
+                name: str = "goal") -> Motion:
     """A goal as a Motion starting at time 0 from ``q0`` (13,).
 
     ``joints``: indices (into CONTROL_NAMES) of the k parameters the goal
@@ -209,7 +211,7 @@ def goal_motion(q0: np.ndarray, joints: Sequence[int], times, values, law: str, 
     return Motion(tuple(laws), name=name)
 
 
-def check_in_range(motion: Motion, model) -> None:
+def check_in_range(motion: Motion, model: Model) -> None:
     """Refuse (MotionError / ConfigError) a motion that leaves ``model.admissible_ranges``.
 
     Exact: (4.1) and (4.2) are monotone on each segment, so every parameter's
@@ -227,7 +229,7 @@ def check_in_range(motion: Motion, model) -> None:
                               f"outside its range [{lo:.6g}, {hi:.6g}]")
 
 
-def no_load_speeds(model, servo_voltage: float | None = None, linear_voltage: float | None = None) -> np.ndarray:
+def no_load_speeds(model: Model, servo_voltage: float | None = None, linear_voltage: float | None = None) -> np.ndarray:
     """Each actuator's no-load speed (13,) at its bus voltage (rad/s; m/s), the nominal voltage for None:
     the fastest it moves unloaded (actuators.py: both ~ V). A voltage outside an actuator's
     voltage_range raises ValueError."""
@@ -243,7 +245,7 @@ PEAK_OVER_MEAN = {SMOOTH: 2.0, LINEAR: 1.0}
 SPEED_TOL = 1e-9  # relative: a goal at exactly the no-load speed (as the thesis drives its rods) is taken
 
 
-def check_speed(motion: Motion, speeds, model_kinds=None) -> None:
+def check_speed(motion: Motion, speeds: np.ndarray | Sequence[float], model_kinds: Sequence[str] | None = None) -> None:
     """Refuse (MotionError) a motion whose segment asks more than an actuator's no-load speed
     ``speeds`` (13,): the actuator could not follow it, however light its load. Exact: the peak
     speed of each segment in closed form (PEAK_OVER_MEAN). ``model_kinds``: each actuator's kind
@@ -298,7 +300,7 @@ class Playback:
     motion backwards: the motion time resumes from where it was.
     """
 
-    def __init__(self, motion: Motion, loop: str = NONE):
+    def __init__(self, motion: Motion, loop: str = NONE) -> None:
         if loop not in LOOPS:
             raise MotionError(f"loop must be one of {', '.join(LOOPS)}, got {loop!r}")
         self.scenario = motion
@@ -363,7 +365,7 @@ class Playback:
         assert self._back is not None  # made for loop forth_back, the only loop left here
         return self._back, f.t_start + (p - d), True
 
-    def _sample_source(self, elapsed_ns: int):
+    def _sample_source(self, elapsed_ns: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         sampler, t, _ = self._map(elapsed_ns)
         return sampler.sample(t)
 
@@ -424,7 +426,8 @@ class Playback:
             return True, "back to the start of the scenario (a jump to its first point), playing"
         return True, "back to the start of the scenario (a jump to its first point), held there until ~/start"
 
-    def goal(self, now_ns: int, joints: Sequence[int], times, values, law: str, model, speeds=None) -> Motion:
+    def goal(self, now_ns: int, joints: Sequence[int], times: npt.ArrayLike, values: npt.ArrayLike, law: str,
+             model: Model, speeds: np.ndarray | Sequence[float] | None = None) -> Motion:
         """Accept a goal (see :func:`goal_motion`) from the current position and play it at once.
 
         Raises MotionError / ConfigError with the reason, the playback
