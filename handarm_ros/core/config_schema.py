@@ -153,7 +153,7 @@ def choice(value: Any, key: str, options: Iterable[str]) -> str:
 class DuplicateKeyError(yaml.YAMLError):
     """A key written twice in one YAML mapping."""
 
-    def __init__(self, key: Any, first: Any, second: Any):
+    def __init__(self, key: Any, first: Any, second: Any) -> None:
         self.key = key
         self.first_line, self.line = first.line + 1, second.line + 1
         where = (f"at lines {first.line + 1} and {second.line + 1}" if first.line != second.line
@@ -166,9 +166,9 @@ class UniqueKeyLoader(yaml.SafeLoader):
     (SafeLoader keeps the last silently). Keys merged in by ``<<`` may be
     overridden, as YAML's merge rule says."""
 
-    def construct_mapping(self, node, deep=False):
+    def construct_mapping(self, node: yaml.Node, deep: bool = False) -> dict[Any, Any]:
         if isinstance(node, yaml.MappingNode):
-            seen: dict = {}
+            seen: dict[Any, Any] = {}
             for key_node, _ in node.value:
                 if key_node.tag == "tag:yaml.org,2002:merge":
                     continue
@@ -191,7 +191,7 @@ _FLOAT_TAG = "tag:yaml.org,2002:float"
 
 
 class AliasRefused(yaml.YAMLError):
-    def __init__(self, mark):
+    def __init__(self, mark: yaml.Mark) -> None:
         self.mark = mark
         super().__init__("anchors and aliases (&name, *name) are not accepted: write each value out "
                          "(an alias can expand a small file into gigabytes)")
@@ -201,7 +201,7 @@ class ValueRefused(yaml.YAMLError):
     """A scalar the YAML library cannot turn into a value (a date of month 13, ``!!int abc``,
     ``!!bool maybe``), or a number of too many characters: the node and the reason."""
 
-    def __init__(self, node, reason: str):
+    def __init__(self, node: yaml.Node, reason: str) -> None:
         self.node, self.reason = node, reason
         super().__init__(reason)
 
@@ -214,7 +214,7 @@ class StrictLoader(UniqueKeyLoader):
     PyYAML's own class (ValueError, KeyError, OverflowError ...) into a
     :class:`ValueRefused` carrying the node."""
 
-    def compose_node(self, parent, index):
+    def compose_node(self, parent: yaml.Node | None, index: Any) -> yaml.Node | None:
         if self.check_event(yaml.AliasEvent):
             raise AliasRefused(self.peek_event().start_mark)
         event = self.peek_event()
@@ -222,7 +222,7 @@ class StrictLoader(UniqueKeyLoader):
             raise AliasRefused(event.start_mark)
         return super().compose_node(parent, index)
 
-    def construct_object(self, node, deep=False):
+    def construct_object(self, node: yaml.Node, deep: bool = False) -> Any:
         if isinstance(node, yaml.ScalarNode) and node.tag in (_INT_TAG, _FLOAT_TAG) \
                 and len(node.value) > MAX_NUMBER_CHARS:
             raise ValueRefused(node, f"a number of {len(node.value)} characters, more than {MAX_NUMBER_CHARS}: "
@@ -250,7 +250,7 @@ def _one_line(exc: yaml.YAMLError) -> str:
     return " ".join(f"{problem}{where}".split())
 
 
-def _key_path(root, target) -> str | None:
+def _key_path(root: yaml.Node, target: yaml.Node) -> str | None:
     """The dotted key of ``target`` in the composed tree ``root`` (the
     builders' spelling: ``parameters.arm_joint_1.waypoints[1][1]``), or None."""
     stack = [(root, "")]
@@ -269,7 +269,7 @@ def _key_path(root, target) -> str | None:
     return None
 
 
-def key_lines(root) -> dict[str, int]:
+def key_lines(root: yaml.Node) -> dict[str, int]:
     """The 1-based line of every dotted key of a composed tree."""
     out: dict[str, int] = {}
     stack = [(root, "")]

@@ -280,7 +280,7 @@ def build_model(data: Any, source: str = "<dict>") -> Model:
             mass[b], com[b], inertia[b] = finger_inertial[d - 1][kk]
 
     actuators = _actuators(top["actuators"], "actuators")
-    for lk, act in zip(linkages, actuators[8:]):
+    for lk, act in zip(linkages, actuators[8:], strict=True):
         lo, hi = lk.usable_stroke
         if lo < act.range[0] or hi > act.range[1]:
             raise ConfigError(f"linkages.{lk.name}.usable_stroke",
@@ -323,7 +323,7 @@ def implausible(model: Model) -> list[str]:
         b = int(np.argmax(np.max(np.abs(model.com), axis=1)))
         out.append(f"the centre of mass of {model.body_names[b]} is {far:.4g} m from its frame origin")
     mlo, mhi = PLAUSIBLE_MASS
-    for name, m, j in zip(model.body_names, model.mass, model.inertia):
+    for name, m, j in zip(model.body_names, model.mass, model.inertia, strict=True):
         if not mlo <= m <= mhi:
             out.append(f"{name}: mass {m:.4g} kg is outside {mlo:g} ... {mhi:g} kg: a unit slip (g for kg)?")
         gyration = math.sqrt(float(np.linalg.eigvalsh(j)[-1]) / m)
@@ -359,8 +359,10 @@ def check_assembly(model: Model, samples: int = 201) -> None:
 # --------------------------------------------------------------------------- tables
 
 
-def _assemble(source, gravity, base_position, base_rotation, axes, lengths, thumb, linkages, mount_O10, mount_psi,
-              mass, com, inertia, actuators) -> Model:
+def _assemble(source: str, gravity: np.ndarray, base_position: np.ndarray, base_rotation: np.ndarray,
+              axes: tuple[int, ...], lengths: np.ndarray, thumb: ThumbFourBar, linkages: tuple[Linkage, ...],
+              mount_O10: np.ndarray, mount_psi: np.ndarray, mass: np.ndarray, com: np.ndarray, inertia: np.ndarray,
+              actuators: tuple[ActuatorSpec, ...]) -> Model:
     e = np.eye(3)
     joints: list[Joint] = []
     for i in range(7):
@@ -389,7 +391,7 @@ def _assemble(source, gravity, base_position, base_rotation, axes, lengths, thum
     point_body += [LINK8, LINK9, THUMB10]
     point_local += [np.zeros(3), np.zeros(3), np.array([thumb.F.real, thumb.F.imag, 0.0])]
 
-    def xz(uw):  # plane u + i w back to a 3-D point of a body frame (y = 0: the linkage plane)
+    def xz(uw: complex) -> np.ndarray:  # plane u + i w back to a 3-D point of a body frame (y = 0: the linkage plane)
         return np.array([uw.real, 0.0, -uw.imag])
 
     for d in range(1, N_FINGERS + 1):
@@ -401,8 +403,8 @@ def _assemble(source, gravity, base_position, base_rotation, axes, lengths, thum
         b = {k: finger_body(d, k) for k in FINGER_LINKS}
         f = f"finger_{d}"
 
-        def in10(p3):
-            return m_origin + m_frame @ p3
+        def in10(p3: np.ndarray, origin: np.ndarray = m_origin, frame: np.ndarray = m_frame) -> np.ndarray:
+            return origin + frame @ p3
 
         joints += [
             Joint(f"{f}_actuator", CONTROLLED_PRISMATIC, parent10, b[11], f"{f}_O11", e[0], True, False,

@@ -22,16 +22,16 @@ import numpy as np
 DEAD_CENTRE_SIN = 1e-6
 
 
-def cross2(a, b):
+def cross2(a: complex | np.ndarray, b: complex | np.ndarray) -> float | np.ndarray:
     """z-component of the cross product of two plane points (complex)."""
     return a.real * b.imag - a.imag * b.real
 
 
-def branch_of(pi, pj, p) -> float:
+def branch_of(pi: complex, pj: complex, p: complex) -> float:
     """The branch (+1/-1) on which P lies: +1 when P is to the left of Oi -> Oj."""
     return 1.0 if cross2(pj - pi, p - pi) >= 0.0 else -1.0
 
 
-def wrap(a):
+def wrap(a: float | np.ndarray) -> float | np.ndarray:
     """Angle to (-pi, pi]."""
     return np.pi - np.mod(np.pi - a, 2.0 * np.pi)

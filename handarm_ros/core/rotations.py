@@ -6,11 +6,12 @@ sample or a whole batch.
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 
 AXES = {"x": 0, "y": 1, "z": 2}
 
 
-def tx(phi):
+def tx(phi: npt.ArrayLike) -> np.ndarray:
     """Rotation by ``phi`` about Ox. (4.4)"""
     phi = np.asarray(phi, dtype=float)
     c, s = np.cos(phi), np.sin(phi)
@@ -23,7 +24,7 @@ def tx(phi):
     return out
 
 
-def ty(theta):
+def ty(theta: npt.ArrayLike) -> np.ndarray:
     """Rotation by ``theta`` about Oy. (4.5)"""
     theta = np.asarray(theta, dtype=float)
     c, s = np.cos(theta), np.sin(theta)
@@ -36,7 +37,7 @@ def ty(theta):
     return out
 
 
-def tz(psi):
+def tz(psi: npt.ArrayLike) -> np.ndarray:
     """Rotation by ``psi`` about Oz. (4.6)"""
     psi = np.asarray(psi, dtype=float)
     c, s = np.cos(psi), np.sin(psi)
@@ -51,13 +52,14 @@ def tz(psi):
 
 
 
-def txyz(phi, theta, psi):
+def txyz(phi: npt.ArrayLike, theta: npt.ArrayLike, psi: npt.ArrayLike) -> np.ndarray:
     """[T]_jk = Tx(phi) Ty(theta) Tz(psi): frame j from frame k by phi about x,
     then theta about the new y, then psi about the new z. (4.9)"""
     return tx(phi) @ ty(theta) @ tz(psi)
 
 
-def omega_from_rates(theta, psi, phi_dot, theta_dot, psi_dot):
+def omega_from_rates(theta: npt.ArrayLike, psi: npt.ArrayLike, phi_dot: np.ndarray | float,
+                     theta_dot: np.ndarray | float, psi_dot: np.ndarray | float) -> np.ndarray:
     """Angular velocity components of the rotated frame, in that frame, from the
     rates of the x-y-z sequence. (5.1)"""
     theta = np.asarray(theta, dtype=float)
