@@ -19,6 +19,7 @@ from dataclasses import replace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import numpy.typing as npt
 
 from . import config_schema as cs
 from .elements import (
@@ -29,7 +30,7 @@ from .model import CONTROL_NAMES, CONTROLLED_CYLINDRICAL
 
 if TYPE_CHECKING:
     from .data import Kinematics
-    from .model import Model
+    from .model import Joint, Model
 
 __all__ = ["Compensation", "Counterweight", "TorsionSpring", "LinearSpring", "parse", "with_compensation",
            "bare_mass_properties", "spring_energy", "spring_forces", "spring_virtual_power", "to_yaml",
@@ -82,7 +83,7 @@ def _end(model: Model, value: Any, key: str) -> tuple[int, np.ndarray]:
     return _body(model, d["body"], f"{key}.body", True), cs.vector(d["position"], f"{key}.position", 3)
 
 
-def _tree_joint_of(model: Model, body: int):
+def _tree_joint_of(model: Model, body: int) -> Joint | None:
     for j in model.joints:
         if j.child == body and not j.cut:
             return j
@@ -183,15 +184,15 @@ def parse(value: Any, model: Model, key: str = "compensation") -> Compensation:
     return Compensation(tuple(cws), tuple(ts), tuple(ls))
 
 
-def to_yaml(model: Model, comp: Compensation) -> dict:
+def to_yaml(model: Model, comp: Compensation) -> dict[str, Any]:
     """The ``compensation:`` mapping that :func:`parse` reads back as ``comp``."""
-    def body(b):
+    def body(b: int) -> str:
         return WORLD_NAME if b == WORLD else model.body_names[b]
 
-    def nums(x):
+    def nums(x: npt.ArrayLike) -> list[float]:
         return [float(v) for v in np.ravel(x)]
 
-    out: dict = {}
+    out: dict[str, Any] = {}
     if comp.counterweights:
         out["counterweights"] = []
         for c in comp.counterweights:
@@ -219,7 +220,7 @@ def to_yaml(model: Model, comp: Compensation) -> dict:
 # --------------------------------------------------------------------------- the model
 
 
-def _shift(m, c, j, about):
+def _shift(m: float, c: np.ndarray, j: np.ndarray, about: np.ndarray) -> np.ndarray:
     d = c - about
     return j + m * (d @ d * np.eye(3) - np.outer(d, d))
 

@@ -21,6 +21,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import numpy.typing as npt
 
 
 class AccelerationEstimator:
@@ -41,19 +42,19 @@ class AccelerationEstimator:
         self._qd = np.zeros(self.n)
         self._a = np.zeros(self.n)
 
-    def update(self, t: float, qd) -> np.ndarray:
+    def update(self, t: float, qd: npt.ArrayLike) -> np.ndarray:
         """The estimate at time t (s) given the velocities there; a time not after
         the previous one raises ValueError (the caller refuses that sample)."""
-        qd = np.asarray(qd, dtype=float)
+        v = np.asarray(qd, dtype=float)
         if self._t is not None and not t > self._t:
             raise ValueError(f"time {t!r} s does not follow the previous sample at {self._t!r} s")
         if self._t is None or t - self._t > self.max_gap:
             self._a = np.zeros(self.n)
         else:
             dt = t - self._t
-            raw = (qd - self._qd) / dt
+            raw = (v - self._qd) / dt
             alpha = 1.0 if math.isinf(self.cutoff_hz) else -math.expm1(-2.0 * math.pi * self.cutoff_hz * dt)
             self._a = self._a + alpha * (raw - self._a)
         self._t = float(t)
-        self._qd = qd.copy()
+        self._qd = v.copy()
         return self._a.copy()

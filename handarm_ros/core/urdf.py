@@ -25,8 +25,10 @@ Nothing here imports ROS; the output is a plain string.
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
+from collections.abc import Iterable
 
 import numpy as np
+import numpy.typing as npt
 
 from .compensation import bare_mass_properties
 from .model import PLATE, THUMB10, Model
@@ -35,7 +37,7 @@ from .rotations import rpy_from_matrix
 # --------------------------------------------------------------------------- numbers
 
 
-def _num(x) -> str:
+def _num(x: float) -> str:
     """Shortest text that reads back as the same double (repr), without '-0'."""
     x = float(x)
     if not np.isfinite(x):
@@ -43,13 +45,13 @@ def _num(x) -> str:
     return "0" if x == 0.0 else repr(x)
 
 
-def _vec(v) -> str:
+def _vec(v: Iterable[float]) -> str:
     return " ".join(_num(x) for x in v)
 
 
 
 
-def rpy(r) -> tuple[float, float, float]:
+def rpy(r: npt.ArrayLike) -> tuple[float, float, float]:
     """URDF rpy of a rotation matrix."""
     return rpy_from_matrix(np.asarray(r, dtype=float))
 
@@ -80,7 +82,7 @@ def _features(model: Model, b: int) -> np.ndarray:
     joints it carries (cut joints too: their origin is the loop's closing point
     on this body) and the model's points on it, centres of mass excluded."""
     pts = [j.origin for j in model.joints if j.parent == b]
-    pts += [model.point_local[i] for i, (pb, pn) in enumerate(zip(model.point_body, model.point_names))
+    pts += [model.point_local[i] for i, (pb, pn) in enumerate(zip(model.point_body, model.point_names, strict=True))
             if pb == b and not pn.endswith("_com")]
     return np.array(pts).reshape(-1, 3)
 
@@ -139,7 +141,7 @@ PASSIVE_TYPE = "continuous"
 STEEL_DENSITY = 7850.0  # kg/m^3: only the size of a counterweight's sphere in the view
 
 
-def _origin(parent: ET.Element, xyz, r: np.ndarray | None = None) -> None:
+def _origin(parent: ET.Element, xyz: Iterable[float], r: np.ndarray | None = None) -> None:
     ET.SubElement(parent, "origin", xyz=_vec(xyz), rpy=_vec(rpy(r) if r is not None else (0.0, 0.0, 0.0)))
 
 
@@ -152,8 +154,8 @@ def _comment_text(text: str) -> str:
 
 def _wrap(words: list[str], indent: str, width: int = 88) -> list[str]:
     lines, line = [], indent
-    for i, w in enumerate(words):
-        w += "," if i < len(words) - 1 else "."
+    for i, word in enumerate(words):
+        w = word + ("," if i < len(words) - 1 else ".")
         if len(line) + len(w) + 1 > width and line.strip():
             lines.append(line.rstrip())
             line = indent
