@@ -53,10 +53,10 @@ def mutations(draw, n_lines: int):
 def apply(text: str, edits) -> bytes:
     lines = text.splitlines(keepends=True)
     data = None
-    for kind, i, nasty, r in edits:
+    for kind, line, nasty, r in edits:
         if not lines:
             break
-        i %= len(lines)
+        i = line % len(lines)
         if kind == "value":  # the i-th line's r-th number or word replaced
             words = [w for w in _tokens(lines[i])] or [(0, 0)]
             a, b = words[r % len(words)]
@@ -68,7 +68,7 @@ def apply(text: str, edits) -> bytes:
         elif kind == "cut":
             lines = lines[:i]
     data = "".join(lines).encode("utf-8", "surrogateescape")
-    for kind, i, _, r in edits:
+    for kind, _line, _, r in edits:
         if kind == "flip" and data:
             k = r % len(data)
             data = data[:k] + bytes([data[k] ^ (1 << (r % 8))]) + data[k + 1:]
@@ -137,7 +137,7 @@ def targets(work: Path) -> list[Target]:
     t = np.arange(0.0, 2.0, 1e-3)
     x = np.where(t >= 0.3, np.exp(-0.02 * 2 * math.pi * 24.2 * (t - 0.3)) * np.sin(2 * math.pi * 24.2 * (t - 0.3)),
                  0.0)
-    signal = "t,velocity\n" + "".join(f"{a!r},{b!r}\n" for a, b in zip(t.tolist(), x.tolist()))
+    signal = "t,velocity\n" + "".join(f"{a!r},{b!r}\n" for a, b in zip(t.tolist(), x.tolist(), strict=True))
     fast = ["--dt", "0.4", "--no-plots", "-q"]
     return [
         Target("model.yaml", default_model_path().read_text(),
