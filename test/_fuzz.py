@@ -487,9 +487,9 @@ class _ActionTimes:
     """The monotonic times of calls of ``obj.method`` for each (obj, method) pair given, until undo()."""
 
     def __init__(self, *pairs):
-        self.pairs = list(zip(pairs[::2], pairs[1::2]))
+        self.pairs = list(zip(pairs[::2], pairs[1::2], strict=True))
         self.times: list[list[float]] = [[] for _ in self.pairs]
-        for (obj, name), times in zip(self.pairs, self.times):
+        for (obj, name), times in zip(self.pairs, self.times, strict=True):
             inner = getattr(obj, name)
 
             def wrapped(*a, _inner=inner, _times=times, **kw):

@@ -58,7 +58,7 @@ def scenario_with(tmp_path, old, new, name="s.yaml"):
 
 def handarm(*argv, timeout=120, **kw):
     return subprocess.run([sys.executable, "-m", "handarm_ros.cli", *map(str, argv)], capture_output=True,
-                          text=True, timeout=timeout, cwd=kw.pop("cwd", None), **kw)
+                          text=True, timeout=timeout, cwd=kw.pop("cwd", None), check=False, **kw)
 
 
 # --------------------------------------------------------------------------- 1. outputs never destructive

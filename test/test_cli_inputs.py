@@ -311,7 +311,7 @@ def test_single_sample_scenario_has_no_false_disagreement(tmp_path, capsys):
     text = "name: one pose\nparameters:\n" + "".join(
         f"  {n}: {{law: smooth, waypoints: [[0.0, {v}]]}}\n" for n, v in zip(
             load_motion().laws and [law.name for law in load_motion().laws],
-            [0, "pi/2", 0, 0, 0, 0, 0, 0, 0.018, 0.002, 0.002, 0.002, 0.002]))
+            [0, "pi/2", 0, 0, 0, 0, 0, 0, 0.018, 0.002, 0.002, 0.002, 0.002], strict=True))
     rc, out, err, path = scenario(tmp_path, capsys, "--scenario", write(tmp_path, "one.yaml", text))
     assert rc == 0, err
     assert err == "" and "samples:  1, t = 0 ... 0 s" in out

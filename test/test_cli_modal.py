@@ -29,7 +29,7 @@ def write_bag(path, t, x, stamps=True):
                                                          "builtin_interfaces/msg/Time"))
     with Writer(path, version=9, storage_plugin=StoragePlugin.SQLITE3) as w:
         conn = w.add_connection("handarm/actuator_states", JointState.__msgtype__, typestore=ts)
-        for tk, xk in zip(t, x):
+        for tk, xk in zip(t, x, strict=True):
             sec = int(tk)
             stamp = Time(sec=sec, nanosec=round((tk - sec) * 1e9)) if stamps else Time(sec=0, nanosec=0)
             msg = JointState(header=Header(stamp=stamp, frame_id=""), name=["a", "b", "c", "d"],

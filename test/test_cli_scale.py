@@ -198,7 +198,7 @@ def _peak_rss_mb(tmp_path, argv):
             "sys.exit(rc)\n")
     env = dict(os.environ, PYTHONPATH=str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""))
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path, env=env,
-                          timeout=300, stdin=subprocess.DEVNULL)
+                          timeout=300, stdin=subprocess.DEVNULL, check=False)
     assert proc.returncode == 0, proc.stderr
     return int(proc.stderr.split("PEAK")[-1].split()[0]) / 1024.0
 

@@ -79,7 +79,7 @@ def com_points(model):
     """Indices of the centres of mass in the point table, checked to be the
     last 45 points, one per body in body order."""
     idx = np.arange(len(model.point_names) - N_BODIES, len(model.point_names))
-    for i, b in zip(idx, model.body_names):
+    for i, b in zip(idx, model.body_names, strict=True):
         assert model.point_names[i] == f"{b}_com"
     return idx
 
@@ -520,7 +520,7 @@ def test_power_balance_over_scenario(model):
 def test_findings_of_section_6_4(model, scen):
     _, _, _, _, kin, idyn = scen
     eff = np.max(np.abs(idyn.efforts), axis=0)
-    for name, e in zip(CONTROL_NAMES, eff):
+    for name, e in zip(CONTROL_NAMES, eff, strict=True):
         report(f"6.4 peak |effort| {name} ({'N' if name.endswith('actuator') else 'N m'})", e)
     M_peak, M_bearing, R_peak = [], [], []
     for i in range(1, 8):

@@ -100,7 +100,7 @@ def test_masses(model):
 
 
 def test_inertias_symmetric_positive_definite(model):
-    for name, j in zip(model.body_names, model.inertia):
+    for name, j in zip(model.body_names, model.inertia, strict=True):
         np.testing.assert_array_equal(j, j.T, err_msg=name)
         ev = np.linalg.eigvalsh(j)
         assert ev[0] > 0, name

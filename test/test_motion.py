@@ -233,12 +233,12 @@ def test_multisegment_continuous_at_waypoints():
     mo = _segmented()
     i = CONTROL_NAMES.index("arm_joint_3")
     j = CONTROL_NAMES.index("finger_3_actuator")
-    for tk, fk in zip(WAY_T[1:-1], WAY_F[1:-1]):
+    for tk, fk in zip(WAY_T[1:-1], WAY_F[1:-1], strict=True):
         left = mo.evaluate(np.nextafter(tk, -np.inf))
         right = mo.evaluate(np.nextafter(tk, np.inf))
         at = mo.evaluate(np.array(tk))
         # 1e-9: one ulp of time away from the waypoint, only rounding separates the limits.
-        for lv, rv, av in zip(left, right, at):
+        for lv, rv, av in zip(left, right, at, strict=True):
             assert abs(lv[i] - rv[i]) <= 1e-9 and abs(av[i] - lv[i]) <= 1e-9
         assert at[0][i] == pytest.approx(fk, abs=1e-15)
         assert abs(at[1][i]) <= 1e-12 and abs(at[2][i]) <= 1e-12  # rest at every waypoint
@@ -268,13 +268,13 @@ def test_multisegment_holds_before_and_after():
 
 
 def test_build_motion_multisegment_equals_direct():
-    wps = [[float(a), float(b)] for a, b in zip(WAY_T, WAY_F)]
+    wps = [[float(a), float(b)] for a, b in zip(WAY_T, WAY_F, strict=True)]
     mo = build_motion(scenario_dict(arm_joint_3={"law": "smooth", "waypoints": wps}))
     i = CONTROL_NAMES.index("arm_joint_3")
     t = np.linspace(-0.1, 1.1, 241)
     a = mo.evaluate(t)
     b = _segmented().evaluate(t)
-    for x, y in zip(a, b):
+    for x, y in zip(a, b, strict=True):
         np.testing.assert_array_equal(x[:, i], y[:, i])
 
 

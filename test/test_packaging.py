@@ -64,7 +64,7 @@ def _clean_env(**extra):
 
 def _run(cmd, timeout, **kw):
     proc = subprocess.run([str(c) for c in cmd], capture_output=True, text=True,
-                          timeout=timeout, stdin=subprocess.DEVNULL, **kw)
+                          timeout=timeout, stdin=subprocess.DEVNULL, check=False, **kw)
     return proc
 
 

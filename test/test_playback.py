@@ -67,7 +67,7 @@ def test_sampler_equals_motion_evaluate(which):
     for t in check_times(m):
         got = s.sample(float(t))
         want = m.evaluate(t)
-        for g, w in zip(got, want):
+        for g, w in zip(got, want, strict=True):
             assert g.shape == (N,)
             worst = max(worst, float(np.max(np.abs(g - w))))
     # Same law functions on the same numbers: measured bitwise equal; 1e-12 allows ulp-level
@@ -113,7 +113,7 @@ def test_reversed_motion_is_the_motion_backwards(which):
     close(qd[away], -Qd[away])
     close(qdd[away], Qdd[away], 1e-11)  # qdd ~ df 2 pi / T^2: its rounding is larger
     twice = reversed_motion(r)
-    for a, b_ in zip(twice.laws, m.laws):
+    for a, b_ in zip(twice.laws, m.laws, strict=True):
         close(a.times, b_.times)
         np.testing.assert_array_equal(a.values, b_.values)
         assert a.law == b_.law
@@ -241,7 +241,7 @@ def test_loop_none_plays_once_then_holds_at_rest():
         now = ns(e)
         got = pb.sample(now)
         want = m.evaluate(m.t_start + (now - T0) * 1e-9)
-        for g, w in zip(got, want):
+        for g, w in zip(got, want, strict=True):
             close(g, w)
         assert pb.state(now) == PLAYING
     end_q = m.evaluate(0.8)[0]
@@ -312,7 +312,7 @@ def test_repeat_restarts_from_the_first_point():
     for e in (0.1, 0.9, 1.7, 2.35):
         got = pb.sample(ns(e))
         want = m.evaluate(math.fmod((ns(e) - T0) * 1e-9, 0.8))
-        for g, w in zip(got, want):
+        for g, w in zip(got, want, strict=True):
             close(g, w, 1e-11)
 
 
@@ -337,11 +337,11 @@ def test_stop_start_resume_and_reset():
     ok, msg = pb.start(ns(9.0))
     assert ok and "from t = 0.3 s" in msg and pb.origin_ns == ns(9.0) - 300_000_000
     got = pb.sample(ns(9.2))
-    for g, w in zip(got, m.evaluate(0.5)):
+    for g, w in zip(got, m.evaluate(0.5), strict=True):
         close(g, w)
     ok, msg = pb.reset(ns(9.2))
     assert ok and "jump" in msg and "playing" in msg
-    for g, w in zip(pb.sample(ns(9.3)), m.evaluate(0.1)):
+    for g, w in zip(pb.sample(ns(9.3)), m.evaluate(0.1), strict=True):
         close(g, w)
     pb.stop(ns(9.3))
     ok, msg = pb.reset(ns(9.4))
@@ -365,7 +365,7 @@ def test_goal_while_moving_starts_where_the_motion_is(model):
     assert not qd.any()  # (4.1) starts at rest: the velocity steps to 0
     for e in (0.1, 0.25, 0.5, 3.0):
         got = pb.sample(now + int(e * 1e9))
-        for a, b in zip(got, g.evaluate(e)):
+        for a, b in zip(got, g.evaluate(e), strict=True):
             close(a, b, 1e-11)
         held = [i for i in range(N) if i not in j]
         np.testing.assert_array_equal(got[0][held], here[held])
@@ -383,7 +383,7 @@ def test_refused_goal_leaves_the_playback_unchanged(model):
     with pytest.raises((MotionError, ConfigError)):
         pb.goal(ns(0.2), [IDX["arm_joint_2"]], [0.5], [[9.0]], "smooth", model)
     assert pb.source == "scenario" and pb.origin_ns == T0
-    for g, w in zip(pb.sample(ns(0.3)), m.evaluate(0.3)):
+    for g, w in zip(pb.sample(ns(0.3)), m.evaluate(0.3), strict=True):
         close(g, w)
 
 

@@ -28,14 +28,14 @@ def test_the_recording_workflow_runs_verbatim_on_a_fresh_clone(tmp_path):
                            cwd=clone, env=env, capture_output=True, text=True, timeout=60, check=True)
     assert where.stdout.strip().startswith(str(clone))  # the clone's sources, not this worktree's
     p = subprocess.run(["bash", "-c", commands], cwd=clone, env=env, capture_output=True, text=True, timeout=900,
-                       stdin=subprocess.DEVNULL)
+                       stdin=subprocess.DEVNULL, check=False)
     assert p.returncode == 0, p.stdout[-2000:] + p.stderr[-3000:]
     m = re.search(r"recorder: closed (\S+): (\d+) messages", p.stdout)
     assert m, p.stdout[-2000:]
     assert Path(m.group(1)) == clone / "runs" / "run"
     assert int(m.group(2)) > 1000  # 14 s of the suite's streams
     info = subprocess.run([str(clone / ".venv" / "bin" / "handarm"), "info", "runs/run"], cwd=clone, env=env,
-                          capture_output=True, text=True, timeout=300)
+                          capture_output=True, text=True, timeout=300, check=False)
     assert info.returncode == 0 and "state:        complete" in info.stdout, info.stdout + info.stderr
     assert "/handarm/setpoint" in info.stdout and "/handarm/actuator_states" in info.stdout
     print(p.stdout[-400:], info.stdout, sep="\n")

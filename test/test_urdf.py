@@ -58,10 +58,10 @@ def about(axis, angle):
     return np.eye(3) + math.sin(angle) * kx + (1.0 - math.cos(angle)) * kx @ kx
 
 
-def hom(r=np.eye(3), p=np.zeros(3)):
+def hom(r=None, p=None):
     t = np.eye(4)
-    t[:3, :3] = r
-    t[:3, 3] = p
+    t[:3, :3] = np.eye(3) if r is None else r
+    t[:3, 3] = np.zeros(3) if p is None else p
     return t
 
 

@@ -30,7 +30,7 @@ def tapped(f_d=24.2, zeta=0.02, taps=(0.5, 2.6, 4.4, 6.9, 8.3), amps=(1.0, 0.6, 
     wd = 2 * math.pi * f_d
     wn = wd / math.sqrt(1 - zeta**2)
     x = np.zeros_like(T)
-    for t0, a in zip(taps, amps):
+    for t0, a in zip(taps, amps, strict=True):
         m = t0 <= T
         tt = T[m] - t0
         x[m] += a * np.exp(-zeta * wn * tt) * np.sin(wd * tt)
