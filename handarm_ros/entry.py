@@ -1,7 +1,7 @@
 """The console scripts of the nodes: SIGINT and SIGTERM handlers first, the heavy imports after.
 
-Importing a node module takes rclpy, numpy and the compiled kernels: up to a second, a minute when
-numba compiles. A signal in that time must stop the script cleanly (exit 0, no traceback), also when
+Importing a node module takes rclpy, numpy and the compiled kernels: a while, far longer when numba
+compiles. A signal in that time must stop the script cleanly (exit 0, no traceback), also when
 the script was started in the background by a non-interactive shell, which starts it with SIGINT
 ignored (Python then installs no handler of its own). So this module imports only ``signal`` and
 ``sys``, installs its handlers for both signals whatever they were, and only then imports the node.

@@ -1,14 +1,14 @@
 """Playing motions against a clock: what the trajectory generator publishes.
 
 ROS-free. Three pieces, each a thin layer over :mod:`.motion` (the laws (4.1)
-and (4.2) are never written again here, only called):
+and (4.2) are its own; :func:`_sample_interval` restates them for one scalar time,
+compiled, and the tests hold it to ``Motion.evaluate`` within 1e-12):
 
 * :class:`MotionSampler`: one sample of a :class:`~.motion.Motion` at a
-  time, equal to ``Motion.evaluate`` (the same law functions on the same
-  numbers, bitwise equal) but cheaper, because the
-  segment of every parameter for each interval between waypoints is looked up
-  once, in advance, and the 13 parameters are evaluated as two vectors (the
-  (4.1) ones and the (4.2) ones) instead of thirteen scalars.
+  time, equal to ``Motion.evaluate`` (the same laws on the same numbers)
+  but cheaper, because the segment of every parameter for each interval
+  between waypoints is looked up once, in advance, and the 13 parameters are
+  evaluated in one compiled loop instead of thirteen numpy calls.
 * :func:`reversed_motion` (time reversal, for forth-and-back play) and
   :func:`goal_motion` (waypoints of any subset of the 13 parameters, from the
   current position, as a Motion of the same laws).
