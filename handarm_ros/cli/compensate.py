@@ -126,7 +126,7 @@ def _side_by_side(before: Sequence[ActuatorReport], after: Sequence[ActuatorRepo
 def _envelope(report: ActuatorReport) -> float:
     """The torque-speed load of a servo sized with its speeds: the only reports this command reads it of."""
     if report.envelope_ratio is None:
-        raise ValueError(f"{report.name}: no torque-speed load (not a servo sized with its speeds)")
+        raise CliError(f"{report.name}: no torque-speed load (not a servo sized with its speeds)")
     return report.envelope_ratio
 
 
