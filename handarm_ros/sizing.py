@@ -1,11 +1,13 @@
-"""Actuator sizing: the 13 motor efforts of chapter 6 against the ratings.
+"""Actuator sizing: the 13 motor efforts of chapter 6 against the ratings, as a report.
 
 ROS-free and matplotlib-free: numpy and the model only. :func:`size_actuators`
 takes the efforts of one scenario (from
 :func:`handarm_ros.core.dynamics.inverse_dynamics` or
 :func:`~handarm_ros.core.dynamics.efforts_virtual_power`, in CONTROL_NAMES
 order) and, optionally, the actuator rates, and compares them with the
-ratings of each actuator's model in the model file (``actuators:``):
+ratings of each actuator's model in the model file (``actuators:``), by the
+rule of :mod:`handarm_ros.core.rating` (the ratings, the ratios and the
+tolerance :data:`~handarm_ros.core.rating.RATIO_TOL` live there):
 
 * servos: |torque| against ``stall_torque`` (N m); with rates, |speed|
   against ``no_load_speed`` (rad/s) and the operating point against the DC
@@ -20,33 +22,33 @@ ratings of each actuator's model in the model file (``actuators:``):
 
 An actuator "exceeds rating" when any of its ratios is above 1 (for a linear
 actuator the force-speed line is reported, not counted: its ratings are
-force and speed). A value equal to its rating to within :data:`RATIO_TOL`
-(relative) counts as at the rating, not above it, so a motion planned at
-exactly the rated speed (the thesis' 15 mm/s) is not flagged by rounding;
-that same motion is beyond the force-speed line under any load (no force is
-left at the no-load speed), which the report explains with the speed the
-actuator does reach. :class:`Sizer` sizes a scenario chunk by chunk, with
-the reports of one call over all samples. :func:`format_report` renders the
-reports as a fixed-width table for the terminal.
+force and speed), to within RATIO_TOL, so a motion planned at exactly the
+rated speed (the thesis' 15 mm/s) is not flagged by rounding; that same
+motion is beyond the force-speed line under any load (no force is left at
+the no-load speed), which the report explains with the speed the actuator
+does reach. :class:`Sizer` sizes a scenario chunk by chunk, with the reports
+of one call over all samples. :func:`format_report` renders the reports as a
+fixed-width table for the terminal (:func:`number_text`,
+:func:`percent_text` and :func:`table_lines` are its cells and layout, for
+other tables of the same look).
 """
 from __future__ import annotations
 
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
-from .core.drive import envelope_ratio_v
-from .core.model import CONTROL_NAMES
+from .core.model import CONTROL_NAMES, Model
+from .core.rating import LINEAR, SERVO, above, envelope_ratio, load_ratio, ratings, reachable_speed
 
-SERVO = "servo"
-LINEAR = "linear"
 OK = "ok"
 EXCEEDS = "exceeds rating"
-# A demand within this relative distance of its rating is at the rating.
-RATIO_TOL = 1e-9
-UNITS = {SERVO: ("N m", "rad/s"), LINEAR: ("N", "m/s")}
 
 Intervals = tuple[tuple[float, float], ...]
+Array = npt.NDArray[np.float64]
 
 
 @dataclass(frozen=True)
@@ -119,35 +121,19 @@ class ActuatorReport:
         return self.status == EXCEEDS
 
 
-def intervals(t, mask) -> Intervals:
+def intervals(t: npt.ArrayLike, mask: npt.ArrayLike) -> Intervals:
     """Merge runs of consecutive samples where ``mask`` holds into
     ((t_start, t_end), ...), the times of each run's first and last sample."""
-    t = np.asarray(t, dtype=float).reshape(-1)
-    mask = np.asarray(mask, dtype=bool).reshape(-1)
-    if mask.shape != t.shape:
-        raise ValueError(f"mask of shape {mask.shape} for {t.shape[0]} times")
-    edges = np.flatnonzero(np.diff(np.concatenate([[0], mask.astype(np.int8), [0]])))
-    return tuple((float(t[a]), float(t[b - 1])) for a, b in zip(edges[::2], edges[1::2]))
+    tt = np.asarray(t, dtype=float).reshape(-1)
+    mm = np.asarray(mask, dtype=bool).reshape(-1)
+    if mm.shape != tt.shape:
+        raise ValueError(f"mask of shape {mm.shape} for {tt.shape[0]} times")
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], mm.astype(np.int8), [0]])))
+    return tuple((float(tt[a]), float(tt[b - 1])) for a, b in zip(edges[::2], edges[1::2], strict=True))
 
 
-def _above(ratio):
-    return ratio > 1.0 + RATIO_TOL
-
-
-def _peak(t, x):
-    """Max |x|, the time of its first occurrence and the signed value there."""
-    k = int(np.argmax(np.abs(x)))
-    return float(abs(x[k])), float(t[k]), float(x[k])
-
-
-def _envelope(tau, w, stall, w0):
-    """|tau| / available torque at |w|; inf where nothing is available (core.drive.envelope_ratio, the rule
-    the nodes' diagnostics apply too)."""
-    return envelope_ratio_v(stall, w0, tau, w)
-
-
-def _check(arr, n, name):
-    arr = np.asarray(arr, dtype=float)
+def _check(values: npt.ArrayLike, n: int, name: str) -> Array:
+    arr = np.asarray(values, dtype=float)
     if arr.shape != (n, len(CONTROL_NAMES)):
         raise ValueError(f"{name} must have shape (N, {len(CONTROL_NAMES)}) = ({n}, {len(CONTROL_NAMES)}), "
                          f"got {arr.shape}")
@@ -156,7 +142,8 @@ def _check(arr, n, name):
     return arr
 
 
-def size_actuators(model, t, efforts, rates=None) -> list[ActuatorReport]:
+def size_actuators(model: Model, t: npt.ArrayLike, efforts: npt.ArrayLike,
+                   rates: npt.ArrayLike | None = None) -> list[ActuatorReport]:
     """Compare the efforts (N, 13) (N m, N; CONTROL_NAMES order) and, if
     given, the rates (N, 13) (rad/s, m/s) with each actuator's ratings in
     ``model.actuators``. Returns one :class:`ActuatorReport` per actuator,
@@ -170,11 +157,11 @@ class _Runs:
     """The [t_start, t_end] runs of a mask over samples that arrive chunk by
     chunk: a run still open at the end of a chunk continues into the next."""
 
-    def __init__(self):
+    def __init__(self) -> None:
         self.closed: list[tuple[float, float]] = []
         self.pending: tuple[float, float] | None = None
 
-    def add(self, t, mask):
+    def add(self, t: Array, mask: npt.NDArray[np.bool_]) -> None:
         iv = list(intervals(t, mask))
         if self.pending is not None:
             if iv and mask[0]:
@@ -193,12 +180,12 @@ class _Runs:
 class _Peak:
     """Largest value of a series and where it first occurs, chunk by chunk."""
 
-    def __init__(self):
+    def __init__(self) -> None:
         self.value = -np.inf
-        self.t = None
-        self.k = None  # index within the chunk of the last update, for the caller
+        self.t: float | None = None
+        self.k = 0  # index within the chunk of the last update, for the caller
 
-    def add(self, t, x) -> bool:
+    def add(self, t: Array, x: Array) -> bool:
         k = int(np.argmax(x))
         if x[k] > self.value or self.t is None:
             self.value, self.t, self.k = float(x[k]), float(t[k]), k
@@ -212,62 +199,52 @@ class Sizer:
     a scenario of any length is sized in the memory of one chunk, with the
     same reports as one call over all samples."""
 
-    def __init__(self, model):
-        specs = {a.name: a for a in model.actuators}
-        missing = [nm for nm in CONTROL_NAMES if nm not in specs]
-        if missing:
-            raise ValueError(f"the model has no actuator data for {missing}")
-        self.specs = [specs[nm] for nm in CONTROL_NAMES]
-        for spec in self.specs:
-            if spec.kind not in (SERVO, LINEAR):
-                raise ValueError(f"{spec.name}: unknown actuator kind {spec.kind!r}")
+    def __init__(self, model: Model) -> None:
+        self.ratings = ratings(model)
         self.n = 0
-        self.with_rates = None
+        self.with_rates: bool | None = None
         m = len(CONTROL_NAMES)
         self.effort = [_Peak() for _ in range(m)]
         self.at_peak = [0.0] * m
         self.speed = [_Peak() for _ in range(m)]
         self.line = [_Peak() for _ in range(m)]  # worst ratio to the torque- (force-) speed line
         self.shortfall = [_Peak() for _ in range(m)]  # worst |rate| / rate reachable under that effort
-        self.line_point = [(0.0, 0.0)] * m  # (|rate|, |effort|) there
+        self.line_point: list[tuple[float, float]] = [(0.0, 0.0)] * m  # (|rate|, |effort|) there
         self.runs = {c: [_Runs() for _ in range(m)] for c in ("effort", "speed", "line")}
 
-    def add(self, t, efforts, rates=None) -> None:
+    def add(self, t: npt.ArrayLike, efforts: npt.ArrayLike, rates: npt.ArrayLike | None = None) -> None:
         """Samples t (K,) with their efforts (K, 13) and, if sizing speeds, rates (K, 13)."""
-        t = np.asarray(t, dtype=float).reshape(-1)
-        k = t.shape[0]
+        tt = np.asarray(t, dtype=float).reshape(-1)
+        k = tt.shape[0]
         if k == 0:
             return
-        if not np.all(np.isfinite(t)):
+        if not np.all(np.isfinite(tt)):
             raise ValueError("t contains non-finite values")
-        efforts = _check(efforts, k, "efforts")
-        rates = None if rates is None else _check(rates, k, "rates")
+        e = _check(efforts, k, "efforts")
+        w_all = None if rates is None else _check(rates, k, "rates")
         if self.with_rates is None:
-            self.with_rates = rates is not None
-        elif self.with_rates != (rates is not None):
+            self.with_rates = w_all is not None
+        elif self.with_rates != (w_all is not None):
             raise ValueError("rates must be given with every chunk or with none")
         self.n += k
-        for i, spec in enumerate(self.specs):
-            p = spec.params
-            rating, speed_rating = _ratings(spec)
-            x = efforts[:, i]
-            if self.effort[i].add(t, np.abs(x)):
+        for i, r in enumerate(self.ratings):
+            x = e[:, i]
+            if self.effort[i].add(tt, np.abs(x)):
                 self.at_peak[i] = float(x[self.effort[i].k])
-            self.runs["effort"][i].add(t, _above(np.abs(x) / rating))
-            if rates is None:
+            self.runs["effort"][i].add(tt, above(load_ratio(x, r.effort)))
+            if w_all is None:
                 continue
-            w = rates[:, i]
-            self.speed[i].add(t, np.abs(w))
-            self.runs["speed"][i].add(t, _above(np.abs(w) / speed_rating))
-            stall = rating if spec.kind == SERVO else float(p["stall_force"])
-            env = _envelope(x, w, stall, speed_rating)
-            self.line[i].add(t, env)
-            self.runs["line"][i].add(t, _above(env))
+            w = w_all[:, i]
+            self.speed[i].add(tt, np.abs(w))
+            self.runs["speed"][i].add(tt, above(load_ratio(w, r.speed)))
+            env = envelope_ratio(x, w, r.stall, r.speed)
+            self.line[i].add(tt, env)
+            self.runs["line"][i].add(tt, above(env))
             # the same line in speed: |rate| / the rate reachable under |effort|
-            reach = speed_rating * (1.0 - np.abs(x) / stall)
+            reach = reachable_speed(x, r.stall, r.speed)
             with np.errstate(divide="ignore", invalid="ignore"):
                 short = np.where(reach > 0.0, np.abs(w) / reach, np.where(np.abs(w) > 0.0, np.inf, 0.0))
-            if self.shortfall[i].add(t, short):
+            if self.shortfall[i].add(tt, short):
                 j = self.shortfall[i].k
                 self.line_point[i] = (float(abs(w[j])), float(abs(x[j])))
 
@@ -275,26 +252,25 @@ class Sizer:
         if self.n == 0:
             raise ValueError("no samples to size")
         out = []
-        for i, spec in enumerate(self.specs):
-            rating, speed_rating = _ratings(spec)
-            unit, speed_unit = UNITS[spec.kind]
+        for i, r in enumerate(self.ratings):
+            unit, speed_unit = r.units
             peak = self.effort[i].value
-            fields = dict(
-                name=spec.name, kind=spec.kind, model=spec.model, unit=unit, peak=peak,
-                effort_at_peak=self.at_peak[i], t_peak=self.effort[i].t, rating=rating, ratio=peak / rating,
-                intervals=self.runs["effort"][i].result(), speed_unit=speed_unit, speed_rating=speed_rating,
+            fields: dict[str, Any] = dict(
+                name=r.name, kind=r.kind, model=r.model, unit=unit, peak=peak,
+                effort_at_peak=self.at_peak[i], t_peak=self.effort[i].t, rating=r.effort, ratio=peak / r.effort,
+                intervals=self.runs["effort"][i].result(), speed_unit=speed_unit, speed_rating=r.speed,
             )
             ratios = {"effort": fields["ratio"]}
-            if spec.kind == LINEAR:
-                fields["stall_force"] = float(spec.params["stall_force"])
-                fields["stall_ratio"] = peak / fields["stall_force"]
+            if r.kind == LINEAR:
+                fields["stall_force"] = r.stall
+                fields["stall_ratio"] = peak / r.stall
             if self.with_rates:
                 speed = self.speed[i].value
-                fields.update(peak_speed=speed, t_peak_speed=self.speed[i].t, speed_ratio=speed / speed_rating,
+                fields.update(peak_speed=speed, t_peak_speed=self.speed[i].t, speed_ratio=speed / r.speed,
                               speed_intervals=self.runs["speed"][i].result(), line_point=self.line_point[i])
                 ratios["speed"] = fields["speed_ratio"]
                 line = dict(ratio=self.line[i].value, t=self.line[i].t, iv=self.runs["line"][i].result())
-                if spec.kind == SERVO:
+                if r.kind == SERVO:
                     fields.update(envelope_ratio=line["ratio"], t_envelope=line["t"], envelope_intervals=line["iv"])
                     ratios["torque-speed"] = fields["envelope_ratio"]
                 else:  # reported beside the ratings, not part of the status (see ActuatorReport)
@@ -302,31 +278,24 @@ class Sizer:
                                   force_speed_intervals=line["iv"])
             limited_by = max(ratios, key=lambda k: ratios[k])
             worst = ratios[limited_by]
-            out.append(ActuatorReport(status=EXCEEDS if _above(worst) else OK, limited_by=limited_by,
+            out.append(ActuatorReport(status=EXCEEDS if above(worst) else OK, limited_by=limited_by,
                                       worst_ratio=worst, **fields))
         return out
-
-
-def _ratings(spec):
-    """(effort rating, speed rating) of an actuator: stall torque and no-load
-    speed (servo), nominal force and nominal (no-load) speed (linear)."""
-    p = spec.params
-    if spec.kind == SERVO:
-        return float(p["stall_torque"]), float(p["no_load_speed"])
-    return float(p["nominal_force"]), float(p["nominal_speed"])
 
 
 # --------------------------------------------------------------------------- the table
 
 
-def _num(x, unit=""):
+def number_text(x: float | None, unit: str = "") -> str:
+    """A number to four significant digits, with its unit; "-" for None."""
     if x is None:
         return "-"
     s = f"{x:.4g}"
     return f"{s} {unit}" if unit else s
 
 
-def _pct(r):
+def percent_text(r: float | None) -> str:
+    """A ratio as a percentage ("735%", "1.2%"); "inf", "-" for None."""
     if r is None:
         return "-"
     if not np.isfinite(r):
@@ -335,68 +304,74 @@ def _pct(r):
     return f"{p:.0f}%" if p >= 9.95 else f"{p:#.2g}%"
 
 
-def _time(x):
+def _time(x: float | None) -> str:
     return "-" if x is None else f"{x:.3f}"
 
 
-def _spans(iv: Intervals, limit=3) -> str:
+def _spans(iv: Intervals, limit: int = 3) -> str:
     shown = ", ".join(f"{a:.3f}-{b:.3f}" if a != b else f"{a:.3f}" for a, b in iv[:limit])
     more = len(iv) - limit
     return shown + (f" (+{more} more)" if more > 0 else "") + " s"
 
 
-def _table(header, units, rows):
+def table_lines(header: Sequence[str], units: Sequence[str], rows: Sequence[Sequence[object]]) -> list[str]:
     """Fixed-width lines: names, units, a rule, then the rows. The first and
     last columns (name, status) are left-aligned, the numbers right-aligned."""
-    widths = [max(len(str(c)) for c in col) for col in zip(header, units, *rows)]
+    widths = [max(len(str(c)) for c in col) for col in zip(header, units, *rows, strict=True)]
 
-    def line(cells):
+    def line(cells: Sequence[object]) -> str:
         last = len(cells) - 1
         return "  ".join(str(c).ljust(w) if i in (0, last) else str(c).rjust(w)
-                         for i, (c, w) in enumerate(zip(cells, widths))).rstrip()
+                         for i, (c, w) in enumerate(zip(cells, widths, strict=True))).rstrip()
 
     return [line(header), line(units), "  ".join("-" * w for w in widths), *(line(r) for r in rows)]
 
 
-def format_report(reports) -> str:
+def _mm(x: float | None) -> float | None:
+    return None if x is None else 1e3 * x
+
+
+def format_report(reports: Iterable[ActuatorReport]) -> str:
     """The reports as fixed-width text: one table for the servos, one for the
     linear actuators, then one line per exceeding actuator with the time
     spans of each exceeded check, and one per linear actuator beyond its
     force-speed line with the speed it reaches under its load there."""
+    num, pct = number_text, percent_text
     reports = list(reports)
-    lines = []
+    lines: list[str] = []
     servos = [r for r in reports if r.kind == SERVO]
     linear = [r for r in reports if r.kind == LINEAR]
     if servos:
-        header: tuple[str, ...] = ("servo", "peak |M|", "at t", "stall M", "load", "peak |w|", "no-load w", "speed",
-                  "torque-speed", "status")
+        header: tuple[str, ...] = ("servo", "peak |M|", "at t", "stall M", "load", "peak |w|", "no-load w",
+                                   "speed", "torque-speed", "status")
         units: tuple[str, ...] = ("", "N m", "s", "N m", "", "rad/s", "rad/s", "", "", "")
-        rows: list[tuple] = [(r.name, _num(r.peak), _time(r.t_peak), _num(r.rating), _pct(r.ratio), _num(r.peak_speed),
-                 _num(r.speed_rating), _pct(r.speed_ratio), _pct(r.envelope_ratio), r.status)
-                for r in servos]
-        lines += _table(header, units, rows)
+        rows: list[tuple[object, ...]] = [
+            (r.name, num(r.peak), _time(r.t_peak), num(r.rating), pct(r.ratio), num(r.peak_speed),
+             num(r.speed_rating), pct(r.speed_ratio), pct(r.envelope_ratio), r.status)
+            for r in servos]
+        lines += table_lines(header, units, rows)
     if linear:
         if lines:
             lines.append("")
         header = ("linear actuator", "peak |F|", "at t", "nominal F", "load", "stall F", "of stall",
                   "peak |v|", "nominal v", "speed", "force-speed", "status")
         units = ("", "N", "s", "N", "", "N", "", "mm/s", "mm/s", "", "", "")
-        rows = [(r.name, _num(r.peak), _time(r.t_peak), _num(r.rating), _pct(r.ratio), _num(r.stall_force),
-                 _pct(r.stall_ratio), _num(None if r.peak_speed is None else 1e3 * r.peak_speed),
-                 _num(1e3 * r.speed_rating), _pct(r.speed_ratio), _pct(r.force_speed_ratio), r.status)
+        rows = [(r.name, num(r.peak), _time(r.t_peak), num(r.rating), pct(r.ratio), num(r.stall_force),
+                 pct(r.stall_ratio), num(_mm(r.peak_speed)), num(_mm(r.speed_rating)), pct(r.speed_ratio),
+                 pct(r.force_speed_ratio), r.status)
                 for r in linear]
-        lines += _table(header, units, rows)
+        lines += table_lines(header, units, rows)
     if lines:
         lines.append("load = peak |effort| / rating, speed = peak |rate| / rated speed, torque-speed =")
         lines.append("worst |M| / M available at that speed, stall M (1 - |w| / no-load w); force-speed =")
         lines.append("worst |F| / F available at that speed, stall F (1 - |v| / nominal v)")
     notes = []
     for r in reports:
-        parts = []
+        parts: list[str] = []
         if r.intervals:
-            parts.append(f"|effort| > {_num(r.rating, r.unit)} at {_spans(r.intervals)}")
+            parts.append(f"|effort| > {num(r.rating, r.unit)} at {_spans(r.intervals)}")
         if r.speed_intervals:
-            parts.append(f"|speed| > {_num(r.speed_rating, r.speed_unit)} at {_spans(r.speed_intervals)}")
+            parts.append(f"|speed| > {num(r.speed_rating, r.speed_unit)} at {_spans(r.speed_intervals)}")
         if r.envelope_intervals:
             parts.append(f"beyond the torque-speed line at {_spans(r.envelope_intervals)}")
         if parts and r.exceeds:
@@ -404,11 +379,11 @@ def format_report(reports) -> str:
     slow = [r for r in linear if r.force_speed_intervals]
     slow_notes = []
     for r in slow:
+        assert r.line_point is not None and r.speed_rating is not None and r.stall_force is not None
         v, f = r.line_point
-        v0, fs = r.speed_rating, r.stall_force
-        reach = max(v0 * (1.0 - f / fs), 0.0)
-        slow_notes.append(f"  {r.name}: at {_spans(r.force_speed_intervals)}; asked {_num(1e3 * v)} mm/s under "
-                          f"{_num(f)} N, it reaches {_num(1e3 * reach)} mm/s ({_pct(1.0 - reach / v)} slow)")
+        reach = max(float(reachable_speed(f, r.stall_force, r.speed_rating)), 0.0)
+        slow_notes.append(f"  {r.name}: at {_spans(r.force_speed_intervals)}; asked {num(1e3 * v)} mm/s under "
+                          f"{num(f)} N, it reaches {num(1e3 * reach)} mm/s ({pct(1.0 - reach / v)} slow)")
     n_bad = sum(r.exceeds for r in reports)
     lines.append("")
     lines.append(f"{n_bad} of {len(reports)} actuators exceed their rating" + (":" if notes else "."))

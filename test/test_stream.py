@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from handarm_ros.core import kinematics, load_motion
-from handarm_ros.core.actuators import ServoModel
+from handarm_ros.core.actuators import ServoModel, actuator_models
 from handarm_ros.core.dynamics import Loads, efforts_virtual_power, inverse_dynamics, with_payload
 from handarm_ros.core.errors import AssemblyError
 from handarm_ros.core.model import N_CONTROL
@@ -175,7 +175,7 @@ def test_actuator_load_ratings_and_envelope_come_from_the_actuator_models(model)
     al = ActuatorLoad(model)
     assert al.rating[1] == model.actuators[1].params["stall_torque"] == 0.59
     assert al.rating[8] == model.actuators[8].params["nominal_force"]
-    servo = al.models[1]
+    servo = actuator_models(model)[1]  # the servo model's own envelope, the other side of the check
     assert isinstance(servo, ServoModel)
     w = 0.5 * servo.no_load_speed
     e = np.zeros(N_CONTROL)

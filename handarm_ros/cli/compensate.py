@@ -93,7 +93,7 @@ def _bounds(args):
 
 
 def _side_by_side(before, after, chosen, hold_before, hold_after) -> str:
-    from ..sizing import _num, _pct, _table
+    from ..sizing import number_text as _num, percent_text as _pct, table_lines as _table
 
     header = ("servo", "peak |M| before", "after", "load before", "after", "torque-speed before", "after",
               "holding before", "after", "status before", "after")

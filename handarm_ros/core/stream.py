@@ -12,8 +12,7 @@
   into arrays allocated once: the values and rates of the URDF tree's joints and the position,
   velocity and acceleration of every point (what the kinematics node publishes).
 * :class:`ActuatorLoad`: each actuator's effort against its rating at the current speed, per sample,
-  by the rule of :mod:`handarm_ros.sizing` (the torque-speed line from the servo models of
-  :mod:`.actuators`).
+  by the rule of :mod:`.rating` (the rule the sizing report applies to a whole scenario).
 
 ROS-free, like the rest of the core.
 """
@@ -24,16 +23,16 @@ import math
 from pathlib import Path
 
 import numpy as np
+import numpy.typing as npt
 from numba import njit
 
-from ..sizing import RATIO_TOL
 from . import drive, fast, packed, planar, springs
-from .actuators import ServoModel, actuator_models
 from .drive import envelope_ratio
 from .data import Loads, check_loads
 from .dynamics import efforts
 from .fast import dynamics_one, kinematics_one, unpack
 from .packed import N_JOINTS, NONFINITE
+from .rating import LIMIT, rating_arrays, ratings
 from .model import CONTROL_NAMES, N_CONTROL, N_FINGERS, Model
 
 # Columns of SampleDynamics.cloud: the joint's point, then R, then M (global frame).
@@ -276,24 +275,23 @@ _load_kernel = _make_load_kernel(hashlib.sha256(Path(str(drive.__file__)).read_b
 class ActuatorLoad:
     """Each actuator's effort and speed against its ratings, one sample at a time.
 
-    The rule of :func:`handarm_ros.sizing.size_actuators`, applied to the current sample: ``load`` =
-    |effort| / rating (servos: stall torque, linear actuators: nominal force), ``speed`` = |rate| /
-    rated speed (no-load speed, nominal speed), and for servos ``envelope`` = |torque| / the torque
-    the servo's DC motor can give at |rate|, the upper line of :meth:`.actuators.ServoModel.envelope`,
-    stall x (1 - |w| / w0) (inf where nothing is left; NaN for linear actuators, which sizing does not
-    rate by a torque-speed line). An actuator exceeds when any ratio is above 1 + sizing.RATIO_TOL.
-    Ratings at the nominal supply voltage.
+    The rule of :mod:`.rating` (the one :func:`handarm_ros.sizing.size_actuators` reports a scenario by),
+    applied to the current sample: ``load`` = |effort| / rating (servos: stall torque, linear actuators:
+    nominal force), ``speed`` = |rate| / rated speed (no-load speed, nominal speed), and for servos
+    ``envelope`` = |torque| / the torque the servo's DC motor can give at |rate|, the upper line of
+    :meth:`.actuators.ServoModel.envelope`, stall x (1 - |w| / w0) (inf where nothing is left; NaN for
+    linear actuators, which are not rated by their force-speed line). An actuator exceeds when any ratio is
+    above :data:`.rating.LIMIT`. Ratings at the nominal supply voltage.
     """
 
-    def __init__(self, model: Model):
-        self.models = actuator_models(model)
+    def __init__(self, model: Model) -> None:
+        self.ratings = ratings(model)
+        arrays = rating_arrays(self.ratings)
         self.names = CONTROL_NAMES
-        self.servo = np.array([isinstance(m, ServoModel) for m in self.models])
-        self.rating = np.array([m.stall_torque if isinstance(m, ServoModel) else m.nominal_force
-                                for m in self.models], dtype=float)
-        self.speed_rating = np.array([m.no_load_speed if isinstance(m, ServoModel) else m.nominal_speed
-                                      for m in self.models], dtype=float)
-        self.units = tuple(("N m", "rad/s") if s else ("N", "m/s") for s in self.servo)
+        self.servo = arrays.servo
+        self.rating = arrays.effort
+        self.speed_rating = arrays.speed
+        self.units = tuple(r.units for r in self.ratings)
         self.effort = np.zeros(N_CONTROL)
         self.rate = np.zeros(N_CONTROL)
         self.load = np.zeros(N_CONTROL)
@@ -302,12 +300,12 @@ class ActuatorLoad:
         self.worst = np.zeros(N_CONTROL)
         self.exceeds = np.zeros(N_CONTROL, dtype=bool)
 
-    def update(self, efforts, rates) -> np.ndarray:
+    def update(self, efforts: npt.ArrayLike, rates: npt.ArrayLike) -> npt.NDArray[np.bool_]:
         """The ratios of this sample (efforts (13,) N m / N, rates (13,) rad/s / m/s); returns
         :attr:`exceeds` (13,) bool."""
         self.effort[:] = efforts
         self.rate[:] = rates
-        _load_kernel(self.effort, self.rate, self.servo, self.rating, self.speed_rating, 1.0 + RATIO_TOL, self.load,
+        _load_kernel(self.effort, self.rate, self.servo, self.rating, self.speed_rating, LIMIT, self.load,
                      self.speed, self.envelope, self.worst, self.exceeds)
         return self.exceeds
 

@@ -137,7 +137,7 @@ def make_monitor(node_cls, context=None, model=None, hardware: str = "", **kwarg
     from trajectory_msgs.msg import JointTrajectory
 
     from ..core.model import CONTROL_NAMES
-    from ..core.stream import ActuatorLoad
+    from ..core.rating import load_ratio, rating_arrays, ratings
     from . import common
     from .messages import stamp_to_ns
 
@@ -150,7 +150,7 @@ def make_monitor(node_cls, context=None, model=None, hardware: str = "", **kwarg
             self.not_ok: dict[str, str] = {}  # the current status word of each actuator not ok
             self._seen: dict[str, set[str]] = {}  # every word not ok seen since the last line
             # the ratings of the sizing report and of inverse_dynamics' diagnostics: stall torque, nominal force
-            self.ratings = ActuatorLoad(model).rating if model is not None else None
+            self.ratings = rating_arrays(ratings(model)).effort if model is not None else None
             self.index = {n: i for i, n in enumerate(CONTROL_NAMES)}
             sub = self.create_subscription
             sub(JointTrajectory, common.SETPOINT, lambda m: self.rates["setpoint"].add(), common.STREAM)
@@ -164,11 +164,12 @@ def make_monitor(node_cls, context=None, model=None, hardware: str = "", **kwarg
             self.rates["efforts"].add()
             self.latency.add((self.get_clock().now().nanoseconds - stamp_to_ns(msg.header.stamp)) * 1e-6)
             if self.ratings is not None and len(msg.effort) == len(msg.name):
-                load = np.zeros(len(self.ratings))
-                for n, e in zip(msg.name, msg.effort):
+                effort = np.zeros(len(self.ratings))
+                for n, e in zip(msg.name, msg.effort, strict=True):
                     i = self.index.get(n)
                     if i is not None:
-                        load[i] = abs(e) / self.ratings[i]
+                        effort[i] = e
+                load = load_ratio(effort, self.ratings)
                 k = int(np.argmax(load))
                 if load[k] >= self.worst[1]:
                     self.worst = (CONTROL_NAMES[k], float(load[k]))

@@ -59,7 +59,7 @@ from ..core.dynamics import Loads, check_loads, with_payload
 from ..core.errors import HandarmError
 from ..core.model import CONTROL_NAMES, N_CONTROL, N_FINGERS
 from ..core.stream import ActuatorLoad, SampleDynamics
-from ..sizing import RATIO_TOL
+from ..core.rating import RATIO_TOL
 from . import common, inputs, messages
 from .common import Param
 
