@@ -21,7 +21,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from .core.errors import HandarmError
+from .errors import OutputError
 from .outputs import remove_temporary, renamed, replacing, temporary_beside
 from .core.model import CONTROL_NAMES
 
@@ -384,10 +384,6 @@ def write_events(path, events) -> Path:
     return write_rows(path, ("t", "parameter", "event", "end", "position", "speed"),
                       [(FLOAT_FORMAT % ev.t, ev.name, ev.kind, ev.end, FLOAT_FORMAT % ev.position,
                         FLOAT_FORMAT % ev.speed) for ev in events])
-
-
-class OutputError(HandarmError):
-    """An output that cannot be written (not enough room on the disk)."""
 
 
 def size_text(n: float) -> str:

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .core.vibration import SignalError
+from .core.errors import SignalError
 
 MAX_SAMPLES = 5_000_000  # 40 MB of float64 per column: far above a 10 s record at 1 kHz
 _STEP = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)((?:\[-?\d+\])*)$")

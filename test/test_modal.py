@@ -13,6 +13,7 @@ import pytest
 import yaml
 
 from handarm_ros.core import build_model, kinematics, load_model, modal
+from handarm_ros.core.errors import ModalError
 from handarm_ros.core.model import CONTROL_NAMES, default_model_path
 from handarm_ros.core.rotations import tx, ty, tz
 
@@ -94,7 +95,7 @@ def test_finger_stroke_round_trip_and_range(model):
         q = modal.pose(model, {d: th})
         got = kinematics(model, q[None]).jq[0, model.joint_index(f"finger_{d}_joint_O13")]
         assert got == pytest.approx(th, abs=1e-10)
-    with pytest.raises(modal.ModalError, match="outside what its usable stroke reaches"):
+    with pytest.raises(ModalError, match="outside what its usable stroke reaches"):
         modal.pose(model, {3: math.radians(80.0)})
 
 
@@ -171,9 +172,9 @@ def test_fit_recovers_the_stiffness_of_a_synthetic_measurement(model):
     truth = 0.0173
     measured = modal.analyse_finger(model, 1, 0.0, modal.Stiffness(scale=truth), count=1).frequencies[0]
     assert modal.fit_scale(model, measured) == pytest.approx(truth, rel=1e-8)
-    with pytest.raises(modal.ModalError, match="no stiffness scale"):
+    with pytest.raises(ModalError, match="no stiffness scale"):
         modal.fit_scale(model, 1e9)
-    with pytest.raises(modal.ModalError, match="positive"):
+    with pytest.raises(ModalError, match="positive"):
         modal.fit_scale(model, -1.0)
 
 

@@ -10,8 +10,8 @@ import math
 import numpy as np
 import pytest
 
+from handarm_ros.core.errors import SignalError
 from handarm_ros.core.vibration import (
-    SignalError,
     analyse,
     dominant,
     find_taps,

@@ -26,7 +26,8 @@ def register(sub):
 
 
 def run(args) -> int:
-    from ..core.vibration import LOW_CONFIDENCE, SignalError, analyse, uniform_record
+    from ..core.errors import SignalError
+    from ..core.vibration import LOW_CONFIDENCE, analyse, uniform_record
     from ..signals import read_bag_signal, read_csv_signal
 
     from ..outputs import PathError, input_file_or_dir

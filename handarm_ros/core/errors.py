@@ -1,4 +1,4 @@
-"""Errors raised by the ROS-free core. Each names what is wrong and where."""
+"""Errors raised by the ROS-free core, all in this one module. Each names what is wrong and where."""
 
 
 class HandarmError(Exception):
@@ -32,3 +32,11 @@ class AssemblyError(HandarmError, ValueError):
 
 class MotionError(HandarmError, ValueError):
     """A motion law or a sequence of segments is ill-formed."""
+
+
+class ModalError(HandarmError, ValueError):
+    """A modal analysis cannot be set up (unknown scope, pose out of range, ...)."""
+
+
+class SignalError(HandarmError, ValueError):
+    """A signal cannot be analysed (too short, not finite, not uniformly sampled...)."""

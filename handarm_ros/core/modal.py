@@ -31,7 +31,7 @@ from scipy import linalg, optimize
 
 from .data import Loads
 from .dynamics import inverse_dynamics
-from .errors import HandarmError
+from .errors import ModalError
 from .kinematics import kinematics
 from .model import (
     CONTROL_NAMES,
@@ -45,10 +45,6 @@ from .model import (
     finger_body,
 )
 from .packed import MOMENT_UNKNOWNS
-
-
-class ModalError(HandarmError, ValueError):
-    """A modal analysis cannot be set up (unknown scope, pose out of range, ...)."""
 
 
 # Translational and rotational stiffness of each locked direction, per thesis joint type. A pin of

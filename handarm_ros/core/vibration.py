@@ -47,11 +47,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import signal as sps
 
-from .errors import HandarmError
-
-
-class SignalError(HandarmError, ValueError):
-    """A signal cannot be analysed (too short, not finite, not uniformly sampled...)."""
+from .errors import SignalError
 
 
 # The drift high-pass corner, as a fraction of the lowest frequency searched.

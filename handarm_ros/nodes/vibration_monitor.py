@@ -32,7 +32,8 @@ from rclpy.node import Node
 from std_msgs.msg import Float64
 
 from ..core.admission import StampGate
-from ..core.vibration import SignalError, dominant, resample_uniform
+from ..core.errors import SignalError
+from ..core.vibration import dominant, resample_uniform
 from ..signals import field_value, parse_field_path
 from . import common
 from .common import Param
