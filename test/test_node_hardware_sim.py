@@ -71,6 +71,18 @@ def publisher(ros, typ, topic):
     return pub
 
 
+def witness(ros, rate: float, periods: int = 20) -> None:
+    """Spin until a witness, published by a timer at ``rate`` on the same executor and through the same
+    middleware as the node under test, has arrived ``periods`` times. A node publishing from its own timer
+    at that rate would have had about as many messages arrive meanwhile: an absence checked over this
+    window is one that a presence would have broken."""
+    got = ros.collect(JointState, "absence_witness")
+    pub = ros.helper.create_publisher(JointState, "absence_witness", 10)
+    timer = ros.helper.create_timer(1.0 / rate, lambda: pub.publish(JointState()))
+    ros.spin_until(lambda: len(got) >= periods, 30, f"{periods} witness messages")
+    ros.helper.destroy_timer(timer)
+
+
 def set_params(node, **kw):
     return node.set_parameters([Parameter(k.replace("__", "."), value=v) for k, v in kw.items()])
 
@@ -96,7 +108,7 @@ def test_lifecycle_through_its_services(ros):
         return ros.call(get, GetState.Request()).current_state.label
 
     assert label() == "unconfigured" and node.plant is None
-    ros.spin_for(0.1)
+    witness(ros, 200.0)  # the node's rate
     assert not states
     assert transition(Transition.TRANSITION_CONFIGURE) and label() == "inactive"
     ros.spin_until(lambda: len(states) >= 3 and len(mirror) >= 3, 10, "states while inactive")
@@ -127,8 +139,9 @@ def test_lifecycle_through_its_services(ros):
     assert not node.plant.powered
     assert transition(Transition.TRANSITION_CLEANUP) and label() == "unconfigured"
     assert node.plant is None
+    witness(ros, 200.0, 5)  # what was published before the cleanup has arrived
     n = len(states)
-    ros.spin_for(0.1)
+    witness(ros, 200.0)
     assert len(states) == n
     assert transition(Transition.TRANSITION_UNCONFIGURED_SHUTDOWN) and label() == "finalized"
 

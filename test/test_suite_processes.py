@@ -15,15 +15,15 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
-from sensor_msgs.msg import JointState
+from sensor_msgs.msg import JointState, PointCloud2
 from trajectory_msgs.msg import JointTrajectory
 
 from _ros import stop_process
 from handarm_ros.nodes import common
+from handarm_ros.nodes.messages import stamp_to_ns
 
 BIN = Path(sys.executable).parent
 NODES = ("trajectory_generator", "hardware_sim", "kinematics", "inverse_dynamics")
@@ -100,22 +100,33 @@ def _publisher_namespaces(node, topic):
 
 
 def test_two_namespaced_hand_arms_without_crosstalk(ros, procs):
-    # left plays at 20 Hz, right at 100 Hz: the rates tell whose stream a topic carries (a loaded machine
-    # holds the 100 Hz one to ~40 Hz at worst, still twice the 20 Hz one)
-    for ns, rate in (("left", 20.0), ("right", 100.0)):
+    """Two bringups under /left and /right, told apart by names and stamps, exact whatever the load:
+    each names its frames after its side (kinematics' and inverse_dynamics' ``frame_id``), and each set
+    of efforts carries the stamp of the set-point it answers (inverse_dynamics follows the set-points),
+    so efforts on /left with the stamp of a /right set-point would be crosstalk."""
+    sides = ("left", "right")
+    for ns in sides:
         # rate: both trajectory_generator's and hardware_sim's; nodes.yaml's sections apply in any namespace
-        procs("bringup", "--quiet", "--ros-args", "-r", f"__ns:=/{ns}", "-p", f"rate:={rate}")
-    got = {ns: _counter(ros, JointState, f"/{ns}/{common.ACTUATOR_EFFORTS}") for ns in ("left", "right")}
-    joints = {ns: _counter(ros, JointState, f"/{ns}/{common.JOINT_STATES}") for ns in ("left", "right")}
-    ros.spin_until(lambda: all(len(v) >= 10 for v in (*got.values(), *joints.values())), START_TIMEOUT,
-                   "both hand-arms")
-    n0 = {ns: len(v) for ns, v in got.items()}
-    t0 = time.monotonic()
-    ros.spin_until(lambda: len(got["left"]) >= n0["left"] + 30, 20, "30 more efforts on the left")
-    span = time.monotonic() - t0
-    rate_left = (len(got["left"]) - n0["left"]) / span
-    rate_right = (len(got["right"]) - n0["right"]) / span
-    assert rate_right > 1.4 * rate_left, (rate_left, rate_right)
+        procs("bringup", "--quiet", "--ros-args", "-r", f"__ns:=/{ns}", "-p", "rate:=50.0",
+              "-p", f"frame_id:={ns}_world")
+    setpoints = {ns: _counter(ros, JointTrajectory, f"/{ns}/{common.SETPOINT}") for ns in sides}
+    got = {ns: _counter(ros, JointState, f"/{ns}/{common.ACTUATOR_EFFORTS}") for ns in sides}
+    joints = {ns: _counter(ros, JointState, f"/{ns}/{common.JOINT_STATES}") for ns in sides}
+    clouds = {ns: _counter(ros, PointCloud2, f"/{ns}/{common.POINT_STATES}") for ns in sides}
+    streams = (setpoints, got, joints, clouds)
+
+    def answered(ns):
+        """The stamps of the efforts on ns that are stamps of set-points on ns."""
+        return {stamp_to_ns(m.header.stamp) for m in got[ns]} & {stamp_to_ns(m.header.stamp) for m in setpoints[ns]}
+
+    ros.spin_until(lambda: all(len(v) >= 20 for d in streams for v in d.values())
+                   and all(len(answered(ns)) >= 10 for ns in sides), START_TIMEOUT, "both hand-arms")
+    stamps = {ns: {stamp_to_ns(m.header.stamp) for m in setpoints[ns]} for ns in sides}
+    assert not stamps["left"] & stamps["right"]  # two generators, two clocks read at different instants
+    for ns, other in (sides, sides[::-1]):
+        crossed = {stamp_to_ns(m.header.stamp) for m in got[ns]} & stamps[other]
+        assert not crossed, f"efforts on /{ns} answer {len(crossed)} set-points of /{other}"
+        assert {m.header.frame_id for m in clouds[ns]} == {f"{ns}_world"}, ns
     h = ros.helper
     for ns in ("left", "right"):
         for topic in (common.SETPOINT, common.ACTUATOR_STATES, common.JOINT_STATES, common.ACTUATOR_EFFORTS):
@@ -138,13 +149,13 @@ def test_console_scripts_on_either_executor(ros, procs, executor, monkeypatch):
 
 def test_a_bad_executor_choice_is_one_line(monkeypatch):
     monkeypatch.setenv("HANDARM_EXECUTOR", "fast")
-    proc = subprocess.run([str(BIN / "kinematics")], capture_output=True, text=True, timeout=60,
+    proc = subprocess.run([str(BIN / "kinematics")], capture_output=True, text=True, timeout=60, check=False,
                           stdin=subprocess.DEVNULL)
     assert proc.returncode == 2 and "HANDARM_EXECUTOR must be" in proc.stderr and "Traceback" not in proc.stderr
 
 
 def test_bringup_runs_for_its_duration_and_prints_status(tmp_path):
-    proc = subprocess.run([str(BIN / "bringup"), "--duration", "4"], capture_output=True, text=True,
+    proc = subprocess.run([str(BIN / "bringup"), "--duration", "4"], capture_output=True, text=True, check=False,
                           timeout=START_TIMEOUT + 60, stdin=subprocess.DEVNULL)
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert "Traceback" not in proc.stderr
@@ -176,7 +187,7 @@ def test_bringup_stops_cleanly_on_a_signal(ros, procs, sig):
     (["--executor", "bogus"], "invalid choice"),
 ])
 def test_bringup_bad_arguments_one_line(args, message):
-    proc = subprocess.run([str(BIN / "bringup"), *args], capture_output=True, text=True, timeout=60,
+    proc = subprocess.run([str(BIN / "bringup"), *args], capture_output=True, text=True, timeout=60, check=False,
                           stdin=subprocess.DEVNULL)
     assert proc.returncode == 2
     assert message in proc.stderr and "Traceback" not in proc.stderr
