@@ -4,6 +4,8 @@ importing anything:
 * ``core`` imports nothing outside ``core`` but the standard library and the numerical libraries
   (numpy, scipy, numba, yaml; PyNite, optional, for the elastic phalanges of the modal analysis): it
   runs wherever numpy does, without ROS, matplotlib or the rest of the package;
+* the package root's helpers (sizing, export, plots, runs, layouts, ...) import the core and one
+  another, not the bag tools;
 * ``bags`` imports neither rclpy (nor any ROS Python package) nor the faces ``nodes`` and ``cli``: the
   bag tools read and write files where ROS is not installed;
 * ``nodes`` and ``cli`` are the faces: nothing imports them but themselves (the console scripts reach
@@ -44,6 +46,8 @@ ROS_PACKAGES = {"rclpy", "rosidl_runtime_py", "rosidl_parser", "rosbag2_py", "am
                 "visualization_msgs"}
 # The faces: nothing outside them imports them.
 FACES = ("handarm_ros.nodes", "handarm_ros.cli")
+# The subpackages; the other modules of handarm_ros are the root's helpers.
+LAYERS = ("core", "bags", "nodes", "cli")
 
 
 @dataclass(frozen=True)
@@ -159,6 +163,12 @@ def bags_upwards(src: Sources) -> list[str]:
             and (_top(i.target) in ROS_PACKAGES or any(_inside(i.target, f) for f in FACES))]
 
 
+def root_downwards(src: Sources) -> list[str]:
+    """Imports of the bag tools by the package root's helpers (sizing, export, plots, runs, ...)."""
+    return [str(i) for i in src.imports if i.module.count(".") == 1 and i.module.split(".")[1] not in LAYERS
+            and _inside(i.target, "handarm_ros.bags")]
+
+
 def into_faces(src: Sources) -> list[str]:
     return [str(i) for i in src.imports for face in FACES if _inside(i.target, face) and not _inside(i.module, face)]
 
@@ -256,6 +266,11 @@ def test_bags_import_neither_ros_nor_the_faces(src):
     assert not bad, "the bag tools import ROS or a face:\n" + "\n".join(bad)
 
 
+def test_root_helpers_do_not_import_the_bag_tools(src):
+    bad = root_downwards(src)
+    assert not bad, "a root helper imports the bag tools (a layer above it):\n" + "\n".join(bad)
+
+
 def test_nothing_imports_a_face_but_itself(src):
     bad = into_faces(src)
     assert not bad, "a face is imported from outside it:\n" + "\n".join(bad)
@@ -280,7 +295,7 @@ PLANTED = {
     "core/b.py": "from typing import TYPE_CHECKING\nfrom .a import f, _hidden\nfrom . import c\n"
                  "if TYPE_CHECKING:\n    from ..nodes import common\nx = c._y\n",
     "core/c.py": "import numba.core.caching\nz = numba.core.caching._CacheLocator\n",
-    "sizing.py": "from .core import a\n",
+    "sizing.py": "from .core import a\n\n\ndef f():\n    from .bags.reader import read\n",
     "bags/__init__.py": "",
     "bags/reader.py": "def read():\n    import rclpy.serialization\n    from ..cli import _common\n",
     "cli/__init__.py": "from . import _common\n",
@@ -302,6 +317,7 @@ def test_the_checks_find_planted_faults(tmp_path):
                                      "handarm_ros.core.b:5: import handarm_ros.nodes.common"]
     assert bags_upwards(planted) == ["handarm_ros.bags.reader:2: import rclpy.serialization",
                                      "handarm_ros.bags.reader:3: import handarm_ros.cli._common"]
+    assert root_downwards(planted) == ["handarm_ros.sizing:5: from handarm_ros.bags.reader import read"]
     assert into_faces(planted) == ["handarm_ros.bags.reader:3: import handarm_ros.cli._common",
                                    "handarm_ros.cli._common:1: import handarm_ros.nodes.common",
                                    "handarm_ros.core.b:5: import handarm_ros.nodes.common"]

@@ -1,4 +1,4 @@
-"""Every input of the offline tool refused cleanly (issue 9): one line
+"""Every input of the offline tool refused cleanly: one line
 ``handarm: error: ...`` naming the culprit, exit status 2, never a traceback
 or a numpy repr; valid but implausible values are warned about and kept;
 number options read negative numbers in scientific notation; a dt that does

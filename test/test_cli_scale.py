@@ -1,4 +1,4 @@
-"""The offline tool at any length (issue 9): chunked streaming changes no
+"""The offline tool at any length: chunked streaming changes no
 byte of the output, memory does not grow with the duration, the output size
 is announced (and refused when it cannot fit), plots of a long run are drawn
 from a bounded number of samples, progress is shown on stderr (quiet with
@@ -204,9 +204,9 @@ def _peak_rss_mb(tmp_path, argv):
 
 
 def test_memory_does_not_grow_with_the_duration(tmp_path):
-    """Before issue 9 a scenario held ~0.47 MB a sample: 1601 samples more
-    would have been ~750 MB more. Now the peak is that of one chunk: the
-    difference between 0.8 s and 4 s (5 x the samples) stays under 40 MB."""
+    """The peak memory is that of one chunk, whatever the duration: between
+    0.8 s and 4 s (5 x the samples) it grows by less than 40 MB, where a
+    scenario held whole (~0.47 MB a sample) would take ~750 MB more."""
     short = long_scenario(tmp_path / "short.yaml", 1)
     long = long_scenario(tmp_path / "long.yaml", 5)
     peaks = {}
@@ -217,7 +217,6 @@ def test_memory_does_not_grow_with_the_duration(tmp_path):
         peaks["sim_" + name] = _peak_rss_mb(tmp_path, ["simulate", "--out", f"r_{name}", "--scenario", path,
                                                        "--coupled", "--control-rate", "250", "--no-plots",
                                                        "--quiet"])
-    print("MEASURED peak RSS (MB):", {k: round(v, 1) for k, v in peaks.items()})
     assert peaks["long"] - peaks["short"] < 40.0, peaks
     assert peaks["sim_long"] - peaks["sim_short"] < 40.0, peaks
     _, data = read_csv(tmp_path / "s_long" / "efforts.csv")

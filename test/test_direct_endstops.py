@@ -1,4 +1,4 @@
-"""End stops, stalls and the coupled mode of the direct dynamics (issue 9).
+"""End stops, stalls and the coupled mode of the direct dynamics.
 
 A parameter reaching an end of its admissible range (a servo's mechanical
 range, a rod's usable stroke) stops there (plastic impact), is held while its

@@ -24,9 +24,12 @@ The default stiffnesses and their provenance are in docs/vibrations.md.
 """
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 from scipy import linalg, optimize
 
 from .data import Loads
@@ -96,7 +99,7 @@ def drive_stiffness(model: Model, stiffness: Stiffness) -> np.ndarray:
 # --------------------------------------------------------------------------- generic assembly
 
 
-def _skew(v):
+def _skew(v: np.ndarray) -> np.ndarray:
     return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
 
 
@@ -127,7 +130,9 @@ def spring_map(s: Spring, n: int, ref: np.ndarray) -> np.ndarray:
     return B
 
 
-def assemble(mass, com, inertia, springs, reference=None, weight=None) -> tuple[np.ndarray, np.ndarray]:
+def assemble(mass: npt.ArrayLike, com: npt.ArrayLike, inertia: npt.ArrayLike, springs: Sequence[Spring],
+             reference: np.ndarray | None = None,
+             weight: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Mass and stiffness matrices (6n x 6n) of n rigid bodies joined by springs.
 
     mass (n,), com (n, 3) global centres of mass, inertia (n, 3, 3) global, about the centre of mass.
@@ -138,6 +143,7 @@ def assemble(mass, com, inertia, springs, reference=None, weight=None) -> tuple[
     """
     mass = np.asarray(mass, float)
     com = np.asarray(com, float)
+    inertia = np.asarray(inertia, float)
     n = mass.size
     ref = com if reference is None else np.asarray(reference, float)
     M = np.zeros((6 * n, 6 * n))
@@ -294,10 +300,13 @@ def beam_matrices(L: float, n: int, E: float, G: float, A: float, Iy: float, Iz:
     return K, M
 
 
-_BEAMS: dict = {}  # body-frame matrices by (mass, com, inertia, ElasticPhalanges): the same in every pose
+# A phalanx as a beam: its nodes (n + 1, 3) along x, stiffness and mass (body frame), its box section
+BodyBeam = tuple[np.ndarray, np.ndarray, np.ndarray, dict[str, float]]
+# body-frame matrices by (mass, com, inertia, ElasticPhalanges): the same in every pose
+_BEAMS: dict[tuple[float, float, bytes, ElasticPhalanges], BodyBeam] = {}
 
 
-def _body_beam(m: float, com_x: float, J: np.ndarray, elastic: ElasticPhalanges, name: str):
+def _body_beam(m: float, com_x: float, J: np.ndarray, elastic: ElasticPhalanges, name: str) -> BodyBeam:
     key = (m, com_x, J.tobytes(), elastic)
     if key in _BEAMS:
         return _BEAMS[key]
@@ -373,7 +382,7 @@ def finger_stroke(model: Model, finger: int, theta: float) -> float:
     if abs(th[k] - theta) < 1e-12:
         return float(grid[k])
 
-    def err(s):
+    def err(s: float) -> float:
         qq = base.copy()[None]
         qq[0, col] = s
         return kinematics(model, qq).jq[0, j] - theta
@@ -383,7 +392,7 @@ def finger_stroke(model: Model, finger: int, theta: float) -> float:
     return float(optimize.brentq(err, grid[i], grid[i + 1], xtol=1e-13))
 
 
-def pose(model: Model, thetas: dict[int, float] | None = None, q=None) -> np.ndarray:
+def pose(model: Model, thetas: dict[int, float] | None = None, q: npt.ArrayLike | None = None) -> np.ndarray:
     """(13,) configuration: q (default the arm at 0, the thumb at its reference) with each finger d of
     ``thetas`` flexed to theta_13 = thetas[d] rad; the other fingers extended (theta_13 = 0)."""
     out = np.zeros(len(CONTROL_NAMES)) if q is None else np.array(q, float)
@@ -423,7 +432,7 @@ class ModalResult:
     group_body: np.ndarray = field(repr=False, default_factory=lambda: np.zeros(0, int))  # (G,) body of each group
     group_ref: np.ndarray = field(repr=False, default_factory=lambda: np.zeros((0, 3)))  # (G, 3) its point
 
-    def displacement(self, mode: int, body: int, x) -> np.ndarray:
+    def displacement(self, mode: int, body: int, x: npt.ArrayLike) -> np.ndarray:
         """Displacement along a mode of the material point at x (global) of model body ``body``."""
         x = np.asarray(x, float)
         gs = np.flatnonzero(self.group_body == body)
@@ -448,7 +457,8 @@ def body_words(model: Model, b: int) -> str:
     return nm.replace("_", " ")
 
 
-def _describe(model, groups, M, v, lateral, finger) -> tuple[dict, float, float, str]:
+def _describe(model: Model, groups: Sequence[tuple[int, slice]], M: np.ndarray, v: np.ndarray, lateral: np.ndarray,
+              finger: bool) -> tuple[dict[str, float], float, float, str]:
     """Which bodies move (share of the kinetic energy >= 10 %) and in which plane: the share of the
     translational kinetic energy along ``lateral`` (a finger's y axis, normal to its flexion plane; for
     the hand and the arm the plate's normal z7). Along a finger's y: bending in a plane parallel to the
@@ -483,7 +493,7 @@ def _describe(model, groups, M, v, lateral, finger) -> tuple[dict, float, float,
     return energy, along, rot, desc
 
 
-def analyse_pose(model: Model, q, scope: str = "finger", finger: int | None = None,
+def analyse_pose(model: Model, q: npt.ArrayLike, scope: str = "finger", finger: int | None = None,
                  stiffness: Stiffness | None = None, *, gravity: bool = True, armature: bool = True,
                  reference: str = "com", count: int | None = 10,
                  elastic: ElasticPhalanges | None = None) -> ModalResult:
@@ -563,7 +573,7 @@ def analyse_pose(model: Model, q, scope: str = "finger", finger: int | None = No
             g_inertia.append(j_)
             g_ref.append(r_)
 
-    def group(i, x):  # the coordinate group of body i that carries the point x
+    def group(i: int, x: np.ndarray) -> int:  # the coordinate group of body i that carries the point x
         if i < 0:
             return -1
         if i not in beams:
@@ -593,14 +603,14 @@ def analyse_pose(model: Model, q, scope: str = "finger", finger: int | None = No
     out = []
     for i in range(freqs.size):
         energy, normal, rot, desc = _describe(model, groups, Mc, Vc[:, i], lateral, scope == "finger")
-        se = np.array([float(np.sum(sp.k * (B @ V[:, i]) ** 2)) for sp, B in zip(springs, Bs)])
+        se = np.array([float(np.sum(sp.k * (B @ V[:, i]) ** 2)) for sp, B in zip(springs, Bs, strict=True)])
         if beams:
             se = np.append(se, sum(float(V[6 * node_of[j]:6 * node_of[j] + bm.K.shape[0], i]
                                          @ bm.K @ V[6 * node_of[j]:6 * node_of[j] + bm.K.shape[0], i])
                                    for j, bm in beams.items()))
         se = se / se.sum() if se.sum() > 0 else se
         labels = names + (["the phalanges' bending"] if beams else [])
-        strain = {nm: float(x) for nm, x in sorted(zip(labels, se), key=lambda t: -t[1]) if x >= 0.01}
+        strain = {nm: float(x) for nm, x in sorted(zip(labels, se, strict=True), key=lambda t: -t[1]) if x >= 0.01}
         if strain:
             top = next(iter(strain))
             desc += (f"; {top} takes" if top.startswith("the ") else f"; the joint {top} takes") + \
@@ -611,7 +621,7 @@ def analyse_pose(model: Model, q, scope: str = "finger", finger: int | None = No
 
 
 def analyse_finger(model: Model, finger: int, theta: float = 0.0, stiffness: Stiffness | None = None,
-                   **kw) -> ModalResult:
+                   **kw: Any) -> ModalResult:
     """One finger on its fixed base, flexed to theta_13 = theta (rad)."""
     return analyse_pose(model, pose(model, {finger: theta}), "finger", finger, stiffness, **kw)
 
@@ -625,8 +635,8 @@ def sweep_angles(finger: int) -> np.ndarray:
     return np.linspace(0.0, FLEXED[finger], 9)
 
 
-def sweep(model: Model, finger: int, stiffness: Stiffness | None = None, thetas=None, count: int = 4,
-          **kw) -> tuple[np.ndarray, list[ModalResult]]:
+def sweep(model: Model, finger: int, stiffness: Stiffness | None = None, thetas: npt.ArrayLike | None = None,
+          count: int = 4, **kw: Any) -> tuple[np.ndarray, list[ModalResult]]:
     thetas = sweep_angles(finger) if thetas is None else np.asarray(thetas, float)
     return thetas, [analyse_finger(model, finger, float(t), stiffness, count=count, **kw) for t in thetas]
 
@@ -636,7 +646,7 @@ def hand_pose(model: Model, flexed: bool) -> np.ndarray:
 
 
 def fit_scale(model: Model, target_hz: float, stiffness: Stiffness | None = None, finger: int = 1,
-              theta: float = 0.0, bounds=(1e-8, 1e8), **kw) -> float:
+              theta: float = 0.0, bounds: tuple[float, float] = (1e-8, 1e8), **kw: Any) -> float:
     """Factor on every joint stiffness that makes ``finger``'s first frequency (the thesis' test set-up:
     the finger and its actuator on a fixed support, extended) equal to target_hz. Gravity's part does not
     scale, so this is a root search (brentq on log scale), not a square law."""
@@ -645,7 +655,7 @@ def fit_scale(model: Model, target_hz: float, stiffness: Stiffness | None = None
         raise ModalError(f"target frequency must be positive, got {target_hz}")
     q = pose(model, {finger: theta})
 
-    def f1(log_s):
+    def f1(log_s: float) -> float:
         r = analyse_pose(model, q, "finger", finger, stiffness.scaled(float(np.exp(log_s))), count=1, **kw)
         return r.frequencies[0] - target_hz
 

@@ -45,6 +45,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+import numpy.typing as npt
 from scipy import signal as sps
 
 from .errors import SignalError
@@ -72,7 +73,8 @@ def highpass(x: np.ndarray, fs: float, fc: float) -> np.ndarray:
     return sps.sosfiltfilt(sos, x, padtype="odd", padlen=pad)
 
 
-def uniform_record(t, x, unit: str = "data row") -> tuple[np.ndarray, np.ndarray, str | None]:
+def uniform_record(t: npt.ArrayLike, x: npt.ArrayLike,
+                   unit: str = "data row") -> tuple[np.ndarray, np.ndarray, str | None]:
     """(t, x, note) on a uniform grid, or a SignalError: time that goes back or repeats is refused
     (``unit`` 1-based names where), jitter under MAX_JITTER of the step is resampled linearly at the
     median step (the note says so), irregular sampling is refused."""
@@ -144,7 +146,7 @@ class Modal:
         return tuple(p for p in self.peaks if p.steady)
 
 
-def sampling_rate(t) -> float:
+def sampling_rate(t: npt.ArrayLike) -> float:
     """Rate of a uniformly sampled time column; refuses gaps and jitter over 1 % of a step."""
     t = np.asarray(t, dtype=float)
     if t.ndim != 1 or t.size < 16:
@@ -162,7 +164,7 @@ def sampling_rate(t) -> float:
     return 1.0 / step
 
 
-def resample_uniform(t, x, max_points: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+def resample_uniform(t: np.ndarray, x: np.ndarray, max_points: int | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Linear interpolation of (t, x) on a uniform grid at the median step: what a bag's
     jittery stamps need before an FFT. ``max_points``: a SignalError instead of a grid longer than
     that (stamps a nanosecond apart around one far off would ask for billions of points)."""
@@ -258,7 +260,7 @@ def find_taps(x: np.ndarray, fs: float, onset: float = 0.3, min_gap: float = 0.2
             starts.append(max(0, int(i) - 2 * w))  # the envelope rose over the last w; smoothing spread it by w
         last = float(i)
     ends = starts[1:] + [x.size]
-    return [(s, e) for s, e in zip(starts, ends) if e - s >= 32]
+    return [(s, e) for s, e in zip(starts, ends, strict=True) if e - s >= 32]
 
 
 def _cubic_detrended(seg: np.ndarray) -> np.ndarray:
@@ -275,14 +277,14 @@ def _taper_end(n: int) -> np.ndarray:
     return w
 
 
-def _peaks(freqs, mag, fmin, fmax, prominence, distance):
+def _peaks(freqs: np.ndarray, mag: np.ndarray, fmin: float, fmax: float, prominence: float,
+           distance: int) -> tuple[list[int], float]:
     """Bins of the peaks standing ``prominence`` x above the band's median; of peaks closer than
-    ``distance`` bins (a main lobe's width: the window's side lobes) the highest."""
+    ``distance`` bins (a main lobe's width: the window's side lobes) the highest. With the median."""
     band = (freqs >= fmin) & (freqs <= fmax)
     floor = float(np.median(mag[band])) if np.any(band) else 0.0
-    idx, _ = sps.find_peaks(mag, prominence=prominence * floor if floor > 0 else None, distance=max(1, distance))
-    idx = [int(i) for i in idx if band[i] and mag[i] > prominence * floor]
-    return idx, floor
+    found, _ = sps.find_peaks(mag, prominence=prominence * floor if floor > 0 else None, distance=max(1, distance))
+    return [int(i) for i in found if band[i] and mag[i] > prominence * floor], floor
 
 
 def _band_envelope(x: np.ndarray, fs: float, f: float) -> np.ndarray | None:
@@ -313,7 +315,7 @@ def _decay_damping(env: np.ndarray, fs: float, f: float, floor: float) -> float:
     return float(sigma / np.hypot(sigma, 2 * np.pi * f))  # e^{-sigma t} sin(omega_d t): zeta = sigma / omega_n
 
 
-def analyse(x, fs: float, fmin: float = 1.0, fmax: float | None = None, *, prominence: float = 8.0,
+def analyse(x: npt.ArrayLike, fs: float, fmin: float = 1.0, fmax: float | None = None, *, prominence: float = 8.0,
             steady: float = 0.7, onset: float = 0.3) -> Modal:
     """First natural frequency, next peaks, damping and confidence of a signal sampled at fs.
 
@@ -341,7 +343,7 @@ def analyse(x, fs: float, fmin: float = 1.0, fmax: float | None = None, *, promi
     raw = sps.detrend(x, type="linear")
     x = highpass(raw, fs, HIGHPASS_FRACTION * fmin)
     segs = find_taps(x, fs, onset=onset)
-    def tap_power(s, e, nfft):
+    def tap_power(s: int, e: int, nfft: int) -> np.ndarray:
         seg = _cubic_detrended(raw[s:e]) * _taper_end(e - s)
         return np.abs(np.fft.rfft(seg, nfft)) ** 2
 
@@ -367,7 +369,7 @@ def analyse(x, fs: float, fmin: float = 1.0, fmax: float | None = None, *, promi
     nper = int(min(x.size, max(64, 2 ** np.ceil(np.log2(fs / max(fmin, 0.5))))))
     f_st, _, Z = sps.stft(x, fs, nperseg=nper, noverlap=nper // 2, boundary=None)
 
-    def is_steady(f):
+    def is_steady(f: float) -> bool:
         row = np.abs(Z[int(np.argmin(np.abs(f_st - f)))])
         return bool(row.size >= 4 and np.percentile(row, 10) > steady * row.max())
 
@@ -416,7 +418,7 @@ def analyse(x, fs: float, fmin: float = 1.0, fmax: float | None = None, *, promi
                  float(fs), freqs, mag)
 
 
-def dominant(x, fs: float, fmin: float = 1.0, fmax: float | None = None) -> tuple[float, float]:
+def dominant(x: np.ndarray, fs: float, fmin: float = 1.0, fmax: float | None = None) -> tuple[float, float]:
     """(frequency, confidence) of the largest peak of a stationary window (Hann), for a live
     monitor: cheaper than analyse() and never raises on a flat or short window (nan, 0)."""
     x = np.asarray(x, dtype=float).ravel()
