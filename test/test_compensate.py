@@ -52,8 +52,6 @@ def test_optimiser_recovers_the_exact_counterweight(model):
     summaries = [ln for ln in lines if "(best" in ln]  # one per start, besides the lines every 250 evaluations
     assert len(summaries) == 3 and "start 3 of 3" in summaries[-1]
     cw = result.compensation.counterweights[0]
-    print(f"MEASURED counterweight {cw.mass:.6f} kg (exact {m_star:.6f}), z {cw.position[2]:.6f} m "
-          f"(exact {z_star:.6f}), worst load {result.objective:.2e}")
     assert before[1][0] > 5.0  # servo 2 cannot hold the arm uncompensated
     assert cw.mass == pytest.approx(m_star, rel=1e-3)
     assert cw.position[2] == pytest.approx(z_star, abs=1e-4)

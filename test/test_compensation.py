@@ -211,7 +211,6 @@ def test_power_balance_with_springs_over_the_scenario(mixed):
     p_spring = (spring_energy(mixed, kp) - spring_energy(mixed, km)) / (2 * H_T)
     scale = np.max(np.abs(p_motor))
     err = np.max(np.abs(p_motor - dE))
-    print(f"MEASURED power balance with springs: {err:.3e} W of {scale:.3e} W")
     assert err <= POWER_REL * scale
     assert np.max(np.abs(p_spring)) > 1e3 * POWER_REL * scale  # the springs' power is really tested
 
@@ -300,7 +299,6 @@ def test_direct_dynamics_conserve_energy_with_the_springs(mixed):
     v = spring_energy(mixed, kin)
     e = ke + pe + v
     drift = np.abs(e - e[0]).max() / ke.max()
-    print(f"MEASURED energy drift with springs {drift:.2e} of max KE {ke.max():.3g} J")
     assert ke.max() > 0.01
     assert drift <= 10 * rtol
     assert np.abs((ke + pe) - (ke + pe)[0]).max() > 1e3 * drift * ke.max()  # the springs' energy does move

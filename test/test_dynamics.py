@@ -10,12 +10,11 @@ computed here. Only the public functions of handarm_ros.core.dynamics are
 used: inverse_dynamics, inverse_dynamics_dense, efforts_virtual_power,
 energies, with_payload, Loads.
 
-Run with ``-s`` to see the measured maxima (lines "MEASURED ...").
 """
 import numpy as np
 import pytest
 
-from handarm_ros.core import CONTROL_NAMES, kinematics, load_motion
+from handarm_ros.core import kinematics, load_motion
 from handarm_ros.core.dynamics import (
     Loads,
     efforts_virtual_power,
@@ -41,10 +40,6 @@ SEED = 20240613
 # (a dropped gyroscopic term, a sign, a wrong lever arm) is >= 1e-8 relative
 # even on the lightest finger links.
 EXACT_REL = 1e-12
-
-
-def report(what, value):
-    print(f"MEASURED {what}: {value:.3e}")
 
 
 # --------------------------------------------------------------------------- fixtures and helpers
@@ -133,7 +128,6 @@ def test_decoupled_equals_dense(model, scen, case):
         x, y = getattr(a, name), getattr(b, name)
         assert x.shape == y.shape == ((20, 61, 3) if name != "efforts" else (20, 13))
         rel, ab = rel_err(x, y)
-        report(f"decoupled vs dense [{case}] {name}: max abs {ab:.3e}, relative", rel)
         assert rel <= EXACT_REL, name
 
 
@@ -159,8 +153,6 @@ def test_virtual_powers_equal_newton_euler_over_scenario(model, scen, vp_default
         vp = efforts_virtual_power(model, q, qd, qdd, loads, kin=kin)
     assert ne.shape == vp.shape == (801, 13)
     rel, ab = rel_err(ne, vp)
-    report(f"VP vs NE efforts over scenario [{case}] max abs (N m | N)", ab)
-    report(f"VP vs NE efforts over scenario [{case}] relative to max |effort|", rel)
     assert rel <= EXACT_REL
 
 
@@ -247,8 +239,6 @@ def test_each_finger_balances_as_one_subsystem(model, scen, case):
         worst_m = max(worst_m, np.max(np.abs(em)) / sm)
         assert np.max(np.abs(ef)) <= EXACT_REL * sf, f"finger {d} momentum"
         assert np.max(np.abs(em)) <= EXACT_REL * sm, f"finger {d} angular momentum"
-    report(f"finger subsystem momentum residual [{case}] relative", worst_f)
-    report(f"finger subsystem angular momentum residual [{case}] relative", worst_m)
 
 
 # --------------------------------------------------------------------------- 4: every body balances
@@ -300,8 +290,6 @@ def test_every_body_balances(model, scen, case):
         g = np.array([0.4, 3.0, -8.0])
         idyn = inverse_dynamics(model, q, qd, qdd, Loads(gravity=g, tip_force=tf, tip_moment=tm))
     res_f, res_m, mag_f, mag_m = body_residuals(model, kin, idyn, g, tf, tm)
-    report(f"per-body (6.1) residual [{case}] relative", np.max(np.abs(res_f)) / mag_f)
-    report(f"per-body (6.2) residual [{case}] relative", np.max(np.abs(res_m)) / mag_m)
     assert np.max(np.abs(res_f)) <= EXACT_REL * mag_f
     assert np.max(np.abs(res_m)) <= EXACT_REL * mag_m
 
@@ -342,8 +330,6 @@ def test_moment_structure_by_joint_type(model, scen):
                 along = np.max(np.abs(np.einsum("ni,ni->n", M, axis)))
                 worst_c = max(worst_c, along / scale)
                 assert along <= EXACT_REL * scale, j.name
-    report("universal joints: |M x x_child| relative to the joint's max |M|", worst_u)
-    report("free cylindrical joints: |M . axis| relative to the joint's max |M|", worst_c)
 
 
 def test_universal_moment_is_the_couplers_torsion(model, scen):
@@ -375,8 +361,6 @@ def test_universal_moment_is_the_couplers_torsion(model, scen):
         worst = max(worst, np.max(np.abs(got - expect)) / scale)
         peak = max(peak, np.max(np.abs(got)))
         assert np.max(np.abs(got - expect)) <= EXACT_REL * scale, j.name
-    report("universal joints: peak |M| over the scenario (N m)", peak)
-    report("universal joints: M . x - torsion term, relative to |R_S| |US|", worst)
 
 
 # --------------------------------------------------------------------------- 6: statics
@@ -422,10 +406,9 @@ def fd_gradient(model, q0, fun):
 
 def check_against(what, eff, expect, rel=FD_REL):
     """Servos and linear actuators, each against rel times its own largest value."""
-    for kind, sl, unit in (("servos", SERVOS, "N m"), ("actuators", LINEAR, "N")):
+    for kind, sl in (("servos", SERVOS), ("actuators", LINEAR)):
         err = np.max(np.abs(eff[:, sl] - expect[:, sl]))
         scale = np.max(np.abs(expect[:, sl]))
-        report(f"{what} [{kind}] max abs {err:.3e} {unit}, relative", err / scale)
         assert err <= rel * scale, f"{what} {kind}"
 
 
@@ -493,9 +476,6 @@ def test_power_balance_over_scenario(model):
                    + np.einsum("nbi,nbij,nbj->n", k0.omega, jg, k0.omega)
                    + np.einsum("k,nk,nk->n", [a.params["armature"] for a in model.actuators], qd, qd))
     t_lib, v_lib = energies(model, k0)
-    report("kinetic energy: energies() vs own, relative", np.max(np.abs(t_lib - t_own)) / np.max(t_own))
-    report("potential energy: energies() vs own, relative",
-           np.max(np.abs(v_lib - potential(model, k0))) / np.max(np.abs(v_lib)))
     assert np.max(np.abs(t_lib - t_own)) <= EXACT_REL * np.max(t_own)
     assert np.max(np.abs(v_lib - potential(model, k0))) <= EXACT_REL * np.max(np.abs(v_lib))
 
@@ -506,10 +486,6 @@ def test_power_balance_over_scenario(model):
     p_motor = np.einsum("nk,nk->n", eff, qd)
     scale = np.max(np.abs(p_motor))
     err = np.max(np.abs(p_motor - (dE - p_ext)))
-    report("power balance: peak motor power (W)", scale)
-    report("power balance: peak external power (W)", np.max(np.abs(p_ext)))
-    report("power balance: max |sum Q qd - (dE/dt - P_ext)| (W)", err)
-    report("power balance: relative to max |power|", err / scale)
     assert err <= POWER_REL * scale
     assert np.max(np.abs(p_ext)) > 1e3 * POWER_REL * scale  # the tip load is really tested
 
@@ -520,8 +496,6 @@ def test_power_balance_over_scenario(model):
 def test_findings_of_section_6_4(model, scen):
     _, _, _, _, kin, idyn = scen
     eff = np.max(np.abs(idyn.efforts), axis=0)
-    for name, e in zip(CONTROL_NAMES, eff):
-        report(f"6.4 peak |effort| {name} ({'N' if name.endswith('actuator') else 'N m'})", e)
     M_peak, M_bearing, R_peak = [], [], []
     for i in range(1, 8):
         ji = model.joint_index(f"arm_joint_{i}")
@@ -532,9 +506,6 @@ def test_findings_of_section_6_4(model, scen):
         M_peak.append(np.max(np.linalg.norm(M, axis=-1)))
         M_bearing.append(np.max(np.linalg.norm(normal, axis=-1)))
         R_peak.append(np.max(np.linalg.norm(idyn.R[:, ji], axis=-1)))
-        report(f"6.4 arm_joint_{i} peak |M| (N m)", M_peak[-1])
-        report(f"6.4 arm_joint_{i} peak |M normal to axis| (N m)", M_bearing[-1])
-        report(f"6.4 arm_joint_{i} peak |R| (N)", R_peak[-1])
     M_peak, M_bearing = np.array(M_peak), np.array(M_bearing)
 
     # Servo 2 needs the largest torque of the eight servos (by a factor > 2 over servo 4, the next).
@@ -558,7 +529,6 @@ def test_findings_of_section_6_4(model, scen):
 
     # M8z is small: below 1 % of servo 2's peak.
     ratio = eff[7] / eff[1]
-    report("6.4 peak |M8z| / peak |M2y|", ratio)
     assert ratio < 0.01
 
 
@@ -593,8 +563,7 @@ def test_payload_adds_its_potential_gradient_in_statics(model):
     assert np.all(grad[:, 7:] == 0.0)  # the plate's pose depends on servos 1-7 only
     for name, eff in (("NE", ne), ("VP", vp)):
         err = np.max(np.abs(eff - base - grad))
-        report(f"payload statics {name}: |delta effort - dV_payload/dq| max abs {err:.3e} N m, relative", err / scale)
-        assert err <= FD_REL * scale
+        assert err <= FD_REL * scale, name
     # the payload never loads the finger actuators nor the thumb servo
     assert np.max(np.abs((ne - base)[:, 7:])) <= EXACT_REL * np.max(np.abs(ne))
 
@@ -611,7 +580,6 @@ def test_payload_dynamics(model, scen):
     ne = inverse_dynamics(mp, q, qd, qdd).efforts
     vp = efforts_virtual_power(mp, q, qd, qdd, kin=kin_p)
     rel, ab = rel_err(ne, vp)
-    report("payload VP vs NE over scenario (every 10th sample): relative", rel)
     assert rel <= EXACT_REL
     # point mass: delta Q_k = m_p (a_p - g) . dr_p/dq_k, a_p computed here
     plate = model.body_index("arm_link_7")
@@ -623,7 +591,6 @@ def test_payload_dynamics(model, scen):
     expect = np.einsum("nki,ni->nk", J, PAYLOAD_M * (a_p - model.gravity))
     delta = ne - idyn.efforts[sel]
     err = np.max(np.abs(delta - expect))
-    report("payload dynamics: |delta effort - m_p (a_p - g) . J_p| relative", err / np.max(np.abs(expect)))
     assert err <= FD_REL * np.max(np.abs(expect))
 
 

@@ -6,7 +6,6 @@ checks that do not use the code under test: closed-form motions of single
 arm joints and a forward kinematics walk of the joint tree written here,
 with rotation matrices written here.
 
-Run with ``-s`` to see the measured maximum errors (lines "MEASURED ...").
 """
 import math
 
@@ -25,10 +24,6 @@ H = 1e-5
 # the measured errors are 5e-10 .. 2e-9 of it, so 1e-8 leaves a 5x margin
 # and would still catch any missing term (those are O(1) relative).
 FD_REL = 1e-8
-
-
-def report(what, value):
-    print(f"MEASURED {what}: {value:.3e}")
 
 
 # --------------------------------------------------------------------------- own rotations
@@ -111,8 +106,6 @@ def test_poisson_every_body(fd):
     expect = skew(k0.omega) @ k0.R  # columns omega x i, omega x j, omega x k
     err = np.max(np.abs(dR - expect))
     scale = np.max(np.abs(k0.omega))
-    report("Poisson max |d(i,j,k)/dt - omega x (i,j,k)| (1/s)", err)
-    report("Poisson relative to max|omega|", err / scale)
     assert err <= FD_REL * scale
 
 
@@ -120,7 +113,6 @@ def test_angular_acceleration_is_derivative_of_angular_velocity(fd):
     k0, kp, km = fd
     err = np.max(np.abs(central(kp, km, "omega") - k0.eps))
     scale = np.max(np.abs(k0.eps))
-    report("eps vs FD of omega (rad/s^2)", err)
     assert err <= FD_REL * scale
 
 
@@ -129,7 +121,6 @@ def test_point_rates_against_finite_differences(fd, pos, vel):
     k0, kp, km = fd
     err = np.max(np.abs(central(kp, km, pos) - getattr(k0, vel)))
     scale = np.max(np.abs(getattr(k0, vel)))
-    report(f"{vel} vs FD of {pos}", err)
     assert err <= FD_REL * scale
 
 
@@ -140,8 +131,6 @@ def test_joint_rates_against_finite_differences(model, fd):
     d[:, revolute] = (d[:, revolute] + PI) % (2 * PI) - PI  # unwrap across +-pi
     err_d = np.max(np.abs(d / (2 * H) - k0.jqd))
     err_dd = np.max(np.abs(central(kp, km, "jqd") - k0.jqdd))
-    report("jqd vs FD of jq", err_d)
-    report("jqdd vs FD of jqd", err_dd)
     assert err_d <= FD_REL * np.max(np.abs(k0.jqd))
     assert err_dd <= FD_REL * np.max(np.abs(k0.jqdd))
 
@@ -153,8 +142,6 @@ def test_loops_close(model, scen):
     _, _, k = scen
     res = loop_residuals(model, k)
     assert sorted(res) == sorted(j.name for j in model.joints if j.cut)
-    worst = max(float(np.max(r)) for r in res.values())
-    report("loop residual (m)", worst)
     for name, r in res.items():
         assert r.shape == (801,)
         assert np.max(r) <= 1e-12, name  # closure is exact up to rounding (~1e-16 m)
@@ -165,8 +152,6 @@ def test_frames_orthonormal(scen):
     rtr = np.swapaxes(k.R, -1, -2) @ k.R
     err_o = np.max(np.abs(rtr - np.eye(3)))
     err_d = np.max(np.abs(np.linalg.det(k.R) - 1.0))
-    report("|R^T R - I|", err_o)
-    report("|det R - 1|", err_d)
     assert err_o <= 1e-12 and err_d <= 1e-12  # products of rotations: rounding only
 
 
@@ -246,7 +231,6 @@ def test_arm_joint_2_alone(model, raw):
     r = k.p[:, down] - o2
     dist = np.linalg.norm(r, axis=-1)
     spread = np.max(np.ptp(dist, axis=0))
-    report("arm_joint_2 alone: spread of distances from O2 (m)", spread)
     assert spread <= 1e-12
     # body 1 at rest; every downstream body: omega = w y2, eps = al y2
     np.testing.assert_allclose(k.omega[:, 0], 0.0, atol=1e-15)
@@ -331,8 +315,6 @@ def test_tree_walk_poses(model, scen, walked):
     _, _, k = scen
     eR = max(np.max(np.abs(walked[b][0] - k.R[:, b])) for b in range(45))
     eo = max(np.max(np.abs(walked[b][1] - k.origin[:, b])) for b in range(45))
-    report("tree walk |R - k.R|", eR)
-    report("tree walk |origin - k.origin| (m)", eo)
     assert eR <= 1e-12 and eo <= 1e-12  # two exact routes, rounding only
 
 
@@ -343,7 +325,6 @@ def test_tree_walk_rates(model, scen, walked):
     errs = {}
     for idx, name in ((2, "omega"), (3, "v_origin"), (4, "eps"), (5, "a_origin")):
         errs[name] = max(np.max(np.abs(walked[b][idx] - getattr(k, name)[:, b])) for b in range(45))
-        report(f"tree walk {name}", errs[name])
     # 1e-11: magnitudes up to ~13 (rad/s^2, m/s^2), a few dozen operations
     assert all(e <= 1e-11 for e in errs.values()), errs
 
@@ -354,7 +335,6 @@ def test_tree_walk_points(model, scen, walked):
     for i, b in enumerate(model.point_body):
         R, o = walked[b][0], walked[b][1]
         err = max(err, np.max(np.abs(o + apply(R, model.point_local[i]) - k.p[:, i])))
-    report("tree walk points", err)
     assert err <= 1e-12
     # the point named by a tree joint is the child's origin
     for j in model.joints:
@@ -381,10 +361,6 @@ def test_tree_walk_cut_joints(model, scen, walked):
         u = joint_axis_global(Rp, j)
         e_w = max(e_w, np.max(np.abs(wp + u * k.jqd[:, c, None] - wc)))
         e_e = max(e_e, np.max(np.abs(ep + u * k.jqdd[:, c, None] + np.cross(wp, u * k.jqd[:, c, None]) - ec)))
-    report("cut joints: closing point (m)", e_pt)
-    report("cut joints: rotation", e_R)
-    report("cut joints: omega", e_w)
-    report("cut joints: eps", e_e)
     assert e_pt <= 1e-12 and e_R <= 1e-12
     assert e_w <= 1e-11 and e_e <= 1e-11
 
@@ -397,7 +373,6 @@ def test_finger_poses(model, scen):
     for d in range(1, 6):
         j = model.joint_index(f"finger_{d}_joint_O13")
         start, end = np.degrees(k.jq[0, j]), np.degrees(k.jq[-1, j])
-        report(f"finger {d} theta_10-13 at 0.8 s (deg)", end)
         assert abs(start) <= 1e-10  # the reference pose: extended finger
         lo, hi = (62.0, 67.0) if d == 1 else (30.0, 35.0)
         assert lo <= end <= hi, (d, end)
@@ -433,7 +408,6 @@ def test_reference_pose_joint_values(model, raw):
     ref.update({f"finger_{d}_actuator": raw["linkages"]["long"]["s_ref"] for d in range(2, 6)})
     expect = np.array([ref.get(n, 0.0) for n in model.joint_names])
     err = np.max(np.abs(k.jq[0] - expect))
-    report("reference pose joint values", err)
     assert err <= 1e-12  # angles from atan2 of closed loops, rounding only
 
 
@@ -450,7 +424,6 @@ def test_batched_equals_single(model, scen):
             a, b = getattr(s, name)[0], getattr(k, name)[n]
             worst = max(worst, float(np.max(np.abs(a - b))))
             np.testing.assert_allclose(a, b, rtol=0, atol=1e-13, err_msg=f"{name} at sample {n}")
-    report("batch vs single", worst)
 
 
 def test_rates_default_to_zero(model, scen):
