@@ -324,8 +324,8 @@ def test_efforts_extra_text_column_is_ignored_with_a_note(tmp_path, capsys):
 
 
 def test_chattering_end_stop_ends_the_run_with_time_and_parameter():
-    """RK4 at 0.2 s over 3 s: arm_joint_4's stop used to catch and release it 55,792 times
-    (181 s). The rule on the rate of impacts ends it after 200 within 0.1 s of simulated time."""
+    """RK4 at 0.2 s over 3 s: arm_joint_4's stop would catch and release it tens of thousands of
+    times; the rule on the rate of impacts ends the run after 200 within 0.1 s of simulated time."""
     model, motion = load_model(), load_motion()
     q0, qd0, _ = (x[0] for x in motion.evaluate(np.array([0.0])))
     run_ = DirectRun(model, round_trip_efforts(model, motion), (0.0, 3.0), q0, qd0,

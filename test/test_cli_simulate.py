@@ -285,7 +285,7 @@ def test_simulate_bad_options_are_refused(tmp_path, capsys, options, words):
 
 
 def test_simulate_has_no_backend_choice_left(tmp_path, capsys):
-    """One implementation of the inverse dynamics: the former --backend option is refused by argparse."""
+    """One implementation of the inverse dynamics: a --backend option is refused by argparse."""
     with pytest.raises(SystemExit) as exc:
         main(["simulate", "--out", str(tmp_path / "out"), "--backend", "numpy", *SIM_OPTIONS])
     assert exc.value.code == 2 and "unrecognized arguments: --backend" in capsys.readouterr().err

@@ -254,8 +254,8 @@ def test_coupled_rk4_matches_an_error_controlled_method(model, motion):
 
 
 def test_coupled_mode_thesis_scenario_and_two_seconds_beyond(tmp_path, capsys):
-    """The run the issue timed at over 150 s (to 1.5 s): to 2.8 s, RK4 at 1 kHz,
-    ~12,000 right-hand sides (a few seconds with the fast path)."""
+    """The coupled thesis scenario and two seconds beyond, to 2.8 s: RK4 at 1 kHz, ~12,000
+    right-hand sides."""
     rc = main(["simulate", "--out", str(tmp_path / "c"), "--coupled", "--t-end", "2.8", "--no-plots", "--quiet"])
     out = capsys.readouterr().out
     assert rc == 0

@@ -2,7 +2,7 @@
 
 The truth of each record is its closed form: a viscously damped mode tapped at t0 rings as
 a e^{-sigma (t - t0)} sin(omega_d (t - t0)), sigma = zeta omega_n, omega_d = omega_n sqrt(1 - zeta^2); the
-magnitude of its Fourier transform peaks at omega_n sqrt(1 - 2 zeta^2). Tolerances: the issue's, half the
+magnitude of its Fourier transform peaks at omega_n sqrt(1 - 2 zeta^2). Tolerances: the requirement's, half the
 FFT bin of the record (0.05 Hz for 10 s) on the frequency, 10 % on zeta.
 """
 import math
