@@ -25,7 +25,7 @@ from typing import IO, TYPE_CHECKING, Protocol
 import numpy as np
 import numpy.typing as npt
 
-from .core.errors import HandarmError
+from .errors import OutputError
 from .core.model import CONTROL_NAMES
 from .outputs import remove_temporary, renamed, replacing, temporary_beside
 
@@ -437,10 +437,6 @@ def write_events(path: PathLike, events: Iterable[Event]) -> Path:
     return write_rows(path, ("t", "parameter", "event", "end", "position", "speed"),
                       [(FLOAT_FORMAT % ev.t, ev.name, ev.kind, ev.end, FLOAT_FORMAT % ev.position,
                         FLOAT_FORMAT % ev.speed) for ev in events])
-
-
-class OutputError(HandarmError):
-    """An output that cannot be written (not enough room on the disk)."""
 
 
 def size_text(n: float) -> str:

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from .core.vibration import SignalError
+from .core.errors import SignalError
 from .outputs import PathArg
 
 MAX_SAMPLES = 5_000_000  # 40 MB of float64 per column: far above a 10 s record at 1 kHz

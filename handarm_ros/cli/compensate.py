@@ -105,7 +105,7 @@ def _bounds(args: argparse.Namespace) -> Bounds:
 
 def _side_by_side(before: Sequence[ActuatorReport], after: Sequence[ActuatorReport], chosen: list[str],
                   hold_before: npt.NDArray[np.float64], hold_after: npt.NDArray[np.float64]) -> str:
-    from ..sizing import _num, _pct, _table
+    from ..sizing import number_text as _num, percent_text as _pct, table_lines as _table
 
     header = ("servo", "peak |M| before", "after", "load before", "after", "torque-speed before", "after",
               "holding before", "after", "status before", "after")
