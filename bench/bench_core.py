@@ -5,7 +5,8 @@ Prints the first-call time of each compiled entry point in this process (compile
 cache), then the best of several repetitions (the least disturbed by the machine) of
 ``kinematics()``, ``inverse_dynamics()`` (all 61 reactions and the efforts) and ``efforts()``, for one
 sample at a time (what a 1 kHz node does), the equations of motion of one state (A, D, the solve: one
-direct-dynamics right-hand side), the ratio of ``efforts()`` to Pinocchio's RNEA on the project's URDF
+direct-dynamics right-hand side, through core.direct and in one compiled call), the kinematics without
+accelerations, the ratio of ``efforts()`` to Pinocchio's RNEA on the project's URDF
 (when pinocchio is installed), for the 14-sample batch of one direct-dynamics right-hand
 side, and batched over the thesis scenario, serial and threaded (``parallel=True``). For scale it also
 times the two independent numpy checks of the test suite, the virtual powers (6.28) and the dense
@@ -29,6 +30,7 @@ import time
 import numpy as np
 
 from handarm_ros.core import direct, fast, kinematics, load_model, load_motion
+from handarm_ros.core.eom_kernel import accelerations_fn
 from handarm_ros.core.dynamics import efforts, efforts_virtual_power, inverse_dynamics, inverse_dynamics_dense
 
 from _timing import best_time
@@ -140,6 +142,13 @@ def main(argv=None) -> int:
     print(f"  A, D by the thesis' 14 inverse dynamics (7.21)-(7.24)   {t_thesis * 1e6:9.2f} us  (the check)")
     print(f"  qdd = A^-1 (Q - D), Cholesky (7.17)                       {t_solve * 1e6:9.2f} us")
     print(f"  one right-hand side: A, D and the solve                   {(t_jac + t_solve) * 1e6:9.2f} us")
+    rhs = accelerations_fn(model)
+    t_rhs = best_time(lambda: rhs(q[i], qd[i], Q), args.repeat)
+    print(f"  one right-hand side in one compiled call (A, D, solve)    {t_rhs * 1e6:9.2f} us")
+    t_vel = best_time(lambda: fast.velocity_kinematics(model, q[i], qd[i]), args.repeat)
+    t_kin = best_time(lambda: kinematics(model, q[i], qd[i], qdd[i]), args.repeat)
+    print(f"  kinematics() of one sample {t_kin * 1e6:9.2f} us; without accelerations (fast.velocity_kinematics) "
+          f"{t_vel * 1e6:9.2f} us")
 
     print("\nagainst Pinocchio's RNEA on the project's URDF (a tree: no loops, no reactions):")
     try:

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 import yaml
 
-from handarm_ros.core import AssemblyError, build_model, fast, kinematics, load_motion
+from handarm_ros.core import AssemblyError, build_model, fast, kinematics, load_motion, packed
 from handarm_ros.core.dynamics import Loads, efforts, inverse_dynamics, inverse_dynamics_dense, with_payload
 from handarm_ros.core.model import default_model_path
 from _states import random_states
@@ -60,7 +60,8 @@ def test_model_arrays_and_derived_tables_are_read_only(model):
     with pytest.raises(TypeError):
         model.actuators[0].params["armature"] = 1.0  # the packed armature could not follow
     assert not model.actuators[8].params["voltage_range"].flags.writeable
-    for x in (*model.packed.fm, *model.packed.blobs, model.packed.gravity, model.packed.zero_tips):
+    pk = packed.of(model)
+    for x in (*pk.fm, *pk.blobs, pk.gravity, pk.zero_tips):
         assert x.flags.c_contiguous and x.dtype in (np.float64, np.int64, np.complex128)
         assert not x.flags.writeable
     for j in model.joints:
@@ -74,7 +75,7 @@ def test_a_callers_array_cannot_change_the_model(model):
     mine = np.array(model.mass)
     other = dataclasses.replace(model, mass=mine)
     mine[:] = 1.0
-    assert np.array_equal(other.mass, model.mass) and np.array_equal(other.packed.fm.mass, model.mass)
+    assert np.array_equal(other.mass, model.mass) and np.array_equal(packed.of(other).fm.mass, model.mass)
 
 
 def test_a_changed_model_gets_its_own_derived_tables(model, random_case):
@@ -82,15 +83,16 @@ def test_a_changed_model_gets_its_own_derived_tables(model, random_case):
     so halving every mass halves them (a stale packed table would give the old ones)."""
     q = random_case[0][:20]
     lighter = dataclasses.replace(model, mass=0.5 * model.mass, inertia=0.5 * model.inertia)
-    assert lighter.packed is not model.packed
-    assert np.array_equal(lighter.packed.fm.mass, 0.5 * model.mass)
+    assert packed.of(model) is packed.of(model)  # laid out once per model
+    assert packed.of(lighter) is not packed.of(model)
+    assert np.array_equal(packed.of(lighter).fm.mass, 0.5 * model.mass)
     base = efforts(model, q)
     d = rel_diff(efforts(lighter, q), 0.5 * base)
     report("efforts at rest of the half-mass model against half the efforts", d)
     assert d <= 1e-13
     assert np.array_equal(efforts(model, q), base)  # the original model is untouched
     heavy = with_payload(model, 0.5, [0.05, 0.0, 0.02])
-    assert heavy.packed.fm.mass[6] == pytest.approx(model.mass[6] + 0.5, rel=1e-15)
+    assert packed.of(heavy).fm.mass[6] == pytest.approx(model.mass[6] + 0.5, rel=1e-15)
     assert heavy.point_local[heavy.point_index("arm_link_7_com")][0] != model.com[6][0]
 
 
@@ -345,3 +347,47 @@ def test_one_sample_call_is_the_batch_one(model):
     bad[3] = np.nan
     with pytest.raises(ValueError, match="qd"):
         efforts(model, q[0], bad)
+
+
+# --------------------------------------------------------------------------- positions and velocities only
+
+
+def test_velocity_kinematics_is_the_full_kernel_without_accelerations(model, random_case):
+    """fast.velocity_kinematics (kinematics_one with accel=False) gives the positions and velocities of the
+    full kernel to 1e-12 (the same arithmetic: the same bits are expected), and its velocities are the
+    central differences of its own positions along qd (an independent check of the rates)."""
+    q, qd, _, _ = random_case
+    q, qd = q[:50], qd[:50]
+    vel = fast.velocity_kinematics(model, q, qd)
+    full = kinematics(model, q, qd, np.zeros_like(q))
+    pairs = (("R", "R"), ("o", "origin"), ("vo", "v_origin"), ("om", "omega"), ("jq", "jq"), ("jqd", "jqd"),
+             ("p", "p"), ("v", "v"))
+    worst = max(rel_diff(getattr(vel, a), getattr(full, b)) for a, b in pairs)
+    report("velocity-only kernel against the full kernel", worst)
+    assert worst <= 1e-12
+    h = 1e-6
+    plus = fast.velocity_kinematics(model, q + h * qd, qd)
+    minus = fast.velocity_kinematics(model, q - h * qd, qd)
+    fd_p = (plus.p - minus.p) / (2 * h)
+    fd_o = (plus.o - minus.o) / (2 * h)
+    d = max(rel_diff(fd_p, vel.v), rel_diff(fd_o, vel.vo))
+    report("velocity-only kernel's velocities against central differences of its positions", d)
+    assert d <= 1e-6  # central differences at h = 1e-6: truncation ~h^2, rounding ~1e-16 / h
+    one = fast.velocity_kinematics(model, q[0], qd[0])
+    assert np.array_equal(one.p[0], vel.p[0])
+    bad = q[0].copy()
+    bad[9] = 0.2  # finger 2's rod far beyond its stroke
+    with pytest.raises(AssemblyError, match="finger 2"):
+        fast.velocity_kinematics(model, bad, qd[0])
+
+
+def test_workspace_has_the_model_shapes(model):
+    """make_workspace: the scratch of one sample, its arrays sized by the model."""
+    from handarm_ros.core.workspace import MAX_COLS, Workspace, make_workspace
+
+    ws = make_workspace(model)
+    assert isinstance(ws, Workspace)
+    nb, npt, nj = len(model.body_names), len(model.point_names), len(model.joints)
+    assert ws.R.shape == (nb, 3, 3) and ws.p.shape == (npt, 3) and ws.Rj.shape == (nj, 3)
+    assert ws.A.shape == (13, 13) and ws.jv.shape == (3, MAX_COLS) and ws.st.dtype == np.int64
+    assert np.array_equal(ws.eye, np.eye(3))

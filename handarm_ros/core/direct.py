@@ -194,20 +194,20 @@ def _compiled_eom(model: Model, q, qd, loads: Loads | None, thesis: bool):
     """A (K, 13, 13), D (K, 13) at K states by the compiled assembly (core.eom_kernel), or raise what
     dynamics.efforts raises for the first state it cannot take (a non-finite input, a loop that cannot
     close)."""
-    from . import eom_kernel, fast
+    from . import eom_kernel, fast, packed
 
-    q = fast._f64(np.atleast_2d(q))
-    qd = fast._f64(np.atleast_2d(qd))
+    q = fast.as_f64(np.atleast_2d(q))
+    qd = fast.as_f64(np.atleast_2d(qd))
     k = q.shape[0]
     if q.shape != (k, N_CONTROL) or qd.shape != q.shape:
         raise ValueError(f"q and qd must be (K, 13), got {q.shape} and {qd.shape}")
-    g, tf, tm = fast._load_arrays(model, loads, k)
+    g, tf, tm = fast.load_arrays(model, loads, k)
     A = np.empty((k, N_CONTROL, N_CONTROL))
     D = np.empty((k, N_CONTROL))
     st = np.zeros((k, 6), dtype=np.int64)
     sd = np.empty((k, 6, 3))
     kernel = eom_kernel.eom_batch_thesis if thesis else eom_kernel.eom_batch
-    done = kernel(*model.packed.blobs, q, qd, g, tf, tm, A, D, st, sd)
+    done = kernel(*packed.of(model).blobs, q, qd, g, tf, tm, A, D, st, sd)
     if done < k:
         dynamics.efforts(model, q[done:done + 1], qd[done:done + 1], None, loads)  # raises, naming it
         raise AssertionError("the compiled equations of motion refused a state the inverse dynamics took")
@@ -220,12 +220,12 @@ class _OneStateEom:
     than the kernel's own cost)."""
 
     def __init__(self, model: Model, loads: Loads | None):
-        from . import eom_kernel, fast
+        from . import eom_kernel, fast, packed
 
         self.model, self.loads = model, loads
         self._kernel = eom_kernel.eom_batch
-        self._blobs = model.packed.blobs
-        self._g, self._tf, self._tm = fast._load_arrays(model, loads, 1)
+        self._blobs = packed.of(model).blobs
+        self._g, self._tf, self._tm = fast.load_arrays(model, loads, 1)
         self._st = np.zeros((1, 6), dtype=np.int64)
         self._sd = np.empty((1, 6, 3))
 
@@ -278,9 +278,9 @@ def solve_accelerations(A, D, Q, free=None):
     runs); with ``free`` given, only those parameters move (the others have qdd = 0)."""
     from . import eom_kernel, fast
 
-    A = fast._f64(A)
-    D = fast._f64(D)
-    Q = fast._f64(Q)
+    A = fast.as_f64(A)
+    D = fast.as_f64(D)
+    Q = fast.as_f64(Q)
     fr = np.ones(N_CONTROL, bool) if free is None else np.ascontiguousarray(free, dtype=bool)
     x = np.empty(N_CONTROL)
     status = eom_kernel.solve(A, D, Q, fr, np.empty((N_CONTROL, N_CONTROL)), np.empty(N_CONTROL), x)

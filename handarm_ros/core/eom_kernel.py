@@ -13,9 +13,11 @@ solve, for :func:`.direct.simulate` (through :func:`.direct.mass_matrix_and_bias
   whatever the model folds into a body's mass properties enters A. The columns are geometric: an arm
   joint j moves every body it carries as a rigid rotation about its axis k_j through O_j,
   (J_w, J_v) = (k_j, k_j x (C - O_j)); the thumb rotation psi moves bodies 8, 9, 10 in the plate plane
-  (and finger 1 with body 10); a rod s_d moves the seven bodies of its finger in its plane. Each body
-  has at most 9 non-zero columns (7 arm joints, psi for the thumb's bodies, its finger's rod), which
-  A's sum exploits.
+  (and finger 1 with body 10); a rod s_d moves the seven bodies of its finger in its plane. The arm
+  joints' block is that of the six arm bodies and of the hand (the plate and all it carries) as one
+  composite rigid body; the hand's own columns (psi, the rods) are summed body by body, and their
+  cross terms with the arm joints follow from what each column moves at unit rate, its momentum P_s
+  and angular momentum H_s about the origin: A[j, s] = k_j . (H_s - O_j x P_s).
 * The solve: qdd = A^-1 (Q - D) on the free parameters, (7.17)-(7.20), by Cholesky after the checks
   (finite, symmetric).
 
@@ -25,30 +27,31 @@ as a check (:func:`mass_and_bias_thesis`, and :func:`.direct.mass_matrix_and_bia
 """
 from __future__ import annotations
 
-import hashlib
 import math
-from pathlib import Path
+from collections.abc import Callable
 
 import numpy as np
 from numba import njit
 
-from . import fast, packed, planar, springs
-from .fast import _cross, _two_bar, _unit, dynamics_one, kinematics_one, unpack
-from .model import LINK8, N_FINGERS, PLATE, THUMB10
+from . import packed
+from .data import Loads
+from .fast import _cross, _two_bar, _unit, dynamics_one, efforts_batch, kinematics_one, load_arrays, unpack
+from .model import LINK8, N_CONTROL, N_FINGERS, PLATE, THUMB10, Model
 from .packed import (
     FC_CGA, FC_CGB, FC_O11, FC_O13, FC_O15, FC_O17, FC_U, FR_BRA, FR_BRB, FR_BRD, FR_C12, FR_L15, FR_L17,
-    FR_MID, FR_PROX, FR_RA, FR_RB, FR_RD, FR_ROD, N_JOINTS, TC_O8, TC_O10, TR_BRANCH, TR_COUPLER, TR_CRANK,
-    TR_LF,
+    FR_MID, FR_PROX, FR_RA, FR_RB, FR_RD, FR_ROD, TC_O8, TC_O10, TR_BRANCH, TR_COUPLER, TR_CRANK, TR_LF,
 )
+from .packed import FastModel
+from .workspace import BOOL, C128, F64, I64, Workspace, for_fm, kernel_salt, with_status
 
 # solve's status codes (the Python wrapper names them): 0 solved
 NOT_FINITE, NOT_SYMMETRIC, NOT_POSITIVE = 1, 2, 3
-LOOP = 4  # mass_and_bias: a loop cannot close at q (fast's st, sd say which)
-MAX_COLS = 9  # non-zero Jacobian columns of one body
+LOOP = 4  # mass_and_bias: a loop cannot close at q (the workspace's st, sd say which)
 
 
-@njit  # not cached on its own: it inlines fast.py's code (see _SALT); its cached callers hold it
-def _arm_columns(fm, R, o, b, cx, cy, cz, jv, jw, cols):
+@njit  # not cached on its own: it inlines fast.py's code (see kernel_salt); its cached callers hold it
+def _arm_columns(fm: FastModel, R: F64, o: F64, b: int, cx: float, cy: float, cz: float, jv: F64, jw: F64,
+                 cols: I64) -> int:
     """The arm joints' columns of body b (centre of mass C): rigid rotations about k_j through O_j."""
     n = b + 1 if b < 7 else 7
     ax = fm.arm_axes
@@ -61,7 +64,9 @@ def _arm_columns(fm, R, o, b, cx, cy, cz, jv, jw, cols):
 
 
 @njit
-def _planar_column(m, w, n0, n1, n2, e0, e1, e2, f0, f1, f2, zd, ox, oy, oz, cx, cy, cz, jv, jw):
+def _planar_column(m: int, w: float, n0: float, n1: float, n2: float, e0: float, e1: float, e2: float, f0: float,
+                   f1: float, f2: float, zd: complex, ox: float, oy: float, oz: float, cx: float, cy: float, cz: float,
+                   jv: F64, jw: F64) -> None:
     """Column m of a body turning at rate w about n, its origin O moving in the plane at the planar velocity
     zd (the point u + i w of the plane is e u + f w): J_w = w n, J_v = v_O + w n x (C - O)."""
     w0, w1, w2 = w * n0, w * n1, w * n2
@@ -73,7 +78,7 @@ def _planar_column(m, w, n0, n1, n2, e0, e1, e2, f0, f1, f2, zd, ox, oy, oz, cx,
 
 
 @njit
-def _accumulate(m, J, R, first, ncol, cols, jv, jw, iw, A):
+def _accumulate(m: float, J: F64, R: F64, first: int, ncol: int, cols: I64, jv: F64, jw: F64, iw: F64, A: F64) -> None:
     """A += m J_v^T J_v + J_w^T (R J R^T) J_w of one body (mass m, inertia J about its centre in the frame R)
     over its ncol non-zero columns, the pairs whose later column is at or after ``first`` (upper triangle)."""
     for c in range(first, ncol):
@@ -96,7 +101,39 @@ def _accumulate(m, J, R, first, ncol, cols, jv, jw, iw, A):
 
 
 @njit
-def _add_to_composite(m, J, R, cx, cy, cz, hand):
+def _own(m: float, J: F64, R: F64, cx: float, cy: float, cz: float, ncol: int, cols: I64, jv: F64, jw: F64, iw: F64,
+         A: F64, P: F64, H: F64) -> None:
+    """A += m J_v^T J_v + J_w^T (R J R^T) J_w of one body of the hand over its own columns (psi, its rod: the
+    ncol columns of jv, jw, in increasing order), and their momenta at unit rate: P[col] += m J_v,
+    H[col] += C x m J_v + R J R^T J_w (about the origin of frame 0), from which the arm columns' cross terms
+    follow (mass_matrix)."""
+    for c in range(ncol):
+        b0 = R[0, 0] * jw[0, c] + R[1, 0] * jw[1, c] + R[2, 0] * jw[2, c]
+        b1 = R[0, 1] * jw[0, c] + R[1, 1] * jw[1, c] + R[2, 1] * jw[2, c]
+        b2 = R[0, 2] * jw[0, c] + R[1, 2] * jw[1, c] + R[2, 2] * jw[2, c]
+        t0 = J[0, 0] * b0 + J[0, 1] * b1 + J[0, 2] * b2
+        t1 = J[1, 0] * b0 + J[1, 1] * b1 + J[1, 2] * b2
+        t2 = J[2, 0] * b0 + J[2, 1] * b1 + J[2, 2] * b2
+        i0 = R[0, 0] * t0 + R[0, 1] * t1 + R[0, 2] * t2
+        i1 = R[1, 0] * t0 + R[1, 1] * t1 + R[1, 2] * t2
+        i2 = R[2, 0] * t0 + R[2, 1] * t1 + R[2, 2] * t2
+        iw[0, c], iw[1, c], iw[2, c] = i0, i1, i2
+        kc = cols[c]
+        mv0, mv1, mv2 = m * jv[0, c], m * jv[1, c], m * jv[2, c]
+        x0, x1, x2 = _cross(cx, cy, cz, mv0, mv1, mv2)
+        P[kc, 0] += mv0
+        P[kc, 1] += mv1
+        P[kc, 2] += mv2
+        H[kc, 0] += x0 + i0
+        H[kc, 1] += x1 + i1
+        H[kc, 2] += x2 + i2
+        for r in range(c + 1):
+            A[cols[r], kc] += (jv[0, r] * mv0 + jv[1, r] * mv1 + jv[2, r] * mv2
+                               + jw[0, r] * i0 + jw[1, r] * i1 + jw[2, r] * i2)
+
+
+@njit
+def _add_to_composite(m: float, J: F64, R: F64, cx: float, cy: float, cz: float, hand: F64) -> None:
     """hand = (mass, first moments (3), inertia about the origin of frame 0 (3 x 3, by rows)) += the body's:
     R J R^T + m (|C|^2 E - C C^T) by the parallel-axis theorem."""
     hand[0] += m
@@ -114,15 +151,22 @@ def _add_to_composite(m, J, R, cx, cy, cz, hand):
 
 
 @njit
-def mass_matrix(fm, q, R, o, p, A, jv, jw, iw, cols):
-    """A(q) (13, 13) from the body Jacobians (module docstring), given the positions of the kinematics at q:
-    R (45, 3, 3), o (45, 3) the bodies' origins, p (P, 3) the points (centres of mass last)."""
+def mass_matrix(fm: FastModel, ws: Workspace, q: F64) -> None:
+    """A(q) (13, 13) into ws.A from the body Jacobians (module docstring), given the positions of the
+    kinematics at q in ws: R (45, 3, 3), o (45, 3) the bodies' origins, p (P, 3) the points (centres of mass
+    last). Scratch: ws.jv, jw, iw, cols, hand, Jh."""
+    R, o, p, A = ws.R, ws.o, ws.p, ws.A
+    jv, jw, iw, cols = ws.jv, ws.jw, ws.iw, ws.cols
+    Pm, Hm = ws.mom[0], ws.mom[1]
     nb = fm.mass.shape[0]
     c0 = p.shape[0] - nb
     n = A.shape[0]
     for i in range(n):
         for k in range(n):
             A[i, k] = 0.0
+        for k in range(3):
+            Pm[i, k] = 0.0
+            Hm[i, k] = 0.0
     zero = 0j
     # plate frame 7: the thumb four-bar's plane, normal z7
     P = PLATE
@@ -139,7 +183,9 @@ def mass_matrix(fm, q, R, o, p, A, jv, jw, iw, cols):
     # The arm joints move the plate and everything it carries as one rigid body: their block of A is that of
     # the composite body (its mass, centre and inertia), the bodies' own columns (psi, the rods) are added
     # body by body with their cross terms.
-    hand = np.zeros(13)
+    hand = ws.hand
+    for i in range(hand.shape[0]):
+        hand[i] = 0.0
     for b in range(PLATE, nb):
         _add_to_composite(fm.mass[b], fm.inertia[b], R[b], p[c0 + b, 0], p[c0 + b, 1], p[c0 + b, 2], hand)
     for b in range(PLATE):  # the arm bodies 1 ... 6: arm joints only
@@ -150,22 +196,24 @@ def mass_matrix(fm, q, R, o, p, A, jv, jw, iw, cols):
     hx, hy, hz = hand[1] / mh, hand[2] / mh, hand[3] / mh
     hc = (hx, hy, hz)
     hh = hx * hx + hy * hy + hz * hz
-    Jh = np.empty((3, 3))  # about the composite's centre, frame 0
+    Jh = ws.Jh  # about the composite's centre, frame 0
     for i in range(3):
         for k in range(3):
             Jh[i, k] = hand[4 + 3 * i + k] - mh * ((hh if i == k else 0.0) - hc[i] * hc[k])
     ncol = _arm_columns(fm, R, o, PLATE, hx, hy, hz, jv, jw, cols)
-    _accumulate(mh, Jh, np.eye(3), 0, ncol, cols, jv, jw, iw, A)
+    _accumulate(mh, Jh, ws.eye, 0, ncol, cols, jv, jw, iw, A)
+    # The bodies of the hand: their own columns (psi, their rod) body by body; the arm columns' cross terms
+    # with them from their momenta at unit rate, A[j, s] = k_j . (H_s - O_j x P_s) (the moment about O_j of
+    # what column s moves, along the arm joint's axis).
     for k in range(3):  # bodies 8, 9, 10
         b = LINK8 + k
         cx, cy, cz = p[c0 + b, 0], p[c0 + b, 1], p[c0 + b, 2]
-        ncol = _arm_columns(fm, R, o, b, cx, cy, cz, jv, jw, cols)
         w = 1.0 if k == 0 else (w9 if k == 1 else w10)
         zd = v9 if k == 1 else zero
-        _planar_column(ncol, w, n0, n1, n2, e0, e1, e2, f0, f1, f2, zd, o[b, 0], o[b, 1], o[b, 2], cx, cy, cz,
+        _planar_column(0, w, n0, n1, n2, e0, e1, e2, f0, f1, f2, zd, o[b, 0], o[b, 1], o[b, 2], cx, cy, cz,
                        jv, jw)
-        cols[ncol] = 7
-        _accumulate(fm.mass[b], fm.inertia[b], R[b], ncol, ncol + 1, cols, jv, jw, iw, A)
+        cols[0] = 7
+        _own(fm.mass[b], fm.inertia[b], R[b], cx, cy, cz, 1, cols, jv, jw, iw, A, Pm, Hm)
     fc, fr = fm.finger_c, fm.finger_r
     for d in range(N_FINGERS):
         # frame 10 of the finger: body 10 for the thumb, fixed on the plate for the others
@@ -211,8 +259,7 @@ def mass_matrix(fm, q, R, o, p, A, jv, jw, iw, cols):
         for k in range(7):
             b = b0 + k
             cx, cy, cz = p[c0 + b, 0], p[c0 + b, 1], p[c0 + b, 2]
-            ncol = _arm_columns(fm, R, o, b, cx, cy, cz, jv, jw, cols)
-            first = ncol
+            ncol = 0
             if d == 0:  # carried by body 10 when the thumb turns
                 _planar_column(ncol, w10, n0, n1, n2, e0, e1, e2, f0, f1, f2, zero, o[THUMB10, 0],
                                o[THUMB10, 1], o[THUMB10, 2], cx, cy, cz, jv, jw)
@@ -235,7 +282,14 @@ def mass_matrix(fm, q, R, o, p, A, jv, jw, iw, cols):
             _planar_column(ncol, w, g01, g11, g21, g00, g10, g20, -g02, -g12, -g22, zd, o[b, 0], o[b, 1],
                            o[b, 2], cx, cy, cz, jv, jw)
             cols[ncol] = 8 + d
-            _accumulate(fm.mass[b], fm.inertia[b], R[b], first, ncol + 1, cols, jv, jw, iw, A)
+            _own(fm.mass[b], fm.inertia[b], R[b], cx, cy, cz, ncol + 1, cols, jv, jw, iw, A, Pm, Hm)
+    ax = fm.arm_axes
+    for j in range(7):
+        k0, k1, k2 = R[j, 0, ax[j]], R[j, 1, ax[j]], R[j, 2, ax[j]]
+        oj0, oj1, oj2 = o[j, 0], o[j, 1], o[j, 2]
+        for s in range(7, n):
+            x0, x1, x2 = _cross(oj0, oj1, oj2, Pm[s, 0], Pm[s, 1], Pm[s, 2])
+            A[j, s] += k0 * (Hm[s, 0] - x0) + k1 * (Hm[s, 1] - x1) + k2 * (Hm[s, 2] - x2)
     arm = fm.armature
     for i in range(n):
         A[i, i] += arm[i]
@@ -244,7 +298,7 @@ def mass_matrix(fm, q, R, o, p, A, jv, jw, iw, cols):
 
 
 @njit(cache=True)
-def solve(A, D, Q, free, L, rhs, x):
+def solve(A: F64, D: F64, Q: F64, free: BOOL, L: F64, rhs: F64, x: F64) -> int:
     """qdd = A^-1 (Q - D) on the free parameters, 0 on the others, (7.17)-(7.20), by Cholesky (lower, as
     LAPACK's potrf). Returns 0; NOT_FINITE, NOT_SYMMETRIC; or NOT_POSITIVE + 16 j when the j-th leading
     minor of A on the free parameters is not positive (j from 1)."""
@@ -297,60 +351,50 @@ def solve(A, D, Q, free, L, rhs, x):
     return 0
 
 
-# numba keys its on-disk cache by this module's file and by the kernel's own bytecode only: the mechanics it
-# inlines from fast.py (and the constants of packed.py and planar.py) would not invalidate it. The kernels
-# below are closures over a hash of those sources, and a closure's contents are part of numba's cache key
-# (as in core.stream); each is a closure over the salt only (another dispatcher among its contents would
-# enter the key by its pickle, which differs from process to process), and they call each other as module
-# globals.
-_SALT = hashlib.sha256(b"".join(Path(str(m.__file__)).read_bytes()
-                                for m in (fast, packed, planar, springs))).hexdigest()
+# The kernels below inline fast.py's mechanics: each is a closure over workspace.kernel_salt() (the hash of
+# the kernel sources, part of numba's cache key), and they call each other as module globals.
 
 
-def _make_mass_and_bias(salt: str):
+def _make_mass_and_bias(salt: str) -> Callable[..., int]:
     @njit(cache=True)
-    def mass_and_bias(fm, q, qd, g, tf, tm, A, D, qdd, R, w, pts, jq, rm, st, sd, jac):
-        """A, D of (7.12) at (q, qd) (module docstring): one inverse dynamics at qdd = 0 with the loads (g (3,),
-        tf, tm (5, 3)) for D, the body Jacobians for A. Scratch: qdd (13,), R (45, 3, 3), w (7, 45, 3),
-        pts (3, P, 3), jq (61,), rm (2, 61, 3), jac (3, 3, MAX_COLS) and (st (6,), sd (6, 3)) the loop
-        status of fast.kinematics_one. Returns 0, or LOOP."""
+    def mass_and_bias(fm: FastModel, ws: Workspace, q: F64, qd: F64, g: F64, tf: F64, tm: F64) -> int:
+        """A, D of (7.12) at (q, qd) into ws.A, ws.D (module docstring): one inverse dynamics at qdd = 0 with the
+        loads (g (3,), tf, tm (5, 3)) for D, the body Jacobians for A from the same kinematics. Returns 0, or
+        LOOP (ws.st, ws.sd say which loop)."""
         if len(salt) == 0:  # never true: it only makes the salt part of the compiled closure
             return -1
-        o, vo, ao, om, ep, rf, rt = w[0], w[1], w[2], w[3], w[4], w[5], w[6]
-        p, v, a = pts[0], pts[1], pts[2]
+        qdd = ws.qdd
         for k in range(qdd.shape[0]):
             qdd[k] = 0.0
-        if kinematics_one(fm, q, qd, qdd, False, R, o, vo, ao, om, ep, jq, jq, jq, p, v, a, st, sd):
+        if kinematics_one(fm, ws, q, qd, qdd, False, True):
             return LOOP
-        dynamics_one(fm, qdd, g, tf, tm, R, om, ep, p, a, rf, rt, rm[0], rm[1], D)  # (7.22)
-        cols = np.empty(MAX_COLS, np.int64)
-        mass_matrix(fm, q, R, o, p, A, jac[0], jac[1], jac[2], cols)
+        dynamics_one(fm, ws, qdd, g, tf, tm, ws.D)  # (7.22)
+        mass_matrix(fm, ws, q)
         return 0
 
     return mass_and_bias
 
 
-mass_and_bias = _make_mass_and_bias(_SALT)
+mass_and_bias = _make_mass_and_bias(kernel_salt())
 
 
-def _make_thesis(salt: str):
+def _make_thesis(salt: str) -> Callable[..., int]:
     @njit(cache=True)
-    def mass_and_bias_thesis(fm, q, qd, g, tf, tm, A, D, qdd, es, R, w, pts, jq, rm, st, sd):
-        """A, D by (7.21)-(7.24): 14 inverse dynamics, qdd = 0 then e_1 ... e_13 (the thesis' method, kept as
-        the check of mass_and_bias). Returns 0, or LOOP."""
+    def mass_and_bias_thesis(fm: FastModel, ws: Workspace, q: F64, qd: F64, g: F64, tf: F64, tm: F64) -> int:
+        """A, D into ws.A, ws.D by (7.21)-(7.24): 14 inverse dynamics, qdd = 0 then e_1 ... e_13 (the thesis'
+        method, kept as the check of mass_and_bias). Returns 0, or LOOP."""
         if len(salt) == 0:  # never true: it only makes the salt part of the compiled closure
             return -1
-        o, vo, ao, om, ep, rf, rt = w[0], w[1], w[2], w[3], w[4], w[5], w[6]
-        p, v, a = pts[0], pts[1], pts[2]
+        qdd, es, A, D = ws.qdd, ws.es, ws.A, ws.D
         n = q.shape[0]
         for s in range(n + 1):
             for k in range(n):
                 qdd[k] = 0.0
             if s > 0:
                 qdd[s - 1] = 1.0
-            if kinematics_one(fm, q, qd, qdd, False, R, o, vo, ao, om, ep, jq, jq, jq, p, v, a, st, sd):
+            if kinematics_one(fm, ws, q, qd, qdd, False, True):
                 return LOOP
-            dynamics_one(fm, qdd, g, tf, tm, R, om, ep, p, a, rf, rt, rm[0], rm[1], es)
+            dynamics_one(fm, ws, qdd, g, tf, tm, es)
             if s == 0:
                 for k in range(n):
                     D[k] = es[k]  # (7.22)
@@ -362,44 +406,92 @@ def _make_thesis(salt: str):
     return mass_and_bias_thesis
 
 
-mass_and_bias_thesis = _make_thesis(_SALT)
+mass_and_bias_thesis = _make_thesis(kernel_salt())
 
 
-def _make_batch(salt: str, thesis: bool):
+def _make_batch(salt: str, thesis: bool) -> Callable[..., int]:
     # one entry point per method, so that a process compiles only the one it uses
     @njit(cache=True)
-    def eom_batch(fb, ib, cb, q, qd, g, tf, tm, A, D, st, sd):
+    def eom_batch(fb: F64, ib: I64, cb: C128, q: F64, qd: F64, g: F64, tf: F64, tm: F64, A: F64, D: F64, st: I64,
+                  sd: F64) -> int:
         """A (K, 13, 13), D (K, 13) at K states (tf, tm: (1 or K, 5, 3)); st (K, 6), sd (K, 6, 3) the loop
         status of each. Returns the number of states whose loops closed (stops at the first that fails)."""
         if len(salt) == 0:  # never true: it only makes the salt part of the compiled closure
             return -1
         fm = unpack(fb, ib, cb)
-        nb = fm.mass.shape[0]
-        npt = fm.point_body.shape[0]
+        ws0 = for_fm(fm)
         n = q.shape[1]
-        R = np.empty((nb, 3, 3))
-        w = np.empty((7, nb, 3))
-        pts = np.empty((3, npt, 3))
-        jq = np.empty(N_JOINTS)
-        rm = np.empty((2, N_JOINTS, 3))
-        qdd = np.empty(n)
-        es = np.empty(n)
-        jac = np.empty((3, 3, MAX_COLS))
         for i in range(q.shape[0]):
             ti = i if tf.shape[0] > 1 else 0
             mi = i if tm.shape[0] > 1 else 0
+            ws = with_status(ws0, st[i], sd[i])
             if thesis:
-                status = mass_and_bias_thesis(fm, q[i], qd[i], g, tf[ti], tm[mi], A[i], D[i], qdd, es, R, w, pts,
-                                              jq, rm, st[i], sd[i])
+                status = mass_and_bias_thesis(fm, ws, q[i], qd[i], g, tf[ti], tm[mi])
             else:
-                status = mass_and_bias(fm, q[i], qd[i], g, tf[ti], tm[mi], A[i], D[i], qdd, R, w, pts, jq, rm,
-                                       st[i], sd[i], jac)
+                status = mass_and_bias(fm, ws, q[i], qd[i], g, tf[ti], tm[mi])
             if status:
                 return i
+            for r in range(n):
+                D[i, r] = ws.D[r]
+                for c in range(n):
+                    A[i, r, c] = ws.A[r, c]
         return q.shape[0]
 
     return eom_batch
 
 
-eom_batch = _make_batch(_SALT, False)
-eom_batch_thesis = _make_batch(_SALT, True)
+eom_batch = _make_batch(kernel_salt(), False)
+eom_batch_thesis = _make_batch(kernel_salt(), True)
+
+
+def _make_rhs(salt: str) -> Callable[..., int]:
+    @njit(cache=True)
+    def accelerations_one(fb: F64, ib: I64, cb: C128, x: F64, lb: F64, out: F64) -> int:
+        """One right-hand side of (7.17) in one call of few arguments: qdd = A^-1 (Q - D) into out (13,) at
+        x (3, 13) = q, qd, Q (the generalised efforts), every parameter free, with the loads lb (33,): gravity,
+        the tip forces (5, 3) and moments (5, 3). Returns 0; LOOP (a loop cannot close at q); or solve's
+        status."""
+        if len(salt) == 0:  # never true: it only makes the salt part of the compiled closure
+            return -1
+        fm = unpack(fb, ib, cb)
+        ws = for_fm(fm)
+        q, qd, Q = x[0], x[1], x[2]
+        for k in range(q.shape[0]):
+            if not (math.isfinite(q[k]) and math.isfinite(qd[k])):
+                return NOT_FINITE
+        if mass_and_bias(fm, ws, q, qd, lb[0:3], lb[3:18].reshape((5, 3)), lb[18:33].reshape((5, 3))):
+            return LOOP
+        for k in range(ws.free.shape[0]):
+            ws.free[k] = True
+        return solve(ws.A, ws.D, Q, ws.free, ws.L, ws.rhs, out)
+
+    return accelerations_one
+
+
+accelerations_one = _make_rhs(kernel_salt())
+
+
+def accelerations_fn(model: Model, loads: Loads | None = None) -> Callable[[np.ndarray, np.ndarray, np.ndarray],
+                                                                           np.ndarray]:
+    """A function (q, qd, Q) -> qdd (13,) of (7.17) at these loads (checked once, a ValueError here), every
+    parameter free: one compiled call (:func:`accelerations_one`) per right-hand side. A state it refuses
+    raises the error naming the cause: AssemblyError (a loop), ValueError (a non-finite input),
+    DynamicsError (A not positive definite)."""
+    g, tf, tm = load_arrays(model, loads, 1)
+    lb = np.concatenate([np.ravel(g), np.ravel(tf), np.ravel(tm)])
+    blobs = packed.of(model).blobs
+
+    def rhs(q: np.ndarray, qd: np.ndarray, Q: np.ndarray) -> np.ndarray:
+        x = np.empty((3, N_CONTROL))
+        x[0], x[1], x[2] = q, qd, Q
+        out = np.empty(N_CONTROL)
+        status = accelerations_one(*blobs, x, lb, out)
+        if status == 0:
+            return out
+        efforts_batch(model, x[0:1], x[1:2], None, loads)  # raises, naming a loop or a non-finite input
+        from .direct import DynamicsError  # the error class of the equations of motion
+
+        raise DynamicsError(f"the equations of motion at this state cannot be solved (status {status}: "
+                            "not finite, not symmetric or not positive definite)")
+
+    return rhs

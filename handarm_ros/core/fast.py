@@ -30,20 +30,25 @@ dense 270 x 270 solve of the same equations, the virtual powers of section
 6.2, finite differences of positions and velocities, Poisson's relation, the
 URDF's forward kinematics, the loop-closure residuals, energy balance.
 
-The kernels take the packed model (``model.packed``, :mod:`.packed`) as three
-flat read-only arrays and rebuild the FastModel inside with
+The kernels of one sample take the packed model (a FastModel), a workspace
+(:class:`.workspace.Workspace`, the scratch and per-sample outputs) and the
+sample. The entry points take the packed model as three flat read-only arrays
+(``packed.of(model).blobs``) and rebuild the FastModel inside with
 ``unpack(fb, ib, cb)``, so other compiled code (the direct dynamics'
 right-hand side, the nodes' per-sample step) calls them without going through
-Python; see ``_dyn_range`` for the scratch arrays they need. Everything is
-compiled with ``cache=True``: the first call in a fresh environment compiles
-(about 30 s for all entry points, ``python -m handarm_ros.core.warmup``),
-later processes load the cache (< 1 s).
+Python. :func:`velocity_kinematics` is the kinematics without accelerations,
+for a caller that needs only positions and velocities. Everything is compiled
+with ``cache=True``: the first call in a fresh environment compiles
+(``python -m handarm_ros.core.warmup``), later processes load the cache.
 """
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from typing import NamedTuple, NoReturn
 
 import numpy as np
+import numpy.typing as npt
 
 try:
     import numba
@@ -52,7 +57,7 @@ except ImportError as exc:  # pragma: no cover - numba is a required dependency
     raise ImportError("handarm_ros needs numba (pip install numba==0.68.1)") from exc
 
 from .data import InverseDynamics, Kinematics, Loads, check_inputs, check_loads
-from . import springs
+from . import packed, springs
 from .errors import AssemblyError
 from .model import LINK8, N_CONTROL, N_FINGERS, PLATE, Model
 from .packed import (  # noqa: F401 - the kernels read these as compile-time constants
@@ -64,41 +69,46 @@ from .packed import (  # noqa: F401 - the kernels read these as compile-time con
     TR_PLANEZ, FastModel,
 )
 from .planar import DEAD_CENTRE_SIN
+from .workspace import C128, F64, I64, Workspace, for_fm, with_kinematics, with_reactions, with_status
+
+TwoBar = tuple[int, complex, complex, complex, complex, float, float, complex, float, float, float]
+Vec = tuple[float, ...]
 
 # --------------------------------------------------------------------------- small helpers (scalars only: no
 # arrays cross a call in the hot loops, which would cost an atomic reference count each)
 
 
 @njit(cache=True)
-def _cross(a0, a1, a2, b0, b1, b2):
+def _cross(a0: float, a1: float, a2: float, b0: float, b1: float, b2: float) -> tuple[float, float, float]:
     return a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
 
 
 @njit(cache=True)
-def _wrap(a):
+def _wrap(a: float) -> float:
     """Angle to (-pi, pi], as planar.wrap."""
     return np.pi - np.mod(np.pi - a, 2.0 * np.pi)
 
 
 @njit(cache=True)
-def _dot2(a, b):
+def _dot2(a: complex, b: complex) -> float:
     return a.real * b.real + a.imag * b.imag
 
 
 @njit(cache=True)
-def _unit(z):
+def _unit(z: complex) -> complex:
     """z / |z|: the rotor exp(i angle(z))."""
     s = 1.0 / math.sqrt(z.real * z.real + z.imag * z.imag)
     return complex(z.real * s, z.imag * s)
 
 
 @njit(cache=True)
-def _angle(z):
+def _angle(z: complex) -> float:
     return math.atan2(z.imag, z.real)
 
 
 @njit(cache=True)
-def _two_bar(pi, vi, ai, pj, vj, aj, li, lj, branch):
+def _two_bar(pi: complex, vi: complex, ai: complex, pj: complex, vj: complex, aj: complex, li: float, lj: float,
+             branch: float) -> TwoBar:
     """planar.two_bar for one loop: (status, p, v, a, ri, omega_i, eps_i, rj, omega_j, eps_j, dist) with
     ri = P - Oi, rj = P - Oj (their angles are the bars' angles); status 1: the bars cannot meet, 2: dead
     centre (then the rest is nan)."""
@@ -129,7 +139,9 @@ def _two_bar(pi, vi, ai, pj, vj, aj, li, lj, branch):
 
 
 @njit(cache=True)
-def _carry(fR, fo, fv, fa, fw, fe, axis, iw, sw, z0, rot, w, e, z, zd, zdd):
+def _carry(fR: Vec, fo: Vec, fv: Vec, fa: Vec, fw: Vec, fe: Vec, axis: int, iw: int, sw: float, z0: float,
+           rot: complex, w: float, e: float, z: complex, zd: complex, zdd: complex
+           ) -> tuple[Vec, Vec, Vec, Vec, Vec, Vec]:
     """kinematics._carry for one body moving in a plane of frame f: fR (9-tuple, by rows), origin, its velocity
     and acceleration, angular velocity and acceleration (3-tuples); the body turns by angle(rot) about
     fR[:, axis] at rate w, acceleration e; its origin is the plane point z (rates zd, zdd), u + i w being
@@ -179,8 +191,8 @@ def _carry(fR, fo, fv, fa, fw, fe, axis, iw, sw, z0, rot, w, e, z, zd, zdd):
 
 
 @njit(cache=True)
-def _finite(x):
-    for i in range(x.shape[0]):
+def _finite(x: F64) -> bool:
+    for i in range(x.shape[0]):  # noqa: SIM110 - numba compiles no generator expression
         if not math.isfinite(x[i]):
             return False
     return True
@@ -190,14 +202,20 @@ def _finite(x):
 
 
 @njit(cache=True)
-def kinematics_one(fm, q, qd, qdd, full, R, o, vo, ao, om, ep, jq, jqd, jqdd, p, v, a, st, sd):
-    """Kinematics of one sample into R (45, 3, 3), o, vo, ao, om, ep (45, 3), jq, jqd, jqdd (61,), p, v, a (P, 3).
+def kinematics_one(fm: FastModel, ws: Workspace, q: F64, qd: F64, qdd: F64, full: bool, accel: bool) -> int:
+    """Kinematics of one sample into the workspace ws: R (45, 3, 3), o, vo, ao, om, ep (45, 3), jq, jqd, jqdd
+    (61,), p, v, a (P, 3).
 
     full=False skips what the dynamics does not use: vo, v, jq, jqd, jqdd and the accelerations a of the points
-    other than the centres of mass are left untouched. st (6,) gets the
-    loop failure code of the thumb and of each finger (0: assembled), sd (6, 3) the failing pivots' distance
-    and bar lengths. Returns 0, or 1 when a loop failed.
+    other than the centres of mass are left untouched. accel=False skips the accelerations (ao, ep, jqdd, a
+    untouched; qdd is not read): positions and velocities only. ws.st (6,) gets the loop failure code of the
+    thumb and of each finger (0: assembled), ws.sd (6, 3) the failing pivots' distance and bar lengths.
+    Returns 0, or 1 when a loop failed.
     """
+    R, o, vo, ao, om, ep = ws.R, ws.o, ws.vo, ws.ao, ws.om, ws.ep
+    jq, jqd, jqdd, p, v, a, st, sd = ws.jq, ws.jqd, ws.jqdd, ws.p, ws.v, ws.a, ws.st, ws.sd
+    if not accel:
+        qdd = qd  # read only where the accelerations are written (never)
     for i in range(6):
         st[i] = 0
     # ---- arm, serial chain O1..O7: R_i = R_{i-1} T_axis(q_i), (4.4)-(4.9); (5.2), (5.7); (5.3), (5.8)
@@ -233,11 +251,12 @@ def kinematics_one(fm, q, qd, qdd, full, R, o, vo, ao, om, ep, jq, jqd, jqdd, p,
         w1 += wr1
         w2 += wr2
         om[i, 0], om[i, 1], om[i, 2] = w0, w1, w2
-        ep[i, 0], ep[i, 1], ep[i, 2] = e0, e1, e2
         o[i, 0], o[i, 1], o[i, 2] = p0, p1, p2
         if full:
             vo[i, 0], vo[i, 1], vo[i, 2] = v0, v1, v2
-        ao[i, 0], ao[i, 1], ao[i, 2] = a0, a1, a2
+        if accel:
+            ep[i, 0], ep[i, 1], ep[i, 2] = e0, e1, e2
+            ao[i, 0], ao[i, 1], ao[i, 2] = a0, a1, a2
         if i < 6:
             L = arm_len[i]
             r0, r1, r2 = L * R[i, 0, 0], L * R[i, 1, 0], L * R[i, 2, 0]
@@ -258,7 +277,7 @@ def kinematics_one(fm, q, qd, qdd, full, R, o, vo, ao, om, ep, jq, jqd, jqdd, p,
     R7 = (R[P, 0, 0], R[P, 0, 1], R[P, 0, 2], R[P, 1, 0], R[P, 1, 1], R[P, 1, 2], R[P, 2, 0], R[P, 2, 1], R[P, 2, 2])
     o7 = (o[P, 0], o[P, 1], o[P, 2])
     v7 = (v0, v1, v2)
-    a7 = (ao[P, 0], ao[P, 1], ao[P, 2])
+    a7 = (a0, a1, a2)
     w7 = (w0, w1, w2)
     e7 = (e0, e1, e2)
 
@@ -278,7 +297,7 @@ def kinematics_one(fm, q, qd, qdd, full, R, o, vo, ao, om, ep, jq, jqd, jqdd, p,
     w9, e9 = res[5], res[6]
     w10, e10 = res[8], res[9]
     rots = (x8, _unit(res[4]), _unit(res[7]) * tc[TC_CGF])  # phi10 = angle(F - O10) - angle(F)
-    ws = (psid, w9, w10)
+    rates = (psid, w9, w10)
     es = (psidd, e9, e10)
     zs = (tc[TC_O8], p9, tc[TC_O10])
     zds = (zero, v9, zero)
@@ -286,11 +305,13 @@ def kinematics_one(fm, q, qd, qdd, full, R, o, vo, ao, om, ep, jq, jqd, jqdd, p,
     zc = tr[TR_PLANEZ]
     for k in range(3):
         b = LINK8 + k  # bodies 8, 9, 10
-        Rb, ob, vb, ab, wb, eb = _carry(R7, o7, v7, a7, w7, e7, 2, 1, 1.0, zc, rots[k], ws[k], es[k], zs[k],
+        Rb, ob, vb, ab, wb, eb = _carry(R7, o7, v7, a7, w7, e7, 2, 1, 1.0, zc, rots[k], rates[k], es[k], zs[k],
                                         zds[k], zdds[k])
         for r in range(3):
             R[b, r, 0], R[b, r, 1], R[b, r, 2] = Rb[3 * r], Rb[3 * r + 1], Rb[3 * r + 2]
-            o[b, r], ao[b, r], om[b, r], ep[b, r] = ob[r], ab[r], wb[r], eb[r]
+            o[b, r], om[b, r] = ob[r], wb[r]
+            if accel:
+                ao[b, r], ep[b, r] = ab[r], eb[r]
             if full:
                 vo[b, r] = vb[r]
         if k == 2:
@@ -303,9 +324,12 @@ def kinematics_one(fm, q, qd, qdd, full, R, o, vo, ao, om, ep, jq, jqd, jqdd, p,
         jq[9] = _wrap(phi10 - tr[TR_OFF + 2])
         jq[10] = _wrap((phi10 - phi9) - tr[TR_OFF + 3])
         jqd[7], jqd[8], jqd[9], jqd[10] = psid, w9 - psid, w10, w10 - w9
-        jqdd[7], jqdd[8], jqdd[9], jqdd[10] = psidd, e9 - psidd, e10, e10 - e9
         for i in range(7):
-            jq[i], jqd[i], jqdd[i] = q[i], qd[i], qdd[i]
+            jq[i], jqd[i] = q[i], qd[i]
+        if accel:
+            jqdd[7], jqdd[8], jqdd[9], jqdd[10] = psidd, e9 - psidd, e10, e10 - e9
+            for i in range(7):
+                jqdd[i] = qdd[i]
 
     # ---- the five fingers: frame 10, then the linkage in its x10-z10 plane
     fc, fr = fm.finger_c, fm.finger_r
@@ -396,7 +420,9 @@ def kinematics_one(fm, q, qd, qdd, full, R, o, vo, ao, om, ep, jq, jqd, jqdd, p,
                                             f_zs[k], f_zds[k], f_zdds[k])
             for r in range(3):
                 R[b, r, 0], R[b, r, 1], R[b, r, 2] = Rb[3 * r], Rb[3 * r + 1], Rb[3 * r + 2]
-                o[b, r], ao[b, r], om[b, r], ep[b, r] = ob[r], ab[r], wb[r], eb[r]
+                o[b, r], om[b, r] = ob[r], wb[r]
+                if accel:
+                    ao[b, r], ep[b, r] = ab[r], eb[r]
                 if full:
                     vo[b, r] = vb[r]
         if full:
@@ -410,7 +436,7 @@ def kinematics_one(fm, q, qd, qdd, full, R, o, vo, ao, om, ep, jq, jqd, jqdd, p,
             phi17 = _angle(fb2[7])
             j0 = 11 + 10 * d
             off = FR_OFF
-            jq[j0], jqd[j0], jqdd[j0] = s, sd_, sdd
+            jq[j0], jqd[j0] = s, sd_
             jq[j0 + 1] = _wrap((phi12 - alpha) - fr[d, off])
             jq[j0 + 2] = _wrap(phi13 - fr[d, off + 1])
             jq[j0 + 3] = _wrap((phi14 - phi13) - fr[d, off + 2])
@@ -420,15 +446,19 @@ def kinematics_one(fm, q, qd, qdd, full, R, o, vo, ao, om, ep, jq, jqd, jqdd, p,
             jq[j0 + 7] = _wrap((phi13 - phi12) - fr[d, off + 6])
             jq[j0 + 8] = _wrap((phi14 - phi15) - fr[d, off + 7])
             jq[j0 + 9] = _wrap((phi16 - phi17) - fr[d, off + 8])
-            jqd[j0 + 1], jqdd[j0 + 1] = w12, e12
-            jqd[j0 + 2], jqdd[j0 + 2] = w13, e13
-            jqd[j0 + 3], jqdd[j0 + 3] = w14 - w13, e14 - e13
-            jqd[j0 + 4], jqdd[j0 + 4] = w15, e15
-            jqd[j0 + 5], jqdd[j0 + 5] = w16 - w14, e16 - e14
-            jqd[j0 + 6], jqdd[j0 + 6] = w17 - w13, e17 - e13
-            jqd[j0 + 7], jqdd[j0 + 7] = w13 - w12, e13 - e12
-            jqd[j0 + 8], jqdd[j0 + 8] = w14 - w15, e14 - e15
-            jqd[j0 + 9], jqdd[j0 + 9] = w16 - w17, e16 - e17
+            jqd[j0 + 1] = w12
+            jqd[j0 + 2] = w13
+            jqd[j0 + 3] = w14 - w13
+            jqd[j0 + 4] = w15
+            jqd[j0 + 5] = w16 - w14
+            jqd[j0 + 6] = w17 - w13
+            jqd[j0 + 7] = w13 - w12
+            jqd[j0 + 8] = w14 - w15
+            jqd[j0 + 9] = w16 - w17
+            if accel:
+                jqdd[j0], jqdd[j0 + 1], jqdd[j0 + 2], jqdd[j0 + 3] = sdd, e12, e13, e14 - e13
+                jqdd[j0 + 4], jqdd[j0 + 5], jqdd[j0 + 6] = e15, e16 - e14, e17 - e13
+                jqdd[j0 + 7], jqdd[j0 + 8], jqdd[j0 + 9] = e13 - e12, e14 - e15, e16 - e17
 
     # ---- every point, fixed on its body: (5.3), (5.8); for the dynamics, accelerations of the centres of
     # mass only (the last points)
@@ -445,7 +475,7 @@ def kinematics_one(fm, q, qd, qdd, full, R, o, vo, ao, om, ep, jq, jqd, jqdd, p,
         p[k, 0], p[k, 1], p[k, 2] = o[b, 0] + r0, o[b, 1] + r1, o[b, 2] + r2
         if full:
             v[k, 0], v[k, 1], v[k, 2] = vo[b, 0] + x0, vo[b, 1] + x1, vo[b, 2] + x2
-        elif k < first_com:
+        if not accel or (k < first_com and not full):
             continue
         t0, t1, t2 = _cross(ep[b, 0], ep[b, 1], ep[b, 2], r0, r1, r2)
         u0, u1, u2 = _cross(bw0, bw1, bw2, x0, x1, x2)
@@ -460,12 +490,13 @@ def kinematics_one(fm, q, qd, qdd, full, R, o, vo, ao, om, ep, jq, jqd, jqdd, p,
 
 
 @njit(cache=True)
-def dynamics_one(fm, qdd, g, tf, tm, R, om, ep, p, a, rf, rt, Rj, Mj, eff):
-    """Reactions Rj, Mj (61, 3) on each joint's child and the 13 efforts eff of one sample, from its kinematics
-    (and qdd (13,), for the actuators' armature).
+def dynamics_one(fm: FastModel, ws: Workspace, qdd: F64, g: F64, tf: F64, tm: F64, eff: F64) -> None:
+    """Reactions ws.Rj, ws.Mj (61, 3) on each joint's child and the 13 efforts eff of one sample, from its
+    kinematics in ws (kinematics_one, accelerations included) and qdd (13,), for the actuators' armature.
 
-    g (3,) gravity, tf, tm (5, 3) tip force and moment at each E; rf, rt (45, 3) are scratch.
+    g (3,) gravity, tf, tm (5, 3) tip force and moment at each E; ws.rf, ws.rt (45, 3) are scratch.
     """
+    R, om, ep, p, a, rf, rt, Rj, Mj = ws.R, ws.om, ws.ep, ws.p, ws.a, ws.rf, ws.rt, ws.Rj, ws.Mj
     nb = fm.mass.shape[0]
     c0 = p.shape[0] - nb  # centres of mass are the last points
     J0 = fm.inertia
@@ -600,7 +631,7 @@ def dynamics_one(fm, qdd, g, tf, tm, R, om, ep, p, a, rf, rt, Rj, Mj, eff):
 
 
 @njit(cache=True)
-def _status(st):
+def _status(st: I64) -> int:
     """1: a loop failed in some sample; 2: some sample has a non-finite input."""
     out = 0
     for i in range(st.shape[0]):
@@ -613,34 +644,28 @@ def _status(st):
 
 
 @njit(cache=True)
-def _inputs_finite(q, qd, qdd, i):
+def _inputs_finite(q: F64, qd: F64, qdd: F64, i: int) -> bool:
     return _finite(q[i]) and _finite(qd[i]) and _finite(qdd[i])
 
 
 @njit(cache=True)
-def _kin_range(fm, q, qd, qdd, R, o, vo, ao, om, ep, jq, jqd, jqdd, p, v, a, st, sd, lo, hi):
+def _kin_range(fm: FastModel, q: F64, qd: F64, qdd: F64, R: F64, o: F64, vo: F64, ao: F64, om: F64, ep: F64, jq: F64,
+               jqd: F64, jqdd: F64, p: F64, v: F64, a: F64, st: I64, sd: F64, lo: int, hi: int) -> None:
+    ws = for_fm(fm)
     for i in range(lo, hi):
         if not _inputs_finite(q, qd, qdd, i):
             st[i, :] = 0
             st[i, 0] = NONFINITE
             continue
-        kinematics_one(fm, q[i], qd[i], qdd[i], True, R[i], o[i], vo[i], ao[i], om[i], ep[i], jq[i], jqd[i],
-                       jqdd[i], p[i], v[i], a[i], st[i], sd[i])
+        wsi = with_kinematics(ws, R[i], o[i], vo[i], ao[i], om[i], ep[i], jq[i], jqd[i], jqdd[i], p[i], v[i], a[i],
+                              st[i], sd[i])
+        kinematics_one(fm, wsi, q[i], qd[i], qdd[i], True, True)
 
 
 @njit(cache=True)
-def _dyn_range(fm, q, qd, qdd, g, tf, tm, Rout, Mout, eff, st, sd, store, lo, hi):
-    nb = fm.mass.shape[0]
-    npt = fm.point_body.shape[0]
-    nj = Rout.shape[1]
-    R = np.empty((nb, 3, 3))
-    w = np.empty((7, nb, 3))  # per body: origin, its velocity, acceleration, omega, eps; rf, rt
-    o, vo, ao, om, ep, rf, rt = w[0], w[1], w[2], w[3], w[4], w[5], w[6]
-    pts = np.empty((3, npt, 3))
-    p, v, a = pts[0], pts[1], pts[2]
-    jq = np.empty(nj)
-    rm = np.empty((2, nj, 3))
-    Rw, Mw = rm[0], rm[1]
+def _dyn_range(fm: FastModel, q: F64, qd: F64, qdd: F64, g: F64, tf: F64, tm: F64, Rout: F64, Mout: F64, eff: F64,
+               st: I64, sd: F64, store: bool, lo: int, hi: int) -> None:
+    ws = for_fm(fm)
     per_sample = tf.shape[0] > 1
     per_sample_m = tm.shape[0] > 1
     for i in range(lo, hi):
@@ -648,39 +673,36 @@ def _dyn_range(fm, q, qd, qdd, g, tf, tm, Rout, Mout, eff, st, sd, store, lo, hi
             st[i, :] = 0
             st[i, 0] = NONFINITE
             continue
-        if kinematics_one(fm, q[i], qd[i], qdd[i], False, R, o, vo, ao, om, ep, jq, jq, jq, p, v, a, st[i], sd[i]):
-            continue
+        wsi = with_status(ws, st[i], sd[i])
         if store:
-            Rj = Rout[i]
-            Mj = Mout[i]
-        else:
-            Rj = Rw
-            Mj = Mw
-        dynamics_one(fm, qdd[i], g, tf[i if per_sample else 0], tm[i if per_sample_m else 0], R, om, ep, p, a, rf, rt,
-                     Rj, Mj, eff[i])
+            wsi = with_reactions(wsi, Rout[i], Mout[i])
+        if kinematics_one(fm, wsi, q[i], qd[i], qdd[i], False, True):
+            continue
+        dynamics_one(fm, wsi, qdd[i], g, tf[i if per_sample else 0], tm[i if per_sample_m else 0], eff[i])
 
 
 @njit(cache=True)
-def _view1(blob, h, k):
+def _view1(blob: np.ndarray, h: I64, k: int) -> np.ndarray:
     off = h[k, 1]
     return blob[off:off + h[k, 2]]
 
 
 @njit(cache=True)
-def _view2(blob, h, k):
+def _view2(blob: np.ndarray, h: I64, k: int) -> np.ndarray:
     off = h[k, 1]
     return blob[off:off + h[k, 2] * h[k, 3]].reshape((h[k, 2], h[k, 3]))
 
 
 @njit(cache=True)
-def _view3(blob, h, k):
+def _view3(blob: np.ndarray, h: I64, k: int) -> np.ndarray:
     off = h[k, 1]
     return blob[off:off + h[k, 2] * h[k, 3] * h[k, 4]].reshape((h[k, 2], h[k, 3], h[k, 4]))
 
 
 @njit(cache=True)
-def _unpack(fb, ib, cb):
-    """The FastModel whose fields are views into the three blobs (field order of FastModel)."""
+def unpack(fb: F64, ib: I64, cb: C128) -> FastModel:
+    """The FastModel whose fields are views into the three blobs of packed.of(model).blobs (field order of
+    FastModel): what a compiled entry point does first with the packed model it is given."""
     h = ib[:N_HEADER].reshape((N_HEADER // 5, 5))
     return FastModel(_view1(ib, h, 0), _view1(fb, h, 1), _view2(fb, h, 2), _view1(cb, h, 3), _view1(fb, h, 4),
                      _view2(cb, h, 5), _view2(fb, h, 6), _view3(fb, h, 7), _view1(ib, h, 8), _view2(fb, h, 9),
@@ -688,91 +710,97 @@ def _unpack(fb, ib, cb):
                      _view1(fb, h, 15), _view1(fb, h, 16), _view2(ib, h, 17), _view2(fb, h, 18))
 
 
-unpack = _unpack  # public name, for compiled callers
-
-
 @njit(cache=True)
-def _kin_serial(fb, ib, cb, q, qd, qdd, R, o, vo, ao, om, ep, jq, jqd, jqdd, p, v, a, st, sd):
-    _kin_range(_unpack(fb, ib, cb), q, qd, qdd, R, o, vo, ao, om, ep, jq, jqd, jqdd, p, v, a, st, sd, 0, q.shape[0])
+def _kin_serial(fb: F64, ib: I64, cb: C128, q: F64, qd: F64, qdd: F64, R: F64, o: F64, vo: F64, ao: F64, om: F64,
+                ep: F64, jq: F64, jqd: F64, jqdd: F64, p: F64, v: F64, a: F64, st: I64, sd: F64) -> int:
+    _kin_range(unpack(fb, ib, cb), q, qd, qdd, R, o, vo, ao, om, ep, jq, jqd, jqdd, p, v, a, st, sd, 0, q.shape[0])
     return _status(st)
 
 
 @njit(cache=True, parallel=True)
-def _kin_parallel(fb, ib, cb, q, qd, qdd, R, o, vo, ao, om, ep, jq, jqd, jqdd, p, v, a, st, sd, chunks):
+def _kin_parallel(fb: F64, ib: I64, cb: C128, q: F64, qd: F64, qdd: F64, R: F64, o: F64, vo: F64, ao: F64, om: F64,
+                  ep: F64, jq: F64, jqd: F64, jqdd: F64, p: F64, v: F64, a: F64, st: I64, sd: F64, chunks: int) -> int:
     n = q.shape[0]
     for c in prange(chunks):  # (a FastModel cannot cross into a parfor body: unpacked per chunk)
-        _kin_range(_unpack(fb, ib, cb), q, qd, qdd, R, o, vo, ao, om, ep, jq, jqd, jqdd, p, v, a, st, sd,
+        _kin_range(unpack(fb, ib, cb), q, qd, qdd, R, o, vo, ao, om, ep, jq, jqd, jqdd, p, v, a, st, sd,
                    c * n // chunks, (c + 1) * n // chunks)
     return _status(st)
 
 
 @njit(cache=True)
-def _dyn_serial(fb, ib, cb, q, qd, qdd, g, tf, tm, Rout, Mout, eff, st, sd, store):
-    _dyn_range(_unpack(fb, ib, cb), q, qd, qdd, g, tf, tm, Rout, Mout, eff, st, sd, store, 0, q.shape[0])
+def _dyn_serial(fb: F64, ib: I64, cb: C128, q: F64, qd: F64, qdd: F64, g: F64, tf: F64, tm: F64, Rout: F64, Mout: F64,
+                eff: F64, st: I64, sd: F64, store: bool) -> int:
+    _dyn_range(unpack(fb, ib, cb), q, qd, qdd, g, tf, tm, Rout, Mout, eff, st, sd, store, 0, q.shape[0])
     return _status(st)
 
 
 @njit(cache=True, parallel=True)
-def _dyn_parallel(fb, ib, cb, q, qd, qdd, g, tf, tm, Rout, Mout, eff, st, sd, store, chunks):
+def _dyn_parallel(fb: F64, ib: I64, cb: C128, q: F64, qd: F64, qdd: F64, g: F64, tf: F64, tm: F64, Rout: F64,
+                  Mout: F64, eff: F64, st: I64, sd: F64, store: bool, chunks: int) -> int:
     n = q.shape[0]
     for c in prange(chunks):
-        _dyn_range(_unpack(fb, ib, cb), q, qd, qdd, g, tf, tm, Rout, Mout, eff, st, sd, store,
+        _dyn_range(unpack(fb, ib, cb), q, qd, qdd, g, tf, tm, Rout, Mout, eff, st, sd, store,
                    c * n // chunks, (c + 1) * n // chunks)
     return _status(st)
 
 
-
 @njit(cache=True)
-def _dyn_one(fb, ib, cb, x, lb, out):
-    """The efforts of one sample in a call of few arguments (numba's dispatcher checks each argument, ~0.3 us
-    an array, more than a third of the kernels for one sample): x (3, 13) q, qd, qdd; lb (33,) gravity, the
+def _dyn_one(fb: F64, ib: I64, cb: C128, x: F64, lb: F64, out: F64) -> int:
+    """The efforts of one sample in a call of few arguments (numba's dispatcher checks each argument's type on
+    every call, a cost comparable to the kernels' for one sample): x (3, 13) q, qd, qdd; lb (33,) gravity, the
     tip forces (5, 3) and moments (5, 3); out (13,) the efforts. Returns 0, or non-zero (a non-finite input,
     a loop that cannot close) for the batch path to raise the error."""
-    fm = _unpack(fb, ib, cb)
+    fm = unpack(fb, ib, cb)
     q, qd, qdd = x[0], x[1], x[2]
     if not (_finite(q) and _finite(qd) and _finite(qdd)):
         return 2
-    nb = fm.mass.shape[0]
-    npt = fm.point_body.shape[0]
-    R = np.empty((nb, 3, 3))
-    w = np.empty((7, nb, 3))
-    o, vo, ao, om, ep, rf, rt = w[0], w[1], w[2], w[3], w[4], w[5], w[6]
-    pts = np.empty((3, npt, 3))
-    p, v, a = pts[0], pts[1], pts[2]
-    jq = np.empty(N_JOINTS)
-    rm = np.empty((2, N_JOINTS, 3))
-    st = np.empty(6, np.int64)
-    sd = np.empty((6, 3))
-    if kinematics_one(fm, q, qd, qdd, False, R, o, vo, ao, om, ep, jq, jq, jq, p, v, a, st, sd):
+    ws = for_fm(fm)
+    if kinematics_one(fm, ws, q, qd, qdd, False, True):
         return 1
-    dynamics_one(fm, qdd, lb[0:3], lb[3:18].reshape((5, 3)), lb[18:33].reshape((5, 3)), R, om, ep, p, a, rf, rt,
-                 rm[0], rm[1], out)
+    dynamics_one(fm, ws, qdd, lb[0:3], lb[3:18].reshape((5, 3)), lb[18:33].reshape((5, 3)), out)
     return 0
+
+
+@njit(cache=True)
+def _vel_serial(fb: F64, ib: I64, cb: C128, q: F64, qd: F64, R: F64, o: F64, vo: F64, om: F64, jq: F64, jqd: F64,
+                p: F64, v: F64, st: I64, sd: F64) -> int:
+    """Positions and velocities of a batch, no accelerations (kinematics_one with accel=False)."""
+    fm = unpack(fb, ib, cb)
+    ws = for_fm(fm)
+    for i in range(q.shape[0]):
+        if not _inputs_finite(q, qd, qd, i):
+            st[i, :] = 0
+            st[i, 0] = NONFINITE
+            continue
+        wsi = with_kinematics(ws, R[i], o[i], vo[i], ws.ao, om[i], ws.ep, jq[i], jqd[i], ws.jqdd, p[i], v[i], ws.a,
+                              st[i], sd[i])
+        kinematics_one(fm, wsi, q[i], qd[i], qd[i], True, False)
+    return _status(st)
 
 
 # --------------------------------------------------------------------------- Python drivers
 
 # With parallel=True, below this many samples the serial loop is used anyway: starting the threads costs more
-# than it saves. Threads are opt-in: the serial loop already does ~2e5 samples/s, and on a machine whose cores
-# are busy (a ROS node, other processes) numba's OpenMP threads wait on each other at the end of every call,
-# measured up to 100x slower than serial here (2 cores shared with other work).
+# than it saves. Threads are opt-in: on a machine whose cores are busy (a ROS node, other processes) numba's
+# OpenMP threads wait on each other at the end of every call, and a threaded batch can be far slower than
+# the serial loop (bench/bench_core.py prints both).
 PARALLEL_MIN = 64
 
 
-def _f64(x):
+def as_f64(x: object) -> np.ndarray:
     """x as a C-contiguous, writeable float64 array: the one array type the compiled entry points are
     specialised for (a read-only or strided argument would compile a second specialisation)."""
     a = np.ascontiguousarray(x, dtype=np.float64)
     return a if a.flags.writeable else a.copy()
 
 
-def _inputs(q, qd, qdd):
+def _inputs(q: npt.ArrayLike, qd: npt.ArrayLike | None, qdd: npt.ArrayLike | None) -> tuple[F64, F64, F64]:
     """(N, 13) q, qd, qdd for the kernels. The shapes are checked here; the values (non-finite) by the
     kernels, which flag such samples, and then data.check_inputs names the culprit."""
-    qa = _f64(q)
+    qa = as_f64(q)
     sh = qa.shape
-    qda = np.zeros(sh) if qd is None else _f64(qd)
-    qdda = np.zeros(sh) if qdd is None else _f64(qdd)
+    qda = np.zeros(sh) if qd is None else as_f64(qd)
+    qdda = np.zeros(sh) if qdd is None else as_f64(qdd)
     if not (sh == (N_CONTROL,) or (len(sh) == 2 and sh[1] == N_CONTROL)) or qda.shape != sh or qdda.shape != sh:
         check_inputs(q, qd, qdd)
         raise AssertionError("check_inputs accepted inputs of the wrong shape")  # pragma: no cover
@@ -781,7 +809,7 @@ def _inputs(q, qd, qdd):
     return qa, qda, qdda
 
 
-def _ro(x):
+def _ro(x: npt.ArrayLike) -> F64:
     """x as a C-contiguous, read-only float64 array: the one type the kernels take for the loads, which they
     only read (so the model's own read-only defaults go in without a copy)."""
     a = np.ascontiguousarray(x, dtype=np.float64)
@@ -791,23 +819,24 @@ def _ro(x):
     return a
 
 
-def _tip(zero, x, n):
+def _tip(zero: F64, x: np.ndarray | None, n: int) -> F64:
     if x is None:
         return zero
     rows = n if (x.ndim == 3 and x.shape[0] != 1) else 1  # per sample, or one for all
     return _ro(np.broadcast_to(x, (rows, N_FINGERS, 3)))
 
 
-def _load_arrays(model: Model, loads: Loads | None, n: int):
-    """Gravity (3,) and tip force and moment (1 or N, 5, 3), read-only, checked by data.check_loads."""
-    pk = model.packed
+def load_arrays(model: Model, loads: Loads | None, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Gravity (3,) and tip force and moment (1 or N, 5, 3) for n samples as the kernels take them:
+    C-contiguous, read-only float64, checked by data.check_loads (its ValueError)."""
+    pk = packed.of(model)
     if loads is None:
         return pk.gravity, pk.zero_tips, pk.zero_tips
     g, tf, tm = check_loads(pk.gravity, loads, n)
     return _ro(g), _tip(pk.zero_tips, tf, n), _tip(pk.zero_tips, tm, n)
 
 
-def _raise_assembly(st, sd):
+def _raise_assembly(st: I64, sd: F64) -> NoReturn:
     """AssemblyError for the first loop in the order of the kinematics, then the first sample and finger."""
     codes = np.where(st == NONFINITE, 0, st)
     worst = codes[codes > 0].min()
@@ -824,7 +853,8 @@ def _raise_assembly(st, sd):
     raise AssemblyError(LOOP_NAMES[stage], detail, sample=i, finger=chain or None, reason=reason)
 
 
-def _check(status, st, sd, q, qd, qdd):
+def _check(status: int, st: I64, sd: F64, q: npt.ArrayLike, qd: npt.ArrayLike | None,
+           qdd: npt.ArrayLike | None) -> None:
     if status & 2:
         check_inputs(q, qd, qdd)
         raise AssertionError("a sample was flagged non-finite but check_inputs accepted it")  # pragma: no cover
@@ -832,14 +862,15 @@ def _check(status, st, sd, q, qd, qdd):
         _raise_assembly(st, sd)
 
 
-def _chunks(n, parallel):
+def _chunks(n: int, parallel: bool) -> int:
     """Number of chunks for the threaded loop, 0 for the serial one."""
     return min(n, 8 * numba.get_num_threads()) if parallel and n >= PARALLEL_MIN else 0
 
 
-def kinematics_batch(model: Model, q, qd=None, qdd=None, parallel: bool = False) -> Kinematics:
+def kinematics_batch(model: Model, q: npt.ArrayLike, qd: npt.ArrayLike | None = None, qdd: npt.ArrayLike | None = None,
+                     parallel: bool = False) -> Kinematics:
     """The engine of core.kinematics.kinematics (see there)."""
-    blobs = model.packed.blobs
+    blobs = packed.of(model).blobs
     qa, qda, qdda = _inputs(q, qd, qdd)
     n = qa.shape[0]
     nb, nj, npt = N_BODIES, N_JOINTS, len(model.point_names)
@@ -868,20 +899,56 @@ def kinematics_batch(model: Model, q, qd=None, qdd=None, parallel: bool = False)
     return Kinematics(R, o, vo, ao, om, ep, jq, jqd, jqdd, p, v, a)
 
 
+class Velocities(NamedTuple):
+    """Positions and velocities of N samples (the fields of data.Kinematics less the accelerations)."""
+
+    R: np.ndarray  # (N, 45, 3, 3)
+    o: np.ndarray  # (N, 45, 3) body origins
+    vo: np.ndarray  # (N, 45, 3) their velocities
+    om: np.ndarray  # (N, 45, 3) angular velocities
+    jq: np.ndarray  # (N, 61) joint values
+    jqd: np.ndarray  # (N, 61) rates
+    p: np.ndarray  # (N, P, 3) points
+    v: np.ndarray  # (N, P, 3) their velocities
+
+
+def velocity_kinematics(model: Model, q: npt.ArrayLike, qd: npt.ArrayLike | None = None) -> Velocities:
+    """The kinematics of chapters 4 and 5 without accelerations: positions and velocities of the bodies,
+    joints and points at (q, qd) (each (13,) or (N, 13)), the same numbers as :func:`kinematics_batch`'s;
+    the errors are its errors."""
+    qa, qda, _ = _inputs(q, qd, None)
+    n = qa.shape[0]
+    nb, nj, npt = N_BODIES, N_JOINTS, len(model.point_names)
+    R = np.empty((n, nb, 3, 3))
+    body = np.empty((3, n, nb, 3))
+    js = np.empty((2, n, nj))
+    pts = np.empty((2, n, npt, 3))
+    st = np.empty((n, 6), dtype=np.int64)
+    sd = np.empty((n, 6, 3))
+    status = _vel_serial(*packed.of(model).blobs, qa, qda, R, body[0], body[1], body[2], js[0], js[1], pts[0],
+                         pts[1], st, sd)
+    if status:
+        _check(status, st, sd, q, qd, None)
+    return Velocities(R, body[0], body[1], body[2], js[0], js[1], pts[0], pts[1])
+
+
 _EMPTY_RM = np.empty((0, N_JOINTS, 3))  # efforts only: no reactions stored
 
 
-def inverse_dynamics_batch(model: Model, q, qd=None, qdd=None, loads=None, parallel: bool = False) -> InverseDynamics:
+def inverse_dynamics_batch(model: Model, q: npt.ArrayLike, qd: npt.ArrayLike | None = None,
+                           qdd: npt.ArrayLike | None = None, loads: Loads | None = None,
+                           parallel: bool = False) -> InverseDynamics:
     """The engine of core.dynamics.inverse_dynamics (see there)."""
     R, M, eff = _dynamics(model, q, qd, qdd, loads, True, parallel)
     return InverseDynamics(R, M, eff)
 
 
-def efforts_batch(model: Model, q, qd=None, qdd=None, loads=None, parallel: bool = False) -> np.ndarray:
+def efforts_batch(model: Model, q: npt.ArrayLike, qd: npt.ArrayLike | None = None, qdd: npt.ArrayLike | None = None,
+                  loads: Loads | None = None, parallel: bool = False) -> np.ndarray:
     """The engine of core.dynamics.efforts (see there): the 13 efforts only."""
     if loads is None and _one_sample(q, qd, qdd):
         # one sample, the model's loads: one compiled call of few arguments (_dyn_one)
-        pk = model.packed
+        pk = packed.of(model)
         x = np.zeros((3, N_CONTROL))
         x[0] = q
         if qd is not None:
@@ -896,16 +963,17 @@ def efforts_batch(model: Model, q, qd=None, qdd=None, loads=None, parallel: bool
     return _dynamics(model, q, qd, qdd, loads, False, parallel)[2]
 
 
-def efforts_one(model: Model, loads=None):
+def efforts_one(model: Model, loads: Loads | None = None) -> Callable[[npt.ArrayLike, npt.ArrayLike, npt.ArrayLike],
+                                                                   np.ndarray]:
     """A function (q, qd, qdd) -> the 13 efforts (13,) of one sample at these loads, checked once (a
     ValueError here): one compiled call of few arguments (_dyn_one) per sample, for a caller asking one
     sample at a time (the round trip's integrator). A sample the kernel refuses raises efforts_batch's
     error."""
-    g, tf, tm = _load_arrays(model, loads, 1)
+    g, tf, tm = load_arrays(model, loads, 1)
     lb = np.concatenate([np.ravel(g), np.ravel(tf), np.ravel(tm)])
-    blobs = model.packed.blobs
+    blobs = packed.of(model).blobs
 
-    def one(q, qd, qdd):
+    def one(q: npt.ArrayLike, qd: npt.ArrayLike, qdd: npt.ArrayLike) -> np.ndarray:
         x = np.empty((3, N_CONTROL))
         x[0], x[1], x[2] = q, qd, qdd
         out = np.empty(N_CONTROL)
@@ -916,20 +984,21 @@ def efforts_one(model: Model, loads=None):
     return one
 
 
-def _one_sample(q, qd, qdd) -> bool:
+def _one_sample(q: object, qd: object, qdd: object) -> bool:
     """q, qd, qdd (or None) each one sample of 13 numbers as numpy arrays."""
     return (type(q) is np.ndarray and q.shape == (N_CONTROL,)
             and (qd is None or (type(qd) is np.ndarray and qd.shape == (N_CONTROL,)))
             and (qdd is None or (type(qdd) is np.ndarray and qdd.shape == (N_CONTROL,))))
 
 
-def _dynamics(model: Model, q, qd, qdd, loads, store: bool, parallel: bool):
+def _dynamics(model: Model, q: npt.ArrayLike, qd: npt.ArrayLike | None, qdd: npt.ArrayLike | None,
+              loads: Loads | None, store: bool, parallel: bool) -> tuple[F64, F64, F64]:
     """Kinematics and Newton-Euler fused per sample: (R, M) of the joints (when ``store``) and the efforts."""
-    blobs = model.packed.blobs
+    blobs = packed.of(model).blobs
     qa, qda, qdda = _inputs(q, qd, qdd)
     n = qa.shape[0]
     try:
-        g, tf, tm = _load_arrays(model, loads, n)
+        g, tf, tm = load_arrays(model, loads, n)
     except ValueError:
         if not all(np.all(np.isfinite(x)) for x in (qa, qda, qdda)):
             check_inputs(q, qd, qdd)  # q, qd, qdd are named before the loads

@@ -125,9 +125,9 @@ class ActuatorSpec:
 @dataclass(frozen=True, eq=False)
 class Model:
     """The constant model. Its arrays are read-only and everything derived from
-    it (indices, the finger tables, the subsystems of section 6.1.12, the packed
-    arrays of the compiled kernels) is computed once here, in
-    :meth:`__post_init__`, and held as read-only fields: a changed model is a new
+    it (indices, the finger tables) is computed once here, in
+    :meth:`__post_init__`, and held as read-only fields (the kernels' layout,
+    :func:`.packed.of`, is derived outside, once per model): a changed model is a new
     model (``dataclasses.replace``, :func:`~.dynamics.with_payload`), whose
     derived tables are computed afresh, so nothing computed on a model can
     drift from it. Build one with :func:`~.loader.load_model` or
@@ -161,16 +161,10 @@ class Model:
     armature: np.ndarray = field(init=False, repr=False)  # (13,) kg m^2 (servos), kg (linear)
     admissible_ranges: np.ndarray = field(init=False, repr=False)  # (13, 2)
     control_joint_indices: np.ndarray = field(init=False, repr=False)  # (13,) in joint_names
-    subsystems: tuple = field(init=False, repr=False)  # packed.Subsystem, in solving order (6.1.12)
-    packed: Any = field(init=False, repr=False)  # packed.Packed: the compiled kernels' arrays
     _indices: Mapping[str, Mapping[str, int]] = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
-        # The derived tables are layouts, not algorithms: packed imports only this module's names, and is
-        # imported here, once this module is complete.
-        from . import packed
-
-        def put(name, value):
+        def put(name: str, value: object) -> None:
             object.__setattr__(self, name, value)
 
         for name in ("gravity", "base_position", "base_rotation", "arm_lengths", "mount_O10", "mount_psi", "mass",
@@ -200,8 +194,6 @@ class Model:
             ranges[8 + d] = lk.usable_stroke  # where each finger's linkage assembles
         put("admissible_ranges", _frozen(ranges))
         put("control_joint_indices", _frozen([self.joint_index(nm) for nm in CONTROL_NAMES]))
-        put("subsystems", packed.subsystems(self))
-        put("packed", packed.pack(self, self.subsystems))
 
     @property
     def tree_joints(self) -> tuple[Joint, ...]:
@@ -223,7 +215,7 @@ class Model:
         return self._index("joint", name)
 
 
-def _frozen(x) -> np.ndarray:
+def _frozen(x: object) -> np.ndarray:
     """A read-only copy (a caller's array, later changed, cannot change the model)."""
     out = np.array(x)
     out.setflags(write=False)

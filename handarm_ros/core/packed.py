@@ -1,16 +1,21 @@
 """The model's derived tables: what the algorithms need of a model, laid out
-once when the model is built (see ``Model.__post_init__``) and never changed.
+once per model (:func:`of`, cached: a model never changes) and never changed.
 
 * :func:`subsystems`: the decoupled subsystems of section 6.1.12, in solving
   order, and :data:`MOMENT_UNKNOWNS`, the moment unknowns of each joint type;
-* :func:`pack`: the model as contiguous arrays for the compiled kernels of
-  :mod:`.fast` (:class:`FastModel`), handed to them as three flat read-only
-  blobs (float, int, complex) with the default loads (:class:`Packed`).
+* :func:`of` (:func:`pack`, cached per model): the model as contiguous arrays
+  for the compiled kernels of :mod:`.fast` (:class:`FastModel`), handed to them
+  as three flat read-only blobs (float, int, complex) with the default loads
+  (:class:`Packed`).
+
+The model module does not import this one: the layout is derived from a model,
+the model does not carry it.
 
 Nothing here computes mechanics: it only lays data out.
 """
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, NamedTuple
 
@@ -53,7 +58,7 @@ def subsystems(model: Model) -> tuple[Subsystem, ...]:
     J = model.joint_index
     fingers = range(1, N_FINGERS + 1)
 
-    def fj(d, names):
+    def fj(d: int, names: tuple[str, ...]) -> list[int]:
         return [J(f"finger_{d}_{nm}") for nm in names]
 
     out: list[Subsystem] = [
@@ -166,13 +171,25 @@ class Packed(NamedTuple):
     (the model's gravity (3,), zero tip loads (1, 5, 3))."""
 
     fm: FastModel
-    blobs: tuple
+    blobs: tuple[np.ndarray, np.ndarray, np.ndarray]
     gravity: np.ndarray
     zero_tips: np.ndarray
 
 
-def pack(model: Model, subs: tuple[Subsystem, ...]) -> Packed:
-    """The model (with its subsystems) as the kernels' arrays, all read-only."""
+_PACKED: weakref.WeakKeyDictionary[Model, Packed] = weakref.WeakKeyDictionary()
+
+
+def of(model: Model) -> Packed:
+    """The packed model of ``model``, laid out on first use and kept while the model lives (a model never
+    changes: a changed one is a new model, packed afresh)."""
+    pk = _PACKED.get(model)
+    if pk is None:
+        pk = _PACKED[model] = pack(model)
+    return pk
+
+
+def pack(model: Model) -> Packed:
+    """The model as the kernels' arrays, all read-only (:func:`of` keeps it per model)."""
 
     # The kernels hard-code the topology the reference kinematics hard-codes; refuse anything else.
     if model.body_names != BODY_NAMES or model.joint_names != _expected_joint_names():
@@ -212,7 +229,7 @@ def pack(model: Model, subs: tuple[Subsystem, ...]) -> Packed:
     J = model.joints
     pidx = {n: i for i, n in enumerate(model.point_names)}
     steps = []
-    for sub in subs:
+    for sub in subsystems(model):
         for fi in range(sub.bodies.shape[0]):
             bodies = [int(b) for b in sub.bodies[fi]]
             joints = [int(j) for j in sub.joints[fi]]
@@ -273,7 +290,7 @@ def spring_tables(model: Model) -> tuple[np.ndarray, np.ndarray]:
     si = np.zeros((rows, N_SI), dtype=np.int64)
     sr = np.zeros((rows, N_SR))
 
-    def rel(b, x):  # from the centre of mass (the kernel's moment point), body frame
+    def rel(b: int, x: np.ndarray) -> np.ndarray:  # from the centre of mass (the kernel's moment point), body frame
         return x if b == WORLD else x - model.com[b]
 
     r = 0
@@ -294,13 +311,13 @@ def spring_tables(model: Model) -> tuple[np.ndarray, np.ndarray]:
 
 
 # The kernels' entry points take the packed model as three flat arrays (float, int, complex), not as 17
-# arrays: numba's dispatcher checks every argument's type on each call, ~85 ns per array. The FastModel's
+# arrays: numba's dispatcher checks every argument's type on each call, at a cost per array. The FastModel's
 # fields are views into them; an int header (17 x 5: blob, offset, shape) locates each.
 _KIND = {np.dtype(np.float64): 0, np.dtype(np.int64): 1, np.dtype(np.complex128): 2}
 N_HEADER = len(FastModel._fields) * 5
 
 
-def _to_blobs(fm: FastModel):
+def _to_blobs(fm: FastModel) -> tuple[FastModel, tuple[np.ndarray, np.ndarray, np.ndarray]]:
     parts: tuple[list[np.ndarray], list[np.ndarray], list[np.ndarray]] = ([], [], [])
     sizes = [0, N_HEADER, 0]
     header = np.zeros((len(fm), 5), dtype=np.int64)
@@ -313,7 +330,7 @@ def _to_blobs(fm: FastModel):
     fb = np.concatenate(parts[0])
     ib = np.concatenate([header.ravel()] + parts[1])
     cb = np.concatenate(parts[2])
-    blobs = (fb, ib, cb)
+    blobs: tuple[np.ndarray, np.ndarray, np.ndarray] = (fb, ib, cb)
     for b in blobs:
         b.setflags(write=False)
     views = []

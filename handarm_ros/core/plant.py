@@ -16,31 +16,18 @@ Two fidelities:
   without the robot's dynamics.
 
 Integration (coupled): explicit midpoint (RK2) at the fixed step DT = 1 ms,
-chosen by measurement (``bench/bench_plant.py``; docs/actuators.md, "The
-plant of the simulated hardware"). Against the reference of ``handarm
-simulate --coupled`` (core.direct.simulate with coupled_efforts, LSODA; here
-at rtol 1e-9, within 4e-7 rad of the CLI's rtol 1e-6) on the thesis scenario
-from rest, t = 0 ... 0.56 s (after that the reference, which has no hard
-stops, takes servo 2 past its range), max |q - q_ref|:
-
-    method                 step    command exact       held 1 ms       us/step (compiled, load ~3.7)
-    semi-implicit Euler    1 ms    9.6e-3 rad          9.6e-3 rad         38
-    RK2 (midpoint)         0.5 ms  1.7e-5              1.7e-3
-    RK2 (midpoint)         1 ms    8.1e-5 rad, 1.1 um  1.7e-3, 7 um       60
-    RK2 (midpoint)         2 ms    2.7e-4              3.3e-3
-    RK4                    1 ms    3.2e-5 rad, 0.6 um  1.7e-3, 7 um       95
-    RK4, A held per step   1 ms    1.4e-2              1.5e-2      (not kept)
-
-"exact": the command evaluated at every stage (the integrator's own error);
-"held": sampled every 1 ms and held, as the node applies 1 kHz set-points,
-which lags the command by dt / 2 on average: speed x 0.5 ms = 1.6e-3 rad at
-joint 5's 3.3 rad/s, whatever the method. RK2 at 1 ms is 20 x below that
-for half the cost of RK4 (two evaluations of A and D); Euler is first order and 6 x worse than
-the command sampling. Holding A over an RK4 step (one evaluation, D at each
-stage) is first order too. Stability: the fastest modes of the default model
-(the motors' damping T_s / w_0 and position loops over A) are ~60 1/s, dt
-|lambda| = 0.06; ``stable_substeps`` adds substeps for a stiffer model (91
-at 1 ms without rotor inertia).
+chosen by measurement against the reference of ``handarm simulate --coupled``
+(core.direct.simulate with coupled_efforts, LSODA) on the thesis scenario:
+``bench/bench_plant.py`` prints each method's error at each step and its cost,
+docs/actuators.md ("The plant of the simulated hardware") discusses them. The
+reasons: a 1 kHz set-point held over its step lags the command by dt / 2 on
+average, whatever the method, and RK2's own error at 1 ms is well below that
+lag at two evaluations of A and D per step (RK4 takes four for no visible
+gain); the semi-implicit Euler and an RK4 step holding A over the step are
+first order. Stability: ``stable_substeps`` adds substeps when the fastest
+modes of the linearised drive (the motors' damping T_s / w_0 and position
+loops over A) would put dt |lambda| above STABILITY (a model without rotor
+inertia needs many).
 
 A step is one compiled call (``core.plant_kernel.coupled_step``: the
 equations of motion of ``core.eom_kernel``, the drive, Cholesky), the only
@@ -81,11 +68,14 @@ stops inelastically at its admissible range.
 from __future__ import annotations
 
 from collections import deque
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from typing import NoReturn
 
 import numpy as np
+import numpy.typing as npt
 
-from . import drive, fast, plant_kernel as pk
+from . import drive, packed, plant_kernel as pk
+from .fast import as_f64, load_arrays
 from .actuators import LinearActuatorModel, Status, actuator_models
 from .direct import DynamicsError, mass_matrix_and_bias
 from .dynamics import Loads
@@ -108,6 +98,9 @@ BUSES = ("servo", "linear")
 # the semi-implicit Euler's 2; half of it leaves room for A(q) changing).
 STABILITY = 1.0
 
+# the inverse dynamics of the load in the kinematic mode: (model, q, qd, qdd (N, 13), loads) -> (N, 13)
+EffortsFn = Callable[[Model, np.ndarray, np.ndarray, np.ndarray, Loads | None], np.ndarray]
+
 
 class PlantError(HandarmError, ArithmeticError):
     """A step was refused (non-finite state, linkage cannot assemble, ...); the state is kept."""
@@ -119,12 +112,13 @@ class Plant:
     State: ``t`` (s), ``q``, ``qd`` (13,) in CONTROL_NAMES order (rad, m).
     ``effort`` is what each actuator exerts at that state (N m, N).
     ``compiled`` (default True): a coupled step is one compiled call (core.plant_kernel); False steps by
-    the reference path in Python (the same numbers to rounding, ~2 x the cost).
+    the reference path in Python (the same numbers to rounding, at a higher cost).
     """
 
-    def __init__(self, model: Model, *, dynamics: str = "coupled", q0=None, qd0=None, dt: float = DT,
-                 method: str = METHOD, servo_voltage: float | None = None, linear_voltage: float | None = None,
-                 loads: Loads | None = None, efforts_fn=None, powered: bool = True):
+    def __init__(self, model: Model, *, dynamics: str = "coupled", q0: npt.ArrayLike | None = None,
+                 qd0: npt.ArrayLike | None = None, dt: float = DT, method: str = METHOD,
+                 servo_voltage: float | None = None, linear_voltage: float | None = None,
+                 loads: Loads | None = None, efforts_fn: EffortsFn | None = None, powered: bool = True) -> None:
         if dynamics not in DYNAMICS:
             raise ValueError(f"dynamics must be one of {', '.join(DYNAMICS)}, got {dynamics!r}")
         if method not in METHODS:
@@ -148,17 +142,18 @@ class Plant:
          self._hi) = (self._par[r] for r in (pk.TS, pk.W0, pk.CLO, pk.CHI, pk.GAIN, pk.DEADBAND, pk.LO, pk.HI))
         self._lo[:], self._hi[:] = self.range[:, 0], self.range[:, 1]
         # the controllers' own clip (servo range, the rod's whole stroke), as in actuators.py
-        self._clo[:] = [a.lower if s else 0.0 for a, s in zip(acts, self.is_servo)]
-        self._chi[:] = [a.upper if s else a.stroke for a, s in zip(acts, self.is_servo)]
+        self._clo[:] = [a.lower if s else 0.0 for a, s in zip(acts, self.is_servo, strict=True)]
+        self._chi[:] = [a.upper if s else a.stroke for a, s in zip(acts, self.is_servo, strict=True)]
         self._gain[:] = [a.gain for a in acts]
         self._deadband[:] = [a.deadband for a in acts]
         self._linear = ~self.is_servo
         self._par[pk.LINEAR] = self._linear
         self.voltage = np.array([a.nominal_voltage for a in acts], dtype=float)
-        self._blobs = model.packed.blobs
-        # the loads as the compiled step takes them (fast._load_arrays: C-contiguous, read-only float64)
-        self._gravity = model.packed.gravity
-        self._no_tip = model.packed.zero_tips[0]
+        pkd = packed.of(model)
+        self._blobs = pkd.blobs
+        # the loads as the compiled step takes them (fast.load_arrays: C-contiguous, read-only float64)
+        self._gravity = pkd.gravity
+        self._no_tip = pkd.zero_tips[0]
         self.set_voltage("servo", self.voltage[self.is_servo][0] if servo_voltage is None else servo_voltage)
         self.set_voltage("linear", self.voltage[self._linear][0] if linear_voltage is None else linear_voltage)
 
@@ -240,7 +235,7 @@ class Plant:
             mask[k] = True
         return mask
 
-    def set_stalled(self, mask) -> None:
+    def set_stalled(self, mask: npt.ArrayLike) -> None:
         """Jam the actuators of ``mask`` (13 bools): they stop at once and hold; releasing one holds its
         current position."""
         mask = self._mask(mask)
@@ -250,7 +245,7 @@ class Plant:
         self.stalled = mask
         self._hold(released)
 
-    def set_frozen(self, mask) -> None:
+    def set_frozen(self, mask: npt.ArrayLike) -> None:
         """Freeze the sensors of ``mask``: their measurement stays what it is now."""
         mask = self._mask(mask)
         new = mask & ~self.frozen
@@ -258,7 +253,7 @@ class Plant:
         self._held[:, new] = meas[:, new]
         self.frozen = mask
 
-    def _mask(self, mask) -> np.ndarray:
+    def _mask(self, mask: npt.ArrayLike) -> np.ndarray:
         m = np.asarray(mask, dtype=bool)
         if m.shape != (N_CONTROL,):
             raise ValueError(f"a mask has 13 booleans, got shape {m.shape}")
@@ -270,14 +265,14 @@ class Plant:
         """Position commands at the current positions, for all."""
         self._hold(np.ones(N_CONTROL, bool))
 
-    def _hold(self, mask) -> None:
+    def _hold(self, mask: np.ndarray) -> None:
         self.mode[mask] = POSITION
         self.command[mask] = self.q[mask]
         self.target[mask] = self.q[mask]
         self.clamped[mask] = False
         self.qdd_command[mask] = 0.0
 
-    def _select(self, values, mask, what):
+    def _select(self, values: npt.ArrayLike, mask: npt.ArrayLike | None, what: str) -> tuple[np.ndarray, np.ndarray]:
         v = np.asarray(values, dtype=float)
         if v.shape != (N_CONTROL,):
             raise ValueError(f"{what} must be 13 numbers, got shape {v.shape}")
@@ -287,7 +282,8 @@ class Plant:
             raise ValueError(f"{what} of {CONTROL_NAMES[k]} is {v[k]!r}, not a finite number")
         return v, m
 
-    def command_position(self, q, mask=None, qdd=None) -> np.ndarray:
+    def command_position(self, q: npt.ArrayLike, mask: npt.ArrayLike | None = None,
+                         qdd: npt.ArrayLike | None = None) -> np.ndarray:
         """Position commands (rad, m) for the actuators of ``mask`` (default all); ``qdd`` the
         command's acceleration (the kinematic mode's load). Returns the mask of the commands clamped to
         the admissible range."""
@@ -302,7 +298,7 @@ class Plant:
         self.qdd_command[m] = a[m]
         return clamped
 
-    def command_velocity(self, v, mask=None) -> None:
+    def command_velocity(self, v: npt.ArrayLike, mask: npt.ArrayLike | None = None) -> None:
         """Velocity commands (rad/s, m/s): the position target moves at v (module docstring)."""
         v, m = self._select(v, mask, "velocity command")
         start = m & (self.mode != VELOCITY)
@@ -312,7 +308,7 @@ class Plant:
         self.clamped[m] = False
         self.qdd_command[m] = 0.0
 
-    def command_effort(self, e, mask=None) -> None:
+    def command_effort(self, e: npt.ArrayLike, mask: npt.ArrayLike | None = None) -> None:
         """Effort commands (N m, N), clipped to each motor's envelope as it applies them (coupled only)."""
         if self.dynamics != "coupled":
             raise ValueError("effort commands need the coupled dynamics (parameter dynamics: coupled); the "
@@ -370,35 +366,36 @@ class Plant:
     def _drive(self, t: float, q: np.ndarray, qd: np.ndarray, switches: bool = True) -> np.ndarray:
         """The 13 efforts the actuators exert at (q, qd) under the current commands: exactly the
         expressions of ServoModel.effort and LinearActuatorModel.effort (the tests hold them equal), for
-        the 13 at once in compiled code (plant_kernel.drive, which the compiled step runs; one model call
-        each costs ~9 us, more than the rest of a step); with ``switches``, the rods' limit switches cut
+        the 13 at once in compiled code (plant_kernel.drive, which the compiled step runs, rather than 13
+        calls of the models, which would cost more than the rest of a step); with ``switches``, the rods'
+        limit switches cut
         the power."""
         target = self.target
         out = np.empty(N_CONTROL)
-        pk.drive(self._par, self.powered, fast._f64(target), self.mode, fast._f64(self.effort_command),
-                 self._latch_step, fast._f64(q), fast._f64(qd), bool(switches), out)
+        pk.drive(self._par, self.powered, as_f64(target), self.mode, as_f64(self.effort_command),
+                 self._latch_step, as_f64(q), as_f64(qd), bool(switches), out)
         return out
 
-    def _compiled_step(self, h: float):
+    def _compiled_step(self, h: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """One step (its substeps of h) of the coupled mode in one compiled call (plant_kernel.coupled_step):
         (q, qd, effort, limit-switch latches) at its end. A step the kernel refuses raises the error that
         names why (a non-finite state, a linkage that cannot assemble, equations of motion that cannot be
         solved)."""
         g, tf, tm = self._gravity, self._no_tip, self._no_tip
         if self.loads is not None:
-            g, tf, tm = fast._load_arrays(self.model, self.loads, 1)
+            g, tf, tm = load_arrays(self.model, self.loads, 1)
             tf, tm = tf[0], tm[0]
         out = np.empty((3, N_CONTROL))
         latch = np.empty(N_CONTROL, dtype=np.int64)
-        status = pk.coupled_step(*self._blobs, g, tf, tm, self._par, self.powered, fast._f64(self.target),
-                                 self.mode, fast._f64(self.effort_command), self.stalled, self.latch,
-                                 fast._f64(self.q), fast._f64(self.qd), float(h), int(self.substeps),
+        status = pk.coupled_step(*self._blobs, g, tf, tm, self._par, self.powered, as_f64(self.target),
+                                 self.mode, as_f64(self.effort_command), self.stalled, self.latch,
+                                 as_f64(self.q), as_f64(self.qd), float(h), int(self.substeps),
                                  pk.METHOD_CODES[self.method], out, latch)
         if status:
             self._refuse(status)
         return out[0], out[1], out[2], latch
 
-    def _refuse(self, status: int):
+    def _refuse(self, status: int) -> NoReturn:
         """Raise the error of a step the compiled kernel refused (its status): the inverse dynamics at the state
         names a non-finite input or the loop that cannot close; else the equations failed within the step."""
         if status == 2:
@@ -409,17 +406,17 @@ class Plant:
         raise DynamicsError("the equations of motion within the step are not finite, or the mass matrix is not "
                             "positive definite on the free parameters")
 
-    def _switch_latch(self, q) -> np.ndarray:
+    def _switch_latch(self, q: np.ndarray) -> np.ndarray:
         """+1 for a rod on its outer limit switch, -1 on its inner one, 0 otherwise."""
         return np.where(self._linear & (q >= self._chi), 1, np.where(self._linear & (q <= self._clo), -1, 0))
 
-    def _onto_switch(self, target) -> np.ndarray:
+    def _onto_switch(self, target: np.ndarray) -> np.ndarray:
         """Rods commanded to a stroke end (position or velocity mode): their controller drives by
         polarity onto the limit switch, as LinearActuatorModel.drive does, instead of stopping within its
         deadband short of it. (Finger 1's usable stroke ends inside the stroke: no switch there.)"""
         return self._linear & (self.mode != EFFORT) & ((target >= self._chi) | (target <= self._clo))
 
-    def _kinematic_step(self, q, qd, h):
+    def _kinematic_step(self, q: np.ndarray, qd: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray, list[Status]]:
         lo, hi = self.range[:, 0], self.range[:, 1]
         qdd = np.where(self.powered & (self.mode == POSITION) & ~self.stalled, self.qdd_command, 0.0)
         load = self.efforts_fn(self.model, q[None], qd[None], qdd[None], self.loads)[0]
@@ -480,7 +477,7 @@ class Plant:
             code = np.where(self.mode == EFFORT, eff, code)
             codes = [drive.STATUS_NAMES[c] for c in code]
         faulted = self.stalled | self.frozen | (not self.powered)
-        return [FAULTED if f else c for f, c in zip(faulted, codes)]
+        return [FAULTED if f else c for f, c in zip(faulted, codes, strict=True)]
 
     def fault_reasons(self) -> list[str]:
         """Why each 'faulted' actuator is (comma-separated), '' for the others."""
@@ -537,7 +534,8 @@ class Sensors:
     def reseed(self, seed: int) -> None:
         self._rng = np.random.default_rng(seed)
 
-    def record(self, t: float, q, qd, effort, frozen=None) -> None:
+    def record(self, t: float, q: npt.ArrayLike, qd: npt.ArrayLike, effort: npt.ArrayLike,
+               frozen: npt.ArrayLike | None = None) -> None:
         """A measurement taken at t (s)."""
         q, qd, effort = (np.array(x, dtype=float) for x in (q, qd, effort))
         live = np.ones(q.shape, bool) if frozen is None else ~np.asarray(frozen, bool)
@@ -547,7 +545,7 @@ class Sensors:
             qd += np.where(live, self._rng.normal(0.0, self.velocity_std, qd.shape), 0.0)
         self._line.append((float(t), q, qd, effort))
 
-    def read(self, t: float):
+    def read(self, t: float) -> tuple[float, np.ndarray, np.ndarray, np.ndarray] | None:
         """(t_measured, q, qd, effort) of the newest measurement taken at or before t - latency, or
         None if there is none yet; older ones are dropped."""
         due = t - self.latency + 1e-12

@@ -14,18 +14,16 @@ cause.
 """
 from __future__ import annotations
 
-import hashlib
 import math
-from pathlib import Path
+from collections.abc import Callable
 
-import numpy as np
 from numba import njit
 
 from . import drive as dl
-from . import eom_kernel, fast, packed, planar, springs
-from .eom_kernel import MAX_COLS, mass_and_bias, solve
+from .eom_kernel import mass_and_bias, solve
 from .fast import unpack
-from .packed import N_JOINTS
+from .packed import FastModel
+from .workspace import BOOL, C128, F64, I64, Workspace, for_fm, kernel_salt
 
 # Rows of the per-actuator parameter block (Plant._par): stall effort and no-load speed at the bus
 # voltage, the controllers' clip (servo range, rod stroke), loop gain, deadband, the admissible range
@@ -38,7 +36,7 @@ N = 13  # control parameters
 
 
 @njit(cache=True)
-def switch_latch(par, q, out):
+def switch_latch(par: F64, q: F64, out: I64) -> None:
     """+1 for a rod on its outer limit switch, -1 on its inner one, 0 otherwise (Plant._switch_latch)."""
     for k in range(q.shape[0]):
         out[k] = 0
@@ -49,22 +47,14 @@ def switch_latch(par, q, out):
                 out[k] = -1
 
 
-# numba keys its on-disk cache by this module's file and by the kernel's own bytecode only: the mechanics it
-# inlines from fast.py (and the constants it takes from packed.py and planar.py) would not invalidate it.
-# The kernel is a closure over a hash of those sources, and a closure's contents are part of numba's cache key (as in
-# core.stream).
-_SALT = hashlib.sha256(b"".join(Path(str(m.__file__)).read_bytes()
-                                for m in (fast, packed, planar, springs, dl, eom_kernel))).hexdigest()
+# The kernels below inline the mechanics of fast.py, eom_kernel.py and drive.py: each is a closure over
+# workspace.kernel_salt() (part of numba's cache key), and they call each other as module globals.
 
 
-# Each salted kernel is a closure over the salt only: another dispatcher among a closure's contents would
-# enter the cache key by its pickle, which differs from process to process (a cache miss every time). The
-# kernels call each other as module globals.
-
-
-def _make_drive(salt: str):
+def _make_drive(salt: str) -> Callable[..., None]:
     @njit(cache=True)
-    def drive(par, powered, target, mode, effort_command, latch, q, qd, switches, out):
+    def drive(par: F64, powered: bool, target: F64, mode: I64, effort_command: F64, latch: I64, q: F64, qd: F64,
+              switches: bool, out: F64) -> None:
         """The 13 efforts into out (Plant._drive, its docstring): ServoModel.effort / LinearActuatorModel.effort
         at (q, qd) towards target, effort commands clipped to the envelope, the rods' limit switches (with
         ``switches``) cutting the power, for the latched rods (latch != 0) until the drive reverses: the drive
@@ -102,35 +92,36 @@ def _make_drive(salt: str):
     return drive
 
 
-drive = _make_drive(_SALT)
+drive = _make_drive(kernel_salt())
 
 
-def _make_acceleration(salt: str):
+def _make_acceleration(salt: str) -> Callable[..., int]:
     @njit(cache=True)
-    def acceleration(fm, q, qd, g, tf, tm, par, powered, target, mode, effort_command, latch, free, A, D, qdd, jac,
-                     R, w, pts, jq, rm, st, sd, Q, L, rhs, out):
+    def acceleration(fm: FastModel, ws: Workspace, q: F64, qd: F64, g: F64, tf: F64, tm: F64, par: F64, powered: bool,
+                     target: F64, mode: I64, effort_command: F64, out: F64) -> int:
         """qdd of (7.17) at one RK stage (q, qd) into out: A and D there, the drives there (the actuators'
-        efforts at that state), the free parameters solved. Returns 0, 1 (a loop cannot close) or 3 (A not
-        positive definite on the free parameters)."""
+        efforts at that state, the latches ws.latch), the free parameters (ws.free) solved. Returns 0, 1 (a
+        loop cannot close) or 3 (A not positive definite on the free parameters)."""
         if len(salt) == 0:  # never true: it only makes the salt part of the compiled closure
             return -1
-        if mass_and_bias(fm, q, qd, g, tf, tm, A, D, qdd, R, w, pts, jq, rm, st, sd, jac):
+        if mass_and_bias(fm, ws, q, qd, g, tf, tm):
             return 1
-        drive(par, powered, target, mode, effort_command, latch, q, qd, True, Q)
-        if solve(A, D, Q, free, L, rhs, out):
+        drive(par, powered, target, mode, effort_command, ws.latch, q, qd, True, ws.Q)
+        if solve(ws.A, ws.D, ws.Q, ws.free, ws.L, ws.rhs, out):
             return 3
         return 0
 
     return acceleration
 
 
-acceleration = _make_acceleration(_SALT)
+acceleration = _make_acceleration(kernel_salt())
 
 
-def _make_kernel(salt: str):
+def _make_kernel(salt: str) -> Callable[..., int]:
     @njit(cache=True)
-    def coupled_step(fb, ib, cb, g, tf, tm, par, powered, target, mode, effort_command, stalled, latch0, q0, qd0,
-                     h, substeps, method, out, latch_out):
+    def coupled_step(fb: F64, ib: I64, cb: C128, g: F64, tf: F64, tm: F64, par: F64, powered: bool, target: F64,
+                     mode: I64, effort_command: F64, stalled: BOOL, latch0: I64, q0: F64, qd0: F64, h: float,
+                     substeps: int, method: int, out: F64, latch_out: I64) -> int:
         """One step of Plant._coupled_step x substeps and the efforts at its end, into out (3, 13): q, qd,
         effort; latch_out (13,): the limit switches at the new state (Plant._switch_latch). Returns 0, or
         non-zero when the reference path must take the step (out is then undefined)."""
@@ -142,31 +133,14 @@ def _make_kernel(salt: str):
                 if not math.isfinite(x[k]):
                     return 2
         fm = unpack(fb, ib, cb)
-        nb = fm.mass.shape[0]
-        npt = fm.point_body.shape[0]
-        nj = N_JOINTS
-        R = np.empty((nb, 3, 3))
-        w = np.empty((7, nb, 3))
-        pts = np.empty((3, npt, 3))
-        jq = np.empty(nj)
-        rm = np.empty((2, nj, 3))
-        st = np.empty(6, np.int64)
-        sd = np.empty((6, 3))
-        jac = np.empty((3, 3, MAX_COLS))
-        qdd = np.empty(n)
-        A = np.empty((n, n))
-        D = np.empty(n)
-        Q = np.empty(n)
-        L = np.empty((n, n))
-        rhs = np.empty(n)
-        vec = np.empty((14, n))  # stage states and accelerations
+        ws = for_fm(fm)
+        A, D, Q, L, rhs, latch, free = ws.A, ws.D, ws.Q, ws.L, ws.rhs, ws.latch, ws.free
+        vec = ws.stage  # stage states and accelerations
         q, qd = vec[0], vec[1]
         a1, a2, a3, a4 = vec[2], vec[3], vec[4], vec[5]
         qs, qds = vec[6], vec[7]  # a stage's state
         q2, qd2, q3, qd3 = vec[8], vec[9], vec[10], vec[11]
         q1, qd1 = vec[12], vec[13]
-        latch = np.empty(n, np.int64)
-        free = np.empty(n, np.bool_)
         for k in range(n):
             q[k] = q0[k]
             qd[k] = qd0[k]
@@ -187,7 +161,7 @@ def _make_kernel(salt: str):
                 free[k] = not stalled[k] and latch[k] == 0
                 if not free[k]:
                     qd[k] = 0.0
-            if mass_and_bias(fm, q, qd, g, tf, tm, A, D, qdd, R, w, pts, jq, rm, st, sd, jac):
+            if mass_and_bias(fm, ws, q, qd, g, tf, tm):
                 return 1
             drive(par, powered, target, mode, effort_command, latch, q, qd, True, Q)
             if solve(A, D, Q, free, L, rhs, a1):
@@ -214,8 +188,8 @@ def _make_kernel(salt: str):
                 for k in range(n):
                     qs[k] = q[k] + 0.5 * h * qd[k]
                     qds[k] = qd[k] + 0.5 * h * a1[k]
-                status = acceleration(fm, qs, qds, g, tf, tm, par, powered, target, mode, effort_command, latch,
-                                      free, A, D, qdd, jac, R, w, pts, jq, rm, st, sd, Q, L, rhs, a2)
+                status = acceleration(fm, ws, qs, qds, g, tf, tm, par, powered, target, mode,
+                                      effort_command, a2)
                 if status:
                     return status
                 for k in range(n):
@@ -225,22 +199,22 @@ def _make_kernel(salt: str):
                 for k in range(n):
                     q2[k] = q[k] + 0.5 * h * qd[k]
                     qd2[k] = qd[k] + 0.5 * h * a1[k]
-                status = acceleration(fm, q2, qd2, g, tf, tm, par, powered, target, mode, effort_command, latch,
-                                      free, A, D, qdd, jac, R, w, pts, jq, rm, st, sd, Q, L, rhs, a2)
+                status = acceleration(fm, ws, q2, qd2, g, tf, tm, par, powered, target, mode,
+                                      effort_command, a2)
                 if status:
                     return status
                 for k in range(n):
                     q3[k] = q[k] + 0.5 * h * qd2[k]
                     qd3[k] = qd[k] + 0.5 * h * a2[k]
-                status = acceleration(fm, q3, qd3, g, tf, tm, par, powered, target, mode, effort_command, latch,
-                                      free, A, D, qdd, jac, R, w, pts, jq, rm, st, sd, Q, L, rhs, a3)
+                status = acceleration(fm, ws, q3, qd3, g, tf, tm, par, powered, target, mode,
+                                      effort_command, a3)
                 if status:
                     return status
                 for k in range(n):
                     qs[k] = q[k] + h * qd3[k]
                     qds[k] = qd[k] + h * a3[k]
-                status = acceleration(fm, qs, qds, g, tf, tm, par, powered, target, mode, effort_command, latch,
-                                      free, A, D, qdd, jac, R, w, pts, jq, rm, st, sd, Q, L, rhs, a4)
+                status = acceleration(fm, ws, qs, qds, g, tf, tm, par, powered, target, mode,
+                                      effort_command, a4)
                 if status:
                     return status
                 for k in range(n):
@@ -270,4 +244,4 @@ def _make_kernel(salt: str):
     return coupled_step
 
 
-coupled_step = _make_kernel(_SALT)
+coupled_step = _make_kernel(kernel_salt())

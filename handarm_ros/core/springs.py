@@ -5,7 +5,7 @@ added: an applied load on the right-hand side of (6.1)-(6.2), so the joint react
 balance the springs with the inertia and gravity. It reads only what the kinematics already gives the kernel:
 each body's R and centre of mass. The spring tables are packed once per model (:func:`.packed.spring_tables`); the
 numpy counterpart (energy, virtual powers) is :mod:`.compensation`. numba caches fast.py's kernels by fast.py's
-own source only: after a change here, touch fast.py (core.stream and core.plant_kernel hash this file).
+own source only: after a change here, touch fast.py (the salted kernels hash this file: workspace.kernel_salt).
 """
 from __future__ import annotations
 
@@ -13,13 +13,15 @@ import math
 
 from numba import njit
 
+from .workspace import F64, I64
+
 from .packed import (  # noqa: F401 - the kernel reads these as compile-time constants
     LINEAR, SI_A, SI_B, SI_FLAG, SI_KIND, SR_A, SR_B, SR_F0, SR_FRAME, SR_K, SR_L0, SR_T0, SR_TC, SR_TK,
 )
 
 
 @njit(cache=True)
-def _at(R, p, c0, b, sr, col):
+def _at(R: F64, p: F64, c0: int, b: int, sr: F64, col: int) -> tuple[float, float, float, float, float, float]:
     """Global position of a spring end and its arm from the body's centre of mass (zero arm on frame 0)."""
     x0, x1, x2 = sr[col], sr[col + 1], sr[col + 2]
     if b < 0:
@@ -31,7 +33,7 @@ def _at(R, p, c0, b, sr, col):
 
 
 @njit(cache=True)
-def _push(rf, rt, b, f0, f1, f2, r0, r1, r2):
+def _push(rf: F64, rt: F64, b: int, f0: float, f1: float, f2: float, r0: float, r1: float, r2: float) -> None:
     """An applied force f at arm r from body b's centre of mass, moved to the right-hand side."""
     if b < 0:
         return
@@ -44,7 +46,7 @@ def _push(rf, rt, b, f0, f1, f2, r0, r1, r2):
 
 
 @njit(cache=True)
-def apply(spring_i, spring_r, R, p, c0, rf, rt):
+def apply(spring_i: I64, spring_r: F64, R: F64, p: F64, c0: int, rf: F64, rt: F64) -> None:
     """Subtract every spring's wrench from rf, rt (45, 3), the forces and moments about the centres of mass
     that the joints must balance (c0: index of the first centre of mass among the points p)."""
     for s in range(spring_i.shape[0]):

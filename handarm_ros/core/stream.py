@@ -19,40 +19,37 @@ ROS-free, like the rest of the core.
 """
 from __future__ import annotations
 
-import hashlib
 import math
-from pathlib import Path
+from collections.abc import Callable
 
 import numpy as np
+import numpy.typing as npt
 from numba import njit
 
 from ..sizing import RATIO_TOL
-from . import drive, fast, packed, planar, springs
+from . import fast, packed
 from .actuators import ServoModel, actuator_models
 from .drive import envelope_ratio
 from .data import Loads, check_loads
 from .dynamics import efforts
 from .fast import dynamics_one, kinematics_one, unpack
-from .packed import N_JOINTS, NONFINITE
+from .packed import NONFINITE
 from .model import CONTROL_NAMES, N_CONTROL, N_FINGERS, Model
+from .workspace import BOOL, C128, F64, I64, for_fm, kernel_salt
 
 # Columns of SampleDynamics.cloud: the joint's point, then R, then M (global frame).
 CLOUD_COLUMNS = ("x", "y", "z", "fx", "fy", "fz", "mx", "my", "mz")
 
-# numba keys its on-disk cache by this module's file and by the kernel's own bytecode only: code it
-# inlines from fast.py (and the constants it takes from packed.py and planar.py) would not invalidate it. The kernel is
-# a closure over a hash of those sources, and a closure's contents are part of numba's cache key.
-_SALT = hashlib.sha256(b"".join(Path(str(m.__file__)).read_bytes()
-                                 for m in (fast, packed, planar, springs, drive))).hexdigest()
-
-
+# The kernels below inline fast.py's mechanics: each is a closure over workspace.kernel_salt() (part of
+# numba's cache key).
 NOT_FINITE = 2  # kernel status: the inputs were finite, a result is not (values too large)
 
 
-def _make_kernel(salt: str):
+def _make_kernel(salt: str) -> Callable[..., int]:
     @njit(cache=True)
-    def one(fb, ib, cb, q, qd, qdd, lb, jt, eff, cloud, tips):
-        # Few arguments: numba's dispatcher checks each one, ~0.3 us an array. lb (33,): gravity, the tip
+    def one(fb: F64, ib: I64, cb: C128, q: F64, qd: F64, qdd: F64, lb: F64, jt: I64, eff: F64, cloud: F64,
+            tips: F64) -> int:
+        # Few arguments: numba's dispatcher checks each one's type on every call. lb (33,): gravity, the tip
         # forces (5, 3) and moments (5, 3); jt: the joints' points, then the fingertips' (indices of points).
         if len(salt) == 0:  # never true: it only makes the salt part of the compiled closure
             return -1
@@ -61,24 +58,15 @@ def _make_kernel(salt: str):
                 if not math.isfinite(x[i]):
                     return NONFINITE
         fm = unpack(fb, ib, cb)
-        nb, npt, nj = fm.mass.shape[0], fm.point_body.shape[0], cloud.shape[0]
+        nj = cloud.shape[0]
         g, tf, tm = lb[0:3], lb[3:18].reshape((5, 3)), lb[18:33].reshape((5, 3))
         jpoint, tpoint = jt[:nj], jt[nj:]
-        R = np.empty((nb, 3, 3))
-        w = np.empty((7, nb, 3))
-        pts = np.empty((3, npt, 3))
-        jq = np.empty(nj)
-        rm = np.empty((2, nj, 3))
-        es = np.empty(eff.shape[0])
-        st = np.empty(6, np.int64)
-        sd = np.empty((6, 3))
-        o, vo, ao, om, ep, rf, rt = w[0], w[1], w[2], w[3], w[4], w[5], w[6]
-        p, v, a = pts[0], pts[1], pts[2]
+        ws = for_fm(fm)
+        es, p, Rj, Mj = ws.es, ws.p, ws.Rj, ws.Mj
         # full=False: the dynamics does not need vo, v, the joint values or the other points' a
-        if kinematics_one(fm, q, qd, qdd, False, R, o, vo, ao, om, ep, jq, jq, jq, p, v, a, st, sd):
+        if kinematics_one(fm, ws, q, qd, qdd, False, True):
             return 1
-        Rj, Mj = rm[0], rm[1]
-        dynamics_one(fm, qdd, g, tf, tm, R, om, ep, p, a, rf, rt, Rj, Mj, es)
+        dynamics_one(fm, ws, qdd, g, tf, tm, es)
         # into the outputs only if every number is finite: a refused sample leaves them as they were
         for i in range(es.shape[0]):
             if not math.isfinite(es[i]):
@@ -103,10 +91,10 @@ def _make_kernel(salt: str):
     return one
 
 
-_kernel = _make_kernel(_SALT)
+_kernel = _make_kernel(kernel_salt())
 
 
-def _vector(x, name: str) -> np.ndarray:
+def _vector(x: npt.ArrayLike, name: str) -> np.ndarray:
     a = np.ascontiguousarray(x, dtype=np.float64)
     if a.shape != (N_CONTROL,):
         raise ValueError(f"{name} must have shape ({N_CONTROL},), got {a.shape}")
@@ -128,7 +116,7 @@ class SampleDynamics:
 
     def __init__(self, model: Model, loads: Loads | None = None):
         self.model = model
-        self._blobs = model.packed.blobs
+        self._blobs = packed.of(model).blobs
         # the joints' points, then the fingertips E of fingers 1-5
         self._jt = np.array([model.point_index(j.point) for j in model.joints]
                             + [model.point_index(f"finger_{d}_E") for d in range(1, N_FINGERS + 1)], dtype=np.int64)
@@ -156,7 +144,7 @@ class SampleDynamics:
         self.tip_moment[:] = tm
         self.loads = Loads(self.gravity.copy(), self.tip_force.copy(), self.tip_moment.copy())
 
-    def __call__(self, q, qd, qdd) -> np.ndarray:
+    def __call__(self, q: npt.ArrayLike, qd: npt.ArrayLike, qdd: npt.ArrayLike) -> np.ndarray:
         q, qd, qdd = _vector(q, "q"), _vector(qd, "qd"), _vector(qdd, "qdd")
         status = _kernel(*self._blobs, q, qd, qdd, self._lb, self._jt, self.efforts, self.cloud, self.tips)
         if status == NOT_FINITE:
@@ -169,9 +157,9 @@ class SampleDynamics:
         return self.efforts
 
 
-def _make_kin_kernel(salt: str):
+def _make_kin_kernel(salt: str) -> Callable[..., int]:
     @njit(cache=True)
-    def one(fb, ib, cb, q, qd, qdd, tree, js, cloud):
+    def one(fb: F64, ib: I64, cb: C128, q: F64, qd: F64, qdd: F64, tree: I64, js: F64, cloud: F64) -> int:
         if len(salt) == 0:  # never true: it only makes the salt part of the compiled closure
             return -1
         for x in (q, qd, qdd):
@@ -179,17 +167,9 @@ def _make_kin_kernel(salt: str):
                 if not math.isfinite(x[i]):
                     return NONFINITE
         fm = unpack(fb, ib, cb)
-        nb, npt = fm.mass.shape[0], fm.point_body.shape[0]
-        R = np.empty((nb, 3, 3))
-        w = np.empty((5, nb, 3))
-        pts = np.empty((3, npt, 3))
-        jw = np.empty((3, N_JOINTS))
-        st = np.empty(6, np.int64)
-        sd = np.empty((6, 3))
-        o, vo, ao, om, ep = w[0], w[1], w[2], w[3], w[4]
-        p, v, a = pts[0], pts[1], pts[2]
-        jq, jqd, jqdd = jw[0], jw[1], jw[2]
-        if kinematics_one(fm, q, qd, qdd, True, R, o, vo, ao, om, ep, jq, jqd, jqdd, p, v, a, st, sd):
+        ws = for_fm(fm)
+        jq, jqd, p, v, a = ws.jq, ws.jqd, ws.p, ws.v, ws.a
+        if kinematics_one(fm, ws, q, qd, qdd, True, True):
             return 1
         for k in range(tree.shape[0]):
             if not (math.isfinite(jq[tree[k]]) and math.isfinite(jqd[tree[k]])):
@@ -211,7 +191,7 @@ def _make_kin_kernel(salt: str):
     return one
 
 
-_kin_kernel = _make_kin_kernel(_SALT)
+_kin_kernel = _make_kin_kernel(kernel_salt())
 
 
 class SampleKinematics:
@@ -227,9 +207,9 @@ class SampleKinematics:
     number.
     """
 
-    def __init__(self, model: Model, tree):
+    def __init__(self, model: Model, tree: npt.ArrayLike) -> None:
         self.model = model
-        self._blobs = model.packed.blobs
+        self._blobs = packed.of(model).blobs
         self._tree = np.ascontiguousarray(tree, dtype=np.int64)
         if self._tree.ndim != 1 or not np.all((self._tree >= 0) & (self._tree < len(model.joints))):
             raise ValueError(f"tree must be indices into the model's {len(model.joints)} joints")
@@ -237,7 +217,7 @@ class SampleKinematics:
         self.joints = np.zeros((2, len(self._tree)))
         self.cloud = np.zeros((npt, 9))
 
-    def __call__(self, q, qd, qdd) -> np.ndarray:
+    def __call__(self, q: npt.ArrayLike, qd: npt.ArrayLike, qdd: npt.ArrayLike) -> np.ndarray:
         q, qd, qdd = _vector(q, "q"), _vector(qd, "qd"), _vector(qdd, "qdd")
         status = _kin_kernel(*self._blobs, q, qd, qdd, self._tree, self.joints, self.cloud)
         if status == NOT_FINITE:
@@ -250,9 +230,10 @@ class SampleKinematics:
         return self.cloud
 
 
-def _make_load_kernel(salt: str):
+def _make_load_kernel(salt: str) -> Callable[..., None]:
     @njit(cache=True)
-    def update(effort, rate, servo, rating, speed_rating, limit, load, speed, envelope, worst, exceeds):
+    def update(effort: F64, rate: F64, servo: BOOL, rating: F64, speed_rating: F64, limit: float, load: F64,
+               speed: F64, envelope: F64, worst: F64, exceeds: BOOL) -> None:
         if len(salt) == 0:  # never true: it only makes the salt part of the compiled closure
             return
         for i in range(effort.shape[0]):
@@ -269,8 +250,8 @@ def _make_load_kernel(salt: str):
     return update
 
 
-# drive.py's envelope_ratio is inlined: its source is part of the cache key (see _SALT)
-_load_kernel = _make_load_kernel(hashlib.sha256(Path(str(drive.__file__)).read_bytes()).hexdigest())
+# drive.py's envelope_ratio is inlined: its source is part of the cache key (kernel_salt)
+_load_kernel = _make_load_kernel(kernel_salt())
 
 
 class ActuatorLoad:
@@ -302,7 +283,7 @@ class ActuatorLoad:
         self.worst = np.zeros(N_CONTROL)
         self.exceeds = np.zeros(N_CONTROL, dtype=bool)
 
-    def update(self, efforts, rates) -> np.ndarray:
+    def update(self, efforts: npt.ArrayLike, rates: npt.ArrayLike) -> np.ndarray:
         """The ratios of this sample (efforts (13,) N m / N, rates (13,) rad/s / m/s); returns
         :attr:`exceeds` (13,) bool."""
         self.effort[:] = efforts

@@ -3,8 +3,7 @@
     python -m handarm_ros.core.warmup
 
 numba compiles a kernel on its first call in a fresh environment and caches
-it next to the sources (about 20-60 s on this machine for all of them, once);
-later processes load the cache in well under a second. tools/test runs this
+it next to the sources; later processes load the cache. tools/test runs this
 before the suite, so that no test's deadline and no benchmark's figure pays
 for a compilation; a user may run it after installing. It prints what it did
 and how long each took.
@@ -15,11 +14,14 @@ import os
 import sys
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING, TextIO
 
 import numpy as np
 
-# What the first start costs, measured (python -m handarm_ros.core.warmup): 56 s on an idle 2-core
-# machine, 123 s with the machine loaded by four other test runs.
+if TYPE_CHECKING:
+    from .model import Model
+
+# What the first start costs, as the user is told (python -m handarm_ros.core.warmup prints the measured time).
 COLD_START = "about a minute, up to two on a busy machine"
 
 
@@ -48,7 +50,7 @@ def cache_is_cold() -> bool:
     return False
 
 
-def announce_if_cold(prog: str, out=None) -> bool:
+def announce_if_cold(prog: str, out: TextIO | None = None) -> bool:
     """Tell the user, before it happens, that this start compiles the kernels and about how long."""
     if not cache_is_cold():
         return False
@@ -57,21 +59,22 @@ def announce_if_cold(prog: str, out=None) -> bool:
     return True
 
 
-def warm(out=sys.stderr) -> float:
+def warm(out: TextIO = sys.stderr) -> float:
     """Call each compiled entry point once on the default model; returns the total seconds."""
     from . import load_model
     from . import drive
     from .actuators import actuator_models
     from .direct import THESIS, mass_matrix_and_bias, solve_accelerations
     from .dynamics import Loads, efforts, inverse_dynamics
-    from .fast import efforts_one
+    from .eom_kernel import accelerations_fn
+    from .fast import efforts_one, velocity_kinematics
     from .kinematics import kinematics
     from .motion import load_motion
     from .playback import MotionSampler
     from .plant import Plant
     from .stream import SampleDynamics, SampleKinematics
 
-    def eom(model, q, z):
+    def eom(model: Model, q: np.ndarray, z: np.ndarray) -> np.ndarray:
         A, D = mass_matrix_and_bias(model, q, z)
         return solve_accelerations(A, D, z)
 
@@ -82,6 +85,7 @@ def warm(out=sys.stderr) -> float:
         ("kinematics", lambda: kinematics(model, q, z, z)),
         ("inverse dynamics", lambda: inverse_dynamics(model, q, z, z, Loads())),
         ("efforts", lambda: efforts(model, q, z, z)),
+        ("kinematics without accelerations", lambda: velocity_kinematics(model, q, z)),
         ("kinematics, threaded batch", lambda: kinematics(model, np.tile(q, (64, 1)), parallel=True)),
         ("efforts, threaded batch", lambda: efforts(model, np.tile(q, (64, 1)), parallel=True)),
         ("one-sample dynamics (nodes)", lambda: SampleDynamics(model, Loads())(q, z, z)),
@@ -89,6 +93,7 @@ def warm(out=sys.stderr) -> float:
         ("one-sample efforts (simulate's round trip)", lambda: efforts_one(model, Loads())(q, z, z)),
         ("motion sampler (trajectory_generator)", lambda: MotionSampler(load_motion()).sample(0.123)),
         ("equations of motion (simulate)", lambda: eom(model, q, z)),
+        ("one right-hand side in one call", lambda: accelerations_fn(model)(q, z, z)),
         ("equations of motion, the thesis' check", lambda: mass_matrix_and_bias(model, q, z, method=THESIS)),
         ("drive law, envelope, status rule", lambda: (
             [(a.effort(0.0, 0.0, 0.0), a.status_at(0.0, 0.0, 0.0)) for a in actuator_models(model)],
