@@ -15,6 +15,8 @@
   they change. The salted kernels are closures over this hash of the kernel sources (a closure's
   contents are part of numba's cache key); each is a closure over the salt only, since another
   dispatcher among its contents would enter the key by its pickle, which differs between processes.
+  The entry points of :mod:`.fast` are not salted: they are keyed by fast.py's own source, so after
+  a change to the functions here or in springs.py, touch fast.py.
 """
 from __future__ import annotations
 
