@@ -72,7 +72,7 @@ def test_drive_is_the_actuator_models_effort(model, powered):
         got = p._drive(0.0, q[i], qd[i])
         volts = [vs] * 8 + [vl] * 5
         want = np.array([a.effort(c if powered else x, x, v, u) for a, c, x, v, u in
-                         zip(p.actuators, p.target, q[i], qd[i], volts)])
+                         zip(p.actuators, p.target, q[i], qd[i], volts, strict=True)])
         worst = max(worst, float(np.abs(got - want).max()))
     assert worst == 0.0
 
@@ -351,7 +351,7 @@ def test_stall_and_freeze_faults(model, pose, dynamics):
     moving = ~stalled & ~frozen
     assert np.all(np.abs(p.q[moving] - q_at[moving]) > 1e-5)
     meas = p.measure()
-    for got, was, true in zip(meas, held, (p.q, p.qd, p.effort)):
+    for got, was, true in zip(meas, held, (p.q, p.qd, p.effort), strict=True):
         assert np.array_equal(got[frozen], was[frozen])
         assert np.array_equal(got[~frozen], true[~frozen])
     assert p.q[5] != held[0][5]  # the frozen sensor's actuator still moves
@@ -409,7 +409,7 @@ def test_refused_step_keeps_the_state(model, pose):
             with pytest.raises(PlantError, match="t = "):
                 p.step()
         assert (p.t, p.steps) == (before[0], before[4])
-        assert all(np.array_equal(a, b) for a, b in zip((p.q, p.qd, p.effort), before[1:4]))
+        assert all(np.array_equal(a, b) for a, b in zip((p.q, p.qd, p.effort), before[1:4], strict=True))
 
     p = Plant(model, q0=pose)
     q = p.q.copy()
