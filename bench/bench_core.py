@@ -28,7 +28,7 @@ import time
 
 import numpy as np
 
-from handarm_ros.core import direct, fast, kinematics, load_model, load_motion
+from handarm_ros.core import eom, fast, kinematics, load_model, load_motion
 from handarm_ros.core.dynamics import efforts, efforts_virtual_power, inverse_dynamics, inverse_dynamics_dense
 
 from _timing import best_time
@@ -131,11 +131,11 @@ def main(argv=None) -> int:
 
     print("\nthe equations of motion of one state (7.12), one compiled call each (core.eom_kernel):")
     x1 = (q[i], qd[i])
-    t_jac = best_time(lambda: direct.mass_matrix_and_bias(model, *x1), args.repeat)
-    t_thesis = best_time(lambda: direct.mass_matrix_and_bias(model, *x1, method=direct.THESIS), args.repeat)
-    A, D = direct.mass_matrix_and_bias(model, *x1)
+    t_jac = best_time(lambda: eom.mass_matrix_and_bias(model, *x1), args.repeat)
+    t_thesis = best_time(lambda: eom.mass_matrix_and_bias(model, *x1, method=eom.THESIS), args.repeat)
+    A, D = eom.mass_matrix_and_bias(model, *x1)
     Q = efforts(model, q[i], qd[i], qdd[i])[0]
-    t_solve = best_time(lambda: direct.solve_accelerations(A, D, Q), args.repeat)
+    t_solve = best_time(lambda: eom.solve_accelerations(A, D, Q), args.repeat)
     print(f"  A from the body Jacobians + D by one inverse dynamics    {t_jac * 1e6:9.2f} us")
     print(f"  A, D by the thesis' 14 inverse dynamics (7.21)-(7.24)   {t_thesis * 1e6:9.2f} us  (the check)")
     print(f"  qdd = A^-1 (Q - D), Cholesky (7.17)                       {t_solve * 1e6:9.2f} us")

@@ -17,7 +17,8 @@ import time
 import numpy as np
 
 from handarm_ros.core import load_model, load_motion
-from handarm_ros.core.direct import EffortInput, round_trip_efforts, simulate
+from handarm_ros.core.direct_run import simulate
+from handarm_ros.core.effort_inputs import EffortInput, round_trip_efforts
 from handarm_ros.core.dynamics import efforts
 
 

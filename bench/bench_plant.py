@@ -34,7 +34,8 @@ import numpy as np
 
 from _timing import best_time
 from handarm_ros.core import load_model, load_motion
-from handarm_ros.core.direct import coupled_efforts, simulate
+from handarm_ros.core.coupling import coupled_efforts
+from handarm_ros.core.direct_run import simulate
 from handarm_ros.core.plant import DT, METHOD, METHODS, Plant
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "test"))

@@ -1,7 +1,7 @@
 """Library orchestration of an offline scenario run: the code behind
 ``handarm scenario``, callable by the bag tools and the nodes alike.
 
-:func:`run_scenario` samples a motion on a :class:`~handarm_ros.core.direct.TimeGrid`
+:func:`run_scenario` samples a motion on a :class:`~handarm_ros.core.timegrid.TimeGrid`
 chunk by chunk, computes the kinematics of chapters 4-5 and (optionally) the
 inverse dynamics of chapter 6 by both methods, hands each chunk to *sinks*
 (CSV tables, plot samples, a bag writer, ...) and returns a
@@ -19,16 +19,21 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from .core.direct import TimeGrid
 from .core.dynamics import InverseDynamics, Loads, efforts_virtual_power, inverse_dynamics
 from .core.kinematics import Kinematics, kinematics, loop_residuals
 from .core.model import Model
 from .core.motion import Motion
+from .core.timegrid import TimeGrid
+
+if TYPE_CHECKING:
+    from . import export
+    from .core.direct_run import DirectRun
+    from .core.effort_inputs import EffortInput
 
 # Samples per chunk: the virtual-power efforts hold ~0.5 MB a sample while they
 # run, so 200 keep a chunk near 100 MB whatever the length of the scenario.
@@ -145,7 +150,7 @@ def run_scenario(model: Model, motion: Motion, grid: TimeGrid, loads: Loads | No
             if dynamics:
                 w0 = time.perf_counter()
                 # the fused pass recomputes the chunk's kinematics (5 us a sample): cheaper than handing
-                # the kinematics above to a dynamics-only kernel, measured (issue 8)
+                # the kinematics above to a dynamics-only kernel, measured
                 dyn = inverse_dynamics(model, q, qd, qdd, loads)
                 vp = efforts_virtual_power(model, q, qd, qdd, loads, kin=kin)
                 wall_dyn += time.perf_counter() - w0
@@ -211,7 +216,7 @@ class PlotSamples:
 
         if not self.kept:
             return []
-        t, kin, qd, dyn, vp = zip(*self.kept)
+        t, kin, qd, dyn, vp = zip(*self.kept, strict=True)
         tp = np.concatenate(t)
         written = save_scenario_plots(out, tp, setup.model, concat_rows(list(kin)))
         if setup.dynamics:
@@ -229,7 +234,7 @@ class CsvTables:
 
     def __init__(self, out: Path, tables: Sequence[str], announce: Callable[[str], None] | None = None):
         self.out, self.names, self.announce = Path(out), tuple(tables), announce
-        self.tables = None
+        self.tables: export.Tables | None = None
         self.size = 0
         self.layout: dict = {}
 
@@ -300,7 +305,7 @@ class SimulationSetup:
     grid: TimeGrid
     loads: Loads | None
     spec: SimulationSpec
-    efforts: Any  # direct.EffortInput
+    efforts: EffortInput
     q0: np.ndarray
     qd0: np.ndarray
     description: str  # what drives the motion
@@ -314,7 +319,8 @@ def prepare_simulation(model: Model, motion: Motion, grid: TimeGrid, loads: Load
                        spec: SimulationSpec) -> SimulationSetup:
     """The efforts input of ``spec`` over ``grid``, the initial state (the motion's q, qd at the start;
     at rest when coupled) and its description."""
-    from .core.direct import EffortInput, coupled_efforts, round_trip_efforts
+    from .core.coupling import coupled_efforts
+    from .core.effort_inputs import EffortInput, round_trip_efforts
 
     if spec.mode not in SIMULATION_MODES:
         raise ValueError(f"simulation mode must be one of {', '.join(SIMULATION_MODES)}, got {spec.mode!r}")
@@ -373,11 +379,11 @@ class SimulationChunk:
 
 @dataclass
 class SimulationResult:
-    """Summary of a simulation. ``run`` is the direct.DirectRun (success, message, events, nfev,
+    """Summary of a simulation. ``run`` is the direct_run.DirectRun (success, message, events, nfev,
     t_reached, interrupted)."""
 
     setup: SimulationSetup
-    run: Any
+    run: DirectRun
     samples: int = 0
     max_dq: np.ndarray = field(default_factory=lambda: np.zeros(13))  # max |q_sim - q| per parameter
     max_dqd: np.ndarray = field(default_factory=lambda: np.zeros(13))
@@ -393,16 +399,17 @@ class SimulationResult:
 def run_simulation(setup: SimulationSetup, sinks: Sequence[Any] = (), *, kinematics_outputs: bool = True,
                    progress: Callable[[float], None] | None = None,
                    chunk_size: int | None = None) -> SimulationResult:
-    """Integrate the equations of motion (7.21)-(7.26) of ``setup`` with end stops (direct.DirectRun),
+    """Integrate the equations of motion (7.21)-(7.26) of ``setup`` with end stops (direct_run.DirectRun),
     streaming each output chunk to ``sinks`` (``open(setup)``, ``chunk(SimulationChunk)``, ``close()``,
     ``abort()``), with the kinematics of the simulated motion when ``kinematics_outputs``. A run that
     fails (the integrator, a loop leaving its assembly range, a non-finite state) or is interrupted ends
     with ``result.run.success`` False and its message; what was computed is still streamed."""
-    from .core import direct
+    from .core import direct_run
+    from .core.coupling import actuator_status
     from .core.errors import HandarmError
 
     s, spec = setup, setup.spec
-    run = direct.DirectRun(s.model, s.efforts, (s.grid.t0, s.grid.t_end), s.q0, s.qd0, t_eval=s.grid,
+    run = direct_run.DirectRun(s.model, s.efforts, (s.grid.t0, s.grid.t_end), s.q0, s.qd0, t_eval=s.grid,
                            method=spec.method, rtol=spec.rtol, atol=spec.atol, loads=s.loads, step=spec.step,
                            chunk=chunk_size or SIMULATE_CHUNK, progress=progress)
     result = SimulationResult(setup, run)
@@ -416,7 +423,7 @@ def run_simulation(setup: SimulationSetup, sinks: Sequence[Any] = (), *, kinemat
         for c in run.chunks():
             w0 = time.perf_counter()
             imposed = s.motion.evaluate(c.t)
-            statuses = direct.actuator_status(s.model, c.t, c.q, c.qd, s.motion, held=c.held) if coupled else None
+            statuses = actuator_status(s.model, c.t, c.q, c.qd, s.motion, held=c.held) if coupled else None
             kin = None
             if kinematics_outputs and result.kinematics_failure is None:
                 try:
@@ -453,7 +460,7 @@ class SimulationTables:
 
     def __init__(self, out: Path, announce: Callable[[str], None] | None = None):
         self.out, self.announce = Path(out), announce
-        self.tables = None
+        self.tables: export.Tables | None = None
         self.size = 0
 
     def open(self, setup: SimulationSetup) -> None:
@@ -478,7 +485,7 @@ class SimulationTables:
         w = self.tables
         assert w is not None
         simulated = (c.q, c.qd, c.qdd)
-        comparison = np.stack([x for pair in zip(c.imposed, simulated) for x in pair], -1)  # (K, 13, 6)
+        comparison = np.stack([x for pair in zip(c.imposed, simulated, strict=True) for x in pair], -1)  # (K, 13, 6)
         w.append("imposed_vs_simulated", c.t, comparison.reshape(c.t.size, -1))
         w.append("efforts_applied", c.t, c.efforts)
         if c.statuses is not None:
@@ -527,5 +534,5 @@ class SimulationPlotSamples:
 
         if not self.kept:
             return []
-        tp, *cols = (np.concatenate(c) for c in zip(*self.kept))
+        tp, *cols = (np.concatenate(c) for c in zip(*self.kept, strict=True))
         return save_simulation_plots(out, tp, setup.model, tuple(cols[:3]), tuple(cols[3:]), setup.imposed_label)

@@ -11,7 +11,8 @@ from __future__ import annotations
 import numpy as np
 import scipy.linalg
 
-from handarm_ros.core.direct import THESIS, DynamicsError, mass_matrix_and_bias
+from handarm_ros.core.eom import THESIS, mass_matrix_and_bias
+from handarm_ros.core.errors import DynamicsError
 from handarm_ros.core.plant import POSITION, Plant
 
 

@@ -773,7 +773,8 @@ def test_simulate_has_no_backend_choice_left(tmp_path, capsys):
 
 
 def test_simulate_solver_failure_exits_1_and_keeps_what_it_has(tmp_path, capsys, monkeypatch):
-    from handarm_ros.core import direct
+    from handarm_ros.core import direct_run as direct
+    from handarm_ros.core.errors import DynamicsError
 
     # a stall: the detector made to fire after 2 steps (each advancing less than 1 s)
     monkeypatch.setattr(direct, "STALL_STEPS", 2)
@@ -798,7 +799,7 @@ def test_simulate_solver_failure_exits_1_and_keeps_what_it_has(tmp_path, capsys,
 
     def singular(A, D, Q, free=None):
         if Q is not None and singular.calls > 30:
-            raise direct.DynamicsError("mass matrix is not positive definite: the 3-th leading minor is not positive")
+            raise DynamicsError("mass matrix is not positive definite: the 3-th leading minor is not positive")
         singular.calls += 1
         return real(A, D, Q, free)
 

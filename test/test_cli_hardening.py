@@ -20,7 +20,9 @@ from test_vibration import FS, HALF_BIN, T, spectral_peak, tapped
 
 from handarm_ros.cli import main
 from handarm_ros.core import CONTROL_NAMES, load_model, load_motion
-from handarm_ros.core.direct import DirectRun, TimeGrid, round_trip_efforts
+from handarm_ros.core.direct_run import DirectRun
+from handarm_ros.core.effort_inputs import round_trip_efforts
+from handarm_ros.core.timegrid import TimeGrid
 from handarm_ros.core.model import default_model_path
 from handarm_ros.core.motion import default_scenario_path
 from handarm_ros.export import read_csv, write_table

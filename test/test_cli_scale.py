@@ -276,10 +276,13 @@ def test_progress_lines_from_the_commands(tmp_path, capsys, monkeypatch):
 
 def test_first_use_compilation_is_announced(capsys, monkeypatch):
     model = load_model()
-    monkeypatch.setattr(cli_simulate.os.path, "exists", lambda path: False)  # as if no cache were on disk
+    from handarm_ros.core import warmup
+
+    monkeypatch.setattr(warmup, "cache_is_cold", lambda: True)  # as if no cache were on disk
     cli_simulate._prepare_kernels(model, None, quiet=False)
     err = capsys.readouterr().err
-    assert err.startswith("handarm: compiling the kernels (numba, first use: about 20-30 s; cached for later runs)")
+    assert err.startswith(f"handarm: compiling the kernels (numba, first use: {warmup.COLD_START}; cached for later "
+                          "runs)")
     cli_simulate._prepare_kernels(model, None, quiet=True)
     assert capsys.readouterr().err == ""
     assert list(CONTROL_NAMES)  # the model's names are the table's

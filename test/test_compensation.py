@@ -286,7 +286,8 @@ def test_direct_dynamics_conserve_energy_with_the_springs(mixed):
     is the inverse dynamics at qdd = 0 with the springs, keep KE + PE + V_springs constant. DOP853 at rtol
     1e-10: the drift relative to the kinetic energy exchanged is a small multiple of rtol (as test_direct's
     test_energy_is_conserved, asserted <= 10 rtol); without the springs' energy it is not constant at all."""
-    from handarm_ros.core.direct import EffortInput, simulate
+    from handarm_ros.core.direct_run import simulate
+    from handarm_ros.core.effort_inputs import EffortInput
 
     rtol = 1e-10
     q0 = load_motion().evaluate(np.array([0.4]))[0][0]

@@ -1,4 +1,4 @@
-"""Verification of the direct dynamics of chapter 7 (handarm_ros.core.direct).
+"""Verification of the direct dynamics of chapter 7 (handarm_ros.core.direct_run and the modules it draws on).
 
 Checks, each independent of the code path under test where it can be:
 
@@ -26,18 +26,11 @@ import pytest
 import yaml
 
 from handarm_ros.core import CONTROL_NAMES, kinematics, load_motion
-from handarm_ros.core.direct import (
-    THESIS,
-    DynamicsError,
-    EffortInput,
-    actuator_states,
-    coupled_efforts,
-    mass_matrix_and_bias,
-    mass_matrix_and_bias_batch,
-    round_trip_efforts,
-    simulate,
-    solve_accelerations,
-)
+from handarm_ros.core.coupling import actuator_states, coupled_efforts
+from handarm_ros.core.direct_run import simulate
+from handarm_ros.core.effort_inputs import EffortInput, round_trip_efforts
+from handarm_ros.core.eom import THESIS, mass_matrix_and_bias, mass_matrix_and_bias_batch, solve_accelerations
+from handarm_ros.core.errors import DynamicsError
 from handarm_ros.core.dynamics import Loads, efforts, efforts_virtual_power, energies, jacobians
 from handarm_ros.core.loader import build_model
 from handarm_ros.core.model import default_model_path
@@ -55,7 +48,7 @@ LINEAR = slice(8, 13)  # m
 def report(what, value):
     if np.ndim(value):
         print(f"MEASURED {what}:")
-        for name, v in zip(CONTROL_NAMES, np.ravel(value)):
+        for name, v in zip(CONTROL_NAMES, np.ravel(value), strict=True):
             print(f"    {name:22s} {v:.3e}")
     else:
         print(f"MEASURED {what}: {value:.3e}")
@@ -122,7 +115,7 @@ def test_round_trip_reproduces_the_imposed_motion(round_trip, imposed):
     report("round trip max |qd_sim - qd| per parameter (rad/s, m/s)", dqd)
     report("round trip max |qdd_sim - qdd| (rad/s^2, m/s^2)", np.abs(sim.qdd - qdd).max())
     report("round trip right-hand sides", sim.nfev)
-    for name, a, b in zip(CONTROL_NAMES, dq, dqd):
+    for name, a, b in zip(CONTROL_NAMES, dq, dqd, strict=True):
         assert a <= 1e-6, f"{name}: q deviates by {a:.3e}"
         assert b <= 1e-5, f"{name}: qd deviates by {b:.3e}"
 

@@ -1,4 +1,4 @@
-"""End stops, stalls and the coupled mode of the direct dynamics (issue 9).
+"""End stops, stalls and the coupled mode of the direct dynamics.
 
 A parameter reaching an end of its admissible range (a servo's mechanical
 range, a rod's usable stroke) stops there (plastic impact), is held while its
@@ -15,10 +15,13 @@ import pytest
 
 from handarm_ros.cli import main
 from handarm_ros.core import CONTROL_NAMES, load_motion
-from handarm_ros.core import direct
+from handarm_ros.core import direct_run
 from handarm_ros.core.actuators import Status, actuator_models
-from handarm_ros.core.direct import (ActuatorBank, DirectRun, EffortInput, coupled_efforts,
-                                     mass_matrix_and_bias, motion_at, round_trip_efforts, simulate)
+from handarm_ros.core.coupling import ActuatorBank, actuator_states, coupled_efforts
+from handarm_ros.core.direct_run import DirectRun, simulate
+from handarm_ros.core.effort_inputs import EffortInput, motion_at, round_trip_efforts
+from handarm_ros.core.eom import mass_matrix_and_bias
+from handarm_ros.core.timegrid import TimeGrid
 from handarm_ros.core.dynamics import efforts
 from handarm_ros.core.motion import build_motion
 from handarm_ros.export import read_csv
@@ -136,7 +139,7 @@ def test_servo_stops_at_its_mechanical_range(model, motion, coupled_08):
     assert np.all(sim.q[held, ARM2] == np.pi)
     r = model.admissible_ranges
     assert np.all(sim.q[:, :8] <= r[:8, 1]) and np.all(sim.q[:, :8] >= r[:8, 0])
-    st = direct.actuator_states(model, sim, motion)
+    st = actuator_states(model, sim, motion)
     assert set(st[held, ARM2]) == {Status.AT_STROKE_END.value}
 
 
@@ -176,7 +179,7 @@ def test_a_chattering_effort_ends_as_a_stall_not_a_hang(model, motion):
     chunks = list(run.chunks())
     assert not run.success
     assert run.message.startswith("the integration stalled at t = ")
-    assert f"{direct.STALL_STEPS} steps advanced only" in run.message
+    assert f"{direct_run.STALL_STEPS} steps advanced only" in run.message
     assert 0.0 <= run.t_reached < 0.01
     assert sum(c.t.size for c in chunks) >= 1  # the outputs up to there
 
@@ -202,17 +205,17 @@ def test_actuator_bank_is_the_actuator_models(model):
     eff = bank.effort(bank.duty(cmd, q), qd)
     st = bank.status(cmd, q, qd)
     for k, a in enumerate(acts):
-        ref = np.array([a.effort(c, x, v) for c, x, v in zip(cmd[:, k], q[:, k], qd[:, k])])
+        ref = np.array([a.effort(c, x, v) for c, x, v in zip(cmd[:, k], q[:, k], qd[:, k], strict=True)])
         np.testing.assert_array_equal(eff[:, k], ref)
-        ref_st = [a.status_at(c, x, v).value for c, x, v in zip(cmd[:, k], q[:, k], qd[:, k])]
+        ref_st = [a.status_at(c, x, v).value for c, x, v in zip(cmd[:, k], q[:, k], qd[:, k], strict=True)]
         assert list(st[:, k]) == ref_st, CONTROL_NAMES[k]
     assert len(set(st.ravel())) >= 4
 
 
 def test_motion_at_one_time_is_motion_evaluate(motion):
     data = {"name": "multi", "parameters": {n: {"law": law.law, "waypoints": [[float(a), float(b)] for a, b in
-                                                                             zip(law.times, law.values)]}
-                                            for n, law in zip(CONTROL_NAMES, motion.laws)}}
+                                                                             zip(law.times, law.values, strict=True)]}
+                                            for n, law in zip(CONTROL_NAMES, motion.laws, strict=True)}}
     data["parameters"]["arm_joint_3"] = {"law": "smooth", "waypoints": [[0.1, 0], [0.3, 1], [0.5, -0.5], [0.7, 0.2]]}
     data["parameters"]["finger_2_actuator"] = {"law": "linear", "waypoints": [[0.2, 0.002], [0.4, 0.01], [0.6, 0.003]]}
     data["parameters"]["arm_joint_6"] = {"law": "smooth", "waypoints": [[0.3, 0.2]]}
@@ -279,7 +282,7 @@ def test_sizing_and_coupled_mode_tell_one_story(model, motion, coupled_08):
     q, qd, qdd = motion.evaluate(t)
     reports = {r.name: r for r in size_actuators(model, t, efforts(model, q, qd, qdd), qd)}
     text = format_report(reports.values())
-    st = direct.actuator_states(model, coupled_08, motion)
+    st = actuator_states(model, coupled_08, motion)
     limited = np.isin(st, ["torque-limited", "speed-limited", "stalled"]).mean(axis=0)
     for d in range(2, 6):
         name = f"finger_{d}_actuator"
@@ -325,7 +328,7 @@ def _push_out(model, **kw):
     eff = np.zeros(13)
     eff[K2] = 1e4
     return DirectRun(model, EffortInput.constant(eff), (0.0, 0.3), q0, qd0, stops=False, method="RK4", step=1e-3,
-                     t_eval=direct.TimeGrid.spanning(0.0, 0.3, 1e-3), **kw)
+                     t_eval=TimeGrid.spanning(0.0, 0.3, 1e-3), **kw)
 
 
 def test_leaving_the_assembly_range_ends_the_run_naming_time_and_finger(model):
@@ -355,7 +358,7 @@ def test_an_output_that_cannot_be_evaluated_keeps_those_before(model):
         return np.tile(hold, (len(t), 1))
 
     run = DirectRun(model, EffortInput(lambda t: hold, "hold", batch=batch), (0.0, 0.1), q0, np.zeros(13),
-                    t_eval=direct.TimeGrid.spanning(0.0, 0.1, 1e-3))
+                    t_eval=TimeGrid.spanning(0.0, 0.1, 1e-3))
     t = np.concatenate([c.t for c in run.chunks()])
     assert not run.success and "at t = 0.05 s" in run.message and "non-finite" in run.message, run.message
     np.testing.assert_allclose(t, np.arange(50) * 1e-3, atol=1e-12)
@@ -365,13 +368,13 @@ def test_an_output_that_cannot_be_evaluated_keeps_those_before(model):
 def test_simulate_cli_leaving_the_assembly_range_exits_1_with_its_outputs(tmp_path, capsys, monkeypatch):
     """`handarm simulate`: the run ends with the time and the finger on one line, exit code 1 (the work
     ran but did not complete, not a usage error) and the tables of everything computed up to there."""
-    real = direct.DirectRun
+    real = direct_run.DirectRun
 
     def without_stops(*args, **kw):  # the CLI always has end stops: take them away to get past the range
         kw["stops"] = False
         return real(*args, **kw)
 
-    monkeypatch.setattr(direct, "DirectRun", without_stops)
+    monkeypatch.setattr(direct_run, "DirectRun", without_stops)
     table = tmp_path / "push.csv"
     table.write_text("t," + ",".join(CONTROL_NAMES) + "\n" +
                      "".join(f"{t}," + ",".join("1e4" if k == K2 else "0" for k in range(13)) + "\n" for t in (0, 1)))

@@ -25,7 +25,8 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from _ros import params, stop_process
 from handarm_ros.core import load_model, load_motion
-from handarm_ros.core.direct import coupled_efforts, simulate
+from handarm_ros.core.coupling import coupled_efforts
+from handarm_ros.core.direct_run import simulate
 from handarm_ros.core.model import CONTROL_NAMES
 from handarm_ros.core.plant import DT, Plant
 from handarm_ros.nodes import common, messages

@@ -16,7 +16,9 @@ import pytest
 
 from handarm_ros.core import CONTROL_NAMES, kinematics, load_motion
 from handarm_ros.core.actuators import Status
-from handarm_ros.core.direct import coupled_efforts, mass_matrix_and_bias, simulate
+from handarm_ros.core.coupling import coupled_efforts
+from handarm_ros.core.direct_run import simulate
+from handarm_ros.core.eom import mass_matrix_and_bias
 from handarm_ros.core.dynamics import Loads, energies
 from handarm_ros.core.loader import build_model
 from handarm_ros.core.plant import DT, EFFORT, FAULTED, METHOD, Plant, PlantError, Sensors

@@ -48,7 +48,7 @@ def _times(meta):
     """ns -> t: the scenario's grid times where the bag records its grid, else ns * 1e-9."""
     try:
         g = json.loads((meta.custom_data or {}).get("handarm.time_grid", ""))
-        from ..core.direct import TimeGrid
+        from ..core.timegrid import TimeGrid
 
         grid = TimeGrid(float(g["t0"]), float(g["dt"]), int(g["n_regular"]),
                         None if g["t_last"] is None else float(g["t_last"]))

@@ -202,7 +202,7 @@ def motion_in_range(motion, model, scenario_path):
 def time_grid(t0, t1, dt, end_option=None):
     """The output times t0, t0 + dt, ... ending on t1 (TimeGrid), or a CliError
     for a dt that is not a positive number or gives more than MAX_SAMPLES."""
-    from ..core.direct import TimeGrid
+    from ..core.timegrid import TimeGrid
 
     if not (math.isfinite(dt) and dt > 0.0):
         raise CliError(f"--dt must be a positive number of seconds, got {dt:g}")

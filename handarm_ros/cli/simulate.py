@@ -3,16 +3,26 @@ trip's efforts, a recorded effort table or the coupled actuator models, with end
 stops; streams its tables and prints the deviation from the scenario."""
 from __future__ import annotations
 
+import argparse
 import dataclasses
 import math
-import os
 import sys
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from ._common import EXIT_FAILED, EXIT_INTERRUPTED, PROG, CliError, Progress, add_config, add_load_options, \
     add_quiet, input_file, last_step_note, model_and_loads, motion_in_range, output_dir, \
     print_written, time_grid
+
+if TYPE_CHECKING:
+    import numpy.typing as npt
+
+    from ..core.direct_run import StopEvent
+    from ..core.dynamics import Loads
+    from ..core.model import Model
+    from ..core.motion import Motion
+    from ..core.timegrid import TimeGrid
 
 INTERP_KINDS = ("cubic", "linear", "previous")
 RTOL_ROUND_TRIP = 1e-10
@@ -40,7 +50,7 @@ ATOL_RANGE = (1e-16, 1e-3)  # rad, m, rad/s, m/s
 CONTROL_RATE_RANGE = (10.0, 1.0 / STEP_RANGE[0])  # Hz
 
 
-def register(sub):
+def register(sub: Any) -> None:  # argparse's subparsers action (its class is private)
     p = sub.add_parser(
         "simulate",
         help="direct dynamics (chapter 7): integrate the motion that efforts produce, compare with the scenario",
@@ -100,25 +110,21 @@ def register(sub):
     p.set_defaults(func=run)
 
 
-def _prepare_kernels(model, loads, quiet) -> float:
-    """Run the efforts and the equations of motion once on the shapes the integrator uses, so that a
-    first-use compilation of the kernels (numba: ~20-30 s, cached on disk
-    for later runs) is announced and not counted as integration time.
-    Returns its wall time."""
+def _prepare_kernels(model: Model, loads: Loads | None, quiet: bool, coupled: bool = False) -> float:
+    """Run the efforts and the equations of motion once on the shapes the integrator uses (and the coupled
+    mode's compiled stepping), so that a first-use compilation of the kernels (numba, cached on disk for
+    later runs) is announced and not counted as integration time. Returns its wall time."""
     import numpy as np
 
-    from ..core.direct import mass_matrix_and_bias, solve_accelerations
+    from ..core import direct_kernel
     from ..core.dynamics import efforts
+    from ..core.eom import mass_matrix_and_bias, solve_accelerations
     from ..core.fast import efforts_one
+    from ..core.warmup import COLD_START, cache_is_cold
 
-    try:
-        from ..core import fast
-
-        cached = os.path.exists(fast._dyn_serial._cache._cache_file._index_path)
-    except Exception:  # noqa: BLE001 - numba's cache layout is not an API: assume not cached
-        cached = False
-    if not cached and not quiet:
-        print(f"{PROG}: compiling the kernels (numba, first use: about 20-30 s; cached for later runs) ...",
+    cold = cache_is_cold()
+    if cold and not quiet:
+        print(f"{PROG}: compiling the kernels (numba, first use: {COLD_START}; cached for later runs) ...",
               file=sys.stderr)
     z = np.zeros((14, 13))
     q = np.tile(np.mean(model.admissible_ranges, axis=1), (14, 1))
@@ -128,26 +134,28 @@ def _prepare_kernels(model, loads, quiet) -> float:
     # the equations of motion and their solve, each a kernel of its own
     A, D = mass_matrix_and_bias(model, q[0], z[0], loads)
     solve_accelerations(A, D, z[0])
+    if coupled:
+        direct_kernel.warm(model, loads)
     spent = time.perf_counter() - w0
     if spent > 2.0 and not quiet:
-        print(f"{PROG}: kernels {'compiled' if not cached else 'loaded'} in {spent:.1f} s (not counted as "
+        print(f"{PROG}: kernels {'compiled' if cold else 'loaded'} in {spent:.1f} s (not counted as "
               f"integration time)", file=sys.stderr)
     return spent
 
 
-def _positive(value, option):
+def _positive(value: float | None, option: str) -> float | None:
     if value is not None and not (math.isfinite(value) and value > 0.0):
         raise CliError(f"{option} must be a positive number, got {value:g}")
     return value
 
 
-def _within(value, option, bounds, unit=""):
+def _within(value: float | None, option: str, bounds: tuple[float, float], unit: str = "") -> None:
     lo, hi = bounds
     if value is not None and not lo <= value <= hi:
         raise CliError(f"{option} {value:g}{unit} is outside what the integrator can do: {lo:g} ... {hi:g}{unit}")
 
 
-def _simulation_times(motion, dt, t_end):
+def _simulation_times(motion: Motion, dt: float, t_end: float | None) -> TimeGrid:
     """Output times t0, t0 + dt, ... up to the end (the scenario's, or --t-end):
     the very samples of `handarm scenario` for the same dt, and the end itself."""
     t0 = motion.t_start
@@ -161,7 +169,7 @@ def _simulation_times(motion, dt, t_end):
     return time_grid(t0, end, dt, "" if t_end is None else " (--t-end)")
 
 
-def _deviation_table(model, mq, mqd):
+def _deviation_table(model: Model, mq: npt.NDArray[Any], mqd: npt.NDArray[Any]) -> list[str]:
     """Lines of the largest |sim - imposed| of q and qd per parameter, and the overall max."""
     import numpy as np
 
@@ -185,7 +193,7 @@ def _deviation_table(model, mq, mqd):
     return lines
 
 
-def _event_line(model, ev):
+def _event_line(model: Model, ev: StopEvent) -> str:
     unit, speed = ("rad", "rad/s") if model.actuators[ev.index].kind == "servo" else ("m", "m/s")
     if ev.kind == "stop":
         return (f"  t = {ev.t:.6g} s  {ev.name} stopped at its {ev.end} end {ev.position:.6g} {unit} "
@@ -193,7 +201,7 @@ def _event_line(model, ev):
     return f"  t = {ev.t:.6g} s  {ev.name} released from its {ev.end} end: its effort pulls it back inside"
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     from ..core.model import CONTROL_NAMES
     from ..core.motion import load_motion
     from ..export import read_efforts_csv, write_events
@@ -244,7 +252,7 @@ def run(args) -> int:
             raise CliError(f"--efforts: {exc}") from None
         for text in notes:
             print(f"{PROG}: note: {text}", file=sys.stderr)
-        suffixes = sorted({c[len(n):] or "<name>" for c, n in zip(used, CONTROL_NAMES)})
+        suffixes = sorted({c[len(n):] or "<name>" for c, n in zip(used, CONTROL_NAMES, strict=True)})
         spec = dataclasses.replace(spec, table=(table_t, table_values), table_name=str(args.efforts),
                                    table_columns=", ".join("*" + x if x != "<name>" else x for x in suffixes))
     setup = prepare_simulation(model, motion, grid, loads, spec)
@@ -254,7 +262,7 @@ def run(args) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)  # fail on an unwritable --out before the long part
     announce = None if args.quiet else (lambda text: print(f"{PROG}: {text}", file=sys.stderr))
-    compile_s = _prepare_kernels(model, loads, args.quiet)
+    compile_s = _prepare_kernels(model, loads, args.quiet, coupled=args.coupled)
 
     progress = Progress("simulate", t0, t_end, quiet=args.quiet)
     plots = None if args.no_plots else SimulationPlotSamples()

@@ -1,6 +1,6 @@
 """The actuators' drive law, DC-motor envelope and status rule, compiled (numba): their one
 implementation, which the actuator models (:mod:`.actuators`), the direct dynamics' coupled mode
-(:class:`.direct.ActuatorBank`), the plant and its compiled step (:mod:`.plant`, :mod:`.plant_kernel`),
+(:class:`.coupling.ActuatorBank`), the plant and its compiled step (:mod:`.plant`, :mod:`.plant_kernel`),
 the node's load ratios (:class:`.stream.ActuatorLoad`) and sizing call.
 
 Both actuators are DC motors behind a gearbox (docs/actuators.md). At stall effort T_s and no-load speed

@@ -32,3 +32,7 @@ class AssemblyError(HandarmError, ValueError):
 
 class MotionError(HandarmError, ValueError):
     """A motion law or a sequence of segments is ill-formed."""
+
+
+class DynamicsError(HandarmError, ArithmeticError):
+    """The equations of motion cannot be solved (A not positive definite, ...)."""

@@ -87,10 +87,10 @@ import numpy as np
 
 from . import drive, fast, plant_kernel as pk
 from .actuators import LinearActuatorModel, Status, actuator_models
-from .direct import DynamicsError, mass_matrix_and_bias
+from .eom import mass_matrix_and_bias
 from .dynamics import Loads
 from .dynamics import efforts as id_efforts  # not `dynamics`: the plant takes a parameter of that name
-from .errors import AssemblyError, HandarmError
+from .errors import AssemblyError, DynamicsError, HandarmError
 from .model import CONTROL_NAMES, N_CONTROL, Model
 
 DT = 1e-3  # s, the fixed step (chosen by measurement: module docstring)

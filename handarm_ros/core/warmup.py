@@ -60,9 +60,9 @@ def announce_if_cold(prog: str, out=None) -> bool:
 def warm(out=sys.stderr) -> float:
     """Call each compiled entry point once on the default model; returns the total seconds."""
     from . import load_model
-    from . import drive
+    from . import direct_kernel, drive
     from .actuators import actuator_models
-    from .direct import THESIS, mass_matrix_and_bias, solve_accelerations
+    from .eom import THESIS, mass_matrix_and_bias, solve_accelerations
     from .dynamics import Loads, efforts, inverse_dynamics
     from .fast import efforts_one
     from .kinematics import kinematics
@@ -90,6 +90,7 @@ def warm(out=sys.stderr) -> float:
         ("motion sampler (trajectory_generator)", lambda: MotionSampler(load_motion()).sample(0.123)),
         ("equations of motion (simulate)", lambda: eom(model, q, z)),
         ("equations of motion, the thesis' check", lambda: mass_matrix_and_bias(model, q, z, method=THESIS)),
+        ("coupled mode's compiled RK4 (simulate --coupled)", lambda: direct_kernel.warm(model)),
         ("drive law, envelope, status rule", lambda: (
             [(a.effort(0.0, 0.0, 0.0), a.status_at(0.0, 0.0, 0.0)) for a in actuator_models(model)],
             drive.effort_status_v(True, 1.0, 1.0, 0.0, 1.0, 0.0, 0.0, 0.0),

@@ -1,0 +1,317 @@
+"""The coupled mode's RK4, compiled (numba): a chunk of fixed steps in one call.
+
+Between the sampled controllers' ticks the coupled mode's right-hand side is (7.26) with the efforts
+E_s (u - w / w_0) of the latched drive fractions u (core.drive, the one drive law): at each stage A and D
+of (7.12) by :func:`.eom_kernel.mass_and_bias` and the solve of (7.17)-(7.20) on the free parameters by
+:func:`.eom_kernel.solve`, the assembly and solve the plant's step runs. At each tick the controllers
+latch u = duty(command, q). The steps are those of :class:`.integrators.RK4` (the same stages, the last
+step of a segment landing on its end), so a run may switch between this and the Python stepping at any
+step.
+
+A call stops, before taking it, at the first step whose end would need the run's event handling (a free
+parameter past its end stop, or a held one whose stop would pull: :class:`.direct_run.DirectRun` locates
+those), or that cannot be evaluated (a loop that cannot close, a mass matrix not positive definite); the
+Python stepping then takes that step and reports what happened. It also stops when its output arrays are
+full, or at a tick whose command it was not given.
+
+:func:`_eom`, :func:`_scratch` and the ``unpack`` in :func:`coupled_steps` are this module's only calls
+into the kernels of :mod:`.eom_kernel` and :mod:`.fast`.
+"""
+from __future__ import annotations
+
+import hashlib
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import numpy.typing as npt
+from numba import njit
+
+from . import drive, eom_kernel, fast, packed, planar, springs
+from .eom_kernel import MAX_COLS, mass_and_bias, solve
+from .fast import unpack
+from .dynamics import Loads
+from .eom import load_arrays
+from .model import Model
+from .packed import N_JOINTS, FastModel
+
+if TYPE_CHECKING:
+    from .coupling import CoupledDrive
+
+F = npt.NDArray[np.float64]
+I = npt.NDArray[np.int64]  # noqa: E741
+B = npt.NDArray[np.bool_]
+Scratch = tuple[F, F, F, F, F, F, I, F, F]
+
+# Rows of the actuator block (13 columns): stall effort, no-load speed, loop gain, deadband, command clip
+STALL, W0, GAIN, DEADBAND, LOWER, UPPER = range(6)
+N_BANK = 6
+# Status of coupled_steps
+DONE, EVENT, FAILED = 0, 1, 2
+# info[...] of coupled_steps
+STEPS, NFEV, NEEDS_LATCH = 0, 1, 2
+STOP_TOLERANCE = 1e-12  # direct_run's: a parameter this far beyond its end stop is at it (m or rad)
+N = 13
+
+# numba keys its on-disk cache by this module's file and the kernel's own bytecode only: the mechanics it
+# inlines from the modules below would not invalidate it, so the kernel is a closure over a hash of their
+# sources (a closure's contents are part of numba's cache key).
+_SALT = hashlib.sha256(b"".join(Path(str(m.__file__)).read_bytes()
+                                for m in (fast, packed, planar, springs, drive, eom_kernel))).hexdigest()
+
+
+@njit
+def _scratch(fm: FastModel) -> Scratch:
+    """The scratch arrays of :func:`_eom` for the model fm."""
+    nb = fm.mass.shape[0]
+    npt = fm.point_body.shape[0]
+    return (np.empty(N), np.empty((nb, 3, 3)), np.empty((7, nb, 3)), np.empty((3, npt, 3)), np.empty(N_JOINTS),
+            np.empty((2, N_JOINTS, 3)), np.empty(6, np.int64), np.empty((6, 3)), np.empty((3, 3, MAX_COLS)))
+
+
+@njit
+def _eom(fm: FastModel, ws: Scratch, g: F, tf: F, tm: F, q: F, qd: F, A: F, D: F) -> int:
+    """A, D of (7.12) at (q, qd) into A, D; 0, or non-zero when a loop cannot close."""
+    qdd, R, w, pts, jq, rm, st, sd, jac = ws
+    return mass_and_bias(fm, q, qd, g, tf, tm, A, D, qdd, R, w, pts, jq, rm, st, sd, jac)
+
+
+@njit
+def _drive_solve(bank: F, u: F, free: B, qd: F, A: F, D: F, Q: F, L: F, rhs: F, out: F) -> int:
+    """The efforts of the latched drive u at the speeds qd into Q, qdd on the free parameters into out."""
+    for k in range(N):
+        Q[k] = drive.effort(bank[STALL, k], bank[W0, k], u[k], qd[k])
+    return solve(A, D, Q, free, L, rhs, out)
+
+
+def _make_kernel(salt: str) -> Any:  # a numba dispatcher
+    @njit(cache=True)
+    def coupled_steps(fb: F, ib: I, cb: npt.NDArray[np.complex128], g: F, tf: F, tm: F, bank: F, commands: F,
+                      n_first: int, x0: F, u0: F, tt: F, free: B, held: B, side: F, stops: F, check_stops: bool,
+                      out_t: F, out_x: F, out_k: F, out_u: F, out_e: F, out_a: F, x_end: F, u_end: F,
+                      info: I) -> int:
+        """RK4 steps of the coupled mode from (tt[0], x0 (26,)) under the drive u0 latched at the last tick.
+
+        tt (4,): t, t0 (the first tick), the controllers' period, t1 (the run's end), h (the step) follows
+        in tt[4]. commands (M, 13): the position commands at the ticks t0 + n period, n = n_first ...
+        n_first + M - 1. bank (6, 13): the rows STALL ... UPPER. free, held (13,) bools, side (13,) -1 or
+        +1 at a held lower or upper stop; stops (13, 2), checked when check_stops.
+
+        Step i: out_t[i] (2,) its start and end, out_x[i] (2, 26) the states there, out_k[i] (4, 26) its
+        stages, out_u[i] the drive in it, out_e[i], out_a[i] the efforts and accelerations at its end.
+        x_end, u_end: the state and latched drive reached; info: [steps, right-hand sides, 1 when stopped at
+        a tick to latch without its command]. Returns DONE, EVENT or FAILED (see the module docstring)."""
+        if len(salt) == 0:  # never true: it only makes the salt part of the compiled closure
+            return -1
+        fm = unpack(fb, ib, cb)
+        ws = _scratch(fm)
+        tf, tm = tf[0], tm[0]  # one tip load for all states
+        t, t0, period, t1, h = tt[0], tt[1], tt[2], tt[3], tt[4]
+        A = np.empty((N, N))
+        D = np.empty(N)
+        Q = np.empty(N)
+        L = np.empty((N, N))
+        rhs = np.empty(N)
+        x = np.empty(2 * N)
+        xs = np.empty(2 * N)
+        xn = np.empty(2 * N)
+        k = np.empty((4, 2 * N))
+        a_end = np.empty(N)
+        u = np.empty(N)
+        for i in range(2 * N):
+            x[i] = x0[i]
+        for i in range(N):
+            u[i] = u0[i]
+        info[STEPS] = 0
+        info[NFEV] = 0
+        info[NEEDS_LATCH] = 0
+        status = DONE
+        capacity = out_t.shape[0]
+        n_steps = 0
+        nfev = 0
+        ready = False  # A, D are those at x
+        while t < t1 and n_steps < capacity:
+            # the segment [t, b] up to the next tick, as DirectRun._boundary
+            n_tick = math.floor((t - t0) / period + 1e-9) + 1.0
+            b = min(t1, t0 + n_tick * period)
+            hh = min(h, b - t)
+            landing = t + hh >= b - 1e-12 * h
+            if landing:
+                hh = b - t
+            if not ready:
+                if _eom(fm, ws, g, tf, tm, x[:N], x[N:], A, D):
+                    status = FAILED
+                    break
+                nfev += 1
+            if _drive_solve(bank, u, free, x[N:], A, D, Q, L, rhs, a_end):
+                status = FAILED
+                break
+            for i in range(N):
+                k[0, i] = x[N + i]
+                k[0, N + i] = a_end[i]
+            failed = False
+            for s in range(1, 4):
+                c = hh / 2 if s < 3 else hh
+                for i in range(2 * N):
+                    xs[i] = x[i] + c * k[s - 1, i]
+                if _eom(fm, ws, g, tf, tm, xs[:N], xs[N:], A, D) or \
+                        _drive_solve(bank, u, free, xs[N:], A, D, Q, L, rhs, a_end):
+                    failed = True
+                    break
+                nfev += 1
+                for i in range(N):
+                    k[s, i] = xs[N + i]
+                    k[s, N + i] = a_end[i]
+            if failed:
+                status = FAILED
+                break
+            c6 = hh / 6.0
+            for i in range(2 * N):
+                xn[i] = x[i] + c6 * (k[0, i] + 2.0 * k[1, i] + 2.0 * k[2, i] + k[3, i])
+            t_new = b if landing else t + hh
+            # the end of the step: A, D there serve its outputs, the event checks and the next step
+            if _eom(fm, ws, g, tf, tm, xn[:N], xn[N:], A, D) or \
+                    _drive_solve(bank, u, free, xn[N:], A, D, Q, L, rhs, a_end):
+                status = FAILED
+                ready = False
+                break
+            nfev += 1
+            event = False
+            if check_stops:
+                for i in range(N):
+                    if free[i] and (xn[i] < stops[i, 0] - STOP_TOLERANCE or xn[i] > stops[i, 1] + STOP_TOLERANCE):
+                        event = True
+            for i in range(N):
+                if held[i]:
+                    lam = D[i] - Q[i]  # the stop's force (A qdd + D - Q)_i, (7.12) with the stop
+                    for j in range(N):
+                        lam += A[i, j] * a_end[j]
+                    if -side[i] * lam < 0.0:
+                        event = True
+            if event:
+                status = EVENT
+                ready = False
+                break
+            out_t[n_steps, 0] = t
+            out_t[n_steps, 1] = t_new
+            for i in range(2 * N):
+                out_x[n_steps, 0, i] = x[i]
+                out_x[n_steps, 1, i] = xn[i]
+                for s in range(4):
+                    out_k[n_steps, s, i] = k[s, i]
+                x[i] = xn[i]
+            for i in range(N):
+                out_u[n_steps, i] = u[i]
+                out_e[n_steps, i] = Q[i]
+                out_a[n_steps, i] = a_end[i]
+            n_steps += 1
+            ready = True
+            t = t_new
+            if landing and t < t1:  # a tick: the controllers latch
+                j = int(n_tick) - n_first
+                if j < 0 or j >= commands.shape[0]:
+                    info[NEEDS_LATCH] = 1
+                    break
+                for i in range(N):
+                    u[i] = drive.duty(bank[GAIN, i], bank[W0, i], bank[DEADBAND, i], bank[LOWER, i],
+                                      bank[UPPER, i], commands[j, i], x[i])
+        for i in range(2 * N):
+            x_end[i] = x[i]
+        for i in range(N):
+            u_end[i] = u[i]
+        info[STEPS] = n_steps
+        info[NFEV] = nfev
+        return status
+
+    return coupled_steps
+
+
+coupled_steps = _make_kernel(_SALT)
+
+
+@dataclass
+class Steps:
+    """What one :meth:`CoupledStepper.steps` call did: its status, the steps taken (arrays of the
+    stepper's, valid until the next call), the right-hand sides evaluated, and whether it stopped at a tick
+    to latch without the command there."""
+
+    status: int
+    n: int
+    nfev: int
+    needs_latch: bool
+    t: F  # (n, 2): each step's start and end
+    x: F  # (n, 2, 26): the states there
+    k: F  # (n, 4, 26): its stages
+    u: F  # (n, 13): the drive in it
+    efforts: F  # (n, 13) at its end
+    qdd: F  # (n, 13) at its end
+    x_end: F  # (26,) the state reached
+
+
+class CoupledStepper:
+    """The coupled mode's RK4 at a fixed step h over [t0, t1], in compiled chunks of at most ``capacity``
+    steps (:func:`coupled_steps`), for :class:`.direct_run.DirectRun`."""
+
+    def __init__(self, model: Model, loads: Loads | None, drive_: CoupledDrive, t0: float, t1: float, h: float,
+                 stops: F | None, capacity: int):
+        self.blobs = model.packed.blobs
+        self.g, self.tf, self.tm = load_arrays(model, loads, 1)
+        bank = drive_.bank
+        self.drive = drive_
+        self.bank = np.ascontiguousarray(np.array([bank.stall, bank.w0, bank.gain, bank.deadband, bank.lower,
+                                                   bank.upper], dtype=np.float64))
+        self.t0, self.t1, self.h, self.period = float(t0), float(t1), float(h), float(drive_.period)
+        self.check_stops = stops is not None
+        self.stops = np.ascontiguousarray(np.zeros((N, 2)) if stops is None else stops, dtype=np.float64)
+        self.capacity = max(1, int(capacity))
+        self.ticks = int(math.ceil(self.capacity * self.h / self.period)) + 2  # commands a call may need
+        s = self.capacity
+        self.out_t = np.empty((s, 2))
+        self.out_x = np.empty((s, 2, 2 * N))
+        self.out_k = np.empty((s, 4, 2 * N))
+        self.out_u = np.empty((s, N))
+        self.out_e = np.empty((s, N))
+        self.out_a = np.empty((s, N))
+        self.info = np.zeros(3, np.int64)
+
+    def steps(self, t: float, x: F, free: B, held: B, side: F) -> Steps:
+        """Steps from (t, x) under the drive latched last (self.drive.u), which it updates at each tick."""
+        n_first = math.floor((t - self.t0) / self.period + 1e-9) + 1
+        n = n_first + np.arange(self.ticks, dtype=float)
+        commands = np.ascontiguousarray(self.drive.command(self.t0 + n * self.period), dtype=np.float64)
+        tt = np.array([t, self.t0, self.period, self.t1, self.h])
+        x_end = np.empty(2 * N)
+        u_end = np.empty(N)
+        status = coupled_steps(*self.blobs, self.g, self.tf, self.tm, self.bank, commands, int(n_first),
+                               np.ascontiguousarray(x, dtype=np.float64), np.array(self.drive.u, dtype=np.float64),
+                               tt, np.ascontiguousarray(free, dtype=np.bool_),
+                               np.ascontiguousarray(held, dtype=np.bool_),
+                               np.ascontiguousarray(side, dtype=np.float64), self.stops, self.check_stops,
+                               self.out_t, self.out_x, self.out_k, self.out_u, self.out_e, self.out_a, x_end, u_end,
+                               self.info)
+        self.drive.u = u_end
+        m = int(self.info[STEPS])
+        return Steps(int(status), m, int(self.info[NFEV]), bool(self.info[NEEDS_LATCH]), self.out_t[:m],
+                     self.out_x[:m], self.out_k[:m], self.out_u[:m], self.out_e[:m], self.out_a[:m], x_end)
+
+
+class _Hold:
+    """Position commands that hold q: what :func:`warm` drives."""
+
+    def __init__(self, q: F):
+        self.q = q
+
+    def evaluate(self, t: npt.ArrayLike) -> tuple[F]:
+        return (np.tile(self.q, (np.asarray(t).size, 1)),)
+
+
+def warm(model: Model, loads: Loads | None = None) -> None:
+    """Compile (or load from numba's cache) :func:`coupled_steps`: one step at rest mid-range."""
+    from .coupling import ActuatorBank, CoupledDrive
+
+    q = np.mean(model.admissible_ranges, axis=1)
+    hold = CoupledDrive(ActuatorBank.of(model), _Hold(q), 1e-3)
+    stepper = CoupledStepper(model, loads, hold, 0.0, 1e-3, 1e-3, model.admissible_ranges, 1)
+    stepper.steps(0.0, np.concatenate([q, np.zeros_like(q)]), np.ones(N, bool), np.zeros(N, bool), np.zeros(N))
