@@ -795,17 +795,19 @@ def test_simulate_solver_failure_exits_1_and_keeps_what_it_has(tmp_path, capsys,
         assert data[-1, 0] <= t_stop
 
     # the equations cannot be solved at some point: what was computed is written, exit 1
-    real = direct.solve_accelerations
+    from handarm_ros.core.direct_kernel import StateRhs
 
-    def singular(A, D, Q, free=None):
-        if Q is not None and singular.calls > 30:
+    real = StateRhs.__call__
+
+    def singular(self, x, Q, free):
+        if singular.calls > 30:
             raise DynamicsError("mass matrix is not positive definite: the 3-th leading minor is not positive")
         singular.calls += 1
-        return real(A, D, Q, free)
+        return real(self, x, Q, free)
 
     singular.calls = 0
     monkeypatch.setattr(direct, "STALL_STEPS", 1000)
-    monkeypatch.setattr(direct, "solve_accelerations", singular)
+    monkeypatch.setattr(StateRhs, "__call__", singular)
     rc = main(["simulate", "--out", str(out), "--no-plots", "--t-end", "0.05", "--dt", str(DT)])
     line = _one_line_error(capsys.readouterr().err)
     assert rc == 1 and "the equations of motion could not be solved at t = " in line

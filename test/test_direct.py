@@ -48,7 +48,7 @@ LINEAR = slice(8, 13)  # m
 def report(what, value):
     if np.ndim(value):
         print(f"MEASURED {what}:")
-        for name, v in zip(CONTROL_NAMES, np.ravel(value), strict=True):
+        for name, v in zip(CONTROL_NAMES, np.ravel(value), strict=False):  # the first parameters only, if fewer
             print(f"    {name:22s} {v:.3e}")
     else:
         print(f"MEASURED {what}: {value:.3e}")

@@ -110,10 +110,11 @@ def register(sub: Any) -> None:  # argparse's subparsers action (its class is pr
     p.set_defaults(func=run)
 
 
-def _prepare_kernels(model: Model, loads: Loads | None, quiet: bool, coupled: bool = False) -> float:
-    """Run the efforts and the equations of motion once on the shapes the integrator uses (and the coupled
-    mode's compiled stepping), so that a first-use compilation of the kernels (numba, cached on disk for
-    later runs) is announced and not counted as integration time. Returns its wall time."""
+def _prepare_kernels(model: Model, loads: Loads | None, quiet: bool) -> float:
+    """Run the efforts and the equations of motion once on the shapes the integrator uses (and the
+    compiled right-hand side and coupled stepping), so that a first-use compilation of the kernels
+    (numba, cached on disk for later runs) is announced and not counted as integration time. Returns its
+    wall time."""
     import numpy as np
 
     from ..core import direct_kernel
@@ -134,8 +135,7 @@ def _prepare_kernels(model: Model, loads: Loads | None, quiet: bool, coupled: bo
     # the equations of motion and their solve, each a kernel of its own
     A, D = mass_matrix_and_bias(model, q[0], z[0], loads)
     solve_accelerations(A, D, z[0])
-    if coupled:
-        direct_kernel.warm(model, loads)
+    direct_kernel.warm(model, loads)  # the compiled right-hand side and the coupled mode's stepping
     spent = time.perf_counter() - w0
     if spent > 2.0 and not quiet:
         print(f"{PROG}: kernels {'compiled' if cold else 'loaded'} in {spent:.1f} s (not counted as "
@@ -262,7 +262,7 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)  # fail on an unwritable --out before the long part
     announce = None if args.quiet else (lambda text: print(f"{PROG}: {text}", file=sys.stderr))
-    compile_s = _prepare_kernels(model, loads, args.quiet, coupled=args.coupled)
+    compile_s = _prepare_kernels(model, loads, args.quiet)
 
     progress = Progress("simulate", t0, t_end, quiet=args.quiet)
     plots = None if args.no_plots else SimulationPlotSamples()

@@ -231,6 +231,57 @@ def _make_kernel(salt: str) -> Any:  # a numba dispatcher
 coupled_steps = _make_kernel(_SALT)
 
 
+def _make_rhs(salt: str) -> Any:  # a numba dispatcher
+    @njit(cache=True)
+    def rhs(fb: F, ib: I, cb: npt.NDArray[np.complex128], g: F, tf: F, tm: F, x: F, Q: F, free: B, out: F) -> int:
+        """(qd, qdd) of (7.26) at the state x (26,) under the efforts Q into out (26,): A and D there, qdd on
+        the free parameters. Returns 0, or non-zero (a loop that cannot close, A not positive definite, a
+        non-finite value) for the Python path to name the cause."""
+        if len(salt) == 0:  # never true: it only makes the salt part of the compiled closure
+            return -1
+        fm = unpack(fb, ib, cb)
+        ws = _scratch(fm)
+        A = np.empty((N, N))
+        D = np.empty(N)
+        qdd = np.empty(N)
+        if _eom(fm, ws, g, tf[0], tm[0], x[:N], x[N:], A, D):
+            return 1
+        if solve(A, D, Q, free, np.empty((N, N)), np.empty(N), qdd):
+            return 2
+        for i in range(N):
+            out[i] = x[N + i]
+            out[N + i] = qdd[i]
+        return 0
+
+    return rhs
+
+
+rhs = _make_rhs(_SALT)
+
+
+class StateRhs:
+    """The right-hand side of (7.26) at one state in one compiled call (:func:`rhs`), for an integrator:
+    the loads checked once. Returns None where the compiled call refuses the state (the caller's Python
+    path then names the cause)."""
+
+    def __init__(self, model: Model, loads: Loads | None):
+        self.blobs = model.packed.blobs
+        self.g, self.tf, self.tm = load_arrays(model, loads, 1)
+
+    def __call__(self, x: F, Q: F, free: B) -> F | None:
+        out = np.empty(2 * N)
+        if rhs(*self.blobs, self.g, self.tf, self.tm, _writeable(x), _writeable(Q), free, out):
+            return None
+        return out
+
+
+def _writeable(x: F) -> F:
+    """x as a writeable C-contiguous float64 array, the kernels' one specialisation (a read-only view would
+    load another from the cache, inside the integration); a copy only when it is not one already."""
+    a = np.ascontiguousarray(x, dtype=np.float64)
+    return a if a.flags.writeable else a.copy()
+
+
 @dataclass
 class Steps:
     """What one :meth:`CoupledStepper.steps` call did: its status, the steps taken (arrays of the
@@ -308,10 +359,11 @@ class _Hold:
 
 
 def warm(model: Model, loads: Loads | None = None) -> None:
-    """Compile (or load from numba's cache) :func:`coupled_steps`: one step at rest mid-range."""
+    """Compile (or load from numba's cache) :func:`rhs` and :func:`coupled_steps`: at rest mid-range."""
     from .coupling import ActuatorBank, CoupledDrive
 
     q = np.mean(model.admissible_ranges, axis=1)
+    StateRhs(model, loads)(np.concatenate([q, np.zeros_like(q)]), np.zeros(N), np.ones(N, bool))
     hold = CoupledDrive(ActuatorBank.of(model), _Hold(q), 1e-3)
     stepper = CoupledStepper(model, loads, hold, 0.0, 1e-3, 1e-3, model.admissible_ranges, 1)
     stepper.steps(0.0, np.concatenate([q, np.zeros_like(q)]), np.ones(N, bool), np.zeros(N, bool), np.zeros(N))

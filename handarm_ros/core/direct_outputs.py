@@ -162,7 +162,8 @@ class OutputBuffer:
         if need.size:
             A, D = mass_matrix_and_bias_batch(run.model, q[need], qd[need], run.loads, run.efforts_fn)
             free = run.free[None, :] & ~held[need]
-            for mask in np.unique(free, axis=0):
+            masks = free[:1] if (free == free[0]).all() else np.unique(free, axis=0)
+            for mask in masks:
                 rows = np.flatnonzero(np.all(free == mask, axis=1))
                 idx = np.flatnonzero(mask)
                 if idx.size:

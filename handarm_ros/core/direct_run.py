@@ -8,9 +8,10 @@ sampled controllers restart the integrator at each tick, steps it in compiled ch
 :mod:`.direct_kernel`). The efforts come from :mod:`.effort_inputs` or :mod:`.coupling`, the equations
 of motion from :mod:`.eom`, the outputs are gathered by :mod:`.direct_outputs`.
 
-DirectRun is over 600 lines with its events: the stepping, the location of stops and releases within a
-step, the plastic impacts and the active set of held contacts are one algorithm over the same state,
-which reads better whole than spread over modules.
+The module is somewhat over 600 lines, one algorithm that reads better whole: the stepping, the
+location of stops and releases within a step, the plastic impacts and the active set of held contacts
+act on the same state and restart the same integration, and split apart each would need the others'
+internals.
 """
 from __future__ import annotations
 
@@ -250,9 +251,18 @@ class DirectRun:
         # is rejected down to ~1e-10 s.
         b_left = None if b is None or self.efforts.breakpoints is None else np.nextafter(b, -np.inf)
 
+        compiled = direct_kernel.StateRhs(self.model, self.loads) if self.efforts_fn is dynamics.efforts else None
+        free_c = np.ascontiguousarray(free_eff, dtype=np.bool_)
+
         def rhs(t: float, x: Array) -> Array:
             q, qd = x[:N_CONTROL], x[N_CONTROL:]
-            return np.concatenate([qd, self._accel(t if b_left is None else min(t, b_left), q, qd, free_eff)[3]])
+            te = t if b_left is None else min(t, b_left)
+            if compiled is not None:
+                out = compiled(x, self.efforts(te, q, qd), free_c)
+                if out is not None:
+                    self.nfev += 1
+                    return out
+            return np.concatenate([qd, self._accel(te, q, qd, free_eff)[3]])
 
         return rhs
 

@@ -90,7 +90,7 @@ def warm(out=sys.stderr) -> float:
         ("motion sampler (trajectory_generator)", lambda: MotionSampler(load_motion()).sample(0.123)),
         ("equations of motion (simulate)", lambda: eom(model, q, z)),
         ("equations of motion, the thesis' check", lambda: mass_matrix_and_bias(model, q, z, method=THESIS)),
-        ("coupled mode's compiled RK4 (simulate --coupled)", lambda: direct_kernel.warm(model)),
+        ("direct dynamics' compiled right-hand side and RK4 (simulate)", lambda: direct_kernel.warm(model)),
         ("drive law, envelope, status rule", lambda: (
             [(a.effort(0.0, 0.0, 0.0), a.status_at(0.0, 0.0, 0.0)) for a in actuator_models(model)],
             drive.effort_status_v(True, 1.0, 1.0, 0.0, 1.0, 0.0, 0.0, 0.0),
