@@ -149,8 +149,8 @@ def run_scenario(model: Model, motion: Motion, grid: TimeGrid, loads: Loads | No
             dyn = vp = None
             if dynamics:
                 w0 = time.perf_counter()
-                # the fused pass recomputes the chunk's kinematics (5 us a sample): cheaper than handing
-                # the kinematics above to a dynamics-only kernel, measured
+                # the fused pass recomputes the chunk's kinematics: cheaper than handing the kinematics
+                # above to a dynamics-only kernel (bench/bench_core.py measures both)
                 dyn = inverse_dynamics(model, q, qd, qdd, loads)
                 vp = efforts_virtual_power(model, q, qd, qdd, loads, kin=kin)
                 wall_dyn += time.perf_counter() - w0

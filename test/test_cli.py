@@ -797,17 +797,17 @@ def test_simulate_solver_failure_exits_1_and_keeps_what_it_has(tmp_path, capsys,
     # the equations cannot be solved at some point: what was computed is written, exit 1
     from handarm_ros.core.direct_kernel import StateRhs
 
-    real = StateRhs.__call__
+    real = StateRhs.imposed  # the round trip's right-hand side
 
-    def singular(self, x, Q, free):
+    def singular(self, xm, x, free):
         if singular.calls > 30:
             raise DynamicsError("mass matrix is not positive definite: the 3-th leading minor is not positive")
         singular.calls += 1
-        return real(self, x, Q, free)
+        return real(self, xm, x, free)
 
     singular.calls = 0
     monkeypatch.setattr(direct, "STALL_STEPS", 1000)
-    monkeypatch.setattr(StateRhs, "__call__", singular)
+    monkeypatch.setattr(StateRhs, "imposed", singular)
     rc = main(["simulate", "--out", str(out), "--no-plots", "--t-end", "0.05", "--dt", str(DT)])
     line = _one_line_error(capsys.readouterr().err)
     assert rc == 1 and "the equations of motion could not be solved at t = " in line

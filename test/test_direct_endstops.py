@@ -257,8 +257,8 @@ def test_coupled_rk4_matches_an_error_controlled_method(model, motion):
 
 
 def test_coupled_mode_thesis_scenario_and_two_seconds_beyond(tmp_path, capsys):
-    """The run the issue timed at over 150 s (to 1.5 s): to 2.8 s, RK4 at 1 kHz,
-    ~12,000 right-hand sides (a few seconds with the fast path)."""
+    """The thesis scenario and two seconds of holding its last waypoints: to 2.8 s, RK4 at 1 kHz,
+    ~11,200 right-hand sides (four a step), arm_joint_2 stopped at pi on the way."""
     rc = main(["simulate", "--out", str(tmp_path / "c"), "--coupled", "--t-end", "2.8", "--no-plots", "--quiet"])
     out = capsys.readouterr().out
     assert rc == 0
@@ -387,3 +387,42 @@ def test_simulate_cli_leaving_the_assembly_range_exits_1_with_its_outputs(tmp_pa
     cols, data = read_csv(out / "imposed_vs_simulated.csv")
     assert 5 <= data.shape[0] < 300 and (out / "joints.csv").is_file() and (out / "efforts_applied.csv").is_file()
     assert not any("Traceback" in line for line in err)
+
+
+# --------------------------------------------------------------------------- the compiled stepping
+
+
+@pytest.mark.parametrize("dt", [1e-3, 4e-4])
+def test_compiled_coupled_stepping_is_the_python_stepping(model, motion, monkeypatch, dt):
+    """The coupled mode's RK4 in compiled chunks (core.direct_kernel) against the same run stepped in
+    Python (integrators.RK4 over the right-hand side, a step at a time), over the thesis scenario: the same
+    stop of arm_joint_2 at the same instant (held after it), q and qd equal to rounding (the same
+    operations), the efforts equal, the accelerations to 1e-12 of their scale (Cholesky against the
+    outputs' LU). With outputs every 0.4 ms most fall within a step, from RK4's continuous extension."""
+    q0 = motion.evaluate(np.array([0.0]))[0][0]
+    grid = TimeGrid.spanning(0.0, 0.8, dt)
+
+    def run():
+        r = DirectRun(model, coupled_efforts(model, motion, control_rate=1000.0), (0.0, 0.8), q0, np.zeros(13),
+                      t_eval=grid, method="RK4", step=1e-3, chunk=150)
+        chunks = list(r.chunks())
+        assert r.success, r.message
+        assert max(c.t.size for c in chunks) <= 2 * 150  # streamed in bounded chunks
+        cat = {f: np.concatenate([getattr(c, f) for c in chunks]) for f in ("t", "q", "qd", "qdd", "efforts", "held")}
+        return r, cat
+
+    fast, a = run()
+    monkeypatch.setattr(DirectRun, "_compiled_stepper", lambda self: None)
+    slow, b = run()
+    assert [(e.name, e.kind, e.end) for e in fast.events] == [("arm_joint_2", "stop", "upper")]
+    assert [(e.t, e.index, e.kind, e.speed) for e in fast.events] == \
+        [(e.t, e.index, e.kind, e.speed) for e in slow.events]
+    np.testing.assert_array_equal(a["t"], b["t"])
+    np.testing.assert_array_equal(a["held"], b["held"])
+    assert a["held"][:, ARM2].any()
+    np.testing.assert_allclose(a["q"], b["q"], rtol=0, atol=1e-13)
+    np.testing.assert_allclose(a["qd"], b["qd"], rtol=0, atol=1e-11)
+    np.testing.assert_allclose(a["efforts"], b["efforts"], rtol=0, atol=1e-10 * np.abs(b["efforts"]).max())
+    np.testing.assert_allclose(a["qdd"], b["qdd"], rtol=0, atol=1e-12 * np.abs(b["qdd"]).max())
+    # four right-hand sides a step, the stop's holding force from the step's end (Python: evaluated again)
+    assert 4 * 800 <= fast.nfev <= slow.nfev

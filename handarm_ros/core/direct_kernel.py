@@ -14,8 +14,8 @@ those), or that cannot be evaluated (a loop that cannot close, a mass matrix not
 Python stepping then takes that step and reports what happened. It also stops when its output arrays are
 full, or at a tick whose command it was not given.
 
-:func:`_eom`, :func:`_scratch` and the ``unpack`` in :func:`coupled_steps` are this module's only calls
-into the kernels of :mod:`.eom_kernel` and :mod:`.fast`.
+:func:`_eom`, :func:`_inverse_dynamics`, :func:`_scratch` and the ``unpack`` of each entry point are this
+module's only calls into the kernels of :mod:`.eom_kernel` and :mod:`.fast`.
 """
 from __future__ import annotations
 
@@ -31,7 +31,7 @@ from numba import njit
 
 from . import drive, eom_kernel, fast, packed, planar, springs
 from .eom_kernel import MAX_COLS, mass_and_bias, solve
-from .fast import unpack
+from .fast import dynamics_one, kinematics_one, unpack
 from .dynamics import Loads
 from .eom import load_arrays
 from .model import Model
@@ -76,6 +76,23 @@ def _eom(fm: FastModel, ws: Scratch, g: F, tf: F, tm: F, q: F, qd: F, A: F, D: F
     """A, D of (7.12) at (q, qd) into A, D; 0, or non-zero when a loop cannot close."""
     qdd, R, w, pts, jq, rm, st, sd, jac = ws
     return mass_and_bias(fm, q, qd, g, tf, tm, A, D, qdd, R, w, pts, jq, rm, st, sd, jac)
+
+
+@njit
+def _inverse_dynamics(fm: FastModel, ws: Scratch, g: F, tf: F, tm: F, xm: F, out: F) -> int:
+    """The efforts (6.1) of the motion sample xm (3, 13) = q, qd, qdd into out; 0, or non-zero when a value
+    is not finite or a loop cannot close."""
+    for r in range(3):
+        for k in range(N):
+            if not math.isfinite(xm[r, k]):
+                return 2
+    _qdd, R, w, pts, jq, rm, st, sd, _jac = ws
+    o, vo, ao, om, ep, rf, rt = w[0], w[1], w[2], w[3], w[4], w[5], w[6]
+    p, v, a = pts[0], pts[1], pts[2]
+    if kinematics_one(fm, xm[0], xm[1], xm[2], False, R, o, vo, ao, om, ep, jq, jq, jq, p, v, a, st, sd):
+        return 1
+    dynamics_one(fm, xm[2], g, tf, tm, R, om, ep, p, a, rf, rt, rm[0], rm[1], out)
+    return 0
 
 
 @njit
@@ -259,6 +276,37 @@ def _make_rhs(salt: str) -> Any:  # a numba dispatcher
 rhs = _make_rhs(_SALT)
 
 
+def _make_rhs_imposed(salt: str) -> Any:  # a numba dispatcher
+    @njit(cache=True)
+    def rhs_imposed(fb: F, ib: I, cb: npt.NDArray[np.complex128], g: F, tf: F, tm: F, xm: F, x: F, free: B,
+                    out: F) -> int:
+        """:func:`rhs` under the efforts of the inverse dynamics of the motion sample xm (3, 13) (q, qd,
+        qdd) with the same loads: the round trip's right-hand side in one call."""
+        if len(salt) == 0:  # never true: it only makes the salt part of the compiled closure
+            return -1
+        fm = unpack(fb, ib, cb)
+        ws = _scratch(fm)
+        Q = np.empty(N)
+        if _inverse_dynamics(fm, ws, g, tf[0], tm[0], xm, Q):
+            return 3
+        A = np.empty((N, N))
+        D = np.empty(N)
+        qdd = np.empty(N)
+        if _eom(fm, ws, g, tf[0], tm[0], x[:N], x[N:], A, D):
+            return 1
+        if solve(A, D, Q, free, np.empty((N, N)), np.empty(N), qdd):
+            return 2
+        for i in range(N):
+            out[i] = x[N + i]
+            out[N + i] = qdd[i]
+        return 0
+
+    return rhs_imposed
+
+
+rhs_imposed = _make_rhs_imposed(_SALT)
+
+
 class StateRhs:
     """The right-hand side of (7.26) at one state in one compiled call (:func:`rhs`), for an integrator:
     the loads checked once. Returns None where the compiled call refuses the state (the caller's Python
@@ -271,6 +319,13 @@ class StateRhs:
     def __call__(self, x: F, Q: F, free: B) -> F | None:
         out = np.empty(2 * N)
         if rhs(*self.blobs, self.g, self.tf, self.tm, _writeable(x), _writeable(Q), free, out):
+            return None
+        return out
+
+    def imposed(self, xm: F, x: F, free: B) -> F | None:
+        """The same under the inverse dynamics, at these loads, of the motion sample xm (3, 13)."""
+        out = np.empty(2 * N)
+        if rhs_imposed(*self.blobs, self.g, self.tf, self.tm, _writeable(xm), _writeable(x), free, out):
             return None
         return out
 
@@ -317,7 +372,6 @@ class CoupledStepper:
         self.check_stops = stops is not None
         self.stops = np.ascontiguousarray(np.zeros((N, 2)) if stops is None else stops, dtype=np.float64)
         self.capacity = max(1, int(capacity))
-        self.ticks = int(math.ceil(self.capacity * self.h / self.period)) + 2  # commands a call may need
         s = self.capacity
         self.out_t = np.empty((s, 2))
         self.out_x = np.empty((s, 2, 2 * N))
@@ -327,10 +381,12 @@ class CoupledStepper:
         self.out_a = np.empty((s, N))
         self.info = np.zeros(3, np.int64)
 
-    def steps(self, t: float, x: F, free: B, held: B, side: F) -> Steps:
-        """Steps from (t, x) under the drive latched last (self.drive.u), which it updates at each tick."""
+    def steps(self, t: float, x: F, free: B, held: B, side: F, limit: int | None = None) -> Steps:
+        """At most ``limit`` (default: capacity) steps from (t, x) under the drive latched last
+        (self.drive.u), which it updates at each tick."""
+        s = self.capacity if limit is None else max(1, min(int(limit), self.capacity))
         n_first = math.floor((t - self.t0) / self.period + 1e-9) + 1
-        n = n_first + np.arange(self.ticks, dtype=float)
+        n = n_first + np.arange(int(math.ceil(s * self.h / self.period)) + 2, dtype=float)  # the ticks it may reach
         commands = np.ascontiguousarray(self.drive.command(self.t0 + n * self.period), dtype=np.float64)
         tt = np.array([t, self.t0, self.period, self.t1, self.h])
         x_end = np.empty(2 * N)
@@ -340,8 +396,8 @@ class CoupledStepper:
                                tt, np.ascontiguousarray(free, dtype=np.bool_),
                                np.ascontiguousarray(held, dtype=np.bool_),
                                np.ascontiguousarray(side, dtype=np.float64), self.stops, self.check_stops,
-                               self.out_t, self.out_x, self.out_k, self.out_u, self.out_e, self.out_a, x_end, u_end,
-                               self.info)
+                               self.out_t[:s], self.out_x[:s], self.out_k[:s], self.out_u[:s], self.out_e[:s],
+                               self.out_a[:s], x_end, u_end, self.info)
         self.drive.u = u_end
         m = int(self.info[STEPS])
         return Steps(int(status), m, int(self.info[NFEV]), bool(self.info[NEEDS_LATCH]), self.out_t[:m],
@@ -363,7 +419,9 @@ def warm(model: Model, loads: Loads | None = None) -> None:
     from .coupling import ActuatorBank, CoupledDrive
 
     q = np.mean(model.admissible_ranges, axis=1)
-    StateRhs(model, loads)(np.concatenate([q, np.zeros_like(q)]), np.zeros(N), np.ones(N, bool))
+    x = np.concatenate([q, np.zeros_like(q)])
+    StateRhs(model, loads)(x, np.zeros(N), np.ones(N, bool))
+    StateRhs(model, loads).imposed(np.stack([q, q * 0.0, q * 0.0]), x, np.ones(N, bool))
     hold = CoupledDrive(ActuatorBank.of(model), _Hold(q), 1e-3)
     stepper = CoupledStepper(model, loads, hold, 0.0, 1e-3, 1e-3, model.admissible_ranges, 1)
     stepper.steps(0.0, np.concatenate([q, np.zeros_like(q)]), np.ones(N, bool), np.zeros(N, bool), np.zeros(N))

@@ -253,11 +253,19 @@ class DirectRun:
 
         compiled = direct_kernel.StateRhs(self.model, self.loads) if self.efforts_fn is dynamics.efforts else None
         free_c = np.ascontiguousarray(free_eff, dtype=np.bool_)
+        imposed = self.efforts.imposed
+        if imposed is not None and imposed.loads is not self.loads:
+            imposed = None  # the efforts are the inverse dynamics under other loads than the run's
 
         def rhs(t: float, x: Array) -> Array:
             q, qd = x[:N_CONTROL], x[N_CONTROL:]
             te = t if b_left is None else min(t, b_left)
-            if compiled is not None:
+            if compiled is not None and imposed is not None:
+                out = compiled.imposed(np.array(imposed.at(te)), x, free_c)
+                if out is not None:
+                    self.nfev += 1
+                    return out
+            elif compiled is not None:
                 out = compiled(x, self.efforts(te, q, qd), free_c)
                 if out is not None:
                     self.nfev += 1
@@ -323,7 +331,7 @@ class DirectRun:
             while t < self.t1:
                 if stepper is not None and not slow:
                     buf.settle()  # the outputs so far have the drive latched now, which the stepper changes
-                    done = stepper.steps(t, x, free_eff, held, side)
+                    done = stepper.steps(t, x, free_eff, held, side, self._steps_for(self.chunk - buf.size))
                     self.nfev += done.nfev
                     if done.n:
                         self._emit_steps(done, cursor, buf, held, stepper)
@@ -431,6 +439,12 @@ class DirectRun:
             return None
         return direct_kernel.CoupledStepper(self.model, self.loads, coupled, self.t0, self.t1, self.step, self.stops,
                                             self.chunk)
+
+    def _steps_for(self, outputs: int) -> int | None:
+        """How many steps give about this many outputs (None: as many as the stepper holds)."""
+        if isinstance(self.grid, TimeGrid):
+            return max(1, int(outputs * self.grid.dt / self.step))
+        return None
 
     def _emit_steps(self, done: direct_kernel.Steps, cursor: _Cursor, buf: OutputBuffer, held: Bools,
                     stepper: direct_kernel.CoupledStepper) -> None:

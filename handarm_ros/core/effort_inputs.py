@@ -25,6 +25,14 @@ MotionAt = Callable[[float], tuple[Array, Array, Array]]
 
 
 @dataclass(frozen=True)
+class ImposedMotion:
+    """A motion at one time and the loads of its inverse dynamics (dynamics.efforts)."""
+
+    at: MotionAt
+    loads: Loads | None
+
+
+@dataclass(frozen=True)
 class EffortInput:
     """The 13 efforts (N m for servos, N for linear actuators) as a function of time."""
 
@@ -41,6 +49,9 @@ class EffortInput:
     latch: Callable[..., None] | None = None
     # the coupled mode's drive, for the compiled stepping of a run (core.coupling.coupled_efforts)
     coupled: CoupledDrive | None = None
+    # the efforts are the compiled inverse dynamics of this motion (the round trip): a run computes them
+    # in the same compiled call as its right-hand side
+    imposed: ImposedMotion | None = None
 
     def __call__(self, t: float, q: Array | None = None, qd: Array | None = None) -> Array:
         return self.fn(t, q, qd) if self.state_dependent else self.fn(t)
@@ -158,4 +169,5 @@ def round_trip_efforts(model: Model, motion: Any, loads: Loads | None = None,
         qs, qds, qdds = motion.evaluate(np.asarray(t, dtype=float))
         return efforts_fn(model, qs, qds, qdds, loads)
 
-    return EffortInput(fn, "inverse dynamics of the imposed motion", batch=batch)
+    imposed = ImposedMotion(at, loads) if efforts_fn is dynamics.efforts else None
+    return EffortInput(fn, "inverse dynamics of the imposed motion", batch=batch, imposed=imposed)
