@@ -5,7 +5,7 @@ Prints the first-call time of each compiled entry point in this process (compile
 cache), then the best of several repetitions (the least disturbed by the machine) of
 ``kinematics()``, ``inverse_dynamics()`` (all 61 reactions and the efforts) and ``efforts()``, for one
 sample at a time (what a 1 kHz node does), the equations of motion of one state (A, D, the solve: one
-direct-dynamics right-hand side, through core.direct and in one compiled call), the kinematics without
+direct-dynamics right-hand side, through core.eom and in one compiled call), the kinematics without
 accelerations, the ratio of ``efforts()`` to Pinocchio's RNEA on the project's URDF
 (when pinocchio is installed), for the 14-sample batch of one direct-dynamics right-hand
 side, and batched over the thesis scenario, serial and threaded (``parallel=True``). For scale it also
@@ -29,7 +29,7 @@ import time
 
 import numpy as np
 
-from handarm_ros.core import direct, fast, kinematics, load_model, load_motion
+from handarm_ros.core import eom, fast, kinematics, load_model, load_motion
 from handarm_ros.core.eom_kernel import accelerations_fn
 from handarm_ros.core.dynamics import efforts, efforts_virtual_power, inverse_dynamics, inverse_dynamics_dense
 
@@ -133,11 +133,11 @@ def main(argv=None) -> int:
 
     print("\nthe equations of motion of one state (7.12), one compiled call each (core.eom_kernel):")
     x1 = (q[i], qd[i])
-    t_jac = best_time(lambda: direct.mass_matrix_and_bias(model, *x1), args.repeat)
-    t_thesis = best_time(lambda: direct.mass_matrix_and_bias(model, *x1, method=direct.THESIS), args.repeat)
-    A, D = direct.mass_matrix_and_bias(model, *x1)
+    t_jac = best_time(lambda: eom.mass_matrix_and_bias(model, *x1), args.repeat)
+    t_thesis = best_time(lambda: eom.mass_matrix_and_bias(model, *x1, method=eom.THESIS), args.repeat)
+    A, D = eom.mass_matrix_and_bias(model, *x1)
     Q = efforts(model, q[i], qd[i], qdd[i])[0]
-    t_solve = best_time(lambda: direct.solve_accelerations(A, D, Q), args.repeat)
+    t_solve = best_time(lambda: eom.solve_accelerations(A, D, Q), args.repeat)
     print(f"  A from the body Jacobians + D by one inverse dynamics    {t_jac * 1e6:9.2f} us")
     print(f"  A, D by the thesis' 14 inverse dynamics (7.21)-(7.24)   {t_thesis * 1e6:9.2f} us  (the check)")
     print(f"  qdd = A^-1 (Q - D), Cholesky (7.17)                       {t_solve * 1e6:9.2f} us")

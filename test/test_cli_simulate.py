@@ -293,7 +293,8 @@ def test_simulate_has_no_backend_choice_left(tmp_path, capsys):
 
 
 def test_simulate_solver_failure_exits_1_and_keeps_what_it_has(tmp_path, capsys, monkeypatch):
-    from handarm_ros.core import direct
+    from handarm_ros.core import direct_run as direct
+    from handarm_ros.core.errors import DynamicsError
 
     # a stall: the detector made to fire after 2 steps (each advancing less than 1 s)
     monkeypatch.setattr(direct, "STALL_STEPS", 2)
@@ -314,17 +315,19 @@ def test_simulate_solver_failure_exits_1_and_keeps_what_it_has(tmp_path, capsys,
         assert data[-1, 0] <= t_stop
 
     # the equations cannot be solved at some point: what was computed is written, exit 1
-    real = direct.solve_accelerations
+    from handarm_ros.core.direct_kernel import StateRhs
 
-    def singular(A, D, Q, free=None):
-        if Q is not None and singular.calls > 30:
-            raise direct.DynamicsError("mass matrix is not positive definite: the 3-th leading minor is not positive")
+    real = StateRhs.imposed  # the round trip's right-hand side
+
+    def singular(self, xm, x, free):
+        if singular.calls > 30:
+            raise DynamicsError("mass matrix is not positive definite: the 3-th leading minor is not positive")
         singular.calls += 1
-        return real(A, D, Q, free)
+        return real(self, xm, x, free)
 
     singular.calls = 0
     monkeypatch.setattr(direct, "STALL_STEPS", 1000)
-    monkeypatch.setattr(direct, "solve_accelerations", singular)
+    monkeypatch.setattr(StateRhs, "imposed", singular)
     rc = main(["simulate", "--out", str(out), "--no-plots", "--t-end", "0.05", "--dt", str(DT)])
     line = one_line_error(capsys.readouterr().err)
     assert rc == 1 and "the equations of motion could not be solved at t = " in line

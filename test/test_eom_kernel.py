@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 
 from handarm_ros.core import AssemblyError, load_motion
-from handarm_ros.core.direct import THESIS, DynamicsError, mass_matrix_and_bias
+from handarm_ros.core.eom import THESIS, mass_matrix_and_bias
+from handarm_ros.core.errors import DynamicsError
 from handarm_ros.core.dynamics import Loads
 from handarm_ros.core.eom_kernel import accelerations_fn
 

@@ -30,7 +30,7 @@ from .metadata import BagMeta
 from .writer import BagWriter
 
 if TYPE_CHECKING:
-    from ..core.direct import TimeGrid
+    from ..core.timegrid import TimeGrid
     from ..runs import ScenarioChunk, ScenarioSetup
 
 STREAM_QOS = {"history": "keep_last", "depth": 10, "reliability": "reliable", "durability": "volatile"}
@@ -53,7 +53,7 @@ def stamp_times(meta: BagMeta) -> Callable[[int], float]:
     """ns -> t: the scenario's grid times where the bag records its grid, else ns * 1e-9."""
     try:
         g = json.loads((meta.custom_data or {}).get(TIME_GRID_KEY, ""))
-        from ..core.direct import TimeGrid
+        from ..core.timegrid import TimeGrid
 
         grid: TimeGrid | None = TimeGrid(float(g["t0"]), float(g["dt"]), int(g["n_regular"]),
                                          None if g["t_last"] is None else float(g["t_last"]))

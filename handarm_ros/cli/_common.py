@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, TextIO, TypeAlias
 
 if TYPE_CHECKING:  # the heavy modules stay out of `handarm --help`
-    from ..core.direct import TimeGrid
+    from ..core.timegrid import TimeGrid
     from ..core.dynamics import Loads
     from ..core.model import Model
     from ..core.motion import Motion
@@ -223,7 +223,7 @@ def motion_in_range(motion: Motion, model: Model, scenario_path: PathArg | None)
 def time_grid(t0: float, t1: float, dt: float, end_option: str | None = None) -> TimeGrid:
     """The output times t0, t0 + dt, ... ending on t1 (TimeGrid), or a CliError
     for a dt that is not a positive number or gives more than MAX_SAMPLES."""
-    from ..core.direct import TimeGrid
+    from ..core.timegrid import TimeGrid
 
     if not (math.isfinite(dt) and dt > 0.0):
         raise CliError(f"--dt must be a positive number of seconds, got {dt:g}")

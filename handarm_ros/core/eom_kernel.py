@@ -446,11 +446,11 @@ eom_batch_thesis = _make_batch(kernel_salt(), True)
 
 def _make_rhs(salt: str) -> Callable[..., int]:
     @njit(cache=True)
-    def accelerations_one(fb: F64, ib: I64, cb: C128, x: F64, lb: F64, out: F64) -> int:
+    def accelerations_one(fb: F64, ib: I64, cb: C128, x: F64, lb: F64, free: BOOL, out: F64) -> int:
         """One right-hand side of (7.17) in one call of few arguments: qdd = A^-1 (Q - D) into out (13,) at
-        x (3, 13) = q, qd, Q (the generalised efforts), every parameter free, with the loads lb (33,): gravity,
-        the tip forces (5, 3) and moments (5, 3). Returns 0; LOOP (a loop cannot close at q); or solve's
-        status."""
+        x (3, 13) = q, qd, Q (the generalised efforts), on the free parameters (the others have qdd = 0), with
+        the loads lb (33,): gravity, the tip forces (5, 3) and moments (5, 3). Returns 0; LOOP (a loop cannot
+        close at q); or solve's status."""
         if len(salt) == 0:  # never true: it only makes the salt part of the compiled closure
             return -1
         fm = unpack(fb, ib, cb)
@@ -461,9 +461,7 @@ def _make_rhs(salt: str) -> Callable[..., int]:
                 return NOT_FINITE
         if mass_and_bias(fm, ws, q, qd, lb[0:3], lb[3:18].reshape((5, 3)), lb[18:33].reshape((5, 3))):
             return LOOP
-        for k in range(ws.free.shape[0]):
-            ws.free[k] = True
-        return solve(ws.A, ws.D, Q, ws.free, ws.L, ws.rhs, out)
+        return solve(ws.A, ws.D, Q, free, ws.L, ws.rhs, out)
 
     return accelerations_one
 
@@ -480,16 +478,17 @@ def accelerations_fn(model: Model, loads: Loads | None = None) -> Callable[[np.n
     g, tf, tm = load_arrays(model, loads, 1)
     lb = np.concatenate([np.ravel(g), np.ravel(tf), np.ravel(tm)])
     blobs = packed.of(model).blobs
+    free = np.ones(N_CONTROL, dtype=np.bool_)
 
     def rhs(q: np.ndarray, qd: np.ndarray, Q: np.ndarray) -> np.ndarray:
         x = np.empty((3, N_CONTROL))
         x[0], x[1], x[2] = q, qd, Q
         out = np.empty(N_CONTROL)
-        status = accelerations_one(*blobs, x, lb, out)
+        status = accelerations_one(*blobs, x, lb, free, out)
         if status == 0:
             return out
         efforts_batch(model, x[0:1], x[1:2], None, loads)  # raises, naming a loop or a non-finite input
-        from .direct import DynamicsError  # the error class of the equations of motion
+        from .errors import DynamicsError
 
         raise DynamicsError(f"the equations of motion at this state cannot be solved (status {status}: "
                             "not finite, not symmetric or not positive definite)")

@@ -40,3 +40,7 @@ class ModalError(HandarmError, ValueError):
 
 class SignalError(HandarmError, ValueError):
     """A signal cannot be analysed (too short, not finite, not uniformly sampled...)."""
+
+
+class DynamicsError(HandarmError, ArithmeticError):
+    """The equations of motion cannot be solved (A not positive definite, ...)."""

@@ -76,11 +76,11 @@ import numpy.typing as npt
 
 from . import drive, packed, plant_kernel as pk
 from .fast import as_f64, load_arrays
-from .actuators import LinearActuatorModel, Status, actuator_models
-from .direct import DynamicsError, mass_matrix_and_bias
+from .actuators import LinearActuatorModel, ServoModel, Status, actuator_models
+from .eom import mass_matrix_and_bias
 from .dynamics import Loads
 from .dynamics import efforts as id_efforts  # not `dynamics`: the plant takes a parameter of that name
-from .errors import AssemblyError, HandarmError
+from .errors import AssemblyError, DynamicsError, HandarmError
 from .model import CONTROL_NAMES, N_CONTROL, Model
 
 DT = 1e-3  # s, the fixed step (chosen by measurement: module docstring)
@@ -142,8 +142,8 @@ class Plant:
          self._hi) = (self._par[r] for r in (pk.TS, pk.W0, pk.CLO, pk.CHI, pk.GAIN, pk.DEADBAND, pk.LO, pk.HI))
         self._lo[:], self._hi[:] = self.range[:, 0], self.range[:, 1]
         # the controllers' own clip (servo range, the rod's whole stroke), as in actuators.py
-        self._clo[:] = [a.lower if s else 0.0 for a, s in zip(acts, self.is_servo, strict=True)]
-        self._chi[:] = [a.upper if s else a.stroke for a, s in zip(acts, self.is_servo, strict=True)]
+        self._clo[:] = [a.lower if isinstance(a, ServoModel) else 0.0 for a in acts]
+        self._chi[:] = [a.upper if isinstance(a, ServoModel) else a.stroke for a in acts]
         self._gain[:] = [a.gain for a in acts]
         self._deadband[:] = [a.deadband for a in acts]
         self._linear = ~self.is_servo
@@ -437,7 +437,7 @@ class Plant:
                     q1[k] = min(max(q[k] + w * h, lo[k]), hi[k])
                     qd1[k] = (q1[k] - q[k]) / h
             else:
-                if onto[k]:
+                if onto[k] and isinstance(a, LinearActuatorModel):  # only a rod runs onto a switch
                     s = a.drive(q[k], 1 if self.target[k] >= self._chi[k] else -1, load[k], h, self.voltage[k])
                 else:
                     # a servo gets the command as given: its step reports a command beyond its range

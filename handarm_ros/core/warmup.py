@@ -62,9 +62,9 @@ def announce_if_cold(prog: str, out: TextIO | None = None) -> bool:
 def warm(out: TextIO = sys.stderr) -> float:
     """Call each compiled entry point once on the default model; returns the total seconds."""
     from . import load_model
-    from . import drive
+    from . import direct_kernel, drive
     from .actuators import actuator_models
-    from .direct import THESIS, mass_matrix_and_bias, solve_accelerations
+    from .eom import THESIS, mass_matrix_and_bias, solve_accelerations
     from .dynamics import Loads, efforts, inverse_dynamics
     from .eom_kernel import accelerations_fn
     from .fast import efforts_one, velocity_kinematics
@@ -95,6 +95,7 @@ def warm(out: TextIO = sys.stderr) -> float:
         ("equations of motion (simulate)", lambda: eom(model, q, z)),
         ("one right-hand side in one call", lambda: accelerations_fn(model)(q, z, z)),
         ("equations of motion, the thesis' check", lambda: mass_matrix_and_bias(model, q, z, method=THESIS)),
+        ("direct dynamics' compiled right-hand side and RK4 (simulate)", lambda: direct_kernel.warm(model)),
         ("drive law, envelope, status rule", lambda: (
             [(a.effort(0.0, 0.0, 0.0), a.status_at(0.0, 0.0, 0.0)) for a in actuator_models(model)],
             drive.effort_status_v(True, 1.0, 1.0, 0.0, 1.0, 0.0, 0.0, 0.0),
