@@ -26,13 +26,12 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Protocol, TypeVar
+from typing import TYPE_CHECKING, Any, ClassVar, Protocol, TypeVar
 
 import numpy as np
 import numpy.typing as npt
 
 if TYPE_CHECKING:
-    from _typeshed import DataclassInstance
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
@@ -40,7 +39,15 @@ if TYPE_CHECKING:
     from .core.model import Model
 
 Array = npt.NDArray[np.float64]
-Result = TypeVar("Result", bound="DataclassInstance")  # a dataclass of per-sample arrays
+
+
+class DataclassLike(Protocol):
+    """What every dataclass is (the typeshed's DataclassInstance, which lives in a private module)."""
+
+    __dataclass_fields__: ClassVar[dict[str, Any]]
+
+
+Result = TypeVar("Result", bound=DataclassLike)  # a dataclass of per-sample arrays
 
 
 class Dynamics(Protocol):

@@ -35,7 +35,7 @@ from numba import njit
 
 from . import packed
 from .data import Loads
-from .fast import _cross, _two_bar, _unit, dynamics_one, efforts_batch, kinematics_one, load_arrays, unpack
+from .fast import cross3, loop_two_bar, unit_phasor, dynamics_one, efforts_batch, kinematics_one, load_arrays, unpack
 from .model import LINK8, N_CONTROL, N_FINGERS, PLATE, THUMB10, Model
 from .packed import (
     FC_CGA, FC_CGB, FC_O11, FC_O13, FC_O15, FC_O17, FC_U, FR_BRA, FR_BRB, FR_BRD, FR_C12, FR_L15, FR_L17,
@@ -58,7 +58,7 @@ def _arm_columns(fm: FastModel, R: F64, o: F64, b: int, cx: float, cy: float, cz
     for j in range(n):
         k0, k1, k2 = R[j, 0, ax[j]], R[j, 1, ax[j]], R[j, 2, ax[j]]
         jw[0, j], jw[1, j], jw[2, j] = k0, k1, k2
-        jv[0, j], jv[1, j], jv[2, j] = _cross(k0, k1, k2, cx - o[j, 0], cy - o[j, 1], cz - o[j, 2])
+        jv[0, j], jv[1, j], jv[2, j] = cross3(k0, k1, k2, cx - o[j, 0], cy - o[j, 1], cz - o[j, 2])
         cols[j] = j
     return n
 
@@ -70,7 +70,7 @@ def _planar_column(m: int, w: float, n0: float, n1: float, n2: float, e0: float,
     """Column m of a body turning at rate w about n, its origin O moving in the plane at the planar velocity
     zd (the point u + i w of the plane is e u + f w): J_w = w n, J_v = v_O + w n x (C - O)."""
     w0, w1, w2 = w * n0, w * n1, w * n2
-    x0, x1, x2 = _cross(w0, w1, w2, cx - ox, cy - oy, cz - oz)
+    x0, x1, x2 = cross3(w0, w1, w2, cx - ox, cy - oy, cz - oz)
     jw[0, m], jw[1, m], jw[2, m] = w0, w1, w2
     jv[0, m] = e0 * zd.real + f0 * zd.imag + x0
     jv[1, m] = e1 * zd.real + f1 * zd.imag + x1
@@ -120,7 +120,7 @@ def _own(m: float, J: F64, R: F64, cx: float, cy: float, cz: float, ncol: int, c
         iw[0, c], iw[1, c], iw[2, c] = i0, i1, i2
         kc = cols[c]
         mv0, mv1, mv2 = m * jv[0, c], m * jv[1, c], m * jv[2, c]
-        x0, x1, x2 = _cross(cx, cy, cz, mv0, mv1, mv2)
+        x0, x1, x2 = cross3(cx, cy, cz, mv0, mv1, mv2)
         P[kc, 0] += mv0
         P[kc, 1] += mv1
         P[kc, 2] += mv2
@@ -178,7 +178,7 @@ def mass_matrix(fm: FastModel, ws: Workspace, q: F64) -> None:
     psi = q[7]
     r9 = tr[TR_CRANK] * complex(math.cos(psi), math.sin(psi))
     v9 = complex(-r9.imag, r9.real)
-    res = _two_bar(tc[TC_O8] + r9, v9, zero, tc[TC_O10], zero, zero, tr[TR_COUPLER], tr[TR_LF], tr[TR_BRANCH])
+    res = loop_two_bar(tc[TC_O8] + r9, v9, zero, tc[TC_O10], zero, zero, tr[TR_COUPLER], tr[TR_LF], tr[TR_BRANCH])
     w9, w10 = res[5], res[8]
     # The arm joints move the plate and everything it carries as one rigid body: their block of A is that of
     # the composite body (its mass, centre and inertia), the bodies' own columns (psi, the rods) are added
@@ -238,22 +238,22 @@ def mass_matrix(fm: FastModel, ws: Workspace, q: F64) -> None:
         u = fc[d, FC_U]
         p12 = fc[d, FC_O11] + s * u + fr[d, FR_ROD] * u
         o13 = fc[d, FC_O13]
-        sc = _two_bar(p12, u, zero, o13, zero, zero, fr[d, FR_C12], fr[d, FR_RA], fr[d, FR_BRA])
+        sc = loop_two_bar(p12, u, zero, o13, zero, zero, fr[d, FR_C12], fr[d, FR_RA], fr[d, FR_BRA])
         w12, w13 = sc[5], sc[8]
-        x13 = _unit(sc[7]) * fc[d, FC_CGA]
+        x13 = unit_phasor(sc[7]) * fc[d, FC_CGA]
         r14 = fr[d, FR_PROX] * x13
         p14 = o13 + r14
         v14 = complex(-w13 * r14.imag, w13 * r14.real)
         r17 = fc[d, FC_O17] * x13
         p17 = o13 + r17
         v17 = complex(-w13 * r17.imag, w13 * r17.real)
-        fb1 = _two_bar(p14, v14, zero, fc[d, FC_O15], zero, zero, fr[d, FR_RB], fr[d, FR_L15], fr[d, FR_BRB])
+        fb1 = loop_two_bar(p14, v14, zero, fc[d, FC_O15], zero, zero, fr[d, FR_RB], fr[d, FR_L15], fr[d, FR_BRB])
         w14, w15 = fb1[5], fb1[8]
-        x14 = _unit(fb1[4]) * fc[d, FC_CGB]
+        x14 = unit_phasor(fb1[4]) * fc[d, FC_CGB]
         r16 = fr[d, FR_MID] * x14
         p16 = p14 + r16
         v16 = v14 + complex(-w14 * r16.imag, w14 * r16.real)
-        fb2 = _two_bar(p16, v16, zero, p17, v17, zero, fr[d, FR_RD], fr[d, FR_L17], fr[d, FR_BRD])
+        fb2 = loop_two_bar(p16, v16, zero, p17, v17, zero, fr[d, FR_RD], fr[d, FR_L17], fr[d, FR_BRD])
         w16, w17 = fb2[5], fb2[8]
         b0 = 10 + 7 * d
         for k in range(7):
@@ -288,7 +288,7 @@ def mass_matrix(fm: FastModel, ws: Workspace, q: F64) -> None:
         k0, k1, k2 = R[j, 0, ax[j]], R[j, 1, ax[j]], R[j, 2, ax[j]]
         oj0, oj1, oj2 = o[j, 0], o[j, 1], o[j, 2]
         for s in range(7, n):
-            x0, x1, x2 = _cross(oj0, oj1, oj2, Pm[s, 0], Pm[s, 1], Pm[s, 2])
+            x0, x1, x2 = cross3(oj0, oj1, oj2, Pm[s, 0], Pm[s, 1], Pm[s, 2])
             A[j, s] += k0 * (Hm[s, 0] - x0) + k1 * (Hm[s, 1] - x1) + k2 * (Hm[s, 2] - x2)
     arm = fm.armature
     for i in range(n):

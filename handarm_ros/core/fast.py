@@ -79,7 +79,8 @@ Vec = tuple[float, ...]
 
 
 @njit(cache=True)
-def _cross(a0: float, a1: float, a2: float, b0: float, b1: float, b2: float) -> tuple[float, float, float]:
+def cross3(a0: float, a1: float, a2: float, b0: float, b1: float, b2: float) -> tuple[float, float, float]:
+    """a x b of two 3-vectors given by their components (no array in the hot loops)."""
     return a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
 
 
@@ -95,7 +96,7 @@ def _dot2(a: complex, b: complex) -> float:
 
 
 @njit(cache=True)
-def _unit(z: complex) -> complex:
+def unit_phasor(z: complex) -> complex:
     """z / |z|: the rotor exp(i angle(z))."""
     s = 1.0 / math.sqrt(z.real * z.real + z.imag * z.imag)
     return complex(z.real * s, z.imag * s)
@@ -107,8 +108,8 @@ def _angle(z: complex) -> float:
 
 
 @njit(cache=True)
-def _two_bar(pi: complex, vi: complex, ai: complex, pj: complex, vj: complex, aj: complex, li: float, lj: float,
-             branch: float) -> TwoBar:
+def loop_two_bar(pi: complex, vi: complex, ai: complex, pj: complex, vj: complex, aj: complex, li: float,
+                 lj: float, branch: float) -> TwoBar:
     """planar.two_bar for one loop: (status, p, v, a, ri, omega_i, eps_i, rj, omega_j, eps_j, dist) with
     ri = P - Oi, rj = P - Oj (their angles are the bars' angles); status 1: the bars cannot meet, 2: dead
     centre (then the rest is nan)."""
@@ -165,7 +166,7 @@ def _carry(fR: Vec, fo: Vec, fv: Vec, fa: Vec, fw: Vec, fe: Vec, axis: int, iw: 
     wr0, wr1, wr2 = w * k0, w * k1, w * k2
     fw0, fw1, fw2 = fw
     fe0, fe1, fe2 = fe
-    c0, c1, c2 = _cross(fw0, fw1, fw2, wr0, wr1, wr2)
+    c0, c1, c2 = cross3(fw0, fw1, fw2, wr0, wr1, wr2)
     wb = (fw0 + wr0, fw1 + wr1, fw2 + wr2)
     eb = (fe0 + e * k0 + c0, fe1 + e * k1 + c1, fe2 + e * k2 + c2)
     zr, zi = z.real, z.imag
@@ -180,12 +181,12 @@ def _carry(fR: Vec, fo: Vec, fv: Vec, fa: Vec, fw: Vec, fe: Vec, axis: int, iw: 
     ar0 = u0 * zdd.real + q0 * zdd.imag
     ar1 = u1 * zdd.real + q1 * zdd.imag
     ar2 = u2 * zdd.real + q2 * zdd.imag
-    x0, x1, x2 = _cross(fw0, fw1, fw2, r0, r1, r2)  # wf x r
+    x0, x1, x2 = cross3(fw0, fw1, fw2, r0, r1, r2)  # wf x r
     ob = (fo[0] + r0, fo[1] + r1, fo[2] + r2)
     vb = (fv[0] + x0 + vr0, fv[1] + x1 + vr1, fv[2] + x2 + vr2)
-    t0, t1, t2 = _cross(fe0, fe1, fe2, r0, r1, r2)
-    y0, y1, y2 = _cross(fw0, fw1, fw2, x0, x1, x2)
-    h0, h1, h2 = _cross(fw0, fw1, fw2, vr0, vr1, vr2)
+    t0, t1, t2 = cross3(fe0, fe1, fe2, r0, r1, r2)
+    y0, y1, y2 = cross3(fw0, fw1, fw2, x0, x1, x2)
+    h0, h1, h2 = cross3(fw0, fw1, fw2, vr0, vr1, vr2)
     ab = (fa[0] + t0 + y0 + 2.0 * h0 + ar0, fa[1] + t1 + y1 + 2.0 * h1 + ar1, fa[2] + t2 + y2 + 2.0 * h2 + ar2)
     return Rb, ob, vb, ab, wb, eb
 
@@ -243,7 +244,7 @@ def kinematics_one(fm: FastModel, ws: Workspace, q: F64, qd: F64, qdd: F64, full
             R[i, r, jj] = c * pj - s * pi_
         k0, k1, k2 = R[i, 0, ax], R[i, 1, ax], R[i, 2, ax]
         wr0, wr1, wr2 = qd[i] * k0, qd[i] * k1, qd[i] * k2
-        c0, c1, c2 = _cross(w0, w1, w2, wr0, wr1, wr2)
+        c0, c1, c2 = cross3(w0, w1, w2, wr0, wr1, wr2)
         e0 += qdd[i] * k0 + c0
         e1 += qdd[i] * k1 + c1
         e2 += qdd[i] * k2 + c2
@@ -260,9 +261,9 @@ def kinematics_one(fm: FastModel, ws: Workspace, q: F64, qd: F64, qdd: F64, full
         if i < 6:
             L = arm_len[i]
             r0, r1, r2 = L * R[i, 0, 0], L * R[i, 1, 0], L * R[i, 2, 0]
-            x0, x1, x2 = _cross(w0, w1, w2, r0, r1, r2)
-            t0, t1, t2 = _cross(e0, e1, e2, r0, r1, r2)
-            u0, u1, u2 = _cross(w0, w1, w2, x0, x1, x2)
+            x0, x1, x2 = cross3(w0, w1, w2, r0, r1, r2)
+            t0, t1, t2 = cross3(e0, e1, e2, r0, r1, r2)
+            u0, u1, u2 = cross3(w0, w1, w2, x0, x1, x2)
             p0 += r0
             p1 += r1
             p2 += r2
@@ -290,13 +291,13 @@ def kinematics_one(fm: FastModel, ws: Workspace, q: F64, qd: F64, qdd: F64, full
     v9 = complex(-psid * r9.imag, psid * r9.real)
     a9 = complex(-psid * psid, psidd) * r9
     zero = 0j
-    res = _two_bar(p9, v9, a9, tc[TC_O10], zero, zero, tr[TR_COUPLER], tr[TR_LF], tr[TR_BRANCH])
+    res = loop_two_bar(p9, v9, a9, tc[TC_O10], zero, zero, tr[TR_COUPLER], tr[TR_LF], tr[TR_BRANCH])
     if res[0] != 0:
         st[0] = res[0]
         sd[0, 0], sd[0, 1], sd[0, 2] = res[10], tr[TR_COUPLER], tr[TR_LF]
     w9, e9 = res[5], res[6]
     w10, e10 = res[8], res[9]
-    rots = (x8, _unit(res[4]), _unit(res[7]) * tc[TC_CGF])  # phi10 = angle(F - O10) - angle(F)
+    rots = (x8, unit_phasor(res[4]), unit_phasor(res[7]) * tc[TC_CGF])  # phi10 = angle(F - O10) - angle(F)
     rates = (psid, w9, w10)
     es = (psidd, e9, e10)
     zs = (tc[TC_O8], p9, tc[TC_O10])
@@ -353,9 +354,9 @@ def kinematics_one(fm: FastModel, ws: Workspace, q: F64, qd: F64, qdd: F64, full
             r0 = R7[0] * mt[d, 0, 0] + R7[1] * mt[d, 0, 1] + R7[2] * mt[d, 0, 2]
             r1 = R7[3] * mt[d, 0, 0] + R7[4] * mt[d, 0, 1] + R7[5] * mt[d, 0, 2]
             r2 = R7[6] * mt[d, 0, 0] + R7[7] * mt[d, 0, 1] + R7[8] * mt[d, 0, 2]
-            x0, x1, x2 = _cross(w70, w71, w72, r0, r1, r2)
-            t0, t1, t2 = _cross(e70, e71, e72, r0, r1, r2)
-            u0, u1, u2 = _cross(w70, w71, w72, x0, x1, x2)
+            x0, x1, x2 = cross3(w70, w71, w72, r0, r1, r2)
+            t0, t1, t2 = cross3(e70, e71, e72, r0, r1, r2)
+            u0, u1, u2 = cross3(w70, w71, w72, x0, x1, x2)
             fo = (o7[0] + r0, o7[1] + r1, o7[2] + r2)
             fv = (v7[0] + x0, v7[1] + x1, v7[2] + x2)
             fa = (a7[0] + (t0 + u0), a7[1] + (t1 + u1), a7[2] + (t2 + u2))
@@ -369,14 +370,14 @@ def kinematics_one(fm: FastModel, ws: Workspace, q: F64, qd: F64, qdd: F64, full
         a11 = sdd * u
         p12 = p11 + fr[d, FR_ROD] * u
         o13 = fc[d, FC_O13]
-        sc = _two_bar(p12, v11, a11, o13, zero, zero, fr[d, FR_C12], fr[d, FR_RA], fr[d, FR_BRA])
+        sc = loop_two_bar(p12, v11, a11, o13, zero, zero, fr[d, FR_C12], fr[d, FR_RA], fr[d, FR_BRA])
         if sc[0] != 0:
             st[1 + d] = 2 + sc[0]
             sd[1 + d, 0], sd[1 + d, 1], sd[1 + d, 2] = sc[10], fr[d, FR_C12], fr[d, FR_RA]
             continue
         w12, e12 = sc[5], sc[6]
         w13, e13 = sc[8], sc[9]
-        x13 = _unit(sc[7]) * fc[d, FC_CGA]  # phi13 = angle(A - O13) - angle(A in body 13)
+        x13 = unit_phasor(sc[7]) * fc[d, FC_CGA]  # phi13 = angle(A - O13) - angle(A in body 13)
         ce13 = complex(-w13 * w13, e13)
         r14 = fr[d, FR_PROX] * x13
         p14 = o13 + r14
@@ -387,19 +388,19 @@ def kinematics_one(fm: FastModel, ws: Workspace, q: F64, qd: F64, qdd: F64, full
         v17 = complex(-w13 * r17.imag, w13 * r17.real)
         a17 = ce13 * r17
         o15 = fc[d, FC_O15]
-        fb1 = _two_bar(p14, v14, a14, o15, zero, zero, fr[d, FR_RB], fr[d, FR_L15], fr[d, FR_BRB])
+        fb1 = loop_two_bar(p14, v14, a14, o15, zero, zero, fr[d, FR_RB], fr[d, FR_L15], fr[d, FR_BRB])
         if fb1[0] != 0:
             st[1 + d] = 4 + fb1[0]
             sd[1 + d, 0], sd[1 + d, 1], sd[1 + d, 2] = fb1[10], fr[d, FR_RB], fr[d, FR_L15]
             continue
         w14, e14 = fb1[5], fb1[6]
         w15, e15 = fb1[8], fb1[9]
-        x14 = _unit(fb1[4]) * fc[d, FC_CGB]
+        x14 = unit_phasor(fb1[4]) * fc[d, FC_CGB]
         r16 = fr[d, FR_MID] * x14
         p16 = p14 + r16
         v16 = v14 + complex(-w14 * r16.imag, w14 * r16.real)
         a16 = a14 + complex(-w14 * w14, e14) * r16
-        fb2 = _two_bar(p16, v16, a16, p17, v17, a17, fr[d, FR_RD], fr[d, FR_L17], fr[d, FR_BRD])
+        fb2 = loop_two_bar(p16, v16, a16, p17, v17, a17, fr[d, FR_RD], fr[d, FR_L17], fr[d, FR_BRD])
         if fb2[0] != 0:
             st[1 + d] = 6 + fb2[0]
             sd[1 + d, 0], sd[1 + d, 1], sd[1 + d, 2] = fb2[10], fr[d, FR_RD], fr[d, FR_L17]
@@ -407,7 +408,8 @@ def kinematics_one(fm: FastModel, ws: Workspace, q: F64, qd: F64, qdd: F64, full
         w16, e16 = fb2[5], fb2[6]
         w17, e17 = fb2[8], fb2[9]
         # bodies 11 .. 17; the plane point u + i w is x10 u - z10 w
-        f_rots = (u, _unit(sc[4]), x13, x14, _unit(fb1[7]), _unit(fb2[4]) * fc[d, FC_CGD], _unit(fb2[7]))
+        f_rots = (u, unit_phasor(sc[4]), x13, x14, unit_phasor(fb1[7]), unit_phasor(fb2[4]) * fc[d, FC_CGD],
+                  unit_phasor(fb2[7]))
         f_ws = (0.0, w12, w13, w14, w15, w16, w17)
         f_es = (0.0, e12, e13, e14, e15, e16, e17)
         f_zs = (p11, p12, o13, p14, o15, p16, p17)
@@ -471,14 +473,14 @@ def kinematics_one(fm: FastModel, ws: Workspace, q: F64, qd: F64, qdd: F64, full
         r1 = R[b, 1, 0] * l0 + R[b, 1, 1] * l1 + R[b, 1, 2] * l2
         r2 = R[b, 2, 0] * l0 + R[b, 2, 1] * l1 + R[b, 2, 2] * l2
         bw0, bw1, bw2 = om[b, 0], om[b, 1], om[b, 2]
-        x0, x1, x2 = _cross(bw0, bw1, bw2, r0, r1, r2)
+        x0, x1, x2 = cross3(bw0, bw1, bw2, r0, r1, r2)
         p[k, 0], p[k, 1], p[k, 2] = o[b, 0] + r0, o[b, 1] + r1, o[b, 2] + r2
         if full:
             v[k, 0], v[k, 1], v[k, 2] = vo[b, 0] + x0, vo[b, 1] + x1, vo[b, 2] + x2
         if not accel or (k < first_com and not full):
             continue
-        t0, t1, t2 = _cross(ep[b, 0], ep[b, 1], ep[b, 2], r0, r1, r2)
-        u0, u1, u2 = _cross(bw0, bw1, bw2, x0, x1, x2)
+        t0, t1, t2 = cross3(ep[b, 0], ep[b, 1], ep[b, 2], r0, r1, r2)
+        u0, u1, u2 = cross3(bw0, bw1, bw2, x0, x1, x2)
         a[k, 0], a[k, 1], a[k, 2] = ao[b, 0] + t0 + u0, ao[b, 1] + t1 + u1, ao[b, 2] + t2 + u2
     for i in range(6):
         if st[i] != 0:
@@ -523,7 +525,7 @@ def dynamics_one(fm: FastModel, ws: Workspace, qdd: F64, g: F64, tf: F64, tm: F6
         je1 = J0[b, 1, 0] * be0 + J0[b, 1, 1] * be1 + J0[b, 1, 2] * be2
         je2 = J0[b, 2, 0] * be0 + J0[b, 2, 1] * be1 + J0[b, 2, 2] * be2
         # omega x J omega = R (omega_b x J_b omega_b): sum in the body frame, then turn back
-        x0, x1, x2 = _cross(bw0, bw1, bw2, jw0, jw1, jw2)
+        x0, x1, x2 = cross3(bw0, bw1, bw2, jw0, jw1, jw2)
         t0, t1, t2 = je0 + x0, je1 + x1, je2 + x2
         rt[b, 0] = R[b, 0, 0] * t0 + R[b, 0, 1] * t1 + R[b, 0, 2] * t2
         rt[b, 1] = R[b, 1, 0] * t0 + R[b, 1, 1] * t1 + R[b, 1, 2] * t2
@@ -533,7 +535,7 @@ def dynamics_one(fm: FastModel, ws: Workspace, qdd: F64, g: F64, tf: F64, tm: F6
         b = fm.tips[d, 0]
         e = fm.tips[d, 1]
         f0, f1, f2 = tf[d, 0], tf[d, 1], tf[d, 2]
-        x0, x1, x2 = _cross(p[e, 0] - p[c0 + b, 0], p[e, 1] - p[c0 + b, 1], p[e, 2] - p[c0 + b, 2], f0, f1, f2)
+        x0, x1, x2 = cross3(p[e, 0] - p[c0 + b, 0], p[e, 1] - p[c0 + b, 1], p[e, 2] - p[c0 + b, 2], f0, f1, f2)
         rf[b, 0] -= f0
         rf[b, 1] -= f1
         rf[b, 2] -= f2
@@ -549,13 +551,13 @@ def dynamics_one(fm: FastModel, ws: Workspace, qdd: F64, g: F64, tf: F64, tm: F6
             # one body on a controlled joint: [I 0; [C O x] I] [R; M] = [f; tau]
             b, j, k, par = steps[si, ST_BODY], steps[si, ST_JOINT], steps[si, ST_POINT], steps[si, ST_PARENT]
             R0, R1, R2 = rf[b, 0], rf[b, 1], rf[b, 2]
-            x0, x1, x2 = _cross(p[k, 0] - p[c0 + b, 0], p[k, 1] - p[c0 + b, 1], p[k, 2] - p[c0 + b, 2], R0, R1, R2)
+            x0, x1, x2 = cross3(p[k, 0] - p[c0 + b, 0], p[k, 1] - p[c0 + b, 1], p[k, 2] - p[c0 + b, 2], R0, R1, R2)
             M0, M1, M2 = rt[b, 0] - x0, rt[b, 1] - x1, rt[b, 2] - x2
             Rj[j, 0], Rj[j, 1], Rj[j, 2] = R0, R1, R2
             Mj[j, 0], Mj[j, 1], Mj[j, 2] = M0, M1, M2
             if par >= 0:
                 # action and reaction: the parent, solved later, carries -R, -M
-                x0, x1, x2 = _cross(p[k, 0] - p[c0 + par, 0], p[k, 1] - p[c0 + par, 1], p[k, 2] - p[c0 + par, 2],
+                x0, x1, x2 = cross3(p[k, 0] - p[c0 + par, 0], p[k, 1] - p[c0 + par, 1], p[k, 2] - p[c0 + par, 2],
                                     R0, R1, R2)
                 rf[par, 0] += R0
                 rf[par, 1] += R1
@@ -578,22 +580,22 @@ def dynamics_one(fm: FastModel, ws: Workspace, qdd: F64, g: F64, tf: F64, tm: F6
         #   alpha, beta: (2) . e1, (2) . e2.
         n0, n1, n2 = p[ku, 0] - p[kc, 0], p[ku, 1] - p[kc, 1], p[ku, 2] - p[kc, 2]
         d0, d1, d2 = p[kc, 0] - p[kf, 0], p[kc, 1] - p[kf, 1], p[kc, 2] - p[kf, 2]
-        x0, x1, x2 = _cross(p[ku, 0] - p[c0 + U, 0], p[ku, 1] - p[c0 + U, 1], p[ku, 2] - p[c0 + U, 2],
+        x0, x1, x2 = cross3(p[ku, 0] - p[c0 + U, 0], p[ku, 1] - p[c0 + U, 1], p[ku, 2] - p[c0 + U, 2],
                             rf[U, 0], rf[U, 1], rf[U, 2])
         bu0, bu1, bu2 = rt[U, 0] - x0, rt[U, 1] - x1, rt[U, 2] - x2
-        y0, y1, y2 = _cross(p[kf, 0] - p[c0 + Pb, 0], p[kf, 1] - p[c0 + Pb, 1], p[kf, 2] - p[c0 + Pb, 2],
+        y0, y1, y2 = cross3(p[kf, 0] - p[c0 + Pb, 0], p[kf, 1] - p[c0 + Pb, 1], p[kf, 2] - p[c0 + Pb, 2],
                             rf[Pb, 0], rf[Pb, 1], rf[Pb, 2])
         bp0, bp1, bp2 = rt[Pb, 0] - y0, rt[Pb, 1] - y1, rt[Pb, 2] - y2
         xu0, xu1, xu2 = R[U, 0, axu], R[U, 1, axu], R[U, 2, axu]
         mu = (n0 * bu0 + n1 * bu1 + n2 * bu2) / (n0 * xu0 + n1 * xu1 + n2 * xu2)
-        cn0, cn1, cn2 = _cross(bu0 - mu * xu0, bu1 - mu * xu1, bu2 - mu * xu2, n0, n1, n2)
+        cn0, cn1, cn2 = cross3(bu0 - mu * xu0, bu1 - mu * xu1, bu2 - mu * xu2, n0, n1, n2)
         nn = n0 * n0 + n1 * n1 + n2 * n2
         r0, r1, r2 = cn0 / nn, cn1 / nn, cn2 / nn
         ap0, ap1, ap2 = R[Pb, 0, ap], R[Pb, 1, ap], R[Pb, 2, ap]
-        g0, g1, g2 = _cross(ap0, ap1, ap2, d0, d1, d2)
+        g0, g1, g2 = cross3(ap0, ap1, ap2, d0, d1, d2)
         lam = ((ap0 * bp0 + ap1 * bp1 + ap2 * bp2) - (g0 * r0 + g1 * r1 + g2 * r2)) / (g0 * n0 + g1 * n1 + g2 * n2)
         Rc0, Rc1, Rc2 = r0 + lam * n0, r1 + lam * n1, r2 + lam * n2
-        z0, z1, z2 = _cross(d0, d1, d2, Rc0, Rc1, Rc2)
+        z0, z1, z2 = cross3(d0, d1, d2, Rc0, Rc1, Rc2)
         m0, m1, m2 = bp0 - z0, bp1 - z1, bp2 - z2
         al = m0 * R[Pb, 0, a1] + m1 * R[Pb, 1, a1] + m2 * R[Pb, 2, a1]
         be = m0 * R[Pb, 0, a2] + m1 * R[Pb, 1, a2] + m2 * R[Pb, 2, a2]
@@ -606,7 +608,7 @@ def dynamics_one(fm: FastModel, ws: Workspace, qdd: F64, g: F64, tf: F64, tm: F6
             Mj[jf, r] = al * R[Pb, r, a1] + be * R[Pb, r, a2]
         for jj, kk, par in ((ju, ku, steps[si, SP_PARU]), (jf, kf, steps[si, SP_PARF])):
             if par >= 0:
-                x0, x1, x2 = _cross(p[kk, 0] - p[c0 + par, 0], p[kk, 1] - p[c0 + par, 1],
+                x0, x1, x2 = cross3(p[kk, 0] - p[c0 + par, 0], p[kk, 1] - p[c0 + par, 1],
                                     p[kk, 2] - p[c0 + par, 2], Rj[jj, 0], Rj[jj, 1], Rj[jj, 2])
                 rf[par, 0] += Rj[jj, 0]
                 rf[par, 1] += Rj[jj, 1]

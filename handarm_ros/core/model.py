@@ -266,21 +266,23 @@ FINGER_POINTS = ("O10", "O11", "O12", "A", "O13", "O14", "B", "O15", "O16", "D",
 
 
 def default_config_dir() -> Path:
-    """Where the default YAML files are: the source tree, else the install share."""
+    """Where the default YAML files are: $HANDARM_CONFIG_DIR, the source tree, else the share directory of
+    the prefix this package is installed under (``<prefix>/share/handarm_ros/config``, where setup.py's
+    data_files put them: a colcon install tree's ``install/handarm_ros``, a venv, ``sys.prefix``)."""
     env = os.environ.get("HANDARM_CONFIG_DIR")
     if env:
         return Path(env)
-    here = Path(__file__).resolve().parents[2] / "config"
-    if (here / "handarm.yaml").is_file():
-        return here
-    try:  # colcon / ros2 run
-        from ament_index_python.packages import get_package_share_directory
-
-        share = Path(get_package_share_directory("handarm_ros")) / "config"
-        if (share / "handarm.yaml").is_file():
-            return share
-    except Exception:  # noqa: BLE001 - ament_index is optional
-        pass
+    here = Path(__file__).resolve()
+    source = here.parents[2] / "config"
+    if (source / "handarm.yaml").is_file():
+        return source
+    # <prefix>/lib/pythonX.Y/site-packages/handarm_ros/core/model.py
+    for parent in here.parents:
+        if parent.name in ("lib", "lib64"):
+            share = parent.parent / "share" / "handarm_ros" / "config"
+            if (share / "handarm.yaml").is_file():
+                return share
+            break
     import sys
 
     return Path(sys.prefix) / "share" / "handarm_ros" / "config"
