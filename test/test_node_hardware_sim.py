@@ -266,7 +266,7 @@ def test_coupled_mode_reproduces_simulate_coupled(ros, reference):
     assert t0 == 0.0
     # all applied at their stamps (the last one, for the end time itself, may still wait)
     assert node.applied_late == 0 and node.slip == slip
-    assert node.applied + len(node._queue) == sent[0] >= ks.size - 1
+    assert node.applied + len(node.commands) == sent[0] >= ks.size - 1
     # the published samples, by plant time
     t = np.array([(messages.stamp_to_ns(m.header.stamp) - node.stamp_ns(0.0)) * 1e-9 for m in states])
     k = np.round(t / DT).astype(int)

@@ -32,10 +32,12 @@ against the simulated time: more than ``max_lead`` seconds ahead, or earlier tha
 previous one until 3 in order re-anchor it) is refused and the last good command kept. A change_state
 request not valid now is answered success: false; after shutdown (finalized) main() returns 0.
 
-Outputs, at ``rate`` Hz of the steady (wall) clock:
+Outputs, ``rate`` a second of the steady (wall) clock, paced by :class:`handarm_ros.core.pacing.Pacer`:
 
 * ``handarm/actuator_states`` (sensor_msgs/JointState, the 13 names, position, velocity, effort:
-  rad, rad/s, N m; m, m/s, N) and the same message on ``robot_joint_states``. Header stamp: the
+  rad, rad/s, N m; m, m/s, N) and the same message on ``robot_joint_states``: the state after every
+  ``rate_factor / rate`` simulated seconds (at 1 kHz, every step), so that a timer tick that comes late
+  publishes each state its steps passed, each at its own stamp. Header stamp: the
   simulated time at which the measurement was taken: the node clock's time at configure, plus the
   plant's time (0 at configure, advancing rate_factor x the wall time from the first tick), plus
   the time that passed unsimulated (configure to the first tick, and any slip: a machine too slow for
@@ -44,7 +46,8 @@ Outputs, at ``rate`` Hz of the steady (wall) clock:
   published once, stamps strictly increasing. The state stamped T results from the commands stamped
   up to T - dt (dt = 1 ms, the plant's step), each held from its step on; the diagnostics give the
   stamp of the last command applied.
-* ``/clock`` (rosgraph_msgs/Clock) with ``publish_clock``: the simulated time, every tick.
+* ``/clock`` (rosgraph_msgs/Clock) with ``publish_clock``: the simulated time, at each tick that advanced it
+  and at each published state's stamp.
 * ``/diagnostics``: one status per actuator ('<node>: <actuator>', message = its status word: ok,
   speed-limited, torque-limited, at stroke end, stalled, faulted [: why]) and one for the plant (lifecycle
   state, real-time margin of a step, slip, refusals), ~1 Hz and on change.
@@ -54,12 +57,12 @@ held), ``fault.power_cut``, and the bus voltages ``servo_voltage``, ``linear_vol
 """
 from __future__ import annotations
 
-import heapq
-import math
 import sys
 import time
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
@@ -69,9 +72,10 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
-from ..core.admission import StampGate
+from ..core.command_queue import CommandQueue
 from ..core.errors import HandarmError
 from ..core.model import CONTROL_NAMES, N_CONTROL
+from ..core.pacing import Pacer
 from ..core.plant import DT, DYNAMICS, EFFORT, FAULTED, POSITION, VELOCITY, Plant, PlantError, Sensors
 from . import common, messages
 from .common import Param
@@ -79,12 +83,8 @@ from .cost import CallbackCost
 
 CLOCK_TOPIC = "/clock"  # absolute, as rclpy's TimeSource subscribes to it
 FIELD_MODES = {"position": POSITION, "velocity": VELOCITY, "effort": EFFORT}
-MAX_QUEUE = 10_000  # commands waiting for their stamp
-DIAG_EVERY_NS = 50_000_000  # statuses cost ~0.1 ms: looked at for a change at most 20 times a second
-# A tick steps at most this many ticks' worth of simulated time, and at least CATCH_UP seconds' (a
-# hiccup of the executor is caught up, a machine too slow for the rate is not: the rest is slip).
-BURST = 3
-CATCH_UP = 0.02  # s
+DIAG_EVERY_NS = 50_000_000  # statuses are costly next to a step: looked at for a change at most 20 times a second
+SOURCES = {"setpoint": "set-point", "command": "command"}  # the command streams, as refusals name them
 
 _LEVELS = {"ok": common.OK, "speed-limited": common.WARN, "torque-limited": common.WARN,
            "at stroke end": common.WARN, "stalled": common.ERROR, FAULTED: common.ERROR}
@@ -132,7 +132,7 @@ NAME_LISTS = {
 AT_CONFIGURE = ("model", "dynamics", "initial_positions")
 
 
-def names_of(value) -> list[str]:
+def names_of(value: Any) -> list[str]:
     """The names of a fault parameter: a string array, an empty array or unset, or one string of
     comma-separated names. Unknown or repeated names raise ValueError."""
     if value is None or (isinstance(value, (list, tuple)) and len(value) == 0):
@@ -153,7 +153,7 @@ def names_of(value) -> list[str]:
     return names
 
 
-def _mask(names) -> np.ndarray:
+def _mask(names: list[str]) -> npt.NDArray[np.bool_]:
     m = np.zeros(N_CONTROL, bool)
     for n in names:
         m[CONTROL_NAMES.index(n)] = True
@@ -163,7 +163,7 @@ def _mask(names) -> np.ndarray:
 class HardwareSimNode(LifecycleNode):
     """Set-points or ros2_control commands in; what the hardware would measure out."""
 
-    def __init__(self, node_name: str = "hardware_sim", **kwargs):
+    def __init__(self, node_name: str = "hardware_sim", **kwargs: Any):
         super().__init__(node_name, **kwargs)
         self._params = _params()
         try:
@@ -173,10 +173,6 @@ class HardwareSimNode(LifecycleNode):
                     name, [], ParameterDescriptor(name=name, description=text, dynamic_typing=True)).value
         except ParameterException as exc:  # an override of the wrong type or out of range: one line
             raise ValueError(str(exc)) from None
-        for p in self._params:
-            if p.choices is not None and self.values[p.name] not in p.choices:
-                raise ValueError(f"parameter {p.name} must be one of {', '.join(p.choices)}, "
-                                 f"got {self.values[p.name]!r}")
         for name in NAME_LISTS:
             try:
                 names_of(self.values[name])
@@ -188,12 +184,15 @@ class HardwareSimNode(LifecycleNode):
         self.plant: Plant | None = None
         self.sensors: Sensors | None = None
         self.active = False
+        self._state = "unconfigured"  # the lifecycle state, followed through the transition callbacks
         self.error = ""  # why the last configure failed
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self._pubs: list = []
-        self._subs: list = []
-        self._timer = None
-        self._clock_pub = None
+        self._pubs: list[Any] = []
+        self._subs: list[Any] = []
+        self._timer: Any = None
+        self._clock_pub: Any = None
+        self._clock_sent_ns = -1
+        self.pacer: Pacer | None = None
         self._reset_counters()
         self.diagnostics = common.Diagnostics(self, self._collect)
         self._guard_change_state()
@@ -203,21 +202,11 @@ class HardwareSimNode(LifecycleNode):
             self.trigger_activate()
 
     def _reset_counters(self) -> None:
-        self.epoch_ns = 0
-        self.skipped_ns = 0
-        self._queue: list = []  # heap of (stamp_ns, arrival, source, mode, values, mask, qdd)
-        self._arrivals = 0
-        # a zero stamp means "now": no order to keep (the ros2_control topic interface stamps now())
-        lead = self.values["max_lead"]
-        self._gates = {"setpoint": StampGate("set-point", lead, zero_is_now=True),
-                       "command": StampGate("command", lead, zero_is_now=True)}
-        self.applied = 0  # commands applied
-        self.applied_late = 0  # of which applied more than a step after their stamp
+        # applied more than a step and a half after its stamp: applied late
+        self.commands = CommandQueue(SOURCES, self.values["max_lead"], late_ns=round(1.5 * DT * 1e9))
         self.clamped = 0  # position commands clamped to a range
         self.refused_steps = 0
         self.last_step_error = ""
-        self.slip = 0.0  # simulated seconds dropped because the node could not keep up
-        self.last_applied_stamp_ns = 0
         self.published = 0
         self._last_published_t = -1.0
         self._cost_ns = 0  # wall time of the steps in the current diagnostics window
@@ -254,9 +243,31 @@ class HardwareSimNode(LifecycleNode):
 
     @property
     def lifecycle_state(self) -> str:
-        return self._state_machine.current_state[1]
+        """The current primary state's label."""
+        return self._state
+
+    @property
+    def applied(self) -> int:
+        return self.commands.applied
+
+    @property
+    def applied_late(self) -> int:
+        return self.commands.applied_late
+
+    @property
+    def slip(self) -> float:
+        return self.pacer.slip if self.pacer is not None else 0.0
+
+    def _ended(self, ok: TransitionCallbackReturn, success: str, failure: str) -> TransitionCallbackReturn:
+        """The state a transition callback returning ``ok`` leads to, noted; ``ok`` returned."""
+        self._state = success if ok == TransitionCallbackReturn.SUCCESS else failure
+        return ok
 
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._state = "configuring"
+        return self._ended(self._configure(), "inactive", "unconfigured")
+
+    def _configure(self) -> TransitionCallbackReturn:
         v = self.values
         try:
             model = common.load_model_param(v["model"])
@@ -276,11 +287,9 @@ class HardwareSimNode(LifecycleNode):
         self.plant = plant
         self.sensors = Sensors(v["noise.position_std"], v["noise.velocity_std"], v["latency"], v["noise.seed"])
         self._reset_counters()
-        self.epoch_ns = self.get_clock().now().nanoseconds
-        self._configured_ns = self._steady.now().nanoseconds
-        self._wall0 = None  # the plant starts at the first tick: no burst of steps at start
-        self._sim0 = 0.0
-        self._start = True
+        # the plant starts at the first tick (no burst of steps at start): until then it rests
+        self.pacer = Pacer(plant.dt, self.get_clock().now().nanoseconds, self._steady.now().nanoseconds,
+                           v["rate"], v["rate_factor"])
         self._measured = False
         self.states_pub = self.create_publisher(JointState, common.ACTUATOR_STATES, common.STREAM)
         self.mirror_pub = self.create_publisher(JointState, common.ROBOT_JOINT_STATES, common.STREAM)
@@ -297,34 +306,41 @@ class HardwareSimNode(LifecycleNode):
         return TransitionCallbackReturn.SUCCESS
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self._queue.clear()
+        self._state = "activating"
+        self.commands.clear()
         self.active = True
         self.plant.set_power(not self.values["fault.power_cut"])
         self.plant.hold()
         self.get_logger().info("activated: actuators powered" if self.plant.powered
                                else "activated, but fault.power_cut holds the power off")
+        self._state = "active"
         self._diag_now()
-        return super().on_activate(state)
+        return self._ended(super().on_activate(state), "active", "inactive")
 
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._state = "deactivating"
         self.active = False
-        self._queue.clear()
+        self.commands.clear()
         self.plant.set_power(False)
         self.get_logger().info("deactivated: power cut")
+        self._state = "inactive"
         self._diag_now()
-        return super().on_deactivate(state)
+        return self._ended(super().on_deactivate(state), "inactive", "active")
 
     def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._state = "cleaningup"
         self._teardown()
-        return super().on_cleanup(state)
+        return self._ended(super().on_cleanup(state), "unconfigured", "inactive")
 
     def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._state = "shuttingdown"
         self._teardown()
-        return super().on_shutdown(state)
+        return self._ended(super().on_shutdown(state), "finalized", state.label)
 
     def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._state = "errorprocessing"
         self._teardown()
-        return TransitionCallbackReturn.SUCCESS
+        return self._ended(TransitionCallbackReturn.SUCCESS, "unconfigured", "finalized")
 
     def _teardown(self) -> None:
         self.active = False
@@ -339,7 +355,8 @@ class HardwareSimNode(LifecycleNode):
         self._pubs, self._subs = [], []
         self.plant = None
         self.sensors = None
-        self._queue.clear()
+        self.pacer = None
+        self.commands.clear()
         self._diag_now()
 
     def _start_timer(self) -> None:
@@ -365,15 +382,9 @@ class HardwareSimNode(LifecycleNode):
         """Why a command stamped ns cannot be queued (None if it can)."""
         if not self.active:
             return f"the node is {self.lifecycle_state}: commands are accepted when active"
-        why = self._gates[source].check(ns, self._sim_ns())
-        if why:
-            return why + (" (the simulated time; use_sim_time with publish_clock, or rate_factor 1)"
-                          if "ahead" in why else "")
-        if len(self._queue) >= MAX_QUEUE:
-            return f"{MAX_QUEUE} commands are already waiting for their stamps"
-        return None
+        return self.commands.admit(source, ns, self._sim_ns())
 
-    def _clamp_report(self, q, mask) -> None:
+    def _clamp_report(self, q: npt.NDArray[np.float64], mask: npt.NDArray[np.bool_]) -> None:
         r = self.plant.range
         out = mask & ((q < r[:, 0]) | (q > r[:, 1]))
         if out.any():
@@ -385,11 +396,11 @@ class HardwareSimNode(LifecycleNode):
                 throttle_duration_sec=1.0)
             self._diag_soon()
 
-    def _queue_command(self, source, ns, mode, values, mask, qdd=None) -> None:
-        if self._gates[source].accept(ns):
-            self.get_logger().warning(self._gates[source].last_reanchor)
-        self._arrivals += 1
-        heapq.heappush(self._queue, (ns, self._arrivals, mode, values, mask, qdd))
+    def _queue_command(self, source: str, ns: int, mode: int, values: npt.NDArray[np.float64],
+                       mask: npt.NDArray[np.bool_], qdd: npt.NDArray[np.float64] | None = None) -> None:
+        note = self.commands.push(source, ns, mode, values, mask, qdd)
+        if note:
+            self.get_logger().warning(note)
 
     def _on_setpoint(self, msg: JointTrajectory) -> None:
         try:
@@ -428,62 +439,28 @@ class HardwareSimNode(LifecycleNode):
             self._clamp_report(vals, mask)
         self._queue_command("command", ns, mode, vals, mask)
 
-    def _apply_due(self, now_ns: int) -> None:
-        """Every queued command stamped at or before now_ns, in stamp order."""
-        q = self._queue
-        plant = self.plant
-        while q and q[0][0] <= now_ns:
-            ns, _, mode, values, mask, qdd = heapq.heappop(q)
-            if mode == POSITION:
-                plant.command_position(values, mask, qdd)
-            elif mode == VELOCITY:
-                plant.command_velocity(values, mask)
-            else:
-                plant.command_effort(values, mask)
-            self.applied += 1
-            self.last_applied_stamp_ns = ns
-            if ns and now_ns - ns > 1.5 * DT * 1e9:
-                self.applied_late += 1
-
     # ------------------------------------------------------------------ stepping and measuring
 
     def stamp_ns(self, t: float) -> int:
-        """The stamp (ns) of the plant's time t (s): epoch + the time passed unsimulated (start, slip) + t."""
-        return self.epoch_ns + self.skipped_ns + round(t * 1e9)
+        """The stamp (ns) of the plant's time t (s) (see :class:`handarm_ros.core.pacing.Pacer`)."""
+        assert self.pacer is not None
+        return self.pacer.stamp_ns(t)
 
     def _sim_ns(self) -> int:
-        return self.stamp_ns(self.plant.t) if self.plant is not None else 0
-
-    def _skip(self, steps: int) -> None:
-        """Let ``steps`` steps of time pass without simulating them (slip): the stamps keep following the
-        wall clock, the plant's state is that of before the gap."""
-        dt = self.plant.dt
-        self.slip += steps * dt
-        self._sim0 -= steps * dt
-        self.skipped_ns += round(steps * dt * 1e9)
+        return self.pacer.stamp_ns(self.plant.t) if self.plant is not None and self.pacer is not None else 0
 
     def _tick(self) -> None:
-        plant = self.plant
-        if plant is None:
+        plant, pacer = self.plant, self.pacer
+        if plant is None or pacer is None:
             return
         wall = self._steady.now().nanoseconds
-        factor = self.values["rate_factor"]
-        if self._wall0 is None:
-            if self._start:  # the time from configure to here passes with the plant at rest (see stamp_ns)
-                self.skipped_ns += int((wall - self._configured_ns) * factor)
-                self._start = False
-            self._wall0, self._sim0 = wall, plant.t
-        goal = self._sim0 + (wall - self._wall0) * 1e-9 * factor
-        n = int(math.floor((goal - plant.t) / plant.dt + 1e-9))
-        limit = max(1, int(math.ceil(max(BURST / self.values["rate"], CATCH_UP) * factor / plant.dt)))
-        if n > limit:  # cannot keep up: the time beyond what a burst may step passes unsimulated
-            self._skip(n - limit)
-            n = limit
-        t0 = time.perf_counter_ns()
+        n = pacer.steps(wall, plant.t)
+        cost = 0  # of the steps with their commands, not of the publications between them
         stepped = 0
         for i in range(n):
-            if self._queue:
-                self._apply_due(self._sim_ns())
+            t0 = time.perf_counter_ns()
+            if self.commands:
+                self.commands.apply_due(plant, self._sim_ns())
             try:
                 plant.step()
             except PlantError as exc:
@@ -491,41 +468,53 @@ class HardwareSimNode(LifecycleNode):
                 self.last_step_error = str(exc)
                 self.get_logger().error(f"step refused, state kept: {exc}", throttle_duration_sec=1.0)
                 # the state stays where it is and the time goes on; the next tick tries again
-                self._skip(n - i)
+                pacer.skip(n - i)
                 self._diag_soon()
                 break
+            cost += time.perf_counter_ns() - t0
             stepped += 1
+            # every state due for publication is published, stamped at its own time: a late tick
+            # catches up by steps
+            if pacer.publish_due(plant.t):
+                self._publish_clock()  # a state's stamp is a time /clock went through
+                self._measure()
+                self._publish()
         if stepped:
-            cost = time.perf_counter_ns() - t0
+            self._step_cost.add(cost // stepped)
             self._cost_ns += cost
             self._cost_steps += stepped
             self._cost_max_ns = max(self._cost_max_ns, cost // stepped)
-            self._step_cost.add(cost // stepped)
-        if stepped or not self._measured:
+        elif not self._measured and pacer.publish_due(plant.t):
             self._measure()
-        self._publish()
+            self._publish()
+        if self.sensors.latency > 0.0:
+            self._publish()  # a delayed measurement may have come due since
+        self._publish_clock()
         if wall - self._diag_ns > DIAG_EVERY_NS:
             self._diag_ns = wall
             self.diagnostics.changed()
 
-    def _since_epoch(self) -> float:
-        """The simulated time of the current state as its stamp, s after the epoch."""
-        return (self.skipped_ns + round(self.plant.t * 1e9)) * 1e-9
+    def _publish_clock(self) -> None:
+        """The simulated time on /clock (with publish_clock), once per time."""
+        if self._clock_pub is None:
+            return
+        ns = self._sim_ns()
+        if ns != self._clock_sent_ns:
+            self._clock_sent_ns = ns
+            self._clock_pub.publish(ClockMsg(clock=messages.ns_to_stamp(ns)))
 
     def _measure(self) -> None:
         self._measured = True
         q, qd, eff = self.plant.measure()
-        self.sensors.record(self._since_epoch(), q, qd, eff, self.plant.frozen)
+        self.sensors.record(self.pacer.since_epoch(self.plant.t), q, qd, eff, self.plant.frozen)
 
     def _publish(self) -> None:
-        m = self.sensors.read(self._since_epoch())
-        if self._clock_pub is not None:
-            self._clock_pub.publish(ClockMsg(clock=messages.ns_to_stamp(self._sim_ns())))
+        m = self.sensors.read(self.pacer.since_epoch(self.plant.t))
         if m is None or m[0] <= self._last_published_t:
             return  # nothing new: a measurement is published once
         t, q, qd, eff = m
         self._last_published_t = t
-        msg = self._states_out.fill(messages.ns_to_stamp(self.epoch_ns + round(t * 1e9)), q, qd, eff)
+        msg = self._states_out.fill(messages.ns_to_stamp(self.pacer.epoch_ns + round(t * 1e9)), q, qd, eff)
         self.states_pub.publish(msg)
         self.mirror_pub.publish(msg)
         self.published += 1
@@ -576,15 +565,15 @@ class HardwareSimNode(LifecycleNode):
                 sensors.configure(**{c.name.split(".")[-1]: c.value})
             elif c.name == "noise.seed":
                 sensors.reseed(c.value)
-            elif c.name == "rate":
-                self._start_timer()
-            elif c.name == "rate_factor":
-                self._wall0 = None  # the new factor applies from the next tick, without a jump
+            elif c.name in ("rate", "rate_factor"):
+                if self.pacer is not None:
+                    self.pacer.set_rate(self.values["rate"], self.values["rate_factor"])
+                if c.name == "rate":
+                    self._start_timer()
             elif c.name == "publish_clock":
                 self._set_clock(c.value)
             elif c.name == "max_lead":
-                for gate in self._gates.values():
-                    gate.max_lead = float(c.value)
+                self.commands.set_max_lead(c.value)
         self._diag_now()
 
     # ------------------------------------------------------------------ diagnostics
@@ -601,7 +590,7 @@ class HardwareSimNode(LifecycleNode):
         state = self.lifecycle_state
         values = {"lifecycle state": state, "refused commands": self.refusals.total()}
         values.update(self.refusals.values())
-        for gate in self._gates.values():
+        for gate in self.commands.gates.values():
             if gate.last_reanchor:
                 values[f"last {gate.what} stamp re-anchor"] = gate.last_reanchor
         if plant is None:
@@ -622,8 +611,8 @@ class HardwareSimNode(LifecycleNode):
             "powered": plant.powered, "servo voltage (V)": float(plant.voltage[0]),
             "linear voltage (V)": float(plant.voltage[-1]), "commands applied": self.applied,
             "commands applied late": self.applied_late, "position commands clamped": self.clamped,
-            "commands waiting": len(self._queue), "states published": self.published,
-            "last applied command stamp (s)": self.last_applied_stamp_ns * 1e-9,
+            "commands waiting": len(self.commands), "states published": self.published,
+            "last applied command stamp (s)": self.commands.last_applied_stamp_ns * 1e-9,
         })
         if self.last_step_error:
             values["last refused step"] = self.last_step_error

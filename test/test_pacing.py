@@ -1,0 +1,98 @@
+"""The pacing of the hardware loop against a wall clock, without rclpy: steps per tick, the burst limit
+and slip, stamps through slip, one publication per period whatever the ticks."""
+from __future__ import annotations
+
+import pytest
+
+from handarm_ros.core.pacing import CATCH_UP, Pacer
+
+DT = 1e-3
+MS = 1_000_000
+EPOCH = 5_000 * MS
+
+
+def _run(pacer: Pacer, ticks_ns: list[int]) -> tuple[float, list[int]]:
+    """Step a plant of fixed step DT at the given wall times; returns its time and the stamps published."""
+    t = 0.0
+    steps = 0
+    stamps = []
+    for wall in ticks_ns:
+        for _ in range(pacer.steps(wall, t)):
+            steps += 1
+            t = steps * DT
+            if pacer.publish_due(t):
+                stamps.append(pacer.stamp_ns(t))
+    return t, stamps
+
+
+def test_real_time_and_the_time_before_the_first_tick_passes_at_rest():
+    p = Pacer(DT, EPOCH, start_wall_ns=0, rate=1000.0)
+    assert p.steps(7 * MS, 0.0) == 0  # the first tick starts the plant
+    assert p.skipped_ns == 7 * MS and p.stamp_ns(0.0) == EPOCH + 7 * MS
+    t, stamps = _run(p, [7 * MS + k * MS for k in range(1, 101)])
+    assert t == pytest.approx(0.1, abs=1e-12) and p.slip == 0.0
+    assert stamps == [EPOCH + 7 * MS + k * MS for k in range(1, 101)]
+
+
+def test_late_ticks_catch_up_by_steps_and_publish_every_state():
+    """Ticks lost, late or bunched (1 kHz): every 1 ms state is published once, at its own stamp."""
+    p = Pacer(DT, EPOCH, start_wall_ns=0, rate=1000.0)
+    p.steps(0, 0.0)
+    ticks = [1, 2, 3, 7, 8, 15, 15, 16, 30]  # ms: gaps of 4, 7 and 14 ms, one repeated tick
+    t, stamps = _run(p, [k * MS for k in ticks])
+    assert t == pytest.approx(0.030, abs=1e-12) and p.slip == 0.0
+    assert stamps == [EPOCH + k * MS for k in range(1, 31)]
+
+
+def test_publication_period_at_lower_rates_and_rate_factors():
+    p = Pacer(DT, EPOCH, start_wall_ns=0, rate=100.0)
+    p.steps(0, 0.0)
+    assert p.publish_due(0.0)  # the state at rest, published at the first tick
+    t, stamps = _run(p, [k * 10 * MS for k in range(1, 11)] + [125 * MS])  # two ticks lost
+    assert t == pytest.approx(0.125, abs=1e-12) and p.slip == 0.0
+    assert stamps == [EPOCH + k * 10 * MS for k in range(1, 13)]
+    # 10 x real time at 1 kHz: one state every 10 simulated ms, 10 steps a tick
+    p = Pacer(DT, EPOCH, start_wall_ns=0, rate=1000.0, rate_factor=10.0)
+    p.steps(0, 0.0)
+    assert p.publish_due(0.0)
+    t, stamps = _run(p, [k * MS for k in range(1, 6)])
+    assert t == pytest.approx(0.05, abs=1e-12)
+    assert stamps == [EPOCH + k * 10 * MS for k in range(1, 6)]
+    # a tenth of real time: a step every 10 ticks, each state published once
+    p = Pacer(DT, EPOCH, start_wall_ns=0, rate=1000.0, rate_factor=0.1)
+    p.steps(0, 0.0)
+    t, stamps = _run(p, [k * MS for k in range(1, 51)])
+    assert t == pytest.approx(0.005, abs=1e-12)
+    assert stamps == [EPOCH + k * MS for k in range(1, 6)]
+
+
+def test_a_gap_beyond_the_burst_limit_is_slip_and_the_stamps_follow_the_wall_clock():
+    p = Pacer(DT, EPOCH, start_wall_ns=0, rate=1000.0)
+    assert p.burst_limit() == round(CATCH_UP / DT)
+    p.steps(0, 0.0)
+    t, _ = _run(p, [1 * MS])
+    assert p.steps(101 * MS, t) == 20  # 100 ms behind: 20 steps taken, 80 ms lost
+    assert p.slip == pytest.approx(0.080, abs=1e-12)
+    t = 0.021
+    assert p.stamp_ns(t) == EPOCH + 101 * MS  # the state after the gap is stamped at the wall time
+    assert p.steps(102 * MS, t) == 1  # and the loop is back in real time
+
+
+def test_skip_after_a_refused_step_keeps_the_stamps_on_the_wall_clock():
+    p = Pacer(DT, EPOCH, start_wall_ns=0, rate=1000.0)
+    p.steps(0, 0.0)
+    assert p.steps(5 * MS, 0.0) == 5
+    p.skip(5)  # none of them taken: the state is kept, the time goes on
+    assert p.stamp_ns(0.0) == EPOCH + 5 * MS and p.slip == pytest.approx(0.005)
+    assert p.steps(6 * MS, 0.0) == 1
+
+
+def test_a_new_rate_factor_applies_without_a_jump():
+    p = Pacer(DT, EPOCH, start_wall_ns=0, rate=1000.0)
+    p.steps(0, 0.0)
+    t, _ = _run(p, [k * MS for k in range(1, 11)])
+    p.set_rate(1000.0, 2.0)
+    assert p.steps(10 * MS, t) == 0  # re-based at this tick, not 10 ms x 2 behind
+    assert p.steps(11 * MS, t) == 2
+    with pytest.raises(ValueError, match="dt"):
+        Pacer(0.0, EPOCH, 0, 1000.0)
