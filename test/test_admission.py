@@ -137,3 +137,48 @@ def test_rates_against_the_no_load_speeds(model):
     nan[0] = np.nan
     assert rates_too_large(nan, np.zeros(13), v0).startswith("arm_joint_1 velocity nan")
     assert rates_too_large(np.zeros(13), nan, v0).startswith("arm_joint_1 acceleration nan")
+
+
+def test_sample_limits_refuse_exactly_what_the_array_checks_refuse():
+    """SampleLimits (float comparisons on bounds worked out once) against out_of_range and
+    rates_too_large (array expressions): the same verdict and reason over random samples, samples
+    on and next to each bound, NaN and infinities."""
+    from handarm_ros.core.admission import SampleLimits, out_of_range, rates_too_large
+
+    rng = np.random.default_rng(7)
+    ranges = np.sort(rng.uniform(-3.0, 3.0, (13, 2)), axis=1)
+    no_load = rng.uniform(0.5, 8.0, 13)
+    for tol, factor, amax in ((0.01, 10.0, 1e4), (0.0, 1.0, 1.0), (0.3, 2.5, 50.0)):
+        lim = SampleLimits(ranges, no_load, tol, factor, amax)
+        pad = tol * (ranges[:, 1] - ranges[:, 0])
+        edges = [ranges[:, 0] - pad, ranges[:, 1] + pad]
+        samples = [rng.uniform(ranges[:, 0] - 2 * pad - 0.1, ranges[:, 1] + 2 * pad + 0.1) for _ in range(300)]
+        for e in edges:
+            samples += [e.copy(), np.nextafter(e, np.inf), np.nextafter(e, -np.inf)]
+        for bad in (np.nan, np.inf, -np.inf):
+            s = rng.uniform(ranges[:, 0], ranges[:, 1])
+            s[rng.integers(13)] = bad
+            samples.append(s)
+        verdicts = set()
+        for q in samples:
+            expected = out_of_range(q, ranges, tol)
+            assert lim.positions(q) == expected
+            verdicts.add(expected is None)
+        assert verdicts == {True, False}  # both verdicts were exercised
+        speed = factor * no_load
+        rates = []
+        for _ in range(300):
+            rates.append((rng.uniform(-1.5, 1.5, 13) * speed, rng.uniform(-1.5, 1.5, 13) * amax))
+        for e in (speed, -speed):
+            rates += [(e.copy(), np.zeros(13)), (np.nextafter(e, 2 * e), np.zeros(13))]
+        rates += [(np.zeros(13), np.full(13, amax)), (np.zeros(13), np.nextafter(np.full(13, amax), np.inf))]
+        for bad in (np.nan, np.inf):
+            v = np.zeros(13)
+            v[3] = bad
+            rates += [(v, np.zeros(13)), (np.zeros(13), v)]
+        verdicts = set()
+        for qd, qdd in rates:
+            expected = rates_too_large(qd, qdd, no_load, factor, amax)
+            assert lim.rates(qd, qdd) == expected
+            verdicts.add(expected is None)
+        assert verdicts == {True, False}

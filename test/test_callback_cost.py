@@ -55,6 +55,9 @@ def test_messages_built_once_are_the_layouts():
             messages.joint_state_msg(stamp, names45, p45, v45)
         assert deserialize_message(sp.fill(stamp, q, qd, qdd), JointTrajectory) == \
             messages.setpoint_msg(stamp, q, qd, qdd)
+        # stamped in nanoseconds, the same bytes as from the Time message
+        assert sp.fill_ns(ns, q, qd, qdd) == sp.fill(stamp, q, qd, qdd)
+        assert js.fill_ns(ns, q, qd, qdd) == js.fill(stamp, q, qd, qdd)
         assert deserialize_message(cl.fill(stamp, data, "world"), PointCloud2) == \
             messages.cloud_msg(stamp, "world", fields, data)
         back = deserialize_message(cl.fill(stamp, data, "base_link"), PointCloud2)

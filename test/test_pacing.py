@@ -38,10 +38,11 @@ def test_late_ticks_catch_up_by_steps_and_publish_every_state():
     """Ticks lost, late or bunched (1 kHz): every 1 ms state is published once, at its own stamp."""
     p = Pacer(DT, EPOCH, start_wall_ns=0, rate=1000.0)
     p.steps(0, 0.0)
-    ticks = [1, 2, 3, 7, 8, 15, 15, 16, 30]  # ms: gaps of 4, 7 and 14 ms, one repeated tick
+    assert p.burst_limit() >= 4
+    ticks = [1, 2, 3, 7, 8, 12, 12, 13, 17]  # ms: gaps of 4 ms, one repeated tick
     t, stamps = _run(p, [k * MS for k in ticks])
-    assert t == pytest.approx(0.030, abs=1e-12) and p.slip == 0.0
-    assert stamps == [EPOCH + k * MS for k in range(1, 31)]
+    assert t == pytest.approx(0.017, abs=1e-12) and p.slip == 0.0
+    assert stamps == [EPOCH + k * MS for k in range(1, 18)]
 
 
 def test_publication_period_at_lower_rates_and_rate_factors():
@@ -68,12 +69,13 @@ def test_publication_period_at_lower_rates_and_rate_factors():
 
 def test_a_gap_beyond_the_burst_limit_is_slip_and_the_stamps_follow_the_wall_clock():
     p = Pacer(DT, EPOCH, start_wall_ns=0, rate=1000.0)
-    assert p.burst_limit() == round(CATCH_UP / DT)
+    limit = p.burst_limit()
+    assert limit == round(CATCH_UP / DT) >= 3
     p.steps(0, 0.0)
     t, _ = _run(p, [1 * MS])
-    assert p.steps(101 * MS, t) == 20  # 100 ms behind: 20 steps taken, 80 ms lost
-    assert p.slip == pytest.approx(0.080, abs=1e-12)
-    t = 0.021
+    assert p.steps(101 * MS, t) == limit  # 100 ms behind: a burst taken, the rest lost
+    assert p.slip == pytest.approx((100 - limit) * DT, abs=1e-12)
+    t = (1 + limit) * DT
     assert p.stamp_ns(t) == EPOCH + 101 * MS  # the state after the gap is stamped at the wall time
     assert p.steps(102 * MS, t) == 1  # and the loop is back in real time
 

@@ -32,9 +32,11 @@ after a few messages (3 by default: two in order after the first show a stream, 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+import numpy.typing as npt
 
 from .model import CONTROL_NAMES
 
@@ -122,7 +124,8 @@ class StampGate:
 RANGE_TOLERANCE = 0.01  # of each range's span: the default of the nodes' parameter range_tolerance
 
 
-def out_of_range(q, ranges, tolerance: float = RANGE_TOLERANCE, names=None) -> str | None:
+def out_of_range(q: npt.ArrayLike, ranges: npt.ArrayLike, tolerance: float = RANGE_TOLERANCE,
+                 names: Sequence[str] | None = None) -> str | None:
     """Why positions ``q`` (n,) are not admissible, or None: each must lie in its ``ranges`` row
     [lo, hi] widened by ``tolerance`` x (hi - lo) on both sides (a measurement's noise, a servo's
     overshoot at its end stop). The first offender is named, with how many more there are."""
@@ -143,8 +146,8 @@ SPEED_FACTOR = 10.0  # x each actuator's no-load speed: the default of the nodes
 MAX_ACCELERATION = 1.0e4  # rad/s^2 or m/s^2: the default of the nodes' parameter max_acceleration
 
 
-def rates_too_large(qd, qdd, no_load, speed_factor: float = SPEED_FACTOR,
-                    max_acceleration: float = MAX_ACCELERATION, names=None) -> str | None:
+def rates_too_large(qd: npt.ArrayLike, qdd: npt.ArrayLike, no_load: npt.ArrayLike, speed_factor: float = SPEED_FACTOR,
+                    max_acceleration: float = MAX_ACCELERATION, names: Sequence[str] | None = None) -> str | None:
     """Why velocities ``qd`` (n,) or accelerations ``qdd`` (n,) are not plausible, or None. No
     actuator of the model moves faster than its no-load speed ``no_load`` (n,) (actuators.py), so a
     velocity over ``speed_factor`` times it is a broken peer's, not a motion; likewise an acceleration
@@ -153,7 +156,8 @@ def rates_too_large(qd, qdd, no_load, speed_factor: float = SPEED_FACTOR,
     qd = np.asarray(qd, dtype=float)
     qdd = np.asarray(qdd, dtype=float)
     names = names or CONTROL_NAMES
-    limit = speed_factor * np.asarray(no_load, dtype=float)
+    no_load = np.asarray(no_load, dtype=float)
+    limit = speed_factor * no_load
     bad = ~(np.abs(qd) <= limit)
     if bad.any():
         k = int(np.flatnonzero(bad)[0])
@@ -166,13 +170,53 @@ def rates_too_large(qd, qdd, no_load, speed_factor: float = SPEED_FACTOR,
     return None
 
 
-def wrench_too_large(force, moment, max_force: float, max_moment: float) -> str | None:
+def wrench_too_large(force: npt.ArrayLike, moment: npt.ArrayLike, max_force: float,
+                     max_moment: float) -> str | None:
     """Why a tip wrench is not plausible, or None: |force| over ``max_force`` N or |moment| over
     ``max_moment`` N m (the nodes' parameters max_tip_force, max_tip_moment)."""
-    f = math.hypot(*(float(x) for x in force))  # hypot: no overflow for 1e200
-    m = math.hypot(*(float(x) for x in moment))
+    f = math.hypot(*(float(x) for x in np.ravel(force)))  # hypot: no overflow for 1e200
+    m = math.hypot(*(float(x) for x in np.ravel(moment)))
     if not f <= max_force:
         return f"|force| {f:.6g} N is over max_tip_force {max_force:g} N"
     if not m <= max_moment:
         return f"|moment| {m:.6g} N m is over max_tip_moment {max_moment:g} N m"
     return None
+
+
+class SampleLimits:
+    """The checks of :func:`out_of_range` and :func:`rates_too_large` for one stream of samples, their
+    bounds worked out once: a sample within them costs a few float comparisons (no array temporaries),
+    and one outside is given the same reason as those functions give.
+
+    The bounds are the same float64 values those functions compute (lo - pad, hi + pad, speed_factor x
+    no_load), compared the same way, so the two refuse exactly the same samples, NaN included."""
+
+    def __init__(self, ranges: npt.ArrayLike, no_load: npt.ArrayLike, tolerance: float = RANGE_TOLERANCE,
+                 speed_factor: float = SPEED_FACTOR, max_acceleration: float = MAX_ACCELERATION,
+                 names: Sequence[str] | None = None):
+        self.ranges = np.asarray(ranges, dtype=float)
+        self.no_load = np.asarray(no_load, dtype=float)
+        self.names = names
+        self.tolerance = float(tolerance)
+        self.speed_factor = float(speed_factor)
+        self.max_acceleration = float(max_acceleration)
+        r = self.ranges
+        pad = self.tolerance * (r[:, 1] - r[:, 0])
+        self._lo: list[float] = (r[:, 0] - pad).tolist()
+        self._hi: list[float] = (r[:, 1] + pad).tolist()
+        self._speed: list[float] = (self.speed_factor * self.no_load).tolist()
+
+    def positions(self, q: npt.NDArray[np.float64]) -> str | None:
+        """:func:`out_of_range` of ``q`` against these ranges and tolerance."""
+        for x, lo, hi in zip(q.tolist(), self._lo, self._hi, strict=True):
+            if not lo <= x <= hi:
+                return out_of_range(q, self.ranges, self.tolerance, self.names)
+        return None
+
+    def rates(self, qd: npt.NDArray[np.float64], qdd: npt.NDArray[np.float64]) -> str | None:
+        """:func:`rates_too_large` of ``qd``, ``qdd`` against these speeds and the acceleration limit."""
+        amax = self.max_acceleration
+        for v, a, lim in zip(qd.tolist(), qdd.tolist(), self._speed, strict=True):
+            if not (abs(v) <= lim and abs(a) <= amax):
+                return rates_too_large(qd, qdd, self.no_load, self.speed_factor, amax, self.names)
+        return None

@@ -8,7 +8,11 @@ lose them.
 
 A tick steps at most :data:`BURST` ticks' worth of simulated time, and at least :data:`CATCH_UP`
 seconds' (a hiccup of the executor is caught up, a machine too slow for the rate is not): the time
-beyond it passes unsimulated, as *slip*. Stamps follow the wall clock through slip (the state is frozen
+beyond it passes unsimulated, as *slip*. The bound is short because each step of a burst publishes
+its state: a long burst floods the subscribers (beyond the depth of their queues, ``STREAM``'s 10) and
+keeps the executor from the other callbacks, which makes the next tick later and its burst longer; a
+loaded machine then spirals into far fewer states and set-points than it sustains with short bursts
+(bench/bench_pipeline.py shows it in one process). Stamps follow the wall clock through slip (the state is frozen
 over it), so that with ``rate_factor`` 1 they follow the ROS clock:
 
     stamp(t) = epoch + skipped + t
@@ -21,7 +25,7 @@ from __future__ import annotations
 import math
 
 BURST = 3
-CATCH_UP = 0.02  # s
+CATCH_UP = 0.005  # s
 
 
 class Pacer:

@@ -59,13 +59,17 @@ from __future__ import annotations
 
 import sys
 import time
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 import numpy.typing as npt
+from diagnostic_msgs.msg import DiagnosticStatus
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
+from rclpy.executors import Executor
+from rclpy.parameter import Parameter
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from lifecycle_msgs.srv import ChangeState
 from rosgraph_msgs.msg import Clock as ClockMsg
@@ -78,7 +82,7 @@ from ..core.model import CONTROL_NAMES, N_CONTROL
 from ..core.pacing import Pacer
 from ..core.plant import DT, DYNAMICS, EFFORT, FAULTED, POSITION, VELOCITY, Plant, PlantError, Sensors
 from . import common, messages
-from .common import Param
+from .common import Param, StopSignal
 from .cost import CallbackCost
 
 CLOCK_TOPIC = "/clock"  # absolute, as rclpy's TimeSource subscribes to it
@@ -227,7 +231,7 @@ class HardwareSimNode(LifecycleNode):
             if srv.srv_type is ChangeState:
                 served = srv.callback
 
-                def guarded(request, response, served=served):
+                def guarded(request: Any, response: Any, served: Callable[[Any, Any], Any] = served) -> Any:
                     before = self.lifecycle_state
                     try:
                         return served(request, response)
@@ -305,13 +309,20 @@ class HardwareSimNode(LifecycleNode):
         self.diagnostics.changed()
         return TransitionCallbackReturn.SUCCESS
 
+    def _configured(self) -> Plant:
+        """The plant, in a state where there is one (inactive, active and their transitions)."""
+        if self.plant is None:
+            raise RuntimeError(f"no plant in lifecycle state {self._state}")
+        return self.plant
+
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
         self._state = "activating"
+        plant = self._configured()
         self.commands.clear()
         self.active = True
-        self.plant.set_power(not self.values["fault.power_cut"])
-        self.plant.hold()
-        self.get_logger().info("activated: actuators powered" if self.plant.powered
+        plant.set_power(not self.values["fault.power_cut"])
+        plant.hold()
+        self.get_logger().info("activated: actuators powered" if plant.powered
                                else "activated, but fault.power_cut holds the power off")
         self._state = "active"
         self._diag_now()
@@ -321,7 +332,7 @@ class HardwareSimNode(LifecycleNode):
         self._state = "deactivating"
         self.active = False
         self.commands.clear()
-        self.plant.set_power(False)
+        self._configured().set_power(False)
         self.get_logger().info("deactivated: power cut")
         self._state = "inactive"
         self._diag_now()
@@ -385,7 +396,7 @@ class HardwareSimNode(LifecycleNode):
         return self.commands.admit(source, ns, self._sim_ns())
 
     def _clamp_report(self, q: npt.NDArray[np.float64], mask: npt.NDArray[np.bool_]) -> None:
-        r = self.plant.range
+        r = self._configured().range
         out = mask & ((q < r[:, 0]) | (q > r[:, 1]))
         if out.any():
             self.clamped += 1
@@ -450,8 +461,8 @@ class HardwareSimNode(LifecycleNode):
         return self.pacer.stamp_ns(self.plant.t) if self.plant is not None and self.pacer is not None else 0
 
     def _tick(self) -> None:
-        plant, pacer = self.plant, self.pacer
-        if plant is None or pacer is None:
+        plant, pacer, sensors = self.plant, self.pacer, self.sensors
+        if plant is None or pacer is None or sensors is None:
             return
         wall = self._steady.now().nanoseconds
         n = pacer.steps(wall, plant.t)
@@ -477,18 +488,18 @@ class HardwareSimNode(LifecycleNode):
             # catches up by steps
             if pacer.publish_due(plant.t):
                 self._publish_clock()  # a state's stamp is a time /clock went through
-                self._measure()
-                self._publish()
+                self._measure(plant, pacer, sensors)
+                self._publish(plant, pacer, sensors)
         if stepped:
             self._step_cost.add(cost // stepped)
             self._cost_ns += cost
             self._cost_steps += stepped
             self._cost_max_ns = max(self._cost_max_ns, cost // stepped)
         elif not self._measured and pacer.publish_due(plant.t):
-            self._measure()
-            self._publish()
-        if self.sensors.latency > 0.0:
-            self._publish()  # a delayed measurement may have come due since
+            self._measure(plant, pacer, sensors)
+            self._publish(plant, pacer, sensors)
+        if sensors.latency > 0.0:
+            self._publish(plant, pacer, sensors)  # a delayed measurement may have come due since
         self._publish_clock()
         if wall - self._diag_ns > DIAG_EVERY_NS:
             self._diag_ns = wall
@@ -503,26 +514,26 @@ class HardwareSimNode(LifecycleNode):
             self._clock_sent_ns = ns
             self._clock_pub.publish(ClockMsg(clock=messages.ns_to_stamp(ns)))
 
-    def _measure(self) -> None:
+    def _measure(self, plant: Plant, pacer: Pacer, sensors: Sensors) -> None:
         self._measured = True
-        q, qd, eff = self.plant.measure()
-        self.sensors.record(self.pacer.since_epoch(self.plant.t), q, qd, eff, self.plant.frozen)
+        q, qd, eff = plant.measure()
+        sensors.record(pacer.since_epoch(plant.t), q, qd, eff, plant.frozen)
 
-    def _publish(self) -> None:
-        m = self.sensors.read(self.pacer.since_epoch(self.plant.t))
+    def _publish(self, plant: Plant, pacer: Pacer, sensors: Sensors) -> None:
+        m = sensors.read(pacer.since_epoch(plant.t))
         if m is None or m[0] <= self._last_published_t:
             return  # nothing new: a measurement is published once
         t, q, qd, eff = m
         self._last_published_t = t
-        msg = self._states_out.fill(messages.ns_to_stamp(self.pacer.epoch_ns + round(t * 1e9)), q, qd, eff)
+        msg = self._states_out.fill_ns(pacer.epoch_ns + round(t * 1e9), q, qd, eff)
         self.states_pub.publish(msg)
         self.mirror_pub.publish(msg)
         self.published += 1
 
     # ------------------------------------------------------------------ parameters
 
-    def _check_params(self, changes) -> SetParametersResult:
-        def no(reason):
+    def _check_params(self, changes: list[Parameter]) -> SetParametersResult:
+        def no(reason: str) -> SetParametersResult:
             return SetParametersResult(successful=False, reason=reason)
 
         for c in changes:
@@ -544,12 +555,12 @@ class HardwareSimNode(LifecycleNode):
                     return no(f"{c.name}: {exc}")
         return SetParametersResult(successful=True)
 
-    def _apply_params(self, changes) -> None:
+    def _apply_params(self, changes: list[Parameter]) -> None:
         for c in changes:
             self.values[c.name] = c.value
         plant, sensors = self.plant, self.sensors
         for c in changes:
-            if plant is None:
+            if plant is None or sensors is None:  # read at configure
                 break
             if c.name == "servo_voltage":
                 plant.set_voltage("servo", c.value)
@@ -585,7 +596,7 @@ class HardwareSimNode(LifecycleNode):
         self._diag_ns = 0
         self.diagnostics.changed()
 
-    def _collect(self):
+    def _collect(self) -> list[DiagnosticStatus]:
         plant = self.plant
         state = self.lifecycle_state
         values = {"lifecycle state": state, "refused commands": self.refusals.total()}
@@ -626,7 +637,7 @@ class HardwareSimNode(LifecycleNode):
         out = [common.status(self, "plant", level, msg, values)]
         q, qd, eff = plant.measure()
         why = plant.fault_reasons()
-        for k, (name, st) in enumerate(zip(CONTROL_NAMES, plant.statuses())):
+        for k, (name, st) in enumerate(zip(CONTROL_NAMES, plant.statuses(), strict=True)):
             if st == FAULTED:
                 # unpowered because the node is not active is its state, not a fault
                 lvl = common.WARN if why[k] == "unpowered" and state != "active" else common.ERROR
@@ -640,7 +651,7 @@ class HardwareSimNode(LifecycleNode):
         return out
 
 
-def _serve(executor, node: HardwareSimNode, stop) -> int:
+def _serve(executor: Executor, node: HardwareSimNode, stop: StopSignal) -> int:
     """Spin until a signal, or until the node is finalized (the shutdown transition): then exit 0."""
     while not stop.stop and node.context.ok() and node.lifecycle_state != "finalized":
         executor.spin_once(timeout_sec=0.1)
@@ -649,7 +660,7 @@ def _serve(executor, node: HardwareSimNode, stop) -> int:
     return 0
 
 
-def main(args=None) -> int:
+def main(args: list[str] | None = None) -> int:
     return common.run(HardwareSimNode, args, serve=_serve, compiles=True)
 
 

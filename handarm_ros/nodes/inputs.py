@@ -25,14 +25,18 @@ from __future__ import annotations
 import copy
 import time
 from collections.abc import Callable
+from typing import Any
 
+import numpy as np
+import numpy.typing as npt
+from builtin_interfaces.msg import Time
 from rclpy.clock import JumpThreshold
 from rclpy.duration import Duration
+from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
-from ..core.admission import (MAX_ACCELERATION, RANGE_TOLERANCE, SPEED_FACTOR, StampGate, out_of_range,
-                              rates_too_large)
+from ..core.admission import MAX_ACCELERATION, RANGE_TOLERANCE, SPEED_FACTOR, SampleLimits, StampGate
 from ..core.estimation import AccelerationEstimator
 from ..core.model import CONTROL_NAMES, N_CONTROL
 from ..core.playback import no_load_speeds
@@ -61,13 +65,14 @@ PARAMS = (
 )
 
 # compute(stamp, q, qd, qdd) publishes the node's outputs and returns None, or returns the reason it refuses
-Compute = Callable[[object, object, object, object], "str | None"]
+Vector = npt.NDArray[np.float64]
+Compute = Callable[[Time, Vector, Vector, Vector], "str | None"]
 
 
 class MotionInput:
     """Subscribes ``node`` to its source and calls ``compute`` once per good sample."""
 
-    def __init__(self, node, source: str, cutoff_hz: float, compute: Compute,
+    def __init__(self, node: Any, source: str, cutoff_hz: float, compute: Compute,
                  on_restart: Callable[[], None] | None = None):
         self.node = node
         self._compute = compute
@@ -78,7 +83,7 @@ class MotionInput:
         self.compute_ns = 0  # callback time of the last accepted sample
         self.cost = CallbackCost()  # the callbacks' median and worst over the last second
         self.last_reason = ""
-        self.stamp = None  # header stamp of the last accepted sample
+        self.stamp: Time | None = None  # header stamp of the last accepted sample
         self._max_ns = 0
         self._refused_at_ns = -REFUSAL_HOLD_NS
         self._last_ns: int | None = None
@@ -87,36 +92,36 @@ class MotionInput:
         self._rate_count = 0
         self._rate_t0 = time.monotonic()
         self.source = ""
-        self._sub = None
+        self._sub: Any = None
         self._ranges = node.model.admissible_ranges
-        self._tolerance = RANGE_TOLERANCE
         self._no_load = no_load_speeds(node.model)
-        self._speed_factor = SPEED_FACTOR
-        self._max_acceleration = MAX_ACCELERATION
+        self._limit = {"range_tolerance": RANGE_TOLERANCE, "max_speed_factor": SPEED_FACTOR,
+                       "max_acceleration": MAX_ACCELERATION}
         self.gate = StampGate("set-point")
         if node.has_parameter("max_lead"):
             self.gate.max_lead = float(node.get_parameter("max_lead").value)
-        if node.has_parameter("range_tolerance"):
-            self._tolerance = float(node.get_parameter("range_tolerance").value)
-        if node.has_parameter("max_speed_factor"):
-            self._speed_factor = float(node.get_parameter("max_speed_factor").value)
-            self._max_acceleration = float(node.get_parameter("max_acceleration").value)
+        for name in self._limit:
+            if node.has_parameter(name):
+                self._limit[name] = float(node.get_parameter(name).value)
+        self._set_limits()
         node.add_post_set_parameters_callback(self._on_params)
         self.subscribe(source)
-        self._jump = node.get_clock().create_jump_callback(
+        self._jump: Any = node.get_clock().create_jump_callback(
             JumpThreshold(min_forward=None, min_backward=Duration(nanoseconds=-1), on_clock_change=True),
             post_callback=lambda jump: self.restart())
 
-    def _on_params(self, changes) -> None:
+    def _set_limits(self) -> None:
+        lim = self._limit
+        self.limits = SampleLimits(self._ranges, self._no_load, lim["range_tolerance"], lim["max_speed_factor"],
+                                   lim["max_acceleration"])
+
+    def _on_params(self, changes: list[Parameter]) -> None:
         for c in changes:
             if c.name == "max_lead":
                 self.gate.max_lead = float(c.value)
-            elif c.name == "range_tolerance":
-                self._tolerance = float(c.value)
-            elif c.name == "max_speed_factor":
-                self._speed_factor = float(c.value)
-            elif c.name == "max_acceleration":
-                self._max_acceleration = float(c.value)
+            elif c.name in self._limit:
+                self._limit[c.name] = float(c.value)
+                self._set_limits()
 
     def subscribe(self, source: str) -> None:
         if self._sub is not None:
@@ -162,15 +167,15 @@ class MotionInput:
             return self.refuse("setpoint", why)
         self._accept(msg.header.stamp, ns, q, qd, qdd, None, t0)
 
-    def _admit(self, ns: int, q) -> str | None:
+    def _admit(self, ns: int, q: Vector) -> str | None:
         """Why a sample stamped ns at positions q is refused before any computation, or None."""
         why = self.gate.check(ns, self.node.get_clock().now().nanoseconds)
         if why is None:
-            why = out_of_range(q, self._ranges, self._tolerance)
+            why = self.limits.positions(q)
         return why
 
-    def _rates(self, qd, qdd) -> str | None:
-        return rates_too_large(qd, qdd, self._no_load, self._speed_factor, self._max_acceleration)
+    def _rates(self, qd: Vector, qdd: Vector) -> str | None:
+        return self.limits.rates(qd, qdd)
 
     def _on_state(self, msg: JointState) -> None:
         t0 = time.perf_counter_ns()
@@ -196,7 +201,8 @@ class MotionInput:
             return self.refuse("measured", why)
         self._accept(msg.header.stamp, ns, f["position"], f["velocity"], qdd, trial, t0)
 
-    def _accept(self, stamp, ns: int, q, qd, qdd, estimator, t0: int) -> None:
+    def _accept(self, stamp: Time, ns: int, q: Vector, qd: Vector, qdd: Vector,
+                estimator: AccelerationEstimator | None, t0: int) -> None:
         reason = self._compute(stamp, q, qd, qdd)
         if reason is not None:
             return self.refuse(self.source, reason)
@@ -216,7 +222,7 @@ class MotionInput:
         if self.samples == 1:
             self.node.diagnostics.changed()
 
-    def status(self, name: str, extra: dict | None = None):
+    def status(self, name: str, extra: dict[str, Any] | None = None) -> Any:
         """The node's input status: WARN for a while after a refusal, rates and compute times."""
         now = time.monotonic()
         if now - self._rate_t0 >= 1.0:

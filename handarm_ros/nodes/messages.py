@@ -10,6 +10,7 @@ import array
 from collections.abc import Sequence
 
 import numpy as np
+import numpy.typing as npt
 from builtin_interfaces.msg import Duration, Time
 from sensor_msgs.msg import JointState, PointCloud2, PointField
 from std_msgs.msg import Header, String
@@ -154,7 +155,17 @@ class Serialized:
         its field's length; a wrong one is a ValueError)."""
         self._sec[0] = stamp.sec
         self._nsec[0] = stamp.nanosec
-        for v, x in zip(self.views, arrays):
+        return self._arrays(arrays)
+
+    def fill_ns(self, ns: int, *arrays: npt.ArrayLike) -> bytes:
+        """As :meth:`fill`, the stamp given in nanoseconds (no Time message built)."""
+        self._sec[0], self._nsec[0] = divmod(ns, 1_000_000_000)
+        return self._arrays(arrays)
+
+    def _arrays(self, arrays: tuple[npt.ArrayLike, ...]) -> bytes:
+        if len(arrays) != len(self.views):
+            raise ValueError(f"{len(arrays)} arrays for the message's {len(self.views)}")
+        for v, x in zip(self.views, arrays, strict=True):
             v[:] = x
         return self.buf.tobytes()
 
@@ -177,6 +188,12 @@ class JointStateOut:
         if len(arrays) != len(self.fields):
             raise ValueError(f"{len(arrays)} arrays for the fields {self.fields}")
         return self._out.fill(stamp, *arrays)
+
+    def fill_ns(self, ns: int, *arrays: npt.ArrayLike) -> bytes:
+        """As :meth:`fill`, stamped ``ns`` nanoseconds."""
+        if len(arrays) != len(self.fields):
+            raise ValueError(f"{len(arrays)} arrays for the fields {self.fields}")
+        return self._out.fill_ns(ns, *arrays)
 
 
 class CloudOut:
@@ -217,5 +234,9 @@ class SetpointOut:
         self._out = Serialized(msg, msg.header.stamp, [(pt, "positions", n), (pt, "velocities", n),
                                                        (pt, "accelerations", n)])
 
-    def fill(self, stamp: Time, q, qd, qdd) -> bytes:
+    def fill(self, stamp: Time, q: npt.ArrayLike, qd: npt.ArrayLike, qdd: npt.ArrayLike) -> bytes:
         return self._out.fill(stamp, q, qd, qdd)
+
+    def fill_ns(self, ns: int, q: npt.ArrayLike, qd: npt.ArrayLike, qdd: npt.ArrayLike) -> bytes:
+        """As :meth:`fill`, stamped ``ns`` nanoseconds."""
+        return self._out.fill_ns(ns, q, qd, qdd)

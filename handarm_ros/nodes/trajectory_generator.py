@@ -108,8 +108,7 @@ class TrajectoryGeneratorNode(Node):
 
     def _tick(self) -> None:
         t0 = time.perf_counter_ns()
-        now = self.get_clock().now()
-        ns = now.nanoseconds
+        ns = self.get_clock().now().nanoseconds
         if self._first_tick:
             # At the first tick, not at construction: the first set-point is the
             # motion's first point however long the executor took to start.
@@ -118,7 +117,7 @@ class TrajectoryGeneratorNode(Node):
                 self.playback.start(ns)
         q, qd, qdd = self.playback.sample(ns)
         try:
-            self._pub.publish(self._setpoint_out.fill(now.to_msg(), q, qd, qdd))
+            self._pub.publish(self._setpoint_out.fill_ns(ns, q, qd, qdd))
         except Exception:
             # Ctrl-C: rclpy's signal thread shuts the context down while a tick
             # may be running; the publisher then refuses (RCLError). Not an error.
