@@ -34,8 +34,15 @@ import sys
 import time
 from collections import deque
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+if TYPE_CHECKING:  # rclpy and the model are imported when the nodes start, not for --help
+    from rclpy.context import Context
+    from rclpy.node import Node
+
+    from ..core.model import Model
 
 USAGE_ERROR = 2
 
@@ -130,7 +137,8 @@ def _fit(text: str, width: int) -> str:
     return text[:cut if cut > 0 else width - 4] + " ..."
 
 
-def make_monitor(node_cls, context=None, model=None, hardware: str = "", **kwargs):
+def make_monitor(node_cls: type[Node], context: Context | None = None, model: Model | None = None,
+                 hardware: str = "", **kwargs: Any) -> Any:
     """The status-line node (built here so that rclpy is imported lazily)."""
     from diagnostic_msgs.msg import DiagnosticArray
     from sensor_msgs.msg import JointState
@@ -141,8 +149,8 @@ def make_monitor(node_cls, context=None, model=None, hardware: str = "", **kwarg
     from . import common
     from .messages import stamp_to_ns
 
-    class Monitor(node_cls):
-        def __init__(self):
+    class Monitor(node_cls):  # type: ignore[misc,valid-type]  # a Node class chosen by the caller
+        def __init__(self) -> None:
             super().__init__("bringup_monitor", context=context, **kwargs)
             self.rates = {k: _Window() for k in ("setpoint", "states", "joint_states", "efforts")}
             self.latency = _Window()
@@ -160,7 +168,7 @@ def make_monitor(node_cls, context=None, model=None, hardware: str = "", **kwarg
             sub(DiagnosticArray, common.DIAGNOSTICS_TOPIC, self._diagnostics, common.DIAGNOSTICS)
             self.t0 = time.monotonic()
 
-        def _efforts(self, msg):
+        def _efforts(self, msg: Any) -> None:
             self.rates["efforts"].add()
             self.latency.add((self.get_clock().now().nanoseconds - stamp_to_ns(msg.header.stamp)) * 1e-6)
             if self.ratings is not None and len(msg.effort) == len(msg.name):
@@ -173,7 +181,7 @@ def make_monitor(node_cls, context=None, model=None, hardware: str = "", **kwarg
                 if load[k] >= self.worst[1]:
                     self.worst = (CONTROL_NAMES[k], float(load[k]))
 
-        def _diagnostics(self, msg):
+        def _diagnostics(self, msg: Any) -> None:
             for s in msg.status:
                 # hardware_sim names its statuses '<node>: <actuator>', puts the status word in the message and
                 # its full name in hardware_id: /diagnostics is global, another hand-arm's are not ours
@@ -214,7 +222,7 @@ def make_monitor(node_cls, context=None, model=None, hardware: str = "", **kwarg
     return Monitor()
 
 
-def main(argv=None) -> int:
+def main(argv: list[str] | None = None) -> int:
     import rclpy
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
     from rclpy.node import Node

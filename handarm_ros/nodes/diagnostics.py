@@ -97,6 +97,6 @@ class Refusals:
         return sum(self.count.values())
 
     def values(self) -> dict[str, Any]:
-        out = {f"refused {k}": v for k, v in self.count.items()}
+        out: dict[str, Any] = {f"refused {k}": v for k, v in self.count.items()}
         out.update({f"last refused {k}": r for k, r in self.last.items()})
         return out

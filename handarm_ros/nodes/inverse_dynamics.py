@@ -44,7 +44,9 @@ wrench is named and dropped); a wrench with a non-finite value, in another frame
 """
 from __future__ import annotations
 
+import functools
 import sys
+from typing import Any
 
 import numpy as np
 from geometry_msgs.msg import Point, WrenchStamped
@@ -53,11 +55,16 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState, PointCloud2
 from std_msgs.msg import ColorRGBA, Header, String
 from visualization_msgs.msg import Marker, MarkerArray
+from builtin_interfaces.msg import Time
+from rclpy.parameter import Parameter
+from diagnostic_msgs.msg import DiagnosticStatus
+import numpy.typing as npt
+from rclpy.timer import Timer
 
 from ..core.admission import StampGate, wrench_too_large
 from ..core.dynamics import Loads, check_loads, with_payload
 from ..core.errors import HandarmError
-from ..core.model import CONTROL_NAMES, N_CONTROL, N_FINGERS
+from ..core.model import CONTROL_NAMES, N_CONTROL, N_FINGERS, Model
 from ..core.stream import ActuatorLoad, SampleDynamics
 from ..sizing import RATIO_TOL
 from . import common, inputs, messages
@@ -72,12 +79,12 @@ LOAD_PARAMS = ("gravity",) + TIP_PARAMS
 MODEL_PARAM = Param("model", "", "model file ('' = the default config/handarm.yaml)", read_only=True)
 
 
-def params(gravity) -> tuple[Param, ...]:
+def params(gravity: npt.ArrayLike) -> tuple[Param, ...]:
     """The parameters after ``model``; gravity's default is the model's."""
     out = [
         *inputs.PARAMS,
         Param("publish_reactions", True, "publish handarm/joint_reactions (the efforts are published always)"),
-        Param("gravity", [float(x) for x in gravity], "gravity, 3 numbers, m/s^2, global frame (default the "
+        Param("gravity", [float(x) for x in np.ravel(gravity)], "gravity, 3 numbers, m/s^2, global frame (default the "
               "model's)"),
         Param("payload.mass", 0.0, "mass of a rigid payload on the hand plate (kg, 0 = none)"),
         Param("payload.com", [0.0, 0.0, 0.0], "centre of mass of the payload, 3 numbers, m, frame 7"),
@@ -110,7 +117,7 @@ def params(gravity) -> tuple[Param, ...]:
 
 
 
-def _vec(value, n: int, name: str) -> np.ndarray:
+def _vec(value: Any, n: int, name: str) -> np.ndarray:
     x = np.asarray(list(value), dtype=float)
     if x.shape != (n,):
         raise ValueError(f"{name} must be {n} numbers, got {len(x)}")
@@ -120,7 +127,7 @@ def _vec(value, n: int, name: str) -> np.ndarray:
 class InverseDynamicsNode(Node):
     """Set-points or measured actuator states in; efforts, joint reactions, loads diagnostics out."""
 
-    def __init__(self, node_name: str = "inverse_dynamics", **kwargs):
+    def __init__(self, node_name: str = "inverse_dynamics", **kwargs: Any):
         super().__init__(node_name, **kwargs)
         self.base_model = common.load_model_param(common.declare(self, [MODEL_PARAM])["model"])
         values = common.declare(self, params(self.base_model.gravity))
@@ -165,9 +172,9 @@ class InverseDynamicsNode(Node):
 
         self._wrench_subs = [
             self.create_subscription(WrenchStamped, common.TIP_WRENCH.format(d),
-                                     lambda msg, d=d: self._on_wrench(d, msg), common.STREAM)
+                                     functools.partial(self._on_wrench, d), common.STREAM)
             for d in FINGERS]
-        self._marker_timer = None
+        self._marker_timer: Timer | None = None
         self._set_markers(values["wrench_markers"], values["wrench_marker_rate"])
         # Subscribed last: the first sample finds everything in place.
         self.input = inputs.MotionInput(self, values["source"], values["accel_cutoff_hz"], self._compute,
@@ -179,12 +186,12 @@ class InverseDynamicsNode(Node):
     # ------------------------------------------------------------------ loads and payload
 
     @staticmethod
-    def _tip_params(values) -> tuple[np.ndarray, np.ndarray]:
+    def _tip_params(values: dict[str, Any]) -> tuple[np.ndarray, np.ndarray]:
         tf = np.array([_vec(values[f"tip_force.finger_{d}"], 3, f"tip_force.finger_{d}") for d in FINGERS])
         tm = np.array([_vec(values[f"tip_moment.finger_{d}"], 3, f"tip_moment.finger_{d}") for d in FINGERS])
         return tf, tm
 
-    def _payload_model(self, values):
+    def _payload_model(self, values: dict[str, Any]) -> Model:
         """The base model, or with_payload's (which refuses a bad payload with its reason)."""
         mass = float(values["payload.mass"])
         com = _vec(values["payload.com"], 3, "payload.com")
@@ -197,7 +204,8 @@ class InverseDynamicsNode(Node):
         except ValueError as exc:
             raise ValueError(f"{exc} (0 = no payload)" if mass < 0 or mass != mass else str(exc)) from None
 
-    def _total_loads(self, gravity=None, tf=None, tm=None) -> Loads:
+    def _total_loads(self, gravity: np.ndarray | None = None, tf: np.ndarray | None = None,
+                     tm: np.ndarray | None = None) -> Loads:
         """Gravity and, at each fingertip, the parameter constant plus the topic's wrench while it holds."""
         active = self._wrench_active[:, None]
         return Loads(gravity=self._gravity if gravity is None else gravity,
@@ -263,7 +271,8 @@ class InverseDynamicsNode(Node):
 
     # ------------------------------------------------------------------ compute and publish
 
-    def _compute(self, stamp, q, qd, qdd) -> str | None:
+    def _compute(self, stamp: Time, q: npt.NDArray[np.float64], qd: npt.NDArray[np.float64],
+                 qdd: npt.NDArray[np.float64]) -> str | None:
         if self._wrench_expiry_ns is not None:
             now_ns = self.get_clock().now().nanoseconds
             if now_ns >= self._wrench_expiry_ns:
@@ -285,7 +294,7 @@ class InverseDynamicsNode(Node):
             self.diagnostics.changed()
         return None
 
-    def _blame_wrenches(self, q, qd, qdd, exc) -> str:
+    def _blame_wrenches(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, exc: Exception) -> str:
         """The reason a sample failed: if it computes without the topics' tip wrenches, those are the
         cause, named and dropped (the next sample is computed without them)."""
         if not self._wrench_active.any():
@@ -329,7 +338,7 @@ class InverseDynamicsNode(Node):
         dyn = self.dynamics
         out = [Marker(header=header, action=Marker.DELETEALL)]
 
-        def arrow(ns, i, start, vec, rgb):
+        def arrow(ns: str, i: int, start: np.ndarray, vec: np.ndarray, rgb: tuple[float, float, float]) -> None:
             m = Marker(header=header, ns=ns, id=int(i), type=Marker.ARROW, action=Marker.ADD,
                        points=[Point(x=float(start[0]), y=float(start[1]), z=float(start[2])),
                                Point(x=float(start[0] + scale * vec[0]), y=float(start[1] + scale * vec[1]),
@@ -353,7 +362,7 @@ class InverseDynamicsNode(Node):
 
     # ------------------------------------------------------------------ parameters
 
-    def _check_params(self, changes) -> SetParametersResult:
+    def _check_params(self, changes: list[Parameter]) -> SetParametersResult:
         """Refuse, with the core's reason, a run-time value the core refuses."""
         new = dict(self._values)
         new.update({c.name: c.value for c in changes})
@@ -371,7 +380,7 @@ class InverseDynamicsNode(Node):
             return SetParametersResult(successful=False, reason=f"{changed}: {exc}")
         return SetParametersResult(successful=True)
 
-    def _apply_params(self, changes) -> None:
+    def _apply_params(self, changes: list[Parameter]) -> None:
         for c in changes:
             self._values[c.name] = c.value
         names = {c.name for c in changes}
@@ -401,7 +410,7 @@ class InverseDynamicsNode(Node):
 
     # ------------------------------------------------------------------ diagnostics
 
-    def _collect(self):
+    def _collect(self) -> list[DiagnosticStatus]:
         mass = float(self._values["payload.mass"])
         out = [self.input.status("input", {
             "payload (kg)": mass, "tip wrenches from topics": ", ".join(
@@ -410,7 +419,7 @@ class InverseDynamicsNode(Node):
         self._reported = self.load.exceeds.copy()
         return out
 
-    def _actuator_status(self, i: int):
+    def _actuator_status(self, i: int) -> DiagnosticStatus:
         ld = self.load
         name = ld.names[i]
         unit, speed_unit = ld.units[i]
@@ -444,7 +453,7 @@ class InverseDynamicsNode(Node):
         return common.status(self, name, common.WARN, message, values)
 
 
-def main(args=None) -> int:
+def main(args: list[str] | None = None) -> int:
     return common.run(InverseDynamicsNode, args, compiles=True)
 
 

@@ -28,6 +28,7 @@ admissible range; a pose where a linkage cannot assemble) is refused: a throttle
 from __future__ import annotations
 
 import sys
+from typing import Any
 
 import numpy as np
 from builtin_interfaces.msg import Time
@@ -37,6 +38,10 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState, PointCloud2
 from std_msgs.msg import ColorRGBA, Header, String
 from visualization_msgs.msg import Marker, MarkerArray
+from rclpy.parameter import Parameter
+from diagnostic_msgs.msg import DiagnosticStatus
+import numpy.typing as npt
+from rclpy.timer import Timer
 
 from ..core.errors import HandarmError
 from ..core.model import N_CONTROL, N_FINGERS
@@ -59,7 +64,7 @@ _TRAIL_COLORS = ((0.90, 0.30, 0.20), (0.95, 0.65, 0.10), (0.30, 0.75, 0.30), (0.
 class KinematicsNode(Node):
     """Set-points or measured actuator states in; joint states, point states and markers out."""
 
-    def __init__(self, node_name: str = "kinematics", **kwargs):
+    def __init__(self, node_name: str = "kinematics", **kwargs: Any):
         super().__init__(node_name, **kwargs)
         values = common.declare(self, PARAMS)
         if not values["frame_id"].strip():
@@ -95,7 +100,9 @@ class KinematicsNode(Node):
         self._pub_urdf.publish(String(data=urdf_xml(model)))
 
         self._trail_length = 0
-        self._marker_timer = None
+        self._trail_i = 0
+        self._trail_n = 0
+        self._marker_timer: Timer | None = None
         self._markers_dirty = False
         self._make_trails(values["trail_length"])
         self._set_marker_rate(values["marker_rate"])
@@ -116,7 +123,8 @@ class KinematicsNode(Node):
 
     # ------------------------------------------------------------------ compute and publish
 
-    def _compute(self, stamp, q, qd, qdd) -> str | None:
+    def _compute(self, stamp: Time, q: npt.NDArray[np.float64], qd: npt.NDArray[np.float64],
+                 qdd: npt.NDArray[np.float64]) -> str | None:
         sk = self.sample
         try:
             cloud = sk(q, qd, qdd)  # refused: non-finite input or result, a loop that cannot close
@@ -190,13 +198,13 @@ class KinematicsNode(Node):
 
     # ------------------------------------------------------------------ parameters
 
-    def _check_params(self, changes) -> SetParametersResult:
+    def _check_params(self, changes: list[Parameter]) -> SetParametersResult:
         for c in changes:
             if c.name == "frame_id" and not (isinstance(c.value, str) and c.value.strip()):
                 return SetParametersResult(successful=False, reason="frame_id must be a frame name, got ''")
         return SetParametersResult(successful=True)
 
-    def _apply_params(self, changes) -> None:
+    def _apply_params(self, changes: list[Parameter]) -> None:
         for c in changes:
             if c.name == "source" and c.value != self.input.source:
                 self.input.subscribe(c.value)
@@ -213,18 +221,18 @@ class KinematicsNode(Node):
 
     # ------------------------------------------------------------------ diagnostics
 
-    def _collect(self):
+    def _collect(self) -> list[DiagnosticStatus]:
         return [self.input.status("kinematics")]
 
 
 def _fill(points: list, xyz: np.ndarray) -> None:
-    for p, (x, y, z) in zip(points, xyz.tolist()):
+    for p, (x, y, z) in zip(points, xyz.tolist(), strict=True):
         p.x = x
         p.y = y
         p.z = z
 
 
-def main(args=None) -> int:
+def main(args: list[str] | None = None) -> int:
     return common.run(KinematicsNode, args, compiles=True)
 
 

@@ -20,6 +20,8 @@ is refused with HTTP 400).
 from __future__ import annotations
 
 import sys
+from collections.abc import Callable
+from typing import Any
 
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
@@ -44,7 +46,7 @@ PARAMS = (
 
 
 class LiveView(Node):
-    def __init__(self, **kwargs):
+    def __init__(self, **kwargs: Any):
         import foxglove
 
         super().__init__("live_view", **kwargs)
@@ -71,7 +73,7 @@ class LiveView(Node):
         self.get_logger().info(f"serving {what} to Foxglove at ws://{p['host']}:{self.port}")
         self.discovery.discover()
 
-    def _new_topic(self, topic: str, type_name: str, qos_records):
+    def _new_topic(self, topic: str, type_name: str, qos_records: list[dict[str, Any]]) -> Callable[[bytes], None]:
         info = type_info(type_name)
         schema = (self._fox.Schema(name=type_name, encoding=info.encoding, data=info.definition.encode())
                   if info.definition else None)
@@ -102,12 +104,12 @@ class LiveView(Node):
         if self.last_clock is None or time.monotonic() - self.last_clock > 1.0:
             self.server.broadcast_time(self.get_clock().now().nanoseconds)
 
-    def destroy_node(self):
+    def destroy_node(self) -> None:
         self.server.stop()
         return super().destroy_node()
 
 
-def main(args=None) -> int:
+def main(args: list[str] | None = None) -> int:
     return common.run(LiveView, args)
 
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import array
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -45,11 +46,13 @@ def ns_to_stamp(ns: int) -> Time:
     return layouts.ns_to_stamp(RCLPY, ns)
 
 
-def setpoint_msg(stamp: Time, q, qd, qdd, names: Sequence[str] = CONTROL_NAMES, frame_id: str = "") -> JointTrajectory:
+def setpoint_msg(stamp: Time, q: npt.ArrayLike, qd: npt.ArrayLike, qdd: npt.ArrayLike,
+                 names: Sequence[str] = CONTROL_NAMES, frame_id: str = "") -> JointTrajectory:
     return layouts.setpoint_msg(RCLPY, stamp, q, qd, qdd, names, frame_id)
 
 
-def joint_state_msg(stamp: Time, names: Sequence[str], position=None, velocity=None, effort=None,
+def joint_state_msg(stamp: Time, names: Sequence[str], position: npt.ArrayLike | None = None,
+                    velocity: npt.ArrayLike | None = None, effort: npt.ArrayLike | None = None,
                     frame_id: str = "") -> JointState:
     return layouts.joint_state_msg(RCLPY, stamp, names, position, velocity, effort, frame_id)
 
@@ -58,7 +61,7 @@ def cloud_fields(names: Sequence[str]) -> list[PointField]:
     return layouts.cloud_fields(RCLPY, names)
 
 
-def cloud_msg(stamp: Time, frame_id: str, fields: Sequence[PointField], data) -> PointCloud2:
+def cloud_msg(stamp: Time, frame_id: str, fields: Sequence[PointField], data: npt.ArrayLike) -> PointCloud2:
     return layouts.cloud_msg(RCLPY, stamp, frame_id, fields, data)
 
 
@@ -83,7 +86,7 @@ _SEC_MARK = 0x2B3C4D5E  # a stamp no real message of the construction has (about
 _NSEC_MARK = 0x1A2B3C4D  # < 1e9
 
 
-def _cdr_length(blob: bytes, msg) -> int:
+def _cdr_length(blob: bytes, msg: Any) -> int:
     """The length of the CDR message at the start of ``blob``. rmw_fastrtps' serialize returns a
     buffer of its estimated (upper-bound) size, with unwritten bytes after the message, which rmw's
     own publish never sends: published as they are, they reach a recorder and make strict readers
@@ -107,7 +110,7 @@ class Serialized:
     whatever it held.
     """
 
-    def __init__(self, msg, stamp, arrays: Sequence[tuple[object, str, int]]):
+    def __init__(self, msg: Any, stamp: Time, arrays: Sequence[tuple[object, str, int]]):
         from rclpy.serialization import serialize_message  # needs rclpy's typesupport, loaded with the nodes
 
         marks = []
@@ -150,7 +153,7 @@ class Serialized:
             raise RuntimeError("a field of the message was not found once in its serialization")
         return at
 
-    def fill(self, stamp, *arrays) -> bytes:
+    def fill(self, stamp: Time, *arrays: npt.ArrayLike) -> bytes:
         """The bytes of the message with this stamp (a builtin_interfaces Time) and these arrays (each of
         its field's length; a wrong one is a ValueError)."""
         self._sec[0] = stamp.sec
@@ -183,7 +186,7 @@ class JointStateOut:
         msg = JointState(header=Header(frame_id=frame_id), name=list(names))
         self._out = Serialized(msg, msg.header.stamp, [(msg, f, len(names)) for f in self.fields])
 
-    def fill(self, stamp: Time, *arrays) -> bytes:
+    def fill(self, stamp: Time, *arrays: npt.ArrayLike) -> bytes:
         """The message's bytes: ``arrays`` one per field, in the order of ``fields``."""
         if len(arrays) != len(self.fields):
             raise ValueError(f"{len(arrays)} arrays for the fields {self.fields}")
@@ -214,7 +217,7 @@ class CloudOut:
         self._out = Serialized(msg, msg.header.stamp, [(msg, "data", w * k)])
         self.frame_id = frame_id
 
-    def fill(self, stamp: Time, data, frame_id: str | None = None) -> bytes:
+    def fill(self, stamp: Time, data: npt.ArrayLike, frame_id: str | None = None) -> bytes:
         """The message's bytes: ``data`` (width, fields) float64; ``frame_id`` the header's (None: as it is)."""
         if frame_id is not None and frame_id != self.frame_id:
             self._make(frame_id)

@@ -40,17 +40,21 @@ from __future__ import annotations
 import sys
 import threading
 import time
+from collections.abc import Iterable, Sequence
+from typing import Any
 
 from builtin_interfaces.msg import Time
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.executors import Executor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from std_srvs.srv import Trigger
+from rclpy.parameter import Parameter
 
 from ..bags import open_bag
 from . import common, messages
-from .common import Param
+from .common import Param, StopSignal
 from .recorder import message_class
 
 PARAMS = (
@@ -75,7 +79,7 @@ PARAMS = (
 SPIN_AHEAD = 1e-3  # s: sleep until this long before a message is due, then wait actively
 
 
-def qos_of(records) -> QoSProfile:
+def qos_of(records: Sequence[dict[str, Any]]) -> QoSProfile:
     """The profile to publish with, from the recorded offered profiles."""
     reliable = all(r.get("reliability") != "best_effort" for r in records)
     latched = bool(records) and all(r.get("durability") == "transient_local" for r in records)
@@ -85,7 +89,7 @@ def qos_of(records) -> QoSProfile:
                       durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
 
 
-def parse_remaps(entries) -> dict[str, str]:
+def parse_remaps(entries: Iterable[str]) -> dict[str, str]:
     out = {}
     for e in entries:
         if not e:
@@ -124,7 +128,7 @@ class PlaybackClock:
         """The wall time at which bag time ``t_ns`` comes (playing)."""
         return self.anchor_wall + (t_ns - self.anchor_ns) * 1e-9 / self.rate
 
-    def _move(self, **kw) -> None:
+    def _move(self, **kw: float) -> None:
         now = time.monotonic()
         self.anchor_ns, self.anchor_wall = self.now_ns(now), now
         for k, v in kw.items():
@@ -153,7 +157,7 @@ class PlaybackClock:
 
 
 class Player(Node):
-    def __init__(self, **kwargs):
+    def __init__(self, **kwargs: Any):
         super().__init__("player", **kwargs)
         p = common.declare(self, PARAMS)
         if not p["bag"]:
@@ -218,30 +222,30 @@ class Player(Node):
 
     # ----------------------------------------------------------------- control
 
-    def _pause(self, request, response):
+    def _pause(self, request: Any, response: Any) -> Any:
         response.success, response.message = not self.paused, "paused" if not self.paused else "already paused"
         self.clock.set_paused(True)
         return response
 
-    def _resume_srv(self, request, response):
+    def _resume_srv(self, request: Any, response: Any) -> Any:
         response.success, response.message = self.paused, "resumed" if self.paused else "not paused"
         self.clock.set_paused(False)
         return response
 
-    def _toggle(self, request, response):
+    def _toggle(self, request: Any, response: Any) -> Any:
         self.clock.set_paused(not self.paused)
         response.success, response.message = True, "paused" if self.paused else "resumed"
         return response
 
-    def _is_paused(self, request, response):
+    def _is_paused(self, request: Any, response: Any) -> Any:
         response.success, response.message = self.paused, "paused" if self.paused else "playing"
         return response
 
-    def _get_rate(self, request, response):
+    def _get_rate(self, request: Any, response: Any) -> Any:
         response.success, response.message = True, repr(self.rate)
         return response
 
-    def _on_rate(self, changes) -> SetParametersResult:
+    def _on_rate(self, changes: list[Parameter]) -> SetParametersResult:
         for c in changes:
             if c.name == "rate":
                 if not (isinstance(c.value, float) and c.value > 0):
@@ -254,7 +258,7 @@ class Player(Node):
         self.get_logger().info(f"seek to {t_ns * 1e-9:.9f} s")
         self.clock.seek(t_ns)
 
-    def _play_next_srv(self, request, response):
+    def _play_next_srv(self, request: Any, response: Any) -> Any:
         if not self.paused or self.done:
             response.success, response.message = False, "not paused" if not self.paused else "at the end"
             return response
@@ -270,12 +274,15 @@ class Player(Node):
     # ----------------------------------------------------------------- clock
 
     def _clock_loop(self, period: float) -> None:
+        pub = self.clock_pub
+        if pub is None:
+            return
         nxt = time.monotonic()
         while not self._stop.is_set() and not self.done:
             t = self.clock.now_ns()
             if self.next_ns is not None:
                 t = min(t, self.next_ns)
-            self.clock_pub.publish(Clock(clock=messages.ns_to_stamp(t)))
+            pub.publish(Clock(clock=messages.ns_to_stamp(t)))
             nxt += period
             self._stop.wait(max(0.0, nxt - time.monotonic()))
 
@@ -364,7 +371,7 @@ class Player(Node):
             else:
                 return "due"
 
-    def destroy_node(self):
+    def destroy_node(self) -> None:
         self._stop.set()
         with self.clock.lock:
             self.clock.lock.notify_all()
@@ -372,7 +379,7 @@ class Player(Node):
         return super().destroy_node()
 
 
-def _serve(executor, node: Player, stop) -> int:
+def _serve(executor: Executor, node: Player, stop: StopSignal) -> int:
     """Spin until the bag has been played (or a signal); exit 1 if it could not be."""
     import rclpy
 
@@ -384,7 +391,7 @@ def _serve(executor, node: Player, stop) -> int:
     return 0
 
 
-def main(args=None) -> int:
+def main(args: list[str] | None = None) -> int:
     from rclpy.executors import SingleThreadedExecutor
 
     return common.run(Player, args, SingleThreadedExecutor, serve=_serve)

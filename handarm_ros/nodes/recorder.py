@@ -34,16 +34,20 @@ import re
 import sys
 import time
 from datetime import datetime
+from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
+from typing import Any
 
+from rclpy.executors import Executor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.topic_endpoint_info import TopicEndpointInfo
 from std_srvs.srv import Trigger
 
 from ..bags import COMPRESSIONS, STORAGES, BagError, BagWriter
 from ..bags.types import qos_record
 from . import common
-from .common import Param
+from .common import Param, StopSignal
 
 SUITE_TOPICS = (
     common.SETPOINT, common.ACTUATOR_STATES, common.ACTUATOR_EFFORTS, common.JOINT_STATES,
@@ -82,7 +86,7 @@ PARAMS = (
 )
 
 
-def message_class(type_name: str):
+def message_class(type_name: str) -> Any:
     """The rclpy message class of 'pkg/msg/Name' (None if its package is not installed)."""
     pkg, _, name = type_name.split("/") if type_name.count("/") == 2 else ("", "", "")
     try:
@@ -91,7 +95,7 @@ def message_class(type_name: str):
         return None
 
 
-def offered_qos(infos) -> tuple[QoSProfile, list[dict]]:
+def offered_qos(infos: Sequence[TopicEndpointInfo]) -> tuple[QoSProfile, list[dict[str, Any]]]:
     """The QoS to subscribe with, and the offered profiles as bag records, from
     the publishers' endpoint infos (rosbag2's adaptation: reliable unless one is
     best effort, transient local only when all are)."""
@@ -130,8 +134,8 @@ class TopicSelection:
     hidden ones only with ``include_hidden``; less ``exclude_regex`` and
     ``exclude_topics``. A bad regular expression raises ValueError naming it."""
 
-    def __init__(self, topics=(), *, all_topics=False, regex="", exclude_regex="", exclude_topics=(),
-                 include_hidden=False):
+    def __init__(self, topics: Iterable[str] = (), *, all_topics: bool = False, regex: str = "",
+                 exclude_regex: str = "", exclude_topics: Iterable[str] = (), include_hidden: bool = False):
         self.names = set(topics)
         self.all, self.include_hidden = bool(all_topics), bool(include_hidden)
         self.excluded = set(exclude_topics)
@@ -163,7 +167,8 @@ class TopicDiscovery:
     recorder writes them into the bag, live_view forwards them to Foxglove), or
     None to leave the topic out."""
 
-    def __init__(self, node: Node, wanted, on_new):
+    def __init__(self, node: Node, wanted: TopicSelection | Iterable[str],
+                 on_new: Callable[[str, str, list[dict[str, Any]]], Callable[[bytes], None] | None]):
         self.node, self.on_new = node, on_new
         self.select = wanted if isinstance(wanted, TopicSelection) else TopicSelection(wanted)
         self.wanted = sorted(self.select.names)
@@ -199,7 +204,7 @@ class TopicDiscovery:
 class Recorder(Node):
     """Raw subscriptions on the selected topics into one bag at ``output``."""
 
-    def __init__(self, **kwargs):
+    def __init__(self, **kwargs: Any):
         super().__init__("recorder", **kwargs)
         p = common.declare(self, PARAMS)
         self.output = Path(p["output"] or default_output()).absolute()
@@ -231,7 +236,7 @@ class Recorder(Node):
         self.get_logger().info(f"recording {what} into {self.output}" + (" (paused)" if self.paused else ""))
         self.discovery.discover()
 
-    def _new_topic(self, topic: str, type_name: str, records):
+    def _new_topic(self, topic: str, type_name: str, records: list[dict[str, Any]]) -> Callable[[bytes], None] | None:
         try:
             tid = self.writer.add_topic(topic, type_name, records)
         except BagError as exc:  # a type the storage cannot take: the other topics are recorded all the same
@@ -248,21 +253,21 @@ class Recorder(Node):
 
         return on_message
 
-    def _pause(self, request, response):
+    def _pause(self, request: Any, response: Any) -> Any:
         response.success, response.message = not self.paused, "paused" if not self.paused else "already paused"
         self.paused = True
         return response
 
-    def _resume(self, request, response):
+    def _resume(self, request: Any, response: Any) -> Any:
         response.success, response.message = self.paused, "resumed" if self.paused else "not paused"
         self.paused = False
         return response
 
-    def _is_paused(self, request, response):
+    def _is_paused(self, request: Any, response: Any) -> Any:
         response.success, response.message = self.paused, "paused" if self.paused else "recording"
         return response
 
-    def _split(self, request, response):
+    def _split(self, request: Any, response: Any) -> Any:
         try:
             name = self.writer.split()
         except BagError as exc:
@@ -274,12 +279,12 @@ class Recorder(Node):
     def close(self) -> Path:
         return self.writer.close()
 
-    def destroy_node(self):
+    def destroy_node(self) -> None:
         self.close()
         return super().destroy_node()
 
 
-def drain(executor, node: Recorder, idle: float = 0.1, most: float = 10.0) -> None:
+def drain(executor: Executor, node: Recorder, idle: float = 0.1, most: float = 10.0) -> None:
     """Take what is already waiting in the subscriptions: spin until ``idle`` s
     pass without a message (at most ``most`` s). One spin_once runs one callback,
     which may be a timer: only a quiet ``idle`` span ends the drain."""
@@ -291,7 +296,7 @@ def drain(executor, node: Recorder, idle: float = 0.1, most: float = 10.0) -> No
             seen, quiet_since = node.count, time.monotonic()
 
 
-def _serve(executor, node: Recorder, stop) -> None:
+def _serve(executor: Executor, node: Recorder, stop: StopSignal) -> None:
     common.spin(executor, stop)
     drain(executor, node)
 
@@ -301,7 +306,7 @@ def _finish(node: Recorder) -> None:
     print(f"recorder: closed {path}: {node.count} messages", flush=True)
 
 
-def main(args=None) -> int:
+def main(args: list[str] | None = None) -> int:
     # One thread and no EventsExecutor: the drain needs spin_once to return after a wait with nothing to do.
     from rclpy.executors import SingleThreadedExecutor
 

@@ -125,7 +125,7 @@ def default_executor() -> type[Executor]:
         raise ValueError(f"HANDARM_EXECUTOR must be 'events' or 'single', got {choice!r}")
     from rclpy.experimental import EventsExecutor
 
-    return EventsExecutor
+    return EventsExecutor  # type: ignore[return-value]  # rclpy types the class as its constructor function
 
 
 def run(make_node: Callable[..., Any], args: list[str] | None = None,

@@ -31,10 +31,16 @@ from __future__ import annotations
 
 import sys
 import time
+from collections.abc import Callable
+from typing import Any
 
 from rclpy.node import Node
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
+from rclpy.parameter import Parameter
+import numpy as np
+import numpy.typing as npt
+from diagnostic_msgs.msg import DiagnosticStatus
 
 from ..core.errors import HandarmError
 from ..core.motion import LINEAR, SMOOTH
@@ -68,7 +74,7 @@ STATE_TEXT = {PLAYING: "playing the scenario", GOAL: "playing a goal", HOLDING: 
 
 
 class TrajectoryGeneratorNode(Node):
-    def __init__(self, node_name: str = "trajectory_generator", **kwargs):
+    def __init__(self, node_name: str = "trajectory_generator", **kwargs: Any):
         super().__init__(node_name, **kwargs)
         p = common.declare(self, PARAMS)
         self.model = common.load_model_param(p["model"])
@@ -132,8 +138,8 @@ class TrajectoryGeneratorNode(Node):
 
     # ------------------------------------------------------------------ commands
 
-    def _trigger(self, name, call):
-        def serve(request, response):
+    def _trigger(self, name: str, call: Callable[[int], tuple[bool, str]]) -> Callable[[Any, Any], Any]:
+        def serve(request: Any, response: Any) -> Any:
             self._first_tick = False  # an explicit command cancels a pending autostart
             response.success, response.message = call(self._now_ns())
             self.get_logger().info(f"~/{name}: {response.message}")
@@ -158,13 +164,13 @@ class TrajectoryGeneratorNode(Node):
                                f"{motion.t_end:.6g} s, law {self._goal_law}")
         self.diagnostics.changed()
 
-    def _speeds(self, volts: dict):
+    def _speeds(self, volts: dict[str, float]) -> npt.NDArray[np.float64]:
         try:
             return no_load_speeds(self.model, volts["servo_voltage"], volts["linear_voltage"])
         except ValueError as exc:
             raise ValueError(f"parameter servo_voltage / linear_voltage: {exc}") from None
 
-    def _check_parameters(self, changes) -> SetParametersResult:
+    def _check_parameters(self, changes: list[Parameter]) -> SetParametersResult:
         volts = dict(self._voltages)
         volts.update({c.name: c.value for c in changes if c.name in volts})
         try:
@@ -173,7 +179,7 @@ class TrajectoryGeneratorNode(Node):
             return SetParametersResult(successful=False, reason=str(exc))
         return SetParametersResult(successful=True)
 
-    def _on_parameters(self, changed) -> None:
+    def _on_parameters(self, changed: list[Parameter]) -> None:
         # Validity (ranges, choices, read-only) was checked before the change.
         for prm in changed:
             if prm.name == "rate":
@@ -188,7 +194,7 @@ class TrajectoryGeneratorNode(Node):
 
     # ------------------------------------------------------------------ diagnostics
 
-    def _statuses(self):
+    def _statuses(self) -> list[DiagnosticStatus]:
         ns = self._now_ns()
         pb = self.playback
         state = pb.state(ns)
@@ -219,7 +225,7 @@ class TrajectoryGeneratorNode(Node):
         return [common.status(self, "playback", level, text, values)]
 
 
-def main(args=None) -> int:
+def main(args: list[str] | None = None) -> int:
     return common.run(TrajectoryGeneratorNode, args)
 
 

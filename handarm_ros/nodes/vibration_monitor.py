@@ -25,11 +25,14 @@ import importlib
 import math
 import sys
 from collections import deque
+from typing import Any
 
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from std_msgs.msg import Float64
+from rclpy.parameter import Parameter
+from diagnostic_msgs.msg import DiagnosticStatus
 
 from ..core.admission import StampGate
 from ..core.vibration import SignalError, dominant, resample_uniform
@@ -60,7 +63,7 @@ PARAMS = (
 )
 
 
-def message_class(type_name: str):
+def message_class(type_name: str) -> Any:
     """``sensor_msgs/msg/JointState`` -> the Python class (what rosidl_runtime_py's get_message does)."""
     parts = type_name.strip().split("/")
     if len(parts) == 2:
@@ -74,7 +77,7 @@ def message_class(type_name: str):
 
 
 class VibrationMonitorNode(Node):
-    def __init__(self, node_name: str = "vibration_monitor", **kwargs):
+    def __init__(self, node_name: str = "vibration_monitor", **kwargs: Any):
         super().__init__(node_name, **kwargs)
         v = common.declare(self, PARAMS)
         cls = message_class(v["msg_type"])
@@ -104,7 +107,7 @@ class VibrationMonitorNode(Node):
     # ------------------------------------------------------------------ parameters
 
     @staticmethod
-    def _problem(v) -> str | None:
+    def _problem(v: dict[str, Any]) -> str | None:
         """What is wrong with a set of values that each range allows, or None."""
         if v["band_high"] < v["band_low"]:
             return f"band_high ({v['band_high']:g} Hz) is below band_low ({v['band_low']:g} Hz)"
@@ -112,7 +115,7 @@ class VibrationMonitorNode(Node):
             return f"fmax ({v['fmax']:g} Hz) is not above fmin ({v['fmin']:g} Hz)"
         return None
 
-    def _check(self, changes) -> SetParametersResult:
+    def _check(self, changes: list[Parameter]) -> SetParametersResult:
         new = dict(self._v)
         for c in changes:
             new[c.name] = c.value
@@ -124,7 +127,7 @@ class VibrationMonitorNode(Node):
         problem = self._problem(new)
         return SetParametersResult(successful=problem is None, reason=problem or "")
 
-    def _apply(self, changes) -> None:
+    def _apply(self, changes: list[Parameter]) -> None:
         for c in changes:
             self._v[c.name] = c.value
             if c.name == "field":
@@ -139,7 +142,7 @@ class VibrationMonitorNode(Node):
 
     # ------------------------------------------------------------------ input and analysis
 
-    def _on_msg(self, msg) -> None:
+    def _on_msg(self, msg: Any) -> None:
         try:
             x = field_value(msg, self._steps)
         except SignalError as exc:
@@ -184,7 +187,7 @@ class VibrationMonitorNode(Node):
             return False
         return lo - m <= self.frequency <= hi + m
 
-    def _collect(self):
+    def _collect(self) -> list[DiagnosticStatus]:
         values = {"frequency_hz": self.frequency, "confidence": self.confidence, "samples": self.samples,
                   "field": self._v["field"], **self.refusals.values()}
         if not math.isfinite(self.frequency):
@@ -197,7 +200,7 @@ class VibrationMonitorNode(Node):
         return [common.status(self, "vibration", common.OK, f"{self.frequency:.2f} Hz", values)]
 
 
-def main(args=None) -> int:
+def main(args: list[str] | None = None) -> int:
     return common.run(VibrationMonitorNode, args)
 
 
