@@ -115,7 +115,7 @@ def main() -> int:
     msgs = [messages.setpoint_msg(messages.ns_to_stamp(2 * 10**9 + 10**6 * i), Q[i], QD[i], QDD[i])
             for i in range(len(t))]
     times = []
-    for rep in range(6):
+    for _ in range(6):
         for msg in msgs:
             t0 = time.perf_counter_ns()
             node.input._on_setpoint(msg)

@@ -114,7 +114,7 @@ def main() -> int:
             measured()
         rows.append((f"marker message, 5 x {length} + 115 points: build", best_time(node.markers, r)))
         ma = node.markers()
-        rows.append(("  publish", best_time(lambda: node.markers_pub.publish(ma), r)))
+        rows.append(("  publish", best_time(lambda ma=ma: node.markers_pub.publish(ma), r)))
         drain()
 
     # Loopback through the executor: publish, take, deserialize, compute, publish.

@@ -109,10 +109,10 @@ def _report(mode, rate, m, seconds):
           f"latency p50 {np.percentile(lat, 50):6.2f} p99 {np.percentile(lat, 99):6.2f} ms", flush=True)
     for k, v in sorted(m.diag.items()):
         try:
-            v = f"{float(v):.1f}"
+            shown = f"{float(v):.1f}"
         except ValueError:
-            pass
-        print(f"         {k}: {v}", flush=True)
+            shown = v
+        print(f"         {k}: {shown}", flush=True)
 
 
 def _window(executor, m, seconds, warmup):

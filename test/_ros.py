@@ -93,7 +93,7 @@ class Ros:
         self.spin_until(lambda: node.get_clock().now().nanoseconds == sec * 10**9, timeout, f"clock at {sec} s")
 
     def call(self, client, request, timeout: float = 10.0):
-        self.spin_until(lambda: client.service_is_ready(), timeout, f"service {client.srv_name}")
+        self.spin_until(client.service_is_ready, timeout, f"service {client.srv_name}")
         fut = client.call_async(request)
         self.spin_until(fut.done, timeout, f"reply of {client.srv_name}")
         return fut.result()

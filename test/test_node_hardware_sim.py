@@ -139,7 +139,7 @@ def test_autostart_and_the_node_api(ros):
     states = ros.collect(JointState, common.ACTUATOR_STATES)
     ros.spin_until(lambda: len(states) >= 5, 10, "states")
     stamps = [messages.stamp_to_ns(m.header.stamp) for m in states]
-    assert all(b > a for a, b in zip(stamps, stamps[1:]))  # each measurement once, in order
+    assert all(b > a for a, b in zip(stamps, stamps[1:], strict=False))  # each measurement once, in order
     assert all(np.all(np.isfinite(m.position)) and len(m.effort) == 13 for m in states)
     assert node.trigger_deactivate() == TransitionCallbackReturn.SUCCESS and not node.plant.powered
     assert node.trigger_cleanup() == TransitionCallbackReturn.SUCCESS and node.plant is None
@@ -507,7 +507,7 @@ def test_clock_and_rate_factor(ros):
     wall, sim = time.monotonic() - t_wall0, (messages.stamp_to_ns(clocks[-1].clock) - c0) * 1e-9
     assert 0 < sim <= 0.2 * wall + 0.01
     c = [messages.stamp_to_ns(m.clock) for m in clocks]
-    assert all(b >= a for a, b in zip(c, c[1:]))
+    assert all(b >= a for a, b in zip(c, c[1:], strict=False))
     assert {messages.stamp_to_ns(m.header.stamp) for m in states if messages.stamp_to_ns(m.header.stamp) >= c[0]} \
         <= set(c)
     assert set_params(node, publish_clock=False)[0].successful and node._clock_pub is None

@@ -497,7 +497,7 @@ def test_wrench_markers_are_off_by_default_and_show_the_loads(ros):
     largest = np.argsort(-np.linalg.norm(dl.R[0], axis=1))[:5]
     reac = sorted(by_ns["reaction_force"], key=lambda m: m.id)
     assert len(reac) == 5
-    for m, j in zip(reac, largest):
+    for m, j in zip(reac, largest, strict=True):
         close([m.points[0].x, m.points[0].y, m.points[0].z], k.p[0, JOINT_POINTS[j]])
 
 

@@ -290,7 +290,7 @@ def test_goal_of_a_subset_reaches_its_waypoints(ros, law, moving):
     check_against(samples, lambda s: expected.evaluate((s - g0) * 1e-9))
     moved = [IDX[n] for n in names]
     held = [i for i in range(N) if i not in moved]
-    for s, q, qd, qdd in samples:  # the others do not move
+    for _, q, qd, qdd in samples:  # the others do not move
         close(q[held], q0[held])
         np.testing.assert_array_equal(q[held], samples[0][1][held])
         assert not qd[held].any() and not qdd[held].any()
@@ -301,7 +301,7 @@ def test_goal_of_a_subset_reaches_its_waypoints(ros, law, moving):
     np.testing.assert_allclose(near[1][moved], wp[0][1], atol=v_max * abs((near[0] - g0) * 1e-9 - 1.5) + 1e-12)
     final = [s for s in samples if s[0] - g0 > 2_500_000_000]
     assert final
-    for s, q, qd, qdd in final:
+    for _, q, qd, qdd in final:
         close(q[moved], wp[1][1])
         assert not qd.any() and not qdd.any()
     if law == "linear":  # (4.2): constant speed between waypoints
@@ -336,7 +336,7 @@ def test_bad_goals_are_refused_and_the_node_keeps_publishing(ros):
     ros.spin_until(lambda: pub.get_subscription_count() > 0, 10, "goal subscription")
     for k, (what, msg, reason) in enumerate(BAD_GOALS, start=1):
         pub.publish(msg)
-        ros.spin_until(lambda: node.refusals.count.get("goal", 0) == k, 10, f"refusal of {what}")
+        ros.spin_until(lambda k=k: node.refusals.count.get("goal", 0) == k, 10, f"refusal of {what}")
         assert reason in node.refusals.last["goal"], (what, node.refusals.last["goal"])
     assert node.goals_accepted == 0 and node.playback.source == "scenario"
     t = now_ns(node)
@@ -412,7 +412,7 @@ def test_console_script_publishes_and_stops_on_sigint(ros):
 def test_console_script_missing_scenario_is_one_line_and_exit_2():
     require_isolation()
     p = subprocess.run([str(BIN / "trajectory_generator"), "--ros-args", "-p", "scenario:=/nonexistent/s.yaml"],
-                       stdin=subprocess.DEVNULL, capture_output=True, text=True, timeout=60)
+                       stdin=subprocess.DEVNULL, capture_output=True, text=True, timeout=60, check=False)
     assert p.returncode == 2
     lines = [ln for ln in p.stderr.splitlines() if ln.strip()]
     assert len(lines) == 1 and "cannot read scenario file /nonexistent/s.yaml" in lines[0], p.stderr

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from handarm_ros.core.pacing import CATCH_UP, Pacer
+from handarm_ros.core.pacing import BURST, CATCH_UP_STATES, Pacer
 
 DT = 1e-3
 MS = 1_000_000
@@ -70,7 +70,7 @@ def test_publication_period_at_lower_rates_and_rate_factors():
 def test_a_gap_beyond_the_burst_limit_is_slip_and_the_stamps_follow_the_wall_clock():
     p = Pacer(DT, EPOCH, start_wall_ns=0, rate=1000.0)
     limit = p.burst_limit()
-    assert limit == round(CATCH_UP / DT) >= 3
+    assert limit == CATCH_UP_STATES >= BURST  # at 1 kHz, a state a step
     p.steps(0, 0.0)
     t, _ = _run(p, [1 * MS])
     assert p.steps(101 * MS, t) == limit  # 100 ms behind: a burst taken, the rest lost
@@ -98,3 +98,11 @@ def test_a_new_rate_factor_applies_without_a_jump():
     assert p.steps(11 * MS, t) == 2
     with pytest.raises(ValueError, match="dt"):
         Pacer(0.0, EPOCH, 0, 1000.0)
+
+
+def test_the_burst_limit_counts_publications():
+    """A burst takes BURST ticks' worth of steps or CATCH_UP_STATES publications' worth, the more."""
+    assert Pacer(DT, 0, 0, rate=1000.0).burst_limit() == max(BURST, CATCH_UP_STATES)
+    assert Pacer(DT, 0, 0, rate=100.0).burst_limit() == max(BURST * 10, CATCH_UP_STATES * 10)
+    assert Pacer(DT, 0, 0, rate=200.0, rate_factor=0.1).burst_limit() == CATCH_UP_STATES  # a state a step
+    assert Pacer(DT, 0, 0, rate=1000.0, rate_factor=10.0).burst_limit() == max(BURST, CATCH_UP_STATES) * 10

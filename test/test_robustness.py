@@ -72,7 +72,7 @@ class Feed:
                        for d in range(1, 6)} if cls is InverseDynamicsNode else {}
         ros.spin_until(lambda: self.pub.get_subscription_count() > 0
                        and all(p.get_subscription_count() > 0 for p in self.wrench.values()), 10, "discovery")
-        ros.spin_until(lambda: self._outputs_matched(), 10, "output discovery")
+        ros.spin_until(self._outputs_matched, 10, "output discovery")
 
     def _outputs_matched(self):
         pubs = [p for p in (getattr(self.node, "joint_states_pub", None), getattr(self.node, "efforts_pub", None))
@@ -317,7 +317,7 @@ def _dur(s: float):
 
 def _run(*args, env=None, timeout=90):
     return subprocess.run([str(BIN / args[0]), *args[1:]], capture_output=True, text=True, timeout=timeout,
-                          stdin=subprocess.DEVNULL, env=env)
+                          stdin=subprocess.DEVNULL, env=env, check=False)
 
 
 @pytest.mark.parametrize("name", ["kinematics", "hardware_sim", "trajectory_generator"])
@@ -429,7 +429,7 @@ def _signal_at(cmd, moment, sig, shell_background=False, timeout=120.0):
         os.kill(target.pid, signal.SIGKILL)
         p.kill()
         out, err = p.communicate()
-        raise AssertionError(f"{cmd[0]} did not stop on {sig!r} at {moment}")
+        raise AssertionError(f"{cmd[0]} did not stop on {sig!r} at {moment}") from None
     return p.returncode, out, err
 
 
@@ -492,10 +492,10 @@ def test_10_the_monitor_line_fits_labels_peaks_and_does_not_flicker(ros):
                                        for a in CONTROL_NAMES])
 
     lines = []
-    for second in range(4):  # every actuator flips between the two words within each second
+    for _ in range(4):  # every actuator flips between the two words within each second
         for word in ("torque-limited", "speed-limited"):
             pub.publish(diag(word))
-            ros.spin_until(lambda: set(mon.not_ok.values()) == {word}, 10, word)
+            ros.spin_until(lambda word=word: set(mon.not_ok.values()) == {word}, 10, word)
         lines.append(mon.lines())
     assert len({ln[0].split("| not ok")[1] for ln in lines}) == 1  # the same every second
     assert all(len(ln[0]) <= 160 for ln in lines), lines[0][0]

@@ -6,10 +6,10 @@ every ``rate_factor / rate`` simulated seconds that those steps crossed (:meth:`
 each stamped at its own simulated time: a late or lost timer tick delays measurements, it does not
 lose them.
 
-A tick steps at most :data:`BURST` ticks' worth of simulated time, and at least :data:`CATCH_UP`
-seconds' (a hiccup of the executor is caught up, a machine too slow for the rate is not): the time
-beyond it passes unsimulated, as *slip*. The bound is short because each step of a burst publishes
-its state: a long burst floods the subscribers (beyond the depth of their queues, ``STREAM``'s 10) and
+A tick steps at most :data:`BURST` ticks' worth of simulated time, or the steps of
+:data:`CATCH_UP_STATES` publications if that is more (a hiccup of the executor is caught up, a machine
+too slow for the rate is not): the time beyond it passes unsimulated, as *slip*. The bound is short
+because a burst publishes the state of each period it passes: a long burst floods the subscribers (beyond the depth of their queues, ``STREAM``'s 10) and
 keeps the executor from the other callbacks, which makes the next tick later and its burst longer; a
 loaded machine then spirals into far fewer states and set-points than it sustains with short bursts
 (bench/bench_pipeline.py shows it in one process). Stamps follow the wall clock through slip (the state is frozen
@@ -25,7 +25,7 @@ from __future__ import annotations
 import math
 
 BURST = 3
-CATCH_UP = 0.005  # s
+CATCH_UP_STATES = 5
 
 
 class Pacer:
@@ -57,7 +57,9 @@ class Pacer:
 
     def burst_limit(self) -> int:
         """The most steps one tick may take."""
-        return max(1, math.ceil(max(BURST / self.rate, CATCH_UP) * self.rate_factor / self.dt))
+        per_state = max(1.0, self.rate_factor / self.rate / self.dt)  # steps between two publications
+        return max(1, math.ceil(max(BURST * self.rate_factor / self.rate / self.dt, CATCH_UP_STATES * per_state)
+                                - 1e-9))
 
     def steps(self, wall_ns: int, t: float) -> int:
         """How many steps a plant at time ``t`` (s) takes now, at wall time ``wall_ns``; the time beyond the
