@@ -127,9 +127,11 @@ def test_lifecycle_through_its_services(ros):
     assert not node.plant.powered
     assert transition(Transition.TRANSITION_CLEANUP) and label() == "unconfigured"
     assert node.plant is None
-    n = len(states)
+    # nothing published from cleanup on: the states still arriving were published before it, while a
+    # timer left running would have published about 20 in this window (200 Hz)
+    published = node.published
     ros.spin_for(0.1)
-    assert len(states) == n
+    assert node.published == published and len(states) <= published
     assert transition(Transition.TRANSITION_UNCONFIGURED_SHUTDOWN) and label() == "finalized"
 
 
