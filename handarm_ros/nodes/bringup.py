@@ -59,7 +59,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=float, default=None, metavar="SECONDS",
                    help="stop after this many seconds (default: run until Ctrl-C)")
     p.add_argument("--executor", choices=("events", "single"), default="events",
-                   help="rclpy executor: the EventsExecutor (default: a fifth of the latency, see bench/"
+                   help="rclpy executor: the EventsExecutor (default: the lower latency, see bench/"
                         "bench_pipeline.py) or the SingleThreadedExecutor")
     p.add_argument("--quiet", action="store_true", help="no status line")
     p.add_argument("--verbose", action="store_true", help="a second line with every actuator not ok")

@@ -78,7 +78,7 @@ for _f in (ns_to_stamp, setpoint_msg, joint_state_msg, cloud_fields, cloud_msg, 
 # serialized (CDR, as rmw serializes it): the names, fields and frame are written once, and a sample only
 # overwrites its stamp and its float arrays in that buffer, through numpy views, and publishes the bytes.
 # rclpy's publish of a message object converts every field to C first (the 45 names of a JointState, the
-# fields of a PointCloud2 one by one): measured 47 us for a 115-point cloud against 4 us for its bytes.
+# fields of a PointCloud2 one by one), many times what publishing its bytes costs (bench/bench_kinematics_node.py).
 # The layout is found, not written by hand: the message is serialized once by rmw with marker values
 # in its stamp and arrays, and the markers' places are the fields' offsets (see Serialized).
 

@@ -115,9 +115,9 @@ def spin(executor: Executor, stop: StopSignal, duration: float | None = None) ->
 
 
 def default_executor() -> type[Executor]:
-    """The executor class of the console scripts: rclpy's EventsExecutor (a fifth of the
-    SingleThreadedExecutor's latency and twice its throughput across processes, bench/bench_pipeline.py),
-    or the SingleThreadedExecutor with HANDARM_EXECUTOR=single."""
+    """The executor class of the console scripts: rclpy's EventsExecutor (lower latency and
+    higher throughput than the SingleThreadedExecutor, which rebuilds its wait set per callback: see what
+    bench/bench_pipeline.py measures), or the SingleThreadedExecutor with HANDARM_EXECUTOR=single."""
     choice = os.environ.get("HANDARM_EXECUTOR", "events")
     if choice == "single":
         return SingleThreadedExecutor
