@@ -9,10 +9,11 @@ lose them.
 A tick steps at most :data:`BURST` ticks' worth of simulated time, or the steps of
 :data:`CATCH_UP_STATES` publications if that is more (a hiccup of the executor is caught up, a machine
 too slow for the rate is not): the time beyond it passes unsimulated, as *slip*. The bound is short
-because a burst publishes the state of each period it passes: a long burst floods the subscribers (beyond the depth of their queues, ``STREAM``'s 10) and
-keeps the executor from the other callbacks, which makes the next tick later and its burst longer; a
-loaded machine then spirals into far fewer states and set-points than it sustains with short bursts
-(bench/bench_pipeline.py shows it in one process). Stamps follow the wall clock through slip (the state is frozen
+because a burst publishes the state of each period it passes: a long burst floods the subscribers
+(beyond the depth of their queues, ``STREAM``'s 10) and keeps the executor from the other callbacks,
+which makes the next tick later and its burst longer; a loaded machine then spirals into far fewer
+states and set-points than it sustains with short bursts (bench/bench_pipeline.py shows it in one
+process). Stamps follow the wall clock through slip (the state is frozen
 over it), so that with ``rate_factor`` 1 they follow the ROS clock:
 
     stamp(t) = epoch + skipped + t
