@@ -140,10 +140,11 @@ def test_lifecycle_through_its_services(ros):
     assert not node.plant.powered
     assert transition(Transition.TRANSITION_CLEANUP) and label() == "unconfigured"
     assert node.plant is None
-    witness(ros, 200.0, 5)  # what was published before the cleanup has arrived
-    n = len(states)
+    # nothing published from cleanup on (the states still arriving were published before it): a timer left
+    # running would have published about 20 while 20 witness messages of a timer at the node's rate arrived
+    published = node.published
     witness(ros, 200.0)
-    assert len(states) == n
+    assert node.published == published and len(states) <= published
     assert transition(Transition.TRANSITION_UNCONFIGURED_SHUTDOWN) and label() == "finalized"
 
 
@@ -153,7 +154,7 @@ def test_autostart_and_the_node_api(ros):
     states = ros.collect(JointState, common.ACTUATOR_STATES)
     ros.spin_until(lambda: len(states) >= 5, 10, "states")
     stamps = [messages.stamp_to_ns(m.header.stamp) for m in states]
-    assert all(b > a for a, b in zip(stamps, stamps[1:]))  # each measurement once, in order
+    assert all(b > a for a, b in zip(stamps, stamps[1:], strict=False))  # each measurement once, in order
     assert all(np.all(np.isfinite(m.position)) and len(m.effort) == 13 for m in states)
     assert node.trigger_deactivate() == TransitionCallbackReturn.SUCCESS and not node.plant.powered
     assert node.trigger_cleanup() == TransitionCallbackReturn.SUCCESS and node.plant is None
@@ -280,7 +281,7 @@ def test_coupled_mode_reproduces_simulate_coupled(ros, reference):
     assert t0 == 0.0
     # all applied at their stamps (the last one, for the end time itself, may still wait)
     assert node.applied_late == 0 and node.slip == slip
-    assert node.applied + len(node._queue) == sent[0] >= ks.size - 1
+    assert node.applied + len(node.commands) == sent[0] >= ks.size - 1
     # the published samples, by plant time
     t = np.array([(messages.stamp_to_ns(m.header.stamp) - node.stamp_ns(0.0)) * 1e-9 for m in states])
     k = np.round(t / DT).astype(int)
@@ -521,7 +522,7 @@ def test_clock_and_rate_factor(ros):
     wall, sim = time.monotonic() - t_wall0, (messages.stamp_to_ns(clocks[-1].clock) - c0) * 1e-9
     assert 0 < sim <= 0.2 * wall + 0.01
     c = [messages.stamp_to_ns(m.clock) for m in clocks]
-    assert all(b >= a for a, b in zip(c, c[1:]))
+    assert all(b >= a for a, b in zip(c, c[1:], strict=False))
     assert {messages.stamp_to_ns(m.header.stamp) for m in states if messages.stamp_to_ns(m.header.stamp) >= c[0]} \
         <= set(c)
     assert set_params(node, publish_clock=False)[0].successful and node._clock_pub is None

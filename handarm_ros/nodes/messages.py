@@ -8,8 +8,10 @@ from __future__ import annotations
 
 import array
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 from builtin_interfaces.msg import Duration, Time
 from sensor_msgs.msg import JointState, PointCloud2, PointField
 from std_msgs.msg import Header, String
@@ -44,11 +46,13 @@ def ns_to_stamp(ns: int) -> Time:
     return layouts.ns_to_stamp(RCLPY, ns)
 
 
-def setpoint_msg(stamp: Time, q, qd, qdd, names: Sequence[str] = CONTROL_NAMES, frame_id: str = "") -> JointTrajectory:
+def setpoint_msg(stamp: Time, q: npt.ArrayLike, qd: npt.ArrayLike, qdd: npt.ArrayLike,
+                 names: Sequence[str] = CONTROL_NAMES, frame_id: str = "") -> JointTrajectory:
     return layouts.setpoint_msg(RCLPY, stamp, q, qd, qdd, names, frame_id)
 
 
-def joint_state_msg(stamp: Time, names: Sequence[str], position=None, velocity=None, effort=None,
+def joint_state_msg(stamp: Time, names: Sequence[str], position: npt.ArrayLike | None = None,
+                    velocity: npt.ArrayLike | None = None, effort: npt.ArrayLike | None = None,
                     frame_id: str = "") -> JointState:
     return layouts.joint_state_msg(RCLPY, stamp, names, position, velocity, effort, frame_id)
 
@@ -57,7 +61,7 @@ def cloud_fields(names: Sequence[str]) -> list[PointField]:
     return layouts.cloud_fields(RCLPY, names)
 
 
-def cloud_msg(stamp: Time, frame_id: str, fields: Sequence[PointField], data) -> PointCloud2:
+def cloud_msg(stamp: Time, frame_id: str, fields: Sequence[PointField], data: npt.ArrayLike) -> PointCloud2:
     return layouts.cloud_msg(RCLPY, stamp, frame_id, fields, data)
 
 
@@ -74,7 +78,7 @@ for _f in (ns_to_stamp, setpoint_msg, joint_state_msg, cloud_fields, cloud_msg, 
 # serialized (CDR, as rmw serializes it): the names, fields and frame are written once, and a sample only
 # overwrites its stamp and its float arrays in that buffer, through numpy views, and publishes the bytes.
 # rclpy's publish of a message object converts every field to C first (the 45 names of a JointState, the
-# fields of a PointCloud2 one by one): measured 47 us for a 115-point cloud against 4 us for its bytes.
+# fields of a PointCloud2 one by one), many times what publishing its bytes costs (bench/bench_kinematics_node.py).
 # The layout is found, not written by hand: the message is serialized once by rmw with marker values
 # in its stamp and arrays, and the markers' places are the fields' offsets (see Serialized).
 
@@ -82,7 +86,7 @@ _SEC_MARK = 0x2B3C4D5E  # a stamp no real message of the construction has (about
 _NSEC_MARK = 0x1A2B3C4D  # < 1e9
 
 
-def _cdr_length(blob: bytes, msg) -> int:
+def _cdr_length(blob: bytes, msg: Any) -> int:
     """The length of the CDR message at the start of ``blob``. rmw_fastrtps' serialize returns a
     buffer of its estimated (upper-bound) size, with unwritten bytes after the message, which rmw's
     own publish never sends: published as they are, they reach a recorder and make strict readers
@@ -106,7 +110,7 @@ class Serialized:
     whatever it held.
     """
 
-    def __init__(self, msg, stamp, arrays: Sequence[tuple[object, str, int]]):
+    def __init__(self, msg: Any, stamp: Time, arrays: Sequence[tuple[object, str, int]]):
         from rclpy.serialization import serialize_message  # needs rclpy's typesupport, loaded with the nodes
 
         marks = []
@@ -149,12 +153,22 @@ class Serialized:
             raise RuntimeError("a field of the message was not found once in its serialization")
         return at
 
-    def fill(self, stamp, *arrays) -> bytes:
+    def fill(self, stamp: Time, *arrays: npt.ArrayLike) -> bytes:
         """The bytes of the message with this stamp (a builtin_interfaces Time) and these arrays (each of
         its field's length; a wrong one is a ValueError)."""
         self._sec[0] = stamp.sec
         self._nsec[0] = stamp.nanosec
-        for v, x in zip(self.views, arrays):
+        return self._arrays(arrays)
+
+    def fill_ns(self, ns: int, *arrays: npt.ArrayLike) -> bytes:
+        """As :meth:`fill`, the stamp given in nanoseconds (no Time message built)."""
+        self._sec[0], self._nsec[0] = divmod(ns, 1_000_000_000)
+        return self._arrays(arrays)
+
+    def _arrays(self, arrays: tuple[npt.ArrayLike, ...]) -> bytes:
+        if len(arrays) != len(self.views):
+            raise ValueError(f"{len(arrays)} arrays for the message's {len(self.views)}")
+        for v, x in zip(self.views, arrays, strict=True):
             v[:] = x
         return self.buf.tobytes()
 
@@ -172,11 +186,17 @@ class JointStateOut:
         msg = JointState(header=Header(frame_id=frame_id), name=list(names))
         self._out = Serialized(msg, msg.header.stamp, [(msg, f, len(names)) for f in self.fields])
 
-    def fill(self, stamp: Time, *arrays) -> bytes:
+    def fill(self, stamp: Time, *arrays: npt.ArrayLike) -> bytes:
         """The message's bytes: ``arrays`` one per field, in the order of ``fields``."""
         if len(arrays) != len(self.fields):
             raise ValueError(f"{len(arrays)} arrays for the fields {self.fields}")
         return self._out.fill(stamp, *arrays)
+
+    def fill_ns(self, ns: int, *arrays: npt.ArrayLike) -> bytes:
+        """As :meth:`fill`, stamped ``ns`` nanoseconds."""
+        if len(arrays) != len(self.fields):
+            raise ValueError(f"{len(arrays)} arrays for the fields {self.fields}")
+        return self._out.fill_ns(ns, *arrays)
 
 
 class CloudOut:
@@ -197,7 +217,7 @@ class CloudOut:
         self._out = Serialized(msg, msg.header.stamp, [(msg, "data", w * k)])
         self.frame_id = frame_id
 
-    def fill(self, stamp: Time, data, frame_id: str | None = None) -> bytes:
+    def fill(self, stamp: Time, data: npt.ArrayLike, frame_id: str | None = None) -> bytes:
         """The message's bytes: ``data`` (width, fields) float64; ``frame_id`` the header's (None: as it is)."""
         if frame_id is not None and frame_id != self.frame_id:
             self._make(frame_id)
@@ -217,5 +237,9 @@ class SetpointOut:
         self._out = Serialized(msg, msg.header.stamp, [(pt, "positions", n), (pt, "velocities", n),
                                                        (pt, "accelerations", n)])
 
-    def fill(self, stamp: Time, q, qd, qdd) -> bytes:
+    def fill(self, stamp: Time, q: npt.ArrayLike, qd: npt.ArrayLike, qdd: npt.ArrayLike) -> bytes:
         return self._out.fill(stamp, q, qd, qdd)
+
+    def fill_ns(self, ns: int, q: npt.ArrayLike, qd: npt.ArrayLike, qdd: npt.ArrayLike) -> bytes:
+        """As :meth:`fill`, stamped ``ns`` nanoseconds."""
+        return self._out.fill_ns(ns, q, qd, qdd)
