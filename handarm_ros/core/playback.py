@@ -160,8 +160,8 @@ def reversed_motion(motion: Motion) -> Motion:
     return Motion(laws, name=f"{motion.name} (reversed)")
 
 
-def goal_motion(q0: npt.ArrayLike, joints: Sequence[int] | npt.NDArray[np.intp], times: npt.ArrayLike, values: npt.ArrayLike, law: str,
-                name: str = "goal") -> Motion:
+def goal_motion(q0: npt.ArrayLike, joints: Sequence[int] | npt.NDArray[np.intp], times: npt.ArrayLike,
+                values: npt.ArrayLike, law: str, name: str = "goal") -> Motion:
     """A goal as a Motion starting at time 0 from ``q0`` (13,).
 
     ``joints``: indices (into CONTROL_NAMES) of the k parameters the goal
@@ -426,8 +426,8 @@ class Playback:
             return True, "back to the start of the scenario (a jump to its first point), playing"
         return True, "back to the start of the scenario (a jump to its first point), held there until ~/start"
 
-    def goal(self, now_ns: int, joints: Sequence[int] | npt.NDArray[np.intp], times: npt.ArrayLike, values: npt.ArrayLike, law: str,
-             model: Model, speeds: np.ndarray | Sequence[float] | None = None) -> Motion:
+    def goal(self, now_ns: int, joints: Sequence[int] | npt.NDArray[np.intp], times: npt.ArrayLike,
+             values: npt.ArrayLike, law: str, model: Model, speeds: np.ndarray | Sequence[float] | None = None) -> Motion:
         """Accept a goal (see :func:`goal_motion`) from the current position and play it at once.
 
         Raises MotionError / ConfigError with the reason, the playback
