@@ -427,7 +427,8 @@ class Playback:
         return True, "back to the start of the scenario (a jump to its first point), held there until ~/start"
 
     def goal(self, now_ns: int, joints: Sequence[int] | npt.NDArray[np.intp], times: npt.ArrayLike,
-             values: npt.ArrayLike, law: str, model: Model, speeds: np.ndarray | Sequence[float] | None = None) -> Motion:
+             values: npt.ArrayLike, law: str, model: Model,
+             speeds: np.ndarray | Sequence[float] | None = None) -> Motion:
         """Accept a goal (see :func:`goal_motion`) from the current position and play it at once.
 
         Raises MotionError / ConfigError with the reason, the playback
