@@ -31,6 +31,9 @@ IGNORE = shutil.ignore_patterns('.venv', 'venv', 'build', 'install', 'log',
 
 BUILD_TIMEOUT = 300
 RUN_TIMEOUT = 60
+# The install tree has no numba cache: its first bringup compiles every kernel the nodes use, about a minute on a
+# quiet machine and several on a loaded 2-core one (the bringup says so on stderr).
+COLD_START_TIMEOUT = 360
 
 
 def _copy_source(dest):
@@ -140,9 +143,9 @@ def test_colcon_build_installs_ros_layout(tmp_path):
     # The main job from the install tree: the suite in one process, reading the
     # installed config/nodes.yaml, every stream flowing (needs rclpy: isolated).
     if os.environ.get('HANDARM_NET_ISOLATED') == '1':
-        # AMENT_PREFIX_PATH as `source install/setup.bash` sets it: the share
-        # directory is found through the ament index.
-        proc = _run([prefix / 'lib' / PKG / 'bringup', '--duration', '3'], RUN_TIMEOUT + 60,
+        # AMENT_PREFIX_PATH as `source install/setup.bash` sets it; the share
+        # directory is found under the prefix the package is installed in.
+        proc = _run([prefix / 'lib' / PKG / 'bringup', '--duration', '3'], COLD_START_TIMEOUT,
                     cwd=elsewhere, env=dict(run_env, AMENT_PREFIX_PATH=str(prefix)))
         assert proc.returncode == 0, _explain(proc)
         last = [ln for ln in proc.stdout.splitlines() if ln.startswith('t=')][-1]
