@@ -174,6 +174,9 @@ class Plant:
         self.stalled = np.zeros(N_CONTROL, bool)
         self.frozen = np.zeros(N_CONTROL, bool)
         self.mode = np.full(N_CONTROL, POSITION)
+        self._any_velocity = False  # some mode is VELOCITY
+        self._all = np.ones(N_CONTROL, bool)
+        self._all.flags.writeable = False
         self.command = self.q.copy()  # as given (position mode), for the status
         self.target = self.q.copy()  # position the controller drives to (clamped)
         self.clamped = np.zeros(N_CONTROL, bool)
@@ -267,6 +270,7 @@ class Plant:
 
     def _hold(self, mask: np.ndarray) -> None:
         self.mode[mask] = POSITION
+        self._any_velocity = bool((self.mode == VELOCITY).any())
         self.command[mask] = self.q[mask]
         self.target[mask] = self.q[mask]
         self.clamped[mask] = False
@@ -276,6 +280,8 @@ class Plant:
         v = np.asarray(values, dtype=float)
         if v.shape != (N_CONTROL,):
             raise ValueError(f"{what} must be 13 numbers, got shape {v.shape}")
+        if mask is None and np.isfinite(v).all():  # the common case, without a mask to index by
+            return v, self._all
         m = np.ones(N_CONTROL, bool) if mask is None else self._mask(mask)
         if not np.all(np.isfinite(v[m])):
             k = int(np.flatnonzero(m & ~np.isfinite(v))[0])
@@ -290,8 +296,19 @@ class Plant:
         q, m = self._select(q, mask, "position command")
         a = np.zeros(N_CONTROL) if qdd is None else self._select(qdd, mask, "acceleration command")[0]
         lo, hi = self.range[:, 0], self.range[:, 1]
+        if mask is None:
+            # all 13, as below without the boolean indexing (a few microseconds a command at 1 kHz)
+            clamped = (q < lo) | (q > hi)
+            self.mode[:] = POSITION
+            self._any_velocity = False
+            self.command[:] = q
+            np.minimum(np.maximum(q, lo), hi, out=self.target)
+            self.clamped[:] = clamped
+            self.qdd_command[:] = a
+            return clamped
         clamped = m & ((q < lo) | (q > hi))
         self.mode[m] = POSITION
+        self._any_velocity = bool((self.mode == VELOCITY).any())
         self.command[m] = q[m]
         self.target[m] = np.clip(q[m], lo[m], hi[m])
         self.clamped[m] = clamped[m]
@@ -304,6 +321,7 @@ class Plant:
         start = m & (self.mode != VELOCITY)
         self.target[start] = self.q[start]
         self.mode[m] = VELOCITY
+        self._any_velocity = True
         self.velocity_command[m] = v[m]
         self.clamped[m] = False
         self.qdd_command[m] = 0.0
@@ -315,6 +333,7 @@ class Plant:
                              "kinematic mode has no dynamics to turn an effort into motion")
         e, m = self._select(e, mask, "effort command")
         self.mode[m] = EFFORT
+        self._any_velocity = bool((self.mode == VELOCITY).any())
         self.effort_command[m] = e[m]
         self.clamped[m] = False
 
@@ -329,18 +348,19 @@ class Plant:
             q, qd = self.q, self.qd
             try:
                 if self.dynamics == "coupled":
+                    # the kernel refuses a non-finite state or effort at the step's end (its status)
                     q, qd, effort, latch = self._compiled_step(h)
                 else:
                     for _i in range(self.substeps):
                         q, qd, status = self._kinematic_step(q, qd, h)
                     effort = self._load_effort
-                if not (np.isfinite(q).all() and np.isfinite(qd).all()):
-                    raise PlantError(f"the step from t = {self.t:.6g} s gives a non-finite state")
+                    if not (np.isfinite(q).all() and np.isfinite(qd).all()):
+                        raise PlantError(f"the step from t = {self.t:.6g} s gives a non-finite state")
             except PlantError:
                 raise
             except (HandarmError, ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
                 raise PlantError(f"the step from t = {self.t:.6g} s is refused: {exc}") from None
-            if not np.isfinite(effort).all():
+            if self.dynamics != "coupled" and not np.isfinite(effort).all():
                 raise PlantError(f"the step from t = {self.t:.6g} s gives non-finite efforts")
             self.steps += 1
             self.t = self.steps * self.dt  # no rounding drift over hours of steps
@@ -352,9 +372,9 @@ class Plant:
                 self._step_status = status
 
     def _advance_targets(self) -> None:
-        vel = self.mode == VELOCITY
-        if not vel.any():
+        if not self._any_velocity:  # kept by the command methods, the only writers of mode
             return
+        vel = self.mode == VELOCITY
         # the error at which the drive saturates, plus one step's travel: a target the actuator cannot
         # follow keeps it saturated over the whole step, and does not wind up beyond
         lead = self._w0 / self._gain + self._w0 * self.dt
@@ -398,8 +418,10 @@ class Plant:
     def _refuse(self, status: int) -> NoReturn:
         """Raise the error of a step the compiled kernel refused (its status): the inverse dynamics at the state
         names a non-finite input or the loop that cannot close; else the equations failed within the step."""
-        if status == 2:
+        if status == pk.NOT_FINITE:
             raise PlantError(f"the step from t = {self.t:.6g} s gives a non-finite state")
+        if status == pk.NOT_FINITE_EFFORT:
+            raise PlantError(f"the step from t = {self.t:.6g} s gives non-finite efforts")
         mass_matrix_and_bias(self.model, self.q, self.qd, self.loads)  # raises, naming the cause, if it is here
         if status == 1:
             raise AssemblyError("linkage", "within the step", reason="a loop cannot close within the step")

@@ -32,6 +32,9 @@ TS, W0, CLO, CHI, GAIN, DEADBAND, LO, HI, LINEAR = range(9)
 N_PAR = 9
 EFFORT = 2  # the command mode of plant.EFFORT (plant imports this module: the value is checked there)
 METHOD_CODES = {"euler": 0, "rk2": 1, "rk4": 2}
+# coupled_step's status besides 0, 1 (a loop cannot close) and 3 (A not positive definite): a non-finite
+# state (given, or reached), non-finite efforts at the step's end
+NOT_FINITE, NOT_FINITE_EFFORT = 2, 4
 N = 13  # control parameters
 
 
@@ -124,14 +127,14 @@ def _make_kernel(salt: str) -> Callable[..., int]:
                      substeps: int, method: int, out: F64, latch_out: I64) -> int:
         """One step of Plant._coupled_step x substeps and the efforts at its end, into out (3, 13): q, qd,
         effort; latch_out (13,): the limit switches at the new state (Plant._switch_latch). Returns 0, or
-        non-zero when the reference path must take the step (out is then undefined)."""
+        the status of a step refused (out is then undefined): NOT_FINITE, NOT_FINITE_EFFORT, 1, 3."""
         if len(salt) == 0:  # never true: it only makes the salt part of the compiled closure
             return -1
         n = q0.shape[0]
         for x in (q0, qd0):
             for k in range(n):
                 if not math.isfinite(x[k]):
-                    return 2
+                    return NOT_FINITE
         fm = unpack(fb, ib, cb)
         ws = for_fm(fm)
         A, D, Q, L, rhs, latch, free = ws.A, ws.D, ws.Q, ws.L, ws.rhs, ws.latch, ws.free
@@ -234,6 +237,12 @@ def _make_kernel(salt: str) -> Callable[..., int]:
                 q[k] = q1[k]
                 qd[k] = qd1[k]
         drive(par, powered, target, mode, effort_command, latch, q, qd, True, Q)
+        for k in range(n):
+            if not (math.isfinite(q[k]) and math.isfinite(qd[k])):
+                return NOT_FINITE
+        for k in range(n):
+            if not math.isfinite(Q[k]):
+                return NOT_FINITE_EFFORT
         for k in range(n):
             out[0, k] = q[k]
             out[1, k] = qd[k]
