@@ -12,7 +12,8 @@ from rclpy.executors import SingleThreadedExecutor
 from trajectory_msgs.msg import JointTrajectory
 
 from handarm_ros.core.model import CONTROL_NAMES
-from handarm_ros.nodes import common, messages
+from handarm_ros.nodes import messages
+from handarm_ros.nodes.qos import SETPOINT, STREAM
 
 
 def require_isolation() -> bool:
@@ -36,7 +37,7 @@ class NodeRig:
         self.ex.add_node(self.sink)
         self.got: list = []
         self.subs = [self.sink.create_subscription(typ, topic, self.got.append, 10) for typ, topic in outputs]
-        self.pub = self.sink.create_publisher(JointTrajectory, common.SETPOINT, common.STREAM)
+        self.pub = self.sink.create_publisher(JointTrajectory, SETPOINT, STREAM)
 
     def discover(self, node_publishers, timeout: float = 10.0) -> bool:
         """Spin until every one of the node's publishers and the set-point publisher are matched."""

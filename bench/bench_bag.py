@@ -42,8 +42,8 @@ def publish(rate: float, seconds: float, burst: int) -> None:
     from trajectory_msgs.msg import JointTrajectory
 
     from handarm_ros.core.model import CONTROL_NAMES
-    from handarm_ros.nodes import common
     from handarm_ros.nodes import messages as m
+    from handarm_ros.nodes.qos import STREAM
 
     rclpy.init()
     node = rclpy.create_node("bench_publisher")
@@ -60,7 +60,7 @@ def publish(rate: float, seconds: float, burst: int) -> None:
         time.sleep(2.0)
         return
     types = (JointTrajectory, JointState, PointCloud2, JointState, PointCloud2)
-    pubs = [node.create_publisher(t, n, common.STREAM) for t, n in zip(types, TOPICS, strict=True)]
+    pubs = [node.create_publisher(t, n, STREAM) for t, n in zip(types, TOPICS, strict=True)]
     while min(p.get_subscription_count() for p in pubs) == 0:
         time.sleep(0.01)
     q = np.linspace(0.0, 1.0, 13)

@@ -24,7 +24,7 @@ from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 from _node_rig import NodeRig, require_isolation  # noqa: E402
 from _timing import best_time  # noqa: E402
 from handarm_ros.core.playback import PLAYING  # noqa: E402
-from handarm_ros.nodes import common  # noqa: E402
+from handarm_ros.nodes.qos import SETPOINT  # noqa: E402
 from handarm_ros.nodes.trajectory_generator import TrajectoryGeneratorNode  # noqa: E402
 
 
@@ -36,7 +36,7 @@ def main() -> int:
         return 2
     # rate 1 Hz: the node's own timer stays out of the way; the benchmark calls the tick itself
     rig = NodeRig(lambda ctx: TrajectoryGeneratorNode(context=ctx, parameter_overrides=[
-        Parameter("rate", value=1.0), Parameter("loop", value="repeat")]), ((JointTrajectory, common.SETPOINT),))
+        Parameter("rate", value=1.0), Parameter("loop", value="repeat")]), ((JointTrajectory, SETPOINT),))
     node = rig.node
     if not rig.discover((node._pub,)):
         return 1

@@ -39,7 +39,8 @@ from _timing import best_time  # noqa: E402
 from handarm_ros.core import load_motion  # noqa: E402
 from handarm_ros.core.dynamics import inverse_dynamics  # noqa: E402
 from handarm_ros.core.kinematics import kinematics  # noqa: E402
-from handarm_ros.nodes import common, messages  # noqa: E402
+from handarm_ros.nodes import messages  # noqa: E402
+from handarm_ros.nodes.qos import ACTUATOR_EFFORTS, JOINT_REACTIONS  # noqa: E402
 from handarm_ros.nodes.inverse_dynamics import InverseDynamicsNode  # noqa: E402
 
 
@@ -50,7 +51,7 @@ def main() -> int:
     if not require_isolation():
         return 2
     rig = NodeRig(lambda ctx: InverseDynamicsNode(context=ctx),
-                  ((JointState, common.ACTUATOR_EFFORTS), (PointCloud2, common.JOINT_REACTIONS)))
+                  ((JointState, ACTUATOR_EFFORTS), (PointCloud2, JOINT_REACTIONS)))
     node, got = rig.node, rig.got
     if not rig.discover((node.efforts_pub, node.reactions_pub)):
         return 1

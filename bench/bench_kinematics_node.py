@@ -36,7 +36,8 @@ from _timing import best_time  # noqa: E402
 from handarm_ros.core import load_motion  # noqa: E402
 from handarm_ros.core.kinematics import kinematics  # noqa: E402
 from handarm_ros.core.model import CONTROL_NAMES  # noqa: E402
-from handarm_ros.nodes import common, messages  # noqa: E402
+from handarm_ros.nodes import messages  # noqa: E402
+from handarm_ros.nodes.qos import JOINT_STATES, MARKERS, POINT_STATES  # noqa: E402
 from handarm_ros.nodes.kinematics import KinematicsNode  # noqa: E402
 
 
@@ -47,8 +48,8 @@ def main() -> int:
     if not require_isolation():
         return 2
     rig = NodeRig(lambda ctx: KinematicsNode(context=ctx, parameter_overrides=[Parameter("marker_rate", value=0.0)]),
-                  ((JointState, common.JOINT_STATES), (PointCloud2, common.POINT_STATES),
-                   (MarkerArray, common.MARKERS)))
+                  ((JointState, JOINT_STATES), (PointCloud2, POINT_STATES),
+                   (MarkerArray, MARKERS)))
     node, got = rig.node, rig.got
     if not rig.discover((node.joint_states_pub, node.point_states_pub, node.markers_pub)):
         return 1

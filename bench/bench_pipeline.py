@@ -45,8 +45,9 @@ def _measurer(context=None):
     from sensor_msgs.msg import JointState
     from trajectory_msgs.msg import JointTrajectory
 
-    from handarm_ros.nodes import common
     from handarm_ros.nodes.messages import stamp_to_ns
+    from handarm_ros.nodes.qos import (ACTUATOR_EFFORTS, ACTUATOR_STATES, DIAGNOSTICS, DIAGNOSTICS_TOPIC,
+                                       JOINT_STATES, SETPOINT, STREAM)
 
     class Measurer(Node):
         def __init__(self):
@@ -58,11 +59,11 @@ def _measurer(context=None):
             self.n_js = 0
             self.n_states = 0
             self.diag: dict[str, str] = {}
-            self.create_subscription(JointTrajectory, common.SETPOINT, self._sp, common.STREAM)
-            self.create_subscription(JointState, common.ACTUATOR_EFFORTS, self._eff, common.STREAM)
-            self.create_subscription(JointState, common.JOINT_STATES, self._js, common.STREAM)
-            self.create_subscription(JointState, common.ACTUATOR_STATES, self._states, common.STREAM)
-            self.create_subscription(DiagnosticArray, common.DIAGNOSTICS_TOPIC, self._diag, common.DIAGNOSTICS)
+            self.create_subscription(JointTrajectory, SETPOINT, self._sp, STREAM)
+            self.create_subscription(JointState, ACTUATOR_EFFORTS, self._eff, STREAM)
+            self.create_subscription(JointState, JOINT_STATES, self._js, STREAM)
+            self.create_subscription(JointState, ACTUATOR_STATES, self._states, STREAM)
+            self.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC, self._diag, DIAGNOSTICS)
 
         def _sp(self, m):
             if self.on:

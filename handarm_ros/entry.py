@@ -5,7 +5,7 @@ compiles. A signal in that time must stop the script cleanly (exit 0, no traceba
 the script was started in the background by a non-interactive shell, which starts it with SIGINT
 ignored (Python then installs no handler of its own). So this module imports only ``signal`` and
 ``sys``, installs its handlers for both signals whatever they were, and only then imports the node.
-:class:`handarm_ros.nodes.common.StopSignal` takes over from it once rclpy is up.
+:class:`handarm_ros.nodes.runner.StopSignal` takes over from it once rclpy is up.
 """
 from __future__ import annotations
 
@@ -28,7 +28,7 @@ signalled = False  # a SIGINT or SIGTERM came: whatever error the unwinding caus
 
 
 def _interrupt(signum: int, frame: FrameType | None) -> NoReturn:
-    global signalled  # noqa: PLW0603 -- a module flag, also set by nodes.common.StopSignal
+    global signalled  # noqa: PLW0603 -- a module flag, also set by nodes.runner.StopSignal
     signalled = True
     raise Interrupted(signum)
 

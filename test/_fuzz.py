@@ -31,7 +31,9 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from handarm_ros.core import load_model
 from handarm_ros.core.model import CONTROL_NAMES
-from handarm_ros.nodes import common, messages
+from handarm_ros.nodes import messages
+from handarm_ros.nodes.qos import (ACTUATOR_EFFORTS, ACTUATOR_STATES, DIAGNOSTICS_TOPIC, JOINT_REACTIONS, JOINT_STATES,
+                                   POINT_STATES, ROBOT_JOINT_COMMAND, ROBOT_JOINT_STATES, SETPOINT, STREAM, TIP_WRENCH)
 
 MODEL = load_model()
 RANGES = MODEL.admissible_ranges
@@ -196,13 +198,13 @@ class Suite:
                       for n in self.nodes}
         h = ros.helper
         self.pubs = {
-            "setpoint": h.create_publisher(JointTrajectory, common.SETPOINT, common.STREAM),
-            "states": h.create_publisher(JointState, common.ACTUATOR_STATES, common.STREAM),
-            "command": h.create_publisher(JointState, common.ROBOT_JOINT_COMMAND, common.STREAM),
-            "goal": h.create_publisher(JointTrajectory, "/gen/trajectory_generator/goal", common.STREAM),
-            "alt_setpoint": h.create_publisher(JointTrajectory, "/alt/" + common.SETPOINT, common.STREAM),
-            "alt_states": h.create_publisher(JointState, "/alt/" + common.ACTUATOR_STATES, common.STREAM),
-            **{f"wrench{d}": h.create_publisher(WrenchStamped, common.TIP_WRENCH.format(d), common.STREAM)
+            "setpoint": h.create_publisher(JointTrajectory, SETPOINT, STREAM),
+            "states": h.create_publisher(JointState, ACTUATOR_STATES, STREAM),
+            "command": h.create_publisher(JointState, ROBOT_JOINT_COMMAND, STREAM),
+            "goal": h.create_publisher(JointTrajectory, "/gen/trajectory_generator/goal", STREAM),
+            "alt_setpoint": h.create_publisher(JointTrajectory, "/alt/" + SETPOINT, STREAM),
+            "alt_states": h.create_publisher(JointState, "/alt/" + ACTUATOR_STATES, STREAM),
+            **{f"wrench{d}": h.create_publisher(WrenchStamped, TIP_WRENCH.format(d), STREAM)
                for d in range(1, 6)},
         }
         self.params = {n.get_fully_qualified_name(): h.create_client(
@@ -211,15 +213,15 @@ class Suite:
                          for s in ("start", "stop", "reset")}
         self.change = h.create_client(ChangeState, "/hardware_sim/change_state")
         self.get_state = h.create_client(GetState, "/hardware_sim/get_state")
-        self.out = {k: ros.collect(t, topic, common.STREAM) for k, (t, topic) in {
-            "setpoints": (JointTrajectory, "/gen/" + common.SETPOINT),
-            "states": (JointState, common.ROBOT_JOINT_STATES),  # hardware_sim's mirror: only it publishes there
-            "joints": (JointState, common.JOINT_STATES), "points": (PointCloud2, common.POINT_STATES),
-            "efforts": (JointState, common.ACTUATOR_EFFORTS), "reactions": (PointCloud2, common.JOINT_REACTIONS),
+        self.out = {k: ros.collect(t, topic, STREAM) for k, (t, topic) in {
+            "setpoints": (JointTrajectory, "/gen/" + SETPOINT),
+            "states": (JointState, ROBOT_JOINT_STATES),  # hardware_sim's mirror: only it publishes there
+            "joints": (JointState, JOINT_STATES), "points": (PointCloud2, POINT_STATES),
+            "efforts": (JointState, ACTUATOR_EFFORTS), "reactions": (PointCloud2, JOINT_REACTIONS),
             "frequency": (Float64, "handarm/vibration/frequency"),
-            "joints2": (JointState, "/alt/" + common.JOINT_STATES),
-            "efforts2": (JointState, "/alt/" + common.ACTUATOR_EFFORTS),
-            "diagnostics": (DiagnosticArray, common.DIAGNOSTICS_TOPIC)}.items()}
+            "joints2": (JointState, "/alt/" + JOINT_STATES),
+            "efforts2": (JointState, "/alt/" + ACTUATOR_EFFORTS),
+            "diagnostics": (DiagnosticArray, DIAGNOSTICS_TOPIC)}.items()}
         ros.spin_until(lambda: all(p.get_subscription_count() > 0 for p in self.pubs.values())
                        and all(c.service_is_ready() for c in (*self.params.values(), *self.triggers.values(),
                                                               self.change, self.get_state)), 20, "discovery")
@@ -403,8 +405,8 @@ class BagSuite:
         self.saved = {n.get_fully_qualified_name(): {name: n.get_parameter(name) for name in n._parameters}
                       for n in self.nodes}
         h = ros.helper
-        self.pubs = {t: h.create_publisher(cls, t, common.STREAM) for t, cls in BAG_TOPICS.items()}
-        self.pubs["/clock"] = h.create_publisher(Clock, "/clock", common.STREAM)
+        self.pubs = {t: h.create_publisher(cls, t, STREAM) for t, cls in BAG_TOPICS.items()}
+        self.pubs["/clock"] = h.create_publisher(Clock, "/clock", STREAM)
         self.pubs["seek"] = h.create_publisher(Time, "/player/seek", 10)
         self.params = {n.get_fully_qualified_name(): h.create_client(
             SetParameters, f"{n.get_fully_qualified_name()}/set_parameters") for n in self.nodes}

@@ -251,7 +251,7 @@ def src():
 
 
 def test_the_sources_were_found(src):
-    assert {"handarm_ros.core.model", "handarm_ros.core.rating", "handarm_ros.sizing", "handarm_ros.nodes.common",
+    assert {"handarm_ros.core.model", "handarm_ros.core.rating", "handarm_ros.sizing", "handarm_ros.nodes.qos",
             "handarm_ros.cli", "handarm_ros.bags.reader"} <= set(src.modules)
     assert len(src.imports) > 300
 
@@ -293,15 +293,15 @@ PLANTED = {
     "core/a.py": "import numpy\nimport rclpy\nfrom .. import sizing\n\n\ndef f():\n    from . import b\n"
                  "    return b.g\n",
     "core/b.py": "from typing import TYPE_CHECKING\nfrom .a import f, _hidden\nfrom . import c\n"
-                 "if TYPE_CHECKING:\n    from ..nodes import common\nx = c._y\n",
+                 "if TYPE_CHECKING:\n    from ..nodes import qos\nx = c._y\n",
     "core/c.py": "import numba.core.caching\nz = numba.core.caching._CacheLocator\n",
     "sizing.py": "from .core import a\n\n\ndef f():\n    from .bags.reader import read\n",
     "bags/__init__.py": "",
     "bags/reader.py": "def read():\n    import rclpy.serialization\n    from ..cli import _common\n",
     "cli/__init__.py": "from . import _common\n",
-    "cli/_common.py": "from ..nodes import common\n",
+    "cli/_common.py": "from ..nodes import qos\n",
     "nodes/__init__.py": "",
-    "nodes/common.py": "from ..core import c\n",
+    "nodes/qos.py": "from ..core import c\n",
 }
 
 
@@ -314,20 +314,20 @@ def test_the_checks_find_planted_faults(tmp_path):
     planted = Sources(tmp_path)
     assert outside_core(planted) == ["handarm_ros.core.a:2: import rclpy",
                                      "handarm_ros.core.a:3: import handarm_ros.sizing",
-                                     "handarm_ros.core.b:5: import handarm_ros.nodes.common"]
+                                     "handarm_ros.core.b:5: import handarm_ros.nodes.qos"]
     assert bags_upwards(planted) == ["handarm_ros.bags.reader:2: import rclpy.serialization",
                                      "handarm_ros.bags.reader:3: import handarm_ros.cli._common"]
     assert root_downwards(planted) == ["handarm_ros.sizing:5: from handarm_ros.bags.reader import read"]
     assert into_faces(planted) == ["handarm_ros.bags.reader:3: import handarm_ros.cli._common",
-                                   "handarm_ros.cli._common:1: import handarm_ros.nodes.common",
-                                   "handarm_ros.core.b:5: import handarm_ros.nodes.common"]
+                                   "handarm_ros.cli._common:1: import handarm_ros.nodes.qos",
+                                   "handarm_ros.core.b:5: import handarm_ros.nodes.qos"]
     assert private_uses(planted) == [
         "handarm_ros.bags.reader:3: import handarm_ros.cli._common (a private module of handarm_ros.cli)",
         "handarm_ros.core.b:2: from handarm_ros.core.a import f, _hidden (private name _hidden)",
         "handarm_ros.core.b:6: c._y (private attribute of handarm_ros.core.c)",
         "handarm_ros.core.c:2: numba.core.caching._CacheLocator (private attribute of numba)"]
-    # a -> b is lazy and counts; sizing <-> a at module level; b -> nodes.common runs only under
-    # TYPE_CHECKING, so nodes.common -> c -> ... closes no cycle through it
+    # a -> b is lazy and counts; sizing <-> a at module level; b -> nodes.qos runs only under
+    # TYPE_CHECKING, so nodes.qos -> c -> ... closes no cycle through it
     assert import_cycles(planted) == [["handarm_ros.core.a", "handarm_ros.core.b", "handarm_ros.sizing"]]
 
 

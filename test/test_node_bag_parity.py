@@ -18,7 +18,8 @@ from std_srvs.srv import Trigger
 
 from handarm_ros.bags import BagWriter, open_bag
 from handarm_ros.bags.reindex import reindex
-from handarm_ros.nodes import common, messages
+from handarm_ros.nodes import messages
+from handarm_ros.nodes.qos import ACTUATOR_STATES, STREAM
 from handarm_ros.nodes.player import Player
 from handarm_ros.nodes.recorder import Recorder
 
@@ -40,7 +41,7 @@ def trigger(ros, name):
 # --------------------------------------------------------------------- recorder
 
 def test_recorder_all_regex_exclude_and_hidden_topics(ros, tmp_path):
-    pubs = {t: ros.helper.create_publisher(String, t, common.STREAM)
+    pubs = {t: ros.helper.create_publisher(String, t, STREAM)
             for t in ("/x/one", "/x/two", "/y/three", "/x/_hidden")}
     recs = {
         "all": Recorder(context=ros.context, parameter_overrides=params(
@@ -75,8 +76,8 @@ def test_recorder_all_regex_exclude_and_hidden_topics(ros, tmp_path):
 def test_recorder_start_paused_pause_resume_split(ros, tmp_path):
     out = tmp_path / "bag"
     rec = ros.add(Recorder(context=ros.context, parameter_overrides=params(
-        output=str(out), topics=[common.ACTUATOR_STATES], start_paused=True, discovery_period=0.05)))
-    pub = ros.helper.create_publisher(JointState, common.ACTUATOR_STATES, 100)
+        output=str(out), topics=[ACTUATOR_STATES], start_paused=True, discovery_period=0.05)))
+    pub = ros.helper.create_publisher(JointState, ACTUATOR_STATES, 100)
     ros.spin_until(lambda: pub.get_subscription_count() > 0, 20, "the recorder to subscribe")
     assert trigger(ros, "recorder/is_paused").success
     for i in range(10):
@@ -112,7 +113,7 @@ def test_recorder_takes_a_type_outside_rosbags_list(ros, tmp_path, storage):
     out = tmp_path / "bag"
     rec = ros.add(Recorder(context=ros.context, parameter_overrides=params(
         output=str(out), topics=["/goals"], storage=storage, discovery_period=0.05)))
-    pub = ros.helper.create_publisher(Goals, "/goals", common.STREAM)
+    pub = ros.helper.create_publisher(Goals, "/goals", STREAM)
     ros.spin_until(lambda: pub.get_subscription_count() > 0, 20, "the recorder to subscribe")
     sent = []
     for i in range(5):

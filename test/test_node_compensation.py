@@ -20,7 +20,8 @@ from handarm_ros.core import kinematics, load_model, load_motion
 from handarm_ros.core.compensation import parse, to_yaml
 from handarm_ros.core.dynamics import efforts
 from handarm_ros.core.model import default_model_path
-from handarm_ros.nodes import common, messages
+from handarm_ros.nodes import messages
+from handarm_ros.nodes.qos import ACTUATOR_STATES, DIAGNOSTICS_TOPIC
 from handarm_ros.nodes.hardware_sim import HardwareSimNode
 from test_node_inverse_dynamics import Rig as DynamicsRig
 from test_node_inverse_dynamics import close, stamp
@@ -68,8 +69,8 @@ def compensated_file(tmp_path):
 
 def watch(ros, model_path: str):
     """hardware_sim started at its default pose with no command: its states over T_WATCH simulated s."""
-    states = ros.collect(JointState, common.ACTUATOR_STATES)
-    diags = ros.collect(DiagnosticArray, common.DIAGNOSTICS_TOPIC)
+    states = ros.collect(JointState, ACTUATOR_STATES)
+    diags = ros.collect(DiagnosticArray, DIAGNOSTICS_TOPIC)
     node = ros.add(HardwareSimNode(context=ros.context, parameter_overrides=params(model=model_path, rate=200.0)))
     assert node.lifecycle_state == "active"
 

@@ -29,7 +29,10 @@ from handarm_ros.core.coupling import coupled_efforts
 from handarm_ros.core.direct_run import simulate
 from handarm_ros.core.model import CONTROL_NAMES
 from handarm_ros.core.plant import DT, Plant
-from handarm_ros.nodes import common, messages
+from handarm_ros.nodes import messages
+from handarm_ros.nodes.diagnostics import ERROR
+from handarm_ros.nodes.qos import (ACTUATOR_STATES, DIAGNOSTICS_TOPIC, ROBOT_JOINT_COMMAND, ROBOT_JOINT_STATES,
+                                   SETPOINT, STREAM)
 from handarm_ros.nodes.hardware_sim import HardwareSimNode
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -67,7 +70,7 @@ def setpoint(q, ns=0):
 
 
 def publisher(ros, typ, topic):
-    pub = ros.helper.create_publisher(typ, topic, common.STREAM)
+    pub = ros.helper.create_publisher(typ, topic, STREAM)
     ros.spin_until(lambda: pub.get_subscription_count() > 0, 10, f"a subscriber on {topic}")
     return pub
 
@@ -97,8 +100,8 @@ def test_lifecycle_through_its_services(ros):
     published -> shutdown: finalized. rate_factor 0.2: the unpowered arm sags while the test waits on
     service replies, so simulated time runs slower than the wall's to keep that sag small under load."""
     node = make(ros, autostart=False, rate=200.0, rate_factor=0.2)
-    states = ros.collect(JointState, common.ACTUATOR_STATES)
-    mirror = ros.collect(JointState, common.ROBOT_JOINT_STATES)
+    states = ros.collect(JointState, ACTUATOR_STATES)
+    mirror = ros.collect(JointState, ROBOT_JOINT_STATES)
     get = ros.helper.create_client(GetState, "hardware_sim/get_state")
     change = ros.helper.create_client(ChangeState, "hardware_sim/change_state")
 
@@ -125,7 +128,7 @@ def test_lifecycle_through_its_services(ros):
             assert list(m.position) == list(by_stamp[ns].position) and list(m.effort) == list(by_stamp[ns].effort)
     assert not node.plant.powered
     assert status_of(node, "arm_joint_2").message == "faulted: unpowered"
-    pub = publisher(ros, JointTrajectory, common.SETPOINT)
+    pub = publisher(ros, JointTrajectory, SETPOINT)
     pub.publish(setpoint(Q0))
     ros.spin_until(lambda: node.refusals.count.get("setpoint", 0) == 1, 5, "refusal while inactive")
     assert "inactive" in node.refusals.last["setpoint"]
@@ -151,7 +154,7 @@ def test_lifecycle_through_its_services(ros):
 def test_autostart_and_the_node_api(ros):
     node = make(ros, rate=200.0)
     assert node.lifecycle_state == "active" and node.plant.powered
-    states = ros.collect(JointState, common.ACTUATOR_STATES)
+    states = ros.collect(JointState, ACTUATOR_STATES)
     ros.spin_until(lambda: len(states) >= 5, 10, "states")
     stamps = [messages.stamp_to_ns(m.header.stamp) for m in states]
     assert all(b > a for a, b in zip(stamps, stamps[1:], strict=False))  # each measurement once, in order
@@ -178,8 +181,8 @@ def test_step_command_rated_speed_and_stroke_end(ros, dynamics, servo_v, linear_
     end'; coupled, the limit switch has cut the power: its effort is 0."""
     node = make(ros, dynamics=dynamics, servo_voltage=servo_v, linear_voltage=linear_v, rate=200.0,
                 rate_factor=4.0)
-    states = ros.collect(JointState, common.ACTUATOR_STATES)
-    pub = publisher(ros, JointState, common.ROBOT_JOINT_COMMAND)
+    states = ros.collect(JointState, ACTUATOR_STATES)
+    pub = publisher(ros, JointState, ROBOT_JOINT_COMMAND)
     pub.publish(command(["thumb_rotation_joint", "finger_2_actuator"], "position", [-0.7, 0.03]))
     ros.spin_until(lambda: node.applied == 1, 5, "command applied")
     assert node.clamped == 1
@@ -209,8 +212,8 @@ def test_voltage_drop_at_run_time_slows_the_servo(ros):
     moves (still 0.5 rad from its command, beyond the saturation error 0.27 rad) changes its speed in
     that ratio (both less the same small load)."""
     node = make(ros, dynamics="kinematic", servo_voltage=7.4, rate=200.0)
-    states = ros.collect(JointState, common.ACTUATOR_STATES)
-    pub = publisher(ros, JointState, common.ROBOT_JOINT_COMMAND)
+    states = ros.collect(JointState, ACTUATOR_STATES)
+    pub = publisher(ros, JointState, ROBOT_JOINT_COMMAND)
     pub.publish(command(["thumb_rotation_joint"], "position", [-0.7]))
     ros.spin_until(lambda: states and abs(states[-1].velocity[THUMB]) > 0, 10, "thumb moving")
     fast = abs(states[-1].velocity[THUMB])
@@ -252,8 +255,8 @@ def test_coupled_mode_reproduces_simulate_coupled(ros, reference):
     0.1 leaves the node 10 x the time it needs, so it does not slip even on a loaded machine (at 0.25 it
     did, once, with two other test suites running)."""
     node = make(ros, rate=200.0, rate_factor=0.1)
-    states = ros.collect(JointState, common.ACTUATOR_STATES)
-    pub = publisher(ros, JointTrajectory, common.SETPOINT)
+    states = ros.collect(JointState, ACTUATOR_STATES)
+    pub = publisher(ros, JointTrajectory, SETPOINT)
     ros.spin_until(lambda: states, 10, "first state")
     t0 = node.plant.t
     assert node.plant.steps * DT <= T_HOLD / 2, "the node ran ahead of the test"
@@ -313,13 +316,13 @@ def test_faults_at_run_time(ros):
     value holds while the actuator moves on; fault.power_cut: unpowered, restored it holds; each shows
     as 'faulted: <why>' on /diagnostics (ERROR while active)."""
     node = make(ros, rate=200.0)
-    states = ros.collect(JointState, common.ACTUATOR_STATES)
-    diags = ros.collect(DiagnosticArray, common.DIAGNOSTICS_TOPIC)
+    states = ros.collect(JointState, ACTUATOR_STATES)
+    diags = ros.collect(DiagnosticArray, DIAGNOSTICS_TOPIC)
     ros.spin_until(lambda: len(states) >= 2, 10, "states")
     assert set_params(node, fault__stall=["arm_joint_2"], fault__freeze=["arm_joint_1"])[0].successful
     assert node.plant.stalled[1] and node.plant.frozen[0]
     n = len(states)
-    pub = publisher(ros, JointState, common.ROBOT_JOINT_COMMAND)
+    pub = publisher(ros, JointState, ROBOT_JOINT_COMMAND)
     pub.publish(command(["arm_joint_1"], "position", [Q0[0] + 0.3]))
     ros.spin_until(lambda: len(states) >= n + 20 and abs(node.plant.q[0] - Q0[0]) > 0.1, 10, "joint 1 moving")
     after = np.array([m.position for m in states[n:]])
@@ -328,12 +331,12 @@ def test_faults_at_run_time(ros):
     ros.spin_until(lambda: any(s.name == "/hardware_sim: arm_joint_2" and s.message == "faulted: stalled (fault)"
                                for d in diags for s in d.status), 5, "stall diagnostic")
     s = status_of(node, "arm_joint_1")
-    assert s.message == "faulted: sensor frozen" and s.level == common.ERROR
+    assert s.message == "faulted: sensor frozen" and s.level == ERROR
     assert set_params(node, fault__stall=[], fault__freeze="")[0].successful
     assert not node.plant.stalled.any() and not node.plant.frozen.any()
     assert set_params(node, fault__power_cut=True)[0].successful
     assert not node.plant.powered and status_of(node, "arm_joint_3").message == "faulted: unpowered"
-    assert status_of(node, "arm_joint_3").level == common.ERROR
+    assert status_of(node, "arm_joint_3").level == ERROR
     assert set_params(node, fault__power_cut=False)[0].successful
     assert node.plant.powered and np.array_equal(node.plant.command, node.plant.q)
 
@@ -343,13 +346,13 @@ def test_noise_and_latency(ros):
     (200 samples: +-15 %); latency: each state is published at least `latency` after its stamp."""
     node = make(ros, rate=500.0, noise__position_std=1e-3, noise__seed=4, latency=0.02,
                 fault__stall=list(CONTROL_NAMES))
-    states = ros.collect(JointState, common.ACTUATOR_STATES)
+    states = ros.collect(JointState, ACTUATOR_STATES)
     lag = []
 
     def on_state(m):
         lag.append(node.stamp_ns(node.plant.t) - messages.stamp_to_ns(m.header.stamp))
 
-    ros.helper.create_subscription(JointState, common.ACTUATOR_STATES, on_state, 10)
+    ros.helper.create_subscription(JointState, ACTUATOR_STATES, on_state, 10)
     ros.spin_until(lambda: len(states) >= 200, 20, "200 states")
     pos = np.array([m.position for m in states])
     assert np.std(pos[:, 4]) == pytest.approx(1e-3, rel=0.15)
@@ -366,8 +369,8 @@ def test_joint_command_modes(ros):
     of its small load's compliance lag), then an effort
     (finger 3's rod pushed by 20 N: applied as asked, inside its envelope; it extends)."""
     node = make(ros, rate=200.0)
-    states = ros.collect(JointState, common.ACTUATOR_STATES)
-    pub = publisher(ros, JointState, common.ROBOT_JOINT_COMMAND)
+    states = ros.collect(JointState, ACTUATOR_STATES)
+    pub = publisher(ros, JointState, ROBOT_JOINT_COMMAND)
     before = node.plant.command.copy()
     pub.publish(command(["finger_3_actuator", "thumb_rotation_joint"], "position", [0.01, 0.1]))
     ros.spin_until(lambda: node.applied == 1, 5, "position command")
@@ -444,9 +447,9 @@ def test_bad_start_parameters(ros, kw, why):
 
 def test_bad_inputs_are_refused_and_the_node_goes_on(ros):
     node = make(ros, rate=200.0)
-    states = ros.collect(JointState, common.ACTUATOR_STATES)
-    sp = publisher(ros, JointTrajectory, common.SETPOINT)
-    cmd = publisher(ros, JointState, common.ROBOT_JOINT_COMMAND)
+    states = ros.collect(JointState, ACTUATOR_STATES)
+    sp = publisher(ros, JointTrajectory, SETPOINT)
+    cmd = publisher(ros, JointState, ROBOT_JOINT_COMMAND)
     good = Q0.copy()
     good[THUMB] = 0.2
     now = node.stamp_ns(node.plant.t)
@@ -501,7 +504,7 @@ def test_bad_inputs_are_refused_and_the_node_goes_on(ros):
 
 def test_effort_command_refused_in_kinematic_mode(ros):
     node = make(ros, dynamics="kinematic")
-    cmd = publisher(ros, JointState, common.ROBOT_JOINT_COMMAND)
+    cmd = publisher(ros, JointState, ROBOT_JOINT_COMMAND)
     cmd.publish(command(["finger_2_actuator"], "effort", [1.0]))
     ros.spin_until(lambda: node.refusals.count.get("command", 0) == 1, 5, "refusal")
     assert "coupled" in node.refusals.last["command"]
@@ -515,7 +518,7 @@ def test_clock_and_rate_factor(ros):
     rate_factor 0.2 the simulated time runs at most 0.2 x the wall time."""
     node = make(ros, rate=200.0, publish_clock=True, rate_factor=0.2)
     clocks = ros.collect(Clock, "/clock")
-    states = ros.collect(JointState, common.ACTUATOR_STATES)
+    states = ros.collect(JointState, ACTUATOR_STATES)
     ros.spin_until(lambda: len(clocks) >= 3 and states, 10, "clock")
     t_wall0, c0 = time.monotonic(), messages.stamp_to_ns(clocks[-1].clock)
     ros.spin_until(lambda: len(clocks) >= 60, 10, "60 clocks")
@@ -536,7 +539,7 @@ def test_console_script_publishes_and_stops_on_sigint(ros):
     p = subprocess.Popen([str(ROOT / ".venv/bin/hardware_sim"), "--ros-args", "-r", "__ns:=/hw_script",
                           "-p", "rate:=50.0"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
     try:
-        got = ros.collect(JointState, f"/hw_script/{common.ACTUATOR_STATES}")
+        got = ros.collect(JointState, f"/hw_script/{ACTUATOR_STATES}")
         deadline = time.monotonic() + 60
         while len(got) < 3:
             assert time.monotonic() < deadline and p.poll() is None, p.poll()

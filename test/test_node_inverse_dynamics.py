@@ -33,7 +33,10 @@ from handarm_ros.core.dynamics import Loads, efforts_virtual_power, inverse_dyna
     with_payload
 from handarm_ros.core.estimation import AccelerationEstimator
 from handarm_ros.core.model import CONTROL_NAMES
-from handarm_ros.nodes import common, messages
+from handarm_ros.nodes import messages
+from handarm_ros.nodes.diagnostics import OK, WARN
+from handarm_ros.nodes.qos import (ACTUATOR_EFFORTS, ACTUATOR_STATES, DIAGNOSTICS_TOPIC, JOINT_REACTIONS, LATCHED,
+                                   SETPOINT, STREAM, TIP_WRENCH, WRENCH_MARKERS)
 from handarm_ros.nodes.inputs import ACCEL_MAX_GAP
 from handarm_ros.nodes.inverse_dynamics import InverseDynamicsNode
 from handarm_ros.sizing import EXCEEDS, size_actuators
@@ -83,14 +86,14 @@ class Rig:
     def __init__(self, ros, **kw):
         self.ros = ros
         self.node = n = ros.add(InverseDynamicsNode(context=ros.context, parameter_overrides=params(**kw)))
-        self.efforts = ros.collect(JointState, common.ACTUATOR_EFFORTS)
-        self.reactions = ros.collect(PointCloud2, common.JOINT_REACTIONS)
-        self.markers = ros.collect(MarkerArray, common.WRENCH_MARKERS)
-        self.diags = ros.collect(DiagnosticArray, common.DIAGNOSTICS_TOPIC)
+        self.efforts = ros.collect(JointState, ACTUATOR_EFFORTS)
+        self.reactions = ros.collect(PointCloud2, JOINT_REACTIONS)
+        self.markers = ros.collect(MarkerArray, WRENCH_MARKERS)
+        self.diags = ros.collect(DiagnosticArray, DIAGNOSTICS_TOPIC)
         h = ros.helper
-        self.sp = h.create_publisher(JointTrajectory, common.SETPOINT, common.STREAM)
-        self.st = h.create_publisher(JointState, common.ACTUATOR_STATES, common.STREAM)
-        self.tip = {d: h.create_publisher(WrenchStamped, common.TIP_WRENCH.format(d), common.STREAM)
+        self.sp = h.create_publisher(JointTrajectory, SETPOINT, STREAM)
+        self.st = h.create_publisher(JointState, ACTUATOR_STATES, STREAM)
+        self.tip = {d: h.create_publisher(WrenchStamped, TIP_WRENCH.format(d), STREAM)
                     for d in range(1, 6)}
         ros.spin_until(lambda: n.efforts_pub.get_subscription_count() > 0
                        and n.reactions_pub.get_subscription_count() > 0
@@ -177,7 +180,7 @@ def check_outputs(e, r, model, q, qd, qdd, loads=None):
 
 def test_efforts_and_reactions_equal_the_core_with_exact_stamps(ros):
     rig = Rig(ros)
-    names = ros.collect(String, common.JOINT_REACTIONS + "/names", qos=common.LATCHED)  # a late joiner
+    names = ros.collect(String, JOINT_REACTIONS + "/names", qos=LATCHED)  # a late joiner
     q, qd, qdd = samples(5)
     for i in range(5):
         e, r = rig.send(messages.setpoint_msg(stamp(i), q[i], qd[i], qdd[i]))
@@ -301,7 +304,7 @@ def test_parameter_refusals_give_the_core_reason_and_keep_the_state(ros):
 
 
 def test_a_bad_override_at_start_is_one_line_and_exit_2():
-    """What common.run turns a ValueError at construction into: the node refuses to start."""
+    """What runner.run turns a ValueError at construction into: the node refuses to start."""
     import rclpy
 
     ctx = rclpy.Context()
@@ -327,7 +330,7 @@ def test_diagnostics_warn_for_servo_2_at_the_thesis_peak_and_ok_for_small_loads(
 
     rig = Rig(ros)
     rig.send(messages.setpoint_msg(stamp(0), Q[i], QD[i], QDD[i]))
-    s2 = rig.status("arm_joint_2", common.WARN)
+    s2 = rig.status("arm_joint_2", WARN)
     v = values(s2)
     assert float(v["effort (N m)"]) == pytest.approx(eff[i, 1], rel=1e-5)
     assert float(v["rating (N m)"]) == 0.59
@@ -339,14 +342,14 @@ def test_diagnostics_warn_for_servo_2_at_the_thesis_peak_and_ok_for_small_loads(
     arr = next(a for a in reversed(rig.diags) if s2 in a.status)
     by_name = {s.name: s for s in arr.status}
     for r in size_actuators(MODEL, [t[i]], eff[i:i + 1], QD[i:i + 1]):
-        assert by_name[f"/{NODE}: {r.name}"].level == (common.WARN if r.status == EXCEEDS else common.OK), r.name
-    assert by_name[f"/{NODE}: arm_joint_7"].level == common.OK  # 0.18 N m, 31 % of its stall torque
-    assert by_name[f"/{NODE}: input"].level == common.OK
+        assert by_name[f"/{NODE}: {r.name}"].level == (WARN if r.status == EXCEEDS else OK), r.name
+    assert by_name[f"/{NODE}: arm_joint_7"].level == OK  # 0.18 N m, 31 % of its stall torque
+    assert by_name[f"/{NODE}: input"].level == OK
 
     # without gravity and at rest servo 2 carries nothing: OK, published on the change
     assert rig.node.set_parameters([Parameter("gravity", value=[0.0, 0.0, 0.0])])[0].successful
     rig.send(messages.setpoint_msg(stamp(1), Q[i], np.zeros(13), np.zeros(13)))
-    s2 = rig.status("arm_joint_2", common.OK)
+    s2 = rig.status("arm_joint_2", OK)
     assert float(values(s2)["load (%)"]) == 0.0
 
 
@@ -392,7 +395,7 @@ def test_every_bad_setpoint_is_refused_and_the_node_answers_after(ros):
         rig.send(msg, accepted=False)
         assert reason in rig.node.refusals.last["setpoint"], (reason, rig.node.refusals.last)
     assert rig.node.refusals.count["setpoint"] == len(bad)
-    s = rig.status("input", common.WARN)
+    s = rig.status("input", WARN)
     assert "refused setpoint" in s.message
     e, r = rig.send(messages.setpoint_msg(stamp(40), q, qd, qdd))
     assert list(e.effort) == good_efforts
@@ -510,8 +513,8 @@ def test_console_script_answers_a_setpoint_and_stops_on_sigint(ros):
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
     try:
         q, qd, qdd = (x[3] for x in samples(5))
-        pub = ros.helper.create_publisher(JointTrajectory, f"/id_script/{common.SETPOINT}", common.STREAM)
-        got = ros.collect(JointState, f"/id_script/{common.ACTUATOR_EFFORTS}")
+        pub = ros.helper.create_publisher(JointTrajectory, f"/id_script/{SETPOINT}", STREAM)
+        got = ros.collect(JointState, f"/id_script/{ACTUATOR_EFFORTS}")
         sent = []
         deadline = time.monotonic() + 40  # a fresh environment compiles the kernel (~10 s)
         # Until discovery completes a set-point can be lost (volatile): keep sending, new stamps each time.

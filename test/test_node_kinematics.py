@@ -23,7 +23,10 @@ from handarm_ros.core import kinematics, load_model, load_motion
 from handarm_ros.core.errors import AssemblyError
 from handarm_ros.core.estimation import AccelerationEstimator
 from handarm_ros.core.model import CONTROL_NAMES
-from handarm_ros.nodes import common, messages
+from handarm_ros.nodes import messages
+from handarm_ros.nodes.diagnostics import WARN
+from handarm_ros.nodes.qos import (ACTUATOR_STATES, DIAGNOSTICS_TOPIC, JOINT_STATES, LATCHED, MARKERS, POINT_STATES,
+                                   ROBOT_DESCRIPTION, SETPOINT, STREAM)
 from handarm_ros.nodes.inputs import ACCEL_MAX_GAP
 from handarm_ros.nodes.kinematics import KinematicsNode
 
@@ -56,12 +59,12 @@ class Rig:
     def __init__(self, ros, source="setpoint", **kw):
         self.ros = ros
         self.node = ros.add(KinematicsNode(context=ros.context, parameter_overrides=params(source=source, **kw)))
-        self.joints = ros.collect(JointState, common.JOINT_STATES)
-        self.points = ros.collect(PointCloud2, common.POINT_STATES)
-        self.markers = ros.collect(MarkerArray, common.MARKERS)
-        self.diags = ros.collect(DiagnosticArray, common.DIAGNOSTICS_TOPIC)
-        self.sp = ros.helper.create_publisher(JointTrajectory, common.SETPOINT, common.STREAM)
-        self.st = ros.helper.create_publisher(JointState, common.ACTUATOR_STATES, common.STREAM)
+        self.joints = ros.collect(JointState, JOINT_STATES)
+        self.points = ros.collect(PointCloud2, POINT_STATES)
+        self.markers = ros.collect(MarkerArray, MARKERS)
+        self.diags = ros.collect(DiagnosticArray, DIAGNOSTICS_TOPIC)
+        self.sp = ros.helper.create_publisher(JointTrajectory, SETPOINT, STREAM)
+        self.st = ros.helper.create_publisher(JointState, ACTUATOR_STATES, STREAM)
         n = self.node
         ros.spin_until(lambda: n.joint_states_pub.get_subscription_count() > 0
                        and n.point_states_pub.get_subscription_count() > 0
@@ -122,17 +125,17 @@ def test_urdf_and_point_names_reach_a_late_joiner(ros):
     q, qd, qdd = motion_samples(2)
     js, _ = rig.send(messages.setpoint_msg(stamp(0), q[1], qd[1], qdd[1]))
     # Subscribed only now, long after the one publication at start: transient local delivers it.
-    urdf = ros.collect(String, common.ROBOT_DESCRIPTION, qos=common.LATCHED)
-    names = ros.collect(String, common.POINT_STATES + "/names", qos=common.LATCHED)
+    urdf = ros.collect(String, ROBOT_DESCRIPTION, qos=LATCHED)
+    names = ros.collect(String, POINT_STATES + "/names", qos=LATCHED)
     ros.spin_until(lambda: urdf and names, 10, "latched robot_description and point names")
     root = ET.fromstring(urdf[0].data)
     joints = [j.get("name") for j in root.iter("joint")]
     assert len(joints) == 45 and list(js.name) == joints
     assert len(root.findall("link")) == 46 and root.find("link").get("name") == "world"
     assert names[0].data.split("\n") == list(MODEL.point_names) and len(MODEL.point_names) == 115
-    pubs = ros.helper.get_publishers_info_by_topic("/" + common.ROBOT_DESCRIPTION)
-    assert [p.qos_profile.durability for p in pubs] == [common.LATCHED.durability]
-    assert [p.qos_profile.reliability for p in pubs] == [common.LATCHED.reliability]
+    pubs = ros.helper.get_publishers_info_by_topic("/" + ROBOT_DESCRIPTION)
+    assert [p.qos_profile.durability for p in pubs] == [LATCHED.durability]
+    assert [p.qos_profile.reliability for p in pubs] == [LATCHED.reliability]
 
 
 def test_measured_states_with_estimated_accelerations(ros):
@@ -250,9 +253,9 @@ def test_every_bad_setpoint_is_refused_and_the_node_answers_after(ros):
     spheres = rig.node.markers().markers[-1]
     np.testing.assert_array_equal([[p.x, p.y, p.z] for p in spheres.points], messages.read_cloud(good[1])[1][:, :3])
     # /diagnostics says so, with the reason and the figures.
-    ros.spin_until(lambda: any(s.level == common.WARN and "earlier than the previous" in s.message
+    ros.spin_until(lambda: any(s.level == WARN and "earlier than the previous" in s.message
                                for d in rig.diags for s in d.status), 10, "a diagnostics warning")
-    st = [s for d in rig.diags for s in d.status if s.level == common.WARN][-1]
+    st = [s for d in rig.diags for s in d.status if s.level == WARN][-1]
     assert st.name == "/kinematics: kinematics"
     values = {kv.key: kv.value for kv in st.values}
     assert values["refused setpoint"] == str(len(bad)) and "input rate (Hz)" in values
@@ -369,8 +372,8 @@ def test_console_script_answers_in_its_namespace_and_stops_on_sigint(ros):
         q, qd, qdd = (x[2] for x in motion_samples(3))
         pubs, got = {}, {}
         for ns in procs:
-            pubs[ns] = ros.helper.create_publisher(JointTrajectory, f"{ns}/{common.SETPOINT}", common.STREAM)
-            got[ns] = ros.collect(JointState, f"{ns}/{common.JOINT_STATES}")
+            pubs[ns] = ros.helper.create_publisher(JointTrajectory, f"{ns}/{SETPOINT}", STREAM)
+            got[ns] = ros.collect(JointState, f"{ns}/{JOINT_STATES}")
         sent = {ns: [] for ns in procs}
         i = 0
         deadline = time.monotonic() + 30  # the first start in a fresh environment loads numba's cache

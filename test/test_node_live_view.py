@@ -10,7 +10,8 @@ from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from websockets.sync.client import connect
 
-from handarm_ros.nodes import common, messages
+from handarm_ros.nodes import messages
+from handarm_ros.nodes.qos import ACTUATOR_STATES, STREAM
 from handarm_ros.nodes.live_view import LiveView
 
 SUBPROTOCOL = "foxglove.sdk.v1"  # what foxglove-sdk 0.30 speaks (the app offers it)
@@ -22,7 +23,7 @@ def numbered(i):
 
 def test_live_view_serves_topics_to_a_foxglove_websocket_client(ros):
     live = ros.add(LiveView(context=ros.context, parameter_overrides=params(port=0, discovery_period=0.05)))
-    pub = ros.helper.create_publisher(JointState, common.ACTUATOR_STATES, common.STREAM)
+    pub = ros.helper.create_publisher(JointState, ACTUATOR_STATES, STREAM)
     ros.spin_until(lambda: "/handarm/actuator_states" in live.channels, 20, "live_view to subscribe")
     with connect(f"ws://127.0.0.1:{live.port}", subprotocols=[SUBPROTOCOL], open_timeout=10) as ws:
         assert ws.subprotocol == SUBPROTOCOL

@@ -11,7 +11,7 @@ from rosgraph_msgs.msg import Clock
 from std_msgs.msg import String
 from websockets.sync.client import connect
 
-from handarm_ros.nodes import common
+from handarm_ros.nodes.qos import LATCHED
 from handarm_ros.nodes.live_view import LiveView
 
 SUBPROTOCOL = "foxglove.sdk.v1"
@@ -43,7 +43,7 @@ def _session(ros, live, until, timeout=30.0):
 
 def test_every_topic_by_default_and_the_time_of_clock(ros):
     live = ros.add(LiveView(context=ros.context, parameter_overrides=params(port=0, discovery_period=0.05)))
-    other = ros.helper.create_publisher(String, "/not/of/the/suite", common.LATCHED)
+    other = ros.helper.create_publisher(String, "/not/of/the/suite", LATCHED)
     other.publish(String(data="x"))
     clock = ros.helper.create_publisher(Clock, "/clock", 10)
     ros.spin_until(lambda: "/not/of/the/suite" in live.channels, 20, "live_view to take any topic")
@@ -62,8 +62,8 @@ def test_every_topic_by_default_and_the_time_of_clock(ros):
 def test_regex_selects_and_without_clock_the_node_time_is_broadcast(ros):
     live = ros.add(LiveView(context=ros.context, parameter_overrides=params(
         port=0, discovery_period=0.05, regex="^/keep/")))
-    keep = ros.helper.create_publisher(String, "/keep/this", common.LATCHED)
-    drop = ros.helper.create_publisher(String, "/drop/that", common.LATCHED)
+    keep = ros.helper.create_publisher(String, "/keep/this", LATCHED)
+    drop = ros.helper.create_publisher(String, "/drop/that", LATCHED)
     keep.publish(String(data="a"))
     drop.publish(String(data="b"))
     ros.spin_until(lambda: "/keep/this" in live.channels, 20, "the regex topic")

@@ -17,7 +17,9 @@ from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from handarm_ros.bags import bag_info, open_bag
-from handarm_ros.nodes import common, messages
+from handarm_ros.nodes import messages
+from handarm_ros.nodes.qos import (ACTUATOR_EFFORTS, ACTUATOR_STATES, JOINT_STATES, LATCHED, ROBOT_DESCRIPTION,
+                                   SETPOINT, STREAM)
 from handarm_ros.nodes.player import Player
 from handarm_ros.nodes.recorder import Recorder
 
@@ -44,8 +46,8 @@ def wait_subscribed(ros, pub, timeout=20.0):
 def test_recorder_records_raw_messages_with_types_and_offered_qos(ros, tmp_path):
     out = tmp_path / "bag"
     rec = ros.add(Recorder(context=ros.context, parameter_overrides=params(output=str(out), discovery_period=0.05)))
-    pub = ros.helper.create_publisher(JointState, common.ACTUATOR_STATES, common.STREAM)
-    latched = ros.helper.create_publisher(String, common.ROBOT_DESCRIPTION, common.LATCHED)
+    pub = ros.helper.create_publisher(JointState, ACTUATOR_STATES, STREAM)
+    latched = ros.helper.create_publisher(String, ROBOT_DESCRIPTION, LATCHED)
     latched.publish(String(data="<robot name='handarm'/>"))  # before the recorder subscribes: latched
     wait_subscribed(ros, pub)
     sent = [numbered(i) for i in range(300)]
@@ -76,7 +78,7 @@ def test_sigterm_mid_run_loses_nothing(ros, tmp_path):
     p = _start_recorder(out)
     try:
         # a publisher history as long as the burst: the loss tested is the recorder's, not the publisher's
-        pub = ros.helper.create_publisher(JointState, common.ACTUATOR_STATES, 4000)
+        pub = ros.helper.create_publisher(JointState, ACTUATOR_STATES, 4000)
         wait_subscribed(ros, pub)
         n = 2000
         for i in range(n):  # as fast as rclpy publishes (~20k/s): the recorder is mid-stream at the signal
@@ -94,7 +96,7 @@ def test_sigkill_leaves_a_bag_readable_up_to_its_last_chunk(ros, tmp_path):
     out = tmp_path / "bag"
     p = _start_recorder(out, "-p", "flush_period:=0.05")
     try:
-        pub = ros.helper.create_publisher(JointState, common.ACTUATOR_STATES, common.STREAM)
+        pub = ros.helper.create_publisher(JointState, ACTUATOR_STATES, STREAM)
         wait_subscribed(ros, pub)
         for i in range(500):
             pub.publish(numbered(i))
@@ -121,7 +123,7 @@ def _record_suite(ros, out, seconds=1.0):
 
     rec = ros.add(Recorder(context=ros.context, parameter_overrides=params(
         output=str(out), discovery_period=0.05,
-        topics=[common.SETPOINT, common.JOINT_STATES, common.ACTUATOR_EFFORTS])))
+        topics=[SETPOINT, JOINT_STATES, ACTUATOR_EFFORTS])))
     kin = ros.add(KinematicsNode(context=ros.context, parameter_overrides=params(marker_rate=0.0)))
     dyn = ros.add(InverseDynamicsNode(context=ros.context))
     ros.spin_until(lambda: len(rec.subs) == 2, 60, "recorder on the outputs")
@@ -188,7 +190,7 @@ def test_replayed_setpoints_reproduce_kinematics_and_inverse_dynamics(ros, tmp_p
 
     a, b = tmp_path / "a", tmp_path / "b"
     n = _record_suite(ros, a)
-    rec, player = _play(ros, a, b, [common.SETPOINT, common.JOINT_STATES, common.ACTUATOR_EFFORTS],
+    rec, player = _play(ros, a, b, [SETPOINT, JOINT_STATES, ACTUATOR_EFFORTS],
                         topics=["/handarm/setpoint"])
     kin = ros.add(KinematicsNode(context=ros.context, parameter_overrides=params(marker_rate=0.0)))
     dyn = ros.add(InverseDynamicsNode(context=ros.context))

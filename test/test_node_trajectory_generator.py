@@ -26,7 +26,9 @@ from builtin_interfaces.msg import Duration
 
 from _ros import params, require_isolation, stop_process
 from handarm_ros.core import CONTROL_NAMES, Motion, ParameterLaw, load_model, load_motion
-from handarm_ros.nodes import common, messages
+from handarm_ros.nodes import messages
+from handarm_ros.nodes.diagnostics import OK, WARN
+from handarm_ros.nodes.qos import DIAGNOSTICS, SETPOINT, STREAM
 from handarm_ros.nodes.trajectory_generator import TrajectoryGeneratorNode
 
 N = len(CONTROL_NAMES)
@@ -46,7 +48,7 @@ def make(ros, **kw) -> TrajectoryGeneratorNode:
 
 
 def setpoints(ros):
-    return ros.collect(JointTrajectory, common.SETPOINT, common.STREAM)
+    return ros.collect(JointTrajectory, SETPOINT, STREAM)
 
 
 def read(msgs):
@@ -113,7 +115,7 @@ def our_statuses(diag, node):
 def test_plays_the_thesis_scenario_at_its_stamps_then_holds(ros):
     node = make(ros, rate=200.0)
     got = setpoints(ros)
-    diag = ros.collect(DiagnosticArray, "/diagnostics", common.DIAGNOSTICS)
+    diag = ros.collect(DiagnosticArray, "/diagnostics", DIAGNOSTICS)
     ros.spin_until(lambda: node.playback.running, 10, "autostart")
     origin = node.playback.origin_ns
     spin_past(ros, got, origin + 1_100_000_000)  # the 0.8 s motion, then holding
@@ -133,7 +135,7 @@ def test_plays_the_thesis_scenario_at_its_stamps_then_holds(ros):
                                for s in our_statuses(diag, node) for kv in s.values), 5, "holding diagnostic")
     st = our_statuses(diag, node)[-1]
     values = {kv.key: kv.value for kv in st.values}
-    assert st.level == common.OK and "at the end" in st.message
+    assert st.level == OK and "at the end" in st.message
     assert values["source"] == "scenario" and values["loop"] == "none"
     assert float(values["motion time (s)"]) > 0.8 and float(values["duration (s)"]) == 0.8
 
@@ -166,7 +168,7 @@ def test_sim_time_late_ticks_do_not_slow_the_motion(ros):
     node = make(ros, rate=100.0, use_sim_time=True)
     got = setpoints(ros)
     clock = ros.helper.create_publisher(Clock, "/clock", 10)
-    ros.spin_until(lambda: clock.get_subscription_count() > 0 and node.count_subscribers(common.SETPOINT) > 0,
+    ros.spin_until(lambda: clock.get_subscription_count() > 0 and node.count_subscribers(SETPOINT) > 0,
                    10, "clock and set-point subscriptions")
     assert not got  # the simulated clock stands at 0 until /clock: no tick yet
     t = 50_000_000_000
@@ -268,7 +270,7 @@ def test_goal_of_a_subset_reaches_its_waypoints(ros, law, moving):
     names = ["finger_3_actuator", "arm_joint_2"]  # any order, a subset
     # slow enough for the actuators' no-load speeds (15 mm/s for the rods): faster goals are refused
     wp = [(1.5, [0.010, 2.0]), (2.5, [0.004, 1.9])]
-    pub = ros.helper.create_publisher(JointTrajectory, f"/{node.get_name()}/goal", common.STREAM)
+    pub = ros.helper.create_publisher(JointTrajectory, f"/{node.get_name()}/goal", STREAM)
     ros.spin_until(lambda: pub.get_subscription_count() > 0, 10, "goal subscription")
     pub.publish(goal_msg(names, wp))
     ros.spin_until(lambda: node.goals_accepted == 1, 10, "goal accepted")
@@ -331,8 +333,8 @@ BAD_GOALS = [
 def test_bad_goals_are_refused_and_the_node_keeps_publishing(ros):
     node = make(ros, rate=200.0, autostart=False)
     got = setpoints(ros)
-    diag = ros.collect(DiagnosticArray, "/diagnostics", common.DIAGNOSTICS)
-    pub = ros.helper.create_publisher(JointTrajectory, f"/{node.get_name()}/goal", common.STREAM)
+    diag = ros.collect(DiagnosticArray, "/diagnostics", DIAGNOSTICS)
+    pub = ros.helper.create_publisher(JointTrajectory, f"/{node.get_name()}/goal", STREAM)
     ros.spin_until(lambda: pub.get_subscription_count() > 0, 10, "goal subscription")
     for k, (what, msg, reason) in enumerate(BAD_GOALS, start=1):
         pub.publish(msg)
@@ -346,17 +348,17 @@ def test_bad_goals_are_refused_and_the_node_keeps_publishing(ros):
         assert not qd.any()
 
     def warned():  # on change (at most 10 Hz) or at the next 1 Hz publication
-        sts = [s for s in our_statuses(diag, node) if s.level == common.WARN and "last goal refused" in s.message]
+        sts = [s for s in our_statuses(diag, node) if s.level == WARN and "last goal refused" in s.message]
         return sts and {kv.key: kv.value for kv in sts[-1].values}.get("refused goal") == str(len(BAD_GOALS))
 
     ros.spin_until(warned, 5, "refusal diagnostic")
-    st = [s for s in our_statuses(diag, node) if s.level == common.WARN][-1]
+    st = [s for s in our_statuses(diag, node) if s.level == WARN][-1]
     values = {kv.key: kv.value for kv in st.values}
     assert values["goals refused"] == str(len(BAD_GOALS)) and "outside its range" in values["last refused goal"]
     # A good goal clears the warning.
     pub.publish(goal_msg(["arm_joint_1"], [(0.2, [0.1])]))
     ros.spin_until(lambda: node.goals_accepted == 1, 10, "good goal")
-    ros.spin_until(lambda: our_statuses(diag, node)[-1].level == common.OK, 5, "warning cleared")
+    ros.spin_until(lambda: our_statuses(diag, node)[-1].level == OK, 5, "warning cleared")
 
 
 # --------------------------------------------------------------------------- parameters
@@ -389,7 +391,7 @@ def test_parameters_refused_with_reason_and_rate_change_applies(ros):
 
 
 def test_console_script_publishes_and_stops_on_sigint(ros):
-    got = ros.collect(JointTrajectory, "/tg_proc/handarm/setpoint", common.STREAM)
+    got = ros.collect(JointTrajectory, "/tg_proc/handarm/setpoint", STREAM)
     p = subprocess.Popen([str(BIN / "trajectory_generator"), "--ros-args", "-r", "__ns:=/tg_proc",
                           "-p", "rate:=200.0", "-p", "loop:=forth_back"],
                          stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,

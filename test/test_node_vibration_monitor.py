@@ -14,7 +14,7 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
-from handarm_ros.nodes import common
+from handarm_ros.nodes.qos import ACTUATOR_STATES, DIAGNOSTICS_TOPIC, STREAM
 from handarm_ros.nodes.vibration_monitor import (
     CONFIDENCE,
     FREQUENCY,
@@ -42,8 +42,8 @@ class Rig:
         self.node = ros.add(VibrationMonitorNode(context=ros.context, parameter_overrides=params(**kw)))
         self.freq = ros.collect(Float64, FREQUENCY)
         self.conf = ros.collect(Float64, CONFIDENCE)
-        self.diags = ros.collect(DiagnosticArray, common.DIAGNOSTICS_TOPIC)
-        self.pub = ros.helper.create_publisher(JointState, common.ACTUATOR_STATES, common.STREAM)
+        self.diags = ros.collect(DiagnosticArray, DIAGNOSTICS_TOPIC)
+        self.pub = ros.helper.create_publisher(JointState, ACTUATOR_STATES, STREAM)
         ros.spin_until(lambda: self.pub.get_subscription_count() > 0
                        and self.node.freq_pub.get_subscription_count() > 0, 10, "discovery")
 

@@ -27,7 +27,9 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from _ros import params, stop_process
 from handarm_ros.core import load_model, load_motion
 from handarm_ros.core.model import CONTROL_NAMES
-from handarm_ros.nodes import common, messages
+from handarm_ros.nodes import messages
+from handarm_ros.nodes.qos import (ACTUATOR_EFFORTS, ACTUATOR_STATES, DIAGNOSTICS, DIAGNOSTICS_TOPIC, JOINT_STATES,
+                                   SETPOINT, STREAM, TIP_WRENCH)
 from handarm_ros.nodes.hardware_sim import HardwareSimNode
 from handarm_ros.nodes.inverse_dynamics import InverseDynamicsNode
 from handarm_ros.nodes.kinematics import KinematicsNode
@@ -65,10 +67,9 @@ class Feed:
         self.ros = ros
         self.node = ros.add(cls(context=ros.context, parameter_overrides=params(source=source, **kw)))
         self.out = ros.collect(JointState, output)
-        typ, topic = (JointTrajectory, common.SETPOINT) if source == "setpoint" else (JointState,
-                                                                                      common.ACTUATOR_STATES)
-        self.pub = ros.helper.create_publisher(typ, topic, common.STREAM)
-        self.wrench = {d: ros.helper.create_publisher(WrenchStamped, common.TIP_WRENCH.format(d), common.STREAM)
+        typ, topic = (JointTrajectory, SETPOINT) if source == "setpoint" else (JointState, ACTUATOR_STATES)
+        self.pub = ros.helper.create_publisher(typ, topic, STREAM)
+        self.wrench = {d: ros.helper.create_publisher(WrenchStamped, TIP_WRENCH.format(d), STREAM)
                        for d in range(1, 6)} if cls is InverseDynamicsNode else {}
         ros.spin_until(lambda: self.pub.get_subscription_count() > 0
                        and all(p.get_subscription_count() > 0 for p in self.wrench.values()), 10, "discovery")
@@ -103,7 +104,7 @@ class Feed:
         return node.input.last_reason
 
 
-NODES = [(KinematicsNode, common.JOINT_STATES), (InverseDynamicsNode, common.ACTUATOR_EFFORTS)]
+NODES = [(KinematicsNode, JOINT_STATES), (InverseDynamicsNode, ACTUATOR_EFFORTS)]
 
 
 # --------------------------------------------------------------------------- 1. stamps cannot lock out
@@ -143,7 +144,7 @@ def test_1_a_stream_that_jumps_back_and_stays_is_taken_up_after_three(ros, cls, 
 
 def test_1_hardware_sim_uses_the_same_rule(ros):
     node = ros.add(HardwareSimNode(context=ros.context, parameter_overrides=params(rate=200.0)))
-    pub = ros.helper.create_publisher(JointTrajectory, common.SETPOINT, common.STREAM)
+    pub = ros.helper.create_publisher(JointTrajectory, SETPOINT, STREAM)
     ros.spin_until(lambda: pub.get_subscription_count() > 0, 10, "discovery")
     sim = node._sim_ns()
     q0 = np.array(node.get_parameter("initial_positions").value)
@@ -160,7 +161,7 @@ def test_1_hardware_sim_uses_the_same_rule(ros):
 
 def test_2_invalid_change_state_requests_get_success_false_and_the_node_goes_on(ros):
     node = ros.add(HardwareSimNode(context=ros.context, parameter_overrides=params(rate=100.0)))
-    states = ros.collect(JointState, common.ACTUATOR_STATES)
+    states = ros.collect(JointState, ACTUATOR_STATES)
     cli = ros.helper.create_client(ChangeState, "/hardware_sim/change_state")
     for t in (Transition(id=Transition.TRANSITION_ACTIVATE), Transition(id=99), Transition(label="bogus"),
               Transition(id=Transition.TRANSITION_CLEANUP)):  # activate while active, unknown id and label
@@ -199,7 +200,7 @@ def test_2_after_shutdown_the_process_exits_0(ros):
 
 
 def test_3_absurd_tip_wrenches_are_refused_and_set_points_go_on(ros):
-    f = Feed(ros, InverseDynamicsNode, common.ACTUATOR_EFFORTS)
+    f = Feed(ros, InverseDynamicsNode, ACTUATOR_EFFORTS)
     t = now_ns(f.node)
     f.send(sp(t), accepted=True)
     ref = np.array(f.out[-1].effort)
@@ -220,7 +221,7 @@ def test_3_absurd_tip_wrenches_are_refused_and_set_points_go_on(ros):
 
 def test_3_a_wrench_that_makes_the_dynamics_fail_is_named_and_dropped(ros):
     # a huge (but admitted) wrench with a huge max: the dynamics overflow, the wrench is blamed and dropped
-    f = Feed(ros, InverseDynamicsNode, common.ACTUATOR_EFFORTS, max_tip_force=1e9)
+    f = Feed(ros, InverseDynamicsNode, ACTUATOR_EFFORTS, max_tip_force=1e9)
     t = now_ns(f.node)
     f.send(sp(t), accepted=True)
     ref = np.array(f.out[-1].effort)
@@ -277,7 +278,7 @@ def test_4_absurd_finite_rates_are_refused_not_turned_into_absurd_efforts(ros, c
     f.send(msg(t + 3_000_000), accepted=True)
 
 def test_4_a_set_point_without_velocities_is_taken_as_zeros(ros):
-    f = Feed(ros, InverseDynamicsNode, common.ACTUATOR_EFFORTS)
+    f = Feed(ros, InverseDynamicsNode, ACTUATOR_EFFORTS)
     t = now_ns(f.node)
     f.send(sp(t, qd=np.zeros(13), qdd=np.zeros(13)), accepted=True)
     ref = np.array(f.out[-1].effort)
@@ -292,7 +293,7 @@ def test_4_a_set_point_without_velocities_is_taken_as_zeros(ros):
 
 def test_5_a_goal_faster_than_the_servo_is_refused_with_the_reason(ros):
     node = ros.add(TrajectoryGeneratorNode(context=ros.context, parameter_overrides=params(autostart=False)))
-    pub = ros.helper.create_publisher(JointTrajectory, "/trajectory_generator/goal", common.STREAM)
+    pub = ros.helper.create_publisher(JointTrajectory, "/trajectory_generator/goal", STREAM)
     ros.spin_until(lambda: pub.get_subscription_count() > 0, 10, "discovery")
     q1 = float(node.playback.position(now_ns(node))[0])
     goal = JointTrajectory(joint_names=["arm_joint_1"],
@@ -342,7 +343,7 @@ def test_6_a_bad_value_is_one_line_for_hardware_sim_too():
 def test_6_an_unknown_parameter_is_named_in_a_warning(ros):
     p = subprocess.Popen([str(BIN / "trajectory_generator"), "--ros-args", "-p", "no_such:=1.0"],
                          stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    sub = ros.collect(JointTrajectory, common.SETPOINT, common.STREAM)
+    sub = ros.collect(JointTrajectory, SETPOINT, STREAM)
     ros.spin_until(lambda: len(sub) > 0, 60, "set-points")
     out, err = stop_process(p)
     assert p.returncode == 0 and "parameter 'no_such' is not a parameter of this node" in err, err
@@ -483,7 +484,7 @@ def test_10_the_monitor_line_fits_labels_peaks_and_does_not_flicker(ros):
     from handarm_ros.nodes.bringup import make_monitor
 
     mon = ros.add(make_monitor(Node, context=ros.context, model=MODEL, hardware="/hardware_sim"))
-    pub = ros.helper.create_publisher(DiagnosticArray, common.DIAGNOSTICS_TOPIC, common.DIAGNOSTICS)
+    pub = ros.helper.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, DIAGNOSTICS)
     ros.spin_until(lambda: pub.get_subscription_count() > 0, 10, "discovery")
 
     def diag(word):

@@ -22,7 +22,8 @@ from sensor_msgs.msg import JointState, PointCloud2
 from trajectory_msgs.msg import JointTrajectory
 
 from _ros import stop_process
-from handarm_ros.nodes import common
+from handarm_ros.nodes.qos import (ACTUATOR_EFFORTS, ACTUATOR_STATES, DIAGNOSTICS, DIAGNOSTICS_TOPIC, JOINT_STATES,
+                                   POINT_STATES, SETPOINT, STREAM)
 from handarm_ros.nodes.messages import stamp_to_ns
 
 BIN = Path(sys.executable).parent
@@ -61,7 +62,7 @@ def procs():
 
 
 def _counter(ros, msg_type, topic):
-    got = ros.collect(msg_type, topic, common.STREAM)
+    got = ros.collect(msg_type, topic, STREAM)
     return got
 
 
@@ -70,10 +71,10 @@ def test_pipeline_across_processes_killed_node_rejoins(ros, procs):
     rate = ("--ros-args", "-p", "rate:=100.0")
     started = {n: procs(n, *(rate if n in ("trajectory_generator", "hardware_sim") else ()))
                for n in reversed(NODES)}
-    setpoints = _counter(ros, JointTrajectory, common.SETPOINT)
-    states = _counter(ros, JointState, common.ACTUATOR_STATES)
-    joints = _counter(ros, JointState, common.JOINT_STATES)
-    efforts = _counter(ros, JointState, common.ACTUATOR_EFFORTS)
+    setpoints = _counter(ros, JointTrajectory, SETPOINT)
+    states = _counter(ros, JointState, ACTUATOR_STATES)
+    joints = _counter(ros, JointState, JOINT_STATES)
+    efforts = _counter(ros, JointState, ACTUATOR_EFFORTS)
     ros.spin_until(lambda: min(map(len, (setpoints, states, joints, efforts))) >= 20, START_TIMEOUT,
                    "all four streams")
     assert len(joints[-1].name) == 45 and len(efforts[-1].effort) == 13
@@ -109,10 +110,10 @@ def test_two_namespaced_hand_arms_without_crosstalk(ros, procs):
         # rate: both trajectory_generator's and hardware_sim's; nodes.yaml's sections apply in any namespace
         procs("bringup", "--quiet", "--ros-args", "-r", f"__ns:=/{ns}", "-p", "rate:=50.0",
               "-p", f"frame_id:={ns}_world")
-    setpoints = {ns: _counter(ros, JointTrajectory, f"/{ns}/{common.SETPOINT}") for ns in sides}
-    got = {ns: _counter(ros, JointState, f"/{ns}/{common.ACTUATOR_EFFORTS}") for ns in sides}
-    joints = {ns: _counter(ros, JointState, f"/{ns}/{common.JOINT_STATES}") for ns in sides}
-    clouds = {ns: _counter(ros, PointCloud2, f"/{ns}/{common.POINT_STATES}") for ns in sides}
+    setpoints = {ns: _counter(ros, JointTrajectory, f"/{ns}/{SETPOINT}") for ns in sides}
+    got = {ns: _counter(ros, JointState, f"/{ns}/{ACTUATOR_EFFORTS}") for ns in sides}
+    joints = {ns: _counter(ros, JointState, f"/{ns}/{JOINT_STATES}") for ns in sides}
+    clouds = {ns: _counter(ros, PointCloud2, f"/{ns}/{POINT_STATES}") for ns in sides}
     streams = (setpoints, got, joints, clouds)
 
     def answered(ns):
@@ -129,9 +130,9 @@ def test_two_namespaced_hand_arms_without_crosstalk(ros, procs):
         assert {m.header.frame_id for m in clouds[ns]} == {f"{ns}_world"}, ns
     h = ros.helper
     for ns in ("left", "right"):
-        for topic in (common.SETPOINT, common.ACTUATOR_STATES, common.JOINT_STATES, common.ACTUATOR_EFFORTS):
+        for topic in (SETPOINT, ACTUATOR_STATES, JOINT_STATES, ACTUATOR_EFFORTS):
             assert _publisher_namespaces(h, f"/{ns}/{topic}") == [f"/{ns}"], (ns, topic)
-    for topic in (common.SETPOINT, common.ACTUATOR_STATES, common.JOINT_STATES, common.ACTUATOR_EFFORTS):
+    for topic in (SETPOINT, ACTUATOR_STATES, JOINT_STATES, ACTUATOR_EFFORTS):
         assert h.get_publishers_info_by_topic(f"/{topic}") == [], f"un-namespaced publisher on /{topic}"
 
 
@@ -140,7 +141,7 @@ def test_console_scripts_on_either_executor(ros, procs, executor, monkeypatch):
     monkeypatch.setenv("HANDARM_EXECUTOR", executor)
     p = procs("inverse_dynamics")
     gen = procs("trajectory_generator")
-    efforts = _counter(ros, JointState, common.ACTUATOR_EFFORTS)
+    efforts = _counter(ros, JointState, ACTUATOR_EFFORTS)
     ros.spin_until(lambda: len(efforts) >= 10, START_TIMEOUT, f"efforts on the {executor} executor")
     for proc in (gen, p):
         rc, _, err = proc.stop()
@@ -174,7 +175,7 @@ def test_bringup_runs_for_its_duration_and_prints_status(tmp_path):
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_bringup_stops_cleanly_on_a_signal(ros, procs, sig):
     p = procs("bringup", "--quiet")
-    efforts = _counter(ros, JointState, common.ACTUATOR_EFFORTS)
+    efforts = _counter(ros, JointState, ACTUATOR_EFFORTS)
     ros.spin_until(lambda: len(efforts) >= 5, START_TIMEOUT, "efforts from the bringup")
     rc, out, err = p.stop(sig)
     assert rc == 0, err[-2000:]
@@ -202,7 +203,7 @@ def test_bringup_monitor_reads_only_its_own_hardware_diagnostics(ros):
 
     mon = ros.add(make_monitor(Node, context=ros.context, model=load_model(), hardware="/left/hardware_sim",
                                namespace="/left"))
-    pub = ros.helper.create_publisher(DiagnosticArray, common.DIAGNOSTICS_TOPIC, common.DIAGNOSTICS)
+    pub = ros.helper.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, DIAGNOSTICS)
     ros.spin_until(lambda: pub.get_subscription_count() > 0, 10, "the monitor's /diagnostics subscription")
 
     def st(hw, act, level, word):

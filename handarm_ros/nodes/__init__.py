@@ -2,5 +2,6 @@
 messages/parameters and calls into :mod:`handarm_ros.core`.
 
 * :mod:`.messages`: message <-> array conversion (the only place a layout is defined);
-* :mod:`.common`: QoS, parameter declaration, diagnostics, the main() body.
+* :mod:`.qos`, :mod:`.params`, :mod:`.diagnostics`, :mod:`.runner`: QoS and topic names, parameter
+  declaration, diagnostics, the main() body.
 """

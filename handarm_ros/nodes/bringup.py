@@ -146,8 +146,9 @@ def make_monitor(node_cls: type[Node], context: Context | None = None, model: Mo
 
     from ..core.model import CONTROL_NAMES
     from ..core.rating import load_ratio, rating_arrays, ratings
-    from . import common
+    from .diagnostics import OK
     from .messages import stamp_to_ns
+    from .qos import ACTUATOR_EFFORTS, ACTUATOR_STATES, DIAGNOSTICS, DIAGNOSTICS_TOPIC, JOINT_STATES, SETPOINT, STREAM
 
     class Monitor(node_cls):  # type: ignore[misc,valid-type]  # a Node class chosen by the caller
         def __init__(self) -> None:
@@ -161,11 +162,11 @@ def make_monitor(node_cls: type[Node], context: Context | None = None, model: Mo
             self.ratings = rating_arrays(ratings(model)).effort if model is not None else None
             self.index = {n: i for i, n in enumerate(CONTROL_NAMES)}
             sub = self.create_subscription
-            sub(JointTrajectory, common.SETPOINT, lambda m: self.rates["setpoint"].add(), common.STREAM)
-            sub(JointState, common.ACTUATOR_STATES, lambda m: self.rates["states"].add(), common.STREAM)
-            sub(JointState, common.JOINT_STATES, lambda m: self.rates["joint_states"].add(), common.STREAM)
-            sub(JointState, common.ACTUATOR_EFFORTS, self._efforts, common.STREAM)
-            sub(DiagnosticArray, common.DIAGNOSTICS_TOPIC, self._diagnostics, common.DIAGNOSTICS)
+            sub(JointTrajectory, SETPOINT, lambda m: self.rates["setpoint"].add(), STREAM)
+            sub(JointState, ACTUATOR_STATES, lambda m: self.rates["states"].add(), STREAM)
+            sub(JointState, JOINT_STATES, lambda m: self.rates["joint_states"].add(), STREAM)
+            sub(JointState, ACTUATOR_EFFORTS, self._efforts, STREAM)
+            sub(DiagnosticArray, DIAGNOSTICS_TOPIC, self._diagnostics, DIAGNOSTICS)
             self.t0 = time.monotonic()
 
         def _efforts(self, msg: Any) -> None:
@@ -188,7 +189,7 @@ def make_monitor(node_cls: type[Node], context: Context | None = None, model: Mo
                 # its full name in hardware_id: /diagnostics is global, another hand-arm's are not ours
                 _, _, act = s.name.partition(": ")
                 if act in self.index and s.hardware_id == hardware:
-                    if s.level == common.OK:
+                    if s.level == OK:
                         self.not_ok.pop(act, None)
                     else:
                         self.not_ok[act] = s.message
@@ -233,8 +234,7 @@ def main(argv: list[str] | None = None) -> int:
     from ..core.errors import HandarmError
     from ..core.warmup import announce_if_cold
     from ..entry import Interrupted
-    from . import common
-    from .common import internal_error
+    from .runner import StopSignal, init, internal_error, spin, warn_unknown_parameters
 
     argv = list(sys.argv[1:] if argv is None else argv)
     cut = argv.index("--ros-args") if "--ros-args" in argv else len(argv)
@@ -248,22 +248,22 @@ def main(argv: list[str] | None = None) -> int:
     if not params_file.is_file():
         print(f"bringup: error: parameters file {params_file} not found", file=sys.stderr)
         return USAGE_ERROR
-    stop = common.StopSignal(raising=True)
+    stop = StopSignal(raising=True)
     nodes = []
     code = 0
     try:
         # The default file first, so that the user's own arguments override it.
-        common.init(["bringup", "--ros-args", "--params-file", str(params_file), *ros_args])
+        init(["bringup", "--ros-args", "--params-file", str(params_file), *ros_args])
         announce_if_cold("bringup")
         from .hardware_sim import HardwareSimNode
         from .inverse_dynamics import InverseDynamicsNode
         from .kinematics import KinematicsNode
         from .trajectory_generator import TrajectoryGeneratorNode
-        from .common import load_model_param
+        from .params import load_model_param
 
         for cls in (HardwareSimNode, KinematicsNode, InverseDynamicsNode, TrajectoryGeneratorNode):
             nodes.append(cls())
-            common.warn_unknown_parameters(nodes[-1])
+            warn_unknown_parameters(nodes[-1])
         model = load_model_param(nodes[0].get_parameter("model").value)
         monitor = None if args.quiet else make_monitor(Node, model=model,
                                                        hardware=nodes[0].get_fully_qualified_name())
@@ -280,7 +280,7 @@ def main(argv: list[str] | None = None) -> int:
             monitor.create_timer(1.0, lambda: _print(monitor.lines(), args.verbose))
         stop.raising = False
         if not stop.stop:
-            common.spin(executor, stop, args.duration)
+            spin(executor, stop, args.duration)
     except (KeyboardInterrupt, ExternalShutdownException, Interrupted):
         code = 0
     except Exception as exc:  # noqa: BLE001

@@ -81,8 +81,11 @@ from ..core.errors import HandarmError
 from ..core.model import CONTROL_NAMES, N_CONTROL
 from ..core.pacing import Pacer
 from ..core.plant import DT, DYNAMICS, EFFORT, FAULTED, POSITION, VELOCITY, Plant, PlantError, Sensors
-from . import common, messages
-from .common import Param, StopSignal
+from . import messages
+from .diagnostics import ERROR, OK, WARN, Diagnostics, Refusals, status
+from .params import Param, declare, load_model_param, load_motion_param
+from .qos import ACTUATOR_STATES, ROBOT_JOINT_COMMAND, ROBOT_JOINT_STATES, SETPOINT, STREAM
+from .runner import StopSignal, run
 from .cost import CallbackCost
 
 CLOCK_TOPIC = "/clock"  # absolute, as rclpy's TimeSource subscribes to it
@@ -90,12 +93,12 @@ FIELD_MODES = {"position": POSITION, "velocity": VELOCITY, "effort": EFFORT}
 DIAG_EVERY_NS = 50_000_000  # statuses are costly next to a step: looked at for a change at most 20 times a second
 SOURCES = {"setpoint": "set-point", "command": "command"}  # the command streams, as refusals name them
 
-_LEVELS = {"ok": common.OK, "speed-limited": common.WARN, "torque-limited": common.WARN,
-           "at stroke end": common.WARN, "stalled": common.ERROR, FAULTED: common.ERROR}
+_LEVELS = {"ok": OK, "speed-limited": WARN, "torque-limited": WARN,
+           "at stroke end": WARN, "stalled": ERROR, FAULTED: ERROR}
 
 
 def _scenario_start() -> list[float]:
-    motion = common.load_motion_param("")
+    motion = load_motion_param("")
     return [float(x) for x in motion.evaluate(np.array([motion.t_start]))[0][0]]
 
 
@@ -171,7 +174,7 @@ class HardwareSimNode(LifecycleNode):
         super().__init__(node_name, **kwargs)
         self._params = _params()
         try:
-            self.values = common.declare(self, self._params)
+            self.values = declare(self, self._params)
             for name, text in NAME_LISTS.items():
                 self.values[name] = self.declare_parameter(
                     name, [], ParameterDescriptor(name=name, description=text, dynamic_typing=True)).value
@@ -184,7 +187,7 @@ class HardwareSimNode(LifecycleNode):
                 raise ValueError(f"parameter {name}: {exc}") from None
         self.add_on_set_parameters_callback(self._check_params)
         self.add_post_set_parameters_callback(self._apply_params)
-        self.refusals = common.Refusals(self)
+        self.refusals = Refusals(self)
         self.plant: Plant | None = None
         self.sensors: Sensors | None = None
         self.active = False
@@ -198,7 +201,7 @@ class HardwareSimNode(LifecycleNode):
         self._clock_sent_ns = -1
         self.pacer: Pacer | None = None
         self._reset_counters()
-        self.diagnostics = common.Diagnostics(self, self._collect)
+        self.diagnostics = Diagnostics(self, self._collect)
         self._guard_change_state()
         if self.values["autostart"]:
             if self.trigger_configure() != TransitionCallbackReturn.SUCCESS:
@@ -274,7 +277,7 @@ class HardwareSimNode(LifecycleNode):
     def _configure(self) -> TransitionCallbackReturn:
         v = self.values
         try:
-            model = common.load_model_param(v["model"])
+            model = load_model_param(v["model"])
             q0 = np.asarray(v["initial_positions"], dtype=float)
             if q0.shape != (N_CONTROL,):
                 raise ValueError(f"parameter initial_positions must be 13 numbers ({', '.join(CONTROL_NAMES)}), "
@@ -295,13 +298,13 @@ class HardwareSimNode(LifecycleNode):
         self.pacer = Pacer(plant.dt, self.get_clock().now().nanoseconds, self._steady.now().nanoseconds,
                            v["rate"], v["rate_factor"])
         self._measured = False
-        self.states_pub = self.create_publisher(JointState, common.ACTUATOR_STATES, common.STREAM)
-        self.mirror_pub = self.create_publisher(JointState, common.ROBOT_JOINT_STATES, common.STREAM)
+        self.states_pub = self.create_publisher(JointState, ACTUATOR_STATES, STREAM)
+        self.mirror_pub = self.create_publisher(JointState, ROBOT_JOINT_STATES, STREAM)
         self._states_out = messages.JointStateOut(CONTROL_NAMES)  # names set once, refilled per state
         self._pubs = [self.states_pub, self.mirror_pub]
-        self._subs = [self.create_subscription(JointTrajectory, common.SETPOINT, self._on_setpoint, common.STREAM),
-                      self.create_subscription(JointState, common.ROBOT_JOINT_COMMAND, self._on_command,
-                                               common.STREAM)]
+        self._subs = [self.create_subscription(JointTrajectory, SETPOINT, self._on_setpoint, STREAM),
+                      self.create_subscription(JointState, ROBOT_JOINT_COMMAND, self._on_command,
+                                               STREAM)]
         self._set_clock(v["publish_clock"])
         self._start_timer()
         self.get_logger().info(f"configured: {v['dynamics']} dynamics of {model.source}, {plant.method} at "
@@ -378,7 +381,7 @@ class HardwareSimNode(LifecycleNode):
 
     def _set_clock(self, on: bool) -> None:
         if on and self._clock_pub is None:
-            self._clock_pub = self.create_publisher(ClockMsg, CLOCK_TOPIC, common.STREAM)
+            self._clock_pub = self.create_publisher(ClockMsg, CLOCK_TOPIC, STREAM)
         elif not on and self._clock_pub is not None:
             self.destroy_publisher(self._clock_pub)
             self._clock_pub = None
@@ -606,7 +609,7 @@ class HardwareSimNode(LifecycleNode):
                 values[f"last {gate.what} stamp re-anchor"] = gate.last_reanchor
         if plant is None:
             msg = f"{state}" + (f": configure failed: {self.error}" if self.error else "")
-            return [common.status(self, "plant", common.ERROR if self.error else common.WARN, msg, values)]
+            return [status(self, "plant", ERROR if self.error else WARN, msg, values)]
         if self._cost_steps:
             per_step = self._cost_ns / self._cost_steps
             # the fraction of each simulated step's wall budget left: 1 - cost / (dt / rate_factor)
@@ -627,24 +630,24 @@ class HardwareSimNode(LifecycleNode):
         })
         if self.last_step_error:
             values["last refused step"] = self.last_step_error
-        level, msg = common.OK, f"{state}, {plant.dynamics}"
+        level, msg = OK, f"{state}, {plant.dynamics}"
         if state != "active":
-            level, msg = common.WARN, f"{state}: actuators unpowered"
+            level, msg = WARN, f"{state}: actuators unpowered"
         if self._margin == self._margin and self._margin < 0.0:
-            level, msg = common.WARN, f"{msg}; behind real time (margin {self._margin:.2f})"
+            level, msg = WARN, f"{msg}; behind real time (margin {self._margin:.2f})"
         if self.refused_steps:
-            level, msg = common.ERROR, f"{msg}; {self.refused_steps} step(s) refused: {self.last_step_error}"
-        out = [common.status(self, "plant", level, msg, values)]
+            level, msg = ERROR, f"{msg}; {self.refused_steps} step(s) refused: {self.last_step_error}"
+        out = [status(self, "plant", level, msg, values)]
         q, qd, eff = plant.measure()
         why = plant.fault_reasons()
         for k, (name, st) in enumerate(zip(CONTROL_NAMES, plant.statuses(), strict=True)):
             if st == FAULTED:
                 # unpowered because the node is not active is its state, not a fault
-                lvl = common.WARN if why[k] == "unpowered" and state != "active" else common.ERROR
+                lvl = WARN if why[k] == "unpowered" and state != "active" else ERROR
                 text = f"{st}: {why[k]}"
             else:
                 lvl, text = _LEVELS[st], st
-            out.append(common.status(self, name, lvl, text, {
+            out.append(status(self, name, lvl, text, {
                 "position": float(q[k]), "velocity": float(qd[k]), "effort": float(eff[k]),
                 "mode": ("position", "velocity", "effort")[plant.mode[k]], "target": float(plant.target[k]),
                 "voltage (V)": float(plant.voltage[k])}))
@@ -661,7 +664,7 @@ def _serve(executor: Executor, node: HardwareSimNode, stop: StopSignal) -> int:
 
 
 def main(args: list[str] | None = None) -> int:
-    return common.run(HardwareSimNode, args, serve=_serve, compiles=True)
+    return run(HardwareSimNode, args, serve=_serve, compiles=True)
 
 
 if __name__ == "__main__":

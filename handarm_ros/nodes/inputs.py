@@ -40,11 +40,13 @@ from ..core.admission import MAX_ACCELERATION, RANGE_TOLERANCE, SPEED_FACTOR, Sa
 from ..core.estimation import AccelerationEstimator
 from ..core.model import CONTROL_NAMES, N_CONTROL
 from ..core.playback import no_load_speeds
-from . import common, messages
-from .common import Param
+from . import messages
+from .diagnostics import OK, WARN, Refusals, status
+from .params import Param
+from .qos import ACTUATOR_STATES, SETPOINT, STREAM
 from .cost import CallbackCost
 
-SOURCES = {"setpoint": common.SETPOINT, "measured": common.ACTUATOR_STATES}
+SOURCES = {"setpoint": SETPOINT, "measured": ACTUATOR_STATES}
 ACCEL_MAX_GAP = 0.5  # s: a gap this long is a new motion, not a slow sample (the estimator restarts)
 REFUSAL_HOLD_NS = 2_000_000_000  # the input status says WARN this long after the last refusal
 
@@ -77,7 +79,7 @@ class MotionInput:
         self.node = node
         self._compute = compute
         self._on_restart = on_restart
-        self.refusals = common.Refusals(node)
+        self.refusals = Refusals(node)
         self.estimator = AccelerationEstimator(N_CONTROL, cutoff_hz, ACCEL_MAX_GAP)
         self.samples = 0  # accepted since start
         self.compute_ns = 0  # callback time of the last accepted sample
@@ -130,10 +132,10 @@ class MotionInput:
         self.gate.what = "state" if source == "measured" else "set-point"
         self.gate.strict = source == "measured"
         if source == "measured":
-            self._sub = self.node.create_subscription(JointState, SOURCES[source], self._on_state, common.STREAM)
+            self._sub = self.node.create_subscription(JointState, SOURCES[source], self._on_state, STREAM)
         else:
             self._sub = self.node.create_subscription(JointTrajectory, SOURCES[source], self._on_setpoint,
-                                                      common.STREAM)
+                                                      STREAM)
         self.restart()
 
     def restart(self) -> None:
@@ -242,12 +244,12 @@ class MotionInput:
         if self.gate.last_reanchor:
             values["last stamp re-anchor"] = self.gate.last_reanchor
         if time.monotonic_ns() - self._refused_at_ns < REFUSAL_HOLD_NS:
-            level, message = common.WARN, f"refused {self.last_reason}"
+            level, message = WARN, f"refused {self.last_reason}"
         elif self.samples == 0:
-            level, message = common.OK, f"waiting for {topic}"
+            level, message = OK, f"waiting for {topic}"
         else:
-            level, message = common.OK, f"{self._rate:.0f} Hz from {topic}"
-        return common.status(self.node, name, level, message, values)
+            level, message = OK, f"{self._rate:.0f} Hz from {topic}"
+        return status(self.node, name, level, message, values)
 
     def destroy(self) -> None:
         if self._jump is not None:

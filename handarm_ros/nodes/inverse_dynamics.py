@@ -67,8 +67,11 @@ from ..core.errors import HandarmError
 from ..core.model import CONTROL_NAMES, N_CONTROL, N_FINGERS, Model
 from ..core.stream import ActuatorLoad, SampleDynamics
 from ..core.rating import RATIO_TOL
-from . import common, inputs, messages
-from .common import Param
+from . import inputs, messages
+from .diagnostics import OK, STALE, WARN, Diagnostics, status
+from .params import Param, declare, load_model_param
+from .qos import ACTUATOR_EFFORTS, JOINT_REACTIONS, LATCHED, STREAM, TIP_WRENCH, WRENCH_MARKERS
+from .runner import run
 
 GLOBAL_FRAMES = ("", "world")  # frame ids a tip wrench may be given in: frame 0, the URDF's root link
 FINGERS = tuple(range(1, N_FINGERS + 1))
@@ -129,12 +132,12 @@ class InverseDynamicsNode(Node):
 
     def __init__(self, node_name: str = "inverse_dynamics", **kwargs: Any):
         super().__init__(node_name, **kwargs)
-        self.base_model = common.load_model_param(common.declare(self, [MODEL_PARAM])["model"])
-        values = common.declare(self, params(self.base_model.gravity))
+        self.base_model = load_model_param(declare(self, [MODEL_PARAM])["model"])
+        values = declare(self, params(self.base_model.gravity))
         self._values = dict(values)
         self.add_on_set_parameters_callback(self._check_params)
 
-        # Loads and payload from the parameters; an invalid override stops the node here (common.run: exit 2).
+        # Loads and payload from the parameters; an invalid override stops the node here (runner.run: exit 2).
         self._param_tf, self._param_tm = self._tip_params(values)
         self._gravity = _vec(values["gravity"], 3, "gravity")
         self._wrench_f = np.zeros((N_FINGERS, 3))
@@ -164,15 +167,15 @@ class InverseDynamicsNode(Node):
                                             len(self.dynamics.cloud))
         self.joint_names = list(self.model.joint_names)
 
-        self.efforts_pub = self.create_publisher(JointState, common.ACTUATOR_EFFORTS, common.STREAM)
-        self.reactions_pub = self.create_publisher(PointCloud2, common.JOINT_REACTIONS, common.STREAM)
-        self.names_pub = self.create_publisher(String, common.JOINT_REACTIONS + "/names", common.LATCHED)
-        self.markers_pub = self.create_publisher(MarkerArray, common.WRENCH_MARKERS, common.STREAM)
+        self.efforts_pub = self.create_publisher(JointState, ACTUATOR_EFFORTS, STREAM)
+        self.reactions_pub = self.create_publisher(PointCloud2, JOINT_REACTIONS, STREAM)
+        self.names_pub = self.create_publisher(String, JOINT_REACTIONS + "/names", LATCHED)
+        self.markers_pub = self.create_publisher(MarkerArray, WRENCH_MARKERS, STREAM)
         self.names_pub.publish(messages.names_msg(self.joint_names))
 
         self._wrench_subs = [
-            self.create_subscription(WrenchStamped, common.TIP_WRENCH.format(d),
-                                     functools.partial(self._on_wrench, d), common.STREAM)
+            self.create_subscription(WrenchStamped, TIP_WRENCH.format(d),
+                                     functools.partial(self._on_wrench, d), STREAM)
             for d in FINGERS]
         self._marker_timer: Timer | None = None
         self._set_markers(values["wrench_markers"], values["wrench_marker_rate"])
@@ -181,7 +184,7 @@ class InverseDynamicsNode(Node):
                                         on_restart=self._on_restart)
         self.refusals = self.input.refusals
         self.add_post_set_parameters_callback(self._apply_params)
-        self.diagnostics = common.Diagnostics(self, self._collect)
+        self.diagnostics = Diagnostics(self, self._collect)
 
     # ------------------------------------------------------------------ loads and payload
 
@@ -424,7 +427,7 @@ class InverseDynamicsNode(Node):
         name = ld.names[i]
         unit, speed_unit = ld.units[i]
         if self.samples == 0:
-            return common.status(self, name, common.STALE, "no input yet")
+            return status(self, name, STALE, "no input yet")
         values = {f"effort ({unit})": float(ld.effort[i]),
                   f"rating ({unit})": float(ld.rating[i]),
                   "load (%)": 100.0 * float(ld.load[i])}
@@ -434,7 +437,7 @@ class InverseDynamicsNode(Node):
                        f"rated speed ({speed_unit})": float(ld.speed_rating[i]),
                        "speed (%)": 100.0 * float(ld.speed[i])})
         if not ld.exceeds[i]:
-            return common.status(self, name, common.OK, f"load {100.0 * ld.load[i]:.1f} %", values)
+            return status(self, name, OK, f"load {100.0 * ld.load[i]:.1f} %", values)
         rating = "stall torque" if ld.servo[i] else "nominal force"
         over = 1.0 + RATIO_TOL
         parts = []  # every check exceeded, the worst (sizing's limited_by) first
@@ -450,11 +453,11 @@ class InverseDynamicsNode(Node):
         worst = ld.limited_by(i)
         parts.sort(key=lambda p: p[0] != worst)
         message = "; ".join(text for _, text in parts)
-        return common.status(self, name, common.WARN, message, values)
+        return status(self, name, WARN, message, values)
 
 
 def main(args: list[str] | None = None) -> int:
-    return common.run(InverseDynamicsNode, args, compiles=True)
+    return run(InverseDynamicsNode, args, compiles=True)
 
 
 if __name__ == "__main__":

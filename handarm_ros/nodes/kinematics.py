@@ -47,8 +47,11 @@ from ..core.errors import HandarmError
 from ..core.model import N_CONTROL, N_FINGERS
 from ..core.stream import SampleKinematics
 from ..core.urdf import urdf_xml
-from . import common, inputs, messages
-from .common import Param
+from . import inputs, messages
+from .diagnostics import Diagnostics
+from .params import Param, declare, load_model_param
+from .qos import JOINT_STATES, LATCHED, MARKERS, POINT_STATES, ROBOT_DESCRIPTION, STREAM
+from .runner import run
 
 PARAMS = inputs.PARAMS + (
     Param("frame_id", "world", "frame of the point cloud and the markers: the URDF's root link (frame 0)"),
@@ -66,11 +69,11 @@ class KinematicsNode(Node):
 
     def __init__(self, node_name: str = "kinematics", **kwargs: Any):
         super().__init__(node_name, **kwargs)
-        values = common.declare(self, PARAMS)
+        values = declare(self, PARAMS)
         if not values["frame_id"].strip():
             raise ValueError("parameter frame_id must be a frame name, got ''")
         self.add_on_set_parameters_callback(self._check_params)
-        self.model = common.load_model_param(values["model"])
+        self.model = load_model_param(values["model"])
         model = self.model
 
         # Everything a sample needs that does not depend on it, built once.
@@ -91,11 +94,11 @@ class KinematicsNode(Node):
         self.sample(np.mean(model.admissible_ranges, axis=1), np.zeros(N_CONTROL), np.zeros(N_CONTROL))
         self.sample.cloud[:] = 0.0
 
-        self.joint_states_pub = self.create_publisher(JointState, common.JOINT_STATES, common.STREAM)
-        self.point_states_pub = self.create_publisher(PointCloud2, common.POINT_STATES, common.STREAM)
-        self.markers_pub = self.create_publisher(MarkerArray, common.MARKERS, common.STREAM)
-        self._pub_names = self.create_publisher(String, common.POINT_STATES + "/names", common.LATCHED)
-        self._pub_urdf = self.create_publisher(String, common.ROBOT_DESCRIPTION, common.LATCHED)
+        self.joint_states_pub = self.create_publisher(JointState, JOINT_STATES, STREAM)
+        self.point_states_pub = self.create_publisher(PointCloud2, POINT_STATES, STREAM)
+        self.markers_pub = self.create_publisher(MarkerArray, MARKERS, STREAM)
+        self._pub_names = self.create_publisher(String, POINT_STATES + "/names", LATCHED)
+        self._pub_urdf = self.create_publisher(String, ROBOT_DESCRIPTION, LATCHED)
         self._pub_names.publish(messages.names_msg(self.point_names))
         self._pub_urdf.publish(String(data=urdf_xml(model)))
 
@@ -111,7 +114,7 @@ class KinematicsNode(Node):
         self.input = inputs.MotionInput(self, values["source"], values["accel_cutoff_hz"], self._compute)
         self.refusals = self.input.refusals
         self.add_post_set_parameters_callback(self._apply_params)
-        self.diagnostics = common.Diagnostics(self, self._collect)
+        self.diagnostics = Diagnostics(self, self._collect)
 
     def destroy_node(self) -> None:
         self.input.destroy()
@@ -233,7 +236,7 @@ def _fill(points: list, xyz: np.ndarray) -> None:
 
 
 def main(args: list[str] | None = None) -> int:
-    return common.run(KinematicsNode, args, compiles=True)
+    return run(KinematicsNode, args, compiles=True)
 
 
 if __name__ == "__main__":

@@ -27,8 +27,8 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
 from ..bags.types import type_info
-from . import common
-from .common import Param
+from .params import Param, declare
+from .runner import run
 from .messages import stamp_to_ns
 from .recorder import TopicDiscovery, TopicSelection
 
@@ -50,7 +50,7 @@ class LiveView(Node):
         import foxglove
 
         super().__init__("live_view", **kwargs)
-        p = common.declare(self, PARAMS)
+        p = declare(self, PARAMS)
         self._fox = foxglove
         self.context_fox = foxglove.Context()
         from foxglove.websocket import Capability
@@ -110,7 +110,7 @@ class LiveView(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    return common.run(LiveView, args)
+    return run(LiveView, args)
 
 
 if __name__ == "__main__":

@@ -53,8 +53,10 @@ from std_srvs.srv import Trigger
 from rclpy.parameter import Parameter
 
 from ..bags import open_bag
-from . import common, messages
-from .common import Param, StopSignal
+from . import messages
+from .params import Param, declare
+from .qos import STREAM
+from .runner import StopSignal, run
 from .recorder import message_class
 
 PARAMS = (
@@ -159,7 +161,7 @@ class PlaybackClock:
 class Player(Node):
     def __init__(self, **kwargs: Any):
         super().__init__("player", **kwargs)
-        p = common.declare(self, PARAMS)
+        p = declare(self, PARAMS)
         if not p["bag"]:
             raise ValueError("parameter bag: give the bag to play (-p bag:=PATH)")
         self.bag = open_bag(p["bag"])
@@ -182,7 +184,7 @@ class Player(Node):
                 self.get_logger().warning(f"not playing {t.name}: its type {t.type} is not installed")
                 continue
             self.pubs[t.name] = self.create_publisher(cls, remaps.get(t.name, t.name), qos_of(t.qos))
-        self.clock_pub = self.create_publisher(Clock, "/clock", common.STREAM) if self.clock_on else None
+        self.clock_pub = self.create_publisher(Clock, "/clock", STREAM) if self.clock_on else None
         first = next(iter(self.bag.messages(topics=list(self.pubs))), None)  # reads one chunk, not the bag
         self.start_ns = (first.t_ns if first else 0) + round(p["start_offset"] * 1e9)
         self.end_ns = self.start_ns + round(p["playback_duration"] * 1e9) if p["playback_duration"] else None
@@ -394,7 +396,7 @@ def _serve(executor: Executor, node: Player, stop: StopSignal) -> int:
 def main(args: list[str] | None = None) -> int:
     from rclpy.executors import SingleThreadedExecutor
 
-    return common.run(Player, args, SingleThreadedExecutor, serve=_serve)
+    return run(Player, args, SingleThreadedExecutor, serve=_serve)
 
 
 if __name__ == "__main__":

@@ -46,14 +46,17 @@ from std_srvs.srv import Trigger
 
 from ..bags import COMPRESSIONS, STORAGES, BagError, BagWriter
 from ..bags.types import qos_record
-from . import common
-from .common import Param, StopSignal
+from .params import Param, declare
+from .qos import (ACTUATOR_EFFORTS, ACTUATOR_STATES, DIAGNOSTICS_TOPIC, JOINT_REACTIONS, JOINT_STATES, MARKERS,
+                  POINT_STATES, ROBOT_DESCRIPTION, ROBOT_JOINT_COMMAND, ROBOT_JOINT_STATES, SETPOINT, TIP_WRENCH,
+                  WRENCH_MARKERS)
+from .runner import StopSignal, run, spin
 
 SUITE_TOPICS = (
-    common.SETPOINT, common.ACTUATOR_STATES, common.ACTUATOR_EFFORTS, common.JOINT_STATES,
-    common.POINT_STATES, common.POINT_STATES + "/names", common.JOINT_REACTIONS, common.JOINT_REACTIONS + "/names",
-    common.MARKERS, common.WRENCH_MARKERS, *(common.TIP_WRENCH.format(d) for d in range(1, 6)),
-    common.ROBOT_DESCRIPTION, common.ROBOT_JOINT_COMMAND, common.ROBOT_JOINT_STATES, common.DIAGNOSTICS_TOPIC,
+    SETPOINT, ACTUATOR_STATES, ACTUATOR_EFFORTS, JOINT_STATES,
+    POINT_STATES, POINT_STATES + "/names", JOINT_REACTIONS, JOINT_REACTIONS + "/names",
+    MARKERS, WRENCH_MARKERS, *(TIP_WRENCH.format(d) for d in range(1, 6)),
+    ROBOT_DESCRIPTION, ROBOT_JOINT_COMMAND, ROBOT_JOINT_STATES, DIAGNOSTICS_TOPIC,
     "/clock", "trajectory_generator/goal",
 )
 
@@ -206,7 +209,7 @@ class Recorder(Node):
 
     def __init__(self, **kwargs: Any):
         super().__init__("recorder", **kwargs)
-        p = common.declare(self, PARAMS)
+        p = declare(self, PARAMS)
         self.output = Path(p["output"] or default_output()).absolute()
         open_ended = p["all_topics"] or p["regex"]
         names = [] if open_ended and list(p["topics"]) == list(SUITE_TOPICS) else p["topics"]
@@ -297,7 +300,7 @@ def drain(executor: Executor, node: Recorder, idle: float = 0.1, most: float = 1
 
 
 def _serve(executor: Executor, node: Recorder, stop: StopSignal) -> None:
-    common.spin(executor, stop)
+    spin(executor, stop)
     drain(executor, node)
 
 
@@ -310,7 +313,7 @@ def main(args: list[str] | None = None) -> int:
     # One thread and no EventsExecutor: the drain needs spin_once to return after a wait with nothing to do.
     from rclpy.executors import SingleThreadedExecutor
 
-    return common.run(Recorder, args, SingleThreadedExecutor, serve=_serve, finish=_finish)
+    return run(Recorder, args, SingleThreadedExecutor, serve=_serve, finish=_finish)
 
 
 if __name__ == "__main__":

@@ -48,26 +48,30 @@ from rcl_interfaces.msg import SetParametersResult
 
 from ..core.playback import (FORTH_BACK, GOAL, HOLDING, LOOPS, NONE, PLAYING, Playback, check_in_range,
                              no_load_speeds)
-from . import common, messages
+from . import messages
+from .diagnostics import OK, WARN, Diagnostics, Refusals, status
+from .params import Param, declare, load_model_param, load_motion_param
+from .qos import SETPOINT, STREAM
+from .runner import run
 from .cost import CallbackCost
 
 PARAMS = (
-    common.Param("scenario", "", "scenario YAML file of the motion to play ('' = config/scenario_thesis.yaml)",
-                 read_only=True),
-    common.Param("model", "", "model YAML file whose ranges goals must respect ('' = config/handarm.yaml)",
-                 read_only=True),
-    common.Param("rate", 100.0, "set-points published per second (Hz)", range=(1.0, 2000.0)),
-    common.Param("loop", NONE, "how the scenario plays: once then hold its last point; forth then back in "
-                 "time, again and again; or forth again and again (jumps back to its start)",
-                 choices=LOOPS, read_only=True),
-    common.Param("autostart", True, "play the scenario at the first tick; false: hold its first point "
-                 "until ~/start", read_only=True),
-    common.Param("servo_voltage", 6.0, "servo bus supply (V), as hardware_sim's: a goal asking more than a servo's "
-                 "no-load speed at it is refused", range=(0.0, 100.0)),
-    common.Param("linear_voltage", 12.0, "linear actuators' bus supply (V), as hardware_sim's: a goal asking more "
-                 "than a rod's no-load speed at it is refused", range=(0.0, 100.0)),
-    common.Param("goal_law", SMOOTH, "law between the waypoints of a goal: (4.1), at rest at each waypoint, "
-                 "or (4.2), constant speed", choices=(SMOOTH, LINEAR)),
+    Param("scenario", "", "scenario YAML file of the motion to play ('' = config/scenario_thesis.yaml)",
+          read_only=True),
+    Param("model", "", "model YAML file whose ranges goals must respect ('' = config/handarm.yaml)",
+          read_only=True),
+    Param("rate", 100.0, "set-points published per second (Hz)", range=(1.0, 2000.0)),
+    Param("loop", NONE, "how the scenario plays: once then hold its last point; forth then back in "
+          "time, again and again; or forth again and again (jumps back to its start)",
+          choices=LOOPS, read_only=True),
+    Param("autostart", True, "play the scenario at the first tick; false: hold its first point "
+          "until ~/start", read_only=True),
+    Param("servo_voltage", 6.0, "servo bus supply (V), as hardware_sim's: a goal asking more than a servo's "
+          "no-load speed at it is refused", range=(0.0, 100.0)),
+    Param("linear_voltage", 12.0, "linear actuators' bus supply (V), as hardware_sim's: a goal asking more "
+          "than a rod's no-load speed at it is refused", range=(0.0, 100.0)),
+    Param("goal_law", SMOOTH, "law between the waypoints of a goal: (4.1), at rest at each waypoint, "
+          "or (4.2), constant speed", choices=(SMOOTH, LINEAR)),
 )
 
 STATE_TEXT = {PLAYING: "playing the scenario", GOAL: "playing a goal", HOLDING: "holding"}
@@ -76,14 +80,14 @@ STATE_TEXT = {PLAYING: "playing the scenario", GOAL: "playing a goal", HOLDING: 
 class TrajectoryGeneratorNode(Node):
     def __init__(self, node_name: str = "trajectory_generator", **kwargs: Any):
         super().__init__(node_name, **kwargs)
-        p = common.declare(self, PARAMS)
-        self.model = common.load_model_param(p["model"])
-        motion = common.load_motion_param(p["scenario"])
+        p = declare(self, PARAMS)
+        self.model = load_model_param(p["model"])
+        motion = load_motion_param(p["scenario"])
         check_in_range(motion, self.model)
         self.playback = Playback(motion, p["loop"])
         self._voltages = {"servo_voltage": p["servo_voltage"], "linear_voltage": p["linear_voltage"]}
         self.speeds = self._speeds(self._voltages)  # ValueError naming the parameter: exit 2
-        self.refusals = common.Refusals(self)
+        self.refusals = Refusals(self)
         self._rate = float(p["rate"])
         self._goal_law = p["goal_law"]
         self._autostart = bool(p["autostart"])
@@ -92,17 +96,17 @@ class TrajectoryGeneratorNode(Node):
         self._goal_refused = False
         self._state = HOLDING
 
-        self._pub = self.create_publisher(JointTrajectory, common.SETPOINT, common.STREAM)
+        self._pub = self.create_publisher(JointTrajectory, SETPOINT, STREAM)
         self._setpoint_out = messages.SetpointOut()  # names set once, refilled per tick
         self.tick_cost = CallbackCost()  # the ticks' median and worst over the last second
-        self.create_subscription(JointTrajectory, "~/goal", self._on_goal, common.STREAM)
+        self.create_subscription(JointTrajectory, "~/goal", self._on_goal, STREAM)
         for name, call in (("start", self.playback.start), ("stop", self.playback.stop),
                            ("reset", self.playback.reset)):
             self.create_service(Trigger, f"~/{name}", self._trigger(name, call))
         self.add_on_set_parameters_callback(self._check_parameters)
         self.add_post_set_parameters_callback(self._on_parameters)
         self._timer = self.create_timer(1.0 / self._rate, self._tick)
-        self.diagnostics = common.Diagnostics(self, self._statuses)
+        self.diagnostics = Diagnostics(self, self._statuses)
         what = "plays it at the first tick" if self._autostart else "holds its first point until ~/start"
         self.get_logger().info(
             f"{motion.name}: {self.playback.duration:.6g} s, loop {p['loop']}, {self._rate:g} Hz; {what}")
@@ -203,9 +207,9 @@ class TrajectoryGeneratorNode(Node):
             text += f" (loop {pb.loop})"
         elif state == HOLDING:
             text += " at the end" if pb.ended(ns) else " (stopped)"
-        level = common.OK
+        level = OK
         if self._goal_refused:
-            level = common.WARN
+            level = WARN
             text += f"; last goal refused: {self.refusals.last.get('goal', '')}"
         values = {
             "state": state,
@@ -222,11 +226,11 @@ class TrajectoryGeneratorNode(Node):
         if pb.loop == FORTH_BACK and pb.source == "scenario":
             values["direction"] = "back" if pb.backwards(ns) else "forth"
         values.update(self.refusals.values())
-        return [common.status(self, "playback", level, text, values)]
+        return [status(self, "playback", level, text, values)]
 
 
 def main(args: list[str] | None = None) -> int:
-    return common.run(TrajectoryGeneratorNode, args)
+    return run(TrajectoryGeneratorNode, args)
 
 
 if __name__ == "__main__":

@@ -38,8 +38,10 @@ from ..core.admission import StampGate
 from ..core.errors import SignalError
 from ..core.vibration import dominant, resample_uniform
 from ..signals import field_value, parse_field_path
-from . import common
-from .common import Param
+from .diagnostics import OK, WARN, Diagnostics, Refusals, status
+from .params import Param, declare
+from .qos import STREAM
+from .runner import run
 
 MAX_SAMPLES = 200_000  # 20 s at 10 kHz
 FREQUENCY = "handarm/vibration/frequency"
@@ -80,7 +82,7 @@ def message_class(type_name: str) -> Any:
 class VibrationMonitorNode(Node):
     def __init__(self, node_name: str = "vibration_monitor", **kwargs: Any):
         super().__init__(node_name, **kwargs)
-        v = common.declare(self, PARAMS)
+        v = declare(self, PARAMS)
         cls = message_class(v["msg_type"])
         try:
             self._steps = parse_field_path(v["field"])
@@ -96,14 +98,14 @@ class VibrationMonitorNode(Node):
         self.analyses = 0
         self.frequency = math.nan
         self.confidence = 0.0
-        self.refusals = common.Refusals(self)
-        self.freq_pub = self.create_publisher(Float64, FREQUENCY, common.STREAM)
-        self.conf_pub = self.create_publisher(Float64, CONFIDENCE, common.STREAM)
+        self.refusals = Refusals(self)
+        self.freq_pub = self.create_publisher(Float64, FREQUENCY, STREAM)
+        self.conf_pub = self.create_publisher(Float64, CONFIDENCE, STREAM)
         self.add_on_set_parameters_callback(self._check)
         self.add_post_set_parameters_callback(self._apply)
         self._timer = self.create_timer(1.0 / v["rate"], self._analyse)
-        self.diagnostics = common.Diagnostics(self, self._collect)
-        self._sub = self.create_subscription(cls, v["topic"], self._on_msg, common.STREAM)
+        self.diagnostics = Diagnostics(self, self._collect)
+        self._sub = self.create_subscription(cls, v["topic"], self._on_msg, STREAM)
 
     # ------------------------------------------------------------------ parameters
 
@@ -192,17 +194,16 @@ class VibrationMonitorNode(Node):
         values = {"frequency_hz": self.frequency, "confidence": self.confidence, "samples": self.samples,
                   "field": self._v["field"], **self.refusals.values()}
         if not math.isfinite(self.frequency):
-            return [common.status(self, "vibration", common.WARN, "no peak: too few samples in the window",
-                                  values)]
+            return [status(self, "vibration", WARN, "no peak: too few samples in the window", values)]
         if self.near_band():
-            return [common.status(self, "vibration", common.WARN,
-                                  f"{self.frequency:.2f} Hz near the band {self._v['band_low']:g} ... "
-                                  f"{self._v['band_high']:g} Hz", values)]
-        return [common.status(self, "vibration", common.OK, f"{self.frequency:.2f} Hz", values)]
+            return [status(self, "vibration", WARN,
+                           f"{self.frequency:.2f} Hz near the band {self._v['band_low']:g} ... "
+                           f"{self._v['band_high']:g} Hz", values)]
+        return [status(self, "vibration", OK, f"{self.frequency:.2f} Hz", values)]
 
 
 def main(args: list[str] | None = None) -> int:
-    return common.run(VibrationMonitorNode, args)
+    return run(VibrationMonitorNode, args)
 
 
 if __name__ == "__main__":
