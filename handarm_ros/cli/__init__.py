@@ -84,8 +84,9 @@ from types import FrameType
 from typing import Any, NoReturn, TextIO
 
 from .. import __version__
-from ._common import EXIT_INTERRUPTED, EXIT_TERMINATED, EXIT_USAGE, MAX_SAMPLES, PROG, CliError, Progress, \
+from ._common import EXIT_INTERRUPTED, EXIT_TERMINATED, EXIT_USAGE, MAX_SAMPLES, PROG, Progress, \
     Terminated, error, os_message
+from .errors import CliError
 
 __all__ = ["main", "build_parser", "CliError", "Progress", "MAX_SAMPLES", "SUBCOMMANDS"]
 

@@ -11,6 +11,8 @@ from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, TextIO, TypeAlias
 
+from .errors import CliError
+
 if TYPE_CHECKING:  # the heavy modules stay out of `handarm --help`
     from ..core.timegrid import TimeGrid
     from ..core.dynamics import Loads
@@ -35,10 +37,6 @@ EXIT_TERMINATED = 143  # SIGTERM, as a shell reports it
 # A run of more samples is refused before any work: at ~25 kB of CSV a sample,
 # it could not be written anyway (and --dt 1e-300 would ask for 1e299).
 MAX_SAMPLES = 100_000_000
-
-
-class CliError(Exception):
-    """A one-line error for the user."""
 
 
 class Terminated(KeyboardInterrupt):

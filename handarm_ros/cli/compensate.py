@@ -9,7 +9,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from ._common import CliError, Subparsers, add_config, add_quiet, motion_in_range, output_file
+from ._common import Subparsers, add_config, add_quiet, motion_in_range, output_file
+from .errors import CliError
 
 if TYPE_CHECKING:  # numpy and the model stay out of `handarm --help`
     import numpy as np

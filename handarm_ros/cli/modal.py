@@ -6,7 +6,8 @@ import math
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from ._common import CliError, Subparsers, add_config, output_dir
+from ._common import Subparsers, add_config, output_dir
+from .errors import CliError
 
 if TYPE_CHECKING:
     from ..core.modal import Stiffness

@@ -5,7 +5,8 @@ from __future__ import annotations
 import argparse
 import math
 
-from ._common import CliError, Subparsers, add_config
+from ._common import Subparsers, add_config
+from .errors import CliError
 
 
 def register(sub: Subparsers) -> None:

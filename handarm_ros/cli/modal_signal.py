@@ -5,7 +5,8 @@ import argparse
 import math
 from pathlib import Path
 
-from ._common import CliError, Subparsers, output_dir
+from ._common import Subparsers, output_dir
+from .errors import CliError
 
 
 def register(sub: Subparsers) -> None:

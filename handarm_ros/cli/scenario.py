@@ -10,8 +10,9 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from ._common import PROG, CliError, Progress, Subparsers, add_config, add_load_options, add_quiet, \
+from ._common import PROG, Progress, Subparsers, add_config, add_load_options, add_quiet, \
     last_step_note, model_and_loads, motion_in_range, output_dir, print_written, time_grid
+from .errors import CliError
 
 if TYPE_CHECKING:  # numpy stays out of `handarm --help`
     from ..runs import Sink

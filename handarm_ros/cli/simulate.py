@@ -11,9 +11,10 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from ._common import EXIT_FAILED, EXIT_INTERRUPTED, PROG, CliError, Progress, add_config, add_load_options, \
+from ._common import EXIT_FAILED, EXIT_INTERRUPTED, PROG, Progress, add_config, add_load_options, \
     add_quiet, input_file, last_step_note, model_and_loads, motion_in_range, output_dir, \
     print_written, time_grid
+from .errors import CliError
 
 if TYPE_CHECKING:
     import numpy.typing as npt

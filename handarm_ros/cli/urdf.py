@@ -5,7 +5,8 @@ import argparse
 import sys
 from pathlib import Path
 
-from ._common import CliError, Subparsers, add_config, output_file
+from ._common import Subparsers, add_config, output_file
+from .errors import CliError
 
 
 def register(sub: Subparsers) -> None:
