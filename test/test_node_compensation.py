@@ -106,9 +106,6 @@ def test_hardware_sim_holds_the_start_pose_with_the_balancers_and_not_without(ro
     q, e, status = watch(ros, str(path))
     assert status == "ok", status
     drift = np.abs(q[:, :7] - Q0[:7]).max(axis=0)
-    print("MEASURED drift per arm joint", np.array2string(drift, precision=5))
-    print(f"MEASURED compensated: drift of servos 2, 4, 7 {drift[[1, 3, 6]].max():.2e} rad (deadband {DEADBAND} rad); "
-          f"|servo 2 effort| <= {np.abs(e[:, 1]).max():.3f} N m")
     assert drift[[1, 3, 6]].max() <= DEADBAND  # the balanced servos stay inside their deadband
     # the others carry the hand's small offset loads (0.01 N m), on which a proportional loop droops by
     # load / stiffness, stiffness = stall torque x loop gain / no-load speed (docs/actuators.md)
@@ -120,7 +117,6 @@ def test_hardware_sim_holds_the_start_pose_with_the_balancers_and_not_without(ro
     q_bare, e_bare, status_bare = watch(ros, "")
     assert status_bare != "ok", status_bare
     fall = abs(q_bare[-1, 1] - Q0[1])
-    print(f"MEASURED uncompensated: arm_joint_2 moved {fall:.3f} rad in {T_WATCH} s")
     assert fall > 100 * DEADBAND  # without the springs servo 2 lets the arm fall
     assert np.abs(e_bare[:, 1]).max() > 0.9 * MODEL.actuators[1].params["stall_torque"]
 

@@ -176,8 +176,8 @@ def test_step_command_rated_speed_and_stroke_end(ros, dynamics, servo_v, linear_
     """The thumb servo commanded 1 rad away (0.314 -> -0.7 rad) and finger 2's rod past its stroke (0.03 m,
     clamped to 21 mm and reported), by robot_joint_command: each runs at its no-load speed x V / V_n (LFD-06
     6.54 rad/s at 6 V, rod 15 mm/s at 12 V), less its small load (the thumb's 4e-3 N m of 0.59, the rod's ~1 N
-    of 96: both < 1.5 %; coupled: after a spin-up of tau = J w_0 / T_s ~ 20 ms); measured max speeds within
-    [0.97, 1] of it (kinematic: exactly 1.00000). The rod stops exactly at 21 mm, at rest, status 'at stroke
+    of 96: both < 1.5 %; coupled: after a spin-up of tau = J w_0 / T_s ~ 20 ms); the max speeds within
+    [0.97, 1] of it (kinematic: never above it). The rod stops exactly at 21 mm, at rest, status 'at stroke
     end'; coupled, the limit switch has cut the power: its effort is 0."""
     node = make(ros, dynamics=dynamics, servo_voltage=servo_v, linear_voltage=linear_v, rate=200.0,
                 rate_factor=4.0)
@@ -192,10 +192,8 @@ def test_step_command_rated_speed_and_stroke_end(ros, dynamics, servo_v, linear_
     v_rod = max(m.velocity[ROD2] for m in states)
     w0 = 6.54 * servo_v / 6.0
     v0 = 0.015 * linear_v / 12.0
-    print(f"MEASURED {dynamics} {servo_v} V / {linear_v} V: thumb {w_thumb / w0:.5f} of w_0, rod {v_rod / v0:.5f} "
-          "of v_0")
     # kinematic: never beyond the no-load speed; coupled, a load that helps can push it a little past
-    # w_0, where the motor brakes (measured 1.0006)
+    # w_0, where the motor brakes (bench/bench_actuators.py prints the fractions reached)
     over = 1e-9 if dynamics == "kinematic" else 0.01
     assert 0.97 * w0 <= w_thumb <= w0 * (1 + over)
     assert 0.97 * v0 <= v_rod <= v0 * (1 + over)
@@ -250,10 +248,9 @@ def test_coupled_mode_reproduces_simulate_coupled(ros, reference):
     """The scenario's 1 kHz set-points, each stamped with the simulated time it is for (the node's
     stamps), fed to the node from rest at the scenario's start: every one is applied at its stamp, so
     the published states equal, bit for bit, the plant stepped offline with the same held commands, and
-    `handarm simulate --coupled` (continuous command) within what holding a command for 1 ms costs:
-    measured 1.2e-3 rad, 7e-6 m over 0.3 s (test_plant.py); asserted 2.5e-3 rad, 2e-5 m. rate_factor
-    0.1 leaves the node 10 x the time it needs, so it does not slip even on a loaded machine (at 0.25 it
-    did, once, with two other test suites running)."""
+    `handarm simulate --coupled` (continuous command) within what holding a command for 1 ms costs
+    (test_plant.py bounds it for the plant alone): 2.5e-3 rad, 2e-5 m. rate_factor 0.1 leaves the node
+    10 x the time it needs, so it does not slip even on a loaded machine."""
     node = make(ros, rate=200.0, rate_factor=0.1)
     states = ros.collect(JointState, ACTUATOR_STATES)
     pub = publisher(ros, JointTrajectory, SETPOINT)
@@ -302,8 +299,6 @@ def test_coupled_mode_reproduces_simulate_coupled(ros, reference):
         offline[i + 1] = p.q
     assert np.array_equal(got, np.array([offline[i] for i in k]))
     err = np.abs(got - reference.q[k]).max(axis=0)
-    print(f"MEASURED node vs simulate --coupled over {T_RUN} s: servos {err[:8].max():.3e} rad, rods "
-          f"{err[8:].max():.3e} m ({k.size} states)")
     assert err[:8].max() < 2.5e-3 and err[8:].max() < 2e-5
     assert got[-1, 1] - q[-1, 1] > 0.2  # servo 2 cannot hold the arm: it sags behind its command
 
@@ -388,7 +383,6 @@ def test_joint_command_modes(ros):
     a, b = states[n - 1], states[-1]
     dt = (messages.stamp_to_ns(b.header.stamp) - messages.stamp_to_ns(a.header.stamp)) * 1e-9
     speed = (b.position[THUMB] - a.position[THUMB]) / dt
-    print(f"MEASURED velocity command -0.5 rad/s: mean speed {speed:.5f} rad/s")
     assert speed == pytest.approx(-0.5, rel=0.01)
 
     pub.publish(command(["finger_3_actuator"], "effort", [20.0]))
