@@ -80,9 +80,10 @@ from ..core.command_queue import CommandQueue
 from ..core.errors import HandarmError
 from ..core.model import CONTROL_NAMES, N_CONTROL
 from ..core.pacing import Pacer
-from ..core.plant import DT, DYNAMICS, EFFORT, FAULTED, POSITION, VELOCITY, Plant, PlantError, Sensors
+from ..core.plant import DT, DYNAMICS, EFFORT, POSITION, VELOCITY, Plant, PlantError, Sensors
+from ..core.plant_report import actuator_reports, plant_summary, real_time_margin
 from . import messages
-from .diagnostics import ERROR, OK, WARN, Diagnostics, Refusals, status
+from .diagnostics import ERROR, WARN, Diagnostics, Refusals, status
 from .params import Param, declare, load_model_param, load_motion_param
 from .qos import ACTUATOR_STATES, ROBOT_JOINT_COMMAND, ROBOT_JOINT_STATES, SETPOINT, STREAM
 from .runner import StopSignal, run
@@ -92,10 +93,6 @@ CLOCK_TOPIC = "/clock"  # absolute, as rclpy's TimeSource subscribes to it
 FIELD_MODES = {"position": POSITION, "velocity": VELOCITY, "effort": EFFORT}
 DIAG_EVERY_NS = 50_000_000  # statuses are costly next to a step: looked at for a change at most 20 times a second
 SOURCES = {"setpoint": "set-point", "command": "command"}  # the command streams, as refusals name them
-
-_LEVELS = {"ok": OK, "speed-limited": WARN, "torque-limited": WARN,
-           "at stroke end": WARN, "stalled": ERROR, FAULTED: ERROR}
-
 
 def _scenario_start() -> list[float]:
     motion = load_motion_param("")
@@ -612,8 +609,7 @@ class HardwareSimNode(LifecycleNode):
             return [status(self, "plant", ERROR if self.error else WARN, msg, values)]
         if self._cost_steps:
             per_step = self._cost_ns / self._cost_steps
-            # the fraction of each simulated step's wall budget left: 1 - cost / (dt / rate_factor)
-            self._margin = 1.0 - per_step * 1e-9 * self.values["rate_factor"] / plant.dt
+            self._margin = real_time_margin(per_step * 1e-9, self.values["rate_factor"], plant.dt)
             self._worst_step_us = self._cost_max_ns * 1e-3
             values["step cost (us)"] = per_step * 1e-3
             self._cost_ns = self._cost_steps = self._cost_max_ns = 0
@@ -630,23 +626,11 @@ class HardwareSimNode(LifecycleNode):
         })
         if self.last_step_error:
             values["last refused step"] = self.last_step_error
-        level, msg = OK, f"{state}, {plant.dynamics}"
-        if state != "active":
-            level, msg = WARN, f"{state}: actuators unpowered"
-        if self._margin == self._margin and self._margin < 0.0:
-            level, msg = WARN, f"{msg}; behind real time (margin {self._margin:.2f})"
-        if self.refused_steps:
-            level, msg = ERROR, f"{msg}; {self.refused_steps} step(s) refused: {self.last_step_error}"
+        level, msg = plant_summary(state, plant.dynamics, self._margin, self.refused_steps, self.last_step_error)
         out = [status(self, "plant", level, msg, values)]
         q, qd, eff = plant.measure()
-        why = plant.fault_reasons()
-        for k, (name, st) in enumerate(zip(CONTROL_NAMES, plant.statuses(), strict=True)):
-            if st == FAULTED:
-                # unpowered because the node is not active is its state, not a fault
-                lvl = WARN if why[k] == "unpowered" and state != "active" else ERROR
-                text = f"{st}: {why[k]}"
-            else:
-                lvl, text = _LEVELS[st], st
+        reports = actuator_reports(plant.statuses(), plant.fault_reasons(), state == "active")
+        for k, (name, (lvl, text)) in enumerate(zip(CONTROL_NAMES, reports, strict=True)):
             out.append(status(self, name, lvl, text, {
                 "position": float(q[k]), "velocity": float(qd[k]), "effort": float(eff[k]),
                 "mode": ("position", "velocity", "effort")[plant.mode[k]], "target": float(plant.target[k]),
