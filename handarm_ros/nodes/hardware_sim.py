@@ -81,6 +81,7 @@ from ..core.errors import HandarmError
 from ..core.model import CONTROL_NAMES, N_CONTROL
 from ..core.pacing import Pacer
 from ..core.plant import DT, DYNAMICS, EFFORT, POSITION, VELOCITY, Plant, PlantError, Sensors
+from ..core.plant_params import initial_positions_error, names_mask, names_of
 from ..core.plant_report import actuator_reports, plant_summary, real_time_margin
 from . import messages
 from .diagnostics import ERROR, WARN, Diagnostics, Refusals, status
@@ -134,34 +135,6 @@ NAME_LISTS = {
     "fault.freeze": "actuators whose sensor freezes: its measurement is held (string array of names; [] = none)",
 }
 AT_CONFIGURE = ("model", "dynamics", "initial_positions")
-
-
-def names_of(value: Any) -> list[str]:
-    """The names of a fault parameter: a string array, an empty array or unset, or one string of
-    comma-separated names. Unknown or repeated names raise ValueError."""
-    if value is None or (isinstance(value, (list, tuple)) and len(value) == 0):
-        return []
-    if isinstance(value, str):
-        names = [n.strip() for n in value.split(",") if n.strip()]
-    elif isinstance(value, (list, tuple)) and all(isinstance(v, str) for v in value):
-        names = list(value)
-    else:
-        raise ValueError(f"must be a list of actuator names, got {value!r}")
-    seen = set()
-    for n in names:
-        if n not in CONTROL_NAMES:
-            raise ValueError(f"unknown actuator {n!r} (one of {', '.join(CONTROL_NAMES)})")
-        if n in seen:
-            raise ValueError(f"actuator {n!r} named twice")
-        seen.add(n)
-    return names
-
-
-def _mask(names: list[str]) -> npt.NDArray[np.bool_]:
-    m = np.zeros(N_CONTROL, bool)
-    for n in names:
-        m[CONTROL_NAMES.index(n)] = True
-    return m
 
 
 class HardwareSimNode(LifecycleNode):
@@ -281,8 +254,8 @@ class HardwareSimNode(LifecycleNode):
                                  f"got {q0.size}")
             plant = Plant(model, dynamics=v["dynamics"], q0=q0, servo_voltage=v["servo_voltage"],
                           linear_voltage=v["linear_voltage"], powered=False)
-            plant.set_stalled(_mask(names_of(v["fault.stall"])))
-            plant.set_frozen(_mask(names_of(v["fault.freeze"])))
+            plant.set_stalled(names_mask(v["fault.stall"]))
+            plant.set_frozen(names_mask(v["fault.freeze"]))
         except (HandarmError, ValueError, OSError) as exc:
             self.error = str(exc)
             self.get_logger().error(f"configure failed: {exc}")
@@ -540,9 +513,9 @@ class HardwareSimNode(LifecycleNode):
             if c.name in AT_CONFIGURE and self.plant is not None:
                 return no(f"{c.name} is read at configure: deactivate and clean up the node first")
             if c.name == "initial_positions":
-                v = np.asarray(c.value if c.value is not None else [], dtype=float)
-                if v.shape != (N_CONTROL,) or not np.all(np.isfinite(v)):
-                    return no(f"initial_positions must be 13 finite numbers ({', '.join(CONTROL_NAMES)})")
+                why = initial_positions_error(c.value)
+                if why:
+                    return no(why)
             elif c.name in NAME_LISTS:
                 try:
                     names_of(c.value)
@@ -567,9 +540,9 @@ class HardwareSimNode(LifecycleNode):
             elif c.name == "linear_voltage":
                 plant.set_voltage("linear", c.value)
             elif c.name == "fault.stall":
-                plant.set_stalled(_mask(names_of(c.value)))
+                plant.set_stalled(names_mask(c.value))
             elif c.name == "fault.freeze":
-                plant.set_frozen(_mask(names_of(c.value)))
+                plant.set_frozen(names_mask(c.value))
             elif c.name == "fault.power_cut":
                 plant.set_power(self.active and not c.value)
             elif c.name in ("noise.position_std", "noise.velocity_std", "latency"):
