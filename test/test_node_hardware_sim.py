@@ -378,10 +378,12 @@ def test_joint_command_modes(ros):
     ros.spin_until(lambda: node.applied == 2, 5, "velocity command")
     assert node.plant.mode[THUMB] == 1
     ros.spin_for(0.3)
-    n = len(states)
+    n, slip = len(states), node.slip
     ros.spin_for(0.2)
     a, b = states[n - 1], states[-1]
-    dt = (messages.stamp_to_ns(b.header.stamp) - messages.stamp_to_ns(a.header.stamp)) * 1e-9
+    # stamps advance through slip while the plant rests (core/pacing.py): the simulated time between the
+    # two states is their stamps' difference less the slip between them
+    dt = (messages.stamp_to_ns(b.header.stamp) - messages.stamp_to_ns(a.header.stamp)) * 1e-9 - (node.slip - slip)
     speed = (b.position[THUMB] - a.position[THUMB]) / dt
     assert speed == pytest.approx(-0.5, rel=0.01)
 
