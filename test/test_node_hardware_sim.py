@@ -29,7 +29,10 @@ from handarm_ros.core.coupling import coupled_efforts
 from handarm_ros.core.direct_run import simulate
 from handarm_ros.core.model import CONTROL_NAMES
 from handarm_ros.core.plant import DT, Plant
-from handarm_ros.nodes import common, messages
+from handarm_ros.nodes import messages
+from handarm_ros.nodes.diagnostics import ERROR
+from handarm_ros.nodes.qos import (ACTUATOR_STATES, DIAGNOSTICS_TOPIC, ROBOT_JOINT_COMMAND, ROBOT_JOINT_STATES,
+                                   SETPOINT, STREAM)
 from handarm_ros.nodes.hardware_sim import HardwareSimNode
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -67,7 +70,7 @@ def setpoint(q, ns=0):
 
 
 def publisher(ros, typ, topic):
-    pub = ros.helper.create_publisher(typ, topic, common.STREAM)
+    pub = ros.helper.create_publisher(typ, topic, STREAM)
     ros.spin_until(lambda: pub.get_subscription_count() > 0, 10, f"a subscriber on {topic}")
     return pub
 
@@ -97,8 +100,8 @@ def test_lifecycle_through_its_services(ros):
     published -> shutdown: finalized. rate_factor 0.2: the unpowered arm sags while the test waits on
     service replies, so simulated time runs slower than the wall's to keep that sag small under load."""
     node = make(ros, autostart=False, rate=200.0, rate_factor=0.2)
-    states = ros.collect(JointState, common.ACTUATOR_STATES)
-    mirror = ros.collect(JointState, common.ROBOT_JOINT_STATES)
+    states = ros.collect(JointState, ACTUATOR_STATES)
+    mirror = ros.collect(JointState, ROBOT_JOINT_STATES)
     get = ros.helper.create_client(GetState, "hardware_sim/get_state")
     change = ros.helper.create_client(ChangeState, "hardware_sim/change_state")
 
@@ -125,7 +128,7 @@ def test_lifecycle_through_its_services(ros):
             assert list(m.position) == list(by_stamp[ns].position) and list(m.effort) == list(by_stamp[ns].effort)
     assert not node.plant.powered
     assert status_of(node, "arm_joint_2").message == "faulted: unpowered"
-    pub = publisher(ros, JointTrajectory, common.SETPOINT)
+    pub = publisher(ros, JointTrajectory, SETPOINT)
     pub.publish(setpoint(Q0))
     ros.spin_until(lambda: node.refusals.count.get("setpoint", 0) == 1, 5, "refusal while inactive")
     assert "inactive" in node.refusals.last["setpoint"]
@@ -151,7 +154,7 @@ def test_lifecycle_through_its_services(ros):
 def test_autostart_and_the_node_api(ros):
     node = make(ros, rate=200.0)
     assert node.lifecycle_state == "active" and node.plant.powered
-    states = ros.collect(JointState, common.ACTUATOR_STATES)
+    states = ros.collect(JointState, ACTUATOR_STATES)
     ros.spin_until(lambda: len(states) >= 5, 10, "states")
     stamps = [messages.stamp_to_ns(m.header.stamp) for m in states]
     assert all(b > a for a, b in zip(stamps, stamps[1:], strict=False))  # each measurement once, in order
@@ -173,13 +176,13 @@ def test_step_command_rated_speed_and_stroke_end(ros, dynamics, servo_v, linear_
     """The thumb servo commanded 1 rad away (0.314 -> -0.7 rad) and finger 2's rod past its stroke (0.03 m,
     clamped to 21 mm and reported), by robot_joint_command: each runs at its no-load speed x V / V_n (LFD-06
     6.54 rad/s at 6 V, rod 15 mm/s at 12 V), less its small load (the thumb's 4e-3 N m of 0.59, the rod's ~1 N
-    of 96: both < 1.5 %; coupled: after a spin-up of tau = J w_0 / T_s ~ 20 ms); measured max speeds within
-    [0.97, 1] of it (kinematic: exactly 1.00000). The rod stops exactly at 21 mm, at rest, status 'at stroke
+    of 96: both < 1.5 %; coupled: after a spin-up of tau = J w_0 / T_s ~ 20 ms); the max speeds within
+    [0.97, 1] of it (kinematic: never above it). The rod stops exactly at 21 mm, at rest, status 'at stroke
     end'; coupled, the limit switch has cut the power: its effort is 0."""
     node = make(ros, dynamics=dynamics, servo_voltage=servo_v, linear_voltage=linear_v, rate=200.0,
                 rate_factor=4.0)
-    states = ros.collect(JointState, common.ACTUATOR_STATES)
-    pub = publisher(ros, JointState, common.ROBOT_JOINT_COMMAND)
+    states = ros.collect(JointState, ACTUATOR_STATES)
+    pub = publisher(ros, JointState, ROBOT_JOINT_COMMAND)
     pub.publish(command(["thumb_rotation_joint", "finger_2_actuator"], "position", [-0.7, 0.03]))
     ros.spin_until(lambda: node.applied == 1, 5, "command applied")
     assert node.clamped == 1
@@ -189,10 +192,8 @@ def test_step_command_rated_speed_and_stroke_end(ros, dynamics, servo_v, linear_
     v_rod = max(m.velocity[ROD2] for m in states)
     w0 = 6.54 * servo_v / 6.0
     v0 = 0.015 * linear_v / 12.0
-    print(f"MEASURED {dynamics} {servo_v} V / {linear_v} V: thumb {w_thumb / w0:.5f} of w_0, rod {v_rod / v0:.5f} "
-          "of v_0")
     # kinematic: never beyond the no-load speed; coupled, a load that helps can push it a little past
-    # w_0, where the motor brakes (measured 1.0006)
+    # w_0, where the motor brakes (bench/bench_actuators.py prints the fractions reached)
     over = 1e-9 if dynamics == "kinematic" else 0.01
     assert 0.97 * w0 <= w_thumb <= w0 * (1 + over)
     assert 0.97 * v0 <= v_rod <= v0 * (1 + over)
@@ -209,8 +210,8 @@ def test_voltage_drop_at_run_time_slows_the_servo(ros):
     moves (still 0.5 rad from its command, beyond the saturation error 0.27 rad) changes its speed in
     that ratio (both less the same small load)."""
     node = make(ros, dynamics="kinematic", servo_voltage=7.4, rate=200.0)
-    states = ros.collect(JointState, common.ACTUATOR_STATES)
-    pub = publisher(ros, JointState, common.ROBOT_JOINT_COMMAND)
+    states = ros.collect(JointState, ACTUATOR_STATES)
+    pub = publisher(ros, JointState, ROBOT_JOINT_COMMAND)
     pub.publish(command(["thumb_rotation_joint"], "position", [-0.7]))
     ros.spin_until(lambda: states and abs(states[-1].velocity[THUMB]) > 0, 10, "thumb moving")
     fast = abs(states[-1].velocity[THUMB])
@@ -247,13 +248,12 @@ def test_coupled_mode_reproduces_simulate_coupled(ros, reference):
     """The scenario's 1 kHz set-points, each stamped with the simulated time it is for (the node's
     stamps), fed to the node from rest at the scenario's start: every one is applied at its stamp, so
     the published states equal, bit for bit, the plant stepped offline with the same held commands, and
-    `handarm simulate --coupled` (continuous command) within what holding a command for 1 ms costs:
-    measured 1.2e-3 rad, 7e-6 m over 0.3 s (test_plant.py); asserted 2.5e-3 rad, 2e-5 m. rate_factor
-    0.1 leaves the node 10 x the time it needs, so it does not slip even on a loaded machine (at 0.25 it
-    did, once, with two other test suites running)."""
+    `handarm simulate --coupled` (continuous command) within what holding a command for 1 ms costs
+    (test_plant.py bounds it for the plant alone): 2.5e-3 rad, 2e-5 m. rate_factor 0.1 leaves the node
+    10 x the time it needs, so it does not slip even on a loaded machine."""
     node = make(ros, rate=200.0, rate_factor=0.1)
-    states = ros.collect(JointState, common.ACTUATOR_STATES)
-    pub = publisher(ros, JointTrajectory, common.SETPOINT)
+    states = ros.collect(JointState, ACTUATOR_STATES)
+    pub = publisher(ros, JointTrajectory, SETPOINT)
     ros.spin_until(lambda: states, 10, "first state")
     t0 = node.plant.t
     assert node.plant.steps * DT <= T_HOLD / 2, "the node ran ahead of the test"
@@ -299,8 +299,6 @@ def test_coupled_mode_reproduces_simulate_coupled(ros, reference):
         offline[i + 1] = p.q
     assert np.array_equal(got, np.array([offline[i] for i in k]))
     err = np.abs(got - reference.q[k]).max(axis=0)
-    print(f"MEASURED node vs simulate --coupled over {T_RUN} s: servos {err[:8].max():.3e} rad, rods "
-          f"{err[8:].max():.3e} m ({k.size} states)")
     assert err[:8].max() < 2.5e-3 and err[8:].max() < 2e-5
     assert got[-1, 1] - q[-1, 1] > 0.2  # servo 2 cannot hold the arm: it sags behind its command
 
@@ -313,13 +311,13 @@ def test_faults_at_run_time(ros):
     value holds while the actuator moves on; fault.power_cut: unpowered, restored it holds; each shows
     as 'faulted: <why>' on /diagnostics (ERROR while active)."""
     node = make(ros, rate=200.0)
-    states = ros.collect(JointState, common.ACTUATOR_STATES)
-    diags = ros.collect(DiagnosticArray, common.DIAGNOSTICS_TOPIC)
+    states = ros.collect(JointState, ACTUATOR_STATES)
+    diags = ros.collect(DiagnosticArray, DIAGNOSTICS_TOPIC)
     ros.spin_until(lambda: len(states) >= 2, 10, "states")
     assert set_params(node, fault__stall=["arm_joint_2"], fault__freeze=["arm_joint_1"])[0].successful
     assert node.plant.stalled[1] and node.plant.frozen[0]
     n = len(states)
-    pub = publisher(ros, JointState, common.ROBOT_JOINT_COMMAND)
+    pub = publisher(ros, JointState, ROBOT_JOINT_COMMAND)
     pub.publish(command(["arm_joint_1"], "position", [Q0[0] + 0.3]))
     ros.spin_until(lambda: len(states) >= n + 20 and abs(node.plant.q[0] - Q0[0]) > 0.1, 10, "joint 1 moving")
     after = np.array([m.position for m in states[n:]])
@@ -328,12 +326,12 @@ def test_faults_at_run_time(ros):
     ros.spin_until(lambda: any(s.name == "/hardware_sim: arm_joint_2" and s.message == "faulted: stalled (fault)"
                                for d in diags for s in d.status), 5, "stall diagnostic")
     s = status_of(node, "arm_joint_1")
-    assert s.message == "faulted: sensor frozen" and s.level == common.ERROR
+    assert s.message == "faulted: sensor frozen" and s.level == ERROR
     assert set_params(node, fault__stall=[], fault__freeze="")[0].successful
     assert not node.plant.stalled.any() and not node.plant.frozen.any()
     assert set_params(node, fault__power_cut=True)[0].successful
     assert not node.plant.powered and status_of(node, "arm_joint_3").message == "faulted: unpowered"
-    assert status_of(node, "arm_joint_3").level == common.ERROR
+    assert status_of(node, "arm_joint_3").level == ERROR
     assert set_params(node, fault__power_cut=False)[0].successful
     assert node.plant.powered and np.array_equal(node.plant.command, node.plant.q)
 
@@ -343,13 +341,13 @@ def test_noise_and_latency(ros):
     (200 samples: +-15 %); latency: each state is published at least `latency` after its stamp."""
     node = make(ros, rate=500.0, noise__position_std=1e-3, noise__seed=4, latency=0.02,
                 fault__stall=list(CONTROL_NAMES))
-    states = ros.collect(JointState, common.ACTUATOR_STATES)
+    states = ros.collect(JointState, ACTUATOR_STATES)
     lag = []
 
     def on_state(m):
         lag.append(node.stamp_ns(node.plant.t) - messages.stamp_to_ns(m.header.stamp))
 
-    ros.helper.create_subscription(JointState, common.ACTUATOR_STATES, on_state, 10)
+    ros.helper.create_subscription(JointState, ACTUATOR_STATES, on_state, 10)
     ros.spin_until(lambda: len(states) >= 200, 20, "200 states")
     pos = np.array([m.position for m in states])
     assert np.std(pos[:, 4]) == pytest.approx(1e-3, rel=0.15)
@@ -366,8 +364,8 @@ def test_joint_command_modes(ros):
     of its small load's compliance lag), then an effort
     (finger 3's rod pushed by 20 N: applied as asked, inside its envelope; it extends)."""
     node = make(ros, rate=200.0)
-    states = ros.collect(JointState, common.ACTUATOR_STATES)
-    pub = publisher(ros, JointState, common.ROBOT_JOINT_COMMAND)
+    states = ros.collect(JointState, ACTUATOR_STATES)
+    pub = publisher(ros, JointState, ROBOT_JOINT_COMMAND)
     before = node.plant.command.copy()
     pub.publish(command(["finger_3_actuator", "thumb_rotation_joint"], "position", [0.01, 0.1]))
     ros.spin_until(lambda: node.applied == 1, 5, "position command")
@@ -380,12 +378,13 @@ def test_joint_command_modes(ros):
     ros.spin_until(lambda: node.applied == 2, 5, "velocity command")
     assert node.plant.mode[THUMB] == 1
     ros.spin_for(0.3)
-    n = len(states)
+    n, slip = len(states), node.slip
     ros.spin_for(0.2)
     a, b = states[n - 1], states[-1]
-    dt = (messages.stamp_to_ns(b.header.stamp) - messages.stamp_to_ns(a.header.stamp)) * 1e-9
+    # stamps advance through slip while the plant rests (core/pacing.py): the simulated time between the
+    # two states is their stamps' difference less the slip between them
+    dt = (messages.stamp_to_ns(b.header.stamp) - messages.stamp_to_ns(a.header.stamp)) * 1e-9 - (node.slip - slip)
     speed = (b.position[THUMB] - a.position[THUMB]) / dt
-    print(f"MEASURED velocity command -0.5 rad/s: mean speed {speed:.5f} rad/s")
     assert speed == pytest.approx(-0.5, rel=0.01)
 
     pub.publish(command(["finger_3_actuator"], "effort", [20.0]))
@@ -444,9 +443,9 @@ def test_bad_start_parameters(ros, kw, why):
 
 def test_bad_inputs_are_refused_and_the_node_goes_on(ros):
     node = make(ros, rate=200.0)
-    states = ros.collect(JointState, common.ACTUATOR_STATES)
-    sp = publisher(ros, JointTrajectory, common.SETPOINT)
-    cmd = publisher(ros, JointState, common.ROBOT_JOINT_COMMAND)
+    states = ros.collect(JointState, ACTUATOR_STATES)
+    sp = publisher(ros, JointTrajectory, SETPOINT)
+    cmd = publisher(ros, JointState, ROBOT_JOINT_COMMAND)
     good = Q0.copy()
     good[THUMB] = 0.2
     now = node.stamp_ns(node.plant.t)
@@ -501,7 +500,7 @@ def test_bad_inputs_are_refused_and_the_node_goes_on(ros):
 
 def test_effort_command_refused_in_kinematic_mode(ros):
     node = make(ros, dynamics="kinematic")
-    cmd = publisher(ros, JointState, common.ROBOT_JOINT_COMMAND)
+    cmd = publisher(ros, JointState, ROBOT_JOINT_COMMAND)
     cmd.publish(command(["finger_2_actuator"], "effort", [1.0]))
     ros.spin_until(lambda: node.refusals.count.get("command", 0) == 1, 5, "refusal")
     assert "coupled" in node.refusals.last["command"]
@@ -515,7 +514,7 @@ def test_clock_and_rate_factor(ros):
     rate_factor 0.2 the simulated time runs at most 0.2 x the wall time."""
     node = make(ros, rate=200.0, publish_clock=True, rate_factor=0.2)
     clocks = ros.collect(Clock, "/clock")
-    states = ros.collect(JointState, common.ACTUATOR_STATES)
+    states = ros.collect(JointState, ACTUATOR_STATES)
     ros.spin_until(lambda: len(clocks) >= 3 and states, 10, "clock")
     t_wall0, c0 = time.monotonic(), messages.stamp_to_ns(clocks[-1].clock)
     ros.spin_until(lambda: len(clocks) >= 60, 10, "60 clocks")
@@ -536,7 +535,7 @@ def test_console_script_publishes_and_stops_on_sigint(ros):
     p = subprocess.Popen([str(ROOT / ".venv/bin/hardware_sim"), "--ros-args", "-r", "__ns:=/hw_script",
                           "-p", "rate:=50.0"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
     try:
-        got = ros.collect(JointState, f"/hw_script/{common.ACTUATOR_STATES}")
+        got = ros.collect(JointState, f"/hw_script/{ACTUATOR_STATES}")
         deadline = time.monotonic() + 60
         while len(got) < 3:
             assert time.monotonic() < deadline and p.poll() is None, p.poll()

@@ -80,9 +80,14 @@ from ..core.command_queue import CommandQueue
 from ..core.errors import HandarmError
 from ..core.model import CONTROL_NAMES, N_CONTROL
 from ..core.pacing import Pacer
-from ..core.plant import DT, DYNAMICS, EFFORT, FAULTED, POSITION, VELOCITY, Plant, PlantError, Sensors
-from . import common, messages
-from .common import Param, StopSignal
+from ..core.plant import DT, DYNAMICS, EFFORT, POSITION, VELOCITY, Plant, PlantError, Sensors
+from ..core.plant_params import initial_positions_error, names_mask, names_of
+from ..core.plant_report import actuator_reports, plant_summary, real_time_margin
+from . import messages
+from .diagnostics import ERROR, WARN, Diagnostics, Refusals, status
+from .params import Param, declare, load_model_param, load_motion_param
+from .qos import ACTUATOR_STATES, ROBOT_JOINT_COMMAND, ROBOT_JOINT_STATES, SETPOINT, STREAM
+from .runner import StopSignal, run
 from .cost import CallbackCost
 
 CLOCK_TOPIC = "/clock"  # absolute, as rclpy's TimeSource subscribes to it
@@ -90,12 +95,8 @@ FIELD_MODES = {"position": POSITION, "velocity": VELOCITY, "effort": EFFORT}
 DIAG_EVERY_NS = 50_000_000  # statuses are costly next to a step: looked at for a change at most 20 times a second
 SOURCES = {"setpoint": "set-point", "command": "command"}  # the command streams, as refusals name them
 
-_LEVELS = {"ok": common.OK, "speed-limited": common.WARN, "torque-limited": common.WARN,
-           "at stroke end": common.WARN, "stalled": common.ERROR, FAULTED: common.ERROR}
-
-
 def _scenario_start() -> list[float]:
-    motion = common.load_motion_param("")
+    motion = load_motion_param("")
     return [float(x) for x in motion.evaluate(np.array([motion.t_start]))[0][0]]
 
 
@@ -136,34 +137,6 @@ NAME_LISTS = {
 AT_CONFIGURE = ("model", "dynamics", "initial_positions")
 
 
-def names_of(value: Any) -> list[str]:
-    """The names of a fault parameter: a string array, an empty array or unset, or one string of
-    comma-separated names. Unknown or repeated names raise ValueError."""
-    if value is None or (isinstance(value, (list, tuple)) and len(value) == 0):
-        return []
-    if isinstance(value, str):
-        names = [n.strip() for n in value.split(",") if n.strip()]
-    elif isinstance(value, (list, tuple)) and all(isinstance(v, str) for v in value):
-        names = list(value)
-    else:
-        raise ValueError(f"must be a list of actuator names, got {value!r}")
-    seen = set()
-    for n in names:
-        if n not in CONTROL_NAMES:
-            raise ValueError(f"unknown actuator {n!r} (one of {', '.join(CONTROL_NAMES)})")
-        if n in seen:
-            raise ValueError(f"actuator {n!r} named twice")
-        seen.add(n)
-    return names
-
-
-def _mask(names: list[str]) -> npt.NDArray[np.bool_]:
-    m = np.zeros(N_CONTROL, bool)
-    for n in names:
-        m[CONTROL_NAMES.index(n)] = True
-    return m
-
-
 class HardwareSimNode(LifecycleNode):
     """Set-points or ros2_control commands in; what the hardware would measure out."""
 
@@ -171,7 +144,7 @@ class HardwareSimNode(LifecycleNode):
         super().__init__(node_name, **kwargs)
         self._params = _params()
         try:
-            self.values = common.declare(self, self._params)
+            self.values = declare(self, self._params)
             for name, text in NAME_LISTS.items():
                 self.values[name] = self.declare_parameter(
                     name, [], ParameterDescriptor(name=name, description=text, dynamic_typing=True)).value
@@ -184,7 +157,7 @@ class HardwareSimNode(LifecycleNode):
                 raise ValueError(f"parameter {name}: {exc}") from None
         self.add_on_set_parameters_callback(self._check_params)
         self.add_post_set_parameters_callback(self._apply_params)
-        self.refusals = common.Refusals(self)
+        self.refusals = Refusals(self)
         self.plant: Plant | None = None
         self.sensors: Sensors | None = None
         self.active = False
@@ -198,7 +171,7 @@ class HardwareSimNode(LifecycleNode):
         self._clock_sent_ns = -1
         self.pacer: Pacer | None = None
         self._reset_counters()
-        self.diagnostics = common.Diagnostics(self, self._collect)
+        self.diagnostics = Diagnostics(self, self._collect)
         self._guard_change_state()
         if self.values["autostart"]:
             if self.trigger_configure() != TransitionCallbackReturn.SUCCESS:
@@ -274,15 +247,15 @@ class HardwareSimNode(LifecycleNode):
     def _configure(self) -> TransitionCallbackReturn:
         v = self.values
         try:
-            model = common.load_model_param(v["model"])
+            model = load_model_param(v["model"])
             q0 = np.asarray(v["initial_positions"], dtype=float)
             if q0.shape != (N_CONTROL,):
                 raise ValueError(f"parameter initial_positions must be 13 numbers ({', '.join(CONTROL_NAMES)}), "
                                  f"got {q0.size}")
             plant = Plant(model, dynamics=v["dynamics"], q0=q0, servo_voltage=v["servo_voltage"],
                           linear_voltage=v["linear_voltage"], powered=False)
-            plant.set_stalled(_mask(names_of(v["fault.stall"])))
-            plant.set_frozen(_mask(names_of(v["fault.freeze"])))
+            plant.set_stalled(names_mask(v["fault.stall"]))
+            plant.set_frozen(names_mask(v["fault.freeze"]))
         except (HandarmError, ValueError, OSError) as exc:
             self.error = str(exc)
             self.get_logger().error(f"configure failed: {exc}")
@@ -295,13 +268,13 @@ class HardwareSimNode(LifecycleNode):
         self.pacer = Pacer(plant.dt, self.get_clock().now().nanoseconds, self._steady.now().nanoseconds,
                            v["rate"], v["rate_factor"])
         self._measured = False
-        self.states_pub = self.create_publisher(JointState, common.ACTUATOR_STATES, common.STREAM)
-        self.mirror_pub = self.create_publisher(JointState, common.ROBOT_JOINT_STATES, common.STREAM)
+        self.states_pub = self.create_publisher(JointState, ACTUATOR_STATES, STREAM)
+        self.mirror_pub = self.create_publisher(JointState, ROBOT_JOINT_STATES, STREAM)
         self._states_out = messages.JointStateOut(CONTROL_NAMES)  # names set once, refilled per state
         self._pubs = [self.states_pub, self.mirror_pub]
-        self._subs = [self.create_subscription(JointTrajectory, common.SETPOINT, self._on_setpoint, common.STREAM),
-                      self.create_subscription(JointState, common.ROBOT_JOINT_COMMAND, self._on_command,
-                                               common.STREAM)]
+        self._subs = [self.create_subscription(JointTrajectory, SETPOINT, self._on_setpoint, STREAM),
+                      self.create_subscription(JointState, ROBOT_JOINT_COMMAND, self._on_command,
+                                               STREAM)]
         self._set_clock(v["publish_clock"])
         self._start_timer()
         self.get_logger().info(f"configured: {v['dynamics']} dynamics of {model.source}, {plant.method} at "
@@ -378,7 +351,7 @@ class HardwareSimNode(LifecycleNode):
 
     def _set_clock(self, on: bool) -> None:
         if on and self._clock_pub is None:
-            self._clock_pub = self.create_publisher(ClockMsg, CLOCK_TOPIC, common.STREAM)
+            self._clock_pub = self.create_publisher(ClockMsg, CLOCK_TOPIC, STREAM)
         elif not on and self._clock_pub is not None:
             self.destroy_publisher(self._clock_pub)
             self._clock_pub = None
@@ -540,9 +513,9 @@ class HardwareSimNode(LifecycleNode):
             if c.name in AT_CONFIGURE and self.plant is not None:
                 return no(f"{c.name} is read at configure: deactivate and clean up the node first")
             if c.name == "initial_positions":
-                v = np.asarray(c.value if c.value is not None else [], dtype=float)
-                if v.shape != (N_CONTROL,) or not np.all(np.isfinite(v)):
-                    return no(f"initial_positions must be 13 finite numbers ({', '.join(CONTROL_NAMES)})")
+                why = initial_positions_error(c.value)
+                if why:
+                    return no(why)
             elif c.name in NAME_LISTS:
                 try:
                     names_of(c.value)
@@ -567,9 +540,9 @@ class HardwareSimNode(LifecycleNode):
             elif c.name == "linear_voltage":
                 plant.set_voltage("linear", c.value)
             elif c.name == "fault.stall":
-                plant.set_stalled(_mask(names_of(c.value)))
+                plant.set_stalled(names_mask(c.value))
             elif c.name == "fault.freeze":
-                plant.set_frozen(_mask(names_of(c.value)))
+                plant.set_frozen(names_mask(c.value))
             elif c.name == "fault.power_cut":
                 plant.set_power(self.active and not c.value)
             elif c.name in ("noise.position_std", "noise.velocity_std", "latency"):
@@ -606,11 +579,10 @@ class HardwareSimNode(LifecycleNode):
                 values[f"last {gate.what} stamp re-anchor"] = gate.last_reanchor
         if plant is None:
             msg = f"{state}" + (f": configure failed: {self.error}" if self.error else "")
-            return [common.status(self, "plant", common.ERROR if self.error else common.WARN, msg, values)]
+            return [status(self, "plant", ERROR if self.error else WARN, msg, values)]
         if self._cost_steps:
             per_step = self._cost_ns / self._cost_steps
-            # the fraction of each simulated step's wall budget left: 1 - cost / (dt / rate_factor)
-            self._margin = 1.0 - per_step * 1e-9 * self.values["rate_factor"] / plant.dt
+            self._margin = real_time_margin(per_step * 1e-9, self.values["rate_factor"], plant.dt)
             self._worst_step_us = self._cost_max_ns * 1e-3
             values["step cost (us)"] = per_step * 1e-3
             self._cost_ns = self._cost_steps = self._cost_max_ns = 0
@@ -627,24 +599,12 @@ class HardwareSimNode(LifecycleNode):
         })
         if self.last_step_error:
             values["last refused step"] = self.last_step_error
-        level, msg = common.OK, f"{state}, {plant.dynamics}"
-        if state != "active":
-            level, msg = common.WARN, f"{state}: actuators unpowered"
-        if self._margin == self._margin and self._margin < 0.0:
-            level, msg = common.WARN, f"{msg}; behind real time (margin {self._margin:.2f})"
-        if self.refused_steps:
-            level, msg = common.ERROR, f"{msg}; {self.refused_steps} step(s) refused: {self.last_step_error}"
-        out = [common.status(self, "plant", level, msg, values)]
+        level, msg = plant_summary(state, plant.dynamics, self._margin, self.refused_steps, self.last_step_error)
+        out = [status(self, "plant", level, msg, values)]
         q, qd, eff = plant.measure()
-        why = plant.fault_reasons()
-        for k, (name, st) in enumerate(zip(CONTROL_NAMES, plant.statuses(), strict=True)):
-            if st == FAULTED:
-                # unpowered because the node is not active is its state, not a fault
-                lvl = common.WARN if why[k] == "unpowered" and state != "active" else common.ERROR
-                text = f"{st}: {why[k]}"
-            else:
-                lvl, text = _LEVELS[st], st
-            out.append(common.status(self, name, lvl, text, {
+        reports = actuator_reports(plant.statuses(), plant.fault_reasons(), state == "active")
+        for k, (name, (lvl, text)) in enumerate(zip(CONTROL_NAMES, reports, strict=True)):
+            out.append(status(self, name, lvl, text, {
                 "position": float(q[k]), "velocity": float(qd[k]), "effort": float(eff[k]),
                 "mode": ("position", "velocity", "effort")[plant.mode[k]], "target": float(plant.target[k]),
                 "voltage (V)": float(plant.voltage[k])}))
@@ -661,7 +621,7 @@ def _serve(executor: Executor, node: HardwareSimNode, stop: StopSignal) -> int:
 
 
 def main(args: list[str] | None = None) -> int:
-    return common.run(HardwareSimNode, args, serve=_serve, compiles=True)
+    return run(HardwareSimNode, args, serve=_serve, compiles=True)
 
 
 if __name__ == "__main__":
