@@ -74,7 +74,7 @@ from typing import NoReturn
 import numpy as np
 import numpy.typing as npt
 
-from . import drive, packed, plant_kernel as pk
+from . import drive, packed, plant_params, plant_kernel as pk
 from .fast import as_f64, load_arrays
 from .actuators import LinearActuatorModel, ServoModel, Status, actuator_models
 from .eom import mass_matrix_and_bias
@@ -227,16 +227,8 @@ class Plant:
         self.powered = on
 
     def names_mask(self, names: Sequence[str]) -> np.ndarray:
-        """13 booleans for actuator names; unknown or repeated names are refused."""
-        mask = np.zeros(N_CONTROL, bool)
-        for n in names:
-            if n not in CONTROL_NAMES:
-                raise ValueError(f"unknown actuator {n!r} (one of {', '.join(CONTROL_NAMES)})")
-            k = CONTROL_NAMES.index(n)
-            if mask[k]:
-                raise ValueError(f"actuator {n!r} named twice")
-            mask[k] = True
-        return mask
+        """13 booleans for actuator names; unknown or repeated names are refused (plant_params.names_mask)."""
+        return plant_params.names_mask(list(names))
 
     def set_stalled(self, mask: npt.ArrayLike) -> None:
         """Jam the actuators of ``mask`` (13 bools): they stop at once and hold; releasing one holds its
