@@ -31,7 +31,9 @@ from numba import njit
 from . import drive, packed
 from .dynamics import Loads
 from .eom_kernel import accelerations_one, mass_and_bias, solve
-from .fast import dynamics_one, kinematics_one, load_arrays, unpack
+from .dynamics_kernel import dynamics_one
+from .fast import load_arrays, unpack
+from .kinematics_kernel import kinematics_one
 from .model import Model
 from .packed import FastModel
 from .workspace import Workspace, for_fm, kernel_salt

@@ -2,9 +2,9 @@
 solve, for :func:`.direct.simulate` (through :func:`.direct.mass_matrix_and_bias` and
 :func:`.direct.solve_accelerations`) and for the plant's compiled step (:mod:`.plant_kernel`).
 
-* D (7.22): one inverse dynamics at qdd = 0 (:func:`.fast.kinematics_one`, :func:`.fast.dynamics_one`),
-  with the loads: whatever the inverse dynamics includes (gravity, tip wrenches, any further load it is
-  given) enters the direct dynamics with it.
+* D (7.22): one inverse dynamics at qdd = 0 (:func:`.kinematics_kernel.kinematics_one`,
+  :func:`.dynamics_kernel.dynamics_one`), with the loads: whatever the inverse dynamics includes (gravity,
+  tip wrenches, any further load it is given) enters the direct dynamics with it.
 * A: from the Jacobians of the 45 bodies with respect to the 13 control parameters,
   A = sum_b m_b J_v,b^T J_v,b + J_w,b^T I_b J_w,b + armature, the kinetic energy 1/2 qd^T A qd of
   (7.11) written body by body; J_v,b is the Jacobian of the centre of mass, J_w,b of the angular
@@ -35,7 +35,9 @@ from numba import njit
 
 from . import packed
 from .data import Loads
-from .fast import cross3, loop_two_bar, unit_phasor, dynamics_one, efforts_batch, kinematics_one, load_arrays, unpack
+from .dynamics_kernel import dynamics_one
+from .fast import efforts_batch, load_arrays, unpack
+from .kinematics_kernel import cross3, kinematics_one, loop_two_bar, unit_phasor
 from .model import LINK8, N_CONTROL, N_FINGERS, PLATE, THUMB10, Model
 from .packed import (
     FC_CGA, FC_CGB, FC_O11, FC_O13, FC_O15, FC_O17, FC_U, FR_BRA, FR_BRB, FR_BRD, FR_C12, FR_L15, FR_L17,

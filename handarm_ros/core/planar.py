@@ -8,7 +8,7 @@ loops' joint axes, so that a positive angle is a positive rotation about
 them. Then turning by phi is a product by exp(i phi), and k x r is i r: the
 relations (4.11), (5.5) and (5.10) become a few complex operations.
 
-The closure itself is computed once, in the compiled kernels (``fast.loop_two_bar``).
+The closure itself is computed once, in the compiled kernels (``kinematics_kernel.loop_two_bar``).
 Here are what it and the loader agree on: the branch of a loop (which side of
 Oi Oj the point P lies on, fixed at the reference pose), the angle wrap and
 the dead-centre threshold.

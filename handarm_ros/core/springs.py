@@ -1,11 +1,11 @@
-"""The springs' wrenches in the compiled Newton-Euler pass (:func:`.fast.dynamics_one`).
+"""The springs' wrenches in the compiled Newton-Euler pass (:func:`.dynamics_kernel.dynamics_one`).
 
 :func:`apply` adds each spring's force and moment to the bodies it joins, as the tip loads (6.21)-(6.22) are
 added: an applied load on the right-hand side of (6.1)-(6.2), so the joint reactions and the motor efforts
 balance the springs with the inertia and gravity. It reads only what the kinematics already gives the kernel:
 each body's R and centre of mass. The spring tables are packed once per model (:func:`.packed.spring_tables`); the
-numpy counterpart (energy, virtual powers) is :mod:`.compensation`. numba caches fast.py's kernels by fast.py's
-own source only: after a change here, touch fast.py (the salted kernels hash this file: workspace.kernel_salt).
+numpy counterpart (energy, virtual powers) is :mod:`.compensation`. Not cached on its own: it is compiled into
+the salted entry points (workspace.kernel_salt hashes this file), so a change here recompiles them.
 """
 from __future__ import annotations
 
@@ -20,7 +20,7 @@ from .packed import (  # noqa: F401 - the kernel reads these as compile-time con
 )
 
 
-@njit(cache=True)
+@njit
 def _at(R: F64, p: F64, c0: int, b: int, sr: F64, col: int) -> tuple[float, float, float, float, float, float]:
     """Global position of a spring end and its arm from the body's centre of mass (zero arm on frame 0)."""
     x0, x1, x2 = sr[col], sr[col + 1], sr[col + 2]
@@ -32,7 +32,7 @@ def _at(R: F64, p: F64, c0: int, b: int, sr: F64, col: int) -> tuple[float, floa
     return p[c0 + b, 0] + r0, p[c0 + b, 1] + r1, p[c0 + b, 2] + r2, r0, r1, r2
 
 
-@njit(cache=True)
+@njit
 def _push(rf: F64, rt: F64, b: int, f0: float, f1: float, f2: float, r0: float, r1: float, r2: float) -> None:
     """An applied force f at arm r from body b's centre of mass, moved to the right-hand side."""
     if b < 0:
@@ -45,7 +45,7 @@ def _push(rf: F64, rt: F64, b: int, f0: float, f1: float, f2: float, r0: float, 
     rt[b, 2] -= r0 * f1 - r1 * f0
 
 
-@njit(cache=True)
+@njit
 def apply(spring_i: I64, spring_r: F64, R: F64, p: F64, c0: int, rf: F64, rt: F64) -> None:
     """Subtract every spring's wrench from rf, rt (45, 3), the forces and moments about the centres of mass
     that the joints must balance (c0: index of the first centre of mass among the points p)."""

@@ -3,8 +3,8 @@
 * :class:`SampleDynamics`: the inverse dynamics of chapter 6 of one sample in one compiled call into
   arrays allocated once: the 13 motor efforts, the force and moment of each of the 61 joints on its
   child body together with the joint's point (from the same kinematics evaluation), and the five
-  fingertips E. It runs the compiled per-sample kernels (:func:`.fast.kinematics_one`,
-  :func:`.fast.dynamics_one`), so its numbers are those of :func:`.dynamics.inverse_dynamics` and
+  fingertips E. It runs the compiled per-sample kernels (:func:`.kinematics_kernel.kinematics_one`,
+  :func:`.dynamics_kernel.dynamics_one`), so its numbers are those of :func:`.dynamics.inverse_dynamics` and
   :func:`.kinematics.kinematics` for the same input; what it saves is their per-call work (allocating
   the outputs, checking the loads, a second kinematics for the positions): the loads are checked by
   :func:`.dynamics.check_loads` once, when they change, not per sample.
@@ -29,7 +29,9 @@ from . import fast, packed
 from .drive import envelope_ratio
 from .data import Loads, check_loads
 from .dynamics import efforts
-from .fast import dynamics_one, kinematics_one, unpack
+from .dynamics_kernel import dynamics_one
+from .fast import unpack
+from .kinematics_kernel import kinematics_one
 from .packed import NONFINITE
 from .rating import LIMIT, rating_arrays, ratings
 from .model import CONTROL_NAMES, N_CONTROL, N_FINGERS, Model

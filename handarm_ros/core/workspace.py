@@ -15,8 +15,8 @@
   they change. The salted kernels are closures over this hash of the kernel sources (a closure's
   contents are part of numba's cache key); each is a closure over the salt only, since another
   dispatcher among its contents would enter the key by its pickle, which differs between processes.
-  The entry points of :mod:`.fast` are not salted: they are keyed by fast.py's own source, so after
-  a change to the functions here or in springs.py, touch fast.py.
+  Every cached entry point is salted; what they call is either plain ``njit`` (compiled into them) or
+  reads only its own module (the functions here but :func:`for_fm`).
 """
 from __future__ import annotations
 
@@ -39,7 +39,8 @@ MAX_COLS = 9  # non-zero Jacobian columns of one body (7 arm joints, psi, its fi
 N_STAGE = 14  # the plant step's stage vectors (states and accelerations of RK4)
 
 # the sources whose code the salted kernels inline (or whose constants they read)
-KERNEL_SOURCES = ("fast.py", "packed.py", "planar.py", "springs.py", "drive.py", "eom_kernel.py", "workspace.py")
+KERNEL_SOURCES = ("fast.py", "kinematics_kernel.py", "dynamics_kernel.py", "packed.py", "planar.py", "springs.py",
+                  "drive.py", "eom_kernel.py", "workspace.py")
 
 F64 = npt.NDArray[np.float64]
 I64 = npt.NDArray[np.int64]
@@ -144,7 +145,7 @@ def alloc(nb: int, npt: int, nj: int) -> Workspace:
                      i[6 + MAX_COLS:6 + MAX_COLS + n], b)
 
 
-@njit(cache=True)
+@njit  # not cached: it reads packed.N_JOINTS (compiled into its salted callers)
 def for_fm(fm: FastModel) -> Workspace:
     """alloc for the packed model fm (its bodies and points)."""
     return alloc(fm.mass.shape[0], fm.point_body.shape[0], N_JOINTS)
