@@ -13,9 +13,12 @@ import numpy as np
 import pytest
 import yaml
 
-from handarm_ros.core import AssemblyError, build_model, fast, kinematics, load_motion, packed
+from handarm_ros.core import AssemblyError, build_model, fast, kinematics, load_motion, packed, springs
 from handarm_ros.core.dynamics import Loads, efforts, inverse_dynamics, inverse_dynamics_dense, with_payload
+from handarm_ros.core.dynamics_kernel import dynamics_one
+from handarm_ros.core.kinematics_kernel import kinematics_one, loop_two_bar
 from handarm_ros.core.model import default_model_path
+from handarm_ros.core.workspace import KERNEL_SOURCES, for_fm, kernel_salt
 from _states import random_states
 
 REL = 1e-12
@@ -179,6 +182,23 @@ def test_no_recompilation(model, random_case):
     inverse_dynamics(model, np.vstack([ro] * 30),
                      loads=Loads(gravity=[0, 0, -1], tip_moment=np.zeros((90, 5, 3), np.float32)), parallel=True)
     assert [len(e.signatures) for e in entries] == before
+
+
+def test_entry_points_salted():
+    """numba keys a cached function by its own file only, and a cached caller keeps the code of what it calls:
+    fast's compiled entry points, which hold the kernels of other modules, are cached closures over
+    kernel_salt() (the hash of every kernel source, part of numba's cache key), and what they call from other
+    modules is not cached on its own (else a stale copy of it would be linked into a fresh compile)."""
+    salt = kernel_salt()
+    entries = (fast._kin_serial, fast._kin_parallel, fast._dyn_serial, fast._dyn_parallel, fast._dyn_one,
+               fast._vel_serial)
+    for e in entries:
+        assert e.targetoptions.get("cache"), e
+        assert salt in [c.cell_contents for c in e.py_func.__closure__], e
+    for f in (kinematics_one, dynamics_one, loop_two_bar, springs.apply, for_fm, fast.unpack):
+        assert not f.targetoptions.get("cache"), f
+    assert {"fast.py", "kinematics_kernel.py", "dynamics_kernel.py", "springs.py", "planar.py",
+            "packed.py"} <= set(KERNEL_SOURCES)
 
 
 # --------------------------------------------------------------------------- errors

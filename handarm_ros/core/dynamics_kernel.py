@@ -37,7 +37,7 @@ from .workspace import F64, Workspace
 # --------------------------------------------------------------------------- inverse dynamics of one sample
 
 
-@njit
+@njit(inline="always")
 def dynamics_one(fm: FastModel, ws: Workspace, qdd: F64, g: F64, tf: F64, tm: F64, eff: F64) -> None:
     """Reactions ws.Rj, ws.Mj (61, 3) on each joint's child and the 13 efforts eff of one sample, from its
     kinematics in ws (kinematics_one, accelerations included) and qdd (13,), for the actuators' armature.

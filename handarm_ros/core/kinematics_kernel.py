@@ -161,7 +161,7 @@ def finite(x: F64) -> bool:
 # --------------------------------------------------------------------------- kinematics of one sample
 
 
-@njit
+@njit(inline="always")
 def kinematics_one(fm: FastModel, ws: Workspace, q: F64, qd: F64, qdd: F64, full: bool, accel: bool) -> int:
     """Kinematics of one sample into the workspace ws: R (45, 3, 3), o, vo, ao, om, ep (45, 3), jq, jqd, jqdd
     (61,), p, v, a (P, 3).
