@@ -193,10 +193,10 @@ def test_entry_points_salted():
     entries = (fast._kin_serial, fast._kin_parallel, fast._dyn_serial, fast._dyn_parallel, fast._dyn_one,
                fast._vel_serial)
     for e in entries:
-        assert e.targetoptions.get("cache"), e
+        assert e.stats.cache_path, e
         assert salt in [c.cell_contents for c in e.py_func.__closure__], e
     for f in (kinematics_one, dynamics_one, loop_two_bar, springs.apply, for_fm, fast.unpack):
-        assert not f.targetoptions.get("cache"), f
+        assert f.stats.cache_path is None, f
     assert {"fast.py", "kinematics_kernel.py", "dynamics_kernel.py", "springs.py", "planar.py",
             "packed.py"} <= set(KERNEL_SOURCES)
 
