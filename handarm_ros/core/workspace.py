@@ -4,7 +4,9 @@
   and rates, the points, the joint values, the reactions, the loop status, the equations of motion's A,
   D, Cholesky factor and Jacobian columns, the plant step's stage vectors), in the spirit of Pinocchio's
   Data next to its Model. It is a NamedTuple of arrays, which numba takes as one heterogeneous tuple:
-  its fields are read in compiled code at no cost and it is built without a copy from views. (A numba
+  its fields are read in compiled code at no cost and it is built without a copy from views. Passed to a
+  compiled function that is not inlined it costs a reference count per array, so the kernels of one
+  sample that take it (kinematics_one, dynamics_one) are inlined into their callers. (A numba
   jitclass cannot be cached on disk, and a structref's boxing costs more per call than the fields it
   would spare.) Its arrays are views into three blobs (float, int, bool), so a workspace costs three
   allocations, made by :func:`alloc` only: :func:`make_workspace` for a Python caller, and the compiled
@@ -15,8 +17,10 @@
   they change. The salted kernels are closures over this hash of the kernel sources (a closure's
   contents are part of numba's cache key); each is a closure over the salt only, since another
   dispatcher among its contents would enter the key by its pickle, which differs between processes.
-  Every cached entry point is salted; what they call is either plain ``njit`` (compiled into them) or
-  reads only its own module (the functions here but :func:`for_fm`).
+  A cached function that is not salted reads only its own module (the functions here but :func:`for_fm`,
+  eom_kernel.solve, drive's law); whatever reads another module's code or constants is plain ``njit``,
+  compiled into its salted callers (a cached caller keeps the code of what it calls, so a callee cached on
+  its own would be linked in stale).
 """
 from __future__ import annotations
 
