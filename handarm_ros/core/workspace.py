@@ -4,7 +4,9 @@
   and rates, the points, the joint values, the reactions, the loop status, the equations of motion's A,
   D, Cholesky factor and Jacobian columns, the plant step's stage vectors), in the spirit of Pinocchio's
   Data next to its Model. It is a NamedTuple of arrays, which numba takes as one heterogeneous tuple:
-  its fields are read in compiled code at no cost and it is built without a copy from views. (A numba
+  its fields are read in compiled code at no cost and it is built without a copy from views. Passed to a
+  compiled function that is not inlined it costs a reference count per array, so the kernels of one
+  sample that take it (kinematics_one, dynamics_one) are inlined into their callers. (A numba
   jitclass cannot be cached on disk, and a structref's boxing costs more per call than the fields it
   would spare.) Its arrays are views into three blobs (float, int, bool), so a workspace costs three
   allocations, made by :func:`alloc` only: :func:`make_workspace` for a Python caller, and the compiled
@@ -15,8 +17,10 @@
   they change. The salted kernels are closures over this hash of the kernel sources (a closure's
   contents are part of numba's cache key); each is a closure over the salt only, since another
   dispatcher among its contents would enter the key by its pickle, which differs between processes.
-  The entry points of :mod:`.fast` are not salted: they are keyed by fast.py's own source, so after
-  a change to the functions here or in springs.py, touch fast.py.
+  A cached function that is not salted reads only its own module (the functions here but :func:`for_fm`,
+  eom_kernel.solve, drive's law); whatever reads another module's code or constants is plain ``njit``,
+  compiled into its salted callers (a cached caller keeps the code of what it calls, so a callee cached on
+  its own would be linked in stale).
 """
 from __future__ import annotations
 
@@ -39,7 +43,8 @@ MAX_COLS = 9  # non-zero Jacobian columns of one body (7 arm joints, psi, its fi
 N_STAGE = 14  # the plant step's stage vectors (states and accelerations of RK4)
 
 # the sources whose code the salted kernels inline (or whose constants they read)
-KERNEL_SOURCES = ("fast.py", "packed.py", "planar.py", "springs.py", "drive.py", "eom_kernel.py", "workspace.py")
+KERNEL_SOURCES = ("fast.py", "kinematics_kernel.py", "dynamics_kernel.py", "packed.py", "planar.py", "springs.py",
+                  "drive.py", "eom_kernel.py", "workspace.py")
 
 F64 = npt.NDArray[np.float64]
 I64 = npt.NDArray[np.int64]
@@ -144,7 +149,7 @@ def alloc(nb: int, npt: int, nj: int) -> Workspace:
                      i[6 + MAX_COLS:6 + MAX_COLS + n], b)
 
 
-@njit(cache=True)
+@njit  # not cached: it reads packed.N_JOINTS (compiled into its salted callers)
 def for_fm(fm: FastModel) -> Workspace:
     """alloc for the packed model fm (its bodies and points)."""
     return alloc(fm.mass.shape[0], fm.point_body.shape[0], N_JOINTS)
