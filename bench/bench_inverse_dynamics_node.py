@@ -66,9 +66,13 @@ def main() -> int:
 
     rows.append(("set-point callback, whole (efforts + reactions)", best_time(lambda: node.input._on_setpoint(sp), r)))
     got.clear()
-    rows.append(("  read_setpoint", best_time(lambda: messages.read_setpoint(sp), r)))
-    rows.append(("  SampleDynamics: the one compiled call", best_time(lambda: dyn(q, qd, qdd), r)))
-    rows.append(("  ActuatorLoad.update (13 ratings, 8 envelopes)", best_time(lambda: node.load.update(
+    pt, order, out = sp.points[0], node.input._order, np.zeros((3, 13))
+    rows.append(("  read + admission: SampleLimits.gather (the node's path)", best_time(
+        lambda: node.input.limits.gather(pt.positions, pt.velocities, pt.accelerations, order, *out), r)))
+    rows.append(("  (instead: read_setpoint, then the checks in Python)",
+                 best_time(lambda: messages.read_setpoint(sp), r)))
+    rows.append(("  SampleDynamics.of_arrays: the one compiled call", best_time(lambda: dyn.of_arrays(q, qd, qdd), r)))
+    rows.append(("  ActuatorLoad.of_arrays (13 ratings, 8 envelopes)", best_time(lambda: node.load.of_arrays(
         dyn.efforts, qd), r)))
     m = node._efforts_out.fill(st, q, qd, dyn.efforts)
     c = node._cloud_out.fill(st, dyn.cloud)

@@ -65,8 +65,13 @@ def main() -> int:
     rows = []
     rows.append(("set-point callback, whole", best_time(lambda: node.input._on_setpoint(sp), r)))
     drain()
-    rows.append(("  read_setpoint", best_time(lambda: messages.read_setpoint(sp), r)))
-    rows.append(("  SampleKinematics: the node's one compiled call", best_time(lambda: node.sample(q, qd, qdd), r)))
+    pt, order, out = sp.points[0], node.input._order, np.zeros((3, 13))
+    rows.append(("  read + admission: SampleLimits.gather (the node's path)", best_time(
+        lambda: node.input.limits.gather(pt.positions, pt.velocities, pt.accelerations, order, *out), r)))
+    rows.append(("  (instead: read_setpoint, then the checks in Python)",
+                 best_time(lambda: messages.read_setpoint(sp), r)))
+    rows.append(("  SampleKinematics.of_arrays: the node's one compiled call",
+                 best_time(lambda: node.sample.of_arrays(q, qd, qdd), r)))
     rows.append(("  (instead: kinematics() (1 sample), no gather)",
                  best_time(lambda: kinematics(node.model, q, qd, qdd), r)))
     k = kinematics(node.model, q, qd, qdd)

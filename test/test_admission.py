@@ -182,3 +182,45 @@ def test_sample_limits_refuse_exactly_what_the_array_checks_refuse():
             assert lim.rates(qd, qdd) == expected
             verdicts.add(expected is None)
         assert verdicts == {True, False}
+
+
+def test_sample_limits_gather_gives_the_verdict_of_the_checks_in_one_compiled_pass():
+    """SampleLimits.gather (one compiled pass over a message's array.array fields, in any name order)
+    against the reader's finiteness check and out_of_range / rates_too_large: the same sample admitted
+    or refused, by the first check that refuses it, and the gathered arrays are the fields in order."""
+    import array
+
+    from handarm_ros.core.admission import ADMITTED, NOT_FINITE, POSITIONS, RATES, SampleLimits
+
+    rng = np.random.default_rng(11)
+    ranges = np.sort(rng.uniform(-3.0, 3.0, (13, 2)), axis=1)
+    no_load = rng.uniform(0.5, 8.0, 13)
+    lim = SampleLimits(ranges, no_load, 0.01, 10.0, 1e4)
+    out = np.zeros((3, 13))
+    codes = set()
+    for k in range(600):
+        order = rng.permutation(13) if k % 2 else np.arange(13)
+        q = rng.uniform(ranges[:, 0] - 0.05, ranges[:, 1] + 0.05)
+        qd = rng.uniform(-12.0, 12.0, 13) * no_load * (k % 3 == 0)
+        qdd = rng.uniform(-2e4, 2e4, 13) * (k % 5 == 0)
+        if k % 7 == 0:
+            (q, qd, qdd)[k % 3][rng.integers(13)] = (np.nan, np.inf, -np.inf)[k % 3]
+        if k % 4:  # most samples inside the ranges, so the rates are reached
+            q = np.clip(q, ranges[:, 0], ranges[:, 1])
+        fields = [np.empty(13) for _ in range(3)]
+        for f, x in zip(fields, (q, qd, qdd), strict=True):
+            f[order] = x  # message order: the field's order[i]-th value is the i-th control parameter's
+        msg = [array.array("d", f.tobytes()) for f in fields]
+        code = lim.gather(*msg, order, *out)
+        codes.add(code)
+        if not np.isfinite([q, qd, qdd]).all():
+            assert code == NOT_FINITE
+            continue
+        np.testing.assert_array_equal(out, [q, qd, qdd])
+        if lim.positions(q) is not None:
+            assert code == POSITIONS
+        elif lim.rates(qd, qdd) is not None:
+            assert code == RATES
+        else:
+            assert code == ADMITTED
+    assert codes == {ADMITTED, NOT_FINITE, POSITIONS, RATES}  # every verdict was exercised

@@ -34,9 +34,11 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
+from numba import njit
 
 from .model import CONTROL_NAMES
 
@@ -202,9 +204,12 @@ class SampleLimits:
         self.max_acceleration = float(max_acceleration)
         r = self.ranges
         pad = self.tolerance * (r[:, 1] - r[:, 0])
-        self._lo: list[float] = (r[:, 0] - pad).tolist()
-        self._hi: list[float] = (r[:, 1] + pad).tolist()
-        self._speed: list[float] = (self.speed_factor * self.no_load).tolist()
+        self._lo_a = r[:, 0] - pad
+        self._hi_a = r[:, 1] + pad
+        self._speed_a = self.speed_factor * self.no_load
+        self._lo: list[float] = self._lo_a.tolist()
+        self._hi: list[float] = self._hi_a.tolist()
+        self._speed: list[float] = self._speed_a.tolist()
 
     def positions(self, q: npt.NDArray[np.float64]) -> str | None:
         """:func:`out_of_range` of ``q`` against these ranges and tolerance."""
@@ -220,3 +225,37 @@ class SampleLimits:
             if not (abs(v) <= lim and abs(a) <= amax):
                 return rates_too_large(qd, qdd, self.no_load, self.speed_factor, amax, self.names)
         return None
+
+    def gather(self, p: object, v: object, a: object, order: npt.NDArray[np.intp], q: npt.NDArray[np.float64],
+               qd: npt.NDArray[np.float64], qdd: npt.NDArray[np.float64]) -> int:
+        """One compiled pass over a sample's three float64 buffers ``p``, ``v``, ``a`` (each as long as
+        ``order``; a message's array.array('d') fields, passed as they are): ``q[i] = p[order[i]]`` (and
+        qd, qdd), then the checks of :meth:`positions` and :meth:`rates`, the same comparisons.
+        Returns :data:`ADMITTED`, :data:`NOT_FINITE` (some value is not finite: q, qd, qdd unspecified),
+        :data:`POSITIONS` or :data:`RATES` (the first check that fails; its reason from :meth:`positions`
+        or :meth:`rates` of the gathered arrays)."""
+        return int(_gather(p, v, a, order, self._lo_a, self._hi_a, self._speed_a, self.max_acceleration,
+                           q, qd, qdd))
+
+
+ADMITTED, NOT_FINITE, POSITIONS, RATES = 0, 1, 2, 3  # the codes of SampleLimits.gather
+
+
+@njit(cache=True)
+def _gather(p: Any, v: Any, a: Any, order: Any, lo: Any, hi: Any, speed: Any, amax: float, q: Any, qd: Any,
+            qdd: Any) -> int:
+    n = order.shape[0]
+    for i in range(n):
+        k = order[i]
+        q[i] = p[k]
+        qd[i] = v[k]
+        qdd[i] = a[k]
+        if not (math.isfinite(q[i]) and math.isfinite(qd[i]) and math.isfinite(qdd[i])):
+            return NOT_FINITE
+    for i in range(n):
+        if not lo[i] <= q[i] <= hi[i]:
+            return POSITIONS
+    for i in range(n):
+        if not (abs(qd[i]) <= speed[i] and abs(qdd[i]) <= amax):
+            return RATES
+    return ADMITTED

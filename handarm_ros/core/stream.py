@@ -143,7 +143,14 @@ class SampleDynamics:
         self.loads = Loads(self.gravity.copy(), self.tip_force.copy(), self.tip_moment.copy())
 
     def __call__(self, q: npt.ArrayLike, qd: npt.ArrayLike, qdd: npt.ArrayLike) -> np.ndarray:
-        q, qd, qdd = _vector(q, "q"), _vector(qd, "qd"), _vector(qdd, "qdd")
+        return self.of_arrays(_vector(q, "q"), _vector(qd, "qd"), _vector(qdd, "qdd"))
+
+    def of_arrays(self, q: npt.NDArray[np.float64], qd: npt.NDArray[np.float64],
+                  qdd: npt.NDArray[np.float64]) -> np.ndarray:
+        """As calling it, for arrays already float64, contiguous and writeable (a node's input arrays): no
+        conversion, the arrays go to the compiled call as they are. A wrong length is a ValueError."""
+        if not len(q) == len(qd) == len(qdd) == N_CONTROL:
+            raise ValueError(f"q, qd, qdd must have {N_CONTROL} values, got {len(q)}, {len(qd)}, {len(qdd)}")
         status = _kernel(*self._blobs, q, qd, qdd, self._lb, self._jt, self.efforts, self.cloud, self.tips)
         if status == NOT_FINITE:
             raise ValueError("the inverse dynamics of this sample is not finite (values too large)")
@@ -216,7 +223,14 @@ class SampleKinematics:
         self.cloud = np.zeros((npt, 9))
 
     def __call__(self, q: npt.ArrayLike, qd: npt.ArrayLike, qdd: npt.ArrayLike) -> np.ndarray:
-        q, qd, qdd = _vector(q, "q"), _vector(qd, "qd"), _vector(qdd, "qdd")
+        return self.of_arrays(_vector(q, "q"), _vector(qd, "qd"), _vector(qdd, "qdd"))
+
+    def of_arrays(self, q: npt.NDArray[np.float64], qd: npt.NDArray[np.float64],
+                  qdd: npt.NDArray[np.float64]) -> np.ndarray:
+        """As calling it, for arrays already float64, contiguous and writeable (a node's input arrays): no
+        conversion, the arrays go to the compiled call as they are. A wrong length is a ValueError."""
+        if not len(q) == len(qd) == len(qdd) == N_CONTROL:
+            raise ValueError(f"q, qd, qdd must have {N_CONTROL} values, got {len(q)}, {len(qd)}, {len(qdd)}")
         status = _kin_kernel(*self._blobs, q, qd, qdd, self._tree, self.joints, self.cloud)
         if status == NOT_FINITE:
             raise ValueError("the kinematics of this state is not finite (values too large)")
@@ -228,13 +242,16 @@ class SampleKinematics:
         return self.cloud
 
 
-def _make_load_kernel(salt: str) -> Callable[..., None]:
+def _make_load_kernel(salt: str) -> Callable[..., int]:
     @njit(cache=True)
-    def update(effort: F64, rate: F64, servo: BOOL, rating: F64, speed_rating: F64, limit: float, load: F64,
-               speed: F64, envelope: F64, worst: F64, exceeds: BOOL) -> None:
+    def update(effort_in: F64, rate_in: F64, effort: F64, rate: F64, servo: BOOL, rating: F64, speed_rating: F64,
+               limit: float, load: F64, speed: F64, envelope: F64, worst: F64, exceeds: BOOL) -> int:
         if len(salt) == 0:  # never true: it only makes the salt part of the compiled closure
-            return
+            return -1
+        mask = 0
         for i in range(effort.shape[0]):
+            effort[i] = effort_in[i]
+            rate[i] = rate_in[i]
             w = abs(rate[i])
             load[i] = abs(effort[i]) / rating[i]
             speed[i] = w / speed_rating[i]
@@ -244,6 +261,9 @@ def _make_load_kernel(salt: str) -> Callable[..., None]:
                 m = max(m, envelope[i])
             worst[i] = m
             exceeds[i] = m > limit
+            if exceeds[i]:
+                mask |= 1 << i
+        return mask
 
     return update
 
@@ -279,15 +299,27 @@ class ActuatorLoad:
         self.envelope = np.where(self.servo, 0.0, np.nan)
         self.worst = np.zeros(N_CONTROL)
         self.exceeds = np.zeros(N_CONTROL, dtype=bool)
+        self.exceeds_mask = 0  # bit i set: actuator i exceeds (a change of the set is one int comparison)
 
     def update(self, efforts: npt.ArrayLike, rates: npt.ArrayLike) -> npt.NDArray[np.bool_]:
         """The ratios of this sample (efforts (13,) N m / N, rates (13,) rad/s / m/s); returns
         :attr:`exceeds` (13,) bool."""
-        self.effort[:] = efforts
-        self.rate[:] = rates
-        _load_kernel(self.effort, self.rate, self.servo, self.rating, self.speed_rating, LIMIT, self.load,
-                     self.speed, self.envelope, self.worst, self.exceeds)
+        e = np.ascontiguousarray(efforts, dtype=np.float64)
+        w = np.ascontiguousarray(rates, dtype=np.float64)
+        if not e.shape == w.shape == (N_CONTROL,):
+            raise ValueError(f"efforts and rates must have shape ({N_CONTROL},), got {e.shape}, {w.shape}")
+        self.of_arrays(e, w)
         return self.exceeds
+
+    def of_arrays(self, efforts: npt.NDArray[np.float64], rates: npt.NDArray[np.float64]) -> int:
+        """As :meth:`update`, for float64 arrays of 13 (a node's own, passed as they are to the compiled
+        call); returns :attr:`exceeds_mask`."""
+        if not len(efforts) == len(rates) == N_CONTROL:
+            raise ValueError(f"efforts and rates must have {N_CONTROL} values, got {len(efforts)}, {len(rates)}")
+        self.exceeds_mask = _load_kernel(efforts, rates, self.effort, self.rate, self.servo, self.rating,
+                                         self.speed_rating, LIMIT, self.load, self.speed, self.envelope, self.worst,
+                                         self.exceeds)
+        return self.exceeds_mask
 
     def limited_by(self, i: int) -> str:
         """The check with the worst ratio of actuator i: 'effort', 'speed' or 'torque-speed' (sizing's names)."""

@@ -22,6 +22,7 @@ only when the node accepts the sample, so a refused sample never enters it.
 """
 from __future__ import annotations
 
+import array
 import copy
 import time
 from collections.abc import Callable
@@ -36,9 +37,10 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
-from ..core.admission import MAX_ACCELERATION, RANGE_TOLERANCE, SPEED_FACTOR, SampleLimits, StampGate
+from ..core.admission import ADMITTED, MAX_ACCELERATION, RANGE_TOLERANCE, SPEED_FACTOR, SampleLimits, StampGate
 from ..core.estimation import AccelerationEstimator
 from ..core.model import CONTROL_NAMES, N_CONTROL
+from ..layouts import name_order
 from ..core.playback import no_load_speeds
 from . import common, messages
 from .common import Param
@@ -106,7 +108,12 @@ class MotionInput:
         self._set_limits()
         node.add_post_set_parameters_callback(self._on_params)
         self.subscribe(source)
-        self._jump: Any = node.get_clock().create_jump_callback(
+        # The set-point path's arrays, allocated once, and the order of the last names list seen.
+        self._q, self._qd, self._qdd = np.zeros(N_CONTROL), np.zeros(N_CONTROL), np.zeros(N_CONTROL)
+        self._names: list[str] = list(CONTROL_NAMES)
+        self._order = name_order(self._names)
+        self._clock = node.get_clock()
+        self._jump: Any = self._clock.create_jump_callback(
             JumpThreshold(min_forward=None, min_backward=Duration(nanoseconds=-1), on_clock_change=True),
             post_callback=lambda jump: self.restart())
 
@@ -156,12 +163,44 @@ class MotionInput:
         self._refused_at_ns = time.monotonic_ns()
         self.node.diagnostics.changed()
 
+    def _now_ns(self) -> int:
+        # the clock's value as an int: rclpy's Clock.now() wraps it in a Time object first
+        handle = self._clock.handle
+        with handle:  # held while read, as Clock.now() does
+            return int(handle.get_now().nanoseconds)
+
     def _on_setpoint(self, msg: JointTrajectory) -> None:
         t0 = time.perf_counter_ns()
+        # The usual set-point (one point, q, qd and qdd given, the names of the last one) in one compiled
+        # pass over its arrays (SampleLimits.gather); anything else, and any refusal of its values, by the
+        # readers and checks below, which give the reasons.
+        points = msg.points
+        if len(points) == 1:
+            pt = points[0]
+            p, v, a = pt.positions, pt.velocities, pt.accelerations
+            names = msg.joint_names
+            if (names == self._names and len(p) == len(v) == len(a) == N_CONTROL
+                    and type(p) is type(v) is type(a) is array.array and p.typecode == v.typecode
+                    == a.typecode == "d"):
+                code = self.limits.gather(p, v, a, self._order, self._q, self._qd, self._qdd)
+                if code == ADMITTED:
+                    stamp = msg.header.stamp
+                    ns = stamp.sec * 1_000_000_000 + stamp.nanosec
+                    why = self.gate.check(ns, self._now_ns())
+                    if why:
+                        return self.refuse("setpoint", why)
+                    return self._accept(stamp, ns, self._q, self._qd, self._qdd, None, t0)
+        self._on_setpoint_checked(msg, t0)
+
+    def _on_setpoint_checked(self, msg: JointTrajectory, t0: int) -> None:
+        """The set-point read and checked in full, each refusal with its reason."""
         try:
             ns, q, qd, qdd = messages.read_setpoint(msg)
         except messages.BadMessage as exc:
             return self.refuse("setpoint", str(exc))
+        names = list(msg.joint_names)
+        if names != self._names:  # a new names list, valid (read_setpoint took it): its order
+            self._names, self._order = names, name_order(names)
         why = self._admit(ns, q) or self._rates(qd, qdd)
         if why:
             return self.refuse("setpoint", why)
@@ -169,7 +208,7 @@ class MotionInput:
 
     def _admit(self, ns: int, q: Vector) -> str | None:
         """Why a sample stamped ns at positions q is refused before any computation, or None."""
-        why = self.gate.check(ns, self.node.get_clock().now().nanoseconds)
+        why = self.gate.check(ns, self._now_ns())
         if why is None:
             why = self.limits.positions(q)
         return why

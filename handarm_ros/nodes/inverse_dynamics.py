@@ -155,7 +155,7 @@ class InverseDynamicsNode(Node):
         self.wrenches = 0  # accepted tip wrenches since start
         self._publish_reactions = bool(values["publish_reactions"])
         self._frame_id: str = values["frame_id"]
-        self._reported = np.zeros(N_CONTROL, dtype=bool)  # exceedances as last sent to /diagnostics
+        self._reported_mask = 0  # exceedances as last sent to /diagnostics (ActuatorLoad.exceeds_mask)
         self._markers_ready = False
 
         # Messages built once (serialized); per sample only the stamp and the arrays change.
@@ -279,7 +279,7 @@ class InverseDynamicsNode(Node):
                 self._expire(now_ns)
         dyn = self.dynamics
         try:
-            eff = dyn(q, qd, qdd)
+            eff = dyn.of_arrays(q, qd, qdd)
         except (HandarmError, ValueError) as exc:  # AssemblyError: a loop cannot close; results too large
             return self._blame_wrenches(q, qd, qdd, exc)
         first = self.samples == 0
@@ -288,9 +288,9 @@ class InverseDynamicsNode(Node):
         if self._publish_reactions:
             self.reactions_pub.publish(self._cloud_out.fill(stamp, dyn.cloud, self._frame_id))
 
-        exceeds = self.load.update(eff, qd)
+        exceeds = self.load.of_arrays(eff, qd)
         self._markers_ready = True
-        if first or (exceeds != self._reported).any():
+        if first or exceeds != self._reported_mask:
             self.diagnostics.changed()
         return None
 
@@ -416,7 +416,7 @@ class InverseDynamicsNode(Node):
             "payload (kg)": mass, "tip wrenches from topics": ", ".join(
                 f"finger_{d + 1}" for d in np.flatnonzero(self._wrench_active)) or "none"})]
         out += [self._actuator_status(i) for i in range(N_CONTROL)]
-        self._reported = self.load.exceeds.copy()
+        self._reported_mask = self.load.exceeds_mask
         return out
 
     def _actuator_status(self, i: int) -> DiagnosticStatus:

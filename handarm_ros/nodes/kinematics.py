@@ -82,6 +82,10 @@ class KinematicsNode(Node):
         # one compiled call a sample; its cloud (points, 9) holds the last accepted sample
         self.sample = SampleKinematics(model, self._tree)
         self._cloud = self.sample.cloud
+        self._jq, self._jqd = self.sample.joints  # views: the tree joints' values and rates
+        # the fingertips' x y z as indices into the cloud's flat view: one take a sample into the trail
+        self._cloud_flat = self._cloud.reshape(-1)
+        self._tip_xyz = (self._tips[:, None] * self._cloud.shape[1] + np.arange(3)).ravel()
         self._frame_id: str = values["frame_id"]
         # the outgoing messages, their names and fields set once
         self._joint_states_out = messages.JointStateOut(self.joint_names, ("position", "velocity"))
@@ -127,12 +131,12 @@ class KinematicsNode(Node):
                  qdd: npt.NDArray[np.float64]) -> str | None:
         sk = self.sample
         try:
-            cloud = sk(q, qd, qdd)  # refused: non-finite input or result, a loop that cannot close
+            cloud = sk.of_arrays(q, qd, qdd)  # refused: non-finite input or result, a loop that cannot close
         except (HandarmError, ValueError) as exc:
             return str(exc)
-        self.joint_states_pub.publish(self._joint_states_out.fill(stamp, sk.joints[0], sk.joints[1]))
+        self.joint_states_pub.publish(self._joint_states_out.fill(stamp, self._jq, self._jqd))
         self.point_states_pub.publish(self._cloud_out.fill(stamp, cloud, self._frame_id))
-        self._trail[:, self._trail_i] = cloud[self._tips, 0:3]
+        np.take(self._cloud_flat, self._tip_xyz, out=self._trail[self._trail_i])
         self._trail_i = (self._trail_i + 1) % self._trail_length
         self._trail_n = min(self._trail_n + 1, self._trail_length)
         self._markers_dirty = True
@@ -142,7 +146,7 @@ class KinematicsNode(Node):
 
     def _make_trails(self, length: int) -> None:
         self._trail_length = int(length)
-        self._trail = np.zeros((N_FINGERS, self._trail_length, 3))
+        self._trail = np.zeros((self._trail_length, N_FINGERS * 3))  # per sample, fingers 1-5 x y z
         self._trail_i = 0  # next slot
         self._trail_n = 0  # slots filled
         # The marker messages and their Point objects are built once and refilled in place: a Point
@@ -187,7 +191,7 @@ class KinematicsNode(Node):
             order = np.arange(self._trail_i - n, self._trail_i) % self._trail_length
             for d, (m, pool) in enumerate(self._trail_markers):
                 pts = pool[:n]
-                _fill(pts, self._trail[d, order])
+                _fill(pts, self._trail[order, 3 * d:3 * d + 3])
                 m.header = header
                 m.points = pts
                 out.append(m)

@@ -165,6 +165,12 @@ class Serialized:
         self._sec[0], self._nsec[0] = divmod(ns, 1_000_000_000)
         return self._arrays(arrays)
 
+    def stamped(self, stamp: Time) -> bytes:
+        """The bytes with this stamp, the arrays as the caller wrote them into :attr:`views`."""
+        self._sec[0] = stamp.sec
+        self._nsec[0] = stamp.nanosec
+        return self.buf.tobytes()
+
     def _arrays(self, arrays: tuple[npt.ArrayLike, ...]) -> bytes:
         if len(arrays) != len(self.views):
             raise ValueError(f"{len(arrays)} arrays for the message's {len(self.views)}")
@@ -215,15 +221,18 @@ class CloudOut:
                           is_bigendian=False, point_step=8 * k, row_step=8 * k * w, is_dense=True)
         msg.data = array.array("B")  # uint8[]: Serialized writes its float64 values as their bytes
         self._out = Serialized(msg, msg.header.stamp, [(msg, "data", w * k)])
+        self._grid = self._out.views[0].reshape(self.shape)  # the data's bytes as (width, fields) float64
         self.frame_id = frame_id
 
     def fill(self, stamp: Time, data: npt.ArrayLike, frame_id: str | None = None) -> bytes:
         """The message's bytes: ``data`` (width, fields) float64; ``frame_id`` the header's (None: as it is)."""
         if frame_id is not None and frame_id != self.frame_id:
             self._make(frame_id)
-        if np.shape(data) != self.shape:
-            raise ValueError(f"cloud data of shape {np.shape(data)}, the cloud holds {self.shape}")
-        return self._out.fill(stamp, np.ravel(data))
+        shape = data.shape if isinstance(data, np.ndarray) else np.shape(data)
+        if shape != self.shape:
+            raise ValueError(f"cloud data of shape {shape}, the cloud holds {self.shape}")
+        self._grid[...] = data
+        return self._out.stamped(stamp)
 
 
 class SetpointOut:

@@ -92,6 +92,7 @@ class TrajectoryGeneratorNode(Node):
         self._goal_refused = False
         self._state = HOLDING
 
+        self._tick_clock = self.get_clock()
         self._pub = self.create_publisher(JointTrajectory, common.SETPOINT, common.STREAM)
         self._setpoint_out = messages.SetpointOut()  # names set once, refilled per tick
         self.tick_cost = CallbackCost()  # the ticks' median and worst over the last second
@@ -110,11 +111,14 @@ class TrajectoryGeneratorNode(Node):
     # ------------------------------------------------------------------ ticks
 
     def _now_ns(self) -> int:
-        return self.get_clock().now().nanoseconds
+        # the clock's value as an int: rclpy's Clock.now() wraps it in a Time object first
+        handle = self._tick_clock.handle
+        with handle:  # held while read, as Clock.now() does
+            return int(handle.get_now().nanoseconds)
 
     def _tick(self) -> None:
         t0 = time.perf_counter_ns()
-        ns = self.get_clock().now().nanoseconds
+        ns = self._now_ns()
         if self._first_tick:
             # At the first tick, not at construction: the first set-point is the
             # motion's first point however long the executor took to start.
