@@ -194,9 +194,12 @@ class JointStateOut:
 
     def fill(self, stamp: Time, *arrays: npt.ArrayLike) -> bytes:
         """The message's bytes: ``arrays`` one per field, in the order of ``fields``."""
-        if len(arrays) != len(self.fields):
+        views = self._out.views
+        if len(arrays) != len(views):
             raise ValueError(f"{len(arrays)} arrays for the fields {self.fields}")
-        return self._out.fill(stamp, *arrays)
+        for v, x in zip(views, arrays, strict=True):
+            v[:] = x
+        return self._out.stamped(stamp)
 
     def fill_ns(self, ns: int, *arrays: npt.ArrayLike) -> bytes:
         """As :meth:`fill`, stamped ``ns`` nanoseconds."""
