@@ -297,10 +297,11 @@ def read_efforts_csv(path: PathLike, notes: list[str] | None = None) -> tuple[Ar
     line for it is appended to ``notes``), unless it names an effort of an
     actuator the robot does not have (a misspelt name would otherwise be
     dropped silently). A malformed table raises ValueError
-    (:class:`~handarm_ros.inputs.TableError`) with one line naming the file,
+    (:class:`~handarm_ros.errors.TableError`) with one line naming the file,
     the data row (1-based) and the column.
     """
-    from .inputs import TableError, read_table
+    from .errors import TableError
+    from .inputs import read_table
 
     role = "efforts table"
     chosen: list[str] = []

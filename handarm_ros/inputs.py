@@ -21,15 +21,11 @@ from collections.abc import Callable, Iterable, Mapping, Sequence
 
 import numpy as np
 
-from .core.errors import HandarmError
-from .outputs import PathArg, PathError, input_file
+from .errors import PathError, TableError
+from .outputs import PathArg, input_file
 
 DELIMITER = ","
 MAX_HEADER_BYTES = 2**20  # a header of 1 MiB is ~40,000 columns: anything longer is not a table
-
-
-class TableError(HandarmError, ValueError):
-    """A table refused, in one line naming the file, its role and the place."""
 
 
 def _text(raw: bytes, where: str, role: str, path: PathArg) -> str:

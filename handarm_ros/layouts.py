@@ -8,7 +8,7 @@ layout (names, units, field order) is defined once and documented here and in
 the README's interface table. The builders take a :class:`MessageClasses`
 first; the readers only read attributes, so they take either kind of message.
 
-Validation raises :class:`BadMessage` with a one-line reason that a node logs
+Validation raises :class:`~handarm_ros.errors.BadMessage` with a one-line reason that a node logs
 (throttled) and reports on /diagnostics; the caller keeps its last good state.
 
 Layouts
@@ -37,6 +37,7 @@ import numpy as np
 import numpy.typing as npt
 
 from .core.model import CONTROL_NAMES
+from .errors import BadMessage
 
 FLOAT64 = 8  # sensor_msgs/PointField.FLOAT64
 
@@ -61,10 +62,6 @@ class MessageClasses:
     String: Any
     floats: Callable[[Any], Any]
     blob: Callable[[bytes], Any]
-
-
-class BadMessage(ValueError):
-    """An incoming message the node refuses; str() is a one-line reason."""
 
 
 # --------------------------------------------------------------------------- time

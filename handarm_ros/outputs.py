@@ -16,14 +16,10 @@ from contextlib import contextmanager, suppress
 from pathlib import Path
 from collections.abc import Iterator
 
-from .core.errors import HandarmError
+from .errors import PathError
 
 # A path as the user gives it (an argparse string, a Path); None where the option was left out.
 PathArg = str | os.PathLike[str]
-
-
-class PathError(HandarmError):
-    """A path a command cannot use, in one line naming it and why."""
 
 
 def _kind(mode: int) -> str:

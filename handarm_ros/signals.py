@@ -61,7 +61,8 @@ def read_csv_signal(path: PathArg, column: str | None = None) -> tuple[np.ndarra
     """(t, x, column) from a CSV with a time column ``t`` (the project's tables); column default: the
     first other one. Other columns (text included) are not read. A SignalError names the file, the data
     row (1-based) and the column."""
-    from .inputs import TableError, read_table
+    from .errors import TableError
+    from .inputs import read_table
 
     role = "signal"
     chosen: list[str] = []

@@ -28,6 +28,7 @@ import numpy.typing as npt
 from .. import export
 from .. import layouts as L
 from ..core.model import CONTROL_NAMES, Model
+from ..errors import BadMessage
 from .errors import BagError
 from .reader import open_bag
 from .scenario import EFFORTS_VP, stamp_times
@@ -135,7 +136,7 @@ def export_csv(bag_path: str | Path, out: str | Path, model: Model,
                     _, data = L.read_cloud(msg)
                     n = n_points if rec.topic == POINTS else n_joints
                     if data.shape != (n, 9):
-                        raise L.BadMessage(f"a cloud of {data.shape[0]} x {data.shape[1]}, expected {n} x 9")
+                        raise BadMessage(f"a cloud of {data.shape[0]} x {data.shape[1]}, expected {n} x 9")
                     sinks["points" if rec.topic == POINTS else "reactions"].add(
                         t_of(L.stamp_to_ns(msg.header.stamp)), data.reshape(-1))
                 elif rec.topic == STATES:
@@ -153,7 +154,7 @@ def export_csv(bag_path: str | Path, out: str | Path, model: Model,
                             break
                         vp = vp_by_stamp.pop(s) if vp_present else np.full(13, np.nan)
                         sinks["efforts"].add(t_of(s), np.concatenate([ne_waiting.pop(s), vp]))
-            except L.BadMessage as exc:
+            except BadMessage as exc:
                 raise BagError(f"{rec.topic} at {rec.t_ns * 1e-9:.9f} s: {exc}") from None
             if progress is not None and i % 5000 == 0:
                 progress(rec.t_ns)

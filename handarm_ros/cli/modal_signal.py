@@ -29,7 +29,8 @@ def register(sub: Subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     from ..core.errors import SignalError
     from ..core.vibration import LOW_CONFIDENCE, analyse, uniform_record
-    from ..outputs import PathError, input_file_or_dir
+    from ..errors import PathError
+    from ..outputs import input_file_or_dir
     from ..signals import read_bag_signal, read_csv_signal
 
     for name in ("fmin", "fmax"):

@@ -44,3 +44,7 @@ class SignalError(HandarmError, ValueError):
 
 class DynamicsError(HandarmError, ArithmeticError):
     """The equations of motion cannot be solved (A not positive definite, ...)."""
+
+
+class PlantError(HandarmError, ArithmeticError):
+    """A step was refused (non-finite state, linkage cannot assemble, ...); the state is kept."""

@@ -80,7 +80,7 @@ from .actuators import LinearActuatorModel, ServoModel, Status, actuator_models
 from .eom import mass_matrix_and_bias
 from .dynamics import Loads
 from .dynamics import efforts as id_efforts  # not `dynamics`: the plant takes a parameter of that name
-from .errors import AssemblyError, DynamicsError, HandarmError
+from .errors import AssemblyError, DynamicsError, HandarmError, PlantError
 from .model import CONTROL_NAMES, N_CONTROL, Model
 
 DT = 1e-3  # s, the fixed step (chosen by measurement: module docstring)
@@ -100,10 +100,6 @@ STABILITY = 1.0
 
 # the inverse dynamics of the load in the kinematic mode: (model, q, qd, qdd (N, 13), loads) -> (N, 13)
 EffortsFn = Callable[[Model, np.ndarray, np.ndarray, np.ndarray, Loads | None], np.ndarray]
-
-
-class PlantError(HandarmError, ArithmeticError):
-    """A step was refused (non-finite state, linkage cannot assemble, ...); the state is kept."""
 
 
 class Plant:
