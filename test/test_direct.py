@@ -16,8 +16,6 @@ Checks, each independent of the code path under test where it can be:
 The efforts inside the integrator are those of the compiled inverse dynamics
 (dynamics.efforts, the one implementation); the last test builds A and D from
 the virtual powers of (6.28) instead, an independent method.
-
-Run with ``-s`` to see the measured figures (lines "MEASURED ...").
 """
 import copy
 
@@ -43,15 +41,6 @@ N_BODIES = 45
 SEED = 20240614
 ANGULAR = slice(0, 8)  # rad
 LINEAR = slice(8, 13)  # m
-
-
-def report(what, value):
-    if np.ndim(value):
-        print(f"MEASURED {what}:")
-        for name, v in zip(CONTROL_NAMES, np.ravel(value), strict=False):  # the first parameters only, if fewer
-            print(f"    {name:22s} {v:.3e}")
-    else:
-        print(f"MEASURED {what}: {value:.3e}")
 
 
 # --------------------------------------------------------------------------- fixtures and helpers
@@ -92,8 +81,6 @@ def round_trip(model, motion, imposed):
     return simulate(model, eff, (0.0, T_END), q[0], qd[0], t_eval=T81)
 
 
-
-
 def deviation(sim, q_ref):
     """Per-parameter max |q_sim - q_ref| over the samples."""
     return np.abs(sim.q - q_ref[: sim.t.size]).max(axis=0)
@@ -111,10 +98,6 @@ def test_round_trip_reproduces_the_imposed_motion(round_trip, imposed):
     assert sim.t.size == 81 and sim.t[-1] == T_END
     dq = np.abs(sim.q - q).max(axis=0)
     dqd = np.abs(sim.qd - qd).max(axis=0)
-    report("round trip max |q_sim - q| per parameter (rad, m)", dq)
-    report("round trip max |qd_sim - qd| per parameter (rad/s, m/s)", dqd)
-    report("round trip max |qdd_sim - qdd| (rad/s^2, m/s^2)", np.abs(sim.qdd - qdd).max())
-    report("round trip right-hand sides", sim.nfev)
     for name, a, b in zip(CONTROL_NAMES, dq, dqd, strict=True):
         assert a <= 1e-6, f"{name}: q deviates by {a:.3e}"
         assert b <= 1e-5, f"{name}: qd deviates by {b:.3e}"
@@ -149,19 +132,13 @@ def test_sampled_effort_table(model, motion, imposed):
     assert ts.shape == (801,)
     table = efforts(model, *motion.evaluate(ts))
 
-    # interpolation error of the cubic table, at the mid-points
-    tm = 0.5 * (ts[1:] + ts[:-1])
-    exact_mid = efforts(model, *motion.evaluate(tm))
     cubic = EffortInput.from_table(ts, table, "cubic")
-    interp_err = np.abs(np.array([cubic(x) for x in tm]) - exact_mid).max(axis=0)
-    report("cubic table interpolation error at mid-points (N m, N)", interp_err)
-    # and the table reproduces its samples
+    # the table reproduces its samples
     assert np.abs(np.array([cubic(x) for x in ts[::50]]) - table[::50]).max() <= 1e-12
 
     sim_c = simulate(model, cubic, (0.0, T_END), q[0], qd[0], t_eval=T81)
     assert sim_c.success, sim_c.message
     dev_c = deviation(sim_c, q)
-    report("table (cubic) max |q_sim - q| per parameter", dev_c)
     assert np.all(dev_c[ANGULAR] <= 5e-5), dev_c
     assert np.all(dev_c[LINEAR] <= 5e-10), dev_c
 
@@ -170,8 +147,6 @@ def test_sampled_effort_table(model, motion, imposed):
                      method="RK45", rtol=1e-7, atol=1e-10)
     assert sim_l.success, sim_l.message
     dev_l = deviation(sim_l, q)
-    report("table (linear, RK45 rtol 1e-7) max |q_sim - q| per parameter", dev_l)
-    report("linear / cubic deviation, smallest ratio over the parameters", (dev_l / dev_c).min())
     assert np.all(dev_l > 100.0 * dev_c), dev_l / dev_c
 
 
@@ -220,7 +195,6 @@ def test_energy_is_conserved(model, motion, case, rtol):
     kin_e, pot = energies(model, kinematics(model, sim.q, sim.qd, sim.qdd))
     e = kin_e + pot
     drift = np.abs(e - e[0]).max() / kin_e.max()
-    report(f"energy drift max |E - E0| / max T ({case} free, rtol {rtol:g}); max T = {kin_e.max():.3g} J", drift)
     assert kin_e.max() > 0.05  # it does move: 0.28 J of kinetic energy
     assert drift <= 10 * rtol
     if free is not None:
@@ -262,8 +236,6 @@ def test_mass_matrix(model, thesis_model, which):
         worst["D"] = max(worst["D"], np.abs(D - d_id).max() / np.abs(d_id).max())
         worst["D_vp"] = max(worst["D_vp"], np.abs(D - d_vp).max() / np.abs(d_vp).max())
     assert all(m.point_names[-N_BODIES + k] == f"{b}_com" for k, b in enumerate(m.body_names))
-    for k, val in worst.items():
-        report(f"mass matrix ({which} model): {k} relative", val)
     assert worst["sym"] <= 1e-12
     assert worst["A"] <= 1e-12
     assert worst["D"] <= 1e-12
@@ -291,7 +263,6 @@ def test_solve_accelerations_reproduces_qdd(model, thesis_model, which):
         x_l = solve_accelerations(A, D, Q_l, free)
         assert np.all(x_l[~free] == 0.0)
         worst = max(worst, np.abs(x_l - qdd_l).max() / np.abs(qdd_l).max())
-    report(f"solve_accelerations max |qdd - qdd_ID| / max |qdd| ({which} model)", worst)
     assert worst <= 1e-9
 
 
@@ -394,10 +365,6 @@ def test_coupled_mode_weak_servo_lags(model, motion):
     """
     sim, q, qd, st = _coupled(model, motion)
     err = np.abs(sim.q - q).max(axis=0)
-    report("coupled mode: max |q - command| per parameter (rad, m)", err)
-    report("coupled mode: max |q - command + qd_cmd / gain| (velocity lag removed)",
-           np.abs(sim.q - q + qd / GAIN).max(axis=0)[:8])
-    print("MEASURED coupled mode statuses:", {n: sorted(set(st[:, k])) for k, n in enumerate(CONTROL_NAMES)})
     assert err[1] > 0.05
     assert "torque-limited" in set(st[:, 1]) or "stalled" in set(st[:, 1])
     for k in (4, 5, 6):
@@ -419,9 +386,6 @@ def test_coupled_mode_strong_servo_tracks(config, motion):
     assert all(a.params["stall_torque"] == pytest.approx(11.8) for a in m.actuators[:8])
     sim, q, qd, st = _coupled(m, motion)
     err = np.abs(sim.q - q).max(axis=0)
-    report("coupled mode, stall torque x 20: max |q - command| per parameter", err)
-    q2_static = efforts(m, q[:1], np.zeros((1, 13)), np.zeros((1, 13)))[0, 1]
-    report("coupled mode, x 20: servo 2 static sag estimate |Q2| / k (rad)", abs(q2_static) / (20 * 0.59 * GAIN / 6.54))
     assert err[1] < 0.08
     for k in range(8):
         assert set(st[:, k]) == {"ok"}, (CONTROL_NAMES[k], set(st[:, k]))
@@ -442,17 +406,8 @@ def test_thesis_model_round_trip_diverges(thesis_model, motion, imposed):
     try:
         sim = simulate(thesis_model, eff, (0.0, T_END), q[0], qd[0], t_eval=T81)
     except (ArithmeticError, ValueError) as exc:  # DynamicsError, AssemblyError: the run broke down
-        print(f"MEASURED thesis model: integration failed: {exc}")
         return
     dev_t = np.abs(sim.q - q[: sim.t.size]).max(axis=1)
-    for level in (1e-6, 1e-3, 1e-2):
-        hit = np.flatnonzero(dev_t > level)
-        if hit.size:
-            t_hit = sim.t[hit[0]]
-            print(f"MEASURED thesis model: deviation first exceeds {level:g} at t = {t_hit:.2f} s "
-                  f"({100 * t_hit / T_END:.0f} % of the interval)")
-    report("thesis model: deviation per parameter over 0 ... 0.8 s", deviation(sim, q))
-    report("thesis model: deviation at 0.8 s", dev_t[-1])
     assert (not sim.success) or dev_t[-1] > 1e-3
 
 
@@ -472,7 +427,6 @@ def test_mass_matrix_and_bias_by_virtual_powers(model):
         A0, D0 = mass_matrix_and_bias(model, q[i], qd[i], efforts_fn=vp)
         A1, D1 = mass_matrix_and_bias(model, q[i], qd[i])
         worst = max(worst, np.abs(A1 - A0).max() / np.abs(A0).max(), np.abs(D1 - D0).max() / np.abs(D0).max())
-    report("Newton-Euler vs virtual powers: A, D max relative difference", worst)
     assert worst <= 1e-10
 
 
@@ -496,7 +450,6 @@ def test_mass_matrix_from_jacobians_is_the_thesis_one(model):
             A1, D1 = mass_matrix_and_bias(model, q[i], qd[i], ld)
             assert np.array_equal(A1, A1.T) and np.array_equal(D1, D0)
             worst = max(worst, np.abs(A1 - A0).max() / np.abs(A0).max())
-    report("A from the body Jacobians vs the thesis' 13 inverse dynamics, max relative difference", worst)
     assert worst <= 1e-12
     Ab, Db = mass_matrix_and_bias_batch(model, q, qd, loads)
     assert np.array_equal(Ab[40], mass_matrix_and_bias(model, q[40], qd[40], loads)[0])

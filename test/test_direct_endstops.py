@@ -69,7 +69,6 @@ def test_rod_stops_at_the_end_of_its_usable_stroke(model):
     free_run = _rod_push(model, 20.0, ev.t, [0.0, ev.t], stops=False)
     assert free_run.q[-1, K2] == pytest.approx(hi, abs=1e-11)
     assert free_run.qd[-1, K2] == pytest.approx(ev.speed, rel=1e-6)
-    print(f"MEASURED rod stop: t = {ev.t:.6f} s at {ev.speed * 1e3:.3f} mm/s")
 
 
 def test_rod_released_when_its_effort_pulls_it_back(model):
@@ -133,7 +132,6 @@ def test_servo_stops_at_its_mechanical_range(model, motion, coupled_08):
     stops = [ev for ev in sim.events if ev.name == "arm_joint_2"]
     assert stops and stops[0].kind == "stop" and stops[0].end == "upper" and stops[0].position == np.pi
     t_stop = stops[0].t
-    print(f"MEASURED arm_joint_2 reaches pi at t = {t_stop:.4f} s, at {stops[0].speed:.3f} rad/s")
     assert 0.4 < t_stop < 0.7
     held = sim.held[:, ARM2]
     assert np.all(sim.q[held, ARM2] == np.pi)
@@ -250,8 +248,6 @@ def test_coupled_rk4_matches_an_error_controlled_method(model, motion):
                    t_eval=t, method="DOP853", rtol=1e-9, atol=1e-12)
     assert rk4.success and ref.success
     dq = np.abs(rk4.q - ref.q).max(axis=0)
-    print(f"MEASURED coupled RK4 vs DOP853: {dq[:8].max():.3g} rad, {dq[8:].max():.3g} m; "
-          f"right-hand sides {rk4.nfev} vs {ref.nfev}")
     assert dq[:8].max() < 1e-7 and dq[8:].max() < 1e-9
     assert rk4.nfev < ref.nfev / 2
 
@@ -266,7 +262,6 @@ def test_coupled_mode_thesis_scenario_and_two_seconds_beyond(tmp_path, capsys):
     nfev = int(next(ln for ln in out.splitlines() if ln.startswith("right-hand sides:")).split()[2])
     assert nfev < 4 * 2800 * 1.2
     assert "arm_joint_2 stopped at its upper end 3.14159 rad" in out
-    print("MEASURED", next(ln for ln in out.splitlines() if ln.startswith("integration wall time")))
 
 
 # --------------------------------------------------------------------------- one story
@@ -312,7 +307,6 @@ def test_a_held_table_costs_about_one_step_a_row(model, motion):
         sim = simulate(model, EffortInput.from_table(ts, table, kind), (0.0, 0.1), q, qd, t_eval=ts[::10],
                        efforts_fn=None)
         assert sim.success, sim.message
-        print(f"MEASURED {kind} table: {sim.nfev} right-hand sides for {ts.size - 1} rows")
         assert sim.nfev <= 20 * (ts.size - 1), kind
         # the rows' values are applied over their rows: the outputs' efforts are the table's
         np.testing.assert_allclose(sim.efforts, table[::10], rtol=1e-12, atol=1e-12)

@@ -3,8 +3,6 @@ handarm_ros.core.fast behind kinematics(), inverse_dynamics() and efforts()): ho
 the model's derived tables cannot drift from it, and the errors. The physics of the kernels is proven
 elsewhere against other algorithms (test_kinematics: finite differences, Poisson, loop residuals, the
 URDF; test_dynamics: the dense 270 x 270 solve and the virtual powers).
-
-Run with ``-s`` to see the measured maxima (lines "MEASURED ...").
 """
 import copy
 import dataclasses
@@ -22,10 +20,6 @@ REL = 1e-12
 SEED = 20240617
 KIN_FIELDS = ("R", "origin", "v_origin", "a_origin", "omega", "eps", "jq", "jqd", "jqdd", "p", "v", "a")
 ID_FIELDS = ("R", "M", "efforts")
-
-
-def report(what, value):
-    print(f"MEASURED {what}: {value:.3e}")
 
 
 def rel_diff(a, b):
@@ -88,7 +82,6 @@ def test_a_changed_model_gets_its_own_derived_tables(model, random_case):
     assert np.array_equal(packed.of(lighter).fm.mass, 0.5 * model.mass)
     base = efforts(model, q)
     d = rel_diff(efforts(lighter, q), 0.5 * base)
-    report("efforts at rest of the half-mass model against half the efforts", d)
     assert d <= 1e-13
     assert np.array_equal(efforts(model, q), base)  # the original model is untouched
     heavy = with_payload(model, 0.5, [0.05, 0.0, 0.02])
@@ -322,7 +315,6 @@ def test_scenario_statics_match_virtual_powers(model):
     motion = load_motion()
     q = motion.evaluate(motion.sample_times(0.05))[0]
     d = rel_diff(efforts(model, q), efforts_virtual_power(model, q, np.zeros_like(q), np.zeros_like(q)))
-    report("statics, compiled Newton-Euler vs virtual powers", d)
     assert d <= REL
 
 
@@ -363,7 +355,6 @@ def test_velocity_kinematics_is_the_full_kernel_without_accelerations(model, ran
     pairs = (("R", "R"), ("o", "origin"), ("vo", "v_origin"), ("om", "omega"), ("jq", "jq"), ("jqd", "jqd"),
              ("p", "p"), ("v", "v"))
     worst = max(rel_diff(getattr(vel, a), getattr(full, b)) for a, b in pairs)
-    report("velocity-only kernel against the full kernel", worst)
     assert worst <= 1e-12
     h = 1e-6
     plus = fast.velocity_kinematics(model, q + h * qd, qd)
@@ -371,7 +362,6 @@ def test_velocity_kinematics_is_the_full_kernel_without_accelerations(model, ran
     fd_p = (plus.p - minus.p) / (2 * h)
     fd_o = (plus.o - minus.o) / (2 * h)
     d = max(rel_diff(fd_p, vel.v), rel_diff(fd_o, vel.vo))
-    report("velocity-only kernel's velocities against central differences of its positions", d)
     assert d <= 1e-6  # central differences at h = 1e-6: truncation ~h^2, rounding ~1e-16 / h
     one = fast.velocity_kinematics(model, q[0], qd[0])
     assert np.array_equal(one.p[0], vel.p[0])

@@ -8,8 +8,6 @@
    shorted motors dissipate exactly what the robot loses).
 4. The kinematic mode against the actuator models' step() closed forms.
 5. Faults (stall, freeze, power cut), stops, refusals, the sensors.
-
-Run with ``-s`` to see the measured figures (lines "MEASURED ...").
 """
 import numpy as np
 import pytest
@@ -28,10 +26,6 @@ from _states import random_states
 ZERO_G = Loads(gravity=np.zeros(3))
 J7, ROD2 = 6, 9  # indices of arm_joint_7 and finger_2_actuator
 T_REF = 0.3
-
-
-def report(what, value):
-    print(f"MEASURED {what}: {value:.3e}")
 
 
 @pytest.fixture(scope="module")
@@ -136,8 +130,6 @@ def test_coupled_plant_reproduces_the_reference(model, motion, reference, held):
         qs.append(p.q)
     assert p.t == pytest.approx(T_REF, abs=1e-12)
     err = np.abs(np.array(qs) - sim.q).max(axis=0)
-    report(f"plant vs reference ({'held' if held else 'exact'} command), servos max |dq| (rad)", err[:8].max())
-    report(f"plant vs reference ({'held' if held else 'exact'} command), rods max |dq| (m)", err[8:].max())
     assert err[:8].max() < (2.5e-3 if held else 3e-4)
     assert err[8:].max() < (2e-5 if held else 5e-6)
     # the physics it reproduces: servo 2 cannot hold the arm
@@ -171,7 +163,6 @@ def test_servo_spins_up_along_its_envelope(model, volts):
         w.append(p.qd[J7])
     t = DT * np.arange(1, 201)
     err = np.abs(np.array(w) - w0 * (1 - np.exp(-t / tau))).max() / w0
-    report(f"servo spin-up at {volts} V vs closed form, relative to w_0", err)
     assert err < 1e-4
     assert p.q[J7] == pytest.approx(-1.5 + w0 * (t[-1] - tau * (1 - np.exp(-t[-1] / tau))), abs=1e-4)
     assert p.statuses()[J7] == "torque-limited"  # saturated, the back-emf below w_0
@@ -192,7 +183,6 @@ def test_rod_reaches_its_speed_and_stops_at_the_stroke_end(model, pose):
     tau = A[ROD2, ROD2] * v0 / fs
     p.step(60)
     want = v0 * (1 - np.exp(-60 * DT / tau))
-    report("rod speed after 60 ms vs closed form, relative", abs(p.qd[ROD2] - want) / v0)
     assert p.qd[ROD2] == pytest.approx(want, rel=1e-3)
     while p.q[ROD2] < 0.021 and p.t < 2.0:
         assert p.statuses()[ROD2] in ("ok", "torque-limited", "speed-limited")
@@ -228,8 +218,6 @@ def test_energy_balance_with_the_power_cut(model, pose):
     power = ((p._ts / p._w0) * qd ** 2).sum(axis=1)
     dissipated = np.r_[0.0, np.cumsum(0.5 * (power[1:] + power[:-1]) * DT)]
     resid = np.abs(e - e[0] + dissipated).max()
-    report("energy residual |E - E0 + dissipated| (J)", resid)
-    report("energy dissipated (J)", dissipated[-1])
     assert q[-1, 1] - q[0, 1] > 0.05  # it falls
     assert resid < 1e-3 * dissipated[-1]
     assert set(p.statuses()) == {FAULTED} and set(p.fault_reasons()) == {"unpowered"}
@@ -282,7 +270,6 @@ def test_kinematic_mode_speed_limit_and_voltage(model, pose, servo_v, linear_v):
         cmd[k] = cmd_k
         p.command_position(cmd)
         p.step(10)
-        report(f"kinematic {CONTROL_NAMES[k]} speed / (no-load speed x V / V_n) - 1", p.qd[k] / speed - 1)
         # the rod's own motion loads it (velocity terms of its linkage, 6e-4 N of 96): 6e-6 slower
         assert (p.q[k] - pose[k]) / (10 * DT) == pytest.approx(speed, rel=1e-9 if k == J7 else 2e-5)
         assert p.qd[k] == pytest.approx(speed, rel=1e-9 if k == J7 else 2e-5)
@@ -466,7 +453,6 @@ def test_stiff_model_takes_substeps(raw, pose):
         for spec in cfg["actuators"][group].values():
             spec["armature"] = 0.0
     p = Plant(build_model(cfg), q0=pose)
-    report("substeps per 1 ms step without armature", p.substeps)
     assert p.substeps > 10
     p.step(20)
     assert np.all(np.isfinite(p.q)) and np.abs(p.q - pose).max() < 0.05
@@ -559,7 +545,6 @@ def test_compiled_step_is_the_reference_step(model, method):
                 worst = max(worst, float(np.abs(a - b).max() / max(np.abs(b).max(), 1e-300)))
             assert np.array_equal(fast_p.latch, ref.latch)
             assert fast_p.statuses() == ref.statuses()
-    report(f"compiled vs reference step ({method}), max relative difference", worst)
     assert worst < 1e-12
 
 
