@@ -405,7 +405,7 @@ def test_thesis_model_round_trip_diverges(thesis_model, motion, imposed):
     eff = round_trip_efforts(thesis_model, motion)
     try:
         sim = simulate(thesis_model, eff, (0.0, T_END), q[0], qd[0], t_eval=T81)
-    except (ArithmeticError, ValueError) as exc:  # DynamicsError, AssemblyError: the run broke down
+    except (ArithmeticError, ValueError):  # DynamicsError, AssemblyError: the run broke down
         return
     dev_t = np.abs(sim.q - q[: sim.t.size]).max(axis=1)
     assert (not sim.success) or dev_t[-1] > 1e-3

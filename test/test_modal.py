@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 import yaml
 
-from handarm_ros.core import build_model, kinematics, load_model, modal
+from handarm_ros.core import build_model, kinematics, load_model, modal, modal_beams
+from handarm_ros.core import modal_assembly as asm
 from handarm_ros.core.errors import ModalError
 from handarm_ros.core.model import CONTROL_NAMES, default_model_path
 from handarm_ros.core.rotations import tx, ty, tz
@@ -26,23 +27,23 @@ def model():
 
 
 def spring(parent, child, point, k, frame=None, force=(0.0, 0.0, 0.0)):
-    return modal.Spring(parent, child, np.asarray(point, float), np.eye(3) if frame is None else np.asarray(frame),
+    return asm.Spring(parent, child, np.asarray(point, float), np.eye(3) if frame is None else np.asarray(frame),
                         np.asarray(k, float), force=np.asarray(force, float))
 
 
 def test_one_degree_of_freedom():
     # a body on a spring that only resists x: one mode at sqrt(k/m), five at zero
     m, k = 0.37, 1234.0
-    M, K = modal.assemble([m], [[0.1, 0.2, 0.3]], [np.diag([1e-4, 2e-4, 3e-4])],
+    M, K = asm.assemble([m], [[0.1, 0.2, 0.3]], [np.diag([1e-4, 2e-4, 3e-4])],
                           [spring(-1, 0, [0.1, 0.2, 0.3], [k, 0, 0, 0, 0, 0])])
-    f, _ = modal.modes(M, K)
+    f, _ = asm.modes(M, K)
     np.testing.assert_allclose(np.sort(f)[-1], math.sqrt(k / m) / (2 * math.pi), rtol=1e-12)
     np.testing.assert_allclose(np.sort(f)[:-1], 0.0, atol=1e-6)
     # a torsion spring about a tilted axis through the centre of mass: sqrt(k / J_axis)
     R = tz(0.4) @ tx(0.9)
     J = R @ np.diag([1e-4, 2e-4, 3e-4]) @ R.T
-    M, K = modal.assemble([m], [[0, 0, 0]], [J], [spring(-1, 0, [0, 0, 0], [0, 0, 0, 0, 0, 5.0], frame=R)])
-    np.testing.assert_allclose(modal.modes(M, K)[0].max(), math.sqrt(5.0 / 3e-4) / (2 * math.pi), rtol=1e-12)
+    M, K = asm.assemble([m], [[0, 0, 0]], [J], [spring(-1, 0, [0, 0, 0], [0, 0, 0, 0, 0, 5.0], frame=R)])
+    np.testing.assert_allclose(asm.modes(M, K)[0].max(), math.sqrt(5.0 / 3e-4) / (2 * math.pi), rtol=1e-12)
 
 
 @pytest.mark.parametrize("turn", [np.eye(3), tz(0.7) @ ty(-1.1) @ tx(2.0)])
@@ -52,10 +53,10 @@ def test_two_mass_chain(turn):
     m1, m2, k1, k2 = 0.2, 0.05, 3.0e4, 1.0e4
     a = turn[:, 0]
     big = 1e12  # every other direction locked hard, far above (decoupled from the axis anyway)
-    M, K = modal.assemble([m1, m2], [0.1 * a, 0.2 * a], [np.eye(3) * 1e-5] * 2,
+    M, K = asm.assemble([m1, m2], [0.1 * a, 0.2 * a], [np.eye(3) * 1e-5] * 2,
                           [spring(-1, 0, 0.05 * a, [k1] + [big] * 5, turn),
                            spring(0, 1, 0.15 * a, [k2] + [big] * 5, turn)])
-    f = modal.modes(M, K)[0][:2]
+    f = asm.modes(M, K)[0][:2]
     b = k1 * m2 + k2 * (m1 + m2)
     w2 = np.array([b - math.sqrt(b * b - 4 * m1 * m2 * k1 * k2), b + math.sqrt(b * b - 4 * m1 * m2 * k1 * k2)])
     np.testing.assert_allclose(f, np.sqrt(w2 / (2 * m1 * m2)) / (2 * math.pi), rtol=1e-8)
@@ -68,9 +69,9 @@ def test_compound_pendulum_geometric_stiffness(sign):
     m, arm, Ic, k = 0.3, 0.12, 4e-4, 2.0
     com = np.array([0, 0, -sign * arm])
     big = 1e10  # the pin's translational compliance shifts w^2 by ~ m w^2 / big; 1e12 meets rounding instead
-    M, K = modal.assemble([m], [com], [np.diag([Ic, Ic, Ic])],
+    M, K = asm.assemble([m], [com], [np.diag([Ic, Ic, Ic])],
                           [spring(-1, 0, [0, 0, 0], [big, big, big, big, k, big], force=[0, 0, m * G])])
-    f = modal.modes(M, K)[0][0]
+    f = asm.modes(M, K)[0][0]
     w2 = (k + sign * m * G * arm) / (Ic + m * arm * arm)
     assert f == pytest.approx(math.sqrt(w2) / (2 * math.pi), rel=1e-7)
 
@@ -80,10 +81,10 @@ def test_double_pendulum_under_gravity_alone():
     m1, m2, L1, a1, a2, I1, I2 = 0.4, 0.2, 0.3, 0.14, 0.1, 3e-3, 8e-4
     big = 1e10
     k = [big, big, big, big, 0.0, big]
-    M, K = modal.assemble([m1, m2], [[0, 0, -a1], [0, 0, -L1 - a2]], [np.eye(3) * I1, np.eye(3) * I2],
+    M, K = asm.assemble([m1, m2], [[0, 0, -a1], [0, 0, -L1 - a2]], [np.eye(3) * I1, np.eye(3) * I2],
                           [spring(-1, 0, [0, 0, 0], k, force=[0, 0, (m1 + m2) * G]),
                            spring(0, 1, [0, 0, -L1], k, force=[0, 0, m2 * G])])
-    f = np.sort(modal.modes(M, K)[0])[:2]
+    f = np.sort(asm.modes(M, K)[0])[:2]
     Mq = np.array([[I1 + m1 * a1**2 + m2 * L1**2, m2 * L1 * a2], [m2 * L1 * a2, I2 + m2 * a2**2]])
     Kq = np.diag([(m1 * a1 + m2 * L1) * G, m2 * a2 * G])
     w2 = np.sort(np.linalg.eigvals(np.linalg.solve(Mq, Kq)).real)
@@ -210,9 +211,9 @@ def test_beam_cantilever_against_euler_bernoulli(plane):
     # (1.8751^2 / 2 pi L^2) sqrt(E I / rho A); 10 elements: within 0.1 %
     L, E, G, rho, w, h = 0.04, 2.1e9, 0.8e9, 744.0, 0.018, 0.012
     A, Iy, Iz = w * h, w * h**3 / 12, h * w**3 / 12
-    K, M = modal.beam_matrices(L, 10, E, G, A, Iy, Iz, 1e-9, rho)
+    K, M = modal_beams.beam_matrices(L, 10, E, G, A, Iy, Iz, 1e-9, rho)
     free = slice(6, None)  # node 0 clamped
-    f, V = modal.modes(M[free, free], K[free, free], count=6)
+    f, V = asm.modes(M[free, free], K[free, free], count=6)
     second = Iy if plane == "z" else Iz  # bending towards z turns about y: Iy
     expect = 1.8751**2 / (2 * math.pi * L**2) * math.sqrt(E * second / (rho * A))
     axis = {"y": 1, "z": 2}[plane]
@@ -223,7 +224,7 @@ def test_beam_cantilever_against_euler_bernoulli(plane):
 def test_beam_phalanx_has_the_bodys_mass_and_inertia(model):
     # a rigid motion of the beam's nodes carries exactly the body's mass and inertia about its centre of mass
     b = modal.finger_body(3, 13)
-    x, Kb, Mb, sec = modal._body_beam(float(model.mass[b]), float(model.com[b][0]), model.inertia[b],
+    x, Kb, Mb, sec = modal_beams.body_beam(float(model.mass[b]), float(model.com[b][0]), model.inertia[b],
                                       modal.ElasticPhalanges(), "p")
     c = np.array([sec["L"] / 2, 0, 0])
     rig = np.zeros((Mb.shape[0], 6))
@@ -311,12 +312,12 @@ def test_geometric_stiffness_is_the_hessian_of_the_exact_potential():
     H = np.array([[(V(E[i] + E[j]) - V(E[i] - E[j]) - V(-E[i] + E[j]) + V(-E[i] - E[j])) / (4 * h * h)
                    for j in range(n)] for i in range(n)])
     k6 = np.array([kt] * 3 + [kr] * 3)
-    springs = [modal.Spring(-1, 0, x1, np.eye(3), k6, force=F1, moment=M1),
-               modal.Spring(0, 1, x2, np.eye(3), k6, force=F2, moment=M2)]
-    _, K = modal.assemble(m, c0, [R0[b] @ J[b] @ R0[b].T for b in range(2)], springs, weight=W)
+    springs = [asm.Spring(-1, 0, x1, np.eye(3), k6, force=F1, moment=M1),
+               asm.Spring(0, 1, x2, np.eye(3), k6, force=F2, moment=M2)]
+    _, K = asm.assemble(m, c0, [R0[b] @ J[b] @ R0[b].T for b in range(2)], springs, weight=W)
     np.testing.assert_allclose(K, H, atol=5e-6)
     without = [dataclasses.replace(s, moment=np.zeros(3)) for s in springs]
-    _, K0 = modal.assemble(m, c0, [R0[b] @ J[b] @ R0[b].T for b in range(2)], without, weight=W)
+    _, K0 = asm.assemble(m, c0, [R0[b] @ J[b] @ R0[b].T for b in range(2)], without, weight=W)
     assert np.abs(K0 - H).max() > 0.05  # the moment term is needed, and this test sees it
 
 
@@ -328,12 +329,12 @@ def test_horizontal_two_link_arm_gravity_adds_no_pitch_stiffness():
     big = 1e10
     F1, F2 = np.array([0, 0, (m1 + m2) * G]), np.array([0, 0, m2 * G])
     M1, M2 = np.array([0, -(m1 * a1 + m2 * L1) * G, 0]), np.array([0, -a2 * m2 * G, 0])
-    springs = [modal.Spring(-1, 0, np.zeros(3), np.eye(3), np.array([big] * 4 + [k1, big]), force=F1, moment=M1),
-               modal.Spring(0, 1, np.array([L1, 0, 0]), np.eye(3), np.array([big] * 4 + [k2, big]), force=F2,
+    springs = [asm.Spring(-1, 0, np.zeros(3), np.eye(3), np.array([big] * 4 + [k1, big]), force=F1, moment=M1),
+               asm.Spring(0, 1, np.array([L1, 0, 0]), np.eye(3), np.array([big] * 4 + [k2, big]), force=F2,
                             moment=M2)]
-    M, K = modal.assemble([m1, m2], [[a1, 0, 0], [L1 + a2, 0, 0]], [np.eye(3) * I1, np.eye(3) * I2], springs,
+    M, K = asm.assemble([m1, m2], [[a1, 0, 0], [L1 + a2, 0, 0]], [np.eye(3) * I1, np.eye(3) * I2], springs,
                           weight=[[0, 0, -m1 * G], [0, 0, -m2 * G]])
-    f = np.sort(modal.modes(M, K)[0])[:2]
+    f = np.sort(asm.modes(M, K)[0])[:2]
     Mq = np.array([[I1 + m1 * a1**2 + m2 * L1**2, m2 * L1 * a2], [m2 * L1 * a2, I2 + m2 * a2**2]])
     Kq = np.array([[k1 + k2, -k2], [-k2, k2]])
     w2 = np.sort(np.linalg.eigvals(np.linalg.solve(Mq, Kq)).real)

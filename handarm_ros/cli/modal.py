@@ -27,7 +27,7 @@ def add_stiffness_options(p: argparse.ArgumentParser) -> None:
 
 def model_options(args: argparse.Namespace) -> dict[str, Any]:
     """The keyword arguments of core.modal's analyses from the shared options."""
-    from ..core.modal import ElasticPhalanges
+    from ..core.modal_beams import ElasticPhalanges
 
     return {"gravity": not args.no_gravity, "elastic": ElasticPhalanges() if args.elastic else None}
 

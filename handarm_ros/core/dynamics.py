@@ -33,6 +33,7 @@ from .data import InverseDynamics, Kinematics, Loads, check_loads
 from .kinematics import cross, kinematics
 from .model import N_CONTROL, N_FINGERS, PLATE, Model, finger_body
 from .packed import MOMENT_UNKNOWNS
+from .rotations import skew
 
 __all__ = ["Loads", "InverseDynamics", "check_loads", "inverse_dynamics", "efforts", "inverse_dynamics_dense",
            "efforts_virtual_power", "jacobians", "body_terms", "energies", "spring_energy", "with_payload",
@@ -81,17 +82,6 @@ def _moment_basis(model: Model, kin: Kinematics, joint_idx: np.ndarray) -> np.nd
     axis = int(np.argmax(np.abs(j.axis)))
     others = [a for a in range(3) if a != axis]
     return rc[..., :, others]
-
-
-def _skew(v: np.ndarray) -> np.ndarray:
-    out = np.zeros(v.shape + (3,))
-    out[..., 0, 1] = -v[..., 2]
-    out[..., 0, 2] = v[..., 1]
-    out[..., 1, 0] = v[..., 2]
-    out[..., 1, 2] = -v[..., 0]
-    out[..., 2, 0] = -v[..., 1]
-    out[..., 2, 1] = v[..., 0]
-    return out
 
 
 def _external(model: Model, kin: Kinematics, tip_force: np.ndarray,
@@ -196,7 +186,7 @@ def inverse_dynamics_dense(model: Model, kin: Kinematics, loads: Loads | None = 
                 continue
             r0 = 6 * b
             A[:, r0:r0 + 3, c0:c0 + 3] = sign * eye
-            A[:, r0 + 3:r0 + 6, c0:c0 + 3] = sign * _skew(p - c[:, b])
+            A[:, r0 + 3:r0 + 6, c0:c0 + 3] = sign * skew(p - c[:, b])
             if ks[ji]:
                 A[:, r0 + 3:r0 + 6, c0 + 3:c0 + 3 + ks[ji]] = sign * basis
     if A.shape[1] != A.shape[2]:

@@ -20,7 +20,10 @@ Linear model about one configuration of the model file:
   reactions (inverse dynamics at rest);
 * K v = omega^2 M v solved by scipy.linalg.eigh.
 
-The default stiffnesses and their provenance are in docs/vibrations.md.
+The default stiffnesses and their provenance are in docs/vibrations.md. The generic assembly of
+bodies and springs and the eigen solve are :mod:`~handarm_ros.core.modal_assembly`; the phalanges as
+elastic beams :mod:`~handarm_ros.core.modal_beams`; this module builds the hand-arm model's bodies and
+springs at a pose, describes the modes, and sweeps and fits them (tables 8.1-8.2).
 """
 from __future__ import annotations
 
@@ -30,12 +33,14 @@ from typing import Any
 
 import numpy as np
 import numpy.typing as npt
-from scipy import linalg, optimize
+from scipy import optimize
 
 from .data import Loads
 from .dynamics import inverse_dynamics
 from .errors import ModalError
 from .kinematics import kinematics
+from .modal_assembly import Spring, assemble, modes, spring_map
+from .modal_beams import ElasticPhalanges, is_phalanx, phalanx_beam
 from .model import (
     CONTROL_NAMES,
     CONTROLLED_CYLINDRICAL,
@@ -48,6 +53,7 @@ from .model import (
     finger_body,
 )
 from .packed import MOMENT_UNKNOWNS
+from .rotations import skew
 
 
 # Translational and rotational stiffness of each locked direction, per thesis joint type. A pin of
@@ -95,251 +101,6 @@ def drive_stiffness(model: Model, stiffness: Stiffness) -> np.ndarray:
                 p["stall_force"] * p["loop_gain"] / p["nominal_speed"]
     return out * stiffness.scale * stiffness.drive_scale
 
-
-# --------------------------------------------------------------------------- generic assembly
-
-
-def _skew(v: np.ndarray) -> np.ndarray:
-    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
-
-
-@dataclass(frozen=True)
-class Spring:
-    """An elastic joint between two bodies (indices into the free bodies; -1 for the fixed ground)."""
-
-    parent: int
-    child: int
-    point: np.ndarray  # (3,) global
-    frame: np.ndarray  # (3, 3) global, columns: the directions of k
-    k: np.ndarray  # (6,) translational along the columns, then rotational about them
-    force: np.ndarray = field(default_factory=lambda: np.zeros(3))  # static force on the child, global
-    moment: np.ndarray = field(default_factory=lambda: np.zeros(3))  # static moment on the child, global
-    armature: float = 0.0  # rotor inertia on the relative rotation about frame[:, axis]
-    axis: int = 0
-
-
-def spring_map(s: Spring, n: int, ref: np.ndarray) -> np.ndarray:
-    """(6, 6n) B of a spring: the child's displacement relative to the parent's at the spring's point,
-    translations then rotations, along the spring's directions."""
-    B = np.zeros((6, 6 * n))
-    for b, sign in ((s.child, 1.0), (s.parent, -1.0)):
-        if b >= 0:
-            B[:3, 6 * b:6 * b + 3] += sign * s.frame.T
-            B[:3, 6 * b + 3:6 * b + 6] += -sign * s.frame.T @ _skew(s.point - ref[b])
-            B[3:, 6 * b + 3:6 * b + 6] += sign * s.frame.T
-    return B
-
-
-def assemble(mass: npt.ArrayLike, com: npt.ArrayLike, inertia: npt.ArrayLike, springs: Sequence[Spring],
-             reference: np.ndarray | None = None,
-             weight: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """Mass and stiffness matrices (6n x 6n) of n rigid bodies joined by springs.
-
-    mass (n,), com (n, 3) global centres of mass, inertia (n, 3, 3) global, about the centre of mass.
-    Coordinates of body b: translation of its point ``reference[b]`` (default the centre of mass) and
-    small rotation, global frame. A displacement at x is u_b + phi_b x (x - r_b). weight (n, 3): each
-    body's weight m g, a dead load at its centre of mass (no stiffness when the reference is the centre of
-    mass; the springs' static forces must balance it for the pose to be an equilibrium).
-    """
-    mass = np.asarray(mass, float)
-    com = np.asarray(com, float)
-    inertia = np.asarray(inertia, float)
-    n = mass.size
-    ref = com if reference is None else np.asarray(reference, float)
-    M = np.zeros((6 * n, 6 * n))
-    for b in range(n):
-        d = com[b] - ref[b]  # the centre of mass seen from the reference point
-        S = _skew(d)
-        sl = slice(6 * b, 6 * b + 6)
-        M[sl, sl] = np.block([[mass[b] * np.eye(3), -mass[b] * S],
-                              [mass[b] * S, inertia[b] - mass[b] * S @ S]])  # parallel axes
-    K = np.zeros_like(M)
-    for s in springs:
-        B = spring_map(s, n, ref)
-        K += B.T @ (s.k[:, None] * B)
-        if s.armature:
-            a = B[3 + s.axis]
-            M += s.armature * np.outer(a, a)
-        # Geometric stiffness of the static reactions: the force F on the child at x (and -F on the
-        # parent) as a dead load moves to second order with phi x (phi x r), which adds
-        # 1/2 phi^T [(F.r) I - (F r^T + r F^T)/2] phi to the potential energy; the moment's spring
-        # composes rotations, R_p^T R_c = exp(phi_c - phi_p - phi_p x phi_c / 2 + ...) (BCH), which adds
-        # -1/2 phi_p^T [M]x phi_c.
-        for b, f in ((s.child, s.force), (s.parent, -s.force)):
-            if b < 0 or not np.any(f):
-                continue
-            r = s.point - ref[b]
-            G = np.dot(f, r) * np.eye(3) - 0.5 * (np.outer(f, r) + np.outer(r, f))
-            K[6 * b + 3:6 * b + 6, 6 * b + 3:6 * b + 6] += G
-        if s.parent >= 0 and s.child >= 0 and np.any(s.moment):
-            C = -0.5 * _skew(s.moment)
-            p, c = 6 * s.parent + 3, 6 * s.child + 3
-            K[p:p + 3, c:c + 3] += C
-            K[c:c + 3, p:p + 3] += C.T
-    if weight is not None:
-        for b in range(n):
-            f, r = np.asarray(weight[b], float), com[b] - ref[b]
-            K[6 * b + 3:6 * b + 6, 6 * b + 3:6 * b + 6] += np.dot(f, r) * np.eye(3) - 0.5 * (
-                np.outer(f, r) + np.outer(r, f))
-    return M, K
-
-
-def modes(M: np.ndarray, K: np.ndarray, count: int | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """Frequencies (Hz; negative where omega^2 < 0: unstable) and M-normalised mode shapes (columns),
-    lowest first.
-
-    Stiffening joints without bound makes the pencil stiff (locked directions of 1e12 against the modes
-    of interest), and K v = omega^2 M v then loses the low modes' digits to the high ones' (the two-mass
-    chain of the tests, locked at 1e12: 4e-5 wrong). So the reciprocal pencil M v = mu (K + sigma M) v
-    is solved instead, mu = 1 / (omega^2 + sigma): the low modes are its largest mu, accurate relative
-    to themselves (1e-8 there); sigma = 0 when K is positive definite, else the least power of 100
-    (1/s^2) that makes K + sigma M so (gravity's negative stiffness, mechanism modes). Both matrices are
-    scaled by diag(M)^-1/2 first (Jacobi). On a finger at the default stiffness (omega^2 from 1e5 to
-    1.6e11) both ways agree to 5e-12.
-    """
-    d = 1.0 / np.sqrt(np.diag(M))
-    Ms = M * np.outer(d, d)
-    Ks = K * np.outer(d, d)
-    Ms = 0.5 * (Ms + Ms.T)
-    Ks = 0.5 * (Ks + Ks.T)
-    n = M.shape[0]
-    sub = None if count is None else [n - min(count, n), n - 1]
-    sigma = 0.0
-    for sigma in [0.0] + [100.0**i for i in range(1, 12)]:
-        try:
-            mu, V = linalg.eigh(Ms, Ks + sigma * Ms, subset_by_index=sub)
-            break
-        except linalg.LinAlgError:
-            continue
-    else:
-        raise ModalError("the stiffness matrix is not bounded below by any shift up to 1e22 1/s^2")
-    mu, V = mu[::-1], V[:, ::-1]
-    w2 = 1.0 / mu - sigma
-    V = V * d[:, None]
-    V = V / np.sqrt(np.einsum("ij,ik,kj->j", V, M, V))  # M-normalised
-    return np.sign(w2) * np.sqrt(np.abs(w2)) / (2 * np.pi), V
-
-
-# --------------------------------------------------------------------------- elastic phalanges
-
-PLA_MODULUS = 3.5e9  # Pa, printed PLA along its layers (datasheets give 2.3 ... 3.6 GPa)
-PLA_DENSITY = 1240.0  # kg/m^3
-
-
-@dataclass(frozen=True)
-class ElasticPhalanges:
-    """The phalanges (bodies 13, 14, 16 of each finger) as beams along their x axis, from PyNite's 3D
-    frame elements (pynitefea): a box section w (lateral, y) x h (z) and length L = 2 x_com found from
-    the body's own mass and inertia (the box of uniform density that has them), the modulus of solid PLA
-    scaled by the part's density over PLA's (a printed part's infill: the rule of mixtures), nu 0.35.
-    The cross-sections' rotary inertia, which the Euler-Bernoulli mass leaves out, is lumped on the
-    nodes, so a rigid phalanx has exactly the model's mass and inertia. Gravity's geometric stiffness is
-    left out in this mode (at most 6e-4 of a finger's frequencies, measured on the rigid model)."""
-
-    modulus: float = PLA_MODULUS
-    density: float = PLA_DENSITY
-    poisson: float = 0.35
-    elements: int = 4
-    links: tuple[int, ...] = (13, 14, 16)
-
-
-@dataclass(frozen=True)
-class Beam:
-    nodes: np.ndarray  # (n + 1, 3) global
-    K: np.ndarray  # 6(n + 1) square, global directions
-    M: np.ndarray
-    section: dict  # L, w, h, A, Iy, Iz, J, E, rho
-
-
-def _is_phalanx(model: Model, b: int, elastic: ElasticPhalanges) -> bool:
-    nm = model.body_names[b]
-    return nm.startswith("finger_") and int(nm.rsplit("_", 1)[1]) in elastic.links
-
-
-def box_section(mass: float, com_x: float, inertia: np.ndarray) -> dict:
-    """The box of uniform density along x from 0 to L = 2 com_x with the body's principal inertia:
-    Iyy = m (L^2 + h^2) / 12, Izz = m (L^2 + w^2) / 12; its area, second moments and Roark's torsion
-    constant of a rectangle."""
-    L = 2.0 * com_x
-    h2 = 12.0 * inertia[1, 1] / mass - L * L
-    w2 = 12.0 * inertia[2, 2] / mass - L * L
-    if not (L > 0 and h2 > 0 and w2 > 0):
-        raise ModalError(f"no box of length {L:g} m has this inertia: not a phalanx-like body")
-    w, h = float(np.sqrt(w2)), float(np.sqrt(h2))
-    a, c = max(w, h), min(w, h)
-    return {"L": L, "w": w, "h": h, "A": w * h, "Iy": w * h**3 / 12, "Iz": h * w**3 / 12,
-            "J": a * c**3 * (1 / 3 - 0.21 * c / a * (1 - c**4 / (12 * a**4))), "rho": mass / (w * h * L)}
-
-
-def beam_matrices(L: float, n: int, E: float, G: float, A: float, Iy: float, Iz: float, J: float,
-                  rho: float) -> tuple[np.ndarray, np.ndarray]:
-    """Stiffness and consistent mass (6(n+1) square) of a straight beam along x from 0 to L in n frame
-    elements, local y and z along y and z, nodes' DOFs (dx dy dz rx ry rz): PyNite's Member3D matrices."""
-    try:
-        from Pynite import FEModel3D
-    except ImportError:
-        raise ModalError("elastic phalanges need PyNite: pip install pynitefea==3.2.0") from None
-    fe = FEModel3D()
-    for i in range(n + 1):
-        fe.add_node(f"N{i}", L * i / n, 0.0, 0.0)
-    fe.add_material("m", E=E, G=G, nu=E / (2 * G) - 1, rho=rho)
-    fe.add_section("s", A=A, Iy=Iy, Iz=Iz, J=J)
-    for i in range(n):
-        fe.add_member(f"M{i}", f"N{i}", f"N{i + 1}", "m", "s")
-    fe.add_member_self_weight("FY", 1.0, "Case 1")  # PyNite's mass comes from self-weight over g = 1
-    fe.add_load_combo("Combo 1", {"Case 1": 1.0})
-    K = np.zeros((6 * (n + 1), 6 * (n + 1)))
-    M = np.zeros_like(K)
-    for i in range(n):
-        member = fe.members[f"M{i}"]
-        member.descritize()
-        (el,) = member.sub_members.values()
-        sl = slice(6 * i, 6 * i + 12)
-        K[sl, sl] += el.Ke()
-        M[sl, sl] += el.M("Combo 1", "Y", 1.0)
-    return K, M
-
-
-# A phalanx as a beam: its nodes (n + 1, 3) along x, stiffness and mass (body frame), its box section
-BodyBeam = tuple[np.ndarray, np.ndarray, np.ndarray, dict[str, float]]
-# body-frame matrices by (mass, com, inertia, ElasticPhalanges): the same in every pose
-_BEAMS: dict[tuple[float, float, bytes, ElasticPhalanges], BodyBeam] = {}
-
-
-def _body_beam(m: float, com_x: float, J: np.ndarray, elastic: ElasticPhalanges, name: str) -> BodyBeam:
-    key = (m, com_x, J.tobytes(), elastic)
-    if key in _BEAMS:
-        return _BEAMS[key]
-    sec = box_section(m, com_x, J)
-    E = elastic.modulus * sec["rho"] / elastic.density
-    G = E / (2 * (1 + elastic.poisson))
-    sec["E"] = E
-    n = elastic.elements
-    Kb, Mb = beam_matrices(sec["L"], n, E, G, sec["A"], sec["Iy"], sec["Iz"], sec["J"], sec["rho"])
-    x = np.zeros((n + 1, 3))
-    x[:, 0] = np.linspace(0.0, sec["L"], n + 1)
-    c = np.array([sec["L"] / 2, 0.0, 0.0])
-    rig = np.zeros((6 * (n + 1), 6))  # rigid motions of the nodes: translation u and rotation phi at c
-    for i in range(n + 1):
-        rig[6 * i:6 * i + 3, :3] = np.eye(3)
-        rig[6 * i:6 * i + 3, 3:] = -_skew(x[i] - c)
-        rig[6 * i + 3:6 * i + 6, 3:] = np.eye(3)
-    missing = J - (rig.T @ Mb @ rig)[3:, 3:]  # the sections' rotary inertia (and torsion's shortfall)
-    if np.linalg.eigvalsh(missing).min() < -1e-9 * np.trace(J):
-        raise ModalError(f"{name}: the beam has more inertia than the body")
-    for i in range(n + 1):
-        Mb[6 * i + 3:6 * i + 6, 6 * i + 3:6 * i + 6] += missing / (n + 1)
-    _BEAMS[key] = (x, Kb, Mb, sec)
-    return _BEAMS[key]
-
-
-def _phalanx_beam(model: Model, b: int, R: np.ndarray, com: np.ndarray, elastic: ElasticPhalanges) -> Beam:
-    """Body b as a beam in the pose (R, com): nodes and matrices in global directions."""
-    x, Kb, Mb, sec = _body_beam(float(model.mass[b]), float(model.com[b][0]), model.inertia[b], elastic,
-                                model.body_names[b])
-    T = np.kron(np.eye(2 * x.shape[0]), R)  # body frame to global, for every 3-vector
-    origin = com - R @ np.asarray(model.com[b])  # the body frame's origin
-    return Beam(origin + x @ R.T, T @ Kb @ T.T, T @ Mb @ T.T, dict(sec))
 
 
 # --------------------------------------------------------------------------- the hand-arm model
@@ -553,8 +314,8 @@ def analyse_pose(model: Model, q: npt.ArrayLike, scope: str = "finger", finger: 
                               force=F[ji], moment=Mo[ji], armature=a, axis=ax))
     ref = com.copy() if reference == "com" else kin.origin[0, bodies].copy()
     # coordinate groups: one per rigid body, (elements + 1) nodes per elastic phalanx
-    beams = {} if elastic is None else {i: _phalanx_beam(model, int(b), R[i], com[i], elastic)
-                                        for i, b in enumerate(bodies) if _is_phalanx(model, int(b), elastic)}
+    beams = {} if elastic is None else {i: phalanx_beam(model, int(b), R[i], com[i], elastic)
+                                        for i, b in enumerate(bodies) if is_phalanx(model, int(b), elastic)}
     node_of: list[int] = []
     g_body: list[int] = []
     g_mass: list[float] = []
@@ -593,7 +354,7 @@ def analyse_pose(model: Model, q: npt.ArrayLike, scope: str = "finger", finger: 
     T = np.eye(6 * ng)
     for g in range(ng):
         if g_mass[g] > 0:
-            T[6 * g:6 * g + 3, 6 * g + 3:6 * g + 6] = -_skew(g_com[g] - g_ref[g])  # u_com = u_ref + phi x (c - r)
+            T[6 * g:6 * g + 3, 6 * g + 3:6 * g + 6] = -skew(g_com[g] - g_ref[g])  # u_com = u_ref + phi x (c - r)
     Vc = T @ V
     Mc = np.linalg.solve(T.T, np.linalg.solve(T.T, Mm.T).T)  # the same kinetic energy in those terms
     groups = [(g_body[g], slice(6 * g, 6 * g + 6)) for g in range(ng)]

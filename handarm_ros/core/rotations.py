@@ -11,6 +11,19 @@ import numpy.typing as npt
 AXES = {"x": 0, "y": 1, "z": 2}
 
 
+def skew(v: npt.ArrayLike) -> np.ndarray:
+    """The cross-product matrix [v]x of v (..., 3): skew(a) @ b = a x b."""
+    v = np.asarray(v, float)
+    out = np.zeros(v.shape + (3,))
+    out[..., 0, 1] = -v[..., 2]
+    out[..., 0, 2] = v[..., 1]
+    out[..., 1, 0] = v[..., 2]
+    out[..., 1, 2] = -v[..., 0]
+    out[..., 2, 0] = -v[..., 1]
+    out[..., 2, 1] = v[..., 0]
+    return out
+
+
 def tx(phi: npt.ArrayLike) -> np.ndarray:
     """Rotation by ``phi`` about Ox. (4.4)"""
     phi = np.asarray(phi, dtype=float)
