@@ -17,7 +17,7 @@ def scenario_out(tmp_path_factory):
     return scenario_run(tmp_path_factory.mktemp("scenario") / "out", "--no-plots")[0]
 
 
-SIM_T_END = "0.2"  # short runs: the round trip costs ~1 s, the coupled mode ~25 s (stiff for DOP853)
+SIM_T_END = "0.2"  # short runs: the coupled mode is stiff for DOP853
 SIM_OPTIONS = ("--t-end", SIM_T_END, "--dt", str(DT))
 SIM_SAMPLES = 21  # t = 0, 0.01, ..., 0.2
 COMPARISON_SUFFIXES = ("q_imposed", "q_sim", "qd_imposed", "qd_sim", "qdd_imposed", "qdd_sim")

@@ -122,8 +122,7 @@ def test_sampled_effort_table(model, motion, imposed):
     interval (the chord lies on one side of a convex curve), a bias that does
     not average out: deviations of ~0.09 rad, 4 orders above cubic. The
     integrator restarts at each of the 800 kinks (DOP853 at rtol 1e-10: 11,200
-    right-hand sides, ~2 s with the fast path; it took 72,000 before a row's
-    value was held up to its end); here it is integrated with RK45 at rtol
+    right-hand sides, a row's value held up to its end); here it is integrated with RK45 at rtol
     1e-7 on the numpy reference, which measured within 3 % of the DOP853
     rtol 1e-10 result (0.0925 vs 0.0906 rad on arm_joint_3).
     """

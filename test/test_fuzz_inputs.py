@@ -9,7 +9,7 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
 import fuzz_inputs  # noqa: E402
 
-EXAMPLES = 12  # per input file: the four take ~15 s together
+EXAMPLES = 12  # per input file: enough to reach every refusal, few enough for the fast suite
 
 
 @pytest.fixture(scope="module")
