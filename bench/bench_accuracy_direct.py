@@ -46,13 +46,15 @@ def main() -> None:
     tm = 0.5 * (ts[1:] + ts[:-1])
     exact_mid = efforts(model, *motion.evaluate(tm))
     print(f"effort tables of {ts.size} rows")
-    for kind in ("cubic", "linear"):
+    # as test_direct integrates them: the cubic table by DOP853 (rtol 1e-10), the linear one (a kink at
+    # every row) by RK45 at rtol 1e-7
+    for kind, how in (("cubic", {}), ("linear", dict(method="RK45", rtol=1e-7, atol=1e-10))):
         inp = EffortInput.from_table(ts, table, kind)
         mid = np.abs(np.array([inp(x) for x in tm]) - exact_mid).max()
-        run = simulate(model, inp, (0.0, T_END), q[0], qd[0], t_eval=T81, method="RK45", rtol=1e-7, atol=1e-10)
+        run = simulate(model, inp, (0.0, T_END), q[0], qd[0], t_eval=T81, **how)
         dev = np.abs(run.q - q[: run.t.size]).max(axis=0)
         print(f"  {kind:6s} at the mid-points {mid:10.3e} N m (N); motion: servos {dev[:8].max():10.3e} rad, "
-              f"rods {dev[8:].max():10.3e} m")
+              f"rods {dev[8:].max():10.3e} m ({run.nfev} right-hand sides)")
 
     q0 = motion.evaluate(np.array([0.4]))[0][0]
     t = np.linspace(0.0, 0.1, 21)
