@@ -62,7 +62,8 @@ def os_message(exc: OSError) -> str:
 
 def output_dir(path: PathArg | None, option: str = "--out") -> Path:
     """An output directory checked before any work (outputs.output_dir), as a CliError."""
-    from ..outputs import PathError, output_dir as checked
+    from ..errors import PathError
+    from ..outputs import output_dir as checked
 
     try:
         return checked(path, option)
@@ -71,7 +72,8 @@ def output_dir(path: PathArg | None, option: str = "--out") -> Path:
 
 
 def output_file(path: PathArg | None, option: str = "--out") -> Path:
-    from ..outputs import PathError, output_file as checked
+    from ..errors import PathError
+    from ..outputs import output_file as checked
 
     try:
         return checked(path, option)
@@ -81,7 +83,8 @@ def output_file(path: PathArg | None, option: str = "--out") -> Path:
 
 def input_file(path: PathArg | None, role: str, option: str | None = None) -> Path:
     """A regular file to read (outputs.input_file), as a CliError naming it and its role."""
-    from ..outputs import PathError, input_file as checked
+    from ..errors import PathError
+    from ..outputs import input_file as checked
 
     try:
         return checked(path, role)

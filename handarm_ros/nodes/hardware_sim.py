@@ -80,7 +80,8 @@ from ..core.command_queue import CommandQueue
 from ..core.errors import HandarmError
 from ..core.model import CONTROL_NAMES, N_CONTROL
 from ..core.pacing import Pacer
-from ..core.plant import DT, DYNAMICS, EFFORT, POSITION, VELOCITY, Plant, PlantError, Sensors
+from ..core.errors import PlantError
+from ..core.plant import DT, DYNAMICS, EFFORT, POSITION, VELOCITY, Plant, Sensors
 from ..core.plant_params import initial_positions_error, names_mask, names_of
 from ..core.plant_report import actuator_reports, plant_summary, real_time_margin
 from . import messages
