@@ -22,7 +22,7 @@ if TYPE_CHECKING:
     from .model import Model
 
 # What the first start costs, as the user is told (python -m handarm_ros.core.warmup prints the measured time).
-COLD_START = "about a minute, up to two on a busy machine"
+COLD_START = "a minute or two, more on a busy machine"
 
 
 def cache_is_cold() -> bool:
@@ -114,7 +114,7 @@ def warm(out: TextIO = sys.stderr) -> float:
 
 
 def main() -> int:
-    print("warmup: compiling the numba kernels (tens of seconds the first time, cached after)", file=sys.stderr,
+    print("warmup: compiling the numba kernels (about three minutes the first time, cached after)", file=sys.stderr,
           flush=True)
     total = warm()
     print(f"warmup: done in {total:.1f} s", file=sys.stderr)
