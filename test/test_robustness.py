@@ -465,7 +465,7 @@ def test_9_a_cold_cache_is_announced(tmp_path):
     proc = _run("kinematics", "--ros-args", "-p", "frame_id:=' '", env=env)
     assert proc.returncode == 2
     first = proc.stderr.splitlines()[0]
-    assert "first start: compiling the numba kernels (about a minute" in first, proc.stderr
+    assert f"first start: compiling the numba kernels ({warmup.COLD_START}" in first, proc.stderr
 
 
 # --------------------------------------------------------------------------- 10. readable status
