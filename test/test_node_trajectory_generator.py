@@ -26,6 +26,7 @@ from builtin_interfaces.msg import Duration
 
 from _ros import params, require_isolation, stop_process
 from handarm_ros.core import CONTROL_NAMES, Motion, ParameterLaw, load_model, load_motion
+from handarm_ros.core.pacing import CATCH_UP_TICKS
 from handarm_ros.nodes import messages
 from handarm_ros.nodes.diagnostics import OK, WARN
 from handarm_ros.nodes.qos import DIAGNOSTICS, SETPOINT, STREAM
@@ -182,9 +183,13 @@ def test_sim_time_late_ticks_do_not_slow_the_motion(ros):
     origin = node.playback.origin_ns
     assert origin == sent[0]  # the first tick, at the first clock message
     samples = read(got)
-    assert [s[0] for s in samples] == sent  # stamps are the simulated clock's
-    check_against(samples, lambda s: MOTION.evaluate((s - origin) * 1e-9))
-    assert samples[21][0] - samples[20][0] == 310_000_000  # the motion jumped 0.31 s with the clock
+    # Stamps are the simulated clock's; the late tick first publishes the last CATCH_UP_TICKS of the 30
+    # ticks it missed (one period apart after the last set-point), the 25 before are skipped.
+    late = [sent[20] + k * 10_000_000 for k in range(31 - CATCH_UP_TICKS, 31)]
+    assert [s[0] for s in samples] == sent[:21] + late + sent[21:]
+    assert (node.caught_up, node.skipped) == (CATCH_UP_TICKS, 30 - CATCH_UP_TICKS)
+    check_against(samples, lambda s: MOTION.evaluate((s - origin) * 1e-9))  # each the motion at its stamp
+    assert sent[21] - sent[20] == 310_000_000  # the motion jumped 0.31 s with the clock
 
 
 # --------------------------------------------------------------------------- services

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from handarm_ros.core.pacing import BURST, CATCH_UP_STATES, Pacer
+from handarm_ros.core.pacing import BURST, CATCH_UP_STATES, CATCH_UP_TICKS, Pacer, missed_ticks
 
 DT = 1e-3
 MS = 1_000_000
@@ -106,3 +106,22 @@ def test_the_burst_limit_counts_publications():
     assert Pacer(DT, 0, 0, rate=100.0).burst_limit() == max(BURST * 10, CATCH_UP_STATES * 10)
     assert Pacer(DT, 0, 0, rate=200.0, rate_factor=0.1).burst_limit() == CATCH_UP_STATES  # a state a step
     assert Pacer(DT, 0, 0, rate=1000.0, rate_factor=10.0).burst_limit() == max(BURST, CATCH_UP_STATES) * 10
+
+
+def test_missed_ticks_are_the_periods_a_late_tick_skipped():
+    P = MS
+    assert missed_ticks(None, 10 * P, P) == ([], 0)  # nothing published yet
+    assert missed_ticks(10 * P, 11 * P, P) == ([], 0)  # on time
+    assert missed_ticks(10 * P, 11 * P + P * 4 // 10, P) == ([], 0)  # late by less than half a period
+    assert missed_ticks(10 * P, 12 * P, P) == ([11 * P], 0)  # one missed
+    assert missed_ticks(10 * P, 13 * P + P // 10, P) == ([11 * P, 12 * P], 0)
+    assert missed_ticks(10 * P, 9 * P, P) == ([], 0)  # the clock went back: nothing to fill
+    # a stall of 100 periods: the latest CATCH_UP_TICKS missed ticks, the rest skipped
+    stamps, skipped = missed_ticks(0, 100 * P, P)
+    assert stamps == [k * P for k in range(100 - CATCH_UP_TICKS, 100)]
+    assert skipped == 99 - CATCH_UP_TICKS
+    # every tick of a regular stream sampled at a late tick is either published or counted
+    for late in range(2, 40):
+        stamps, skipped = missed_ticks(0, late * P, P, limit=7)
+        assert len(stamps) + skipped == late - 1 and len(stamps) <= 7
+        assert all(b - a == P for a, b in zip(stamps, stamps[1:], strict=False))

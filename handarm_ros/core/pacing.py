@@ -27,6 +27,26 @@ import math
 
 BURST = 3
 CATCH_UP_STATES = 5
+CATCH_UP_TICKS = 5  # the most missed ticks a periodic publisher fills in at its next tick (missed_ticks)
+
+
+def missed_ticks(last_ns: int | None, now_ns: int, period_ns: int,
+                 limit: int = CATCH_UP_TICKS) -> tuple[list[int], int]:
+    """The stamps of the ticks that a periodic publisher, last published at ``last_ns`` and ticking again
+    at ``now_ns``, missed, and how many more it skips.
+
+    A timer that fires late skips the periods it missed (rcl's timers do), which leaves holes in a stream
+    at a nominal rate (a busy executor at 1 kHz drops a few per cent). The missed ticks are ``last_ns +
+    k period_ns`` for k >= 1 up to half a period before now (a tick merely late by less than that missed
+    nothing), the latest ``limit`` of them (a long stall is not replayed: a burst would flood the
+    subscribers, as :class:`Pacer` explains); none if there is no last one or the clock went back."""
+    if last_ns is None or period_ns <= 0 or now_ns <= last_ns:
+        return [], 0
+    n = (now_ns - last_ns - period_ns // 2) // period_ns
+    if n <= 0:
+        return [], 0
+    first = max(1, n - limit + 1)
+    return [last_ns + k * period_ns for k in range(first, n + 1)], first - 1
 
 
 class Pacer:

@@ -5,7 +5,12 @@ the 13 control parameters: positions, velocities, accelerations) once per
 tick of a timer at parameter ``rate`` on the node's clock, so ``use_sim_time``
 works. Each set-point is the motion at its header stamp, the clock's now():
 the motion time advances with the clock, not with the number of ticks, so a
-late tick does not slow the motion.
+late tick does not slow the motion. A tick so late that the timer skipped
+periods first publishes the set-points of the ticks it missed, each the motion
+at its own stamp one period after the previous (at most
+:data:`handarm_ros.core.pacing.CATCH_UP_TICKS`; older ones are skipped and
+counted in /diagnostics), never earlier than the last command: a busy
+executor does not leave holes in the stream.
 
 What plays (the scenario by ``loop``, a goal, holding) and every rule of
 start, stop, reset and goals is :class:`handarm_ros.core.playback.Playback`;
@@ -44,6 +49,7 @@ from diagnostic_msgs.msg import DiagnosticStatus
 
 from ..core.errors import HandarmError
 from ..core.motion import LINEAR, SMOOTH
+from ..core.pacing import missed_ticks
 from rcl_interfaces.msg import SetParametersResult
 
 from ..core.playback import (FORTH_BACK, GOAL, HOLDING, LOOPS, NONE, PLAYING, Playback, check_in_range,
@@ -92,6 +98,10 @@ class TrajectoryGeneratorNode(Node):
         self._goal_law = p["goal_law"]
         self._autostart = bool(p["autostart"])
         self._first_tick = True
+        self._period_ns = round(1e9 / self._rate)
+        self._last_ns: int | None = None  # stamp of the last set-point, or of the last command if later
+        self.caught_up = 0  # set-points of missed ticks published late
+        self.skipped = 0  # missed ticks beyond the catch-up limit, never published
         self.goals_accepted = 0
         self._goal_refused = False
         self._state = HOLDING
@@ -129,27 +139,45 @@ class TrajectoryGeneratorNode(Node):
             self._first_tick = False
             if self._autostart:
                 self.playback.start(ns)
-        q, qd, qdd = self.playback.sample(ns)
+        late, skipped = missed_ticks(self._last_ns, ns, self._period_ns)
+        if skipped:
+            self.skipped += skipped
         try:
-            self._pub.publish(self._setpoint_out.fill_ns(ns, q, qd, qdd))
+            for stamp in late:
+                self._publish(stamp)
+            self.caught_up += len(late)
+            self._publish(ns)
         except Exception:
             # Ctrl-C: rclpy's signal thread shuts the context down while a tick
             # may be running; the publisher then refuses (RCLError). Not an error.
             if self.context.ok():
                 raise
             return
+        if self._last_ns is None or ns > self._last_ns:
+            self._last_ns = ns
         state = self.playback.state(ns)
         if state != self._state:
             self._state = state
             self.diagnostics.changed()
         self.tick_cost.add(time.perf_counter_ns() - t0)
 
+    def _publish(self, ns: int) -> None:
+        q, qd, qdd = self.playback.sample(ns)
+        self._pub.publish(self._setpoint_out.fill_ns(ns, q, qd, qdd))
+
+    def _commanded(self, ns: int) -> None:
+        """A command acted at ns: no missed tick before it is filled in (the motion changed there)."""
+        if self._last_ns is None or ns > self._last_ns:
+            self._last_ns = ns
+
     # ------------------------------------------------------------------ commands
 
     def _trigger(self, name: str, call: Callable[[int], tuple[bool, str]]) -> Callable[[Any, Any], Any]:
         def serve(request: Any, response: Any) -> Any:
             self._first_tick = False  # an explicit command cancels a pending autostart
-            response.success, response.message = call(self._now_ns())
+            ns = self._now_ns()
+            response.success, response.message = call(ns)
+            self._commanded(ns)
             self.get_logger().info(f"~/{name}: {response.message}")
             self.diagnostics.changed()
             return response
@@ -158,14 +186,15 @@ class TrajectoryGeneratorNode(Node):
     def _on_goal(self, msg: JointTrajectory) -> None:
         try:
             joints, times, values = messages.read_goal(msg)
-            motion = self.playback.goal(self._now_ns(), joints, times, values, self._goal_law, self.model,
-                                        self.speeds)
+            ns = self._now_ns()
+            motion = self.playback.goal(ns, joints, times, values, self._goal_law, self.model, self.speeds)
         except (HandarmError, ValueError) as exc:  # BadMessage, MotionError, ConfigError: the reason
             self._goal_refused = True
             self.refusals("goal", str(exc))
             self.diagnostics.changed()
             return
         self._first_tick = False
+        self._commanded(ns)
         self.goals_accepted += 1
         self._goal_refused = False
         self.get_logger().info(f"goal accepted: {len(joints)} joint(s), {len(times)} waypoint(s), "
@@ -192,6 +221,7 @@ class TrajectoryGeneratorNode(Node):
         for prm in changed:
             if prm.name == "rate":
                 self._rate = float(prm.value)
+                self._period_ns = round(1e9 / self._rate)
                 self.destroy_timer(self._timer)
                 self._timer = self.create_timer(1.0 / self._rate, self._tick)
             elif prm.name == "goal_law":
@@ -225,6 +255,8 @@ class TrajectoryGeneratorNode(Node):
             "goal law": self._goal_law,
             "goals accepted": self.goals_accepted,
             "goals refused": self.refusals.count.get("goal", 0),
+            "missed ticks caught up": self.caught_up,
+            "missed ticks skipped": self.skipped,
             **self.tick_cost.values("tick"),
         }
         if pb.loop == FORTH_BACK and pb.source == "scenario":
