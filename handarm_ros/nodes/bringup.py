@@ -229,12 +229,9 @@ def main(argv: list[str] | None = None) -> int:
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
     from rclpy.node import Node
 
-    from rclpy.exceptions import ParameterException
-
-    from ..core.errors import HandarmError
     from ..core.warmup import announce_if_cold
     from ..entry import Interrupted
-    from .runner import StopSignal, init, internal_error, spin, warn_unknown_parameters
+    from .runner import StopSignal, exit_code, init, spin, warn_unknown_parameters
 
     argv = list(sys.argv[1:] if argv is None else argv)
     cut = argv.index("--ros-args") if "--ros-args" in argv else len(argv)
@@ -284,14 +281,7 @@ def main(argv: list[str] | None = None) -> int:
     except (KeyboardInterrupt, ExternalShutdownException, Interrupted):
         code = 0
     except Exception as exc:  # noqa: BLE001
-        if stop.stop:  # the signal's Interrupted, turned into another error by the code it unwound
-            code = 0
-        elif isinstance(exc, (HandarmError, ValueError, OSError, ParameterException)):
-            print(f"bringup: error: {exc}", file=sys.stderr)
-            code = USAGE_ERROR
-        elif rclpy.ok():
-            code = internal_error("bringup", exc)
-        # else: Ctrl-C's shutdown raced the executor (ros2/ros2cli#854): a clean stop
+        code = exit_code("bringup", exc, stop)
     finally:
         stop.raising = False
         for n in reversed(nodes):

@@ -128,6 +128,22 @@ def default_executor() -> type[Executor]:
     return EventsExecutor  # type: ignore[return-value]  # rclpy types the class as its constructor function
 
 
+def exit_code(prog: str, exc: Exception, stop: StopSignal) -> int:
+    """The exit code of a process whose start or spin raised ``exc``, its one-line message printed: 0 for a
+    stop (the signal's Interrupted, turned into another error by the code it unwound; or Ctrl-C's shutdown
+    racing the executor, ros2/ros2cli#854), 2 for bad input (a parameter, a file), else an internal error."""
+    from ..core.errors import HandarmError
+
+    if stop.stop:
+        return 0
+    if isinstance(exc, (HandarmError, ValueError, OSError, ParameterException)):
+        print(f"{prog}: error: {exc}", file=sys.stderr)
+        return 2
+    if rclpy.ok():
+        return internal_error(prog, exc)
+    return 0
+
+
 def run(make_node: Callable[..., Any], args: list[str] | None = None,
         executor_cls: type[Executor] | None = None, *,
         serve: Callable[[Any, Any, StopSignal], int | None] | None = None,
@@ -141,8 +157,6 @@ def run(make_node: Callable[..., Any], args: list[str] | None = None,
     before it stops) and may return an exit code; ``finish(node)`` runs before the node is destroyed,
     whatever happened (a recorder closes its bag there), and may return an exit code. ``compiles``: the
     node calls compiled kernels, so a first start (numba's cache cold) says that it compiles them."""
-    from ..core.errors import HandarmError
-
     stop = StopSignal(raising=True)
     node = None
     code = 0
@@ -166,13 +180,7 @@ def run(make_node: Callable[..., Any], args: list[str] | None = None,
     except (KeyboardInterrupt, ExternalShutdownException, Interrupted):
         code = 0
     except Exception as exc:  # noqa: BLE001
-        if stop.stop:  # the signal's Interrupted, turned into another error by the code it unwound
-            code = 0
-        elif isinstance(exc, (HandarmError, ValueError, OSError, ParameterException)):
-            print(f"{_prog(make_node)}: error: {exc}", file=sys.stderr)
-            code = 2
-        elif rclpy.ok():
-            code = internal_error(_prog(make_node), exc)
+        code = exit_code(_prog(make_node), exc, stop)
     finally:
         stop.raising = False
         if node is not None:
