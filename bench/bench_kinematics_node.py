@@ -7,8 +7,9 @@ several repetitions (the least disturbed by the machine) of:
 
 * the whole set-point callback and the whole measured-state callback (input
   message already deserialized: what the executor hands over), then its parts:
-  reading the input, the compiled kinematics, building the two output messages,
-  publishing each;
+  reading the input, the stamp rule, the callback-cost ring, the compiled
+  kinematics, building the two output messages, publishing each; for the
+  measured states reading them and the acceleration estimate;
 * one marker message at trail_length 200 (the default) and 1000 (built and published
   at marker_rate);
 * a loopback: a set-point published by another node of the process, taken by
@@ -34,6 +35,7 @@ from visualization_msgs.msg import MarkerArray  # noqa: E402
 from _node_rig import NodeRig, require_isolation  # noqa: E402
 from _timing import best_time  # noqa: E402
 from handarm_ros.core import load_motion  # noqa: E402
+from handarm_ros.core.estimation import AccelerationEstimator  # noqa: E402
 from handarm_ros.core.kinematics import kinematics  # noqa: E402
 from handarm_ros.core.model import CONTROL_NAMES  # noqa: E402
 from handarm_ros.nodes import messages  # noqa: E402
@@ -71,6 +73,10 @@ def main() -> int:
         lambda: node.input.limits.gather(pt.positions, pt.velocities, pt.accelerations, order, *out), r)))
     rows.append(("  (instead: read_setpoint, then the checks in Python)",
                  best_time(lambda: messages.read_setpoint(sp), r)))
+    gate, ns = node.input.gate, messages.stamp_to_ns(st)
+    rows.append(("  stamp rule: the clock read + StampGate.check", best_time(
+        lambda: gate.check(ns, node.input._now_ns()), r)))
+    rows.append(("  callback-cost ring: CallbackCost.add", best_time(lambda: node.input.cost.add(20_000), r)))
     rows.append(("  SampleKinematics.of_arrays: the node's one compiled call",
                  best_time(lambda: node.sample.of_arrays(q, qd, qdd), r)))
     rows.append(("  (instead: kinematics() (1 sample), no gather)",
@@ -83,7 +89,7 @@ def main() -> int:
     rows.append(("  (instead: cloud_msg, a new message, 115 x 9)",
                  best_time(lambda: messages.cloud_msg(st, "world", node._fields, cloud), r)))
     rows.append(("  joint_states filled (the node's: serialized once, 45 x 2)",
-                 best_time(lambda: node._joint_states_out.fill(st, k.jq[0, tree], k.jqd[0, tree]), r)))
+                 best_time(lambda: node._joint_states_out.fill_rows(st, node.sample.joints), r)))
     rows.append(("  point_states filled (the node's: serialized once, 115 x 9)",
                  best_time(lambda: node._cloud_out.fill(st, cloud, "world"), r)))
     js = messages.joint_state_msg(st, node.joint_names, k.jq[0, tree], k.jqd[0, tree])
@@ -110,8 +116,19 @@ def main() -> int:
 
     rows.append(("measured-state callback, whole", best_time(measured, r)))
     drain()
-    rows.append(("  read_joint_state", best_time(
+    no_qdd = np.zeros(13)
+    rows.append(("  read + admission: SampleLimits.gather (the node's path)", best_time(
+        lambda: node.input.limits.gather(ms.position, ms.velocity, no_qdd, order, *out), r)))
+    rows.append(("  (instead: read_joint_state, then the checks in Python)", best_time(
         lambda: messages.read_joint_state(ms, CONTROL_NAMES, ("position", "velocity")), r)))
+    est = AccelerationEstimator(13, node.input.estimator.cutoff_hz, node.input.estimator.max_gap)
+    tick = [0]
+
+    def estimate():
+        tick[0] += 1
+        est.update(tick[0] * 1e-3, qd)
+
+    rows.append(("  acceleration estimate: AccelerationEstimator.update", best_time(estimate, r)))
     assert node.refusals.total() == 0, node.refusals.last
 
     for length in (200, 1000):  # the default, and more

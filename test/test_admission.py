@@ -180,6 +180,8 @@ def test_sample_limits_refuse_exactly_what_the_array_checks_refuse():
         for qd, qdd in rates:
             expected = rates_too_large(qd, qdd, no_load, factor, amax)
             assert lim.rates(qd, qdd) == expected
+            if lim.rates(qd, np.zeros(13)) is None:  # velocities that pass: accelerations() alone says the same
+                assert lim.accelerations(qd, qdd) == expected
             verdicts.add(expected is None)
         assert verdicts == {True, False}
 

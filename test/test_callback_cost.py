@@ -53,6 +53,12 @@ def test_messages_built_once_are_the_layouts():
             messages.joint_state_msg(stamp, CONTROL_NAMES, q, frame_id="base")
         assert deserialize_message(jv.fill(stamp, p45, v45), JointState) == \
             messages.joint_state_msg(stamp, names45, p45, v45)
+        # the two arrays as the rows of one array, one strided copy: the same bytes
+        assert jv.fill_rows(stamp, np.stack([p45, v45])) == jv.fill(stamp, p45, v45)
+        assert js.fill_rows(stamp, np.stack([q, qd, qdd])) == js.fill(stamp, q, qd, qdd)
+        assert jp.fill_rows(stamp, q[None]) == jp.fill(stamp, q)
+        with pytest.raises(ValueError):
+            jv.fill_rows(stamp, p45)  # one row would broadcast: refused
         assert deserialize_message(sp.fill(stamp, q, qd, qdd), JointTrajectory) == \
             messages.setpoint_msg(stamp, q, qd, qdd)
         # stamped in nanoseconds, the same bytes as from the Time message

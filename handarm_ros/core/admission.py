@@ -226,6 +226,15 @@ class SampleLimits:
                 return rates_too_large(qd, qdd, self.no_load, self.speed_factor, amax, self.names)
         return None
 
+    def accelerations(self, qd: npt.NDArray[np.float64], qdd: npt.NDArray[np.float64]) -> str | None:
+        """:meth:`rates` of a sample whose velocities ``qd`` have passed already (:meth:`gather`
+        compared them): only the accelerations ``qdd`` are compared; a refusal has rates' reason."""
+        amax = self.max_acceleration
+        for a in qdd.tolist():
+            if not abs(a) <= amax:
+                return rates_too_large(qd, qdd, self.no_load, self.speed_factor, amax, self.names)
+        return None
+
     def gather(self, p: object, v: object, a: object, order: npt.NDArray[np.intp], q: npt.NDArray[np.float64],
                qd: npt.NDArray[np.float64], qdd: npt.NDArray[np.float64]) -> int:
         """One compiled pass over a sample's three float64 buffers ``p``, ``v``, ``a`` (each as long as

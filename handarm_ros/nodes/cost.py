@@ -6,6 +6,7 @@ costs (at 1 kHz, 4096 hold four seconds), so a node spinning for days holds the 
 """
 from __future__ import annotations
 
+import array
 import time
 
 import numpy as np
@@ -15,8 +16,13 @@ class CallbackCost:
     """A ring of (monotonic time, cost) of the last ``size`` callbacks."""
 
     def __init__(self, size: int = 4096, window: float = 1.0):
-        self._t = np.zeros(size, dtype=np.int64)
-        self._cost = np.zeros(size, dtype=np.int64)
+        # add() runs in every callback, values() about once a second: the ring is written as array.array
+        # items (a plain int store, no numpy scalar conversion) and read through numpy views of the same memory
+        self._t = array.array("q", bytes(8 * size))
+        self._cost = array.array("q", bytes(8 * size))
+        self._t_view = np.frombuffer(self._t, dtype=np.int64)
+        self._cost_view = np.frombuffer(self._cost, dtype=np.int64)
+        self._size = size
         self._i = 0
         self._n = 0
         self._window_ns = int(window * 1e9)
@@ -25,13 +31,15 @@ class CallbackCost:
         i = self._i
         self._t[i] = time.monotonic_ns() if now_ns is None else now_ns
         self._cost[i] = cost_ns
-        self._i = (i + 1) % self._t.size
-        self._n = min(self._n + 1, self._t.size)
+        i += 1
+        self._i = 0 if i == self._size else i
+        if self._n < self._size:
+            self._n += 1
 
     def recent(self, now_ns: int | None = None) -> np.ndarray:
         """The costs (ns) of the callbacks within the window before now."""
         now = time.monotonic_ns() if now_ns is None else now_ns
-        t, c = self._t[:self._n], self._cost[:self._n]
+        t, c = self._t_view[:self._n], self._cost_view[:self._n]
         return c[t >= now - self._window_ns]
 
     def values(self, what: str = "callback", now_ns: int | None = None) -> dict:

@@ -23,7 +23,6 @@ only when the node accepts the sample, so a refused sample never enters it.
 from __future__ import annotations
 
 import array
-import copy
 import time
 from collections.abc import Callable
 from typing import Any
@@ -72,6 +71,16 @@ PARAMS = (
 Vector = npt.NDArray[np.float64]
 Compute = Callable[[Time, Vector, Vector, Vector], "str | None"]
 
+_perf_ns = time.perf_counter_ns  # read twice a callback: one global lookup instead of an attribute chain
+
+
+def _snapshot(estimator: AccelerationEstimator) -> AccelerationEstimator:
+    """A shallow copy (what copy.copy gives for this plain object, without its reduce protocol: a fifth of
+    the cost). update() replaces the estimator's arrays, never writes into them, so it is a snapshot."""
+    trial = object.__new__(AccelerationEstimator)
+    trial.__dict__.update(estimator.__dict__)
+    return trial
+
 
 class MotionInput:
     """Subscribes ``node`` to its source and calls ``compute`` once per good sample."""
@@ -110,11 +119,19 @@ class MotionInput:
         self._set_limits()
         node.add_post_set_parameters_callback(self._on_params)
         self.subscribe(source)
-        # The set-point path's arrays, allocated once, and the order of the last names list seen.
+        # The input's arrays, allocated once, and the order of the last names list seen (set-points, states).
         self._q, self._qd, self._qdd = np.zeros(N_CONTROL), np.zeros(N_CONTROL), np.zeros(N_CONTROL)
+        self._no_qdd = np.zeros(N_CONTROL)  # a state's "accelerations" for gather: zeros pass any limit
         self._names: list[str] = list(CONTROL_NAMES)
         self._order = name_order(self._names)
+        self._state_names: list[str] = list(CONTROL_NAMES)
+        self._state_order = self._order
+        # The gather of both paths compiled (or loaded from numba's cache) now, not at the first sample.
+        zeros = array.array("d", bytes(8 * N_CONTROL))
+        self.limits.gather(zeros, zeros, zeros, self._order, self._q, self._qd, self._qdd)
+        self.limits.gather(zeros, zeros, self._no_qdd, self._order, self._q, self._qd, self._qdd)
         self._clock = node.get_clock()
+        self._clock_handle = self._clock.handle
         self._jump: Any = self._clock.create_jump_callback(
             JumpThreshold(min_forward=None, min_backward=Duration(nanoseconds=-1), on_clock_change=True),
             post_callback=lambda jump: self.restart())
@@ -167,12 +184,12 @@ class MotionInput:
 
     def _now_ns(self) -> int:
         # the clock's value as an int: rclpy's Clock.now() wraps it in a Time object first
-        handle = self._clock.handle
+        handle = self._clock_handle
         with handle:  # held while read, as Clock.now() does
             return int(handle.get_now().nanoseconds)
 
     def _on_setpoint(self, msg: JointTrajectory) -> None:
-        t0 = time.perf_counter_ns()
+        t0 = _perf_ns()
         # The usual set-point (one point, q, qd and qdd given, the names of the last one) in one compiled
         # pass over its arrays (SampleLimits.gather); anything else, and any refusal of its values, by the
         # readers and checks below, which give the reasons.
@@ -219,28 +236,55 @@ class MotionInput:
         return self.limits.rates(qd, qdd)
 
     def _on_state(self, msg: JointState) -> None:
-        t0 = time.perf_counter_ns()
+        t0 = _perf_ns()
+        # The usual state (the names of the last one, 13 positions and velocities) in one compiled pass
+        # (SampleLimits.gather, zeros for the accelerations, which come from the estimator); anything
+        # else, and any refusal of its values, by the reader and checks of _on_state_checked, which give
+        # the reasons, in the same order.
+        p, v = msg.position, msg.velocity
+        if (msg.name == self._state_names and len(p) == len(v) == N_CONTROL
+                and type(p) is type(v) is array.array and p.typecode == v.typecode == "d"):
+            code = self.limits.gather(p, v, self._no_qdd, self._state_order, self._q, self._qd, self._qdd)
+            if code == ADMITTED:
+                stamp = msg.header.stamp
+                ns = stamp.sec * 1_000_000_000 + stamp.nanosec
+                why = self.gate.check(ns, self._now_ns())
+                if why:
+                    return self.refuse("measured", why)
+                return self._estimate(stamp, ns, self._q, self._qd, True, t0)
+        self._on_state_checked(msg, t0)
+
+    def _on_state_checked(self, msg: JointState, t0: int) -> None:
+        """The state read and checked in full, each refusal with its reason."""
         try:
             ns, _, f = messages.read_joint_state(msg, CONTROL_NAMES, ("position", "velocity"))
         except messages.BadMessage as exc:
             return self.refuse("measured", str(exc))
+        names = list(msg.name)
+        if names != self._state_names:  # a new names list, valid (read_joint_state took it): its order
+            self._state_names, self._state_order = names, name_order(names)
         why = self._admit(ns, f["position"])
         if why:
             return self.refuse("measured", why)
-        # update() replaces the estimator's arrays, never writes into them: a shallow copy is a snapshot
-        trial = copy.copy(self.estimator)
-        if self.gate.last_ns is None or ns < self.gate.last_ns:
+        self._estimate(msg.header.stamp, ns, f["position"], f["velocity"], False, t0)
+
+    def _estimate(self, stamp: Time, ns: int, q: Vector, qd: Vector, speeds_checked: bool, t0: int) -> None:
+        """The accelerations of an admitted state, then their check; ``speeds_checked``: gather has
+        compared the velocities already."""
+        trial = _snapshot(self.estimator)
+        last = self.gate.last_ns
+        if last is None or ns < last:
             # a new time line: the first sample, or a stream re-anchored behind the last one
             self._origin_ns = ns
             trial.reset()
         try:
-            qdd = trial.update((ns - self._origin_ns) * 1e-9, f["velocity"])
+            qdd = trial.update((ns - self._origin_ns) * 1e-9, qd)
         except ValueError as exc:  # two stamps closer than the float seconds resolve
             return self.refuse("measured", str(exc))
-        why = self._rates(f["velocity"], qdd)
+        why = self.limits.accelerations(qd, qdd) if speeds_checked else self._rates(qd, qdd)
         if why:  # the estimator keeps its state: a refused sample never enters it
             return self.refuse("measured", why)
-        self._accept(msg.header.stamp, ns, f["position"], f["velocity"], qdd, trial, t0)
+        self._accept(stamp, ns, q, qd, qdd, trial, t0)
 
     def _accept(self, stamp: Time, ns: int, q: Vector, qd: Vector, qdd: Vector,
                 estimator: AccelerationEstimator | None, t0: int) -> None:
@@ -254,13 +298,13 @@ class MotionInput:
             self.node.diagnostics.changed()
         self._last_ns = ns
         self.stamp = stamp
-        self.samples += 1
+        self.samples = samples = self.samples + 1
         self._rate_count += 1
-        self.compute_ns = time.perf_counter_ns() - t0
-        self.cost.add(self.compute_ns)
-        if self.compute_ns > self._max_ns:
-            self._max_ns = self.compute_ns
-        if self.samples == 1:
+        self.compute_ns = cost = _perf_ns() - t0
+        self.cost.add(cost)
+        if cost > self._max_ns:
+            self._max_ns = cost
+        if samples == 1:
             self.node.diagnostics.changed()
 
     def status(self, name: str, extra: dict[str, Any] | None = None) -> Any:

@@ -85,8 +85,8 @@ class KinematicsNode(Node):
         # one compiled call a sample; its cloud (points, 9) holds the last accepted sample
         self.sample = SampleKinematics(model, self._tree)
         self._cloud = self.sample.cloud
-        self._jq, self._jqd = self.sample.joints  # views: the tree joints' values and rates
-        # the fingertips' x y z as indices into the cloud's flat view: one take a sample into the trail
+        self._joints = self.sample.joints  # (2, tree joints): their values and rates, joint_states' arrays
+        # the fingertips' x y z as indices into the cloud's flat view: one indexed copy a sample into the trail
         self._cloud_flat = self._cloud.reshape(-1)
         self._tip_xyz = (self._tips[:, None] * self._cloud.shape[1] + np.arange(3)).ravel()
         self._frame_id: str = values["frame_id"]
@@ -137,11 +137,14 @@ class KinematicsNode(Node):
             cloud = sk.of_arrays(q, qd, qdd)  # refused: non-finite input or result, a loop that cannot close
         except (HandarmError, ValueError) as exc:
             return str(exc)
-        self.joint_states_pub.publish(self._joint_states_out.fill(stamp, self._jq, self._jqd))
+        self.joint_states_pub.publish(self._joint_states_out.fill_rows(stamp, self._joints))
         self.point_states_pub.publish(self._cloud_out.fill(stamp, cloud, self._frame_id))
-        np.take(self._cloud_flat, self._tip_xyz, out=self._trail[self._trail_i])
-        self._trail_i = (self._trail_i + 1) % self._trail_length
-        self._trail_n = min(self._trail_n + 1, self._trail_length)
+        i = self._trail_i
+        self._trail[i] = self._cloud_flat[self._tip_xyz]  # (an indexed copy costs half np.take's with out=)
+        i += 1
+        self._trail_i = 0 if i == self._trail_length else i
+        if self._trail_n < self._trail_length:
+            self._trail_n += 1
         self._markers_dirty = True
         return None
 

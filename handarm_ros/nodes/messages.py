@@ -136,14 +136,24 @@ class Serialized:
         self._sec = self.buf[t:t + 4].view("<i4")
         self._nsec = self.buf[t + 4:t + 8].view("<u4")
         self.views = []
+        offsets = []
         for mark in marks:
             if not len(mark):  # an empty array: nothing to fill
                 self.views.append(np.zeros(0))
                 continue
             o = self._find(blob, mark.astype("<f8").tobytes())
+            offsets.append(o)
             self.views.append(self.buf[o:o + 8 * len(mark)].view("<f8"))
         for v in self.views:
             v[:] = 0.0
+        # The arrays as the rows of one strided view when they are of one length and evenly spaced (a
+        # JointState's, each after the 4-byte length of the next and its padding): one copy fills them all.
+        self.rows: np.ndarray | None = None
+        lengths = {len(m) for m in marks}
+        steps = {b - a for a, b in zip(offsets[:-1], offsets[1:], strict=True)}
+        if len(offsets) == len(marks) > 1 and len(lengths) == 1 and len(steps) == 1:
+            self.rows = np.ndarray((len(marks), len(marks[0])), dtype="<f8", buffer=self.buf, offset=offsets[0],
+                                   strides=(steps.pop(), 8))
         self._sec[0] = self._nsec[0] = 0
 
     @staticmethod
@@ -200,6 +210,17 @@ class JointStateOut:
         for v, x in zip(views, arrays, strict=True):
             v[:] = x
         return self._out.stamped(stamp)
+
+    def fill_rows(self, stamp: Time, rows: npt.NDArray[np.float64]) -> bytes:
+        """As :meth:`fill`, the arrays given as the rows of one (fields, names) array (a node's own, as
+        SampleKinematics.joints): one copy into the message where its layout allows."""
+        out = self._out
+        if out.rows is None:
+            return self.fill(stamp, *rows)
+        if rows.shape != out.rows.shape:  # (a row would broadcast)
+            raise ValueError(f"rows of shape {rows.shape} for the fields {self.fields} of {out.rows.shape[1]} names")
+        out.rows[...] = rows
+        return out.stamped(stamp)
 
     def fill_ns(self, ns: int, *arrays: npt.ArrayLike) -> bytes:
         """As :meth:`fill`, stamped ``ns`` nanoseconds."""
