@@ -69,7 +69,7 @@ def main() -> int:
     got.clear()
     pt, order, out = sp.points[0], node.input._order, np.zeros((3, 13))
     rows.append(("  read + admission: SampleLimits.gather (the node's path)", best_time(
-        lambda: node.input.limits.gather(pt.positions, pt.velocities, pt.accelerations, order, *out), r)))
+        lambda: node.input.limits.gather(pt.positions, pt.velocities, pt.accelerations, order, out), r)))
     rows.append(("  (instead: read_setpoint, then the checks in Python)",
                  best_time(lambda: messages.read_setpoint(sp), r)))
     rows.append(("  SampleDynamics.of_arrays: the one compiled call", best_time(lambda: dyn.of_arrays(q, qd, qdd), r)))

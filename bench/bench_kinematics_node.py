@@ -70,7 +70,7 @@ def main() -> int:
     drain()
     pt, order, out = sp.points[0], node.input._order, np.zeros((3, 13))
     rows.append(("  read + admission: SampleLimits.gather (the node's path)", best_time(
-        lambda: node.input.limits.gather(pt.positions, pt.velocities, pt.accelerations, order, *out), r)))
+        lambda: node.input.limits.gather(pt.positions, pt.velocities, pt.accelerations, order, out), r)))
     rows.append(("  (instead: read_setpoint, then the checks in Python)",
                  best_time(lambda: messages.read_setpoint(sp), r)))
     gate, ns = node.input.gate, messages.stamp_to_ns(st)
@@ -118,7 +118,7 @@ def main() -> int:
     drain()
     no_qdd = np.zeros(13)
     rows.append(("  read + admission: SampleLimits.gather (the node's path)", best_time(
-        lambda: node.input.limits.gather(ms.position, ms.velocity, no_qdd, order, *out), r)))
+        lambda: node.input.limits.gather(ms.position, ms.velocity, no_qdd, order, out), r)))
     rows.append(("  (instead: read_joint_state, then the checks in Python)", best_time(
         lambda: messages.read_joint_state(ms, CONTROL_NAMES, ("position", "velocity")), r)))
     est = AccelerationEstimator(13, node.input.estimator.cutoff_hz, node.input.estimator.max_gap)

@@ -213,7 +213,7 @@ def test_sample_limits_gather_gives_the_verdict_of_the_checks_in_one_compiled_pa
         for f, x in zip(fields, (q, qd, qdd), strict=True):
             f[order] = x  # message order: the field's order[i]-th value is the i-th control parameter's
         msg = [array.array("d", f.tobytes()) for f in fields]
-        code = lim.gather(*msg, order, *out)
+        code = lim.gather(*msg, order, out)
         codes.add(code)
         if not np.isfinite([q, qd, qdd]).all():
             assert code == NOT_FINITE

@@ -91,7 +91,7 @@ class StampGate:
             return (f"stamp {_s(ns)} is {lead * 1e-9:.3g} s ahead of this node's clock (max_lead "
                     f"{self.max_lead:g} s): is the publisher on another clock?")
         last = self.last_ns
-        if last is None or self._follows(ns, last):
+        if last is None or ns > last or (ns == last and not self.strict):  # _follows, inline: every message
             self._run_last, self._run_len = None, 0
             return None
         if self._run_last is not None and self._follows(ns, self._run_last):
@@ -207,6 +207,7 @@ class SampleLimits:
         self._lo_a = r[:, 0] - pad
         self._hi_a = r[:, 1] + pad
         self._speed_a = self.speed_factor * self.no_load
+        self._bounds = np.stack([self._lo_a, self._hi_a, self._speed_a])  # gather's: lo, hi, speed (3, n)
         self._lo: list[float] = self._lo_a.tolist()
         self._hi: list[float] = self._hi_a.tolist()
         self._speed: list[float] = self._speed_a.tolist()
@@ -235,25 +236,28 @@ class SampleLimits:
                 return rates_too_large(qd, qdd, self.no_load, self.speed_factor, amax, self.names)
         return None
 
-    def gather(self, p: object, v: object, a: object, order: npt.NDArray[np.intp], q: npt.NDArray[np.float64],
-               qd: npt.NDArray[np.float64], qdd: npt.NDArray[np.float64]) -> int:
+    def gather(self, p: object, v: object, a: object, order: npt.NDArray[np.intp],
+               out: npt.NDArray[np.float64]) -> int:
         """One compiled pass over a sample's three float64 buffers ``p``, ``v``, ``a`` (each as long as
-        ``order``; a message's array.array('d') fields, passed as they are): ``q[i] = p[order[i]]`` (and
-        qd, qdd), then the checks of :meth:`positions` and :meth:`rates`, the same comparisons.
+        ``order``; a message's array.array('d') fields, passed as they are) into the rows q, qd, qdd of
+        ``out`` (3, len(order)): ``q[i] = p[order[i]]`` (and qd, qdd), then the checks of :meth:`positions`
+        and :meth:`rates`, the same comparisons.
         Returns :data:`ADMITTED`, :data:`NOT_FINITE` (some value is not finite: q, qd, qdd unspecified),
         :data:`POSITIONS` or :data:`RATES` (the first check that fails; its reason from :meth:`positions`
         or :meth:`rates` of the gathered arrays)."""
-        return int(_gather(p, v, a, order, self._lo_a, self._hi_a, self._speed_a, self.max_acceleration,
-                           q, qd, qdd))
+        # Few arguments (the bounds as one array, the three outputs as one): numba's dispatcher types each
+        # one on every call, about 0.1 us apiece.
+        return int(_gather(p, v, a, order, self._bounds, self.max_acceleration, out))
 
 
 ADMITTED, NOT_FINITE, POSITIONS, RATES = 0, 1, 2, 3  # the codes of SampleLimits.gather
 
 
 @njit(cache=True)
-def _gather(p: Any, v: Any, a: Any, order: Any, lo: Any, hi: Any, speed: Any, amax: float, q: Any, qd: Any,
-            qdd: Any) -> int:
+def _gather(p: Any, v: Any, a: Any, order: Any, bounds: Any, amax: float, out: Any) -> int:
     n = order.shape[0]
+    q, qd, qdd = out[0], out[1], out[2]
+    lo, hi, speed = bounds[0], bounds[1], bounds[2]
     for i in range(n):
         k = order[i]
         q[i] = p[k]

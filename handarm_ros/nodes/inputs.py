@@ -120,7 +120,8 @@ class MotionInput:
         node.add_post_set_parameters_callback(self._on_params)
         self.subscribe(source)
         # The input's arrays, allocated once, and the order of the last names list seen (set-points, states).
-        self._q, self._qd, self._qdd = np.zeros(N_CONTROL), np.zeros(N_CONTROL), np.zeros(N_CONTROL)
+        self._sample = np.zeros((3, N_CONTROL))  # gather's output: q, qd, qdd as its rows
+        self._q, self._qd, self._qdd = self._sample
         self._no_qdd = np.zeros(N_CONTROL)  # a state's "accelerations" for gather: zeros pass any limit
         self._names: list[str] = list(CONTROL_NAMES)
         self._order = name_order(self._names)
@@ -128,8 +129,8 @@ class MotionInput:
         self._state_order = self._order
         # The gather of both paths compiled (or loaded from numba's cache) now, not at the first sample.
         zeros = array.array("d", bytes(8 * N_CONTROL))
-        self.limits.gather(zeros, zeros, zeros, self._order, self._q, self._qd, self._qdd)
-        self.limits.gather(zeros, zeros, self._no_qdd, self._order, self._q, self._qd, self._qdd)
+        self.limits.gather(zeros, zeros, zeros, self._order, self._sample)
+        self.limits.gather(zeros, zeros, self._no_qdd, self._order, self._sample)
         self._clock = node.get_clock()
         self._clock_handle = self._clock.handle
         self._jump: Any = self._clock.create_jump_callback(
@@ -201,7 +202,7 @@ class MotionInput:
             if (names == self._names and len(p) == len(v) == len(a) == N_CONTROL
                     and type(p) is type(v) is type(a) is array.array and p.typecode == v.typecode
                     == a.typecode == "d"):
-                code = self.limits.gather(p, v, a, self._order, self._q, self._qd, self._qdd)
+                code = self.limits.gather(p, v, a, self._order, self._sample)
                 if code == ADMITTED:
                     stamp = msg.header.stamp
                     ns = stamp.sec * 1_000_000_000 + stamp.nanosec
@@ -244,7 +245,7 @@ class MotionInput:
         p, v = msg.position, msg.velocity
         if (msg.name == self._state_names and len(p) == len(v) == N_CONTROL
                 and type(p) is type(v) is array.array and p.typecode == v.typecode == "d"):
-            code = self.limits.gather(p, v, self._no_qdd, self._state_order, self._q, self._qd, self._qdd)
+            code = self.limits.gather(p, v, self._no_qdd, self._state_order, self._sample)
             if code == ADMITTED:
                 stamp = msg.header.stamp
                 ns = stamp.sec * 1_000_000_000 + stamp.nanosec
