@@ -360,6 +360,23 @@ def test_a_clock_jumping_back_restarts_the_order_of_stamps(ros):
     rig.send(messages.setpoint_msg(Time(sec=5), q, qd, qdd))
 
 
+def test_the_stamp_rule_reads_the_node_clock_whether_or_not_clock_drives_it(ros):
+    """The stamp rule's clock read (the system time read directly while /clock does not drive the node's
+    clock) follows use_sim_time switched at run time, both ways."""
+    rig = Rig(ros, marker_rate=0.0)
+    node, inp = rig.node, rig.node.input
+    assert abs(inp._now_ns() - node.get_clock().now().nanoseconds) < 100_000_000
+    assert node.set_parameters([Parameter("use_sim_time", value=True)])[0].successful
+    ros.set_clock(node, 100)
+    assert inp._now_ns() == node.get_clock().now().nanoseconds == 100 * 10**9
+    q, qd, qdd = (x[1] for x in motion_samples(2))
+    rig.send(messages.setpoint_msg(Time(sec=102), q, qd, qdd), accepted=False)  # 2 s ahead of the clock
+    rig.send(messages.setpoint_msg(Time(sec=100), q, qd, qdd))
+    assert node.set_parameters([Parameter("use_sim_time", value=False)])[0].successful
+    assert abs(inp._now_ns() - time.time_ns()) < 100_000_000
+    rig.send(messages.setpoint_msg(messages.ns_to_stamp(time.time_ns()), q, qd, qdd))
+
+
 def _start(*ros_args):
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     return subprocess.Popen([str(ROOT / ".venv/bin/kinematics"), "--ros-args", "-p", "marker_rate:=0.0",

@@ -31,6 +31,7 @@ import numpy as np
 import numpy.typing as npt
 from builtin_interfaces.msg import Time
 from rclpy.clock import JumpThreshold
+from rclpy.clock_type import ClockType
 from rclpy.duration import Duration
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
@@ -133,9 +134,11 @@ class MotionInput:
         self.limits.gather(zeros, zeros, self._no_qdd, self._order, self._sample)
         self._clock = node.get_clock()
         self._clock_handle = self._clock.handle
+        self._system_time = False  # see _time_source
+        self._time_source()
         self._jump: Any = self._clock.create_jump_callback(
             JumpThreshold(min_forward=None, min_backward=Duration(nanoseconds=-1), on_clock_change=True),
-            post_callback=lambda jump: self.restart())
+            post_callback=self._on_jump)
 
     def _set_limits(self) -> None:
         lim = self._limit
@@ -183,7 +186,22 @@ class MotionInput:
         self._refused_at_ns = time.monotonic_ns()
         self.node.diagnostics.changed()
 
+    def _on_jump(self, jump: Any) -> None:
+        self._time_source()
+        self.restart()
+
+    def _time_source(self) -> None:
+        # A ROS-time clock that /clock does not drive (use_sim_time false) is the system time, rcl's
+        # clock_gettime(CLOCK_REALTIME), which time.time_ns() reads for a twentieth of the call through
+        # rclpy. rcl calls the jump callback (on_clock_change) after it switches /clock on or off.
+        handle = self._clock_handle
+        with handle:
+            self._system_time = (self._clock.clock_type == ClockType.ROS_TIME
+                                 and not handle.get_ros_time_override_is_enabled())
+
     def _now_ns(self) -> int:
+        if self._system_time:
+            return time.time_ns()
         # the clock's value as an int: rclpy's Clock.now() wraps it in a Time object first
         handle = self._clock_handle
         with handle:  # held while read, as Clock.now() does
