@@ -7,8 +7,8 @@ disturbed by the machine) of:
 
 * the whole set-point callback (input already deserialized: what the executor hands over), with and
   without the reaction cloud, with tip wrenches and a payload, and the measured-state callback; then
-  the parts: reading the input, the one compiled call (core.stream.SampleDynamics), the actuator check,
-  filling and publishing the two messages;
+  the parts: reading the input, the stamp rule, the callback-cost ring, the one compiled call
+  (core.stream.SampleDynamics), the actuator check, filling and publishing the two messages;
 * for comparison, what the plain fast-path wrappers would cost per sample for the same outputs
   (kinematics() for the joint points + inverse_dynamics() with Loads);
 * the distribution (p50, p99, max) of the whole callback over 5000 samples of the thesis scenario;
@@ -72,6 +72,10 @@ def main() -> int:
         lambda: node.input.limits.gather(pt.positions, pt.velocities, pt.accelerations, order, out), r)))
     rows.append(("  (instead: read_setpoint, then the checks in Python)",
                  best_time(lambda: messages.read_setpoint(sp), r)))
+    gate, ns = node.input.gate, messages.stamp_to_ns(st)
+    rows.append(("  stamp rule: the clock read + StampGate.check", best_time(
+        lambda: gate.check(ns, node.input._now_ns()), r)))
+    rows.append(("  callback-cost ring: CallbackCost.add", best_time(lambda: node.input.cost.add(20_000), r)))
     rows.append(("  SampleDynamics.of_arrays: the one compiled call", best_time(lambda: dyn.of_arrays(q, qd, qdd), r)))
     rows.append(("  ActuatorLoad.of_arrays (13 ratings, 8 envelopes)", best_time(lambda: node.load.of_arrays(
         dyn.efforts, qd), r)))

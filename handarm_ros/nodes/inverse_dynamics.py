@@ -285,7 +285,7 @@ class InverseDynamicsNode(Node):
             eff = dyn.of_arrays(q, qd, qdd)
         except (HandarmError, ValueError) as exc:  # AssemblyError: a loop cannot close; results too large
             return self._blame_wrenches(q, qd, qdd, exc)
-        first = self.samples == 0
+        first = self.input.samples == 0
 
         self.efforts_pub.publish(self._efforts_out.fill(stamp, q, qd, eff))
         if self._publish_reactions:
