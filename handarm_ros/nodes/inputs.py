@@ -78,7 +78,7 @@ _perf_ns = time.perf_counter_ns  # read twice a callback: one global lookup inst
 def _snapshot(estimator: AccelerationEstimator) -> AccelerationEstimator:
     """A shallow copy (what copy.copy gives for this plain object, without its reduce protocol: a fifth of
     the cost). update() replaces the estimator's arrays, never writes into them, so it is a snapshot."""
-    trial = object.__new__(AccelerationEstimator)
+    trial = object.__new__(type(estimator))
     trial.__dict__.update(estimator.__dict__)
     return trial
 
