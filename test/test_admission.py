@@ -180,6 +180,8 @@ def test_sample_limits_refuse_exactly_what_the_array_checks_refuse():
         for qd, qdd in rates:
             expected = rates_too_large(qd, qdd, no_load, factor, amax)
             assert lim.rates(qd, qdd) == expected
+            if lim.rates(qd, np.zeros(13)) is None:  # velocities that pass: accelerations() alone says the same
+                assert lim.accelerations(qd, qdd) == expected
             verdicts.add(expected is None)
         assert verdicts == {True, False}
 
@@ -211,7 +213,7 @@ def test_sample_limits_gather_gives_the_verdict_of_the_checks_in_one_compiled_pa
         for f, x in zip(fields, (q, qd, qdd), strict=True):
             f[order] = x  # message order: the field's order[i]-th value is the i-th control parameter's
         msg = [array.array("d", f.tobytes()) for f in fields]
-        code = lim.gather(*msg, order, *out)
+        code = lim.gather(*msg, order, out)
         codes.add(code)
         if not np.isfinite([q, qd, qdd]).all():
             assert code == NOT_FINITE
