@@ -10,6 +10,8 @@ and how long each took.
 """
 from __future__ import annotations
 
+import array
+
 import os
 import sys
 import time
@@ -70,9 +72,21 @@ def warm(out: TextIO = sys.stderr) -> float:
     from .fast import efforts_one, velocity_kinematics
     from .kinematics import kinematics
     from .motion import load_motion
-    from .playback import MotionSampler
+    from .model import N_CONTROL
+    from .playback import MotionSampler, no_load_speeds
     from .plant import Plant
-    from .stream import SampleDynamics, SampleKinematics
+    from .admission import SampleLimits
+    from .stream import ActuatorLoad, SampleDynamics, SampleKinematics
+
+    def admission(model: Model) -> object:
+        # as the nodes' inputs call it: a message's array.array fields, or numpy zeros for the accelerations
+        limits = SampleLimits(model.admissible_ranges, no_load_speeds(model))
+        d = array.array("d", bytes(8 * N_CONTROL))
+        out = np.zeros((3, N_CONTROL))
+        order = np.arange(N_CONTROL, dtype=np.intp)
+        limits.gather(d, d, d, order, out)
+        limits.gather(d, d, np.zeros(N_CONTROL), order, out)
+        return ActuatorLoad(model).update(np.zeros(N_CONTROL), np.zeros(N_CONTROL))
 
     def eom(model: Model, q: np.ndarray, z: np.ndarray) -> np.ndarray:
         A, D = mass_matrix_and_bias(model, q, z)
@@ -91,6 +105,7 @@ def warm(out: TextIO = sys.stderr) -> float:
         ("one-sample dynamics (nodes)", lambda: SampleDynamics(model, Loads())(q, z, z)),
         ("one-sample kinematics (nodes)", lambda: SampleKinematics(model, np.arange(len(model.joints)))(q, z, z)),
         ("one-sample efforts (simulate's round trip)", lambda: efforts_one(model, Loads())(q, z, z)),
+        ("input admission and actuator loads (kinematics, inverse_dynamics)", lambda: admission(model)),
         ("motion sampler (trajectory_generator)", lambda: MotionSampler(load_motion()).sample(0.123)),
         ("equations of motion (simulate)", lambda: eom(model, q, z)),
         ("one right-hand side in one call", lambda: accelerations_fn(model)(q, z, z)),
