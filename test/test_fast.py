@@ -361,6 +361,66 @@ def test_one_sample_call_is_the_batch_one(model):
         efforts(model, q[0], bad)
 
 
+def test_one_sample_takes_any_array_type_without_a_second_specialisation(model):
+    """The one-sample call (fast._dyn_one) has one compiled signature: read-only, strided, float32, int and
+    list inputs, through efforts() and efforts_one(), give the bits of the batch path and compile nothing
+    more; the result is a fresh (1, 13) array; efforts_one's loads and its errors are the batch path's."""
+    from handarm_ros.core.dynamics import efforts
+
+    rng = np.random.default_rng(11)
+    q, qd, qdd = random_states(model, rng, 6)
+    ref = efforts(model, q, qd, qdd)
+    a = efforts(model, q[0], qd[0], qdd[0])
+    b = efforts(model, q[0], qd[0], qdd[0])
+    assert a.shape == (1, 13) and a.flags.c_contiguous and a.flags.writeable and a is not b
+    ro = q[1].copy()
+    ro.setflags(write=False)
+    wide = np.zeros((13, 2))
+    wide[:, 0] = qd[2]
+    variants = [(ro, qd[1], qdd[1], 1), (q[2], wide[:, 0], qdd[2], 2), (q[3].astype(np.float32), qd[3], qdd[3], 3),
+                (q[4], qd[4], np.asfortranarray(qdd[4]), 4)]
+    for x, xd, xdd, i in variants:
+        batch = efforts(model, x[None], xd[None], xdd[None])  # (1, 13): the batch path
+        assert np.array_equal(efforts(model, x, xd, xdd), batch), i
+        if x.dtype == np.float64:
+            assert np.array_equal(batch, ref[i:i + 1]), i
+    assert np.array_equal(efforts(model, q[5], np.zeros(13, dtype=int)), efforts(model, q[5:6]))
+    assert fast._dyn_one.signatures and len(fast._dyn_one.signatures) == 1
+
+    one = fast.efforts_one(model)
+    for i in range(6):
+        assert np.array_equal(one(q[i], qd[i], qdd[i]), ref[i])
+    assert np.array_equal(one(q[0].tolist(), ro * 0 + qd[0], qdd[0].astype(np.float32)),
+                          efforts(model, q[0], qd[0], qdd[0].astype(np.float32))[0])
+    assert np.array_equal(one(q[0][None], qd[0], qdd[0]), ref[0])  # (1, 13) broadcasts, as before
+    loads = Loads(gravity=np.array([0.5, 1.0, -9.0]), tip_force=rng.normal(size=(5, 3)),
+                  tip_moment=0.01 * rng.normal(size=(5, 3)))
+    with_loads = fast.efforts_one(model, loads)
+    assert np.array_equal(with_loads(q[1], qd[1], qdd[1]), efforts(model, q[1:2], qd[1:2], qdd[1:2], loads)[0])
+    assert len(fast._dyn_one.signatures) == 1
+    bad = q[0].copy()
+    bad[9] = 0.2  # finger 2's rod far beyond its stroke
+    with pytest.raises(AssemblyError, match="finger 2"):
+        one(bad, qd[0], qdd[0])
+    with pytest.raises(ValueError, match="qdd"):
+        one(q[0], qd[0], np.full(13, np.inf))
+    with pytest.raises(ValueError):
+        one(q[0][:5], qd[0], qdd[0])
+
+
+def test_unpack_rebuilds_the_packed_model(model):
+    """The compiled entry points' FastModel (fast.unpack, views by workspace.c_view) is the packed model:
+    every field with its shape, dtype and values, C-contiguous and read-only; the default loads of the
+    one-sample call are gravity and zero tip loads."""
+    pk = packed.of(model)
+    got = fast.unpack(*pk.blobs)
+    for name, x, y in zip(packed.FastModel._fields, got, pk.fm, strict=True):
+        assert x.shape == y.shape and x.dtype == y.dtype and np.array_equal(x, y), name
+        assert x.flags.c_contiguous and not x.flags.writeable, name
+    assert np.array_equal(pk.loads, np.r_[model.gravity, np.zeros(30)]) and not pk.loads.flags.writeable
+    assert packed.of(model) is pk
+
+
 # --------------------------------------------------------------------------- positions and velocities only
 
 
@@ -401,3 +461,8 @@ def test_workspace_has_the_model_shapes(model):
     assert ws.R.shape == (nb, 3, 3) and ws.p.shape == (npt, 3) and ws.Rj.shape == (nj, 3)
     assert ws.A.shape == (13, 13) and ws.jv.shape == (3, MAX_COLS) and ws.st.dtype == np.int64
     assert np.array_equal(ws.eye, np.eye(3))
+    assert all(x.flags.c_contiguous and x.flags.writeable for x in ws)
+    # the views tile the three blobs without overlap (workspace.c_view is unchecked: alloc's layout is)
+    for dtype in (np.float64, np.int64, np.bool_):
+        views = sorted((x.__array_interface__["data"][0], x.nbytes) for x in ws if x.dtype == dtype)
+        assert all(a + n <= b for (a, n), (b, _) in zip(views, views[1:], strict=False)), dtype

@@ -27,6 +27,7 @@ import numpy.typing as npt
 try:
     import numba
     from numba import njit, prange
+    from numba.core.dispatcher import Dispatcher
 except ImportError as exc:  # pragma: no cover - numba is a required dependency
     raise ImportError("handarm_ros needs numba (pip install numba==0.68.1)") from exc
 
@@ -37,7 +38,7 @@ from .errors import AssemblyError
 from .kinematics_kernel import finite, kinematics_one
 from .model import N_CONTROL, N_FINGERS, Model
 from .packed import LOOP_NAMES, N_BODIES, N_HEADER, N_JOINTS, NONFINITE, FastModel
-from .workspace import C128, F64, I64, for_fm, kernel_salt, with_kinematics, with_reactions, with_status
+from .workspace import C128, F64, I64, c_view, for_fm, kernel_salt, with_kinematics, with_reactions, with_status
 
 # --------------------------------------------------------------------------- batches (not cached on their own:
 # compiled into the salted entry points below)
@@ -96,27 +97,25 @@ def _dyn_range(fm: FastModel, q: F64, qd: F64, qdd: F64, g: F64, tf: F64, tm: F6
 
 @njit
 def _view1(blob: np.ndarray, h: I64, k: int) -> np.ndarray:
-    off = h[k, 1]
-    return blob[off:off + h[k, 2]]
+    return c_view(blob, h[k, 1], (h[k, 2],))
 
 
 @njit
 def _view2(blob: np.ndarray, h: I64, k: int) -> np.ndarray:
-    off = h[k, 1]
-    return blob[off:off + h[k, 2] * h[k, 3]].reshape((h[k, 2], h[k, 3]))
+    return c_view(blob, h[k, 1], (h[k, 2], h[k, 3]))
 
 
 @njit
 def _view3(blob: np.ndarray, h: I64, k: int) -> np.ndarray:
-    off = h[k, 1]
-    return blob[off:off + h[k, 2] * h[k, 3] * h[k, 4]].reshape((h[k, 2], h[k, 3], h[k, 4]))
+    return c_view(blob, h[k, 1], (h[k, 2], h[k, 3], h[k, 4]))
 
 
 @njit
 def unpack(fb: F64, ib: I64, cb: C128) -> FastModel:
     """The FastModel whose fields are views into the three blobs of packed.of(model).blobs (field order of
-    FastModel): what a compiled entry point does first with the packed model it is given."""
-    h = ib[:N_HEADER].reshape((N_HEADER // 5, 5))
+    FastModel): what a compiled entry point does first with the packed model it is given. The views are
+    workspace.c_view's (numba's reshape would call a C helper per field)."""
+    h = c_view(ib, 0, (N_HEADER // 5, 5))
     return FastModel(_view1(ib, h, 0), _view1(fb, h, 1), _view2(fb, h, 2), _view1(cb, h, 3), _view1(fb, h, 4),
                      _view2(cb, h, 5), _view2(fb, h, 6), _view3(fb, h, 7), _view1(ib, h, 8), _view2(fb, h, 9),
                      _view1(fb, h, 10), _view3(fb, h, 11), _view2(ib, h, 12), _view2(ib, h, 13), _view2(ib, h, 14),
@@ -190,29 +189,62 @@ _dyn_serial = _make_dyn(kernel_salt(), False)
 _dyn_parallel = _make_dyn(kernel_salt(), True)
 
 
-def _make_dyn_one(salt: str) -> Callable[..., int]:
+def _make_dyn_one(salt: str) -> Dispatcher:
     @njit(cache=True)
-    def dyn_one(fb: F64, ib: I64, cb: C128, x: F64, lb: F64, out: F64) -> int:
+    def dyn_one(fb: F64, ib: I64, cb: C128, q: F64, qd: F64, qdd: F64, lb: F64, out: F64) -> int:
         """The efforts of one sample in a call of few arguments (numba's dispatcher checks each argument's type
-        on every call, a cost comparable to the kernels' for one sample): x (3, 13) q, qd, qdd; lb (33,)
-        gravity, the tip forces (5, 3) and moments (5, 3); out (13,) the efforts. Returns 0, or non-zero (a
-        non-finite input, a loop that cannot close) for the batch path to raise the error."""
+        on every call, a cost comparable to the kernels' for one sample): q, qd, qdd (13,); lb (33,) gravity,
+        the tip forces (5, 3) and moments (5, 3); out (1, 13) the efforts. Returns 0; 3 for arguments of
+        the wrong shapes; or non-zero (a non-finite input, a loop that cannot close) for the batch path to
+        raise the error. Compiled for one signature only (see _dyn_one_first)."""
         if len(salt) == 0:  # never true: it only makes the salt part of the compiled closure
             return -1
-        fm = unpack(fb, ib, cb)
-        q, qd, qdd = x[0], x[1], x[2]
+        n = out.shape[1]
+        if not (q.shape[0] == n and qd.shape[0] == n and qdd.shape[0] == n and out.shape[0] == 1
+                and lb.shape[0] == 33):
+            return 3
         if not (finite(q) and finite(qd) and finite(qdd)):
             return 2
+        fm = unpack(fb, ib, cb)
         ws = for_fm(fm)
         if kinematics_one(fm, ws, q, qd, qdd, False, True):
             return 1
-        dynamics_one(fm, ws, qdd, lb[0:3], lb[3:18].reshape((5, 3)), lb[18:33].reshape((5, 3)), out)
+        dynamics_one(fm, ws, qdd, c_view(lb, 0, (3,)), c_view(lb, 3, (5, 3)), c_view(lb, 18, (5, 3)), out[0])
         return 0
 
     return dyn_one
 
 
+# _dyn_one takes one signature: q, qd, qdd and the loads as read-only float64 C arrays (a writeable one converts
+# to it), out writeable. Compiled for that one and then forbidden to compile another, the dispatcher refuses
+# any other argument type with a TypeError (then _dyn_one_slow converts) instead of compiling a
+# specialisation per caller's array type; this also spares the wrappers a Python check of each array's dtype
+# and layout. The wrappers call _ONE[0]: _dyn_one_first until the first call, then _dyn_one.
 _dyn_one = _make_dyn_one(kernel_salt())
+
+
+def _dyn_one_first(*args: np.ndarray) -> int:
+    """The first call of _dyn_one in this process: compile (or load from numba's cache) its one signature,
+    forbid any other, then call it (its TypeError for other argument types goes to the caller)."""
+    ro = np.zeros(N_CONTROL)
+    ro.setflags(write=False)
+    _dyn_one.compile(tuple(numba.typeof(a) for a in (*args[:3], ro, ro, ro, ro, np.empty((1, N_CONTROL)))))
+    _dyn_one.disable_compile()
+    _ONE[0] = _dyn_one
+    return int(_dyn_one(*args))
+
+
+_ONE: list[Callable[..., int]] = [_dyn_one_first]
+
+
+def _dyn_one_slow(blobs: tuple[np.ndarray, np.ndarray, np.ndarray], q: object, qd: object, qdd: object, lb: F64,
+                  out: F64) -> int:
+    """_dyn_one for arguments it refused: q, qd, qdd as float64 C arrays (copies if needed); 3 (the wrong
+    shapes, for the caller's batch path) for arrays that are not 1-d."""
+    x = [as_f64(v) for v in (q, qd, qdd)]
+    if any(v.ndim != 1 for v in x):
+        return 3
+    return _ONE[0](*blobs, x[0], x[1], x[2], lb, out)
 
 
 def _make_vel(salt: str) -> Callable[..., int]:
@@ -408,21 +440,24 @@ def inverse_dynamics_batch(model: Model, q: npt.ArrayLike, qd: npt.ArrayLike | N
 def efforts_batch(model: Model, q: npt.ArrayLike, qd: npt.ArrayLike | None = None, qdd: npt.ArrayLike | None = None,
                   loads: Loads | None = None, parallel: bool = False) -> np.ndarray:
     """The engine of core.dynamics.efforts (see there): the 13 efforts only."""
-    if loads is None and _one_sample(q, qd, qdd):
-        # one sample, the model's loads: one compiled call of few arguments (_dyn_one)
+    if loads is None and type(q) is np.ndarray and q.ndim == 1:
+        # one sample, the model's loads: one compiled call of few arguments (_dyn_one, which checks the shapes:
+        # other shapes, other types that do not convert, go to the batch path and its errors)
         pk = packed.of(model)
-        x = np.zeros((3, N_CONTROL))
-        x[0] = q
-        if qd is not None:
-            x[1] = qd
-        if qdd is not None:
-            x[2] = qdd
-        lb = np.zeros(33)
-        lb[:3] = pk.gravity
         out = np.empty((1, N_CONTROL))
-        if _dyn_one(*pk.blobs, x, lb, out[0]) == 0:
+        qd1 = _ZERO1 if qd is None else qd
+        qdd1 = _ZERO1 if qdd is None else qdd
+        try:
+            status = _ONE[0](*pk.blobs, q, qd1, qdd1, pk.loads, out)
+        except TypeError:  # not float64 C arrays
+            status = _dyn_one_slow(pk.blobs, q, qd1, qdd1, pk.loads, out)
+        if status == 0:
             return out
     return _dynamics(model, q, qd, qdd, loads, False, parallel)[2]
+
+
+_ZERO1 = np.zeros(N_CONTROL)  # an omitted qd or qdd of one sample (read-only: the kernels never write it)
+_ZERO1.setflags(write=False)
 
 
 def efforts_one(model: Model, loads: Loads | None = None) -> Callable[[npt.ArrayLike, npt.ArrayLike, npt.ArrayLike],
@@ -431,26 +466,27 @@ def efforts_one(model: Model, loads: Loads | None = None) -> Callable[[npt.Array
     ValueError here): one compiled call of few arguments (_dyn_one) per sample, for a caller asking one
     sample at a time (the round trip's integrator). A sample the kernel refuses raises efforts_batch's
     error."""
-    g, tf, tm = load_arrays(model, loads, 1)
-    lb = np.concatenate([np.ravel(g), np.ravel(tf), np.ravel(tm)])
+    if loads is None:
+        lb = packed.of(model).loads
+    else:
+        g, tf, tm = load_arrays(model, loads, 1)
+        lb = np.concatenate([np.ravel(g), np.ravel(tf), np.ravel(tm)])
+        lb.setflags(write=False)
     blobs = packed.of(model).blobs
 
     def one(q: npt.ArrayLike, qd: npt.ArrayLike, qdd: npt.ArrayLike) -> np.ndarray:
+        out = np.empty((1, N_CONTROL))
+        try:
+            status = _ONE[0](*blobs, q, qd, qdd, lb, out)
+        except TypeError:  # not float64 C arrays (a list, another dtype)
+            status = _dyn_one_slow(blobs, q, qd, qdd, lb, out)
+        if status == 0:
+            return out[0]
         x = np.empty((3, N_CONTROL))
-        x[0], x[1], x[2] = q, qd, qdd
-        out = np.empty(N_CONTROL)
-        if _dyn_one(*blobs, x, lb, out) == 0:
-            return out
+        x[0], x[1], x[2] = q, qd, qdd  # numpy's error for what is not one sample of 13
         return efforts_batch(model, x[0:1], x[1:2], x[2:3], loads)[0]  # raises, naming the cause
 
     return one
-
-
-def _one_sample(q: object, qd: object, qdd: object) -> bool:
-    """q, qd, qdd (or None) each one sample of 13 numbers as numpy arrays."""
-    return (type(q) is np.ndarray and q.shape == (N_CONTROL,)
-            and (qd is None or (type(qd) is np.ndarray and qd.shape == (N_CONTROL,)))
-            and (qdd is None or (type(qdd) is np.ndarray and qdd.shape == (N_CONTROL,))))
 
 
 def _dynamics(model: Model, q: npt.ArrayLike, qd: npt.ArrayLike | None, qdd: npt.ArrayLike | None,

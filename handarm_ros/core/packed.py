@@ -168,23 +168,32 @@ N_JOINTS = len(_expected_joint_names())
 
 class Packed(NamedTuple):
     """The packed model: the FastModel, the three blobs its fields are views of, and the default loads
-    (the model's gravity (3,), zero tip loads (1, 5, 3))."""
+    (the model's gravity (3,), zero tip loads (1, 5, 3), and both as the one-sample kernel fast._dyn_one
+    takes them, loads (33,): gravity, then zero tip forces and moments)."""
 
     fm: FastModel
     blobs: tuple[np.ndarray, np.ndarray, np.ndarray]
     gravity: np.ndarray
     zero_tips: np.ndarray
+    loads: np.ndarray
 
 
 _PACKED: weakref.WeakKeyDictionary[Model, Packed] = weakref.WeakKeyDictionary()
+# the model asked last and its packing: a caller of one sample at a time asks for the same model on every
+# call, and a weak reference's comparison costs less than the dictionary's look-up
+_LAST: list[tuple[weakref.ref[Model], Packed]] = []
 
 
 def of(model: Model) -> Packed:
     """The packed model of ``model``, laid out on first use and kept while the model lives (a model never
     changes: a changed one is a new model, packed afresh)."""
+    for ref, last in _LAST:
+        if ref() is model:
+            return last
     pk = _PACKED.get(model)
     if pk is None:
         pk = _PACKED[model] = pack(model)
+    _LAST[:] = [(weakref.ref(model), pk)]
     return pk
 
 
@@ -278,9 +287,10 @@ def pack(model: Model) -> Packed:
     fm, blobs = _to_blobs(fm)
     gravity = np.array(model.gravity, dtype=f64)
     zero = np.zeros((1, N_FINGERS, 3))
-    for x in (gravity, zero):
+    loads = np.concatenate([gravity, zero.ravel(), zero.ravel()])
+    for x in (gravity, zero, loads):
         x.setflags(write=False)
-    return Packed(fm, blobs, gravity, zero)
+    return Packed(fm, blobs, gravity, zero, loads)
 
 
 def spring_tables(model: Model) -> tuple[np.ndarray, np.ndarray]:

@@ -12,6 +12,10 @@
   allocations, made by :func:`alloc` only: :func:`make_workspace` for a Python caller, and the compiled
   entry points, which call :func:`alloc` themselves (an argument of 30 arrays would cost numba's
   dispatcher more than the three allocations).
+* :func:`c_view`: the views into those blobs (and into the packed model's, fast.unpack) are built by this
+  intrinsic, not by slicing and ``reshape``: numba's reshape calls a C helper per view (not inlined), and the
+  workspace and the packed model take some 30 such views per compiled call, a cost comparable to the
+  kernels' own for one sample.
 * :func:`kernel_salt`: numba keys its on-disk cache of a function by the function's own module and
   bytecode only, so a kernel that inlines mechanics from other modules would not be recompiled when
   they change. The salted kernels are closures over this hash of the kernel sources (a closure's
@@ -27,11 +31,15 @@ from __future__ import annotations
 import functools
 import hashlib
 from pathlib import Path
-from typing import TYPE_CHECKING, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 import numpy.typing as npt
-from numba import njit
+from numba import njit, types
+from numba.core import cgutils
+from numba.core.imputils import impl_ret_borrowed
+from numba.extending import intrinsic
+from numba.np.arrayobj import make_array, populate_array
 
 from .packed import N_BODIES, N_JOINTS, FastModel
 
@@ -57,6 +65,33 @@ def kernel_salt() -> str:
     """sha256 of the kernel sources (:data:`KERNEL_SOURCES`): the salt of every salted kernel's cache key."""
     here = Path(__file__).resolve().parent
     return hashlib.sha256(b"".join((here / name).read_bytes() for name in KERNEL_SOURCES)).hexdigest()
+
+
+@intrinsic
+def c_view(typingctx: Any, blob: Any, off: Any, shape: Any) -> Any:
+    """``blob[off:off + prod(shape)].reshape(shape)`` of a C-contiguous 1-d array, in compiled code: a C-contiguous
+    view of the same dtype and mutability sharing blob's memory (it holds a reference, as a slice does), its
+    strides computed inline. Unchecked: the caller guarantees off >= 0 and off + prod(shape) <= blob.size
+    (the layouts of :func:`alloc` and of packed's header)."""
+    if not (isinstance(blob, types.Array) and blob.ndim == 1 and blob.layout == "C" and isinstance(off, types.Integer)
+            and isinstance(shape, types.UniTuple) and isinstance(shape.dtype, types.Integer)):
+        return None
+    nd = shape.count
+    view = blob.copy(ndim=nd, layout="C")
+
+    def codegen(context: Any, builder: Any, sig: Any, args: Any) -> Any:
+        ary = make_array(sig.args[0])(context, builder, args[0])
+        start = context.cast(builder, args[1], sig.args[1], types.intp)
+        dims = [context.cast(builder, d, shape.dtype, types.intp) for d in cgutils.unpack_tuple(builder, args[2], nd)]
+        strides = [ary.itemsize] * nd
+        for k in range(nd - 2, -1, -1):
+            strides[k] = builder.mul(strides[k + 1], dims[k + 1])
+        out = make_array(view)(context, builder)
+        populate_array(out, data=builder.gep(ary.data, [start], inbounds=True), shape=dims, strides=strides,
+                       itemsize=ary.itemsize, meminfo=ary.meminfo, parent=ary.parent)
+        return impl_ret_borrowed(context, builder, view, out._getvalue())
+
+    return view(blob, off, shape), codegen
 
 
 class Workspace(NamedTuple):
@@ -113,40 +148,40 @@ def alloc(nb: int, npt: int, nj: int) -> Workspace:
     i = np.empty(6 + MAX_COLS + n, np.int64)
     b = np.empty(n, np.bool_)
     k = 0
-    R = f[k:k + nb * 9].reshape((nb, 3, 3))
+    R = c_view(f, k, (nb, 3, 3))
     k += nb * 9
-    body = f[k:k + 7 * nb * 3].reshape((7, nb, 3))
+    body = c_view(f, k, (7, nb, 3))
     k += 7 * nb * 3
-    pts = f[k:k + 3 * npt * 3].reshape((3, npt, 3))
+    pts = c_view(f, k, (3, npt, 3))
     k += 3 * npt * 3
-    js = f[k:k + 3 * nj].reshape((3, nj))
+    js = c_view(f, k, (3, nj))
     k += 3 * nj
-    rm = f[k:k + 2 * nj * 3].reshape((2, nj, 3))
+    rm = c_view(f, k, (2, nj, 3))
     k += 2 * nj * 3
-    sd = f[k:k + 18].reshape((6, 3))
+    sd = c_view(f, k, (6, 3))
     k += 18
-    mats = f[k:k + 2 * n * n].reshape((2, n, n))
+    mats = c_view(f, k, (2, n, n))
     k += 2 * n * n
-    vecs = f[k:k + 6 * n].reshape((6, n))
+    vecs = c_view(f, k, (6, n))
     k += 6 * n
-    jac = f[k:k + 3 * 3 * MAX_COLS].reshape((3, 3, MAX_COLS))
+    jac = c_view(f, k, (3, 3, MAX_COLS))
     k += 3 * 3 * MAX_COLS
-    hand = f[k:k + 13]
+    hand = c_view(f, k, (13,))
     k += 13
-    Jh = f[k:k + 9].reshape((3, 3))
+    Jh = c_view(f, k, (3, 3))
     k += 9
-    eye = f[k:k + 9].reshape((3, 3))
+    eye = c_view(f, k, (3, 3))
     k += 9
     for r in range(3):
         for c in range(3):
             eye[r, c] = 1.0 if r == c else 0.0
-    mom = f[k:k + 2 * n * 3].reshape((2, n, 3))
+    mom = c_view(f, k, (2, n, 3))
     k += 2 * n * 3
-    stage = f[k:k + N_STAGE * n].reshape((N_STAGE, n))
+    stage = c_view(f, k, (N_STAGE, n))
     return Workspace(R, body[0], body[1], body[2], body[3], body[4], body[5], body[6], pts[0], pts[1], pts[2],
                      js[0], js[1], js[2], rm[0], rm[1], sd, mats[0], mats[1], vecs[0], vecs[1], vecs[2], vecs[3],
-                     vecs[4], jac[0], jac[1], jac[2], hand, Jh, eye, mom, stage, i[0:6], i[6:6 + MAX_COLS],
-                     i[6 + MAX_COLS:6 + MAX_COLS + n], b)
+                     vecs[4], jac[0], jac[1], jac[2], hand, Jh, eye, mom, stage, c_view(i, 0, (6,)),
+                     c_view(i, 6, (MAX_COLS,)), c_view(i, 6 + MAX_COLS, (n,)), b)
 
 
 @njit  # not cached: it reads packed.N_JOINTS (compiled into its salted callers)
