@@ -4,13 +4,13 @@
 Prints the first-call time of each compiled entry point in this process (compile, or load from numba's
 cache), then the best of several repetitions (the least disturbed by the machine) of
 ``kinematics()``, ``inverse_dynamics()`` (all 61 reactions and the efforts) and ``efforts()``, for one
-sample at a time (what a 1 kHz node does), the equations of motion of one state (A, D, the solve: one
-direct-dynamics right-hand side, through core.eom and in one compiled call), the kinematics without
-accelerations, the ratio of ``efforts()`` to Pinocchio's RNEA on the project's URDF
-(when pinocchio is installed), for the 14-sample batch of one direct-dynamics right-hand
-side, and batched over the thesis scenario, serial and threaded (``parallel=True``). For scale it also
-times the two independent numpy checks of the test suite, the virtual powers (6.28) and the dense
-270 x 270 solve.
+sample at a time (what a 1 kHz node does), for the 14-sample batch of one direct-dynamics right-hand side,
+and batched over the thesis scenario, serial and threaded (``parallel=True``); the equations of motion of
+one state (A, D, the solve: one direct-dynamics right-hand side, through core.eom and in one compiled
+call), the kinematics without accelerations, the ratio of ``efforts()`` of one sample to Pinocchio's RNEA
+on the project's URDF (when pinocchio is installed; interleaved rounds, the best of each) and
+``fast.efforts_one`` (one sample at a time, the round trip's call). For scale it also times the two
+independent numpy checks of the test suite, the virtual powers (6.28) and the dense 270 x 270 solve.
 
     .venv/bin/python bench/bench_core.py [--config FILE] [--repeat N] [--cold]
 
@@ -164,15 +164,19 @@ def main(argv=None) -> int:
         pq = pin.randomConfiguration(pm) if np.all(np.isfinite(pm.upperPositionLimit)) else pin.neutral(pm)
         pv, pa = rng.normal(size=pm.nv), rng.normal(size=pm.nv)
         x1 = (q[i], qd[i], qdd[i])
-        ratios = []
+        one = fast.efforts_one(model)
+        pins, effs, ones = [], [], []
         for _ in range(3):  # interleaved, so that both see the same load
-            t_pin = best_time(lambda: pin.rnea(pm, pdata, pq, pv, pa), args.repeat)
-            t_eff = best_time(lambda: efforts(model, *x1), args.repeat)
-            ratios.append((t_eff / t_pin, t_eff, t_pin))
-        r, t_eff, t_pin = min(ratios)
+            pins.append(best_time(lambda: pin.rnea(pm, pdata, pq, pv, pa), args.repeat))
+            effs.append(best_time(lambda: efforts(model, *x1), args.repeat))
+            ones.append(best_time(lambda: one(*x1), args.repeat))
+        # the best of each over the rounds: a ratio per round would be lowest where rnea() was disturbed
+        t_pin, t_eff = min(pins), min(effs)
         print(f"  pinocchio {pin.__version__}: rnea(), {pm.nv} joints             {t_pin * 1e6:9.2f} us")
         print(f"  efforts() of one sample, 45 bodies with the loops          {t_eff * 1e6:9.2f} us")
-        print(f"  ratio efforts() / rnea()                                   {r:9.2f}  (best of 3 interleaved)")
+        print(f"  ratio efforts() / rnea()                                   {t_eff / t_pin:9.2f}  "
+              "(best of 3 interleaved rounds each)")
+        print(f"  fast.efforts_one() of one sample (the round trip's call)   {min(ones) * 1e6:9.2f} us")
 
     print("\nthe independent checks (numpy, test suite only), per sample over 81 scenario samples:")
     x = motion.evaluate(motion.sample_times(1e-2))
