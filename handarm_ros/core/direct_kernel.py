@@ -54,6 +54,7 @@ DONE, EVENT, FAILED = 0, 1, 2
 STEPS, NFEV, NEEDS_LATCH = 0, 1, 2
 STOP_TOLERANCE = 1e-12  # direct_run's: a parameter this far beyond its end stop is at it (m or rad)
 N = 13
+COMMAND_BLOCK = 4096  # ticks of position commands evaluated at once by CoupledStepper
 
 # The kernels below inline the mechanics of fast.py, eom_kernel.py and drive.py: each is a closure over
 # workspace.kernel_salt() (part of numba's cache key).
@@ -339,14 +340,28 @@ class CoupledStepper:
         self.out_e = np.empty((s, N))
         self.out_a = np.empty((s, N))
         self.info = np.zeros(3, np.int64)
+        self._block = np.zeros((0, N))  # commands at the ticks _block_first, _block_first + 1, ...
+        self._block_first = 0
+        self._last_tick = math.ceil((self.t1 - self.t0) / self.period) + 1
+
+    def _commands(self, n_first: int, count: int) -> F:
+        """The position commands at the ticks n_first ... n_first + count - 1 (at t0 + n period), from a block
+        evaluated ahead: a call of the commands' evaluate costs more than a tick of it (the block is at most
+        COMMAND_BLOCK ticks, or up to the run's end)."""
+        if not (self._block_first <= n_first and n_first + count <= self._block_first + self._block.shape[0]):
+            m = max(count, min(COMMAND_BLOCK, self._last_tick - n_first + 2))
+            n = n_first + np.arange(m, dtype=float)
+            self._block = np.ascontiguousarray(self.drive.command(self.t0 + n * self.period), dtype=np.float64)
+            self._block_first = n_first
+        i = n_first - self._block_first
+        return self._block[i:i + count]
 
     def steps(self, t: float, x: F, free: B, held: B, side: F, limit: int | None = None) -> Steps:
         """At most ``limit`` (default: capacity) steps from (t, x) under the drive latched last
         (self.drive.u), which it updates at each tick."""
         s = self.capacity if limit is None else max(1, min(int(limit), self.capacity))
         n_first = math.floor((t - self.t0) / self.period + 1e-9) + 1
-        n = n_first + np.arange(int(math.ceil(s * self.h / self.period)) + 2, dtype=float)  # the ticks it may reach
-        commands = np.ascontiguousarray(self.drive.command(self.t0 + n * self.period), dtype=np.float64)
+        commands = self._commands(n_first, int(math.ceil(s * self.h / self.period)) + 2)  # the ticks it may reach
         tt = np.array([t, self.t0, self.period, self.t1, self.h])
         x_end = np.empty(2 * N)
         u_end = np.empty(N)

@@ -64,17 +64,26 @@ class OutputBuffer:
 
     def __init__(self, run: DirectRun):
         self.run = run
-        self.t: list[float] = []  # added one at a time, their efforts not yet evaluated
+        # added without their efforts, not yet evaluated: runs of outputs, t (K,), x (K, 26), held (K, 13)
+        self.t: list[Array] = []
         self.x: list[Array] = []
         self.held: list[Bools] = []
         self.blocks: list[_Block] = []
         self.size = 0
 
     def add(self, t: float, x: Array, held: Bools) -> None:
-        self.t.append(float(t))
-        self.x.append(np.array(x, dtype=float))
-        self.held.append(held.copy())
-        self.size += 1
+        self.add_many(np.array([float(t)]), np.array(x, dtype=float)[None], held)
+
+    def add_many(self, t: Array, x: Array, held: Bools) -> None:
+        """Outputs at times t (K,), states x (K, 26) (kept, not copied), all with the same ``held``."""
+        if t.size:
+            self.t.append(t)
+            self.x.append(x)
+            self.held.append(np.broadcast_to(held, (t.size, N_CONTROL)).copy())
+            self.size += t.size
+
+    def _pending(self) -> tuple[Array, Array, Bools]:
+        return np.concatenate(self.t), np.concatenate(self.x), np.concatenate(self.held)
 
     def add_block(self, t: Array, x: Array, held: Bools, eff: Array, qdd: Array | None) -> None:
         """Outputs (K,) with their efforts and, where given, accelerations, after those added before."""
@@ -86,7 +95,7 @@ class OutputBuffer:
     def settle(self) -> None:
         """The efforts of the samples added one at a time since the last call."""
         if self.t:
-            t, x, held = np.array(self.t), np.array(self.x), np.array(self.held)
+            t, x, held = self._pending()
             eff = self.run.efforts.at(t, x[:, :N_CONTROL], x[:, N_CONTROL:])
             self.t, self.x, self.held = [], [], []
             self.blocks.append(_Block(t, x, held, eff, None))
@@ -104,7 +113,7 @@ class OutputBuffer:
         try:
             self.settle()
         except SOLVE_ERRORS:
-            pending = (np.array(self.t), np.array(self.x), np.array(self.held))
+            pending = self._pending()
             blocks = self._take()
             yield from self._salvage(blocks, pending)
             return

@@ -298,14 +298,15 @@ class DirectRun:
         def emit(t_hi: float, interp: _Interpolant | None, x_hi: Array) -> None:
             """The outputs in (last, t_hi], from the step's interpolant: one call for all of them (scipy's
             dense outputs take an array of times; a call per output cost more than the step)."""
-            times = []
-            while cursor.next is not None and cursor.next <= t_hi:
-                times.append(cursor.next)
-                cursor.advance()
-            inner = [te for te in times if te != t_hi] if interp is not None else []
-            xs = iter(np.asarray(interp(np.array(inner))).T if interp is not None and inner else ())
-            for te in times:
-                buf.add(te, x_hi if te == t_hi or interp is None else next(xs), held)
+            times = cursor.take(t_hi)
+            if not times.size:
+                return
+            xs = np.empty((times.size, x_hi.size))
+            xs[:] = x_hi
+            inner = times != t_hi
+            if interp is not None and inner.any():
+                xs[inner] = np.asarray(interp(times[inner])).T
+            buf.add_many(times, xs, held)
 
         def latch() -> None:
             buf.settle()  # the outputs so far had the previous period's drive

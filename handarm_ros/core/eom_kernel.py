@@ -51,7 +51,12 @@ NOT_FINITE, NOT_SYMMETRIC, NOT_POSITIVE = 1, 2, 3
 LOOP = 4  # mass_and_bias: a loop cannot close at q (the workspace's st, sd say which)
 
 
-@njit  # not cached on its own: it inlines fast.py's code (see kernel_salt); its cached callers hold it
+# The helpers of mass_matrix are inlined into it (it loops over the 45 bodies: a call passing arrays costs a
+# reference count per array) and, like it, not cached on their own: it inlines fast.py's code (see
+# kernel_salt); its cached callers hold it.
+
+
+@njit(inline="always")
 def _arm_columns(fm: FastModel, R: F64, o: F64, b: int, cx: float, cy: float, cz: float, jv: F64, jw: F64,
                  cols: I64) -> int:
     """The arm joints' columns of body b (centre of mass C): rigid rotations about k_j through O_j."""
@@ -65,7 +70,7 @@ def _arm_columns(fm: FastModel, R: F64, o: F64, b: int, cx: float, cy: float, cz
     return n
 
 
-@njit
+@njit(inline="always")
 def _planar_column(m: int, w: float, n0: float, n1: float, n2: float, e0: float, e1: float, e2: float, f0: float,
                    f1: float, f2: float, zd: complex, ox: float, oy: float, oz: float, cx: float, cy: float, cz: float,
                    jv: F64, jw: F64) -> None:
@@ -79,22 +84,38 @@ def _planar_column(m: int, w: float, n0: float, n1: float, n2: float, e0: float,
     jv[2, m] = e2 * zd.real + f2 * zd.imag + x2
 
 
-@njit
-def _accumulate(m: float, J: F64, R: F64, first: int, ncol: int, cols: I64, jv: F64, jw: F64, iw: F64, A: F64) -> None:
-    """A += m J_v^T J_v + J_w^T (R J R^T) J_w of one body (mass m, inertia J about its centre in the frame R)
-    over its ncol non-zero columns, the pairs whose later column is at or after ``first`` (upper triangle)."""
-    for c in range(first, ncol):
-        # J R^T J_w in the body frame, then back: R J R^T J_w
-        b0 = R[0, 0] * jw[0, c] + R[1, 0] * jw[1, c] + R[2, 0] * jw[2, c]
-        b1 = R[0, 1] * jw[0, c] + R[1, 1] * jw[1, c] + R[2, 1] * jw[2, c]
-        b2 = R[0, 2] * jw[0, c] + R[1, 2] * jw[1, c] + R[2, 2] * jw[2, c]
-        t0 = J[0, 0] * b0 + J[0, 1] * b1 + J[0, 2] * b2
-        t1 = J[1, 0] * b0 + J[1, 1] * b1 + J[1, 2] * b2
-        t2 = J[2, 0] * b0 + J[2, 1] * b1 + J[2, 2] * b2
-        iw[0, c] = R[0, 0] * t0 + R[0, 1] * t1 + R[0, 2] * t2
-        iw[1, c] = R[1, 0] * t0 + R[1, 1] * t1 + R[1, 2] * t2
-        iw[2, c] = R[2, 0] * t0 + R[2, 1] * t1 + R[2, 2] * t2
-    for c in range(first, ncol):
+@njit(inline="always")
+def _world_inertia(R: F64, J: F64, b: int) -> tuple[float, float, float, float, float, float]:
+    """Body b's inertia about its centre in frame 0, R J R^T (symmetric: its upper triangle, by rows)."""
+    m00 = R[b, 0, 0] * J[b, 0, 0] + R[b, 0, 1] * J[b, 1, 0] + R[b, 0, 2] * J[b, 2, 0]
+    m01 = R[b, 0, 0] * J[b, 0, 1] + R[b, 0, 1] * J[b, 1, 1] + R[b, 0, 2] * J[b, 2, 1]
+    m02 = R[b, 0, 0] * J[b, 0, 2] + R[b, 0, 1] * J[b, 1, 2] + R[b, 0, 2] * J[b, 2, 2]
+    m10 = R[b, 1, 0] * J[b, 0, 0] + R[b, 1, 1] * J[b, 1, 0] + R[b, 1, 2] * J[b, 2, 0]
+    m11 = R[b, 1, 0] * J[b, 0, 1] + R[b, 1, 1] * J[b, 1, 1] + R[b, 1, 2] * J[b, 2, 1]
+    m12 = R[b, 1, 0] * J[b, 0, 2] + R[b, 1, 1] * J[b, 1, 2] + R[b, 1, 2] * J[b, 2, 2]
+    m20 = R[b, 2, 0] * J[b, 0, 0] + R[b, 2, 1] * J[b, 1, 0] + R[b, 2, 2] * J[b, 2, 0]
+    m21 = R[b, 2, 0] * J[b, 0, 1] + R[b, 2, 1] * J[b, 1, 1] + R[b, 2, 2] * J[b, 2, 1]
+    m22 = R[b, 2, 0] * J[b, 0, 2] + R[b, 2, 1] * J[b, 1, 2] + R[b, 2, 2] * J[b, 2, 2]
+    return (m00 * R[b, 0, 0] + m01 * R[b, 0, 1] + m02 * R[b, 0, 2],
+            m00 * R[b, 1, 0] + m01 * R[b, 1, 1] + m02 * R[b, 1, 2],
+            m00 * R[b, 2, 0] + m01 * R[b, 2, 1] + m02 * R[b, 2, 2],
+            m10 * R[b, 1, 0] + m11 * R[b, 1, 1] + m12 * R[b, 1, 2],
+            m10 * R[b, 2, 0] + m11 * R[b, 2, 1] + m12 * R[b, 2, 2],
+            m20 * R[b, 2, 0] + m21 * R[b, 2, 1] + m22 * R[b, 2, 2])
+
+
+@njit(inline="always")
+def _accumulate(m: float, I6: tuple[float, float, float, float, float, float], ncol: int, cols: I64, jv: F64,
+                jw: F64, iw: F64, A: F64) -> None:
+    """A += m J_v^T J_v + J_w^T I J_w of one body (mass m, inertia I6 about its centre in frame 0,
+    :func:`_world_inertia`) over its ncol non-zero columns (upper triangle)."""
+    i00, i01, i02, i11, i12, i22 = I6
+    for c in range(ncol):
+        w0, w1, w2 = jw[0, c], jw[1, c], jw[2, c]
+        iw[0, c] = i00 * w0 + i01 * w1 + i02 * w2
+        iw[1, c] = i01 * w0 + i11 * w1 + i12 * w2
+        iw[2, c] = i02 * w0 + i12 * w1 + i22 * w2
+    for c in range(ncol):
         kc = cols[c]
         for r in range(c + 1):
             kr = cols[r]
@@ -102,61 +123,56 @@ def _accumulate(m: float, J: F64, R: F64, first: int, ncol: int, cols: I64, jv: 
                           + jw[0, r] * iw[0, c] + jw[1, r] * iw[1, c] + jw[2, r] * iw[2, c])
 
 
-@njit
-def _own(m: float, J: F64, R: F64, cx: float, cy: float, cz: float, ncol: int, cols: I64, jv: F64, jw: F64, iw: F64,
-         A: F64, P: F64, H: F64) -> None:
-    """A += m J_v^T J_v + J_w^T (R J R^T) J_w of one body of the hand over its own columns (psi, its rod: the
+@njit(inline="always")
+def _own(m: float, I6: tuple[float, float, float, float, float, float], cx: float, cy: float, cz: float, ncol: int,
+         cols: I64, jv: F64, jw: F64, A: F64, P: F64, H: F64) -> None:
+    """A += m J_v^T J_v + J_w^T I J_w of one body of the hand over its own columns (psi, its rod: the
     ncol columns of jv, jw, in increasing order), and their momenta at unit rate: P[col] += m J_v,
-    H[col] += C x m J_v + R J R^T J_w (about the origin of frame 0), from which the arm columns' cross terms
+    H[col] += C x m J_v + I J_w (about the origin of frame 0), from which the arm columns' cross terms
     follow (mass_matrix)."""
+    i00, i01, i02, i11, i12, i22 = I6
     for c in range(ncol):
-        b0 = R[0, 0] * jw[0, c] + R[1, 0] * jw[1, c] + R[2, 0] * jw[2, c]
-        b1 = R[0, 1] * jw[0, c] + R[1, 1] * jw[1, c] + R[2, 1] * jw[2, c]
-        b2 = R[0, 2] * jw[0, c] + R[1, 2] * jw[1, c] + R[2, 2] * jw[2, c]
-        t0 = J[0, 0] * b0 + J[0, 1] * b1 + J[0, 2] * b2
-        t1 = J[1, 0] * b0 + J[1, 1] * b1 + J[1, 2] * b2
-        t2 = J[2, 0] * b0 + J[2, 1] * b1 + J[2, 2] * b2
-        i0 = R[0, 0] * t0 + R[0, 1] * t1 + R[0, 2] * t2
-        i1 = R[1, 0] * t0 + R[1, 1] * t1 + R[1, 2] * t2
-        i2 = R[2, 0] * t0 + R[2, 1] * t1 + R[2, 2] * t2
-        iw[0, c], iw[1, c], iw[2, c] = i0, i1, i2
+        w0, w1, w2 = jw[0, c], jw[1, c], jw[2, c]
+        j0 = i00 * w0 + i01 * w1 + i02 * w2
+        j1 = i01 * w0 + i11 * w1 + i12 * w2
+        j2 = i02 * w0 + i12 * w1 + i22 * w2
         kc = cols[c]
         mv0, mv1, mv2 = m * jv[0, c], m * jv[1, c], m * jv[2, c]
         x0, x1, x2 = cross3(cx, cy, cz, mv0, mv1, mv2)
         P[kc, 0] += mv0
         P[kc, 1] += mv1
         P[kc, 2] += mv2
-        H[kc, 0] += x0 + i0
-        H[kc, 1] += x1 + i1
-        H[kc, 2] += x2 + i2
+        H[kc, 0] += x0 + j0
+        H[kc, 1] += x1 + j1
+        H[kc, 2] += x2 + j2
         for r in range(c + 1):
             A[cols[r], kc] += (jv[0, r] * mv0 + jv[1, r] * mv1 + jv[2, r] * mv2
-                               + jw[0, r] * i0 + jw[1, r] * i1 + jw[2, r] * i2)
+                               + jw[0, r] * j0 + jw[1, r] * j1 + jw[2, r] * j2)
 
 
-@njit
-def _add_to_composite(m: float, J: F64, R: F64, cx: float, cy: float, cz: float, hand: F64) -> None:
-    """hand = (mass, first moments (3), inertia about the origin of frame 0 (3 x 3, by rows)) += the body's:
-    R J R^T + m (|C|^2 E - C C^T) by the parallel-axis theorem."""
+@njit(inline="always")
+def _add_to_composite(m: float, I6: tuple[float, float, float, float, float, float], cx: float, cy: float,
+                      cz: float, hand: F64) -> None:
+    """hand = (mass, first moments (3), inertia about the origin of frame 0 (its upper triangle, by rows,
+    6)) += the body's: I + m (|C|^2 E - C C^T) by the parallel-axis theorem."""
     hand[0] += m
     hand[1] += m * cx
     hand[2] += m * cy
     hand[3] += m * cz
-    c = (cx, cy, cz)
-    cc = cx * cx + cy * cy + cz * cz
-    for i in range(3):
-        for k in range(3):
-            s = 0.0
-            for p in range(3):
-                s += R[i, p] * (J[p, 0] * R[k, 0] + J[p, 1] * R[k, 1] + J[p, 2] * R[k, 2])
-            hand[4 + 3 * i + k] += s + m * ((cc if i == k else 0.0) - c[i] * c[k])
+    i00, i01, i02, i11, i12, i22 = I6
+    hand[4] += i00 + m * (cy * cy + cz * cz)
+    hand[5] += i01 - m * cx * cy
+    hand[6] += i02 - m * cx * cz
+    hand[7] += i11 + m * (cx * cx + cz * cz)
+    hand[8] += i12 - m * cy * cz
+    hand[9] += i22 + m * (cx * cx + cy * cy)
 
 
-@njit
+@njit(inline="always")  # into mass_and_bias, its one caller: no call passing the workspace
 def mass_matrix(fm: FastModel, ws: Workspace, q: F64) -> None:
     """A(q) (13, 13) into ws.A from the body Jacobians (module docstring), given the positions of the
     kinematics at q in ws: R (45, 3, 3), o (45, 3) the bodies' origins, p (P, 3) the points (centres of mass
-    last). Scratch: ws.jv, jw, iw, cols, hand, Jh."""
+    last). Scratch: ws.jv, jw, iw, cols, hand, mom."""
     R, o, p, A = ws.R, ws.o, ws.p, ws.A
     jv, jw, iw, cols = ws.jv, ws.jw, ws.iw, ws.cols
     Pm, Hm = ws.mom[0], ws.mom[1]
@@ -183,27 +199,20 @@ def mass_matrix(fm: FastModel, ws: Workspace, q: F64) -> None:
     res = loop_two_bar(tc[TC_O8] + r9, v9, zero, tc[TC_O10], zero, zero, tr[TR_COUPLER], tr[TR_LF], tr[TR_BRANCH])
     w9, w10 = res[5], res[8]
     # The arm joints move the plate and everything it carries as one rigid body: their block of A is that of
-    # the composite body (its mass, centre and inertia), the bodies' own columns (psi, the rods) are added
-    # body by body with their cross terms.
+    # the composite body (its mass, centre and inertia), gathered from the plate and from each body of the
+    # hand as its own columns (psi, its rod) are added, with their cross terms. Each body's inertia in frame 0
+    # is formed once, for both.
     hand = ws.hand
     for i in range(hand.shape[0]):
         hand[i] = 0.0
-    for b in range(PLATE, nb):
-        _add_to_composite(fm.mass[b], fm.inertia[b], R[b], p[c0 + b, 0], p[c0 + b, 1], p[c0 + b, 2], hand)
+    J = fm.inertia
+    mass = fm.mass
+    _add_to_composite(mass[PLATE], _world_inertia(R, J, PLATE), p[c0 + PLATE, 0], p[c0 + PLATE, 1],
+                      p[c0 + PLATE, 2], hand)
     for b in range(PLATE):  # the arm bodies 1 ... 6: arm joints only
         cx, cy, cz = p[c0 + b, 0], p[c0 + b, 1], p[c0 + b, 2]
         ncol = _arm_columns(fm, R, o, b, cx, cy, cz, jv, jw, cols)
-        _accumulate(fm.mass[b], fm.inertia[b], R[b], 0, ncol, cols, jv, jw, iw, A)
-    mh = hand[0]
-    hx, hy, hz = hand[1] / mh, hand[2] / mh, hand[3] / mh
-    hc = (hx, hy, hz)
-    hh = hx * hx + hy * hy + hz * hz
-    Jh = ws.Jh  # about the composite's centre, frame 0
-    for i in range(3):
-        for k in range(3):
-            Jh[i, k] = hand[4 + 3 * i + k] - mh * ((hh if i == k else 0.0) - hc[i] * hc[k])
-    ncol = _arm_columns(fm, R, o, PLATE, hx, hy, hz, jv, jw, cols)
-    _accumulate(mh, Jh, ws.eye, 0, ncol, cols, jv, jw, iw, A)
+        _accumulate(mass[b], _world_inertia(R, J, b), ncol, cols, jv, jw, iw, A)
     # The bodies of the hand: their own columns (psi, their rod) body by body; the arm columns' cross terms
     # with them from their momenta at unit rate, A[j, s] = k_j . (H_s - O_j x P_s) (the moment about O_j of
     # what column s moves, along the arm joint's axis).
@@ -215,7 +224,9 @@ def mass_matrix(fm: FastModel, ws: Workspace, q: F64) -> None:
         _planar_column(0, w, n0, n1, n2, e0, e1, e2, f0, f1, f2, zd, o[b, 0], o[b, 1], o[b, 2], cx, cy, cz,
                        jv, jw)
         cols[0] = 7
-        _own(fm.mass[b], fm.inertia[b], R[b], cx, cy, cz, 1, cols, jv, jw, iw, A, Pm, Hm)
+        I6 = _world_inertia(R, J, b)
+        _add_to_composite(mass[b], I6, cx, cy, cz, hand)
+        _own(mass[b], I6, cx, cy, cz, 1, cols, jv, jw, A, Pm, Hm)
     fc, fr = fm.finger_c, fm.finger_r
     for d in range(N_FINGERS):
         # frame 10 of the finger: body 10 for the thumb, fixed on the plate for the others
@@ -284,7 +295,16 @@ def mass_matrix(fm: FastModel, ws: Workspace, q: F64) -> None:
             _planar_column(ncol, w, g01, g11, g21, g00, g10, g20, -g02, -g12, -g22, zd, o[b, 0], o[b, 1],
                            o[b, 2], cx, cy, cz, jv, jw)
             cols[ncol] = 8 + d
-            _own(fm.mass[b], fm.inertia[b], R[b], cx, cy, cz, ncol + 1, cols, jv, jw, iw, A, Pm, Hm)
+            I6 = _world_inertia(R, J, b)
+            _add_to_composite(mass[b], I6, cx, cy, cz, hand)
+            _own(mass[b], I6, cx, cy, cz, ncol + 1, cols, jv, jw, A, Pm, Hm)
+    # the composite's arm block, its inertia about its centre (the parallel-axis theorem back)
+    mh = hand[0]
+    hx, hy, hz = hand[1] / mh, hand[2] / mh, hand[3] / mh
+    ih = (hand[4] - mh * (hy * hy + hz * hz), hand[5] + mh * hx * hy, hand[6] + mh * hx * hz,
+          hand[7] - mh * (hx * hx + hz * hz), hand[8] + mh * hy * hz, hand[9] - mh * (hx * hx + hy * hy))
+    ncol = _arm_columns(fm, R, o, PLATE, hx, hy, hz, jv, jw, cols)
+    _accumulate(mh, ih, ncol, cols, jv, jw, iw, A)
     ax = fm.arm_axes
     for j in range(7):
         k0, k1, k2 = R[j, 0, ax[j]], R[j, 1, ax[j]], R[j, 2, ax[j]]
