@@ -460,7 +460,7 @@ def test_workspace_has_the_model_shapes(model):
     nb, npt, nj = len(model.body_names), len(model.point_names), len(model.joints)
     assert ws.R.shape == (nb, 3, 3) and ws.p.shape == (npt, 3) and ws.Rj.shape == (nj, 3)
     assert ws.A.shape == (13, 13) and ws.jv.shape == (3, MAX_COLS) and ws.st.dtype == np.int64
-    assert np.array_equal(ws.eye, np.eye(3))
+    assert ws.hand.shape == (10,) and ws.mom.shape == (2, 13, 3)
     assert all(x.flags.c_contiguous and x.flags.writeable for x in ws)
     # the views tile the three blobs without overlap (workspace.c_view is unchecked: alloc's layout is)
     for dtype in (np.float64, np.int64, np.bool_):

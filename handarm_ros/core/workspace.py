@@ -124,9 +124,7 @@ class Workspace(NamedTuple):
     jv: F64  # (3, MAX_COLS) one body's Jacobian of its centre of mass
     jw: F64  # (3, MAX_COLS) of its angular velocity
     iw: F64  # (3, MAX_COLS) the inertia times jw
-    hand: F64  # (13,) the hand's composite mass, first moments, inertia
-    Jh: F64  # (3, 3) the composite's inertia about its centre
-    eye: F64  # (3, 3) the identity (the composite's frame)
+    hand: F64  # (10,) the hand's composite mass, first moments, inertia (upper triangle) about frame 0's origin
     mom: F64  # (2, 13, 3) per column, momentum and angular momentum about the origin at unit rate
     stage: F64  # (N_STAGE, 13) the plant step's stage states and accelerations
     st: I64  # (6,) loop status of the thumb and of each finger
@@ -139,7 +137,7 @@ class Workspace(NamedTuple):
 def alloc(nb: int, npt: int, nj: int) -> Workspace:
     """A Workspace for nb bodies, npt points, nj joints: the one place the kernels' scratch is allocated."""
     n = N
-    sizes = (nb * 9, 7 * nb * 3, 3 * npt * 3, 3 * nj, 2 * nj * 3, 18, 2 * n * n, 6 * n, 3 * 3 * MAX_COLS, 13 + 9 + 9,
+    sizes = (nb * 9, 7 * nb * 3, 3 * npt * 3, 3 * nj, 2 * nj * 3, 18, 2 * n * n, 6 * n, 3 * 3 * MAX_COLS, 10,
              2 * n * 3, N_STAGE * n)
     total = 0
     for s in sizes:
@@ -166,21 +164,14 @@ def alloc(nb: int, npt: int, nj: int) -> Workspace:
     k += 6 * n
     jac = c_view(f, k, (3, 3, MAX_COLS))
     k += 3 * 3 * MAX_COLS
-    hand = c_view(f, k, (13,))
-    k += 13
-    Jh = c_view(f, k, (3, 3))
-    k += 9
-    eye = c_view(f, k, (3, 3))
-    k += 9
-    for r in range(3):
-        for c in range(3):
-            eye[r, c] = 1.0 if r == c else 0.0
+    hand = c_view(f, k, (10,))
+    k += 10
     mom = c_view(f, k, (2, n, 3))
     k += 2 * n * 3
     stage = c_view(f, k, (N_STAGE, n))
     return Workspace(R, body[0], body[1], body[2], body[3], body[4], body[5], body[6], pts[0], pts[1], pts[2],
                      js[0], js[1], js[2], rm[0], rm[1], sd, mats[0], mats[1], vecs[0], vecs[1], vecs[2], vecs[3],
-                     vecs[4], jac[0], jac[1], jac[2], hand, Jh, eye, mom, stage, c_view(i, 0, (6,)),
+                     vecs[4], jac[0], jac[1], jac[2], hand, mom, stage, c_view(i, 0, (6,)),
                      c_view(i, 6, (MAX_COLS,)), c_view(i, 6 + MAX_COLS, (n,)), b)
 
 
@@ -195,7 +186,7 @@ def with_kinematics(ws: Workspace, R: F64, o: F64, vo: F64, ao: F64, om: F64, ep
                     jqdd: F64, p: F64, v: F64, a: F64, st: I64, sd: F64) -> Workspace:
     """ws whose kinematics fields are the given arrays (a batch's rows of one sample)."""
     return Workspace(R, o, vo, ao, om, ep, ws.rf, ws.rt, p, v, a, jq, jqd, jqdd, ws.Rj, ws.Mj, sd, ws.A, ws.L, ws.D,
-                     ws.Q, ws.qdd, ws.es, ws.rhs, ws.jv, ws.jw, ws.iw, ws.hand, ws.Jh, ws.eye, ws.mom, ws.stage, st,
+                     ws.Q, ws.qdd, ws.es, ws.rhs, ws.jv, ws.jw, ws.iw, ws.hand, ws.mom, ws.stage, st,
                      ws.cols, ws.latch, ws.free)
 
 
@@ -204,7 +195,7 @@ def with_status(ws: Workspace, st: I64, sd: F64) -> Workspace:
     """ws whose loop status fields are the given arrays (a batch's rows of one sample)."""
     return Workspace(ws.R, ws.o, ws.vo, ws.ao, ws.om, ws.ep, ws.rf, ws.rt, ws.p, ws.v, ws.a, ws.jq, ws.jqd,
                      ws.jqdd, ws.Rj, ws.Mj, sd, ws.A, ws.L, ws.D, ws.Q, ws.qdd, ws.es, ws.rhs, ws.jv, ws.jw, ws.iw,
-                     ws.hand, ws.Jh, ws.eye, ws.mom, ws.stage, st, ws.cols, ws.latch, ws.free)
+                     ws.hand, ws.mom, ws.stage, st, ws.cols, ws.latch, ws.free)
 
 
 @njit(cache=True)
@@ -212,7 +203,7 @@ def with_reactions(ws: Workspace, Rj: F64, Mj: F64) -> Workspace:
     """ws whose joint reactions are the given arrays (a batch's rows of one sample)."""
     return Workspace(ws.R, ws.o, ws.vo, ws.ao, ws.om, ws.ep, ws.rf, ws.rt, ws.p, ws.v, ws.a, ws.jq, ws.jqd,
                      ws.jqdd, Rj, Mj, ws.sd, ws.A, ws.L, ws.D, ws.Q, ws.qdd, ws.es, ws.rhs, ws.jv, ws.jw, ws.iw,
-                     ws.hand, ws.Jh, ws.eye, ws.mom, ws.stage, ws.st, ws.cols, ws.latch, ws.free)
+                     ws.hand, ws.mom, ws.stage, ws.st, ws.cols, ws.latch, ws.free)
 
 
 def make_workspace(model: Model) -> Workspace:
