@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import array
 import functools
-import math
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from typing import Any, Literal, overload
@@ -145,7 +144,7 @@ def _field(values: Sequence[float], n: int, what: str, names: Sequence[str], *, 
     if len(values) != n:
         raise BadMessage(f"{what} has {len(values)} values for {n} joint names")
     out = np.asarray(values, dtype=np.float64)
-    if not math.isfinite(out.sum()):  # one sum is non-finite if any value is (or if finite ones overflow)
+    if not np.isfinite(out).all():  # (not a sum: huge finite values would overflow it, with numpy's warning)
         _finite(out, what, names)
     return out
 

@@ -9,6 +9,11 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
 import fuzz_inputs  # noqa: E402
 
+# numpy's RuntimeWarning (an overflow, an invalid value) in a node is a line of noise on the user's terminal:
+# none may come from a fuzzed input.
+pytestmark = pytest.mark.filterwarnings("error::RuntimeWarning")
+
+
 EXAMPLES = 12  # per input file: enough to reach every refusal, few enough for the fast suite
 
 

@@ -26,6 +26,11 @@ import _fuzz
 from _fuzz import Suite
 from handarm_ros.nodes import messages
 
+# numpy's RuntimeWarning (an overflow, an invalid value) in a node is a line of noise on the user's terminal:
+# none may come from a fuzzed input.
+pytestmark = pytest.mark.filterwarnings("error::RuntimeWarning")
+
+
 EXAMPLES = 60
 SETTINGS = settings(max_examples=EXAMPLES, deadline=None, derandomize=True, database=None,
                     suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow,
