@@ -53,7 +53,9 @@ def _measurer(context=None):
         def __init__(self):
             super().__init__("bench_measurer", context=context)
             self.on = False
-            self.sp: dict[int, int] = {}
+            self.draining = False  # after the window: efforts of its last set-points still count as answers
+            self.sp: set[int] = set()  # stamps of the set-points received in the window
+            self.answered: set[int] = set()  # stamps of the efforts received (in the window, then draining)
             self.lat: list[float] = []
             self.n_eff = 0
             self.n_js = 0
@@ -67,14 +69,16 @@ def _measurer(context=None):
 
         def _sp(self, m):
             if self.on:
-                self.sp[stamp_to_ns(m.header.stamp)] = 0
+                self.sp.add(stamp_to_ns(m.header.stamp))
 
         def _eff(self, m):
-            if self.on:
+            # Efforts carry their set-point's stamp. They may arrive before this node has taken that
+            # set-point from its own queue (two topics, no order between them): matched at the end.
+            if self.on or self.draining:
                 ns = stamp_to_ns(m.header.stamp)
-                self.n_eff += 1
-                if ns in self.sp:
-                    self.sp[ns] = 1
+                self.answered.add(ns)
+                if self.on:
+                    self.n_eff += 1
                     self.lat.append((self.get_clock().now().nanoseconds - ns) * 1e-6)
 
         def _js(self, m):
@@ -101,8 +105,7 @@ def _measurer(context=None):
 
 def _report(mode, rate, m, seconds):
     n_sp = len(m.sp)
-    # the last few set-points may still be in flight when the window closes
-    drops = sum(1 for ns, ok in m.sp.items() if not ok) if n_sp else 0
+    drops = len(m.sp - m.answered)  # set-points of the window whose efforts never came
     lat = np.array(m.lat) if m.lat else np.array([np.nan])
     print(f"{mode:6s} {rate:6.0f} Hz  setpoints {n_sp / seconds:7.1f}/s  efforts {m.n_eff / seconds:7.1f}/s  "
           f"measured states {m.n_states / seconds:7.1f}/s  joint_states {m.n_js / seconds:7.1f}/s  "
@@ -125,9 +128,11 @@ def _window(executor, m, seconds, warmup):
     while time.monotonic() < end:
         executor.spin_once(timeout_sec=0.01)
     m.on = False
+    m.draining = True
     end = time.monotonic() + 0.2  # in-flight efforts of the window's last set-points
     while time.monotonic() < end:
         executor.spin_once(timeout_sec=0.01)
+    m.draining = False
 
 
 def _overrides(rate, dynamics):
@@ -201,8 +206,9 @@ def multi_process(rate, seconds, warmup, dynamics, executor_name):
             ex.spin_once(timeout_sec=0.05)
         m.on = False
         m.sp.clear()
+        m.answered.clear()
         m.lat.clear()
-        m.n_eff = m.n_js = 0
+        m.n_eff = m.n_js = m.n_states = 0
         _window(ex, m, seconds, warmup)
         _report("multi", rate, m, seconds)
     finally:

@@ -110,18 +110,19 @@ def test_the_burst_limit_counts_publications():
 
 def test_missed_ticks_are_the_periods_a_late_tick_skipped():
     P = MS
-    assert missed_ticks(None, 10 * P, P) == ([], 0)  # nothing published yet
-    assert missed_ticks(10 * P, 11 * P, P) == ([], 0)  # on time
-    assert missed_ticks(10 * P, 11 * P + P * 4 // 10, P) == ([], 0)  # late by less than half a period
-    assert missed_ticks(10 * P, 12 * P, P) == ([11 * P], 0)  # one missed
-    assert missed_ticks(10 * P, 13 * P + P // 10, P) == ([11 * P, 12 * P], 0)
+    assert missed_ticks(None, 10 * P, P) == ([], 0)  # the first tick
+    assert missed_ticks(10 * P, 11 * P, P) == ([], 0)  # the next period: nothing skipped
+    assert missed_ticks(10 * P, 12 * P, P) == ([11 * P], 0)  # one period skipped
+    assert missed_ticks(10 * P, 13 * P, P) == ([11 * P, 12 * P], 0)
     assert missed_ticks(10 * P, 9 * P, P) == ([], 0)  # the clock went back: nothing to fill
-    # a stall of 100 periods: the latest CATCH_UP_TICKS missed ticks, the rest skipped
+    # due times, not callback times: a schedule of whole periods, to the ns of rounding
+    assert missed_ticks(10 * P, 12 * P + 3, P) == ([11 * P], 0)
+    # a stall of 100 periods: the latest CATCH_UP_TICKS skipped ticks, the rest skipped for good
     stamps, skipped = missed_ticks(0, 100 * P, P)
     assert stamps == [k * P for k in range(100 - CATCH_UP_TICKS, 100)]
     assert skipped == 99 - CATCH_UP_TICKS
-    # every tick of a regular stream sampled at a late tick is either published or counted
-    for late in range(2, 40):
-        stamps, skipped = missed_ticks(0, late * P, P, limit=7)
-        assert len(stamps) + skipped == late - 1 and len(stamps) <= 7
+    # every skipped tick is either published or counted
+    for due in range(2, 40):
+        stamps, skipped = missed_ticks(0, due * P, P, limit=7)
+        assert len(stamps) + skipped == due - 1 and len(stamps) <= 7
         assert all(b - a == P for a, b in zip(stamps, stamps[1:], strict=False))

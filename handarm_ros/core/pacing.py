@@ -30,19 +30,20 @@ CATCH_UP_STATES = 5
 CATCH_UP_TICKS = 5  # the most missed ticks a periodic publisher fills in at its next tick (missed_ticks)
 
 
-def missed_ticks(last_ns: int | None, now_ns: int, period_ns: int,
+def missed_ticks(last_ns: int | None, due_ns: int, period_ns: int,
                  limit: int = CATCH_UP_TICKS) -> tuple[list[int], int]:
-    """The stamps of the ticks that a periodic publisher, last published at ``last_ns`` and ticking again
-    at ``now_ns``, missed, and how many more it skips.
+    """The due times of the ticks a periodic timer skipped between its tick due at ``last_ns`` and the one
+    due at ``due_ns``, the latest ``limit`` of them, and how many more it skipped.
 
-    A timer that fires late skips the periods it missed (rcl's timers do), which leaves holes in a stream
-    at a nominal rate (a busy executor at 1 kHz drops a few per cent). The missed ticks are ``last_ns +
-    k period_ns`` for k >= 1 up to half a period before now (a tick merely late by less than that missed
-    nothing), the latest ``limit`` of them (a long stall is not replayed: a burst would flood the
-    subscribers, as :class:`Pacer` explains); none if there is no last one or the clock went back."""
-    if last_ns is None or period_ns <= 0 or now_ns <= last_ns:
+    A timer called late skips the periods it missed (rcl's timers keep their phase: the next call is the
+    first period after now), which leaves holes in a stream at a nominal rate; a busy executor at 1 kHz
+    drops a few per cent. The due times are the timer's own schedule (the next call, less a period), not the
+    times the callbacks ran: a callback merely late skipped nothing. A long stall is not replayed (a burst
+    would flood the subscribers, as :class:`Pacer` explains). None if there is no last tick or the clock
+    went back."""
+    if last_ns is None or period_ns <= 0 or due_ns <= last_ns:
         return [], 0
-    n = (now_ns - last_ns - period_ns // 2) // period_ns
+    n = round((due_ns - last_ns) / period_ns) - 1  # whole periods between the two due times
     if n <= 0:
         return [], 0
     first = max(1, n - limit + 1)

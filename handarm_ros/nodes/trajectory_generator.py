@@ -6,8 +6,8 @@ tick of a timer at parameter ``rate`` on the node's clock, so ``use_sim_time``
 works. Each set-point is the motion at its header stamp, the clock's now():
 the motion time advances with the clock, not with the number of ticks, so a
 late tick does not slow the motion. A tick so late that the timer skipped
-periods first publishes the set-points of the ticks it missed, each the motion
-at its own stamp one period after the previous (at most
+periods first publishes the set-points of the ticks it skipped, each the motion
+at its own stamp, the time that tick was due on the timer's schedule (at most
 :data:`handarm_ros.core.pacing.CATCH_UP_TICKS`; older ones are skipped and
 counted in /diagnostics), never earlier than the last command: a busy
 executor does not leave holes in the stream.
@@ -100,6 +100,7 @@ class TrajectoryGeneratorNode(Node):
         self._first_tick = True
         self._period_ns = round(1e9 / self._rate)
         self._last_ns: int | None = None  # stamp of the last set-point, or of the last command if later
+        self._last_due: int | None = None  # when the timer's last tick was due (its schedule)
         self.caught_up = 0  # set-points of missed ticks published late
         self.skipped = 0  # missed ticks beyond the catch-up limit, never published
         self.goals_accepted = 0
@@ -139,9 +140,16 @@ class TrajectoryGeneratorNode(Node):
             self._first_tick = False
             if self._autostart:
                 self.playback.start(ns)
-        late, skipped = missed_ticks(self._last_ns, ns, self._period_ns)
-        if skipped:
-            self.skipped += skipped
+        # the timer's own schedule: this tick was due a period before its next call (rcl advanced it)
+        until = self._timer.time_until_next_call()
+        due = ns + until - self._period_ns if until is not None else ns
+        late, skipped = missed_ticks(self._last_due, due, self._period_ns)
+        self._last_due = due
+        floor = self._last_ns
+        if floor is not None:  # never before the last set-point or command
+            skipped += sum(1 for stamp in late if stamp <= floor)
+            late = [stamp for stamp in late if stamp > floor]
+        self.skipped += skipped
         try:
             for stamp in late:
                 self._publish(stamp)
@@ -222,6 +230,7 @@ class TrajectoryGeneratorNode(Node):
             if prm.name == "rate":
                 self._rate = float(prm.value)
                 self._period_ns = round(1e9 / self._rate)
+                self._last_due = None  # a new timer, a new schedule
                 self.destroy_timer(self._timer)
                 self._timer = self.create_timer(1.0 / self._rate, self._tick)
             elif prm.name == "goal_law":
