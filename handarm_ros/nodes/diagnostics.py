@@ -46,13 +46,16 @@ class Diagnostics:
         self._timer = node.create_timer(period, self.publish)
         self._deferred: Any = None  # one-shot timer of a change that came within 100 ms of the last publication
 
-    def publish(self) -> None:
+    def publish(self, sts: list[DiagnosticStatus] | None = None) -> None:
+        """Publish ``sts``, or the statuses collected now."""
         if not self._node.context.ok():  # a tick racing the shutdown
             return
-        sts = self._collect()
+        if sts is None:
+            sts = self._collect()
         self._last = tuple((s.name, s.level, s.message) for s in sts)
-        self._last_ns = self._node.get_clock().now().nanoseconds
-        self._pub.publish(DiagnosticArray(header=Header(stamp=self._node.get_clock().now().to_msg()), status=sts))
+        now = self._node.get_clock().now()
+        self._last_ns = now.nanoseconds
+        self._pub.publish(DiagnosticArray(header=Header(stamp=now.to_msg()), status=sts))
 
     def changed(self) -> None:
         """Call when something may have changed: publishes if a level or message did,
@@ -63,9 +66,9 @@ class Diagnostics:
             if self._deferred is None:
                 self._deferred = self._node.create_timer(wait * 1e-9, self._flush)
             return
-        sts = self._collect()
+        sts = self._collect()  # (costs up to half a millisecond in a data callback: collected once)
         if tuple((s.name, s.level, s.message) for s in sts) != self._last:
-            self.publish()
+            self.publish(sts)
 
     def _flush(self) -> None:
         self._node.destroy_timer(self._deferred)
