@@ -126,3 +126,14 @@ def test_missed_ticks_are_the_periods_a_late_tick_skipped():
         stamps, skipped = missed_ticks(0, due * P, P, limit=7)
         assert len(stamps) + skipped == due - 1 and len(stamps) <= 7
         assert all(b - a == P for a, b in zip(stamps, stamps[1:], strict=False))
+
+
+def test_missed_ticks_fill_nothing_at_or_before_the_last_command():
+    P = MS
+    # a command at 13.5 periods: of the skipped ticks 11 ... 19, only those after it are filled in
+    assert missed_ticks(10 * P, 20 * P, P, limit=20, after_ns=13 * P + P // 2) == ([k * P for k in range(14, 20)], 3)
+    assert missed_ticks(10 * P, 20 * P, P, limit=20, after_ns=14 * P) == ([k * P for k in range(15, 20)], 4)
+    # the limit and the command together: the stricter wins; every skipped tick is published or counted
+    assert missed_ticks(10 * P, 20 * P, P, limit=3, after_ns=13 * P) == ([17 * P, 18 * P, 19 * P], 6)
+    assert missed_ticks(10 * P, 20 * P, P, after_ns=25 * P) == ([], 9)  # a command after them all
+    assert missed_ticks(10 * P, 20 * P, P, limit=20, after_ns=2 * P) == ([k * P for k in range(11, 20)], 0)

@@ -30,10 +30,11 @@ CATCH_UP_STATES = 5
 CATCH_UP_TICKS = 5  # the most missed ticks a periodic publisher fills in at its next tick (missed_ticks)
 
 
-def missed_ticks(last_ns: int | None, due_ns: int, period_ns: int,
-                 limit: int = CATCH_UP_TICKS) -> tuple[list[int], int]:
+def missed_ticks(last_ns: int | None, due_ns: int, period_ns: int, limit: int = CATCH_UP_TICKS,
+                 after_ns: int | None = None) -> tuple[list[int], int]:
     """The due times of the ticks a periodic timer skipped between its tick due at ``last_ns`` and the one
-    due at ``due_ns``, the latest ``limit`` of them, and how many more it skipped.
+    due at ``due_ns``, the latest ``limit`` of them later than ``after_ns`` (the last set-point or command:
+    nothing is filled in before it), and how many more it skipped.
 
     A timer called late skips the periods it missed (rcl's timers keep their phase: the next call is the
     first period after now), which leaves holes in a stream at a nominal rate; a busy executor at 1 kHz
@@ -46,7 +47,10 @@ def missed_ticks(last_ns: int | None, due_ns: int, period_ns: int,
     n = round((due_ns - last_ns) / period_ns) - 1  # whole periods between the two due times
     if n <= 0:
         return [], 0
-    first = max(1, n - limit + 1)
+    first = n + 1 - limit
+    if after_ns is not None:
+        first = max(first, (after_ns - last_ns) // period_ns + 1)
+    first = max(1, min(first, n + 1))
     return [last_ns + k * period_ns for k in range(first, n + 1)], first - 1
 
 

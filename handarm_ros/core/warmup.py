@@ -11,7 +11,6 @@ and how long each took.
 from __future__ import annotations
 
 import array
-
 import os
 import sys
 import time
@@ -66,6 +65,7 @@ def warm(out: TextIO = sys.stderr) -> float:
     from . import load_model
     from . import direct_kernel, drive
     from .actuators import actuator_models
+    from .admission import SampleLimits
     from .eom import THESIS, mass_matrix_and_bias, solve_accelerations
     from .dynamics import Loads, efforts, inverse_dynamics
     from .eom_kernel import accelerations_fn
@@ -75,7 +75,6 @@ def warm(out: TextIO = sys.stderr) -> float:
     from .model import N_CONTROL
     from .playback import MotionSampler, no_load_speeds
     from .plant import Plant
-    from .admission import SampleLimits
     from .stream import ActuatorLoad, SampleDynamics, SampleKinematics
 
     def admission(model: Model) -> object:

@@ -223,12 +223,20 @@ class MotionInput:
                 code = self.limits.gather(p, v, a, self._order, self._sample)
                 if code == ADMITTED:
                     stamp = msg.header.stamp
-                    ns = stamp.sec * 1_000_000_000 + stamp.nanosec
-                    why = self.gate.check(ns, self._now_ns())
-                    if why:
-                        return self.refuse("setpoint", why)
-                    return self._accept(stamp, ns, self._q, self._qd, self._qdd, None, t0)
+                    ns = self._stamp_admitted(stamp, "setpoint")
+                    if ns is not None:
+                        self._accept(stamp, ns, self._q, self._qd, self._qdd, None, t0)
+                    return
         self._on_setpoint_checked(msg, t0)
+
+    def _stamp_admitted(self, stamp: Time, kind: str) -> int | None:
+        """The stamp in ns if the stamp rule admits it; else the sample is refused with the rule's reason."""
+        ns = stamp.sec * 1_000_000_000 + stamp.nanosec
+        why = self.gate.check(ns, self._now_ns())
+        if why:
+            self.refuse(kind, why)
+            return None
+        return ns
 
     def _on_setpoint_checked(self, msg: JointTrajectory, t0: int) -> None:
         """The set-point read and checked in full, each refusal with its reason."""
@@ -266,11 +274,10 @@ class MotionInput:
             code = self.limits.gather(p, v, self._no_qdd, self._state_order, self._sample)
             if code == ADMITTED:
                 stamp = msg.header.stamp
-                ns = stamp.sec * 1_000_000_000 + stamp.nanosec
-                why = self.gate.check(ns, self._now_ns())
-                if why:
-                    return self.refuse("measured", why)
-                return self._estimate(stamp, ns, self._q, self._qd, True, t0)
+                ns = self._stamp_admitted(stamp, "measured")
+                if ns is not None:
+                    self._estimate(stamp, ns, self._q, self._qd, True, t0)
+                return
         self._on_state_checked(msg, t0)
 
     def _on_state_checked(self, msg: JointState, t0: int) -> None:

@@ -143,12 +143,8 @@ class TrajectoryGeneratorNode(Node):
         # the timer's own schedule: this tick was due a period before its next call (rcl advanced it)
         until = self._timer.time_until_next_call()
         due = ns + until - self._period_ns if until is not None else ns
-        late, skipped = missed_ticks(self._last_due, due, self._period_ns)
+        late, skipped = missed_ticks(self._last_due, due, self._period_ns, after_ns=self._last_ns)
         self._last_due = due
-        floor = self._last_ns
-        if floor is not None:  # never before the last set-point or command
-            skipped += sum(1 for stamp in late if stamp <= floor)
-            late = [stamp for stamp in late if stamp > floor]
         self.skipped += skipped
         try:
             for stamp in late:
@@ -161,8 +157,7 @@ class TrajectoryGeneratorNode(Node):
             if self.context.ok():
                 raise
             return
-        if self._last_ns is None or ns > self._last_ns:
-            self._last_ns = ns
+        self._advance_floor(ns)
         state = self.playback.state(ns)
         if state != self._state:
             self._state = state
@@ -173,8 +168,9 @@ class TrajectoryGeneratorNode(Node):
         q, qd, qdd = self.playback.sample(ns)
         self._pub.publish(self._setpoint_out.fill_ns(ns, q, qd, qdd))
 
-    def _commanded(self, ns: int) -> None:
-        """A command acted at ns: no missed tick before it is filled in (the motion changed there)."""
+    def _advance_floor(self, ns: int) -> None:
+        """A set-point was published, or a command acted, at ns: no missed tick at or before it is filled in
+        (it would be out of order, or the motion changed there)."""
         if self._last_ns is None or ns > self._last_ns:
             self._last_ns = ns
 
@@ -185,7 +181,7 @@ class TrajectoryGeneratorNode(Node):
             self._first_tick = False  # an explicit command cancels a pending autostart
             ns = self._now_ns()
             response.success, response.message = call(ns)
-            self._commanded(ns)
+            self._advance_floor(ns)
             self.get_logger().info(f"~/{name}: {response.message}")
             self.diagnostics.changed()
             return response
@@ -202,7 +198,7 @@ class TrajectoryGeneratorNode(Node):
             self.diagnostics.changed()
             return
         self._first_tick = False
-        self._commanded(ns)
+        self._advance_floor(ns)
         self.goals_accepted += 1
         self._goal_refused = False
         self.get_logger().info(f"goal accepted: {len(joints)} joint(s), {len(times)} waypoint(s), "
