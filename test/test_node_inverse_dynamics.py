@@ -338,9 +338,10 @@ def test_diagnostics_warn_for_servo_2_at_the_thesis_peak_and_ok_for_small_loads(
     assert float(v["envelope (%)"]) == pytest.approx(
         100 * abs(eff[i, 1]) / (0.59 * (1 - abs(QD[i, 1]) / MODEL.actuators[1].params["no_load_speed"])), rel=1e-5)
     assert "exceeds its stall torque 0.59 N m" in s2.message
-    # the array it came in holds every actuator, each as size_actuators says for this sample
-    arr = next(a for a in reversed(rig.diags) if s2 in a.status)
-    by_name = {s.name: s for s in arr.status}
+    # every actuator as size_actuators says for this sample, as a consumer keeping statuses by name holds
+    # them when s2 arrives (an array on change holds the statuses that changed)
+    k = next(j for j in range(len(rig.diags) - 1, -1, -1) if s2 in rig.diags[j].status)
+    by_name = {s.name: s for arr in rig.diags[:k + 1] for s in arr.status}
     for r in size_actuators(MODEL, [t[i]], eff[i:i + 1], QD[i:i + 1]):
         assert by_name[f"/{NODE}: {r.name}"].level == (WARN if r.status == EXCEEDS else OK), r.name
     assert by_name[f"/{NODE}: arm_joint_7"].level == OK  # 0.18 N m, 31 % of its stall torque

@@ -64,7 +64,6 @@ from typing import Any
 
 import numpy as np
 import numpy.typing as npt
-from diagnostic_msgs.msg import DiagnosticStatus
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
@@ -85,7 +84,7 @@ from ..core.plant import DT, DYNAMICS, EFFORT, POSITION, VELOCITY, Plant, Sensor
 from ..core.plant_params import initial_positions_error, names_mask, names_of
 from ..core.plant_report import actuator_reports, plant_summary, real_time_margin
 from . import messages
-from .diagnostics import ERROR, WARN, Diagnostics, Refusals, status
+from .diagnostics import ERROR, WARN, Diagnostics, Refusals, Status, status
 from .params import Param, declare, load_model_param, load_motion_param
 from .qos import ACTUATOR_STATES, ROBOT_JOINT_COMMAND, ROBOT_JOINT_STATES, SETPOINT, STREAM
 from .runner import StopSignal, run
@@ -570,7 +569,7 @@ class HardwareSimNode(LifecycleNode):
         self._diag_ns = 0
         self.diagnostics.changed()
 
-    def _collect(self) -> list[DiagnosticStatus]:
+    def _collect(self) -> list[Status]:
         plant = self.plant
         state = self.lifecycle_state
         values = {"lifecycle state": state, "refused commands": self.refusals.total()}

@@ -57,7 +57,6 @@ from std_msgs.msg import ColorRGBA, Header, String
 from visualization_msgs.msg import Marker, MarkerArray
 from builtin_interfaces.msg import Time
 from rclpy.parameter import Parameter
-from diagnostic_msgs.msg import DiagnosticStatus
 import numpy.typing as npt
 from rclpy.timer import Timer
 
@@ -68,7 +67,7 @@ from ..core.model import CONTROL_NAMES, N_CONTROL, N_FINGERS, Model
 from ..core.stream import ActuatorLoad, SampleDynamics
 from ..core.rating import RATIO_TOL
 from . import inputs, messages
-from .diagnostics import OK, STALE, WARN, Diagnostics, status
+from .diagnostics import OK, STALE, WARN, Diagnostics, Status, status
 from .params import Param, declare, load_model_param
 from .qos import ACTUATOR_EFFORTS, JOINT_REACTIONS, LATCHED, STREAM, TIP_WRENCH, WRENCH_MARKERS
 from .runner import run
@@ -413,7 +412,7 @@ class InverseDynamicsNode(Node):
 
     # ------------------------------------------------------------------ diagnostics
 
-    def _collect(self) -> list[DiagnosticStatus]:
+    def _collect(self) -> list[Status]:
         mass = float(self._values["payload.mass"])
         out = [self.input.status("input", {
             "payload (kg)": mass, "tip wrenches from topics": ", ".join(
@@ -422,7 +421,7 @@ class InverseDynamicsNode(Node):
         self._reported_mask = self.load.exceeds_mask
         return out
 
-    def _actuator_status(self, i: int) -> DiagnosticStatus:
+    def _actuator_status(self, i: int) -> Status:
         ld = self.load
         name = ld.names[i]
         unit, speed_unit = ld.units[i]

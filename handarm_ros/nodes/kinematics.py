@@ -39,7 +39,6 @@ from sensor_msgs.msg import JointState, PointCloud2
 from std_msgs.msg import ColorRGBA, Header, String
 from visualization_msgs.msg import Marker, MarkerArray
 from rclpy.parameter import Parameter
-from diagnostic_msgs.msg import DiagnosticStatus
 import numpy.typing as npt
 from rclpy.timer import Timer
 
@@ -48,7 +47,7 @@ from ..core.model import N_CONTROL, N_FINGERS
 from ..core.stream import SampleKinematics
 from ..core.urdf import urdf_xml
 from . import inputs, messages
-from .diagnostics import Diagnostics
+from .diagnostics import Diagnostics, Status
 from .params import Param, declare, load_model_param
 from .qos import JOINT_STATES, LATCHED, MARKERS, POINT_STATES, ROBOT_DESCRIPTION, STREAM
 from .runner import run
@@ -231,7 +230,7 @@ class KinematicsNode(Node):
 
     # ------------------------------------------------------------------ diagnostics
 
-    def _collect(self) -> list[DiagnosticStatus]:
+    def _collect(self) -> list[Status]:
         return [self.input.status("kinematics")]
 
 

@@ -45,7 +45,6 @@ from trajectory_msgs.msg import JointTrajectory
 from rclpy.parameter import Parameter
 import numpy as np
 import numpy.typing as npt
-from diagnostic_msgs.msg import DiagnosticStatus
 
 from ..core.errors import HandarmError
 from ..core.motion import LINEAR, SMOOTH
@@ -55,7 +54,7 @@ from rcl_interfaces.msg import SetParametersResult
 from ..core.playback import (FORTH_BACK, GOAL, HOLDING, LOOPS, NONE, PLAYING, Playback, check_in_range,
                              no_load_speeds)
 from . import messages
-from .diagnostics import OK, WARN, Diagnostics, Refusals, status
+from .diagnostics import OK, WARN, Diagnostics, Refusals, Status, status
 from .params import Param, declare, load_model_param, load_motion_param
 from .qos import SETPOINT, STREAM
 from .runner import run
@@ -237,7 +236,7 @@ class TrajectoryGeneratorNode(Node):
 
     # ------------------------------------------------------------------ diagnostics
 
-    def _statuses(self) -> list[DiagnosticStatus]:
+    def _statuses(self) -> list[Status]:
         ns = self._now_ns()
         pb = self.playback
         state = pb.state(ns)

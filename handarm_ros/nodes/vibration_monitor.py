@@ -32,13 +32,12 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from std_msgs.msg import Float64
 from rclpy.parameter import Parameter
-from diagnostic_msgs.msg import DiagnosticStatus
 
 from ..core.admission import StampGate
 from ..core.errors import SignalError
 from ..core.vibration import dominant, resample_uniform
 from ..signals import field_value, parse_field_path
-from .diagnostics import OK, WARN, Diagnostics, Refusals, status
+from .diagnostics import OK, WARN, Diagnostics, Refusals, Status, status
 from .params import Param, declare
 from .qos import STREAM
 from .runner import run
@@ -190,7 +189,7 @@ class VibrationMonitorNode(Node):
             return False
         return lo - m <= self.frequency <= hi + m
 
-    def _collect(self) -> list[DiagnosticStatus]:
+    def _collect(self) -> list[Status]:
         values = {"frequency_hz": self.frequency, "confidence": self.confidence, "samples": self.samples,
                   "field": self._v["field"], **self.refusals.values()}
         if not math.isfinite(self.frequency):
