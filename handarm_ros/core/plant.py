@@ -74,7 +74,7 @@ from typing import NoReturn
 import numpy as np
 import numpy.typing as npt
 
-from . import drive, packed, plant_params, plant_kernel as pk
+from . import drive, packed, plant_commands as pc, plant_params, plant_kernel as pk
 from .fast import as_f64, load_arrays
 from .actuators import LinearActuatorModel, ServoModel, Status, actuator_models
 from .eom import mass_matrix_and_bias
@@ -88,7 +88,8 @@ METHOD = "rk2"
 METHODS = ("euler", "rk2", "rk4")
 DYNAMICS = ("coupled", "kinematic")
 POSITION, VELOCITY, EFFORT = 0, 1, 2
-assert pk.EFFORT == EFFORT
+assert pk.EFFORT == EFFORT and (pc.POSITION, pc.VELOCITY) == (POSITION, VELOCITY)
+SHAPE = (N_CONTROL,)
 MODES = ("position", "velocity", "effort")
 FAULTED = "faulted"
 BUSES = ("servo", "linear")
@@ -169,16 +170,23 @@ class Plant:
         self.powered = bool(powered)
         self.stalled = np.zeros(N_CONTROL, bool)
         self.frozen = np.zeros(N_CONTROL, bool)
-        self.mode = np.full(N_CONTROL, POSITION)
+        self._any_frozen = False  # some sensor is frozen (set_frozen, frozen's only writer, keeps it)
+        self.mode = np.full(N_CONTROL, POSITION, dtype=np.int64)
         self._any_velocity = False  # some mode is VELOCITY
-        self._all = np.ones(N_CONTROL, bool)
-        self._all.flags.writeable = False
-        self.command = self.q.copy()  # as given (position mode), for the status
-        self.target = self.q.copy()  # position the controller drives to (clamped)
+        self._all = np.ones(N_CONTROL, bool)  # the mask of "all" (never written)
+        self._no_qdd = np.zeros(N_CONTROL)  # a position command's acceleration when none is given (never written)
+        # the position commands as one block for the compiled command (plant_commands' rows), the named
+        # attributes views of its rows, written in place only
+        self._cmd = np.zeros((pc.N_CMD, N_CONTROL))
+        self.command, self.target, self.qdd_command = (self._cmd[r] for r in (pc.COMMAND, pc.TARGET, pc.QDD))
+        self.command[:] = self.q  # as given (position mode), for the status
+        self.target[:] = self.q  # position the controller drives to (clamped)
+        # (qdd_command: kinematic mode, the command's acceleration, for the load)
         self.clamped = np.zeros(N_CONTROL, bool)
         self.velocity_command = np.zeros(N_CONTROL)
         self.effort_command = np.zeros(N_CONTROL)
-        self.qdd_command = np.zeros(N_CONTROL)  # kinematic mode: the command's acceleration, for the load
+        self.command_position(self.q)  # compiled (or loaded from numba's cache) now, not at the first command
+        self.out_of_range(self.q)
         self.steps = 0
         self._step_status = [Status.OK] * N_CONTROL  # kinematic mode
         # coupled mode: the rods whose limit switch has cut the power (the drive in kinematic mode)
@@ -243,6 +251,7 @@ class Plant:
         meas = np.vstack([self.q, self.qd, self.effort])
         self._held[:, new] = meas[:, new]
         self.frozen = mask
+        self._any_frozen = bool(mask.any())
 
     def _mask(self, mask: npt.ArrayLike) -> np.ndarray:
         m = np.asarray(mask, dtype=bool)
@@ -281,27 +290,32 @@ class Plant:
         """Position commands (rad, m) for the actuators of ``mask`` (default all); ``qdd`` the
         command's acceleration (the kinematic mode's load). Returns the mask of the commands clamped to
         the admissible range."""
-        q, m = self._select(q, mask, "position command")
-        a = np.zeros(N_CONTROL) if qdd is None else self._select(qdd, mask, "acceleration command")[0]
-        lo, hi = self.range[:, 0], self.range[:, 1]
-        if mask is None:
-            # all 13, as below without the boolean indexing (a few microseconds a command at 1 kHz)
-            clamped = (q < lo) | (q > hi)
-            self.mode[:] = POSITION
-            self._any_velocity = False
-            self.command[:] = q
-            np.minimum(np.maximum(q, lo), hi, out=self.target)
-            self.clamped[:] = clamped
-            self.qdd_command[:] = a
-            return clamped
-        clamped = m & ((q < lo) | (q > hi))
-        self.mode[m] = POSITION
-        self._any_velocity = bool((self.mode == VELOCITY).any())
-        self.command[m] = q[m]
-        self.target[m] = np.clip(q[m], lo[m], hi[m])
-        self.clamped[m] = clamped[m]
-        self.qdd_command[m] = a[m]
+        # one compiled call (plant_commands.command_position) on arrays of the one type it is compiled for
+        v = as_f64(q)
+        m = self._all if mask is None else np.ascontiguousarray(mask, dtype=np.bool_)
+        a = self._no_qdd if qdd is None else as_f64(qdd)
+        if v.shape != SHAPE or m.shape != SHAPE or a.shape != SHAPE:
+            self._select(q, mask, "position command")  # they raise, naming what is wrong, in this order
+            if qdd is not None:
+                self._select(qdd, mask, "acceleration command")
+        clamped = np.empty(N_CONTROL, bool)
+        bad, self._any_velocity = pc.command_position(self._par, self._cmd, self.mode, self.clamped, v, m, a,
+                                                      qdd is not None, clamped)
+        if bad >= 0:
+            what, x = ("position command", v) if bad < N_CONTROL else ("acceleration command", a)
+            k = bad % N_CONTROL
+            raise ValueError(f"{what} of {CONTROL_NAMES[k]} is {x[k]!r}, not a finite number")
         return clamped
+
+    def out_of_range(self, q: npt.ArrayLike, mask: npt.ArrayLike | None = None) -> tuple[int, int]:
+        """(how many, the first) of the position commands ``q`` of the actuators of ``mask`` (default all)
+        that :meth:`command_position` would clamp to the admissible range; the first is -1 if none is."""
+        v = as_f64(q)
+        m = self._all if mask is None else np.ascontiguousarray(mask, dtype=np.bool_)
+        if v.shape != SHAPE or m.shape != SHAPE:
+            raise ValueError(f"13 positions and a mask of 13, got shapes {v.shape} and {m.shape}")
+        n, first = pc.out_of_range(self._par, v, m)
+        return int(n), int(first)
 
     def command_velocity(self, v: npt.ArrayLike, mask: npt.ArrayLike | None = None) -> None:
         """Velocity commands (rad/s, m/s): the position target moves at v (module docstring)."""
@@ -369,7 +383,7 @@ class Plant:
         tgt = self.target + self.velocity_command * self.dt
         tgt = np.clip(tgt, self.q - lead, self.q + lead)
         tgt = np.clip(tgt, self.range[:, 0], self.range[:, 1])
-        self.target = np.where(vel, tgt, self.target)
+        self.target[:] = np.where(vel, tgt, self.target)  # in place: a row of the command block
 
     def _drive(self, t: float, q: np.ndarray, qd: np.ndarray, switches: bool = True) -> np.ndarray:
         """The 13 efforts the actuators exert at (q, qd) under the current commands: exactly the
@@ -462,8 +476,8 @@ class Plant:
 
     def measure(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Position, velocity, effort as the sensors report them: frozen sensors hold their value."""
-        meas = np.vstack([self.q, self.qd, self.effort])
-        if self.frozen.any():
+        meas = np.array((self.q, self.qd, self.effort))  # the caller's: rows of one new block
+        if self._any_frozen:
             meas[:, self.frozen] = self._held[:, self.frozen]
         return meas[0], meas[1], meas[2]
 
@@ -545,15 +559,18 @@ class Sensors:
         self._rng = np.random.default_rng(seed)
 
     def record(self, t: float, q: npt.ArrayLike, qd: npt.ArrayLike, effort: npt.ArrayLike,
-               frozen: npt.ArrayLike | None = None) -> None:
-        """A measurement taken at t (s)."""
-        q, qd, effort = (np.array(x, dtype=float) for x in (q, qd, effort))
-        live = np.ones(q.shape, bool) if frozen is None else ~np.asarray(frozen, bool)
-        if self.position_std > 0.0:
-            q += np.where(live, self._rng.normal(0.0, self.position_std, q.shape), 0.0)
-        if self.velocity_std > 0.0:
-            qd += np.where(live, self._rng.normal(0.0, self.velocity_std, qd.shape), 0.0)
-        self._line.append((float(t), q, qd, effort))
+               frozen: npt.ArrayLike | None = None, copy: bool = True) -> None:
+        """A measurement taken at t (s). ``copy`` False: q, qd, effort are float arrays the caller gives
+        up (as Plant.measure returns them): the delay line keeps them, the noise is added to them."""
+        take = np.array if copy else np.asarray  # (asarray: the caller's float arrays themselves)
+        qa, qda, ea = take(q, dtype=float), take(qd, dtype=float), take(effort, dtype=float)
+        if self.position_std > 0.0 or self.velocity_std > 0.0:
+            live = np.ones(qa.shape, bool) if frozen is None else ~np.asarray(frozen, bool)
+            if self.position_std > 0.0:
+                qa += np.where(live, self._rng.normal(0.0, self.position_std, qa.shape), 0.0)
+            if self.velocity_std > 0.0:
+                qda += np.where(live, self._rng.normal(0.0, self.velocity_std, qda.shape), 0.0)
+        self._line.append((float(t), qa, qda, ea))
 
     def read(self, t: float) -> tuple[float, np.ndarray, np.ndarray, np.ndarray] | None:
         """(t_measured, q, qd, effort) of the newest measurement taken at or before t - latency, or

@@ -95,6 +95,9 @@ CLOCK_TOPIC = "/clock"  # absolute, as rclpy's TimeSource subscribes to it
 FIELD_MODES = {"position": POSITION, "velocity": VELOCITY, "effort": EFFORT}
 DIAG_EVERY_NS = 50_000_000  # statuses are costly next to a step: looked at for a change at most 20 times a second
 SOURCES = {"setpoint": "set-point", "command": "command"}  # the command streams, as refusals name them
+# The steady clock as an int (ns): rcl's steady time is clock_gettime(CLOCK_MONOTONIC), which
+# time.monotonic_ns reads without the Time object rclpy's Clock.now() builds (the timer keeps its steady Clock).
+_steady_ns = time.monotonic_ns
 
 def _scenario_start() -> list[float]:
     motion = load_motion_param("")
@@ -170,6 +173,8 @@ class HardwareSimNode(LifecycleNode):
         self._timer: Any = None
         self._clock_pub: Any = None
         self._clock_sent_ns = -1
+        clock_msg = ClockMsg()
+        self._clock_out = messages.Serialized(clock_msg, clock_msg.clock, ())  # /clock's bytes, stamp refilled
         self.pacer: Pacer | None = None
         self._reset_counters()
         self.diagnostics = Diagnostics(self, self._collect)
@@ -266,7 +271,7 @@ class HardwareSimNode(LifecycleNode):
         self.sensors = Sensors(v["noise.position_std"], v["noise.velocity_std"], v["latency"], v["noise.seed"])
         self._reset_counters()
         # the plant starts at the first tick (no burst of steps at start): until then it rests
-        self.pacer = Pacer(plant.dt, self.get_clock().now().nanoseconds, self._steady.now().nanoseconds,
+        self.pacer = Pacer(plant.dt, self.get_clock().now().nanoseconds, _steady_ns(),
                            v["rate"], v["rate_factor"])
         self._measured = False
         self.states_pub = self.create_publisher(JointState, ACTUATOR_STATES, STREAM)
@@ -370,14 +375,14 @@ class HardwareSimNode(LifecycleNode):
         return self.commands.admit(source, ns, self._sim_ns())
 
     def _clamp_report(self, q: npt.NDArray[np.float64], mask: npt.NDArray[np.bool_]) -> None:
-        r = self._configured().range
-        out = mask & ((q < r[:, 0]) | (q > r[:, 1]))
-        if out.any():
+        plant = self._configured()
+        n, k = plant.out_of_range(q, mask)  # the clamp command_position will apply, told now
+        if n:
             self.clamped += 1
-            k = int(np.flatnonzero(out)[0])
+            r = plant.range
             self.get_logger().warning(
                 f"clamped position command of {CONTROL_NAMES[k]} ({q[k]:.6g}) to its range "
-                f"[{r[k, 0]:.6g}, {r[k, 1]:.6g}]" + (f" and {int(out.sum()) - 1} more" if out.sum() > 1 else ""),
+                f"[{r[k, 0]:.6g}, {r[k, 1]:.6g}]" + (f" and {n - 1} more" if n > 1 else ""),
                 throttle_duration_sec=1.0)
             self._diag_soon()
 
@@ -438,14 +443,15 @@ class HardwareSimNode(LifecycleNode):
         plant, pacer, sensors = self.plant, self.pacer, self.sensors
         if plant is None or pacer is None or sensors is None:
             return
-        wall = self._steady.now().nanoseconds
+        wall = _steady_ns()
         n = pacer.steps(wall, plant.t)
         cost = 0  # of the steps with their commands, not of the publications between them
         stepped = 0
+        commands, perf_ns = self.commands, time.perf_counter_ns
         for i in range(n):
-            t0 = time.perf_counter_ns()
-            if self.commands:
-                self.commands.apply_due(plant, self._sim_ns())
+            t0 = perf_ns()
+            if commands:
+                commands.apply_due(plant, pacer.stamp_ns(plant.t))
             try:
                 plant.step()
             except PlantError as exc:
@@ -456,7 +462,7 @@ class HardwareSimNode(LifecycleNode):
                 pacer.skip(n - i)
                 self._diag_soon()
                 break
-            cost += time.perf_counter_ns() - t0
+            cost += perf_ns() - t0
             stepped += 1
             # every state due for publication is published, stamped at its own time: a late tick
             # catches up by steps
@@ -486,12 +492,12 @@ class HardwareSimNode(LifecycleNode):
         ns = self._sim_ns()
         if ns != self._clock_sent_ns:
             self._clock_sent_ns = ns
-            self._clock_pub.publish(ClockMsg(clock=messages.ns_to_stamp(ns)))
+            self._clock_pub.publish(self._clock_out.fill_ns(ns))
 
     def _measure(self, plant: Plant, pacer: Pacer, sensors: Sensors) -> None:
         self._measured = True
-        q, qd, eff = plant.measure()
-        sensors.record(pacer.since_epoch(plant.t), q, qd, eff, plant.frozen)
+        q, qd, eff = plant.measure()  # new arrays: the delay line keeps them as they are
+        sensors.record(pacer.since_epoch(plant.t), q, qd, eff, plant.frozen, copy=False)
 
     def _publish(self, plant: Plant, pacer: Pacer, sensors: Sensors) -> None:
         m = sensors.read(pacer.since_epoch(plant.t))
