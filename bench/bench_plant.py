@@ -21,7 +21,17 @@ of one statuses() call; then the mean and median over the scenario's steps as
 the node runs them. The "exact" command (evaluated at every stage) needs a
 Python command, so it runs on the oracle.
 
+The node's tick (``--node``, inside tools/isolated): the hardware_sim node at
+1 kHz as users run it, a set-point of the scenario arriving each millisecond
+through the middleware and a subscriber on both state topics (so publishing
+serializes and delivers): the wall time of its set-point callback, of its tick
+(commands applied, the step, the state measured and published twice, /clock
+with ``publish_clock``) and of both, per millisecond, median and p99 (best of
+``--rounds`` rounds); the node's own timer is stopped and the bench calls the
+tick each millisecond, so that every tick takes one step.
+
     .venv/bin/python bench/bench_plant.py [--quick]
+    tools/isolated .venv/bin/python bench/bench_plant.py --node [--seconds 3] [--rounds 3]
 """
 from __future__ import annotations
 
@@ -76,10 +86,137 @@ def run_plant(model, motion, method, dt, held):
     return np.array(qs)[on_grid], k[on_grid]
 
 
+def _node_round(node_cls, seconds: float, clock: bool) -> dict[str, np.ndarray]:
+    """One round of the node's tick: per millisecond, the set-point callback's and the tick's wall time (ns)."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+    from sensor_msgs.msg import JointState
+    from trajectory_msgs.msg import JointTrajectory
+
+    from handarm_ros.nodes import messages
+    from handarm_ros.nodes.qos import ACTUATOR_STATES, ROBOT_JOINT_STATES, SETPOINT, STREAM
+
+    motion = load_motion()
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    node = node_cls(context=ctx, parameter_overrides=[
+        Parameter("autostart", value=False), Parameter("rate", value=1000.0),
+        Parameter("publish_clock", value=clock)])
+    sp_ns: list[int] = []
+    on_setpoint = node._on_setpoint
+
+    def timed_setpoint(msg):  # the subscription's callback, as rclpy calls it
+        t0 = time.perf_counter_ns()
+        on_setpoint(msg)
+        sp_ns.append(time.perf_counter_ns() - t0)
+
+    node._on_setpoint = timed_setpoint  # before configure creates the subscription
+    sink = rclpy.create_node("bench_sink", context=ctx)
+    got = [0]
+    for topic in (ACTUATOR_STATES, ROBOT_JOINT_STATES):
+        sink.create_subscription(JointState, topic, lambda m: got.__setitem__(0, got[0] + 1), STREAM)
+    pub = sink.create_publisher(JointTrajectory, SETPOINT, STREAM)
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(node)
+    ex.add_node(sink)
+    try:
+        node.trigger_configure()
+        node.trigger_activate()
+        node._timer.cancel()  # the bench calls the tick itself, each millisecond
+        while not (pub.get_subscription_count() and node.states_pub.get_subscription_count()
+                   and node.mirror_pub.get_subscription_count()):
+            ex.spin_once(timeout_sec=0.01)
+        n = int(seconds * 1000)
+        tt = motion.t_start + (np.arange(n) * DT) % (motion.t_end - motion.t_start)
+        q, qd, qdd = motion.evaluate(tt)
+        msgs = [messages.setpoint_msg(messages.ns_to_stamp(0), q[k], qd[k], qdd[k]) for k in range(n)]
+        tick_ns = np.empty(n, dtype=np.int64)
+        steps = np.empty(n, dtype=np.int64)
+        clock_ = node.get_clock()
+        node._tick()
+        # each tick half a step after the step it is due for (the pacer counts from this first tick): one
+        # step a tick, however the wake-up jitters within half a millisecond
+        next_ns = node.pacer._wall0 + 500_000
+        for k in range(n):
+            next_ns += 1_000_000
+            now = time.monotonic_ns()
+            if next_ns < now:  # a stall: the next tick is the next one on the schedule, as rcl's timers keep it
+                next_ns += (now - next_ns) // 1_000_000 * 1_000_000 + 1_000_000
+            m = msgs[k]
+            s = clock_.now().nanoseconds
+            m.header.stamp.sec, m.header.stamp.nanosec = divmod(s, 1_000_000_000)
+            before = len(sp_ns)
+            pub.publish(m)
+            deadline = time.monotonic() + 1.0
+            while len(sp_ns) == before and time.monotonic() < deadline:
+                ex.spin_once(timeout_sec=0.01)
+            while len(sp_ns) == before:
+                sp_ns.append(0)  # never arrived (not expected)
+            while time.monotonic_ns() < next_ns:
+                ex.spin_once(timeout_sec=0.0001)
+            s0 = node.plant.steps
+            t0 = time.perf_counter_ns()
+            node._tick()
+            tick_ns[k] = time.perf_counter_ns() - t0
+            steps[k] = node.plant.steps - s0
+        sp = np.array(sp_ns[-n:], dtype=np.int64)
+        return {"set-point callback": sp, "tick": tick_ns, "set-point + tick": sp + tick_ns, "steps": steps,
+                "states": np.array([got[0]]), "applied": np.array([node.applied])}
+    finally:
+        ex.shutdown()
+        node.destroy_node()
+        sink.destroy_node()
+        ctx.try_shutdown()
+
+
+def tick_figures(r: dict[str, np.ndarray]) -> dict[str, tuple[float, float]]:
+    """(median, p99) in us of one round's callbacks: over the ticks that took one step (the nominal tick),
+    and the tick over all ticks (a tick after a stall of the bench's own loop takes the catch-up steps)."""
+    one = r["steps"] == 1
+    out = {}
+    for key in ("set-point callback", "tick", "set-point + tick"):
+        x = r[key][one] * 1e-3
+        out[key] = (float(np.median(x)), float(np.percentile(x, 99)))
+    x = r["tick"] * 1e-3
+    out["tick, all ticks"] = (float(np.median(x)), float(np.percentile(x, 99)))
+    return out
+
+
+def node_tick(seconds: float, rounds: int, node_cls=None, label: str = "") -> None:
+    """Print the node's tick figures: median and p99 (us), best of the rounds."""
+    if node_cls is None:
+        from handarm_ros.nodes.hardware_sim import HardwareSimNode as node_cls
+    for clock in (False, True):
+        best: dict[str, list[float]] = {}
+        one_step = []
+        for _ in range(rounds):
+            r = _node_round(node_cls, seconds, clock)
+            one_step.append(float(np.mean(r["steps"] == 1)))
+            for key, (med, p99) in tick_figures(r).items():
+                b = best.setdefault(key, [np.inf, np.inf])
+                b[0], b[1] = min(b[0], med), min(b[1], p99)
+        print(f"hardware_sim node tick at 1 kHz{label}, a set-point each ms, publish_clock {clock} "
+              f"({seconds:g} s x {rounds}, best of each; ticks of one step: {min(one_step) * 100:.1f} % or more), "
+              f"load {' '.join(f'{x:.2f}' for x in os.getloadavg())}:")
+        for key, (med, p99) in best.items():
+            print(f"  {key:20s} median {med:6.1f} us  p99 {p99:6.1f} us")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="timings only")
+    ap.add_argument("--node", action="store_true", help="only the node's tick (inside tools/isolated)")
+    ap.add_argument("--seconds", type=float, default=3.0, help="of each round of the node's tick")
+    ap.add_argument("--rounds", type=int, default=3, help="rounds of the node's tick")
     args = ap.parse_args(argv)
+    if args.node:
+        if os.environ.get("HANDARM_NET_ISOLATED") != "1":
+            print("bench_plant --node: run it inside tools/isolated", file=sys.stderr)
+            return 2
+        print(f"load average at start: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+        node_tick(args.seconds, args.rounds)
+        return 0
     model = load_model()
     motion = load_motion()
     from handarm_ros.core.dynamics import efforts
