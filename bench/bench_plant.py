@@ -172,7 +172,8 @@ def _node_round(node_cls, seconds: float, clock: bool) -> dict[str, np.ndarray]:
 
 def tick_figures(r: dict[str, np.ndarray]) -> dict[str, tuple[float, float]]:
     """(median, p99) in us of one round's callbacks: over the ticks that took one step (the nominal tick),
-    and the tick over all ticks (a tick after a stall of the bench's own loop takes the catch-up steps)."""
+    the tick over all ticks (a tick after a stall of the bench's own loop takes the catch-up steps), and the
+    ticks of k > 1 steps (at least 5 of them)."""
     one = r["steps"] == 1
     out = {}
     for key in ("set-point callback", "tick", "set-point + tick"):
@@ -180,6 +181,10 @@ def tick_figures(r: dict[str, np.ndarray]) -> dict[str, tuple[float, float]]:
         out[key] = (float(np.median(x)), float(np.percentile(x, 99)))
     x = r["tick"] * 1e-3
     out["tick, all ticks"] = (float(np.median(x)), float(np.percentile(x, 99)))
+    for k in range(2, int(r["steps"].max(initial=0)) + 1):  # what a late tick costs: its catch-up steps
+        x = r["tick"][r["steps"] == k] * 1e-3
+        if x.size >= 5:
+            out[f"tick of {k} steps"] = (float(np.median(x)), float(np.percentile(x, 99)))
     return out
 
 

@@ -23,6 +23,8 @@ from .admission import StampGate
 from .plant import EFFORT, POSITION, VELOCITY
 
 MAX_QUEUE = 10_000
+# a Command from its fields without NamedTuple's keyword-capable __new__ (a set-point each ms)
+_new_command = tuple.__new__
 
 
 class Commandable(Protocol):
@@ -93,7 +95,7 @@ class CommandQueue:
         gate = self.gates[source]
         note = gate.last_reanchor if gate.accept(ns) else ""
         self._arrivals += 1
-        heapq.heappush(self._heap, Command(ns, self._arrivals, mode, values, mask, qdd))
+        heapq.heappush(self._heap, _new_command(Command, (ns, self._arrivals, mode, values, mask, qdd)))
         return note
 
     def next_stamp_ns(self) -> int | None:
@@ -104,17 +106,17 @@ class CommandQueue:
         returns how many."""
         heap = self._heap
         n = 0
-        while heap and heap[0].stamp_ns <= now_ns:
-            c = heapq.heappop(heap)
-            if c.mode == POSITION:
-                plant.command_position(c.values, c.mask, c.qdd)
-            elif c.mode == VELOCITY:
-                plant.command_velocity(c.values, c.mask)
+        while heap and heap[0][0] <= now_ns:  # (stamp_ns, arrival, ...)
+            stamp_ns, _, mode, values, mask, qdd = heapq.heappop(heap)
+            if mode == POSITION:
+                plant.command_position(values, mask, qdd)
+            elif mode == VELOCITY:
+                plant.command_velocity(values, mask)
             else:
-                plant.command_effort(c.values, c.mask)
+                plant.command_effort(values, mask)
             n += 1
-            self.last_applied_stamp_ns = c.stamp_ns
-            if c.stamp_ns and now_ns - c.stamp_ns > self.late_ns:
+            self.last_applied_stamp_ns = stamp_ns
+            if stamp_ns and now_ns - stamp_ns > self.late_ns:
                 self.applied_late += 1
         self.applied += n
         return n

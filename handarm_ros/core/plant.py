@@ -409,8 +409,9 @@ class Plant:
             tf, tm = tf[0], tm[0]
         out = np.empty((3, N_CONTROL))
         latch = np.empty(N_CONTROL, dtype=np.int64)
-        status = pk.coupled_step(*self._blobs, g, tf, tm, self._par, self.powered, as_f64(self.target),
-                                 self.mode, as_f64(self.effort_command), self.stalled, self.latch,
+        # the command arrays are the plant's own, written in place (float64, contiguous); q and qd may be set
+        status = pk.coupled_step(*self._blobs, g, tf, tm, self._par, self.powered, self.target,
+                                 self.mode, self.effort_command, self.stalled, self.latch,
                                  as_f64(self.q), as_f64(self.qd), float(h), int(self.substeps),
                                  pk.METHOD_CODES[self.method], out, latch)
         if status:
