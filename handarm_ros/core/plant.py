@@ -41,7 +41,8 @@ is not finite or the linkages cannot assemble there.
 Commands (per actuator, any subset):
 
 * position: clamped to the admissible range (servo range, finger usable
-  stroke), the clamp reported; the controller of the actuator model follows it.
+  stroke), the clamp reported; the controller of the actuator model follows it
+  (one compiled pass a command, ``core.plant_commands``: a set-point each ms).
   A rod commanded to a stroke end is driven by polarity onto its limit switch
   (rather than stopping within its deadband, 0.1 mm short).
 * velocity: the servos take position pulses and the rods' controller a
