@@ -131,7 +131,7 @@ class Plant:
         self.efforts_fn = efforts_fn or id_efforts
         self.actuators = actuator_models(model)
         self.is_servo = np.array([a.kind == "servo" for a in model.actuators])
-        self.range = np.array(model.admissible_ranges, dtype=float)  # hard stops, command clamp
+        self.range = np.array(model.admissible_ranges, dtype=float)  # hard stops, command clamp (13, 2), C order
         acts = self.actuators
         # the actuators' parameters as one block for the compiled step (plant_kernel's rows); the named
         # attributes are views of its rows
@@ -300,7 +300,7 @@ class Plant:
             if qdd is not None:
                 self._select(qdd, mask, "acceleration command")
         clamped = np.empty(N_CONTROL, bool)
-        bad, self._any_velocity = pc.command_position(self._par, self._cmd, self.mode, self.clamped, v, m, a,
+        bad, self._any_velocity = pc.command_position(self.range, self._cmd, self.mode, self.clamped, v, m, a,
                                                       qdd is not None, clamped)
         if bad >= 0:
             what, x = ("position command", v) if bad < N_CONTROL else ("acceleration command", a)
@@ -315,7 +315,7 @@ class Plant:
         m = self._all if mask is None else np.ascontiguousarray(mask, dtype=np.bool_)
         if v.shape != SHAPE or m.shape != SHAPE:
             raise ValueError(f"13 positions and a mask of 13, got shapes {v.shape} and {m.shape}")
-        n, first = pc.out_of_range(self._par, v, m)
+        n, first = pc.out_of_range(self.range, v, m)
         return int(n), int(first)
 
     def command_velocity(self, v: npt.ArrayLike, mask: npt.ArrayLike | None = None) -> None:

@@ -14,8 +14,11 @@ import math
 
 from numba import njit
 
-from .plant_kernel import HI, LO
 from .workspace import BOOL, F64, I64
+
+# The kernels take the admissible ranges (Plant.range, (13, 2): lower, upper) rather than rows of another
+# module's parameter block: numba's cache key is this file alone, a constant imported from elsewhere would be
+# compiled in stale after a change there.
 
 # rows of Plant._cmd: the position command as given, the controller's (clamped) target, the command's
 # acceleration
@@ -25,12 +28,12 @@ POSITION, VELOCITY = 0, 1  # the command modes of plant.POSITION, plant.VELOCITY
 
 
 @njit(cache=True)
-def out_of_range(par: F64, q: F64, mask: BOOL) -> tuple[int, int]:
-    """(how many, the first) of the actuators of ``mask`` commanded beyond their admissible range (the
-    parameter block's LO, HI rows); the first is -1 if none is."""
+def out_of_range(ranges: F64, q: F64, mask: BOOL) -> tuple[int, int]:
+    """(how many, the first) of the actuators of ``mask`` commanded beyond their admissible range; the
+    first is -1 if none is."""
     n, first = 0, -1
     for k in range(q.shape[0]):
-        if mask[k] and (q[k] < par[LO, k] or q[k] > par[HI, k]):
+        if mask[k] and (q[k] < ranges[k, 0] or q[k] > ranges[k, 1]):
             if first < 0:
                 first = k
             n += 1
@@ -38,7 +41,7 @@ def out_of_range(par: F64, q: F64, mask: BOOL) -> tuple[int, int]:
 
 
 @njit(cache=True)
-def command_position(par: F64, cmd: F64, mode: I64, clamped: BOOL, q: F64, mask: BOOL, qdd: F64, has_qdd: bool,
+def command_position(ranges: F64, cmd: F64, mode: I64, clamped: BOOL, q: F64, mask: BOOL, qdd: F64, has_qdd: bool,
                      out: BOOL) -> tuple[int, bool]:
     """The position commands ``q`` (and accelerations ``qdd`` if ``has_qdd``, else 0) of the actuators of
     ``mask`` into the plant's command rows ``cmd``, ``mode`` and ``clamped``; ``out``: the mask of those
@@ -55,7 +58,7 @@ def command_position(par: F64, cmd: F64, mode: I64, clamped: BOOL, q: F64, mask:
     any_velocity = False
     for k in range(n):
         if mask[k]:
-            lo, hi = par[LO, k], par[HI, k]
+            lo, hi = ranges[k, 0], ranges[k, 1]
             x = q[k]
             mode[k] = POSITION
             cmd[COMMAND, k] = x
