@@ -40,12 +40,25 @@ NODES = ("trajectory_generator", "hardware_sim", "kinematics", "inverse_dynamics
 
 
 def _measurer(context=None):
+    """The measuring node. Its stream subscriptions are raw (the CDR bytes): it only counts messages and
+    reads their header stamps, from the bytes (messages.header_stamp; deserialized where those are not
+    little-endian CDR). A Python message object per input (some 20 us, four streams at the rate) would
+    load the executor it shares with the nodes in --mode one, and its own process's core otherwise."""
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.node import Node
     from sensor_msgs.msg import JointState
     from trajectory_msgs.msg import JointTrajectory
 
-    from handarm_ros.nodes.messages import stamp_to_ns
+    from handarm_ros.nodes.messages import deserialize, header_stamp, stamp_to_ns
+
+    def stamp_ns(blob, typ):
+        stamp = header_stamp(blob)
+        if stamp is None:
+            msg, _ = deserialize(blob, typ)
+            if msg is None:
+                return None
+            stamp = msg.header.stamp
+        return stamp_to_ns(stamp)
     from handarm_ros.nodes.qos import (ACTUATOR_EFFORTS, ACTUATOR_STATES, DIAGNOSTICS, DIAGNOSTICS_TOPIC,
                                        JOINT_STATES, SETPOINT, STREAM)
 
@@ -61,21 +74,25 @@ def _measurer(context=None):
             self.n_js = 0
             self.n_states = 0
             self.diag: dict[str, str] = {}
-            self.create_subscription(JointTrajectory, SETPOINT, self._sp, STREAM)
-            self.create_subscription(JointState, ACTUATOR_EFFORTS, self._eff, STREAM)
-            self.create_subscription(JointState, JOINT_STATES, self._js, STREAM)
-            self.create_subscription(JointState, ACTUATOR_STATES, self._states, STREAM)
+            self.create_subscription(JointTrajectory, SETPOINT, self._sp, STREAM, raw=True)
+            self.create_subscription(JointState, ACTUATOR_EFFORTS, self._eff, STREAM, raw=True)
+            self.create_subscription(JointState, JOINT_STATES, self._js, STREAM, raw=True)
+            self.create_subscription(JointState, ACTUATOR_STATES, self._states, STREAM, raw=True)
             self.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC, self._diag, DIAGNOSTICS)
 
         def _sp(self, m):
             if self.on:
-                self.sp.add(stamp_to_ns(m.header.stamp))
+                ns = stamp_ns(m, JointTrajectory)
+                if ns is not None:
+                    self.sp.add(ns)
 
         def _eff(self, m):
             # Efforts carry their set-point's stamp. They may arrive before this node has taken that
             # set-point from its own queue (two topics, no order between them): matched at the end.
             if self.on or self.draining:
-                ns = stamp_to_ns(m.header.stamp)
+                ns = stamp_ns(m, JointState)
+                if ns is None:
+                    return
                 self.answered.add(ns)
                 if self.on:
                     self.n_eff += 1

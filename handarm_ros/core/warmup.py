@@ -78,13 +78,15 @@ def warm(out: TextIO = sys.stderr) -> float:
     from .stream import ActuatorLoad, SampleDynamics, SampleKinematics
 
     def admission(model: Model) -> object:
-        # as the nodes' inputs call it: a message's array.array fields, or numpy zeros for the accelerations
+        # as the nodes' inputs call it: a message's array.array fields, or numpy zeros for the accelerations,
+        # or three aligned float64 views (a message read from its bytes, nodes.messages.RawReader)
         limits = SampleLimits(model.admissible_ranges, no_load_speeds(model))
         d = array.array("d", bytes(8 * N_CONTROL))
         out = np.zeros((3, N_CONTROL))
         order = np.arange(N_CONTROL, dtype=np.intp)
         limits.gather(d, d, d, order, out)
         limits.gather(d, d, np.zeros(N_CONTROL), order, out)
+        limits.gather(np.zeros(N_CONTROL), np.zeros(N_CONTROL), np.zeros(N_CONTROL), order, out)
         return ActuatorLoad(model).update(np.zeros(N_CONTROL), np.zeros(N_CONTROL))
 
     def eom(model: Model, q: np.ndarray, z: np.ndarray) -> np.ndarray:

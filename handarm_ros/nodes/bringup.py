@@ -139,7 +139,13 @@ def _fit(text: str, width: int) -> str:
 
 def make_monitor(node_cls: type[Node], context: Context | None = None, model: Model | None = None,
                  hardware: str = "", **kwargs: Any) -> Any:
-    """The status-line node (built here so that rclpy is imported lazily)."""
+    """The status-line node (built here so that rclpy is imported lazily).
+
+    Its subscriptions are raw (the CDR bytes, no message object): it only counts messages, and of the
+    efforts reads the stamp and the values, from the bytes when they are of inverse_dynamics' layout
+    (messages.RawReader), else from the deserialized message. In one process with the nodes, building
+    a Python message per input (some 20 us each, four streams at 1 kHz) would cost the executor that
+    also runs them several per cent of its time; a blob that is no message is not an effort."""
     from diagnostic_msgs.msg import DiagnosticArray
     from sensor_msgs.msg import JointState
     from trajectory_msgs.msg import JointTrajectory
@@ -147,7 +153,7 @@ def make_monitor(node_cls: type[Node], context: Context | None = None, model: Mo
     from ..core.model import CONTROL_NAMES
     from ..core.rating import load_ratio, rating_arrays, ratings
     from .diagnostics import OK
-    from .messages import stamp_to_ns
+    from .messages import deserialize, joint_state_reader, stamp_to_ns
     from .qos import ACTUATOR_EFFORTS, ACTUATOR_STATES, DIAGNOSTICS, DIAGNOSTICS_TOPIC, JOINT_STATES, SETPOINT, STREAM
 
     class Monitor(node_cls):  # type: ignore[misc,valid-type]  # a Node class chosen by the caller
@@ -161,20 +167,29 @@ def make_monitor(node_cls: type[Node], context: Context | None = None, model: Mo
             # the ratings of the sizing report and of inverse_dynamics' diagnostics: stall torque, nominal force
             self.ratings = rating_arrays(ratings(model)).effort if model is not None else None
             self.index = {n: i for i, n in enumerate(CONTROL_NAMES)}
+            self._effort_reader = joint_state_reader(CONTROL_NAMES)  # inverse_dynamics' efforts message
             sub = self.create_subscription
-            sub(JointTrajectory, SETPOINT, lambda m: self.rates["setpoint"].add(), STREAM)
-            sub(JointState, ACTUATOR_STATES, lambda m: self.rates["states"].add(), STREAM)
-            sub(JointState, JOINT_STATES, lambda m: self.rates["joint_states"].add(), STREAM)
-            sub(JointState, ACTUATOR_EFFORTS, self._efforts, STREAM)
+            sub(JointTrajectory, SETPOINT, lambda m: self.rates["setpoint"].add(), STREAM, raw=True)
+            sub(JointState, ACTUATOR_STATES, lambda m: self.rates["states"].add(), STREAM, raw=True)
+            sub(JointState, JOINT_STATES, lambda m: self.rates["joint_states"].add(), STREAM, raw=True)
+            sub(JointState, ACTUATOR_EFFORTS, self._efforts_raw, STREAM, raw=True)
             sub(DiagnosticArray, DIAGNOSTICS_TOPIC, self._diagnostics, DIAGNOSTICS)
             self.t0 = time.monotonic()
 
-        def _efforts(self, msg: Any) -> None:
+        def _efforts_raw(self, blob: bytes) -> None:
+            reader = self._effort_reader
+            if reader.take(blob):  # the 13 names in CONTROL_NAMES order: the efforts as they are
+                return self._efforts(reader.stamp(blob), CONTROL_NAMES, reader.views[2])
+            msg, _ = deserialize(blob, JointState)
+            if msg is not None:
+                self._efforts(msg.header.stamp, msg.name, msg.effort)
+
+        def _efforts(self, stamp: Any, names: Any, efforts: Any) -> None:
             self.rates["efforts"].add()
-            self.latency.add((self.get_clock().now().nanoseconds - stamp_to_ns(msg.header.stamp)) * 1e-6)
-            if self.ratings is not None and len(msg.effort) == len(msg.name):
+            self.latency.add((self.get_clock().now().nanoseconds - stamp_to_ns(stamp)) * 1e-6)
+            if self.ratings is not None and len(efforts) == len(names):
                 effort = np.zeros(len(self.ratings))
-                for n, e in zip(msg.name, msg.effort, strict=True):
+                for n, e in zip(names, efforts, strict=True):
                     i = self.index.get(n)
                     if i is not None:
                         effort[i] = e

@@ -273,7 +273,9 @@ class HardwareSimNode(LifecycleNode):
         self.mirror_pub = self.create_publisher(JointState, ROBOT_JOINT_STATES, STREAM)
         self._states_out = messages.JointStateOut(CONTROL_NAMES)  # names set once, refilled per state
         self._pubs = [self.states_pub, self.mirror_pub]
-        self._subs = [self.create_subscription(JointTrajectory, SETPOINT, self._on_setpoint, STREAM),
+        # the set-points as their CDR bytes, read from them when of SetpointOut's layout (_on_setpoint_raw)
+        self._sp_reader, self._sp_order = messages.setpoint_reader(CONTROL_NAMES), np.arange(N_CONTROL)
+        self._subs = [self.create_subscription(JointTrajectory, SETPOINT, self._on_setpoint_raw, STREAM, raw=True),
                       self.create_subscription(JointState, ROBOT_JOINT_COMMAND, self._on_command,
                                                STREAM)]
         self._set_clock(v["publish_clock"])
@@ -387,11 +389,33 @@ class HardwareSimNode(LifecycleNode):
         if note:
             self.get_logger().warning(note)
 
+    def _on_setpoint_raw(self, blob: bytes) -> None:
+        # The usual set-point (SetpointOut's layout, the names of the last one taken), all its values
+        # finite, read from its bytes: what read_setpoint returns of it (q and qdd in CONTROL_NAMES order,
+        # copies); anything else deserialized and taken as a message, which gives the reasons.
+        reader = self._sp_reader
+        rows = reader.rows  # (SetpointOut's three arrays are evenly spaced: never None)
+        if rows is not None and reader.take(blob) and np.isfinite(rows).all():
+            order = self._sp_order
+            stamp = reader.stamp(blob)
+            return self._setpoint(stamp.sec * 1_000_000_000 + stamp.nanosec, rows[0][order], rows[2][order])
+        msg, why = messages.deserialize(blob, JointTrajectory)
+        if msg is None:
+            return self._refuse("setpoint", why)
+        self._on_setpoint(msg)
+
     def _on_setpoint(self, msg: JointTrajectory) -> None:
         try:
             ns, q, _, qdd = messages.read_setpoint(msg)
         except messages.BadMessage as exc:
             return self._refuse("setpoint", str(exc))
+        names = list(msg.joint_names)
+        if names != self._sp_reader.key:  # a new names list, valid (read_setpoint took it): its layout
+            self._sp_reader = messages.setpoint_reader(names)
+            self._sp_order = messages.name_order(names)
+        self._setpoint(ns, q, qdd)
+
+    def _setpoint(self, ns: int, q: npt.NDArray[np.float64], qdd: npt.NDArray[np.float64]) -> None:
         why = self._admit("setpoint", ns)
         if why:
             return self._refuse("setpoint", why)

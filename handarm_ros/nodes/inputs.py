@@ -70,7 +70,7 @@ PARAMS = (
 
 # compute(stamp, q, qd, qdd) publishes the node's outputs and returns None, or returns the reason it refuses
 Vector = npt.NDArray[np.float64]
-Compute = Callable[[Time, Vector, Vector, Vector], "str | None"]
+Compute = Callable[[messages.StampLike, Vector, Vector, Vector], "str | None"]
 
 _perf_ns = time.perf_counter_ns  # read twice a callback: one global lookup instead of an attribute chain
 
@@ -97,7 +97,7 @@ class MotionInput:
         self.compute_ns = 0  # callback time of the last accepted sample
         self.cost = CallbackCost()  # the callbacks' median and worst over the last second
         self.last_reason = ""
-        self.stamp: Time | None = None  # header stamp of the last accepted sample
+        self._stamp: messages.StampLike | None = None  # header stamp of the last accepted sample
         self._max_ns = 0
         self._refused_at_ns = -REFUSAL_HOLD_NS
         self._last_ns: int | None = None
@@ -128,10 +128,16 @@ class MotionInput:
         self._order = name_order(self._names)
         self._state_names: list[str] = list(CONTROL_NAMES)
         self._state_order = self._order
+        # The byte readers of the usual layouts (see _on_setpoint_raw), for the names lists above.
+        self._readers: dict[tuple[bool, tuple[str, ...]], messages.RawReader] = {}
+        self._sp_reader, self._sp_for = self._reader(self._names, True), self._names
+        self._st_reader, self._st_for = self._reader(self._state_names, False), self._state_names
         # The gather of both paths compiled (or loaded from numba's cache) now, not at the first sample.
         zeros = array.array("d", bytes(8 * N_CONTROL))
         self.limits.gather(zeros, zeros, zeros, self._order, self._sample)
         self.limits.gather(zeros, zeros, self._no_qdd, self._order, self._sample)
+        p, v, a = self._sp_reader.views  # the readers' aligned float64 views (both readers': one signature)
+        self.limits.gather(p, v, a, self._order, self._sample)
         self._clock = node.get_clock()
         self._clock_handle = self._clock.handle
         self._system_time = False  # see _time_source
@@ -159,11 +165,14 @@ class MotionInput:
         self.source = source
         self.gate.what = "state" if source == "measured" else "set-point"
         self.gate.strict = source == "measured"
+        # raw: the callbacks get the CDR bytes, read by a RawReader when of the usual layout (see
+        # messages.RawReader: rclpy's message objects cost more than the rest of the callback)
         if source == "measured":
-            self._sub = self.node.create_subscription(JointState, SOURCES[source], self._on_state, STREAM)
+            self._sub = self.node.create_subscription(JointState, SOURCES[source], self._on_state_raw, STREAM,
+                                                      raw=True)
         else:
-            self._sub = self.node.create_subscription(JointTrajectory, SOURCES[source], self._on_setpoint,
-                                                      STREAM)
+            self._sub = self.node.create_subscription(JointTrajectory, SOURCES[source], self._on_setpoint_raw,
+                                                      STREAM, raw=True)
         self.restart()
 
     def restart(self) -> None:
@@ -172,6 +181,12 @@ class MotionInput:
         self.estimator.reset()
         if self._on_restart is not None:
             self._on_restart()
+
+    @property
+    def stamp(self) -> Time | None:
+        """The header stamp of the last accepted sample (a Time built when asked: the fast paths keep a
+        messages.Stamp)."""
+        return None if self._stamp is None else messages.to_time(self._stamp)
 
     def set_cutoff(self, hz: float) -> None:
         self.estimator.cutoff_hz = float(hz)
@@ -207,8 +222,42 @@ class MotionInput:
         with handle:  # held while read, as Clock.now() does
             return int(handle.get_now().nanoseconds)
 
-    def _on_setpoint(self, msg: JointTrajectory) -> None:
+    def _on_setpoint_raw(self, blob: bytes) -> None:
         t0 = _perf_ns()
+        # The usual set-point (SetpointOut's layout, the names of the last one) read from its bytes and
+        # gathered in one compiled pass; anything else, and a sample gather refuses (for the reason), is
+        # deserialized and taken as a message (_on_setpoint).
+        if self._sp_for is not self._names:  # the checked path took a new names list: its layout
+            self._sp_reader, self._sp_for = self._reader(self._names, True), self._names
+        reader = self._sp_reader
+        if reader.take(blob):
+            p, v, a = reader.views
+            if self.limits.gather(p, v, a, self._order, self._sample) == ADMITTED:
+                stamp = reader.stamp(blob)
+                ns = self._stamp_admitted(stamp, "setpoint")
+                if ns is not None:
+                    self._accept(stamp, ns, self._q, self._qd, self._qdd, None, t0)
+                return
+        msg, why = messages.deserialize(blob, JointTrajectory)
+        if msg is None:
+            return self.refuse("setpoint", why)
+        self._on_setpoint(msg, t0)
+
+    def _reader(self, names: list[str], setpoint: bool) -> messages.RawReader:
+        """The RawReader of the set-points (or states) of these names, kept for a few names lists (a stream
+        that alternates between two orders does not rebuild one per message)."""
+        key = (setpoint, tuple(names))
+        reader = self._readers.get(key)
+        if reader is None:
+            if len(self._readers) >= 8:
+                self._readers.clear()
+            reader = self._readers[key] = (messages.setpoint_reader(names) if setpoint
+                                           else messages.joint_state_reader(names))
+        return reader
+
+    def _on_setpoint(self, msg: JointTrajectory, t0: int | None = None) -> None:
+        if t0 is None:
+            t0 = _perf_ns()
         # The usual set-point (one point, q, qd and qdd given, the names of the last one) in one compiled
         # pass over its arrays (SampleLimits.gather); anything else, and any refusal of its values, by the
         # readers and checks below, which give the reasons.
@@ -229,7 +278,7 @@ class MotionInput:
                     return
         self._on_setpoint_checked(msg, t0)
 
-    def _stamp_admitted(self, stamp: Time, kind: str) -> int | None:
+    def _stamp_admitted(self, stamp: messages.StampLike, kind: str) -> int | None:
         """The stamp in ns if the stamp rule admits it; else the sample is refused with the rule's reason."""
         ns = stamp.sec * 1_000_000_000 + stamp.nanosec
         why = self.gate.check(ns, self._now_ns())
@@ -262,8 +311,29 @@ class MotionInput:
     def _rates(self, qd: Vector, qdd: Vector) -> str | None:
         return self.limits.rates(qd, qdd)
 
-    def _on_state(self, msg: JointState) -> None:
+    def _on_state_raw(self, blob: bytes) -> None:
         t0 = _perf_ns()
+        # The usual state (JointStateOut's layout of position, velocity and effort, the names of the last
+        # one) read from its bytes, as _on_setpoint_raw reads a set-point; anything else as a message.
+        if self._st_for is not self._state_names:
+            self._st_reader, self._st_for = self._reader(self._state_names, False), self._state_names
+        reader = self._st_reader
+        if reader.take(blob):
+            views = reader.views
+            if self.limits.gather(views[0], views[1], self._no_qdd, self._state_order, self._sample) == ADMITTED:
+                stamp = reader.stamp(blob)
+                ns = self._stamp_admitted(stamp, "measured")
+                if ns is not None:
+                    self._estimate(stamp, ns, self._q, self._qd, True, t0)
+                return
+        msg, why = messages.deserialize(blob, JointState)
+        if msg is None:
+            return self.refuse("measured", why)
+        self._on_state(msg, t0)
+
+    def _on_state(self, msg: JointState, t0: int | None = None) -> None:
+        if t0 is None:
+            t0 = _perf_ns()
         # The usual state (the names of the last one, 13 positions and velocities) in one compiled pass
         # (SampleLimits.gather, zeros for the accelerations, which come from the estimator); anything
         # else, and any refusal of its values, by the reader and checks of _on_state_checked, which give
@@ -294,7 +364,8 @@ class MotionInput:
             return self.refuse("measured", why)
         self._estimate(msg.header.stamp, ns, f["position"], f["velocity"], False, t0)
 
-    def _estimate(self, stamp: Time, ns: int, q: Vector, qd: Vector, speeds_checked: bool, t0: int) -> None:
+    def _estimate(self, stamp: messages.StampLike, ns: int, q: Vector, qd: Vector, speeds_checked: bool,
+                  t0: int) -> None:
         """The accelerations of an admitted state, then their check; ``speeds_checked``: gather has
         compared the velocities already."""
         trial = _snapshot(self.estimator)
@@ -312,7 +383,7 @@ class MotionInput:
             return self.refuse("measured", why)
         self._accept(stamp, ns, q, qd, qdd, trial, t0)
 
-    def _accept(self, stamp: Time, ns: int, q: Vector, qd: Vector, qdd: Vector,
+    def _accept(self, stamp: messages.StampLike, ns: int, q: Vector, qd: Vector, qdd: Vector,
                 estimator: AccelerationEstimator | None, t0: int) -> None:
         reason = self._compute(stamp, q, qd, qdd)
         if reason is not None:
@@ -323,7 +394,7 @@ class MotionInput:
             self.node.get_logger().warning(self.gate.last_reanchor)
             self.node.diagnostics.changed()
         self._last_ns = ns
-        self.stamp = stamp
+        self._stamp = stamp
         self.samples = samples = self.samples + 1
         self._rate_count += 1
         self.compute_ns = cost = _perf_ns() - t0

@@ -55,7 +55,6 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState, PointCloud2
 from std_msgs.msg import ColorRGBA, Header, String
 from visualization_msgs.msg import Marker, MarkerArray
-from builtin_interfaces.msg import Time
 from rclpy.parameter import Parameter
 from diagnostic_msgs.msg import DiagnosticStatus
 import numpy.typing as npt
@@ -274,7 +273,7 @@ class InverseDynamicsNode(Node):
 
     # ------------------------------------------------------------------ compute and publish
 
-    def _compute(self, stamp: Time, q: npt.NDArray[np.float64], qd: npt.NDArray[np.float64],
+    def _compute(self, stamp: messages.StampLike, q: npt.NDArray[np.float64], qd: npt.NDArray[np.float64],
                  qdd: npt.NDArray[np.float64]) -> str | None:
         if self._wrench_expiry_ns is not None:
             now_ns = self.get_clock().now().nanoseconds

@@ -130,7 +130,7 @@ class KinematicsNode(Node):
 
     # ------------------------------------------------------------------ compute and publish
 
-    def _compute(self, stamp: Time, q: npt.NDArray[np.float64], qd: npt.NDArray[np.float64],
+    def _compute(self, stamp: messages.StampLike, q: npt.NDArray[np.float64], qd: npt.NDArray[np.float64],
                  qdd: npt.NDArray[np.float64]) -> str | None:
         sk = self.sample
         try:

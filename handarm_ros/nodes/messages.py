@@ -7,8 +7,9 @@ classes (:mod:`handarm_ros.bags.layouts`)."""
 from __future__ import annotations
 
 import array
+import struct
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, NamedTuple, TypeAlias
 
 import numpy as np
 import numpy.typing as npt
@@ -73,6 +74,23 @@ for _f in (ns_to_stamp, setpoint_msg, joint_state_msg, cloud_fields, cloud_msg, 
     _f.__doc__ = getattr(layouts, _f.__name__).__doc__
 
 
+class Stamp(NamedTuple):
+    """A header stamp read from a message's bytes, in place of a builtin_interfaces Time (which costs
+    some 2 us to build); the output messages' ``fill`` read the same two fields of either."""
+
+    sec: int
+    nanosec: int
+
+
+StampLike: TypeAlias = Time | Stamp  # what the output messages' fill take
+
+
+def to_time(stamp: StampLike) -> Time:
+    """A builtin_interfaces Time of ``stamp`` (for a message object built field by field)."""
+    return stamp if isinstance(stamp, Time) else Time(sec=stamp.sec, nanosec=stamp.nanosec)
+
+
+
 # --------------------------------------------------------------------------- outgoing messages, built once
 # A node publishes the same layout thousands of times a second. Each of these holds one message kept
 # serialized (CDR, as rmw serializes it): the names, fields and frame are written once, and a sample only
@@ -133,6 +151,9 @@ class Serialized:
         self.buf = self._raw[s:s + length]
         self.buf[:] = np.frombuffer(blob, dtype=np.uint8)
         t = self._find(blob, np.array([_SEC_MARK, _NSEC_MARK], dtype="<u4").tobytes())
+        self.msg = msg  # (its arrays hold the markers: their lengths are the layout's)
+        self.stamp_at = t  # the offsets of the stamp and of each array (None: empty), for RawReader
+        self.offsets: list[int | None] = []
         self._sec = self.buf[t:t + 4].view("<i4")
         self._nsec = self.buf[t + 4:t + 8].view("<u4")
         self.views = []
@@ -140,9 +161,11 @@ class Serialized:
         for mark in marks:
             if not len(mark):  # an empty array: nothing to fill
                 self.views.append(np.zeros(0))
+                self.offsets.append(None)
                 continue
             o = self._find(blob, mark.astype("<f8").tobytes())
             offsets.append(o)
+            self.offsets.append(o)
             self.views.append(self.buf[o:o + 8 * len(mark)].view("<f8"))
         for v in self.views:
             v[:] = 0.0
@@ -163,7 +186,7 @@ class Serialized:
             raise RuntimeError("a field of the message was not found once in its serialization")
         return at
 
-    def fill(self, stamp: Time, *arrays: npt.ArrayLike) -> bytes:
+    def fill(self, stamp: StampLike, *arrays: npt.ArrayLike) -> bytes:
         """The bytes of the message with this stamp (a builtin_interfaces Time) and these arrays (each of
         its field's length; a wrong one is a ValueError)."""
         self._sec[0] = stamp.sec
@@ -175,7 +198,7 @@ class Serialized:
         self._sec[0], self._nsec[0] = divmod(ns, 1_000_000_000)
         return self._arrays(arrays)
 
-    def stamped(self, stamp: Time) -> bytes:
+    def stamped(self, stamp: StampLike) -> bytes:
         """The bytes with this stamp, the arrays as the caller wrote them into :attr:`views`."""
         self._sec[0] = stamp.sec
         self._nsec[0] = stamp.nanosec
@@ -202,7 +225,7 @@ class JointStateOut:
         msg = JointState(header=Header(frame_id=frame_id), name=list(names))
         self._out = Serialized(msg, msg.header.stamp, [(msg, f, len(names)) for f in self.fields])
 
-    def fill(self, stamp: Time, *arrays: npt.ArrayLike) -> bytes:
+    def fill(self, stamp: StampLike, *arrays: npt.ArrayLike) -> bytes:
         """The message's bytes: ``arrays`` one per field, in the order of ``fields``."""
         views = self._out.views
         if len(arrays) != len(views):
@@ -211,7 +234,7 @@ class JointStateOut:
             v[:] = x
         return self._out.stamped(stamp)
 
-    def fill_rows(self, stamp: Time, rows: npt.NDArray[np.float64]) -> bytes:
+    def fill_rows(self, stamp: StampLike, rows: npt.NDArray[np.float64]) -> bytes:
         """As :meth:`fill`, the arrays given as the rows of one (fields, names) array (a node's own, as
         SampleKinematics.joints): one copy into the message where its layout allows."""
         out = self._out
@@ -248,7 +271,7 @@ class CloudOut:
         self._grid = self._out.views[0].reshape(self.shape)  # the data's bytes as (width, fields) float64
         self.frame_id = frame_id
 
-    def fill(self, stamp: Time, data: npt.ArrayLike, frame_id: str | None = None) -> bytes:
+    def fill(self, stamp: StampLike, data: npt.ArrayLike, frame_id: str | None = None) -> bytes:
         """The message's bytes: ``data`` (width, fields) float64; ``frame_id`` the header's (None: as it is)."""
         if frame_id is not None and frame_id != self.frame_id:
             self._make(frame_id)
@@ -270,9 +293,149 @@ class SetpointOut:
         self._out = Serialized(msg, msg.header.stamp, [(pt, "positions", n), (pt, "velocities", n),
                                                        (pt, "accelerations", n)])
 
-    def fill(self, stamp: Time, q: npt.ArrayLike, qd: npt.ArrayLike, qdd: npt.ArrayLike) -> bytes:
+    def fill(self, stamp: StampLike, q: npt.ArrayLike, qd: npt.ArrayLike, qdd: npt.ArrayLike) -> bytes:
         return self._out.fill(stamp, q, qd, qdd)
 
     def fill_ns(self, ns: int, q: npt.ArrayLike, qd: npt.ArrayLike, qdd: npt.ArrayLike) -> bytes:
         """As :meth:`fill`, stamped ``ns`` nanoseconds."""
         return self._out.fill_ns(ns, q, qd, qdd)
+
+
+# --------------------------------------------------------------------------- incoming messages, read from their bytes
+# rclpy hands a subscription's callback a message object built field by field in Python (the rosidl classes'
+# __init__ and setters, a Time and a Header, each array converted): 19-25 us for a set-point or a JointState
+# of this project, many times what its callback does with it. Subscribed with raw=True the callback gets the
+# CDR bytes instead. A message of the layout the project's own publishers write (SetpointOut, JointStateOut)
+# is then read from its bytes: compared with that layout's template in every byte that is not the stamp or
+# a float64 array, its floats copied into an aligned buffer. Anything else is deserialized and read as a
+# message, by the readers that give the reasons.
+
+CDR_LE = b"\x00\x01"  # the encapsulation of little-endian plain CDR, what rmw writes here
+_STAMP = struct.Struct("<iI")  # builtin_interfaces/Time: int32 sec, uint32 nanosec
+
+
+def header_stamp(blob: bytes) -> Stamp | None:
+    """The stamp of a message whose type starts with std_msgs/Header, from its CDR bytes: the Time is the
+    first field, 4 bytes after the encapsulation; None unless little-endian plain CDR (then deserialize)."""
+    if len(blob) < 12 or blob[0:2] != CDR_LE:
+        return None
+    return Stamp._make(_STAMP.unpack_from(blob, 4))
+
+
+_CDR_SIZES = {"boolean": 1, "octet": 1, "char": 1, "uint8": 1, "int8": 1, "uint16": 2, "int16": 2, "uint32": 4,
+              "int32": 4, "float": 4, "uint64": 8, "int64": 8, "double": 8}
+
+
+def _cdr_fields(msg: Any, pos: int, spans: list[tuple[int, int]]) -> int:
+    """Walks ``msg`` as plain CDR lays it out from ``pos`` (in the body, after the encapsulation): appends
+    the (start, end) of every byte a field writes, not the alignment padding between them, which rmw
+    leaves as whatever its buffer held; returns the end."""
+    for name, typ in msg.get_fields_and_field_types().items():
+        pos = _cdr_value(getattr(msg, name), typ, pos, spans)
+    return pos
+
+
+def _cdr_value(value: Any, typ: str, pos: int, spans: list[tuple[int, int]]) -> int:
+    def put(pos: int, size: int) -> int:
+        pos += -pos % size  # CDR aligns a primitive to its size (8 at most), relative to the body
+        spans.append((pos, pos + size))
+        return pos + size
+
+    if typ.startswith("sequence<") and typ.endswith(">"):
+        pos = put(pos, 4)  # the uint32 length, then the elements
+        for x in value:
+            pos = _cdr_value(x, typ[9:-1], pos, spans)
+        return pos
+    if typ == "string":
+        pos = put(pos, 4)
+        n = len(value.encode()) + 1  # the characters and their NUL
+        spans.append((pos, pos + n))
+        return pos + n
+    if typ in _CDR_SIZES:
+        return put(pos, _CDR_SIZES[typ])
+    if "/" in typ:
+        return _cdr_fields(value, pos, spans)
+    raise ValueError(f"no CDR layout for a field of type {typ}")
+
+
+class RawReader:
+    """Reads the messages of one fixed layout, a :class:`Serialized` template, from their CDR bytes.
+
+    :meth:`take` accepts a blob only when it has the template's length and, outside the stamp and the
+    float64 arrays, every byte of the template that a field writes (encapsulation, frame, names, array
+    lengths, the empty fields and whatever follows; not the alignment padding, which is no field and
+    which rmw leaves as its buffer held it): then it is the template's message with another stamp and
+    other floats, and those are copied into a buffer aligned as CDR aligns float64 (relative to the body
+    after the 4-byte encapsulation), so that :attr:`views` are aligned float64 arrays in message order,
+    as the template's. Anything else is refused, and the caller reads it as a message."""
+
+    def __init__(self, template: Serialized, names: Sequence[str] = ()):
+        self.key = tuple(names)  # the names of the template, as the caller built it
+        blob = template.buf.tobytes()
+        self.length = n = len(blob)
+        spans: list[tuple[int, int]] = []
+        if _cdr_fields(template.msg, 0, spans) != n - 4:
+            raise RuntimeError("the CDR walk of the message does not end where its serialization does")
+        mask = bytearray(n)
+        mask[0:4] = b"\xff" * 4  # the encapsulation (its options too)
+        for a, b in spans:
+            mask[4 + a:4 + b] = b"\xff" * (b - a)
+        free = [(template.stamp_at, template.stamp_at + 8)]
+        for o, v in zip(template.offsets, template.views, strict=True):
+            if o is not None:
+                free.append((o, o + 8 * len(v)))
+        for a, b in free:
+            mask[a:b] = bytes(b - a)
+        # The fixed bytes compared as one integer: the blob's bits under the mask against the template's
+        # (a constant cost, however many names and paddings cut them into runs).
+        self._mask = int.from_bytes(mask, "little")
+        self._fixed = int.from_bytes(blob, "little") & self._mask
+        self.stamp_at = template.stamp_at
+        self._raw = np.zeros(n + 8, dtype=np.uint8)
+        s = (-(self._raw.ctypes.data + 4)) % 8
+        self.buf = self._raw[s:s + n]
+        self._into = self.buf.data  # a memoryview: a bytes copy into it is one memcpy
+        self.views = [self.buf[o:o + 8 * len(v)].view("<f8") if o is not None else np.zeros(0)
+                      for o, v in zip(template.offsets, template.views, strict=True)]
+        # the arrays as the rows of one strided view, where the template has one (Serialized.rows)
+        self.rows: np.ndarray | None = None
+        if template.rows is not None:
+            first = next(o for o in template.offsets if o is not None)
+            self.rows = np.ndarray(template.rows.shape, dtype="<f8", buffer=self.buf, offset=first,
+                                   strides=template.rows.strides)
+        self.taken = 0  # blobs read from their bytes (the tests tell the paths apart by it)
+
+    def take(self, blob: bytes) -> bool:
+        """True, the floats in :attr:`views`, when ``blob`` is a message of the template's layout."""
+        if len(blob) != self.length or int.from_bytes(blob, "little") & self._mask != self._fixed:
+            return False
+        self._into[:] = blob
+        self.taken += 1
+        return True
+
+    def stamp(self, blob: bytes) -> Stamp:
+        """The header stamp of a blob :meth:`take` accepted."""
+        return Stamp._make(_STAMP.unpack_from(blob, self.stamp_at))
+
+
+def setpoint_reader(names: Sequence[str] = CONTROL_NAMES) -> RawReader:
+    """A :class:`RawReader` of SetpointOut's set-points of these names (frame '', one point, q, qd, qdd
+    given, no efforts, time_from_start 0): :attr:`RawReader.views` positions, velocities, accelerations."""
+    return RawReader(SetpointOut(names)._out, names)
+
+
+def joint_state_reader(names: Sequence[str] = CONTROL_NAMES,
+                       fields: Sequence[str] = ("position", "velocity", "effort")) -> RawReader:
+    """A :class:`RawReader` of JointStateOut's states of these names and fields (frame '')."""
+    return RawReader(JointStateOut(names, fields)._out, names)
+
+
+def deserialize(blob: bytes, msg_type: Any) -> tuple[Any, str]:
+    """(the message, '') of a blob rclpy can deserialize as ``msg_type``, else (None, a one-line reason)."""
+    from rclpy.serialization import deserialize_message
+
+    try:
+        return deserialize_message(blob, msg_type), ""
+    except Exception as exc:  # noqa: BLE001  # rmw's errors (RMWError and others) say the bytes are no message
+        why = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        return None, f"{len(blob)} bytes that are not a {msg_type.__name__} message ({why})"
