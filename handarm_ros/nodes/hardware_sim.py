@@ -410,7 +410,7 @@ class HardwareSimNode(LifecycleNode):
         except messages.BadMessage as exc:
             return self._refuse("setpoint", str(exc))
         names = list(msg.joint_names)
-        if names != self._sp_reader.key:  # a new names list, valid (read_setpoint took it): its layout
+        if tuple(names) != self._sp_reader.key:  # a new names list, valid (read_setpoint took it): its layout
             self._sp_reader = messages.setpoint_reader(names)
             self._sp_order = messages.name_order(names)
         self._setpoint(ns, q, qdd)

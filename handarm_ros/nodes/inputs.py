@@ -188,6 +188,11 @@ class MotionInput:
         messages.Stamp)."""
         return None if self._stamp is None else messages.to_time(self._stamp)
 
+    @property
+    def from_bytes(self) -> int:
+        """Messages read from their bytes (a RawReader took them), of the readers kept now."""
+        return sum(r.taken for r in self._readers.values())
+
     def set_cutoff(self, hz: float) -> None:
         self.estimator.cutoff_hz = float(hz)
 
