@@ -9,6 +9,8 @@ import time
 
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.serialization import deserialize_message
+from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
 from handarm_ros.core.model import CONTROL_NAMES
@@ -38,6 +40,7 @@ class NodeRig:
         self.got: list = []
         self.subs = [self.sink.create_subscription(typ, topic, self.got.append, 10) for typ, topic in outputs]
         self.pub = self.sink.create_publisher(JointTrajectory, SETPOINT, STREAM)
+        self.state_ns: int | None = None  # the stamp of the last measured state fed
 
     def discover(self, node_publishers, timeout: float = 10.0) -> bool:
         """Spin until every one of the node's publishers and the set-point publisher are matched."""
@@ -49,21 +52,29 @@ class NodeRig:
                 return False
         return True
 
-    def measured_state(self, stamp, q, qd):
+    def measured_state(self, stamp, q, qd, raw=True):
         """A callable feeding the node's measured-state callback one sample, each 1 ms after the last
-        (the estimator needs increasing stamps)."""
-        ms = messages.joint_state_msg(stamp, CONTROL_NAMES, q, qd, [0.0] * len(CONTROL_NAMES))
-        tick = [messages.stamp_to_ns(stamp)]
+        (the estimator needs increasing stamps): as the node takes it, the CDR bytes hardware_sim
+        publishes (raw), or (raw=False) as before, those bytes deserialized and the message callback."""
+        out = messages.JointStateOut(CONTROL_NAMES)
+        zeros = [0.0] * len(CONTROL_NAMES)
+        if self.state_ns is None:  # one time line for every feeder of the rig
+            self.state_ns = messages.stamp_to_ns(stamp)
+        inp = self.node.input
 
         def feed():
-            tick[0] += 1_000_000
-            ms.header.stamp = messages.ns_to_stamp(tick[0])
-            self.node.input._on_state(ms)
+            self.state_ns += 1_000_000
+            inp._on_state_raw(out.fill_ns(self.state_ns, q, qd, zeros))
 
-        return feed
+        def feed_msg():
+            self.state_ns += 1_000_000
+            inp._on_state(deserialize_message(out.fill_ns(self.state_ns, q, qd, zeros), JointState))
+
+        return feed if raw else feed_msg
 
     def loopback(self, setpoint):
-        """A callable publishing one set-point and spinning until the node has computed it."""
+        """A callable publishing one set-point (a message or its bytes) and spinning until the node has
+        computed it."""
         while not self.pub.get_subscription_count():
             self.ex.spin_once(timeout_sec=0.01)
 

@@ -5,10 +5,13 @@ Builds an InverseDynamicsNode on a private rclpy context with one subscriber on 
 publishing serializes and delivers, as in use) and prints the best of several repetitions (the least
 disturbed by the machine) of:
 
-* the whole set-point callback (input already deserialized: what the executor hands over), with and
-  without the reaction cloud, with tip wrenches and a payload, and the measured-state callback; then
-  the parts: reading the input, the stamp rule, the callback-cost ring, the one compiled call
-  (core.stream.SampleDynamics), the actuator check, filling and publishing the two messages;
+* the whole set-point callback as the node runs it (raw subscription: the CDR bytes the generator
+  publishes, read by messages.RawReader), and as it ran before (the bytes deserialized into a message
+  by rclpy, then the message callback), with and without the reaction cloud, with tip wrenches and a
+  payload, and the measured-state callback both ways; then the parts: deserializing, reading the
+  bytes, the stamp (messages.Stamp or a Time), the input's admission, the stamp rule, the
+  callback-cost ring, the one compiled call (core.stream.SampleDynamics), the actuator check,
+  filling and publishing the two messages;
 * for comparison, what the plain fast-path wrappers would cost per sample for the same outputs
   (kinematics() for the joint points + inverse_dynamics() with Loads);
 * the distribution (p50, p99, max) of the whole callback over 5000 samples of the thesis scenario;
@@ -32,7 +35,10 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 from geometry_msgs.msg import WrenchStamped  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from sensor_msgs.msg import JointState, PointCloud2  # noqa: E402
+from rclpy.serialization import deserialize_message  # noqa: E402
 from std_msgs.msg import Header  # noqa: E402
+from trajectory_msgs.msg import JointTrajectory  # noqa: E402
+from builtin_interfaces.msg import Time  # noqa: E402
 
 from _node_rig import NodeRig, require_isolation  # noqa: E402
 from _timing import best_time  # noqa: E402
@@ -65,11 +71,25 @@ def main() -> int:
     rows = []
     dyn = node.dynamics
 
-    rows.append(("set-point callback, whole (efforts + reactions)", best_time(lambda: node.input._on_setpoint(sp), r)))
+    blob = messages.SetpointOut().fill(st, q, qd, qdd)  # what the generator publishes
+    inp = node.input
+    rows.append(("set-point callback, whole (efforts + reactions), bytes in", best_time(
+        lambda: inp._on_setpoint_raw(blob), r)))
     got.clear()
-    pt, order, out = sp.points[0], node.input._order, np.zeros((3, 13))
-    rows.append(("  read + admission: SampleLimits.gather (the node's path)", best_time(
-        lambda: node.input.limits.gather(pt.positions, pt.velocities, pt.accelerations, order, out), r)))
+    rows.append(("  (before: deserialized by rclpy, then the message callback)", best_time(
+        lambda: inp._on_setpoint(deserialize_message(blob, JointTrajectory)), r)))
+    got.clear()
+    rows.append(("  (deserialize_message alone)", best_time(lambda: deserialize_message(blob, JointTrajectory), r)))
+    reader = inp._sp_reader
+    rows.append(("  read the bytes: RawReader.take", best_time(lambda: reader.take(blob), r)))
+    rows.append(("  the stamp from the bytes (messages.Stamp)", best_time(lambda: reader.stamp(blob), r)))
+    rows.append(("  (instead: a builtin_interfaces Time)", best_time(lambda: Time(sec=1, nanosec=2), r)))
+    pt, order, out = sp.points[0], inp._order, np.zeros((3, 13))
+    p, v, a = reader.views
+    rows.append(("  admission: SampleLimits.gather on the reader's views (the node's path)", best_time(
+        lambda: inp.limits.gather(p, v, a, order, out), r)))
+    rows.append(("  (gather on a message's array.array fields)", best_time(
+        lambda: inp.limits.gather(pt.positions, pt.velocities, pt.accelerations, order, out), r)))
     rows.append(("  (instead: read_setpoint, then the checks in Python)",
                  best_time(lambda: messages.read_setpoint(sp), r)))
     gate, ns = node.input.gate, messages.stamp_to_ns(st)
@@ -97,7 +117,10 @@ def main() -> int:
     rows.append(("  (instead: kinematics() + inverse_dynamics(Loads))", best_time(two_wrappers, r)))
 
     node.set_parameters([Parameter("publish_reactions", value=False)])
-    rows.append(("set-point callback, efforts only", best_time(lambda: node.input._on_setpoint(sp), r)))
+    rows.append(("set-point callback, efforts only, bytes in", best_time(lambda: inp._on_setpoint_raw(blob), r)))
+    got.clear()
+    rows.append(("  (before: deserialized, then the message callback)", best_time(
+        lambda: inp._on_setpoint(deserialize_message(blob, JointTrajectory)), r)))
     got.clear()
     node.set_parameters([Parameter("publish_reactions", value=True)])
 
@@ -106,14 +129,18 @@ def main() -> int:
     node._on_wrench(2, w)
     node.set_parameters_atomically([Parameter("payload.mass", value=0.2),
                                     Parameter("payload.com", value=[0.05, 0.0, -0.03])])
-    rows.append(("set-point callback, tip wrench + payload", best_time(lambda: node.input._on_setpoint(sp), r)))
+    rows.append(("set-point callback, tip wrench + payload, bytes in", best_time(lambda: inp._on_setpoint_raw(blob),
+                                                                                r)))
     got.clear()
     rows.append(("  tip wrench message (check + new loads)", best_time(lambda: node._on_wrench(2, w), r)))
 
     node.set_parameters([Parameter("source", value="measured")])
     measured = rig.measured_state(st, q, qd)
 
-    rows.append(("measured-state callback, whole (with the estimator)", best_time(measured, r)))
+    rows.append(("measured-state callback, whole (with the estimator), bytes in", best_time(measured, r)))
+    got.clear()
+    rows.append(("  (before: deserialized, then the message callback)",
+                 best_time(rig.measured_state(st, q, qd, raw=False), r)))
     got.clear()
     assert node.refusals.total() == 0, node.refusals.last
 
@@ -121,20 +148,20 @@ def main() -> int:
     node.set_parameters([Parameter("source", value="setpoint")])
     t = motion.sample_times(1e-3)
     Q, QD, QDD = motion.evaluate(t)
-    msgs = [messages.setpoint_msg(messages.ns_to_stamp(2 * 10**9 + 10**6 * i), Q[i], QD[i], QDD[i])
-            for i in range(len(t))]
+    sp_out = messages.SetpointOut()
+    msgs = [sp_out.fill_ns(2 * 10**9 + 10**6 * i, Q[i], QD[i], QDD[i]) for i in range(len(t))]
     times = []
     for _ in range(6):
         for msg in msgs:
             t0 = time.perf_counter_ns()
-            node.input._on_setpoint(msg)
+            node.input._on_setpoint_raw(msg)
             times.append(time.perf_counter_ns() - t0)
         node.input.restart()
         got.clear()
     times = np.array(times[:5000]) * 1e-3
     assert node.refusals.total() == 0, node.refusals.last
 
-    loop = rig.loopback(sp)
+    loop = rig.loopback(blob)
     node.input.restart()
     rows.append(("loopback per sample (publish + executor + callback)", best_time(loop, r)))
     assert node.refusals.total() == 0, node.refusals.last
@@ -142,8 +169,9 @@ def main() -> int:
     print(f"inverse_dynamics node, per sample, best of {r} (us); python {sys.version.split()[0]}, "
           f"{os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f}")
     for name, tt in rows:
-        print(f"  {name:<62s} {tt * us:8.1f}")
-    print(f"  whole set-point callback over {len(times)} scenario samples: p50 {np.percentile(times, 50):.1f}, "
+        print(f"  {name:<72s} {tt * us:8.1f}")
+    print(f"  whole set-point callback (bytes in) over {len(times)} scenario samples: "
+          f"p50 {np.percentile(times, 50):.1f}, "
           f"p99 {np.percentile(times, 99):.1f}, max {times.max():.1f}")
     whole = rows[0][1]
     print(f"  -> the set-point callback alone would sustain {1 / whole:,.0f} samples/s on one core")

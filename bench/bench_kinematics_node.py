@@ -5,9 +5,11 @@ Builds a KinematicsNode on a private rclpy context with one subscriber on each
 output (so publishing serializes and delivers, as in use) and prints the best of
 several repetitions (the least disturbed by the machine) of:
 
-* the whole set-point callback and the whole measured-state callback (input
-  message already deserialized: what the executor hands over), then its parts:
-  reading the input, the stamp rule, the callback-cost ring, the compiled
+* the whole set-point callback and the whole measured-state callback as the
+  node runs them (raw subscriptions: the CDR bytes the generator and hardware_sim
+  publish, read by messages.RawReader) and as they ran before (the bytes
+  deserialized into a message by rclpy, then the message callback), then the
+  parts: deserializing, reading the bytes, the admission, the stamp rule, the callback-cost ring, the compiled
   kinematics, building the two output messages, publishing each; for the
   measured states reading them and the acceleration estimate;
 * one marker message at trail_length 200 (the default) and 1000 (built and published
@@ -29,6 +31,8 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 from rclpy.parameter import Parameter  # noqa: E402
+from rclpy.serialization import deserialize_message  # noqa: E402
+from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 from sensor_msgs.msg import JointState, PointCloud2  # noqa: E402
 from visualization_msgs.msg import MarkerArray  # noqa: E402
 
@@ -66,11 +70,23 @@ def main() -> int:
         got.clear()
 
     rows = []
-    rows.append(("set-point callback, whole", best_time(lambda: node.input._on_setpoint(sp), r)))
+    blob = messages.SetpointOut().fill(st, q, qd, qdd)  # what the generator publishes
+    inp = node.input
+    rows.append(("set-point callback, whole, bytes in", best_time(lambda: inp._on_setpoint_raw(blob), r)))
     drain()
-    pt, order, out = sp.points[0], node.input._order, np.zeros((3, 13))
-    rows.append(("  read + admission: SampleLimits.gather (the node's path)", best_time(
-        lambda: node.input.limits.gather(pt.positions, pt.velocities, pt.accelerations, order, out), r)))
+    rows.append(("  (before: deserialized by rclpy, then the message callback)", best_time(
+        lambda: inp._on_setpoint(deserialize_message(blob, JointTrajectory)), r)))
+    drain()
+    rows.append(("  (deserialize_message alone)", best_time(lambda: deserialize_message(blob, JointTrajectory), r)))
+    reader = inp._sp_reader
+    rows.append(("  read the bytes: RawReader.take + the stamp", best_time(
+        lambda: (reader.take(blob), reader.stamp(blob)), r)))
+    pt, order, out = sp.points[0], inp._order, np.zeros((3, 13))
+    p, v, a = reader.views
+    rows.append(("  admission: SampleLimits.gather on the reader's views (the node's path)", best_time(
+        lambda: inp.limits.gather(p, v, a, order, out), r)))
+    rows.append(("  (gather on a message's array.array fields)", best_time(
+        lambda: inp.limits.gather(pt.positions, pt.velocities, pt.accelerations, order, out), r)))
     rows.append(("  (instead: read_setpoint, then the checks in Python)",
                  best_time(lambda: messages.read_setpoint(sp), r)))
     gate, ns = node.input.gate, messages.stamp_to_ns(st)
@@ -114,7 +130,10 @@ def main() -> int:
     ms = messages.joint_state_msg(st, CONTROL_NAMES, q, qd, np.zeros(13))
     measured = rig.measured_state(st, q, qd)
 
-    rows.append(("measured-state callback, whole", best_time(measured, r)))
+    rows.append(("measured-state callback, whole, bytes in", best_time(measured, r)))
+    drain()
+    rows.append(("  (before: deserialized, then the message callback)",
+                 best_time(rig.measured_state(st, q, qd, raw=False), r)))
     drain()
     no_qdd = np.zeros(13)
     rows.append(("  read + admission: SampleLimits.gather (the node's path)", best_time(
@@ -142,13 +161,13 @@ def main() -> int:
 
     # Loopback through the executor: publish, take, deserialize, compute, publish.
     node.set_parameters([Parameter("source", value="setpoint")])
-    rows.append(("loopback per sample (publish + executor + callback)", best_time(rig.loopback(sp), r)))
+    rows.append(("loopback per sample (publish + executor + callback)", best_time(rig.loopback(blob), r)))
     assert node.refusals.total() == 0, node.refusals.last
 
     print(f"kinematics node, per sample, best of {r} (us); python {sys.version.split()[0]}, "
           f"{os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f}")
     for name, t in rows:
-        print(f"  {name:<56s} {t * us:8.1f}")
+        print(f"  {name:<72s} {t * us:8.1f}")
     whole = rows[0][1]
     print(f"  -> set-point callback alone would sustain {1 / whole:,.0f} samples/s on one core")
     rig.close()
