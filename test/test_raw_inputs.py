@@ -281,3 +281,74 @@ def test_live_node_reads_canonical_setpoints_from_bytes(ros):
     assert counts == [1, 2, 2] and node.refusals.total() == 0
     assert [messages.stamp_to_ns(m.header.stamp) for m in got] == [now - 3 * MS, now - 2 * MS, now - MS]
     assert got[0].effort.tobytes() == got[1].effort.tobytes() == got[2].effort.tobytes()
+
+
+@pytest.mark.parametrize("which", ["setpoint", "measured"])
+def test_mutated_bytes_never_raise(ros, which):
+    """Canonical blobs with random bytes changed, cut or appended: each one is taken (computed) or
+    refused with a one-line reason, by the raw callback as by the message path where rclpy can
+    deserialize it; never an exception."""
+    rng = np.random.default_rng(7)
+    over = params(source=which)
+    raw = InverseDynamicsNode("raw_path", context=ros.context, parameter_overrides=over)
+    msg = InverseDynamicsNode("msg_path", context=ros.context, parameter_overrides=over)
+    ros.nodes += [raw, msg]
+    ra, rb = Recorder(raw), Recorder(msg)
+    now = raw.get_clock().now().nanoseconds
+    typ = JointTrajectory if which == "setpoint" else JointState
+    for k in range(300):
+        ns = now - 400 * MS + k * MS
+        blob = bytearray(messages.SetpointOut().fill_ns(ns, Q, QD, QDD) if which == "setpoint"
+                         else messages.JointStateOut(CONTROL_NAMES).fill_ns(ns, Q, QD, np.zeros(13)))
+        for _ in range(int(rng.integers(1, 4))):
+            kind = rng.integers(3)
+            if kind == 0:
+                blob[int(rng.integers(len(blob)))] = int(rng.integers(256))
+            elif kind == 1:
+                del blob[int(rng.integers(len(blob))):]
+            else:
+                blob += bytes(rng.integers(0, 256, int(rng.integers(1, 16)), dtype=np.uint8))
+        n = len(ra.calls) + len(ra.refusals)
+        (raw.input._on_setpoint_raw if which == "setpoint" else raw.input._on_state_raw)(bytes(blob))
+        assert len(ra.calls) + len(ra.refusals) == n + 1
+        try:
+            m = deserialize_message(bytes(blob), typ)
+        except Exception:  # noqa: BLE001  # the raw path refused it as no message
+            assert "not a " + typ.__name__ in ra.refusals[-1][1]
+            rb.refusals.append(ra.refusals[-1])  # (the message path never sees it)
+            continue
+        (msg.input._on_setpoint if which == "setpoint" else msg.input._on_state)(m)
+    assert all("\n" not in r for _, r in ra.refusals)
+    _same(ra, rb)
+
+
+def test_monitor_reads_efforts_from_bytes_as_from_messages(ros):
+    """bringup's monitor: inverse_dynamics' efforts read from their bytes give the peak load and the
+    stamp that the same efforts in another names order give as a message; bytes that are no message
+    are no effort."""
+    from rclpy.node import Node
+
+    from handarm_ros.core import load_model
+    from handarm_ros.nodes.bringup import make_monitor
+    from handarm_ros.nodes.qos import ACTUATOR_EFFORTS
+
+    mon = ros.add(make_monitor(Node, context=ros.context, model=load_model()))
+    pub = ros.helper.create_publisher(JointState, ACTUATOR_EFFORTS, 10)
+    ros.spin_until(lambda: pub.get_subscription_count() > 0, 10, "the monitor's subscription")
+    eff = np.linspace(-0.5, 0.4, 13)
+    now = mon.get_clock().now().nanoseconds
+    sent = [messages.JointStateOut(CONTROL_NAMES).fill_ns(now, Q, QD, eff), b"\x00\x01\x00\x00no message",
+            messages.joint_state_msg(messages.ns_to_stamp(now), SHUFFLE, Q[ORDER], QD[ORDER], eff[ORDER])]
+    worst = []
+    for m in sent:
+        n = mon.rates["efforts"].count()
+        pub.publish(m)
+        if isinstance(m, bytes) and m.startswith(b"\x00\x01\x00\x00no"):
+            continue  # (nothing to wait for: the next one is counted after it)
+        ros.spin_until(lambda n=n: mon.rates["efforts"].count() > n, 10, "the efforts")
+        worst.append(mon.worst)
+        mon.worst = ("", 0.0)
+    assert mon.rates["efforts"].count() == 2 and mon._effort_reader.taken == 1
+    assert worst[0] == worst[1] and worst[0][1] > 0
+    lat = mon.latency.values()
+    assert len(lat) == 2

@@ -190,7 +190,8 @@ class KinematicsNode(Node):
 
     def markers(self) -> MarkerArray:
         """The fingertip paths (oldest sample first) and the points of the last accepted sample."""
-        header = Header(stamp=self.input.stamp if self.input.stamp is not None else Time(), frame_id=self._frame_id)
+        stamp = self.input.stamp
+        header = Header(stamp=stamp if stamp is not None else Time(), frame_id=self._frame_id)
         out = []
         n = self._trail_n
         if n >= 2:  # a LINE_STRIP needs two points
