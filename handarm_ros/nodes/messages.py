@@ -75,8 +75,9 @@ for _f in (ns_to_stamp, setpoint_msg, joint_state_msg, cloud_fields, cloud_msg, 
 
 
 class Stamp(NamedTuple):
-    """A header stamp read from a message's bytes, in place of a builtin_interfaces Time (which costs
-    some 2 us to build); the output messages' ``fill`` read the same two fields of either."""
+    """A header stamp read from a message's bytes, in place of a builtin_interfaces Time (a rosidl
+    __init__ with its checks: about 0.5 us, 2 on a busy machine, against 0.2); the output messages'
+    ``fill`` read the same two fields of either, so the stamp is copied as it came, bit for bit."""
 
     sec: int
     nanosec: int
@@ -88,7 +89,6 @@ StampLike: TypeAlias = Time | Stamp  # what the output messages' fill take
 def to_time(stamp: StampLike) -> Time:
     """A builtin_interfaces Time of ``stamp`` (for a message object built field by field)."""
     return stamp if isinstance(stamp, Time) else Time(sec=stamp.sec, nanosec=stamp.nanosec)
-
 
 
 # --------------------------------------------------------------------------- outgoing messages, built once
@@ -187,7 +187,7 @@ class Serialized:
         return at
 
     def fill(self, stamp: StampLike, *arrays: npt.ArrayLike) -> bytes:
-        """The bytes of the message with this stamp (a builtin_interfaces Time) and these arrays (each of
+        """The bytes of the message with this stamp (a builtin_interfaces Time or a Stamp) and these arrays (each of
         its field's length; a wrong one is a ValueError)."""
         self._sec[0] = stamp.sec
         self._nsec[0] = stamp.nanosec
