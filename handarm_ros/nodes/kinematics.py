@@ -129,7 +129,7 @@ class KinematicsNode(Node):
 
     # ------------------------------------------------------------------ compute and publish
 
-    def _compute(self, stamp: Time, q: npt.NDArray[np.float64], qd: npt.NDArray[np.float64],
+    def _compute(self, stamp: messages.StampLike, q: npt.NDArray[np.float64], qd: npt.NDArray[np.float64],
                  qdd: npt.NDArray[np.float64]) -> str | None:
         sk = self.sample
         try:
@@ -189,7 +189,8 @@ class KinematicsNode(Node):
 
     def markers(self) -> MarkerArray:
         """The fingertip paths (oldest sample first) and the points of the last accepted sample."""
-        header = Header(stamp=self.input.stamp if self.input.stamp is not None else Time(), frame_id=self._frame_id)
+        stamp = self.input.stamp
+        header = Header(stamp=stamp if stamp is not None else Time(), frame_id=self._frame_id)
         out = []
         n = self._trail_n
         if n >= 2:  # a LINE_STRIP needs two points
