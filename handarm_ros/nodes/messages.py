@@ -436,6 +436,7 @@ def deserialize(blob: bytes, msg_type: Any) -> tuple[Any, str]:
 
     try:
         return deserialize_message(blob, msg_type), ""
-    except Exception as exc:  # noqa: BLE001  # rmw's errors (RMWError and others) say the bytes are no message
-        why = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        return None, f"{len(blob)} bytes that are not a {msg_type.__name__} message ({why})"
+    except Exception:  # noqa: BLE001  # rmw's errors (RMWError and others) say the bytes are no message
+        # (rmw's own text names its C++ source file and line: nothing a user can act on)
+        kind = f"{msg_type.__module__.split('.')[0]}/{msg_type.__name__}"
+        return None, f"{len(blob)} bytes that are not a {msg_type.__name__} message (they do not deserialize as {kind})"
