@@ -20,7 +20,7 @@ Both sources are raw subscriptions: the callback gets the message's CDR bytes. A
 the project's own publishers write (the generator's SetpointOut, hardware_sim's JointStateOut, for the
 names list last taken) is read from its bytes (messages.RawReader: some 1 us, where rclpy builds a
 message object in about 20); any other message is deserialized and read as a message, by the same
-checks and with the same reasons (bytes that are no message are refused, with rmw's reason).
+checks and with the same reasons (bytes that are no message are refused as such).
 
 A change of source, and a backward jump of the ROS clock (a simulator restarted /clock), start a new
 time line: no order to keep with the old stamps, no velocity to difference. The estimator advances
