@@ -2,11 +2,11 @@
 
 Between the sampled controllers' ticks the coupled mode's right-hand side is (7.26) with the efforts
 E_s (u - w / w_0) of the latched drive fractions u (core.drive, the one drive law): at each stage A and D
-of (7.12) by :func:`.eom_kernel.mass_and_bias` and the solve of (7.17)-(7.20) on the free parameters by
-:func:`.eom_kernel.solve`, the assembly and solve the plant's step runs. At each tick the controllers
-latch u = duty(command, q). The steps are those of :class:`.integrators.RK4` (the same stages, the last
-step of a segment landing on its end), so a run may switch between this and the Python stepping at any
-step.
+of (7.12) by :func:`.eom_kernel.assemble` and the solve of (7.17)-(7.20) on the free parameters by
+:func:`.eom_kernel.solve_inline`, the assembly and solve the plant's step runs (there through
+``mass_and_bias`` and ``solve``, the same code as functions). At each tick the controllers latch
+u = duty(command, q). The steps are those of :class:`.integrators.RK4` (the same stages, the last step of
+a segment landing on its end), so a run may switch between this and the Python stepping at any step.
 
 A call stops, before taking it, at the first step whose end would need the run's event handling (a free
 parameter past its end stop, or a held one whose stop would pull: :class:`.direct_run.DirectRun` locates
@@ -14,9 +14,12 @@ those), or that cannot be evaluated (a loop that cannot close, a mass matrix not
 Python stepping then takes that step and reports what happened. It also stops when its output arrays are
 full, or at a tick whose command it was not given.
 
-:func:`_eom`, :func:`_inverse_dynamics` and the ``unpack`` and :func:`.workspace.for_fm` of each entry point
-are this module's only calls into the kernels of :mod:`.eom_kernel` and :mod:`.fast`; a right-hand side at
-one state is :func:`.eom_kernel.accelerations_one`, the one the benchmarks time.
+:func:`_eom`, :func:`_inverse_dynamics`, :func:`_drive_solve` and the ``unpack`` and
+:func:`.workspace.for_fm` of each entry point are this module's only calls into the kernels of
+:mod:`.eom_kernel` and :mod:`.fast`, all inlined: a compiled call passing the model and the workspace costs
+a reference count per array, some 0.7 us, at every right-hand side. A right-hand side at one state is
+:func:`.eom_kernel.accelerations_one`, the one the benchmarks time; :func:`output_accelerations` gives the
+accelerations of a chunk of outputs in one call.
 """
 from __future__ import annotations
 
@@ -30,7 +33,7 @@ from numba import njit
 
 from . import drive, packed
 from .dynamics import Loads
-from .eom_kernel import accelerations_one, mass_and_bias, solve
+from .eom_kernel import accelerations_one, assemble, solve_inline
 from .dynamics_kernel import dynamics_one
 from .fast import load_arrays, unpack
 from .kinematics_kernel import kinematics_one
@@ -60,13 +63,16 @@ COMMAND_BLOCK = 4096  # ticks of position commands evaluated at once by CoupledS
 # workspace.kernel_salt() (part of numba's cache key).
 
 
-@njit
+# Inlined into the kernels below, as everything they call with the model or the workspace: a call that is
+# not inlined costs a reference count per array of each (some 50), about 0.7 us, at every right-hand side.
+@njit(inline="always")
 def _eom(fm: FastModel, ws: Workspace, g: F, tf: F, tm: F, q: F, qd: F) -> int:
-    """A, D of (7.12) at (q, qd) into ws.A, ws.D; 0, or non-zero when a loop cannot close."""
-    return mass_and_bias(fm, ws, q, qd, g, tf, tm)
+    """A, D of (7.12) at (q, qd) into ws.A, ws.D (:func:`.eom_kernel.assemble`); 0, or non-zero when a loop
+    cannot close."""
+    return assemble(fm, ws, q, qd, g, tf, tm)
 
 
-@njit
+@njit(inline="always")
 def _inverse_dynamics(fm: FastModel, ws: Workspace, g: F, tf: F, tm: F, xm: F, out: F) -> int:
     """The efforts (6.1) of the motion sample xm (3, 13) = q, qd, qdd into out; 0, or non-zero when a value
     is not finite or a loop cannot close."""
@@ -80,12 +86,12 @@ def _inverse_dynamics(fm: FastModel, ws: Workspace, g: F, tf: F, tm: F, xm: F, o
     return 0
 
 
-@njit
+@njit(inline="always")
 def _drive_solve(bank: F, u: F, free: B, qd: F, A: F, D: F, Q: F, L: F, rhs: F, out: F) -> int:
     """The efforts of the latched drive u at the speeds qd into Q, qdd on the free parameters into out."""
     for k in range(N):
         Q[k] = drive.effort(bank[STALL, k], bank[W0, k], u[k], qd[k])
-    return solve(A, D, Q, free, L, rhs, out)
+    return solve_inline(A, D, Q, free, L, rhs, out)
 
 
 def _make_kernel(salt: str) -> Any:  # a numba dispatcher
@@ -141,44 +147,43 @@ def _make_kernel(salt: str) -> Any:  # a numba dispatcher
             landing = t + hh >= b - 1e-12 * h
             if landing:
                 hh = b - t
-            if not ready:
-                if _eom(fm, ws, g, tf, tm, x[:N], x[N:]):
-                    status = FAILED
-                    break
-                nfev += 1
-            if _drive_solve(bank, u, free, x[N:], A, D, Q, L, rhs, a_end):
-                status = FAILED
-                break
-            for i in range(N):
-                k[0, i] = x[N + i]
-                k[0, N + i] = a_end[i]
+            # One evaluation site for the step's start (s = 0: A, D there are the last step's end's when
+            # ready; the drive may have changed at a tick), its three stages and its end (s = 4: A, D there
+            # serve its outputs, the event checks and the next step): the right-hand side is inlined once.
             failed = False
-            for s in range(1, 4):
-                c = hh / 2 if s < 3 else hh
-                for i in range(2 * N):
-                    xs[i] = x[i] + c * k[s - 1, i]
-                if _eom(fm, ws, g, tf, tm, xs[:N], xs[N:]) or \
-                        _drive_solve(bank, u, free, xs[N:], A, D, Q, L, rhs, a_end):
+            c6 = hh / 6.0
+            for s in range(5):
+                if s == 0:
+                    for i in range(2 * N):
+                        xs[i] = x[i]
+                elif s < 4:
+                    c = hh / 2 if s < 3 else hh
+                    for i in range(2 * N):
+                        xs[i] = x[i] + c * k[s - 1, i]
+                else:
+                    for i in range(2 * N):
+                        xn[i] = x[i] + c6 * (k[0, i] + 2.0 * k[1, i] + 2.0 * k[2, i] + k[3, i])
+                        xs[i] = xn[i]
+                if s > 0 or not ready:
+                    if _eom(fm, ws, g, tf, tm, xs[:N], xs[N:]):
+                        failed = True
+                        break
+                    if s == 0:
+                        nfev += 1
+                if _drive_solve(bank, u, free, xs[N:], A, D, Q, L, rhs, a_end):
                     failed = True
                     break
-                nfev += 1
-                for i in range(N):
-                    k[s, i] = xs[N + i]
-                    k[s, N + i] = a_end[i]
+                if s > 0:
+                    nfev += 1
+                if s < 4:
+                    for i in range(N):
+                        k[s, i] = xs[N + i]
+                        k[s, N + i] = a_end[i]
             if failed:
-                status = FAILED
-                break
-            c6 = hh / 6.0
-            for i in range(2 * N):
-                xn[i] = x[i] + c6 * (k[0, i] + 2.0 * k[1, i] + 2.0 * k[2, i] + k[3, i])
-            t_new = b if landing else t + hh
-            # the end of the step: A, D there serve its outputs, the event checks and the next step
-            if _eom(fm, ws, g, tf, tm, xn[:N], xn[N:]) or \
-                    _drive_solve(bank, u, free, xn[N:], A, D, Q, L, rhs, a_end):
                 status = FAILED
                 ready = False
                 break
-            nfev += 1
+            t_new = b if landing else t + hh
             event = False
             if check_stops:
                 for i in range(N):
@@ -234,22 +239,23 @@ coupled_steps = _make_kernel(kernel_salt())
 
 def _make_rhs_imposed(salt: str) -> Any:  # a numba dispatcher
     @njit(cache=True)
-    def rhs_imposed(fb: F, ib: I, cb: npt.NDArray[np.complex128], g: F, tf: F, tm: F, xm: F, x: F, free: B,
-                    out: F) -> int:
+    def rhs_imposed(fb: F, ib: I, cb: npt.NDArray[np.complex128], lb: F, xm: F, x: F, free: B, out: F) -> int:
         """The right-hand side of :func:`.eom_kernel.accelerations_one` under the efforts of the inverse
-        dynamics of the motion sample xm (3, 13) (q, qd, qdd) with the same loads: the round trip's
-        right-hand side in one call."""
+        dynamics of the motion sample xm (3, 13) (q, qd, qdd) with the same loads (lb (33,): gravity, the tip
+        forces and moments, as accelerations_one's): the round trip's right-hand side in one call of few
+        arguments (the dispatcher's cost is per argument, paid at every right-hand side)."""
         if len(salt) == 0:  # never true: it only makes the salt part of the compiled closure
             return -1
         fm = unpack(fb, ib, cb)
         ws = for_fm(fm)
+        g, tf, tm = lb[0:3], lb[3:18].reshape((5, 3)), lb[18:33].reshape((5, 3))
         Q = ws.Q
-        if _inverse_dynamics(fm, ws, g, tf[0], tm[0], xm, Q):
+        if _inverse_dynamics(fm, ws, g, tf, tm, xm, Q):
             return 3
         qdd = ws.qdd
-        if _eom(fm, ws, g, tf[0], tm[0], x[:N], x[N:]):
+        if _eom(fm, ws, g, tf, tm, x[:N], x[N:]):
             return 1
-        if solve(ws.A, ws.D, Q, free, ws.L, ws.rhs, qdd):
+        if solve_inline(ws.A, ws.D, Q, free, ws.L, ws.rhs, qdd):
             return 2
         for i in range(N):
             out[i] = x[N + i]
@@ -262,6 +268,36 @@ def _make_rhs_imposed(salt: str) -> Any:  # a numba dispatcher
 rhs_imposed = _make_rhs_imposed(kernel_salt())
 
 
+def _make_outputs(salt: str) -> Any:  # a numba dispatcher
+    @njit(cache=True)
+    def output_accelerations(fb: F, ib: I, cb: npt.NDArray[np.complex128], lb: F, x: F, eff: F, free: B,
+                             qdd: F) -> int:
+        """qdd (K, 13) = A^-1 (eff - D) of (7.17) at the K output states x (K, 26) on their free parameters
+        free (K, 13) (0 on the others), A and D by :func:`.eom_kernel.mass_and_bias` and the solve by
+        :func:`.eom_kernel.solve`, the ones of every right-hand side, in one call for a chunk of outputs.
+        Returns the rows done: it stops at the first that is not finite, whose loops cannot close or whose
+        solve fails (the caller's batched path then names the cause)."""
+        if len(salt) == 0:  # never true: it only makes the salt part of the compiled closure
+            return -1
+        fm = unpack(fb, ib, cb)
+        ws = for_fm(fm)
+        g, tf, tm = lb[0:3], lb[3:18].reshape((5, 3)), lb[18:33].reshape((5, 3))
+        for r in range(x.shape[0]):
+            for i in range(2 * N):
+                if not math.isfinite(x[r, i]):
+                    return r
+            if _eom(fm, ws, g, tf, tm, x[r, :N], x[r, N:]):
+                return r
+            if solve_inline(ws.A, ws.D, eff[r], free[r], ws.L, ws.rhs, qdd[r]):
+                return r
+        return x.shape[0]
+
+    return output_accelerations
+
+
+output_accelerations = _make_outputs(kernel_salt())
+
+
 class StateRhs:
     """The right-hand side of (7.26) at one state in one compiled call (:func:`.eom_kernel.accelerations_one`,
     or :func:`rhs_imposed`), for an integrator:
@@ -270,8 +306,7 @@ class StateRhs:
 
     def __init__(self, model: Model, loads: Loads | None):
         self.blobs = packed.of(model).blobs
-        self.g, self.tf, self.tm = load_arrays(model, loads, 1)
-        self.lb = np.concatenate([np.ravel(self.g), np.ravel(self.tf[0]), np.ravel(self.tm[0])])
+        self.lb = load_block(model, loads)
 
     def __call__(self, x: F, Q: F, free: B) -> F | None:
         xq = np.empty((3, N))
@@ -285,9 +320,16 @@ class StateRhs:
     def imposed(self, xm: F, x: F, free: B) -> F | None:
         """The same under the inverse dynamics, at these loads, of the motion sample xm (3, 13)."""
         out = np.empty(2 * N)
-        if rhs_imposed(*self.blobs, self.g, self.tf, self.tm, _writeable(xm), _writeable(x), free, out):
+        if rhs_imposed(*self.blobs, self.lb, _writeable(xm), _writeable(x), free, out):
             return None
         return out
+
+
+def load_block(model: Model, loads: Loads | None) -> F:
+    """The loads as the kernels of few arguments take them (lb (33,): gravity, the tip forces (5, 3) and
+    moments (5, 3)), checked once (data.check_loads's ValueError)."""
+    g, tf, tm = load_arrays(model, loads, 1)
+    return np.concatenate([np.ravel(g), np.ravel(tf[0]), np.ravel(tm[0])])
 
 
 def _writeable(x: F) -> F:
@@ -389,13 +431,16 @@ class _Hold:
 
 
 def warm(model: Model, loads: Loads | None = None) -> None:
-    """Compile (or load from numba's cache) :func:`rhs` and :func:`coupled_steps`: at rest mid-range."""
+    """Compile (or load from numba's cache) the right-hand sides (:class:`StateRhs`), :func:`output_accelerations`
+    and :func:`coupled_steps`: at rest mid-range."""
     from .coupling import ActuatorBank, CoupledDrive
 
     q = np.mean(model.admissible_ranges, axis=1)
     x = np.concatenate([q, np.zeros_like(q)])
     StateRhs(model, loads)(x, np.zeros(N), np.ones(N, bool))
     StateRhs(model, loads).imposed(np.stack([q, q * 0.0, q * 0.0]), x, np.ones(N, bool))
+    output_accelerations(*packed.of(model).blobs, load_block(model, loads), x[None].copy(), np.zeros((1, N)),
+                         np.ones((1, N), bool), np.empty((1, N)))
     hold = CoupledDrive(ActuatorBank.of(model), _Hold(q), 1e-3)
     stepper = CoupledStepper(model, loads, hold, 0.0, 1e-3, 1e-3, model.admissible_ranges, 1)
     stepper.steps(0.0, np.concatenate([q, np.zeros_like(q)]), np.ones(N, bool), np.zeros(N, bool), np.zeros(N))

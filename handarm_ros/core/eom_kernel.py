@@ -319,8 +319,8 @@ def mass_matrix(fm: FastModel, ws: Workspace, q: F64) -> None:
             A[i, k] = A[k, i]
 
 
-@njit(cache=True)
-def solve(A: F64, D: F64, Q: F64, free: BOOL, L: F64, rhs: F64, x: F64) -> int:
+@njit(inline="always")  # into the compiled callers of every right-hand side: no call passing seven arrays
+def solve_inline(A: F64, D: F64, Q: F64, free: BOOL, L: F64, rhs: F64, x: F64) -> int:
     """qdd = A^-1 (Q - D) on the free parameters, 0 on the others, (7.17)-(7.20), by Cholesky (lower, as
     LAPACK's potrf). Returns 0; NOT_FINITE, NOT_SYMMETRIC; or NOT_POSITIVE + 16 j when the j-th leading
     minor of A on the free parameters is not positive (j from 1)."""
@@ -373,26 +373,39 @@ def solve(A: F64, D: F64, Q: F64, free: BOOL, L: F64, rhs: F64, x: F64) -> int:
     return 0
 
 
+@njit(cache=True)
+def solve(A: F64, D: F64, Q: F64, free: BOOL, L: F64, rhs: F64, x: F64) -> int:
+    """:func:`solve_inline` as a function of its own, for the callers that solve once per call."""
+    return solve_inline(A, D, Q, free, L, rhs, x)
+
+
 # The kernels below inline fast.py's mechanics: each is a closure over workspace.kernel_salt() (the hash of
 # the kernel sources, part of numba's cache key), and they call each other as module globals.
+
+
+@njit(inline="always")  # into every compiled caller: a call passing the model and the workspace costs ~0.7 us
+def assemble(fm: FastModel, ws: Workspace, q: F64, qd: F64, g: F64, tf: F64, tm: F64) -> int:
+    """A, D of (7.12) at (q, qd) into ws.A, ws.D (module docstring): one inverse dynamics at qdd = 0 with the
+    loads (g (3,), tf, tm (5, 3)) for D, the body Jacobians for A from the positions of the same kinematics.
+    Returns 0, or LOOP (ws.st, ws.sd say which loop). Not cached on its own (it inlines fast.py's code):
+    :func:`mass_and_bias` is it as a function, and the right-hand sides of :mod:`.direct_kernel` inline it."""
+    qdd = ws.qdd
+    for k in range(qdd.shape[0]):
+        qdd[k] = 0.0
+    if kinematics_one(fm, ws, q, qd, qdd, False, True):
+        return LOOP
+    dynamics_one(fm, ws, qdd, g, tf, tm, ws.D)  # (7.22)
+    mass_matrix(fm, ws, q)
+    return 0
 
 
 def _make_mass_and_bias(salt: str) -> Callable[..., int]:
     @njit(cache=True)
     def mass_and_bias(fm: FastModel, ws: Workspace, q: F64, qd: F64, g: F64, tf: F64, tm: F64) -> int:
-        """A, D of (7.12) at (q, qd) into ws.A, ws.D (module docstring): one inverse dynamics at qdd = 0 with the
-        loads (g (3,), tf, tm (5, 3)) for D, the body Jacobians for A from the same kinematics. Returns 0, or
-        LOOP (ws.st, ws.sd say which loop)."""
+        """:func:`assemble` as a function of its own (the plant's step and the batches call it)."""
         if len(salt) == 0:  # never true: it only makes the salt part of the compiled closure
             return -1
-        qdd = ws.qdd
-        for k in range(qdd.shape[0]):
-            qdd[k] = 0.0
-        if kinematics_one(fm, ws, q, qd, qdd, False, True):
-            return LOOP
-        dynamics_one(fm, ws, qdd, g, tf, tm, ws.D)  # (7.22)
-        mass_matrix(fm, ws, q)
-        return 0
+        return assemble(fm, ws, q, qd, g, tf, tm)
 
     return mass_and_bias
 
@@ -450,7 +463,7 @@ def _make_batch(salt: str, thesis: bool) -> Callable[..., int]:
             if thesis:
                 status = mass_and_bias_thesis(fm, ws, q[i], qd[i], g, tf[ti], tm[mi])
             else:
-                status = mass_and_bias(fm, ws, q[i], qd[i], g, tf[ti], tm[mi])
+                status = assemble(fm, ws, q[i], qd[i], g, tf[ti], tm[mi])
             if status:
                 return i
             for r in range(n):
@@ -481,9 +494,9 @@ def _make_rhs(salt: str) -> Callable[..., int]:
         for k in range(q.shape[0]):
             if not (math.isfinite(q[k]) and math.isfinite(qd[k])):
                 return NOT_FINITE
-        if mass_and_bias(fm, ws, q, qd, lb[0:3], lb[3:18].reshape((5, 3)), lb[18:33].reshape((5, 3))):
+        if assemble(fm, ws, q, qd, lb[0:3], lb[3:18].reshape((5, 3)), lb[18:33].reshape((5, 3))):
             return LOOP
-        return solve(ws.A, ws.D, Q, free, ws.L, ws.rhs, out)
+        return solve_inline(ws.A, ws.D, Q, free, ws.L, ws.rhs, out)
 
     return accelerations_one
 
