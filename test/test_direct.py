@@ -453,3 +453,15 @@ def test_mass_matrix_from_jacobians_is_the_thesis_one(model):
     Ab, Db = mass_matrix_and_bias_batch(model, q, qd, loads)
     assert np.array_equal(Ab[40], mass_matrix_and_bias(model, q[40], qd[40], loads)[0])
     assert np.array_equal(Db[40], mass_matrix_and_bias(model, q[40], qd[40], loads)[1])
+
+
+def test_output_accelerations_are_the_batched_solve(model, round_trip):
+    """The accelerations at a run's outputs, one compiled call per chunk (direct_kernel.output_accelerations:
+    the assembly and Cholesky solve of every right-hand side), against A and D of the batch and numpy's LU
+    solve of (7.17) at the same states and efforts: the same to rounding (measured 4e-14 of the largest
+    |qdd|; the rods' own are some 1e-10 here, so the rounding carried over from the servos' is compared
+    with the largest)."""
+    sim = round_trip
+    A, D = mass_matrix_and_bias_batch(model, sim.q, sim.qd)
+    qdd = np.linalg.solve(A, (sim.efforts - D)[..., None])[..., 0]
+    assert np.abs(sim.qdd - qdd).max() <= 1e-12 * np.abs(qdd).max()

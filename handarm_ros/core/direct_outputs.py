@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import numpy.typing as npt
 
+from . import direct_kernel, dynamics, packed
 from .eom import mass_matrix_and_bias_batch
 from .errors import HandarmError
 from .model import N_CONTROL
@@ -70,6 +71,7 @@ class OutputBuffer:
         self.held: list[Bools] = []
         self.blocks: list[_Block] = []
         self.size = 0
+        self._kernel_args: tuple[Array, ...] | None = None  # blobs and loads of output_accelerations
 
     def add(self, t: float, x: Array, held: Bools) -> None:
         self.add_many(np.array([float(t)]), np.array(x, dtype=float)[None], held)
@@ -125,6 +127,25 @@ class OutputBuffer:
             return
         yield chunk
 
+    def _compiled(self, x: Array, eff: Array, held: Bools, need: Array, qdd: Array) -> bool:
+        """qdd at the rows ``need`` in one compiled call (direct_kernel.output_accelerations: the assembly and
+        Cholesky solve of every right-hand side) when the run's equations are the compiled ones; False when
+        they are not, or when a row fails (the batched numpy path then computes the chunk and names the
+        cause)."""
+        run = self.run
+        if run.efforts_fn is not dynamics.efforts:
+            return False
+        if self._kernel_args is None:
+            self._kernel_args = (*packed.of(run.model).blobs, direct_kernel.load_block(run.model, run.loads))
+        xs = np.ascontiguousarray(x[need])
+        es = np.ascontiguousarray(eff[need], dtype=np.float64)
+        free = np.ascontiguousarray(run.free[None, :] & ~held[need])
+        out = np.empty((need.size, N_CONTROL))
+        if direct_kernel.output_accelerations(*self._kernel_args, xs, es, free, out) < need.size:
+            return False
+        qdd[need] = out
+        return True
+
     def _take(self) -> list[_Block]:
         blocks = self.blocks
         self.t, self.x, self.held, self.blocks = [], [], [], []
@@ -168,7 +189,7 @@ class OutputBuffer:
                 qdd[at:at + b.t.size] = b.qdd
             at += b.t.size
         need = np.flatnonzero(~known)
-        if need.size:
+        if need.size and not self._compiled(x, eff, held, need, qdd):
             A, D = mass_matrix_and_bias_batch(run.model, q[need], qd[need], run.loads, run.efforts_fn)
             free = run.free[None, :] & ~held[need]
             masks = free[:1] if (free == free[0]).all() else np.unique(free, axis=0)
