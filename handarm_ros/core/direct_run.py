@@ -258,14 +258,14 @@ class DirectRun:
             imposed = None  # the efforts are the inverse dynamics under other loads than the run's
 
         def rhs(t: float, x: Array) -> Array:
-            q, qd = x[:N_CONTROL], x[N_CONTROL:]
             te = t if b_left is None else min(t, b_left)
             if compiled is not None and imposed is not None:
                 out = compiled.imposed(np.array(imposed.at(te)), x, free_c)
                 if out is not None:
                     self.nfev += 1
                     return out
-            elif compiled is not None:
+            q, qd = x[:N_CONTROL], x[N_CONTROL:]
+            if compiled is not None and imposed is None:
                 out = compiled(x, self.efforts(te, q, qd), free_c)
                 if out is not None:
                     self.nfev += 1
