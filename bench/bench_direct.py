@@ -11,12 +11,23 @@ Runs the thesis scenario through the direct dynamics the way `handarm simulate` 
 Prints the machine's load average at the start, the right-hand sides, the best wall time of
 ``--repeat`` runs, the real-time factor and the deviation from the imposed (or commanded) motion.
 
+``--cli N`` instead runs ``handarm simulate --out DIR --no-plots`` (the round trip) and the same with
+``--coupled`` N times each, as separate processes the way a user runs them, and reports the integration
+time the CLI prints (best and range of N); ``--against DIR`` interleaves each run with the same command
+on another checkout of the project (its package first on PYTHONPATH, the same interpreter), so that a
+before/after comparison sees the same phases of a noisy machine.
+
     .venv/bin/python bench/bench_direct.py [--rtol 1e-10] [--repeat 3]
+    .venv/bin/python bench/bench_direct.py --cli 7 [--against /path/to/other/checkout]
 """
 from __future__ import annotations
 
 import argparse
 import os
+import re
+import subprocess
+import sys
+import tempfile
 import time
 from typing import Any
 
@@ -44,13 +55,64 @@ def run(model: Model, motion: Any, inputs: EffortInput, repeat: int, **kw: Any) 
     return sim, best, float(np.abs(sim.q - q).max())
 
 
+CLI_MODES = (("round trip", ()), ("--coupled", ("--coupled",)))
+_INTEGRATION = re.compile(r"^integration wall time: ([0-9.]+) s", re.MULTILINE)
+
+
+def _cli_once(checkout: str | None, extra: tuple[str, ...]) -> float:
+    """The integration time `handarm simulate --out DIR --no-plots` prints, in a process of its own (with
+    ``checkout``'s package first on the path when given)."""
+    env = dict(os.environ)
+    if checkout is not None:
+        env["PYTHONPATH"] = os.pathsep.join([checkout] + ([env["PYTHONPATH"]] if env.get("PYTHONPATH") else []))
+    with tempfile.TemporaryDirectory() as out:
+        code = "import sys; from handarm_ros.cli import main; sys.exit(main())"
+        done = subprocess.run([sys.executable, "-c", code, "simulate", "--out", out, "--no-plots", *extra],
+                              env=env, capture_output=True, text=True, check=False)
+    m = _INTEGRATION.search(done.stdout)
+    if done.returncode != 0 or m is None:
+        raise SystemExit(f"handarm simulate {' '.join(extra)} failed ({done.returncode}): {done.stderr.strip()}")
+    return float(m.group(1))
+
+
+def cli(n: int, against: str | None) -> int:
+    """--cli: the CLI's own integration figures, N runs of each mode, interleaved with --against."""
+    span = load_motion().t_end - load_motion().t_start
+    sides: list[tuple[str, str | None]] = [("this checkout", None)] + ([(f"against {against}", against)]
+                                                                       if against else [])
+    for _label, extra in CLI_MODES:  # compile or load the kernels of each side, not counted
+        for _side, checkout in sides:
+            _cli_once(checkout, extra)
+    times: dict[tuple[str, str], list[float]] = {(m, s): [] for m, _ in CLI_MODES for s, _ in sides}
+    for _ in range(n):
+        for mode, extra in CLI_MODES:
+            for side, checkout in sides:
+                times[mode, side].append(_cli_once(checkout, extra))
+    print(f"handarm simulate --out DIR --no-plots [--coupled], {n} runs each, interleaved; the integration "
+          f"time it prints ({span:g} s simulated)")
+    print(f"{'mode':12s} {'checkout':40s} {'best s':>7s} {'range s':>13s} {'best x real time':>17s}")
+    for mode, _ in CLI_MODES:
+        for side, _ in sides:
+            t = times[mode, side]
+            print(f"{mode:12s} {side[:40]:40s} {min(t):7.3f} {min(t):6.3f}-{max(t):.3f} {span / min(t):17.1f}")
+        if against:
+            ratio = min(times[mode, sides[0][0]]) / min(times[mode, sides[1][0]])
+            print(f"{mode:12s} {'best this / best against':40s} {ratio:7.2f}")
+    print(f"load average at the end: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
     ap.add_argument("--rtol", type=float, default=1e-10)
     ap.add_argument("--atol", type=float, default=1e-12)
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--cli", type=int, metavar="N", help="time `handarm simulate` itself, N runs of each mode")
+    ap.add_argument("--against", metavar="DIR", help="with --cli: interleave with this other checkout")
     args = ap.parse_args(argv)
     print(f"load average at the start: {' '.join(f'{x:.2f}' for x in os.getloadavg())} ({os.cpu_count()} cores)")
+    if args.cli:
+        return cli(args.cli, args.against)
     model = load_model()
     motion = load_motion()
     span = motion.t_end - motion.t_start
