@@ -127,7 +127,7 @@ class OutputBuffer:
             return
         yield chunk
 
-    def _compiled(self, x: Array, eff: Array, held: Bools, need: Array, qdd: Array) -> bool:
+    def _compiled(self, x: Array, eff: Array, held: Bools, need: npt.NDArray[np.intp], qdd: Array) -> bool:
         """qdd at the rows ``need`` in one compiled call (direct_kernel.output_accelerations: the assembly and
         Cholesky solve of every right-hand side) when the run's equations are the compiled ones; False when
         they are not, or when a row fails (the batched numpy path then computes the chunk and names the
