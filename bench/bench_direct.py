@@ -29,6 +29,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -56,45 +57,48 @@ def run(model: Model, motion: Any, inputs: EffortInput, repeat: int, **kw: Any) 
 
 
 CLI_MODES = (("round trip", ()), ("--coupled", ("--coupled",)))
-_INTEGRATION = re.compile(r"^integration wall time: ([0-9.]+) s", re.MULTILINE)
+# its integration time (3 decimals) and, finer, the simulated seconds per wall second (3 digits)
+_INTEGRATION = re.compile(r"^integration wall time: ([0-9.]+) s \(([0-9.e+]+) simulated s per wall s\)",
+                          re.MULTILINE)
+HERE = str(Path(__file__).resolve().parents[1])  # this checkout
 
 
-def _cli_once(checkout: str | None, extra: tuple[str, ...]) -> float:
-    """The integration time `handarm simulate --out DIR --no-plots` prints, in a process of its own (with
-    ``checkout``'s package first on the path when given)."""
+def _cli_once(checkout: str, extra: tuple[str, ...], span: float) -> float:
+    """The integration time `handarm simulate --out DIR --no-plots` prints (from its rate, the finer figure),
+    in a process of its own whose package is ``checkout``'s (first on the path; run from the output
+    directory, so that the working directory's package does not come first)."""
     env = dict(os.environ)
-    if checkout is not None:
-        env["PYTHONPATH"] = os.pathsep.join([checkout] + ([env["PYTHONPATH"]] if env.get("PYTHONPATH") else []))
+    env["PYTHONPATH"] = os.pathsep.join([checkout] + ([env["PYTHONPATH"]] if env.get("PYTHONPATH") else []))
     with tempfile.TemporaryDirectory() as out:
         code = "import sys; from handarm_ros.cli import main; sys.exit(main())"
         done = subprocess.run([sys.executable, "-c", code, "simulate", "--out", out, "--no-plots", *extra],
-                              env=env, capture_output=True, text=True, check=False)
+                              env=env, cwd=out, capture_output=True, text=True, check=False)
     m = _INTEGRATION.search(done.stdout)
-    if done.returncode != 0 or m is None:
-        raise SystemExit(f"handarm simulate {' '.join(extra)} failed ({done.returncode}): {done.stderr.strip()}")
-    return float(m.group(1))
+    if done.returncode != 0 or m is None or checkout not in done.stdout:  # its model line names the checkout
+        raise SystemExit(f"handarm simulate {' '.join(extra)} in {checkout} failed ({done.returncode}): "
+                         f"{done.stderr.strip()}")
+    return span / float(m.group(2))
 
 
 def cli(n: int, against: str | None) -> int:
     """--cli: the CLI's own integration figures, N runs of each mode, interleaved with --against."""
     span = load_motion().t_end - load_motion().t_start
-    sides: list[tuple[str, str | None]] = [("this checkout", None)] + ([(f"against {against}", against)]
-                                                                       if against else [])
+    sides = [("this checkout", HERE)] + ([(f"against {against}", str(Path(against).resolve()))] if against else [])
     for _label, extra in CLI_MODES:  # compile or load the kernels of each side, not counted
         for _side, checkout in sides:
-            _cli_once(checkout, extra)
+            _cli_once(checkout, extra, span)
     times: dict[tuple[str, str], list[float]] = {(m, s): [] for m, _ in CLI_MODES for s, _ in sides}
     for _ in range(n):
         for mode, extra in CLI_MODES:
             for side, checkout in sides:
-                times[mode, side].append(_cli_once(checkout, extra))
+                times[mode, side].append(_cli_once(checkout, extra, span))
     print(f"handarm simulate --out DIR --no-plots [--coupled], {n} runs each, interleaved; the integration "
-          f"time it prints ({span:g} s simulated)")
+          f"time it prints ({span:g} s simulated / its rate)")
     print(f"{'mode':12s} {'checkout':40s} {'best s':>7s} {'range s':>13s} {'best x real time':>17s}")
     for mode, _ in CLI_MODES:
         for side, _ in sides:
             t = times[mode, side]
-            print(f"{mode:12s} {side[:40]:40s} {min(t):7.3f} {min(t):6.3f}-{max(t):.3f} {span / min(t):17.1f}")
+            print(f"{mode:12s} {side[:40]:40s} {min(t):7.4f} {min(t):6.4f}-{max(t):.4f} {span / min(t):17.1f}")
         if against:
             ratio = min(times[mode, sides[0][0]]) / min(times[mode, sides[1][0]])
             print(f"{mode:12s} {'best this / best against':40s} {ratio:7.2f}")
