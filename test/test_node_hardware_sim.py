@@ -205,6 +205,33 @@ def test_step_command_rated_speed_and_stroke_end(ros, dynamics, servo_v, linear_
         assert last.effort[ROD2] == 0.0
 
 
+def test_a_look_collects_the_statuses_only_when_a_level_or_message_moves(ros):
+    """hardware_sim looks for a change 20 times a second inside its tick: a look computes the levels and
+    messages alone; the statuses with their values are collected (and the changed ones published) only when
+    one moved, here the thumb commanded to move."""
+    node = make(ros, rate=200.0)
+    diags = ros.collect(DiagnosticArray, DIAGNOSTICS_TOPIC)
+    collected, looks = [], []
+    inner, look = node.diagnostics._collect, node._look
+    node.diagnostics._collect = lambda: collected.append(1) or inner()
+    node._look = lambda: looks.append(1) or look()
+    ros.spin_until(lambda: len(looks) >= 3, 10, "three looks")  # (the first ones see the start)
+    n_looks, n_collected = len(looks), len(collected)
+    ros.spin_until(lambda: len(looks) >= n_looks + 5, 10, "five more looks")
+    assert len(collected) - n_collected <= 1  # at most the periodic publication (one a second)
+    before = status_of(node, "thumb_rotation_joint").message
+    n_arrays = len(diags)
+    publisher(ros, JointState, ROBOT_JOINT_COMMAND).publish(command(["thumb_rotation_joint"], "position", [-0.7]))
+
+    def thumb_moved():
+        return [a for a in diags[n_arrays:] for s in a.status
+                if s.name == "/hardware_sim: thumb_rotation_joint" and s.message != before]
+
+    ros.spin_until(thumb_moved, 10, "the thumb's status on change")
+    assert len(collected) > n_collected
+    assert len(thumb_moved()[0].status) < 14  # on change, only the statuses that changed
+
+
 def test_voltage_drop_at_run_time_slows_the_servo(ros):
     """Kinematic: the thumb moves at w_0 V / V_n; dropping the servo bus from 7.4 V to 4.8 V while it
     moves (still 0.5 rad from its command, beyond the saturation error 0.27 rad) changes its speed in

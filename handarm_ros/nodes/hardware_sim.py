@@ -197,6 +197,8 @@ class HardwareSimNode(LifecycleNode):
         self._step_cost = CallbackCost()  # per step, median and worst over the last second
         self._margin = float("nan")
         self._worst_step_us = float("nan")
+        self._per_step_us = float("nan")  # mean wall time of a step in the last window
+        self._looked: tuple[object, ...] = ()  # _headlines() at the last look
         self._diag_ns = 0
 
     # ------------------------------------------------------------------ lifecycle
@@ -506,7 +508,7 @@ class HardwareSimNode(LifecycleNode):
         self._publish_clock()
         if wall - self._diag_ns > DIAG_EVERY_NS:
             self._diag_ns = wall
-            self.diagnostics.changed()
+            self._look()
 
     def _publish_clock(self) -> None:
         """The simulated time on /clock (with publish_clock), once per time."""
@@ -599,6 +601,35 @@ class HardwareSimNode(LifecycleNode):
         self._diag_ns = 0
         self.diagnostics.changed()
 
+    def _look(self) -> None:
+        """A look for a change, 20 times a second inside a tick: the statuses' levels and messages alone
+        (some 50 us; the statuses with their values cost several times that), and only when one of them
+        moved since the last look are the statuses collected (Diagnostics.changed)."""
+        key = self._headlines()
+        if key != self._looked:
+            self._looked = key
+            self.diagnostics.changed()
+
+    def _headlines(self) -> tuple[object, ...]:
+        """What the statuses' levels and messages are made of, as _collect makes them."""
+        plant = self.plant
+        state = self.lifecycle_state
+        if plant is None:
+            return state, self.error
+        self._update_margin(plant)
+        return (plant_summary(state, plant.dynamics, self._margin, self.refused_steps, self.last_step_error),
+                tuple(actuator_reports(plant.statuses(), plant.fault_reasons(), state == "active")))
+
+    def _update_margin(self, plant: Plant) -> None:
+        """The real-time margin and the worst step of the steps since the last update (a look or a
+        collection: windows of at most DIAG_EVERY_NS while the node runs)."""
+        if self._cost_steps:
+            per_step = self._cost_ns / self._cost_steps
+            self._margin = real_time_margin(per_step * 1e-9, self.values["rate_factor"], plant.dt)
+            self._worst_step_us = self._cost_max_ns * 1e-3
+            self._per_step_us = per_step * 1e-3
+            self._cost_ns = self._cost_steps = self._cost_max_ns = 0
+
     def _collect(self) -> list[Status]:
         plant = self.plant
         state = self.lifecycle_state
@@ -610,12 +641,9 @@ class HardwareSimNode(LifecycleNode):
         if plant is None:
             msg = f"{state}" + (f": configure failed: {self.error}" if self.error else "")
             return [status(self, "plant", ERROR if self.error else WARN, msg, values)]
-        if self._cost_steps:
-            per_step = self._cost_ns / self._cost_steps
-            self._margin = real_time_margin(per_step * 1e-9, self.values["rate_factor"], plant.dt)
-            self._worst_step_us = self._cost_max_ns * 1e-3
-            values["step cost (us)"] = per_step * 1e-3
-            self._cost_ns = self._cost_steps = self._cost_max_ns = 0
+        self._update_margin(plant)
+        if self._per_step_us == self._per_step_us:  # (NaN until a step was timed)
+            values["step cost (us)"] = self._per_step_us
         values.update(self._step_cost.values("step"))
         values.update({
             "dynamics": plant.dynamics, "method": plant.method, "step (s)": plant.dt, "substeps": plant.substeps,
