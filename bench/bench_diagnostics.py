@@ -1,13 +1,15 @@
 #!/usr/bin/env python3
-"""What /diagnostics costs inside a 1 kHz node: inverse_dynamics (15 statuses, after a set-point) and
+"""What /diagnostics costs inside a 1 kHz node: inverse_dynamics (14 statuses, after a set-point) and
 hardware_sim (14, active), each with a subscriber to /diagnostics in the same process.
 
     tools/isolated .venv/bin/python bench/bench_diagnostics.py
 
 Per node, the best time per call of:
-* look: collect() and compare with the last publication, nothing changed (Diagnostics.changed() when
-  no level or message moved; hardware_sim looks 20 times a second, inverse_dynamics when an actuator's
-  exceedances change);
+* headlines (hardware_sim): its look for a change, 20 times a second inside a tick: the statuses'
+  levels and messages alone;
+* collect: the statuses collected and compared with the last publication, nothing changed (what
+  Diagnostics.changed() does: inverse_dynamics' look, when an actuator's exceedances change;
+  hardware_sim's when its headlines moved);
 * eager build: every status built as DiagnosticStatus with its KeyValues (what a look cost when the
   statuses were built as messages);
 * publish all: the periodic array (build, serialize, publish);
@@ -69,14 +71,15 @@ def main() -> int:
             one = [sts[1]]
             blob_all = serialize_message(DiagnosticArray(status=[s.to_msg() for s in sts]))
             blob_one = serialize_message(DiagnosticArray(status=[s.to_msg() for s in one]))
-            rows = {
-                "look": best_time(look, 7),
+            rows = {"headlines": best_time(node._headlines, 7)} if name == "hardware_sim" else {}
+            rows.update({
+                "collect": best_time(look, 7),
                 "eager build": best_time(eager, 7),
                 "publish all": best_time(lambda d=d: d.publish(), 7),
                 "publish one": best_time(lambda d=d, one=one: d._send(one), 7),
                 "receive all": best_time(lambda b=blob_all: deserialize_message(b, DiagnosticArray), 7),
                 "receive one": best_time(lambda b=blob_one: deserialize_message(b, DiagnosticArray), 7),
-            }
+            })
             print(f"{name} ({len(sts)} statuses): " + "  ".join(f"{k} {v * 1e6:.0f} us" for k, v in rows.items()))
     finally:
         for n in (sink, hw, idyn):
