@@ -66,8 +66,9 @@ class Diagnostics:
     them, and at once (rate-limited to 10 Hz) when a level or message changes, then only the statuses
     that changed: diagnostic_updater's ~1 Hz-and-on-change contract, with the on-change array cut to
     what is new. A consumer keeps statuses by name (diagnostic_aggregator, rqt_robot_monitor, the bringup
-    monitor); the full array follows within ``period``. Serializing the 14 statuses of inverse_dynamics
-    costs ~0.2 ms and each subscriber's deserializing as much again, inside a 1 kHz pipeline's callbacks."""
+    monitor); the full array follows within ``period``. Publishing the 14 statuses of inverse_dynamics
+    costs ~0.3 ms and each subscriber's deserializing ~0.15 ms, one status under 0.02 ms each
+    (bench/bench_diagnostics.py), inside a 1 kHz pipeline's callbacks."""
 
     def __init__(self, node: Node, collect: Callable[[], list[Status]], period: float = 1.0):
         self._node = node
