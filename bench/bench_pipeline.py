@@ -5,6 +5,7 @@ at several rates: sustained rate, drops, end-to-end latency.
 
     tools/isolated .venv/bin/python bench/bench_pipeline.py [--rates 100 500 1000] [--seconds 10]
         [--mode both|one|multi] [--executor events|single] [--dynamics coupled|kinematic]
+        [--sched-fifo PRIORITY]
 
 What is measured, per rate:
 * set-points: messages received by the measuring node per second;
@@ -17,6 +18,8 @@ What is measured, per rate:
 * where the time goes: each node's own callback cost from its /diagnostics (median and worst over the
   last second: kinematics' and inverse_dynamics' sample callback, the generator's tick, hardware_sim's
   step and real-time margin), as last reported in the window;
+* CPU: the cores the pipeline's processes used in the window (user + system time of every thread, the
+  middleware's included), per process across processes;
 * the machine's load average at the start and before each run (the figures depend on it).
 
 The measuring node runs in the bench process; in the one-process mode it
@@ -74,6 +77,7 @@ def _measurer(context=None):
             self.n_js = 0
             self.n_states = 0
             self.diag: dict[str, str] = {}
+            self.cpu: dict[str, float] = {}  # cores used in the window, per process
             self.create_subscription(JointTrajectory, SETPOINT, self._sp, STREAM, raw=True)
             self.create_subscription(JointState, ACTUATOR_EFFORTS, self._eff, STREAM, raw=True)
             self.create_subscription(JointState, JOINT_STATES, self._js, STREAM, raw=True)
@@ -128,6 +132,9 @@ def _report(mode, rate, m, seconds):
           f"measured states {m.n_states / seconds:7.1f}/s  joint_states {m.n_js / seconds:7.1f}/s  "
           f"drops {drops:5d} ({100 * drops / max(n_sp, 1):4.1f}%)  "
           f"latency p50 {np.percentile(lat, 50):6.2f} p99 {np.percentile(lat, 99):6.2f} ms", flush=True)
+    total = sum(m.cpu.values())
+    print(f"         CPU in the window (cores, every thread): {total:.2f} of {os.cpu_count()}"
+          + ("" if len(m.cpu) == 1 else ": " + ", ".join(f"{k} {v:.2f}" for k, v in m.cpu.items())), flush=True)
     for k, v in sorted(m.diag.items()):
         try:
             shown = f"{float(v):.1f}"
@@ -136,15 +143,18 @@ def _report(mode, rate, m, seconds):
         print(f"         {k}: {shown}", flush=True)
 
 
-def _window(executor, m, seconds, warmup):
+def _window(executor, m, seconds, warmup, cpu):
     end = time.monotonic() + warmup
     while time.monotonic() < end:
         executor.spin_once(timeout_sec=0.01)
     m.on = True
-    end = time.monotonic() + seconds
+    c0, t0 = cpu(), time.monotonic()
+    end = t0 + seconds
     while time.monotonic() < end:
         executor.spin_once(timeout_sec=0.01)
     m.on = False
+    c1, t1 = cpu(), time.monotonic()
+    m.cpu = {k: (c1[k] - c0[k]) / (t1 - t0) for k in c0}
     m.draining = True
     end = time.monotonic() + 0.2  # in-flight efforts of the window's last set-points
     while time.monotonic() < end:
@@ -180,7 +190,7 @@ def one_process(rate, seconds, warmup, executor_name, dynamics):
     for n in (*nodes, m):
         ex.add_node(n)
     try:
-        _window(ex, m, seconds, warmup)
+        _window(ex, m, seconds, warmup, lambda: {"the process": time.process_time()})
         _report("one", rate, m, seconds)
     finally:
         for n in (*nodes, m):
@@ -226,7 +236,12 @@ def multi_process(rate, seconds, warmup, dynamics, executor_name):
         m.answered.clear()
         m.lat.clear()
         m.n_eff = m.n_js = m.n_states = 0
-        _window(ex, m, seconds, warmup)
+        def cpu():
+            out = {name: _proc_cpu(p.pid) for name, p in zip(NODES, procs, strict=True)}
+            out["bench_measurer"] = time.process_time()
+            return out
+
+        _window(ex, m, seconds, warmup, cpu)
         _report("multi", rate, m, seconds)
     finally:
         for p in procs:
@@ -239,6 +254,13 @@ def multi_process(rate, seconds, warmup, dynamics, executor_name):
         m.destroy_node()
         ex.shutdown()
         ctx.try_shutdown()
+
+
+def _proc_cpu(pid: int) -> float:
+    """CPU seconds (user + system, every thread) of a running process, from /proc."""
+    with open(f"/proc/{pid}/stat") as f:
+        fields = f.read().rpartition(")")[2].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 def _load() -> str:
@@ -255,11 +277,24 @@ def main():
                     help="of the one-process pipeline, of each console script (HANDARM_EXECUTOR) and of the "
                          "measuring node")
     ap.add_argument("--dynamics", choices=("coupled", "kinematic"), default="coupled")
+    ap.add_argument("--sched-fifo", type=int, default=None, metavar="PRIORITY",
+                    help="run every process of the pipeline and the measuring one under SCHED_FIFO at this "
+                         "priority (HANDARM_SCHED_FIFO, as a user runs the nodes so)")
     a = ap.parse_args()
     if os.environ.get("HANDARM_NET_ISOLATED") != "1":
         sys.exit("bench_pipeline: run it inside tools/isolated")
+    if a.sched_fifo is not None:
+        from handarm_ros.nodes.runner import SCHED_FIFO_ENV, realtime_from_env
+
+        os.environ[SCHED_FIFO_ENV] = str(a.sched_fifo)  # the console scripts inherit it
+        try:
+            if not realtime_from_env("bench_pipeline"):
+                sys.exit("bench_pipeline: --sched-fifo: the system refused real-time scheduling")
+        except ValueError as exc:
+            sys.exit(f"bench_pipeline: {exc}")
+    sched = f"SCHED_FIFO {a.sched_fifo}" if a.sched_fifo is not None else "the default scheduler"
     print(f"pipeline benchmark: {os.cpu_count()} cores, Python {sys.version.split()[0]}, "
-          f"executor {a.executor}, hardware_sim {a.dynamics}, {a.seconds:g} s per rate", flush=True)
+          f"executor {a.executor}, hardware_sim {a.dynamics}, {sched}, {a.seconds:g} s per rate", flush=True)
     print(f"load average at start: {_load()}", flush=True)
     for rate in a.rates:
         print(f"load average before {rate:g} Hz: {_load()}", flush=True)

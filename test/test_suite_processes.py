@@ -217,3 +217,57 @@ def test_bringup_monitor_reads_only_its_own_hardware_diagnostics(ros):
     assert "not ok 1: arm_joint_2 torque-limited" in mon.line()
     pub.publish(DiagnosticArray(status=[st("/left/hardware_sim", "arm_joint_2", DiagnosticStatus.OK, "ok")]))
     ros.spin_until(lambda: not mon.not_ok, 10, "arm_joint_2 ok again")
+
+
+def _can_sched_fifo() -> bool:
+    """Whether this machine lets a process take SCHED_FIFO (probed in a child: the test process keeps its own)."""
+    probe = "import os; os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))"
+    return subprocess.run([sys.executable, "-c", probe], capture_output=True, check=False, timeout=30).returncode == 0
+
+
+def test_sched_fifo_runs_every_thread_of_a_node_real_time(ros, procs, monkeypatch):
+    """HANDARM_SCHED_FIFO=10: the node's threads (its executor's and the middleware's, started after the
+    setting) run under SCHED_FIFO 10, and the node works as ever; where the system refuses, one warning
+    line and the node runs at normal priority."""
+    monkeypatch.setenv("HANDARM_SCHED_FIFO", "10")
+    allowed = _can_sched_fifo()
+    p = procs("inverse_dynamics")
+    gen = procs("trajectory_generator")
+    efforts = _counter(ros, JointState, ACTUATOR_EFFORTS)
+    ros.spin_until(lambda: len(efforts) >= 10, START_TIMEOUT, "efforts under HANDARM_SCHED_FIFO")
+    tids = os.listdir(f"/proc/{p.p.pid}/task")
+    policies = {os.sched_getscheduler(int(t)) for t in tids}
+    if allowed:
+        assert len(tids) > 3 and policies == {os.SCHED_FIFO}, (len(tids), policies)
+        assert {os.sched_getparam(int(t)).sched_priority for t in tids} == {10}
+    else:
+        assert os.SCHED_FIFO not in policies
+    for proc in (gen, p):
+        rc, _, err = proc.stop()
+        assert rc == 0 and "Traceback" not in err, err[-2000:]
+        assert ("real-time scheduling refused" in err) == (not allowed), err[-2000:]
+
+
+def test_a_refused_sched_fifo_is_one_warning_line(monkeypatch, capsys):
+    from handarm_ros.nodes import runner
+
+    def refuse(*args):
+        raise PermissionError(1, "Operation not permitted")
+
+    monkeypatch.setenv("HANDARM_SCHED_FIFO", "50")
+    monkeypatch.setattr(runner.os, "sched_setscheduler", refuse)
+    assert runner.realtime_from_env("kinematics") is False
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "kinematics: warning: HANDARM_SCHED_FIFO=50: real-time scheduling refused " \
+        "(Operation not permitted)" in err, err
+
+
+@pytest.mark.parametrize("value", ["high", "0", "99", "-5", "2.5"])
+def test_a_bad_sched_fifo_priority_is_one_line(monkeypatch, value):
+    monkeypatch.setenv("HANDARM_SCHED_FIFO", value)
+    for prog in ("kinematics", "bringup"):
+        proc = subprocess.run([str(BIN / prog)], capture_output=True, text=True, timeout=60, check=False,
+                              stdin=subprocess.DEVNULL)
+        assert proc.returncode == 2 and "HANDARM_SCHED_FIFO must be a real-time priority from 1 to 98" in proc.stderr, \
+            proc.stderr
+        assert "Traceback" not in proc.stderr and proc.stderr.count("\n") == 1, proc.stderr

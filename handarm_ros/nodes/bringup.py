@@ -26,6 +26,8 @@ second, at most 160 columns:
 It runs until Ctrl-C (or SIGTERM), or for ``--duration`` seconds, then stops
 every node cleanly and exits 0. A bad configuration is one line on stderr and
 exit 2. Nothing here computes mechanics: the monitor only counts and divides.
+With ``HANDARM_SCHED_FIFO=PRIORITY`` in the environment the process runs under
+real-time scheduling, as every node's console script does (runner.realtime_from_env).
 """
 from __future__ import annotations
 
@@ -246,7 +248,7 @@ def main(argv: list[str] | None = None) -> int:
 
     from ..core.warmup import announce_if_cold
     from ..entry import Interrupted
-    from .runner import StopSignal, exit_code, init, spin, warn_unknown_parameters
+    from .runner import StopSignal, exit_code, init, realtime_from_env, spin, warn_unknown_parameters
 
     argv = list(sys.argv[1:] if argv is None else argv)
     cut = argv.index("--ros-args") if "--ros-args" in argv else len(argv)
@@ -264,6 +266,7 @@ def main(argv: list[str] | None = None) -> int:
     nodes = []
     code = 0
     try:
+        realtime_from_env("bringup")  # before init: the middleware's threads inherit it
         # The default file first, so that the user's own arguments override it.
         init(["bringup", "--ros-args", "--params-file", str(params_file), *ros_args])
         announce_if_cold("bringup")

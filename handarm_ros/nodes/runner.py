@@ -52,6 +52,46 @@ class StopSignal:
             signal.signal(sig, old)
 
 
+SCHED_FIFO_ENV = "HANDARM_SCHED_FIFO"
+
+
+def realtime_from_env(prog: str) -> bool:
+    """Real-time scheduling on request, as ros2_control's controller manager does for its loop:
+    ``HANDARM_SCHED_FIFO=PRIORITY`` (1-98) puts every thread of this process under SCHED_FIFO at that
+    priority, and with them every thread started afterwards (Linux threads inherit their creator's
+    policy): called before rclpy.init, the executor's and the middleware's threads. A loop on a busy machine then waits for no
+    other process's time slice (several ms under the default scheduler: bench/bench_pipeline.py
+    --sched-fifo shows what it changes). True when it took effect; a bad value raises ValueError; a
+    system that refuses (no CAP_SYS_NICE, an rtprio limit of 0, not Linux) is one warning line, and the
+    process runs at normal priority."""
+    text = os.environ.get(SCHED_FIFO_ENV, "").strip()
+    if not text:
+        return False
+    try:
+        priority = int(text)
+    except ValueError:
+        priority = 0
+    if not 1 <= priority <= 98:  # 99 is the kernel's own (watchdogs, migration)
+        raise ValueError(f"{SCHED_FIFO_ENV} must be a real-time priority from 1 to 98, got {text!r}")
+    try:
+        param = os.sched_param(priority)
+        os.sched_setscheduler(0, os.SCHED_FIFO, param)
+        # and the threads started before (numpy's and numba's pools, idle in a node's loop), so that the
+        # whole process is under one policy
+        for tid in os.listdir("/proc/self/task") if os.path.isdir("/proc/self/task") else ():
+            try:
+                os.sched_setscheduler(int(tid), os.SCHED_FIFO, param)
+            except OSError:  # a thread that ended meanwhile
+                pass
+    except (OSError, AttributeError) as exc:  # PermissionError; AttributeError: no sched_setscheduler here
+        why = exc.strerror if isinstance(exc, OSError) and exc.strerror else "not supported on this system"
+        print(f"{prog}: warning: {SCHED_FIFO_ENV}={priority}: real-time scheduling refused ({why}); running at "
+              "normal priority (it needs CAP_SYS_NICE or an rtprio limit, see the README)", file=sys.stderr,
+              flush=True)
+        return False
+    return True
+
+
 def init(args: list[str] | None = None, **kwargs: Any) -> None:
     """rclpy.init without rclpy's signal handlers (see StopSignal).
 
@@ -161,6 +201,7 @@ def run(make_node: Callable[..., Any], args: list[str] | None = None,
     node = None
     code = 0
     try:
+        realtime_from_env(_prog(make_node))  # before init: the middleware's threads inherit it
         init(args)
         if compiles:
             from ..core.warmup import announce_if_cold
