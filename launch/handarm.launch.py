@@ -1,7 +1,7 @@
 """Start the handarm_ros node suite, one process per node, with config/nodes.yaml.
 
     ros2 launch handarm_ros handarm.launch.py [namespace:=left] [params_file:=my_nodes.yaml]
-        [use_sim_time:=true]
+        [use_sim_time:=true] [sched_fifo:=50]
 
 The same nodes and parameters as the `bringup` executable (which runs them in
 one process, with a status line); here each node is its own process, so one
@@ -23,6 +23,7 @@ def generate_launch_description():
     namespace = LaunchConfiguration("namespace")
     params_file = LaunchConfiguration("params_file")
     use_sim_time = LaunchConfiguration("use_sim_time")
+    sched_fifo = LaunchConfiguration("sched_fifo")
     default_params = PathJoinSubstitution([FindPackageShare("handarm_ros"), "config", "nodes.yaml"])
     return LaunchDescription([
         DeclareLaunchArgument("namespace", default_value="", description="namespace of every node and topic"),
@@ -30,7 +31,11 @@ def generate_launch_description():
                               description="the nodes' parameters (ros__parameters format)"),
         DeclareLaunchArgument("use_sim_time", default_value="false",
                               description="follow /clock (set hardware_sim's publish_clock too)"),
+        DeclareLaunchArgument("sched_fifo", default_value="",
+                              description="real-time priority 1-98 of every node's threads (SCHED_FIFO, needs "
+                                          "CAP_SYS_NICE or an rtprio limit); empty: the default scheduler"),
         *[Node(package="handarm_ros", executable=name, name=name, namespace=namespace, output="screen",
-               parameters=[params_file, {"use_sim_time": use_sim_time}])
+               parameters=[params_file, {"use_sim_time": use_sim_time}],
+               additional_env={"HANDARM_SCHED_FIFO": sched_fifo})
           for name in NODES],
     ])

@@ -86,7 +86,14 @@ def test_launch_file_starts_only_installed_executables_with_existing_config(monk
     assert isinstance(default, PathJoin)
     parts = default.args[0][1:]
     assert (REPO / Path(*parts)).is_file(), parts
-    assert set(declared) == {"namespace", "params_file", "use_sim_time"}
+    assert set(declared) == {"namespace", "params_file", "use_sim_time", "sched_fifo"}
+    # the real-time priority reaches every node as the environment its runner reads, off by default
+    from handarm_ros.nodes.runner import SCHED_FIFO_ENV
+
+    assert declared["sched_fifo"] == ""
+    for n in nodes:
+        (key, value), = n.kwargs["additional_env"].items()
+        assert key == SCHED_FIFO_ENV and value.args == ("sched_fifo",)
 
 
 def test_nodes_yaml_sections_name_the_nodes():
