@@ -9,7 +9,8 @@ solve, for :func:`.direct.simulate` (through :func:`.direct.mass_matrix_and_bias
   A = sum_b m_b J_v,b^T J_v,b + J_w,b^T I_b J_w,b + armature, the kinetic energy 1/2 qd^T A qd of
   (7.11) written body by body; J_v,b is the Jacobian of the centre of mass, J_w,b of the angular
   velocity, both in frame 0, and the loop closures (4.11), (5.5) are inside them (the two-bar rates of
-  (5.5) at unit input rate). The masses and inertias are the model's (``fm.mass``, ``fm.inertia``), so
+  (5.5) at unit input rate, from the bars the kinematics of the same state closed: ws.lg, not a second
+  solution of the loops). The masses and inertias are the model's (``fm.mass``, ``fm.inertia``), so
   whatever the model folds into a body's mass properties enters A. The columns are geometric: an arm
   joint j moves every body it carries as a rigid rotation about its axis k_j through O_j,
   (J_w, J_v) = (k_j, k_j x (C - O_j)); the thumb rotation psi moves bodies 8, 9, 10 in the plate plane
@@ -37,11 +38,12 @@ from . import packed
 from .data import Loads
 from .dynamics_kernel import dynamics_one
 from .fast import efforts_batch, load_arrays, unpack
-from .kinematics_kernel import cross3, kinematics_one, loop_two_bar, unit_phasor
+from .kinematics_kernel import (
+    LG_LEVER1, LG_R16, LG_R17, LG_RI1, LG_RI2, LG_RI3, LG_RJ1, LG_RJ2, LG_RJ3, cross3, kinematics_one, two_bar_rates,
+)
 from .model import LINK8, N_CONTROL, N_FINGERS, PLATE, THUMB10, Model
 from .packed import (
-    FC_CGA, FC_CGB, FC_O11, FC_O13, FC_O15, FC_O17, FC_U, FR_BRA, FR_BRB, FR_BRD, FR_C12, FR_L15, FR_L17,
-    FR_MID, FR_PROX, FR_RA, FR_RB, FR_RD, FR_ROD, TC_O8, TC_O10, TR_BRANCH, TR_COUPLER, TR_CRANK, TR_LF,
+    FC_U,
 )
 from .packed import FastModel
 from .workspace import BOOL, C128, F64, I64, Workspace, for_fm, kernel_salt, with_status
@@ -168,12 +170,18 @@ def _add_to_composite(m: float, I6: tuple[float, float, float, float, float, flo
     hand[9] += i22 + m * (cx * cx + cy * cy)
 
 
-@njit(inline="always")  # into mass_and_bias, its one caller: no call passing the workspace
-def mass_matrix(fm: FastModel, ws: Workspace, q: F64) -> None:
+@njit(inline="always")
+def _planar(lg: F64, row: int, k: int) -> complex:
+    """The planar vector at k of row of Workspace.lg (kinematics_kernel's LG_*)."""
+    return complex(lg[row, k], lg[row, k + 1])
+
+
+@njit(inline="always")  # into assemble, its one caller: no call passing the workspace
+def mass_matrix(fm: FastModel, ws: Workspace) -> None:
     """A(q) (13, 13) into ws.A from the body Jacobians (module docstring), given the positions of the
     kinematics at q in ws: R (45, 3, 3), o (45, 3) the bodies' origins, p (P, 3) the points (centres of mass
-    last). Scratch: ws.jv, jw, iw, cols, hand, mom."""
-    R, o, p, A = ws.R, ws.o, ws.p, ws.A
+    last), lg the loops' bars. Scratch: ws.jv, jw, iw, cols, hand, mom."""
+    R, o, p, A, lg = ws.R, ws.o, ws.p, ws.A, ws.lg
     jv, jw, iw, cols = ws.jv, ws.jw, ws.iw, ws.cols
     Pm, Hm = ws.mom[0], ws.mom[1]
     nb = fm.mass.shape[0]
@@ -191,13 +199,10 @@ def mass_matrix(fm: FastModel, ws: Workspace, q: F64) -> None:
     e0, e1, e2 = R[P, 0, 0], R[P, 1, 0], R[P, 2, 0]
     f0, f1, f2 = R[P, 0, 1], R[P, 1, 1], R[P, 2, 1]
     n0, n1, n2 = R[P, 0, 2], R[P, 1, 2], R[P, 2, 2]
-    # thumb rotation at unit rate: crank 8, coupler 9 (pin O9 moving at i r9), body 10 about O10, (5.5)
-    tc, tr = fm.thumb_c, fm.thumb_r
-    psi = q[7]
-    r9 = tr[TR_CRANK] * complex(math.cos(psi), math.sin(psi))
+    # thumb rotation at unit rate: crank 8, coupler 9 (pin O9 moving at i r9), body 10 about O10 fixed, (5.5)
+    r9 = _planar(lg, 0, LG_LEVER1)
     v9 = complex(-r9.imag, r9.real)
-    res = loop_two_bar(tc[TC_O8] + r9, v9, zero, tc[TC_O10], zero, zero, tr[TR_COUPLER], tr[TR_LF], tr[TR_BRANCH])
-    w9, w10 = res[5], res[8]
+    w9, w10 = two_bar_rates(_planar(lg, 0, LG_RI1), _planar(lg, 0, LG_RJ1), zero - v9)
     # The arm joints move the plate and everything it carries as one rigid body: their block of A is that of
     # the composite body (its mass, centre and inertia), gathered from the plate and from each body of the
     # hand as its own columns (psi, its rod) are added, with their cross terms. Each body's inertia in frame 0
@@ -227,7 +232,7 @@ def mass_matrix(fm: FastModel, ws: Workspace, q: F64) -> None:
         I6 = _world_inertia(R, J, b)
         _add_to_composite(mass[b], I6, cx, cy, cz, hand)
         _own(mass[b], I6, cx, cy, cz, 1, cols, jv, jw, A, Pm, Hm)
-    fc, fr = fm.finger_c, fm.finger_r
+    fc = fm.finger_c
     for d in range(N_FINGERS):
         # frame 10 of the finger: body 10 for the thumb, fixed on the plate for the others
         if d == 0:
@@ -245,29 +250,20 @@ def mass_matrix(fm: FastModel, ws: Workspace, q: F64) -> None:
             g20 = R[P, 2, 0] * mt[1, 0] + R[P, 2, 1] * mt[2, 0] + R[P, 2, 2] * mt[3, 0]
             g21 = R[P, 2, 0] * mt[1, 1] + R[P, 2, 1] * mt[2, 1] + R[P, 2, 2] * mt[3, 1]
             g22 = R[P, 2, 0] * mt[1, 2] + R[P, 2, 1] * mt[2, 2] + R[P, 2, 2] * mt[3, 2]
-        # the rod at unit rate through the slider-crank and the two four-bars, (5.5); the plane point u + i w
-        # is x10 u - z10 w, the bodies turn about y10
-        s = q[8 + d]
+        # the rod at unit rate through the slider-crank (O13 fixed), the four-bar O14 B O15 (O15 fixed) and
+        # O16 D O17 (both pivots moving), (5.5); the plane point u + i w is x10 u - z10 w, the bodies turn
+        # about y10
         u = fc[d, FC_U]
-        p12 = fc[d, FC_O11] + s * u + fr[d, FR_ROD] * u
-        o13 = fc[d, FC_O13]
-        sc = loop_two_bar(p12, u, zero, o13, zero, zero, fr[d, FR_C12], fr[d, FR_RA], fr[d, FR_BRA])
-        w12, w13 = sc[5], sc[8]
-        x13 = unit_phasor(sc[7]) * fc[d, FC_CGA]
-        r14 = fr[d, FR_PROX] * x13
-        p14 = o13 + r14
+        lr = 1 + d
+        w12, w13 = two_bar_rates(_planar(lg, lr, LG_RI1), _planar(lg, lr, LG_RJ1), zero - u)
+        r14 = _planar(lg, lr, LG_LEVER1)
         v14 = complex(-w13 * r14.imag, w13 * r14.real)
-        r17 = fc[d, FC_O17] * x13
-        p17 = o13 + r17
+        r17 = _planar(lg, lr, LG_R17)
         v17 = complex(-w13 * r17.imag, w13 * r17.real)
-        fb1 = loop_two_bar(p14, v14, zero, fc[d, FC_O15], zero, zero, fr[d, FR_RB], fr[d, FR_L15], fr[d, FR_BRB])
-        w14, w15 = fb1[5], fb1[8]
-        x14 = unit_phasor(fb1[4]) * fc[d, FC_CGB]
-        r16 = fr[d, FR_MID] * x14
-        p16 = p14 + r16
+        w14, w15 = two_bar_rates(_planar(lg, lr, LG_RI2), _planar(lg, lr, LG_RJ2), zero - v14)
+        r16 = _planar(lg, lr, LG_R16)
         v16 = v14 + complex(-w14 * r16.imag, w14 * r16.real)
-        fb2 = loop_two_bar(p16, v16, zero, p17, v17, zero, fr[d, FR_RD], fr[d, FR_L17], fr[d, FR_BRD])
-        w16, w17 = fb2[5], fb2[8]
+        w16, w17 = two_bar_rates(_planar(lg, lr, LG_RI3), _planar(lg, lr, LG_RJ3), v17 - v16)
         b0 = 10 + 7 * d
         for k in range(7):
             b = b0 + k
@@ -395,7 +391,7 @@ def assemble(fm: FastModel, ws: Workspace, q: F64, qd: F64, g: F64, tf: F64, tm:
     if kinematics_one(fm, ws, q, qd, qdd, False, True):
         return LOOP
     dynamics_one(fm, ws, qdd, g, tf, tm, ws.D)  # (7.22)
-    mass_matrix(fm, ws, q)
+    mass_matrix(fm, ws)
     return 0
 
 

@@ -30,6 +30,14 @@ from .workspace import F64, Workspace
 TwoBar = tuple[int, complex, complex, complex, complex, float, float, complex, float, float, float]
 Vec = tuple[float, ...]
 
+# Workspace.lg: the bars of each loop at the sample's positions, as planar vectors (re at k, im at k + 1), for
+# the rates of the closures at unit input rate (the columns of A, eom_kernel.mass_matrix), which depend on
+# the positions only: stored where the loops are solved so that they are not solved twice. Row 0, the
+# thumb four-bar: its loop's ri, rj and the crank O8 O9; rows 1 + d, finger d: each loop's ri, rj and the
+# levers on body 13 (O13 O14, O13 O17) and body 14 (O14 O16) that carry the next loops' pivots.
+LG_RI1, LG_RJ1, LG_LEVER1 = 0, 2, 4  # the thumb's loop and crank; a finger's slider-crank and O13 O14
+LG_R17, LG_RI2, LG_RJ2, LG_R16, LG_RI3, LG_RJ3 = 6, 8, 10, 12, 14, 16  # a finger's four-bars and levers
+
 # Not cached on their own (plain njit): they inline code and constants of other modules (planar, packed,
 # springs, workspace), so they are compiled into their cached callers, which are closures over
 # workspace.kernel_salt() (the hash of every kernel source, part of numba's cache key).
@@ -68,6 +76,15 @@ def _angle(z: complex) -> float:
 
 
 @njit
+def two_bar_rates(ri: complex, rj: complex, dv: complex) -> tuple[float, float]:
+    """The bars' rates (omega_i, omega_j) of a closed two-bar loop, (5.5): ri = P - Oi, rj = P - Oj, the pivots
+    moving at dv = vj - vi (linear in dv: at unit input rate, the loop's velocity ratios). Off the dead
+    centre only (loop_two_bar checks it)."""
+    cr = ri.real * rj.imag - ri.imag * rj.real
+    return _dot2(dv, rj) / cr, _dot2(dv, ri) / cr
+
+
+@njit
 def loop_two_bar(pi: complex, vi: complex, ai: complex, pj: complex, vj: complex, aj: complex, li: float,
                  lj: float, branch: float) -> TwoBar:
     """planar.two_bar for one loop: (status, p, v, a, ri, omega_i, eps_i, rj, omega_j, eps_j, dist) with
@@ -88,9 +105,7 @@ def loop_two_bar(pi: complex, vi: complex, ai: complex, pj: complex, vj: complex
     cr = ri.real * rj.imag - ri.imag * rj.real
     if abs(cr) <= DEAD_CENTRE_SIN * li * lj:
         return 2, cnan, cnan, cnan, cnan, nan, nan, cnan, nan, nan, dist
-    dv = vj - vi
-    wi = _dot2(dv, rj) / cr
-    wj = _dot2(dv, ri) / cr
+    wi, wj = two_bar_rates(ri, rj, vj - vi)
     b = aj - ai + wi * wi * ri - wj * wj * rj
     ei = _dot2(b, rj) / cr
     ej = _dot2(b, ri) / cr
@@ -164,7 +179,7 @@ def finite(x: F64) -> bool:
 @njit(inline="always")
 def kinematics_one(fm: FastModel, ws: Workspace, q: F64, qd: F64, qdd: F64, full: bool, accel: bool) -> int:
     """Kinematics of one sample into the workspace ws: R (45, 3, 3), o, vo, ao, om, ep (45, 3), jq, jqd, jqdd
-    (61,), p, v, a (P, 3).
+    (61,), p, v, a (P, 3), lg (6, N_LG) the loops' bars (LG_*, read by the equations of motion's A).
 
     full=False skips what the dynamics does not use: vo, v, jq, jqd, jqdd and the accelerations a of the points
     other than the centres of mass are left untouched. accel=False skips the accelerations (ao, ep, jqdd, a
@@ -173,7 +188,7 @@ def kinematics_one(fm: FastModel, ws: Workspace, q: F64, qd: F64, qdd: F64, full
     Returns 0, or 1 when a loop failed.
     """
     R, o, vo, ao, om, ep = ws.R, ws.o, ws.vo, ws.ao, ws.om, ws.ep
-    jq, jqd, jqdd, p, v, a, st, sd = ws.jq, ws.jqd, ws.jqdd, ws.p, ws.v, ws.a, ws.st, ws.sd
+    jq, jqd, jqdd, p, v, a, st, sd, lg = ws.jq, ws.jqd, ws.jqdd, ws.p, ws.v, ws.a, ws.st, ws.sd, ws.lg
     if not accel:
         qdd = qd  # read only where the accelerations are written (never)
     for i in range(6):
@@ -256,6 +271,9 @@ def kinematics_one(fm: FastModel, ws: Workspace, q: F64, qd: F64, qdd: F64, full
         sd[0, 0], sd[0, 1], sd[0, 2] = res[10], tr[TR_COUPLER], tr[TR_LF]
     w9, e9 = res[5], res[6]
     w10, e10 = res[8], res[9]
+    lg[0, LG_RI1], lg[0, LG_RI1 + 1], lg[0, LG_RJ1], lg[0, LG_RJ1 + 1] = (
+        res[4].real, res[4].imag, res[7].real, res[7].imag)
+    lg[0, LG_LEVER1], lg[0, LG_LEVER1 + 1] = r9.real, r9.imag
     rots = (x8, unit_phasor(res[4]), unit_phasor(res[7]) * tc[TC_CGF])  # phi10 = angle(F - O10) - angle(F)
     rates = (psid, w9, w10)
     es = (psidd, e9, e10)
@@ -346,6 +364,10 @@ def kinematics_one(fm: FastModel, ws: Workspace, q: F64, qd: F64, qdd: F64, full
         p17 = o13 + r17
         v17 = complex(-w13 * r17.imag, w13 * r17.real)
         a17 = ce13 * r17
+        lg[1 + d, LG_RI1], lg[1 + d, LG_RI1 + 1], lg[1 + d, LG_RJ1], lg[1 + d, LG_RJ1 + 1] = (
+            sc[4].real, sc[4].imag, sc[7].real, sc[7].imag)
+        lg[1 + d, LG_LEVER1], lg[1 + d, LG_LEVER1 + 1], lg[1 + d, LG_R17], lg[1 + d, LG_R17 + 1] = (
+            r14.real, r14.imag, r17.real, r17.imag)
         o15 = fc[d, FC_O15]
         fb1 = loop_two_bar(p14, v14, a14, o15, zero, zero, fr[d, FR_RB], fr[d, FR_L15], fr[d, FR_BRB])
         if fb1[0] != 0:
@@ -359,6 +381,9 @@ def kinematics_one(fm: FastModel, ws: Workspace, q: F64, qd: F64, qdd: F64, full
         p16 = p14 + r16
         v16 = v14 + complex(-w14 * r16.imag, w14 * r16.real)
         a16 = a14 + complex(-w14 * w14, e14) * r16
+        lg[1 + d, LG_RI2], lg[1 + d, LG_RI2 + 1], lg[1 + d, LG_RJ2], lg[1 + d, LG_RJ2 + 1] = (
+            fb1[4].real, fb1[4].imag, fb1[7].real, fb1[7].imag)
+        lg[1 + d, LG_R16], lg[1 + d, LG_R16 + 1] = r16.real, r16.imag
         fb2 = loop_two_bar(p16, v16, a16, p17, v17, a17, fr[d, FR_RD], fr[d, FR_L17], fr[d, FR_BRD])
         if fb2[0] != 0:
             st[1 + d] = 6 + fb2[0]
@@ -366,6 +391,8 @@ def kinematics_one(fm: FastModel, ws: Workspace, q: F64, qd: F64, qdd: F64, full
             continue
         w16, e16 = fb2[5], fb2[6]
         w17, e17 = fb2[8], fb2[9]
+        lg[1 + d, LG_RI3], lg[1 + d, LG_RI3 + 1], lg[1 + d, LG_RJ3], lg[1 + d, LG_RJ3 + 1] = (
+            fb2[4].real, fb2[4].imag, fb2[7].real, fb2[7].imag)
         # bodies 11 .. 17; the plane point u + i w is x10 u - z10 w
         f_rots = (u, unit_phasor(sc[4]), x13, x14, unit_phasor(fb1[7]), unit_phasor(fb2[4]) * fc[d, FC_CGD],
                   unit_phasor(fb2[7]))

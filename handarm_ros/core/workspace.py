@@ -1,9 +1,9 @@
 """The compiled kernels' scratch memory and their cache key: one place for each.
 
 * :class:`Workspace`: every array a kernel of one sample writes besides its outputs (the bodies' frames
-  and rates, the points, the joint values, the reactions, the loop status, the equations of motion's A,
-  D, Cholesky factor and Jacobian columns, the plant step's stage vectors), in the spirit of Pinocchio's
-  Data next to its Model. It is a NamedTuple of arrays, which numba takes as one heterogeneous tuple:
+  and rates, the points, the joint values, the loops' bars, the reactions, the loop status, the equations
+  of motion's A, D, Cholesky factor and Jacobian columns, the plant step's stage vectors), in the spirit of
+  Pinocchio's Data next to its Model. It is a NamedTuple of arrays, which numba takes as one heterogeneous tuple:
   its fields are read in compiled code at no cost and it is built without a copy from views. Passed to a
   compiled function that is not inlined it costs a reference count per array, so the kernels of one
   sample that take it (kinematics_one, dynamics_one) are inlined into their callers. (A numba
@@ -48,6 +48,7 @@ if TYPE_CHECKING:
 
 N = 13  # control parameters
 MAX_COLS = 9  # non-zero Jacobian columns of one body (7 arm joints, psi, its finger's rod)
+N_LG = 18  # floats of one row of Workspace.lg: nine planar vectors (re, im)
 N_STAGE = 14  # the plant step's stage vectors (states and accelerations of RK4)
 
 # the sources whose code the salted kernels inline (or whose constants they read)
@@ -126,6 +127,7 @@ class Workspace(NamedTuple):
     iw: F64  # (3, MAX_COLS) the inertia times jw
     hand: F64  # (10,) the hand's composite mass, first moments, inertia (upper triangle) about frame 0's origin
     mom: F64  # (2, 13, 3) per column, momentum and angular momentum about the origin at unit rate
+    lg: F64  # (6, N_LG) the bars of each loop as the kinematics closed them (kinematics_kernel's LG_*)
     stage: F64  # (N_STAGE, 13) the plant step's stage states and accelerations
     st: I64  # (6,) loop status of the thumb and of each finger
     cols: I64  # (MAX_COLS,) the columns of jv, jw in A
@@ -138,7 +140,7 @@ def alloc(nb: int, npt: int, nj: int) -> Workspace:
     """A Workspace for nb bodies, npt points, nj joints: the one place the kernels' scratch is allocated."""
     n = N
     sizes = (nb * 9, 7 * nb * 3, 3 * npt * 3, 3 * nj, 2 * nj * 3, 18, 2 * n * n, 6 * n, 3 * 3 * MAX_COLS, 10,
-             2 * n * 3, N_STAGE * n)
+             2 * n * 3, 6 * N_LG, N_STAGE * n)
     total = 0
     for s in sizes:
         total += s
@@ -168,10 +170,12 @@ def alloc(nb: int, npt: int, nj: int) -> Workspace:
     k += 10
     mom = c_view(f, k, (2, n, 3))
     k += 2 * n * 3
+    lg = c_view(f, k, (6, N_LG))
+    k += 6 * N_LG
     stage = c_view(f, k, (N_STAGE, n))
     return Workspace(R, body[0], body[1], body[2], body[3], body[4], body[5], body[6], pts[0], pts[1], pts[2],
                      js[0], js[1], js[2], rm[0], rm[1], sd, mats[0], mats[1], vecs[0], vecs[1], vecs[2], vecs[3],
-                     vecs[4], jac[0], jac[1], jac[2], hand, mom, stage, c_view(i, 0, (6,)),
+                     vecs[4], jac[0], jac[1], jac[2], hand, mom, lg, stage, c_view(i, 0, (6,)),
                      c_view(i, 6, (MAX_COLS,)), c_view(i, 6 + MAX_COLS, (n,)), b)
 
 
@@ -186,7 +190,7 @@ def with_kinematics(ws: Workspace, R: F64, o: F64, vo: F64, ao: F64, om: F64, ep
                     jqdd: F64, p: F64, v: F64, a: F64, st: I64, sd: F64) -> Workspace:
     """ws whose kinematics fields are the given arrays (a batch's rows of one sample)."""
     return Workspace(R, o, vo, ao, om, ep, ws.rf, ws.rt, p, v, a, jq, jqd, jqdd, ws.Rj, ws.Mj, sd, ws.A, ws.L, ws.D,
-                     ws.Q, ws.qdd, ws.es, ws.rhs, ws.jv, ws.jw, ws.iw, ws.hand, ws.mom, ws.stage, st,
+                     ws.Q, ws.qdd, ws.es, ws.rhs, ws.jv, ws.jw, ws.iw, ws.hand, ws.mom, ws.lg, ws.stage, st,
                      ws.cols, ws.latch, ws.free)
 
 
@@ -195,7 +199,7 @@ def with_status(ws: Workspace, st: I64, sd: F64) -> Workspace:
     """ws whose loop status fields are the given arrays (a batch's rows of one sample)."""
     return Workspace(ws.R, ws.o, ws.vo, ws.ao, ws.om, ws.ep, ws.rf, ws.rt, ws.p, ws.v, ws.a, ws.jq, ws.jqd,
                      ws.jqdd, ws.Rj, ws.Mj, sd, ws.A, ws.L, ws.D, ws.Q, ws.qdd, ws.es, ws.rhs, ws.jv, ws.jw, ws.iw,
-                     ws.hand, ws.mom, ws.stage, st, ws.cols, ws.latch, ws.free)
+                     ws.hand, ws.mom, ws.lg, ws.stage, st, ws.cols, ws.latch, ws.free)
 
 
 @njit(cache=True)
@@ -203,7 +207,7 @@ def with_reactions(ws: Workspace, Rj: F64, Mj: F64) -> Workspace:
     """ws whose joint reactions are the given arrays (a batch's rows of one sample)."""
     return Workspace(ws.R, ws.o, ws.vo, ws.ao, ws.om, ws.ep, ws.rf, ws.rt, ws.p, ws.v, ws.a, ws.jq, ws.jqd,
                      ws.jqdd, Rj, Mj, ws.sd, ws.A, ws.L, ws.D, ws.Q, ws.qdd, ws.es, ws.rhs, ws.jv, ws.jw, ws.iw,
-                     ws.hand, ws.mom, ws.stage, ws.st, ws.cols, ws.latch, ws.free)
+                     ws.hand, ws.mom, ws.lg, ws.stage, ws.st, ws.cols, ws.latch, ws.free)
 
 
 def make_workspace(model: Model) -> Workspace:
