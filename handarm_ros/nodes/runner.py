@@ -2,6 +2,7 @@
 signal or a shutdown, torn down; a user's error one line and exit 2, never a traceback."""
 from __future__ import annotations
 
+import contextlib
 import os
 import re
 import signal
@@ -59,11 +60,11 @@ def realtime_from_env(prog: str) -> bool:
     """Real-time scheduling on request, as ros2_control's controller manager does for its loop:
     ``HANDARM_SCHED_FIFO=PRIORITY`` (1-98) puts every thread of this process under SCHED_FIFO at that
     priority, and with them every thread started afterwards (Linux threads inherit their creator's
-    policy): called before rclpy.init, the executor's and the middleware's threads. A loop on a busy machine then waits for no
-    other process's time slice (several ms under the default scheduler: bench/bench_pipeline.py
-    --sched-fifo shows what it changes). True when it took effect; a bad value raises ValueError; a
-    system that refuses (no CAP_SYS_NICE, an rtprio limit of 0, not Linux) is one warning line, and the
-    process runs at normal priority."""
+    policy): called before rclpy.init, the executor's and the middleware's threads. A loop on a busy
+    machine then waits for no other process's time slice (several ms under the default scheduler:
+    bench/bench_pipeline.py --sched-fifo shows what it changes). True when it took effect; a bad value
+    raises ValueError; a system that refuses (no CAP_SYS_NICE, an rtprio limit of 0, not Linux) is one
+    warning line, and the process runs at normal priority."""
     text = os.environ.get(SCHED_FIFO_ENV, "").strip()
     if not text:
         return False
@@ -79,10 +80,8 @@ def realtime_from_env(prog: str) -> bool:
         # and the threads started before (numpy's and numba's pools, idle in a node's loop), so that the
         # whole process is under one policy
         for tid in os.listdir("/proc/self/task") if os.path.isdir("/proc/self/task") else ():
-            try:
+            with contextlib.suppress(OSError):  # a thread that ended meanwhile
                 os.sched_setscheduler(int(tid), os.SCHED_FIFO, param)
-            except OSError:  # a thread that ended meanwhile
-                pass
     except (OSError, AttributeError) as exc:  # PermissionError; AttributeError: no sched_setscheduler here
         why = exc.strerror if isinstance(exc, OSError) and exc.strerror else "not supported on this system"
         print(f"{prog}: warning: {SCHED_FIFO_ENV}={priority}: real-time scheduling refused ({why}); running at "
