@@ -104,14 +104,14 @@ def _node_round(node_cls, seconds: float, clock: bool) -> dict[str, np.ndarray]:
         Parameter("autostart", value=False), Parameter("rate", value=1000.0),
         Parameter("publish_clock", value=clock)])
     sp_ns: list[int] = []
-    on_setpoint = node._on_setpoint
+    on_setpoint = node._on_setpoint_raw
 
-    def timed_setpoint(msg):  # the subscription's callback, as rclpy calls it
+    def timed_setpoint(blob):  # the subscription's callback, as rclpy calls it (raw: the message's bytes)
         t0 = time.perf_counter_ns()
-        on_setpoint(msg)
+        on_setpoint(blob)
         sp_ns.append(time.perf_counter_ns() - t0)
 
-    node._on_setpoint = timed_setpoint  # before configure creates the subscription
+    node._on_setpoint_raw = timed_setpoint  # before configure creates the subscription
     sink = rclpy.create_node("bench_sink", context=ctx)
     got = [0]
     for topic in (ACTUATOR_STATES, ROBOT_JOINT_STATES):
@@ -151,8 +151,8 @@ def _node_round(node_cls, seconds: float, clock: bool) -> dict[str, np.ndarray]:
             deadline = time.monotonic() + 1.0
             while len(sp_ns) == before and time.monotonic() < deadline:
                 ex.spin_once(timeout_sec=0.01)
-            while len(sp_ns) == before:
-                sp_ns.append(0)  # never arrived (not expected)
+            if len(sp_ns) == before:  # the callback timed is not the subscription's: the bench is wrong
+                raise RuntimeError("the set-point did not reach hardware_sim's set-point callback within 1 s")
             while time.monotonic_ns() < next_ns:
                 ex.spin_once(timeout_sec=0.0001)
             s0 = node.plant.steps
