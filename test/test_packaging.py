@@ -31,7 +31,7 @@ IGNORE = shutil.ignore_patterns('.venv', 'venv', 'build', 'install', 'log',
 
 BUILD_TIMEOUT = 300
 RUN_TIMEOUT = 60
-# The install tree has no numba cache: its first bringup compiles every kernel the nodes use, a minute or two on a
+# The install tree has no numba cache: its first bringup compiles every kernel the nodes use, two or three minutes on a
 # quiet machine and several on a loaded 2-core one (the bringup says so on stderr).
 COLD_START_TIMEOUT = 360
 

@@ -23,7 +23,7 @@ if TYPE_CHECKING:
     from .model import Model
 
 # What the first start costs, as the user is told (python -m handarm_ros.core.warmup prints the measured time).
-COLD_START = "a minute or two, more on a busy machine"
+COLD_START = "two or three minutes, more on a busy machine"
 
 
 def cache_is_cold() -> bool:
