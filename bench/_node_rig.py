@@ -7,6 +7,7 @@ import os
 import sys
 import time
 
+import numpy as np
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.serialization import deserialize_message
@@ -17,12 +18,34 @@ from handarm_ros.core.model import CONTROL_NAMES
 from handarm_ros.nodes import messages
 from handarm_ros.nodes.qos import SETPOINT, STREAM
 
+from _timing import best_time
+
 
 def require_isolation() -> bool:
     if os.environ.get("HANDARM_NET_ISOLATED") != "1":
         print("run it inside tools/isolated", file=sys.stderr)
         return False
     return True
+
+
+def input_rows(node, sp, st, r):
+    """The timed pieces of a motion node's set-point input (nodes/inputs.py) after the bytes are read: the
+    admission on the reader's views, against a message's fields and against the Python checks of before,
+    the stamp rule and the cost ring. ``sp`` a set-point message, ``st`` its stamp, ``r`` repeats."""
+    inp = node.input
+    reader = inp._sp_reader
+    pt, order, out = sp.points[0], inp._order, np.zeros((3, 13))
+    p, v, a = reader.views
+    gate, ns = inp.gate, messages.stamp_to_ns(st)
+    return [
+        ("  admission: SampleLimits.gather on the reader's views (the node's path)", best_time(
+            lambda: inp.limits.gather(p, v, a, order, out), r)),
+        ("  (gather on a message's array.array fields)", best_time(
+            lambda: inp.limits.gather(pt.positions, pt.velocities, pt.accelerations, order, out), r)),
+        ("  (instead: read_setpoint, then the checks in Python)", best_time(lambda: messages.read_setpoint(sp), r)),
+        ("  stamp rule: the clock read + StampGate.check", best_time(lambda: gate.check(ns, inp._now_ns()), r)),
+        ("  callback-cost ring: CallbackCost.add", best_time(lambda: inp.cost.add(20_000), r)),
+    ]
 
 
 class NodeRig:

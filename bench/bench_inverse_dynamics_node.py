@@ -40,7 +40,7 @@ from std_msgs.msg import Header  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 from builtin_interfaces.msg import Time  # noqa: E402
 
-from _node_rig import NodeRig, require_isolation  # noqa: E402
+from _node_rig import NodeRig, input_rows, require_isolation  # noqa: E402
 from _timing import best_time  # noqa: E402
 from handarm_ros.core import load_motion  # noqa: E402
 from handarm_ros.core.dynamics import inverse_dynamics  # noqa: E402
@@ -84,18 +84,7 @@ def main() -> int:
     rows.append(("  read the bytes: RawReader.take", best_time(lambda: reader.take(blob), r)))
     rows.append(("  the stamp from the bytes (messages.Stamp)", best_time(lambda: reader.stamp(blob), r)))
     rows.append(("  (instead: a builtin_interfaces Time)", best_time(lambda: Time(sec=1, nanosec=2), r)))
-    pt, order, out = sp.points[0], inp._order, np.zeros((3, 13))
-    p, v, a = reader.views
-    rows.append(("  admission: SampleLimits.gather on the reader's views (the node's path)", best_time(
-        lambda: inp.limits.gather(p, v, a, order, out), r)))
-    rows.append(("  (gather on a message's array.array fields)", best_time(
-        lambda: inp.limits.gather(pt.positions, pt.velocities, pt.accelerations, order, out), r)))
-    rows.append(("  (instead: read_setpoint, then the checks in Python)",
-                 best_time(lambda: messages.read_setpoint(sp), r)))
-    gate, ns = node.input.gate, messages.stamp_to_ns(st)
-    rows.append(("  stamp rule: the clock read + StampGate.check", best_time(
-        lambda: gate.check(ns, node.input._now_ns()), r)))
-    rows.append(("  callback-cost ring: CallbackCost.add", best_time(lambda: node.input.cost.add(20_000), r)))
+    rows += input_rows(node, sp, st, r)
     rows.append(("  SampleDynamics.of_arrays: the one compiled call", best_time(lambda: dyn.of_arrays(q, qd, qdd), r)))
     rows.append(("  ActuatorLoad.of_arrays (13 ratings, 8 envelopes)", best_time(lambda: node.load.of_arrays(
         dyn.efforts, qd), r)))

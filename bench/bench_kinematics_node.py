@@ -36,7 +36,7 @@ from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 from sensor_msgs.msg import JointState, PointCloud2  # noqa: E402
 from visualization_msgs.msg import MarkerArray  # noqa: E402
 
-from _node_rig import NodeRig, require_isolation  # noqa: E402
+from _node_rig import NodeRig, input_rows, require_isolation  # noqa: E402
 from _timing import best_time  # noqa: E402
 from handarm_ros.core import load_motion  # noqa: E402
 from handarm_ros.core.estimation import AccelerationEstimator  # noqa: E402
@@ -81,18 +81,8 @@ def main() -> int:
     reader = inp._sp_reader
     rows.append(("  read the bytes: RawReader.take + the stamp", best_time(
         lambda: (reader.take(blob), reader.stamp(blob)), r)))
-    pt, order, out = sp.points[0], inp._order, np.zeros((3, 13))
-    p, v, a = reader.views
-    rows.append(("  admission: SampleLimits.gather on the reader's views (the node's path)", best_time(
-        lambda: inp.limits.gather(p, v, a, order, out), r)))
-    rows.append(("  (gather on a message's array.array fields)", best_time(
-        lambda: inp.limits.gather(pt.positions, pt.velocities, pt.accelerations, order, out), r)))
-    rows.append(("  (instead: read_setpoint, then the checks in Python)",
-                 best_time(lambda: messages.read_setpoint(sp), r)))
-    gate, ns = node.input.gate, messages.stamp_to_ns(st)
-    rows.append(("  stamp rule: the clock read + StampGate.check", best_time(
-        lambda: gate.check(ns, node.input._now_ns()), r)))
-    rows.append(("  callback-cost ring: CallbackCost.add", best_time(lambda: node.input.cost.add(20_000), r)))
+    rows += input_rows(node, sp, st, r)
+    order, out = inp._order, np.zeros((3, 13))  # for the measured state's admission below
     rows.append(("  SampleKinematics.of_arrays: the node's one compiled call",
                  best_time(lambda: node.sample.of_arrays(q, qd, qdd), r)))
     rows.append(("  (instead: kinematics() (1 sample), no gather)",

@@ -123,6 +123,18 @@ def _setpoints(now):
     ]
 
 
+def _feed_both(blobs, on_raw, on_msg, typ, raw):
+    """Each blob to the raw path and, deserialized, to the message path; per blob, whether the raw path
+    read it from its bytes (else it deserialized it)."""
+    taken = []
+    for blob in blobs:
+        before = raw.input.from_bytes
+        on_raw(blob)
+        taken.append(raw.input.from_bytes > before)
+        on_msg(deserialize_message(blob, typ))
+    return taken
+
+
 @pytest.mark.parametrize("node_cls", [KinematicsNode, InverseDynamicsNode])
 def test_setpoints_from_bytes_as_from_messages(ros, node_cls):
     raw = node_cls("raw_path", context=ros.context, parameter_overrides=params(marker_rate=0.0)
@@ -135,12 +147,7 @@ def test_setpoints_from_bytes_as_from_messages(ros, node_cls):
     blobs = _wire(ros, JointTrajectory, items)
     ours = messages.SetpointOut().fill(items[0].header.stamp, Q, QD, QDD)  # what the generator sends
     assert len(blobs[0]) == len(ours) and messages.setpoint_reader().take(ours)  # (their padding may differ)
-    taken = []
-    for blob in blobs:
-        before = raw.input.from_bytes
-        raw.input._on_setpoint_raw(blob)
-        taken.append(raw.input.from_bytes > before)
-        msg.input._on_setpoint(deserialize_message(blob, JointTrajectory))
+    taken = _feed_both(blobs, raw.input._on_setpoint_raw, msg.input._on_setpoint, JointTrajectory, raw)
     _same(ra, rb)
     assert len(ra.calls) == 10 and len(ra.refusals) == 6, ra.refusals
     # read from the bytes: the canonical ones, the shuffled names once accepted, NaN and out of range
@@ -188,12 +195,7 @@ def test_measured_states_from_bytes_as_from_messages(ros, node_cls):
     ros.nodes += [raw, msg]
     ra, rb = Recorder(raw), Recorder(msg)
     blobs = _wire(ros, JointState, _states(raw.get_clock().now().nanoseconds))
-    taken = []
-    for blob in blobs:
-        before = raw.input.from_bytes
-        raw.input._on_state_raw(blob)
-        taken.append(raw.input.from_bytes > before)
-        msg.input._on_state(deserialize_message(blob, JointState))
+    taken = _feed_both(blobs, raw.input._on_state_raw, msg.input._on_state, JointState, raw)
     _same(ra, rb)
     assert len(ra.calls) == 7 and len(ra.refusals) == 4, ra.refusals
     assert taken == [True, True, False, False, True, False, True, True, True, True, False]
