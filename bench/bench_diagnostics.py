@@ -12,7 +12,9 @@ Per node, the best time per call of:
   hardware_sim's when its headlines moved);
 * eager build: every status built as DiagnosticStatus with its KeyValues (what a look cost when the
   statuses were built as messages);
-* publish all: the periodic array (build, serialize, publish);
+* publish all: every status in one array (build, serialize, publish), as the periodic array was sent;
+* a tick's slice: what each of the period's ticks sends now (Diagnostics._tick: the statuses collected,
+  the next ceil(14 / 10) of them built and published);
 * publish one: an on-change array of one status;
 * receive all / receive one: deserializing those arrays, what each subscriber pays.
 """
@@ -63,7 +65,7 @@ def main() -> int:
             last = d._last
 
             def look(d=d, last=last):
-                return [s for s in d._collect() if last.get(s.name) != (s.level, s.message)]
+                return [s for s in d._collect() if last.get(s.name) != s.key]
 
             def eager(d=d):
                 return [s.to_msg() for s in d._collect()]
@@ -76,6 +78,7 @@ def main() -> int:
                 "collect": best_time(look, 7),
                 "eager build": best_time(eager, 7),
                 "publish all": best_time(lambda d=d: d.publish(), 7),
+                "a tick's slice": best_time(lambda d=d: (setattr(d, "_cursor", 0), d._tick()), 7),
                 "publish one": best_time(lambda d=d, one=one: d._send(one), 7),
                 "receive all": best_time(lambda b=blob_all: deserialize_message(b, DiagnosticArray), 7),
                 "receive one": best_time(lambda b=blob_one: deserialize_message(b, DiagnosticArray), 7),

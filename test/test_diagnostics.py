@@ -57,10 +57,16 @@ def test_status_is_named_after_the_node_and_sent_as_diagnostic_status(ros):
     assert s.values is s.values  # built once
 
 
+def round_names(got, start):
+    """The names of the arrays from ``start`` on, in order, as one list."""
+    return [n for a in got[start:] for n in names(a)]
+
+
 def test_on_change_only_the_changed_statuses_then_every_status_each_period(ros):
     node, src, diag, got = rig(ros, period=0.5)
-    ros.spin_until(lambda: len(got) >= 1, 5, "the first periodic array")
-    assert sorted(names(got[-1])) == ["a", "b", "c"]
+    ros.spin_until(lambda: sorted(round_names(got, 0)) == ["a", "b", "c"], 5, "the first period's statuses")
+    # a period's statuses come in slices: the five ticks of 0.5 s carry at most one of the three each
+    assert [len(a.status) for a in got] == [1, 1, 1]
     n = len(got)
     # nothing changed: a look publishes nothing
     ros.spin_until(lambda: past_window(node, diag), 5, "the end of the 100 ms window")
@@ -73,10 +79,61 @@ def test_on_change_only_the_changed_statuses_then_every_status_each_period(ros):
     diag.changed()
     ros.spin_until(lambda: len(got) > n, 5, "the on-change array")
     assert names(got[n]) == ["b"] and got[n].status[0].level == WARN and got[n].status[0].message == "hot"
-    # the next periodic array holds all three again
-    ros.spin_until(lambda: any(len(a.status) == 3 for a in got[n + 1:]), 5, "the next periodic array")
-    full = next(a for a in got[n + 1:] if len(a.status) == 3)
-    assert {s.name.rpartition(": ")[2]: s.message for s in full.status} == {"a": "fine", "b": "hot", "c": "fine"}
+    # the next period brings all three again, b as it is now
+    ros.spin_until(lambda: sorted(round_names(got, n + 1)) == ["a", "b", "c"], 5, "the next period's statuses")
+    last = {s.name.rpartition(": ")[2]: s.message for a in got[n + 1:] for s in a.status}
+    assert last == {"a": "fine", "b": "hot", "c": "fine"}
+
+
+def test_a_period_of_many_statuses_goes_out_in_ten_slices_each_status_once(ros):
+    node = ros.add(rclpy.create_node("diag_slices", context=ros.context))
+    src = Source(node)
+    src.state = {f"s{k:02d}": (OK, "fine") for k in range(25)}
+    diag = Diagnostics(node, src, period=1.0)
+    got: list[DiagnosticArray] = []
+    ros.helper.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC, got.append, DIAGNOSTICS)
+    ros.spin_until(lambda: diag._pub.get_subscription_count() > 0, 10, "the test's subscription")
+    ros.spin_until(lambda: len(round_names(got, 0)) >= 25, 5, "a period's statuses")
+    first = round_names(got, 0)[:25]
+    assert first == sorted(src.state)  # each once, in the node's order
+    sizes = [len(a.status) for a in got]
+    assert max(sizes) == 3 and sum(sizes[:9]) == 25  # ceil(25 / 10) a slice: nine arrays, 100 ms apart
+    stamps = [a.header.stamp.sec + a.header.stamp.nanosec * 1e-9 for a in got[:9]]
+    assert all(0.05 < b - a < 0.3 for a, b in zip(stamps, stamps[1:], strict=False))
+
+
+def test_a_change_key_makes_a_live_figure_in_the_message_no_change(ros):
+    node, src, diag, got = rig(ros)
+    keyed = {"load": 10}
+
+    def collect():
+        return [status(node, "actuator", OK, f"load {keyed['load']} %", {"load": keyed["load"]}, key="ok")]
+
+    diag._collect = collect
+    diag.publish()
+    ros.spin_until(lambda: len(got) == 1, 5, "the first array")
+    ros.spin_until(lambda: past_window(node, diag), 5, "the end of the 100 ms window")
+    keyed["load"] = 55
+    diag.changed()  # the figure alone moved: nothing is sent
+    ros.spin_for(0.15)
+    assert len(got) == 1
+    diag.publish()  # the whole array carries the figure as it is now
+    ros.spin_until(lambda: len(got) == 2, 5, "the second array")
+    assert got[1].status[0].message == "load 55 %"
+
+
+def test_values_given_as_a_function_are_gathered_only_for_a_status_sent():
+    calls = []
+
+    def gather():
+        calls.append(1)
+        return {"x": 1.0}
+
+    s = Status("n: a", WARN, "m", "n", gather)
+    assert calls == [] and s.key == (WARN, "m")
+    assert [(v.key, v.value) for v in s.to_msg().values] == [("x", "1")] and calls == [1]
+    s.to_msg()
+    assert calls == [1]
 
 
 def test_a_change_inside_100_ms_is_published_once_when_they_end(ros):

@@ -207,18 +207,23 @@ def test_step_command_rated_speed_and_stroke_end(ros, dynamics, servo_v, linear_
 
 def test_a_look_collects_the_statuses_only_when_a_level_or_message_moves(ros):
     """hardware_sim looks for a change 20 times a second inside its tick: a look computes the levels and
-    messages alone; the statuses with their values are collected (and the changed ones published) only when
-    one moved, here the thumb commanded to move."""
+    messages alone; the statuses are collected for a change (Diagnostics.changed, and the changed ones
+    published) only when one moved, here the thumb commanded to move."""
     node = make(ros, rate=200.0)
     diags = ros.collect(DiagnosticArray, DIAGNOSTICS_TOPIC)
-    collected, looks = [], []
-    inner, look = node.diagnostics._collect, node._look
-    node.diagnostics._collect = lambda: collected.append(1) or inner()
-    node._look = lambda: looks.append(1) or look()
-    ros.spin_until(lambda: len(looks) >= 3, 10, "three looks")  # (the first ones see the start)
-    n_looks, n_collected = len(looks), len(collected)
-    ros.spin_until(lambda: len(looks) >= n_looks + 5, 10, "five more looks")
-    assert len(collected) - n_collected <= 1  # at most the periodic publication (one a second)
+    changes, looks = [], []  # looks: (headlines moved, the look asked for the statuses)
+    inner, look = node.diagnostics.changed, node._look
+    node.diagnostics.changed = lambda: changes.append(1) or inner()
+
+    def counted_look():
+        seen, n = node._looked, len(changes)
+        look()
+        looks.append((node._looked != seen, len(changes) > n))
+    node._look = counted_look
+    ros.spin_until(lambda: sum(1 for moved, _ in looks if not moved) >= 5, 10, "five looks with nothing moved")
+    # (the arm settling at the start may move a headline: servo 2 torque-limited, stalled)
+    assert all(moved == asked for moved, asked in looks)  # asked for the statuses exactly when one moved
+    n_changes = len(changes)
     before = status_of(node, "thumb_rotation_joint").message
     n_arrays = len(diags)
     publisher(ros, JointState, ROBOT_JOINT_COMMAND).publish(command(["thumb_rotation_joint"], "position", [-0.7]))
@@ -228,8 +233,7 @@ def test_a_look_collects_the_statuses_only_when_a_level_or_message_moves(ros):
                 if s.name == "/hardware_sim: thumb_rotation_joint" and s.message != before]
 
     ros.spin_until(thumb_moved, 10, "the thumb's status on change")
-    assert len(collected) > n_collected
-    assert len(thumb_moved()[0].status) < 14  # on change, only the statuses that changed
+    assert len(changes) > n_changes  # (that only the changed statuses are sent: test_diagnostics.py)
 
 
 def test_voltage_drop_at_run_time_slows_the_servo(ros):

@@ -507,6 +507,8 @@ class Plant:
 
     def fault_reasons(self) -> list[str]:
         """Why each 'faulted' actuator is (comma-separated), '' for the others."""
+        if self.powered and not (self.stalled.any() or self.frozen.any()):
+            return [""] * N_CONTROL  # (a look, 20 times a second inside the 1 kHz tick)
         out = []
         for k in range(N_CONTROL):
             r = [w for w, on in (("stalled (fault)", self.stalled[k]), ("sensor frozen", self.frozen[k]),

@@ -57,6 +57,8 @@ held), ``fault.power_cut``, and the bus voltages ``servo_voltage``, ``linear_vol
 """
 from __future__ import annotations
 
+import functools
+
 import sys
 import time
 from collections.abc import Callable
@@ -633,15 +635,28 @@ class HardwareSimNode(LifecycleNode):
     def _collect(self) -> list[Status]:
         plant = self.plant
         state = self.lifecycle_state
-        values = {"lifecycle state": state, "refused commands": self.refusals.total()}
+        if plant is None:
+            msg = f"{state}" + (f": configure failed: {self.error}" if self.error else "")
+            return [status(self, "plant", ERROR if self.error else WARN, msg, self._node_values)]
+        self._update_margin(plant)
+        level, msg = plant_summary(state, plant.dynamics, self._margin, self.refused_steps, self.last_step_error)
+        out = [status(self, "plant", level, msg, functools.partial(self._plant_values, plant))]
+        reports = actuator_reports(plant.statuses(), plant.fault_reasons(), state == "active")
+        measured: list[tuple[np.ndarray, ...]] = []  # measured once, by the first actuator's values sent
+        for k, (name, (lvl, text)) in enumerate(zip(CONTROL_NAMES, reports, strict=True)):
+            out.append(status(self, name, lvl, text, functools.partial(self._actuator_values, plant, k, measured)))
+        return out
+
+    def _node_values(self) -> dict[str, Any]:
+        values: dict[str, Any] = {"lifecycle state": self.lifecycle_state, "refused commands": self.refusals.total()}
         values.update(self.refusals.values())
         for gate in self.commands.gates.values():
             if gate.last_reanchor:
                 values[f"last {gate.what} stamp re-anchor"] = gate.last_reanchor
-        if plant is None:
-            msg = f"{state}" + (f": configure failed: {self.error}" if self.error else "")
-            return [status(self, "plant", ERROR if self.error else WARN, msg, values)]
-        self._update_margin(plant)
+        return values
+
+    def _plant_values(self, plant: Plant) -> dict[str, Any]:
+        values = self._node_values()
         if self._per_step_us == self._per_step_us:  # (NaN until a step was timed)
             values["step cost (us)"] = self._per_step_us
         values.update(self._step_cost.values("step"))
@@ -657,16 +672,16 @@ class HardwareSimNode(LifecycleNode):
         })
         if self.last_step_error:
             values["last refused step"] = self.last_step_error
-        level, msg = plant_summary(state, plant.dynamics, self._margin, self.refused_steps, self.last_step_error)
-        out = [status(self, "plant", level, msg, values)]
-        q, qd, eff = plant.measure()
-        reports = actuator_reports(plant.statuses(), plant.fault_reasons(), state == "active")
-        for k, (name, (lvl, text)) in enumerate(zip(CONTROL_NAMES, reports, strict=True)):
-            out.append(status(self, name, lvl, text, {
-                "position": float(q[k]), "velocity": float(qd[k]), "effort": float(eff[k]),
+        return values
+
+    @staticmethod
+    def _actuator_values(plant: Plant, k: int, measured: list[tuple[np.ndarray, ...]]) -> dict[str, Any]:
+        if not measured:
+            measured.append(tuple(np.array(x) for x in plant.measure()))
+        q, qd, eff = measured[0]
+        return {"position": float(q[k]), "velocity": float(qd[k]), "effort": float(eff[k]),
                 "mode": ("position", "velocity", "effort")[plant.mode[k]], "target": float(plant.target[k]),
-                "voltage (V)": float(plant.voltage[k])}))
-        return out
+                "voltage (V)": float(plant.voltage[k])}
 
 
 def _serve(executor: Executor, node: HardwareSimNode, stop: StopSignal) -> int:

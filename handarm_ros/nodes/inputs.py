@@ -415,8 +415,9 @@ class MotionInput:
         if samples == 1:
             self.node.diagnostics.changed()
 
-    def status(self, name: str, extra: dict[str, Any] | None = None) -> Any:
-        """The node's input status: WARN for a while after a refusal, rates and compute times."""
+    def status(self, name: str, extra: dict[str, Any] | Callable[[], dict[str, Any]] | None = None) -> Any:
+        """The node's input status: WARN for a while after a refusal, rates and compute times (gathered
+        when the status is sent; ``extra``: the node's own values, or a function returning them)."""
         now = time.monotonic()
         if now - self._rate_t0 >= 1.0:
             self._rate = self._rate_count / (now - self._rate_t0)
@@ -426,21 +427,28 @@ class MotionInput:
         else:
             compute_max = self._max_ns
         topic = self.topic
-        values = {"source": self.source, "input topic": topic, "input rate (Hz)": self._rate,
-                  "samples": self.samples, "refused": self.refusals.total(), **(extra or {}),
-                  "last compute time (us)": self.compute_ns * 1e-3, "max compute time (us)": compute_max * 1e-3,
-                  **self.cost.values()}
-        values.update(self.refusals.values())
-        values["stamp re-anchors"] = self.gate.reanchors
-        if self.gate.last_reanchor:
-            values["last stamp re-anchor"] = self.gate.last_reanchor
+        key = None
         if time.monotonic_ns() - self._refused_at_ns < REFUSAL_HOLD_NS:
             level, message = WARN, f"refused {self.last_reason}"
         elif self.samples == 0:
             level, message = OK, f"waiting for {topic}"
-        else:
-            level, message = OK, f"{self._rate:.0f} Hz from {topic}"
-        return status(self.node, name, level, message, values)
+        else:  # the rate in the message is no change: the array each period brings it
+            level, message, key = OK, f"{self._rate:.0f} Hz from {topic}", f"from {topic}"
+        rate, samples, compute_ns = self._rate, self.samples, self.compute_ns
+
+        def values() -> dict[str, Any]:
+            own = (extra() if callable(extra) else extra) or {}
+            out = {"source": self.source, "input topic": topic, "input rate (Hz)": rate,
+                   "samples": samples, "refused": self.refusals.total(), **own,
+                   "last compute time (us)": compute_ns * 1e-3, "max compute time (us)": compute_max * 1e-3,
+                   **self.cost.values()}
+            out.update(self.refusals.values())
+            out["stamp re-anchors"] = self.gate.reanchors
+            if self.gate.last_reanchor:
+                out["last stamp re-anchor"] = self.gate.last_reanchor
+            return out
+
+        return status(self.node, name, level, message, values, key)
 
     def destroy(self) -> None:
         if self._jump is not None:

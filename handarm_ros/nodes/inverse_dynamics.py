@@ -156,7 +156,7 @@ class InverseDynamicsNode(Node):
         self.wrenches = 0  # accepted tip wrenches since start
         self._publish_reactions = bool(values["publish_reactions"])
         self._frame_id: str = values["frame_id"]
-        self._reported_mask = 0  # exceedances as last sent to /diagnostics (ActuatorLoad.exceeds_mask)
+        self._reported_mask = 0  # exceedances as Diagnostics.changed last looked at them (ActuatorLoad.exceeds_mask)
         self._markers_ready = False
 
         # Messages built once (serialized); per sample only the stamp and the arrays change.
@@ -291,7 +291,8 @@ class InverseDynamicsNode(Node):
 
         exceeds = self.load.of_arrays(eff, qd)
         self._markers_ready = True
-        if first or exceeds != self._reported_mask:
+        if first or exceeds != self._reported_mask:  # (a period's slices do not count: they send a few)
+            self._reported_mask = exceeds
             self.diagnostics.changed()
         return None
 
@@ -413,11 +414,11 @@ class InverseDynamicsNode(Node):
 
     def _collect(self) -> list[Status]:
         mass = float(self._values["payload.mass"])
-        out = [self.input.status("input", {
+        active = self._wrench_active.copy()
+        out = [self.input.status("input", lambda: {
             "payload (kg)": mass, "tip wrenches from topics": ", ".join(
-                f"finger_{d + 1}" for d in np.flatnonzero(self._wrench_active)) or "none"})]
+                f"finger_{d + 1}" for d in np.flatnonzero(active)) or "none"})]
         out += [self._actuator_status(i) for i in range(N_CONTROL)]
-        self._reported_mask = self.load.exceeds_mask
         return out
 
     def _actuator_status(self, i: int) -> Status:
@@ -426,16 +427,9 @@ class InverseDynamicsNode(Node):
         unit, speed_unit = ld.units[i]
         if self.samples == 0:
             return status(self, name, STALE, "no input yet")
-        values = {f"effort ({unit})": float(ld.effort[i]),
-                  f"rating ({unit})": float(ld.rating[i]),
-                  "load (%)": 100.0 * float(ld.load[i])}
-        if ld.servo[i]:
-            values["envelope (%)"] = 100.0 * float(ld.envelope[i])
-        values.update({f"speed ({speed_unit})": float(ld.rate[i]),
-                       f"rated speed ({speed_unit})": float(ld.speed_rating[i]),
-                       "speed (%)": 100.0 * float(ld.speed[i])})
-        if not ld.exceeds[i]:
-            return status(self, name, OK, f"load {100.0 * ld.load[i]:.1f} %", values)
+        values = functools.partial(self._actuator_values, i)
+        if not ld.exceeds[i]:  # the figure in the message is no change: the array each period brings it
+            return status(self, name, OK, f"load {100.0 * ld.load[i]:.1f} %", values, key="ok")
         rating = "stall torque" if ld.servo[i] else "nominal force"
         over = 1.0 + RATIO_TOL
         parts = []  # every check exceeded, the worst (sizing's limited_by) first
@@ -451,7 +445,20 @@ class InverseDynamicsNode(Node):
         worst = ld.limited_by(i)
         parts.sort(key=lambda p: p[0] != worst)
         message = "; ".join(text for _, text in parts)
-        return status(self, name, WARN, message, values)
+        return status(self, name, WARN, message, values, key=tuple(kind for kind, _ in parts))
+
+    def _actuator_values(self, i: int) -> dict[str, Any]:
+        ld = self.load
+        unit, speed_unit = ld.units[i]
+        values = {f"effort ({unit})": float(ld.effort[i]),
+                  f"rating ({unit})": float(ld.rating[i]),
+                  "load (%)": 100.0 * float(ld.load[i])}
+        if ld.servo[i]:
+            values["envelope (%)"] = 100.0 * float(ld.envelope[i])
+        values.update({f"speed ({speed_unit})": float(ld.rate[i]),
+                       f"rated speed ({speed_unit})": float(ld.speed_rating[i]),
+                       "speed (%)": 100.0 * float(ld.speed[i])})
+        return values
 
 
 def main(args: list[str] | None = None) -> int:

@@ -34,6 +34,8 @@ reason (:func:`handarm_ros.core.playback.check_speed`).
 """
 from __future__ import annotations
 
+import functools
+
 import sys
 import time
 from collections.abc import Callable
@@ -249,7 +251,12 @@ class TrajectoryGeneratorNode(Node):
         if self._goal_refused:
             level = WARN
             text += f"; last goal refused: {self.refusals.last.get('goal', '')}"
-        values = {
+        values = functools.partial(self._playback_values, ns, state)
+        return [status(self, "playback", level, text, values)]
+
+    def _playback_values(self, ns: int, state: str) -> dict[str, Any]:
+        pb = self.playback
+        values: dict[str, Any] = {
             "state": state,
             "source": pb.source,
             "loop": pb.loop,
@@ -266,7 +273,7 @@ class TrajectoryGeneratorNode(Node):
         if pb.loop == FORTH_BACK and pb.source == "scenario":
             values["direction"] = "back" if pb.backwards(ns) else "forth"
         values.update(self.refusals.values())
-        return [status(self, "playback", level, text, values)]
+        return values
 
 
 def main(args: list[str] | None = None) -> int:
