@@ -503,3 +503,27 @@ def test_10_the_monitor_line_fits_labels_peaks_and_does_not_flicker(ros):
     assert "not ok 13: thumb arm_joint_1-7 finger_1-5 speed/torque-limited" in lines[0][0], lines[0][0]
     assert "finger_5_actuator speed/torque-limited" in lines[0][1]  # the whole list on the detail line
     assert "set-point to efforts" in lines[0][0] and "peak load" in lines[0][0]
+
+
+def test_9_the_warmup_splits_its_work_in_two_parts_that_make_the_whole():
+    """python -m handarm_ros.core.warmup compiles, on a cold cache, the direct dynamics in a second process
+    and the rest in its own: the two parts are each step once (here on the warm cache: loads only)."""
+    import io
+
+    from handarm_ros.core import warmup
+
+    def steps(part):
+        buf = io.StringIO()
+        warmup.warm(buf, part=part)
+        return [line.split(": ")[1] for line in buf.getvalue().splitlines()]
+
+    whole, direct, rest = steps(None), steps("direct"), steps("rest")
+    assert direct == [warmup.DIRECT] and sorted(direct + rest) == sorted(whole) and len(whole) == len(set(whole))
+
+
+@pytest.mark.parametrize("jobs", ["0", "-1", "two", "1.5"])
+def test_9_a_bad_warmup_jobs_is_one_line_and_exit_2(jobs):
+    proc = subprocess.run([sys.executable, "-m", "handarm_ros.core.warmup", "--jobs", jobs], capture_output=True,
+                          text=True, timeout=120, check=False)
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr, proc.stderr
+    assert "--jobs: must be a whole number of processes, 1 or more" in proc.stderr.splitlines()[-1], proc.stderr

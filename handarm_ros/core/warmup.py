@@ -1,17 +1,21 @@
 """Compile (or load from numba's cache) every compiled kernel once, before it is timed.
 
-    python -m handarm_ros.core.warmup
+    python -m handarm_ros.core.warmup [--jobs N]
 
 numba compiles a kernel on its first call in a fresh environment and caches
 it next to the sources; later processes load the cache. tools/test runs this
 before the suite, so that no test's deadline and no benchmark's figure pays
 for a compilation; a user may run it after installing. It prints what it did
-and how long each took.
+and how long each took. On a cold cache it compiles in two processes where there are two cores
+(``--jobs``): the direct dynamics' kernels, about half of the whole, in a second one (numba writes each
+cache file whole, by a rename, so two processes compiling a shared kernel leave one good file).
 """
 from __future__ import annotations
 
+import argparse
 import array
 import os
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -60,8 +64,12 @@ def announce_if_cold(prog: str, out: TextIO | None = None) -> bool:
     return True
 
 
-def warm(out: TextIO = sys.stderr) -> float:
-    """Call each compiled entry point once on the default model; returns the total seconds."""
+DIRECT = "direct dynamics' compiled right-hand side and RK4 (simulate)"  # the half a second process compiles
+
+
+def warm(out: TextIO = sys.stderr, part: str | None = None) -> float:
+    """Call each compiled entry point once on the default model; returns the total seconds. ``part``:
+    'direct' the direct dynamics' kernels alone, 'rest' all but those, None everything."""
     from . import load_model
     from . import direct_kernel, drive
     from .actuators import actuator_models
@@ -111,7 +119,7 @@ def warm(out: TextIO = sys.stderr) -> float:
         ("equations of motion (simulate)", lambda: eom(model, q, z)),
         ("one right-hand side in one call", lambda: accelerations_fn(model)(q, z, z)),
         ("equations of motion, the thesis' check", lambda: mass_matrix_and_bias(model, q, z, method=THESIS)),
-        ("direct dynamics' compiled right-hand side and RK4 (simulate)", lambda: direct_kernel.warm(model)),
+        (DIRECT, lambda: direct_kernel.warm(model)),
         ("drive law, envelope, status rule", lambda: (
             [(a.effort(0.0, 0.0, 0.0), a.status_at(0.0, 0.0, 0.0)) for a in actuator_models(model)],
             drive.effort_status_v(True, 1.0, 1.0, 0.0, 1.0, 0.0, 0.0, 0.0),
@@ -121,6 +129,8 @@ def warm(out: TextIO = sys.stderr) -> float:
     ]
     total = 0.0
     for what, fn in steps:
+        if part is not None and (what == DIRECT) != (part == "direct"):
+            continue
         t0 = time.perf_counter()
         fn()
         dt = time.perf_counter() - t0
@@ -129,11 +139,44 @@ def warm(out: TextIO = sys.stderr) -> float:
     return total
 
 
-def main() -> int:
-    print("warmup: compiling the numba kernels (about three minutes the first time, cached after)", file=sys.stderr,
+def _jobs(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"must be a whole number of processes, 1 or more, got {text!r}")
+    return n
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m handarm_ros.core.warmup", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--jobs", type=_jobs, default=min(2, os.cpu_count() or 1), metavar="N",
+                    help="processes compiling at once on a cold cache (default: 2 where there are 2 cores or more; "
+                         "more than 2 is as 2)")
+    ap.add_argument("--part", choices=("direct", "rest"), help=argparse.SUPPRESS)  # what a second process does
+    args = ap.parse_args(argv)
+    if args.part is not None:
+        warm(part=args.part)
+        return 0
+    print("warmup: compiling the numba kernels (several minutes the first time, cached after)", file=sys.stderr,
           flush=True)
-    total = warm()
-    print(f"warmup: done in {total:.1f} s", file=sys.stderr)
+    t0 = time.perf_counter()
+    second = None
+    if args.jobs >= 2 and cache_is_cold():
+        second = subprocess.Popen([sys.executable, "-m", "handarm_ros.core.warmup", "--part", "direct"])
+    try:
+        warm(part=None if second is None else "rest")
+        code = 0 if second is None else second.wait()
+    finally:
+        if second is not None and second.poll() is None:
+            second.kill()
+            second.wait()
+    if code:
+        print(f"warmup: error: the second process compiling the direct dynamics exited {code}", file=sys.stderr)
+        return 1
+    print(f"warmup: done in {time.perf_counter() - t0:.1f} s" + (" (two processes)" if second else ""),
+          file=sys.stderr)
     return 0
 
 

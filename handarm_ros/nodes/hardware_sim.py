@@ -615,9 +615,13 @@ class HardwareSimNode(LifecycleNode):
     def _headlines(self) -> tuple[object, ...]:
         """What the statuses' levels and messages are made of, as _collect makes them."""
         plant = self.plant
-        state = self.lifecycle_state
         if plant is None:
-            return state, self.error
+            return self.lifecycle_state, self.error
+        return self._reports(plant)
+
+    def _reports(self, plant: Plant) -> tuple[tuple[int, str], tuple[tuple[int, str], ...]]:
+        """The plant's (level, line) and each actuator's (level, text), the margin brought up to date."""
+        state = self.lifecycle_state
         self._update_margin(plant)
         return (plant_summary(state, plant.dynamics, self._margin, self.refused_steps, self.last_step_error),
                 tuple(actuator_reports(plant.statuses(), plant.fault_reasons(), state == "active")))
@@ -638,10 +642,8 @@ class HardwareSimNode(LifecycleNode):
         if plant is None:
             msg = f"{state}" + (f": configure failed: {self.error}" if self.error else "")
             return [status(self, "plant", ERROR if self.error else WARN, msg, self._node_values)]
-        self._update_margin(plant)
-        level, msg = plant_summary(state, plant.dynamics, self._margin, self.refused_steps, self.last_step_error)
+        (level, msg), reports = self._reports(plant)
         out = [status(self, "plant", level, msg, functools.partial(self._plant_values, plant))]
-        reports = actuator_reports(plant.statuses(), plant.fault_reasons(), state == "active")
         measured: list[tuple[np.ndarray, ...]] = []  # measured once, by the first actuator's values sent
         for k, (name, (lvl, text)) in enumerate(zip(CONTROL_NAMES, reports, strict=True)):
             out.append(status(self, name, lvl, text, functools.partial(self._actuator_values, plant, k, measured)))
