@@ -91,9 +91,10 @@ class Diagnostics:
 
     A period's statuses go out in slices, one array a tick (``TICK``), at most ``SLICES`` arrays: each is
     collected afresh and carries the next few statuses, so every status is published once a period. In
-    one executor with a 1 kHz pipeline, a node's 14 statuses in one array would hold every callback
-    behind it for 0.5-1 ms (gathering, KeyValues, the middleware, each subscriber's deserializing:
-    bench/bench_diagnostics.py); two at a time cost a tenth of that."""
+    one executor with a 1 kHz pipeline, a node's 14 statuses in one array hold every callback behind it
+    for their gathering, KeyValues and publication (250-290 us quiet, 0.5-1 ms in the pipeline) and then
+    for each subscriber's deserializing (160 us); a tick's two statuses cost about 110 us and 18 us
+    (bench/bench_diagnostics.py)."""
 
     def __init__(self, node: Node, collect: Callable[[], list[Status]], period: float = 1.0):
         self._node = node
