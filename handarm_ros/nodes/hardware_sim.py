@@ -58,7 +58,6 @@ held), ``fault.power_cut``, and the bus voltages ``servo_voltage``, ``linear_vol
 from __future__ import annotations
 
 import functools
-
 import sys
 import time
 from collections.abc import Callable
@@ -644,7 +643,7 @@ class HardwareSimNode(LifecycleNode):
             return [status(self, "plant", ERROR if self.error else WARN, msg, self._node_values)]
         (level, msg), reports = self._reports(plant)
         out = [status(self, "plant", level, msg, functools.partial(self._plant_values, plant))]
-        measured: list[tuple[np.ndarray, ...]] = []  # measured once, by the first actuator's values sent
+        measured: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []  # measured once, by the first values sent
         for k, (name, (lvl, text)) in enumerate(zip(CONTROL_NAMES, reports, strict=True)):
             out.append(status(self, name, lvl, text, functools.partial(self._actuator_values, plant, k, measured)))
         return out
@@ -677,9 +676,10 @@ class HardwareSimNode(LifecycleNode):
         return values
 
     @staticmethod
-    def _actuator_values(plant: Plant, k: int, measured: list[tuple[np.ndarray, ...]]) -> dict[str, Any]:
+    def _actuator_values(plant: Plant, k: int,
+                         measured: list[tuple[np.ndarray, np.ndarray, np.ndarray]]) -> dict[str, Any]:
         if not measured:
-            measured.append(tuple(np.array(x) for x in plant.measure()))
+            measured.append(plant.measure())  # (rows of a new block: the plant's later steps do not touch it)
         q, qd, eff = measured[0]
         return {"position": float(q[k]), "velocity": float(qd[k]), "effort": float(eff[k]),
                 "mode": ("position", "velocity", "effort")[plant.mode[k]], "target": float(plant.target[k]),

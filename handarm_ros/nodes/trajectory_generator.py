@@ -35,7 +35,6 @@ reason (:func:`handarm_ros.core.playback.check_speed`).
 from __future__ import annotations
 
 import functools
-
 import sys
 import time
 from collections.abc import Callable
